@@ -1,0 +1,141 @@
+//! Learners and models, linfa-style: a [`Learner`] is a value holding
+//! hyper-parameters; [`Learner::fit`] takes a [`Dataset`] and returns a
+//! separate fitted [`Model`] that scores feature vectors and saves itself.
+
+use serde::{Deserialize, Serialize};
+
+/// Dense classification data: `n` rows of `dim` features and a class label each.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Dataset {
+    dim: usize,
+    n_classes: usize,
+    x: Vec<f64>,
+    y: Vec<u32>,
+}
+
+impl Dataset {
+    /// An empty dataset of `dim` features and `n_classes` classes.
+    pub fn new(dim: usize, n_classes: usize) -> Self {
+        Dataset {
+            dim,
+            n_classes,
+            x: Vec::new(),
+            y: Vec::new(),
+        }
+    }
+
+    /// Add one sample. Panics only on a programming error (wrong length or class).
+    pub fn push(&mut self, features: &[f64], label: usize) {
+        assert_eq!(features.len(), self.dim, "feature length");
+        assert!(label < self.n_classes, "label {label} >= {} classes", self.n_classes);
+        self.x.extend_from_slice(features);
+        self.y.push(label as u32);
+    }
+
+    /// Append every sample of `other` (same shape).
+    pub fn extend(&mut self, other: &Dataset) {
+        assert_eq!((self.dim, self.n_classes), (other.dim, other.n_classes));
+        self.x.extend_from_slice(&other.x);
+        self.y.extend_from_slice(&other.y);
+    }
+
+    pub fn dim(&self) -> usize {
+        self.dim
+    }
+    pub fn n_classes(&self) -> usize {
+        self.n_classes
+    }
+    pub fn len(&self) -> usize {
+        self.y.len()
+    }
+    pub fn is_empty(&self) -> bool {
+        self.y.is_empty()
+    }
+    /// Row `i`.
+    pub fn row(&self, i: usize) -> &[f64] {
+        &self.x[i * self.dim..(i + 1) * self.dim]
+    }
+    pub fn label(&self, i: usize) -> usize {
+        self.y[i] as usize
+    }
+    pub fn labels(&self) -> impl Iterator<Item = usize> + '_ {
+        self.y.iter().map(|&v| v as usize)
+    }
+    /// Samples per class.
+    pub fn class_counts(&self) -> Vec<usize> {
+        let mut c = vec![0; self.n_classes];
+        for &y in &self.y {
+            c[y as usize] += 1;
+        }
+        c
+    }
+}
+
+/// Errors of fitting, saving and loading models.
+#[derive(Debug, thiserror::Error)]
+pub enum LearnError {
+    #[error("cannot fit on an empty dataset")]
+    Empty,
+    #[error("invalid hyper-parameter {name} = {value}: {why}")]
+    HyperParameter {
+        name: &'static str,
+        value: String,
+        why: &'static str,
+    },
+    #[error("model file: {0}")]
+    Format(String),
+}
+
+/// A fitted classifier.
+pub trait Model: Send + Sync {
+    /// Short description, e.g. `ova-svm(rbf)`.
+    fn describe(&self) -> String;
+    fn n_classes(&self) -> usize;
+    fn dim(&self) -> usize;
+    /// Decision scores, one per class, into `out` (`out.len() == n_classes`).
+    /// For a binary model `out = [-f(x), f(x)]` with `f(x) > 0` meaning class 1.
+    fn scores(&self, x: &[f64], out: &mut [f64]);
+    /// Class probabilities into `out` (sums to 1).
+    fn probabilities(&self, x: &[f64], out: &mut [f64]);
+    /// The most likely class.
+    fn predict(&self, x: &[f64]) -> usize {
+        let mut s = vec![0.0; self.n_classes()];
+        self.scores(x, &mut s);
+        argmax(&s)
+    }
+    /// The model as JSON, loadable again by its crate.
+    fn to_json(&self) -> Result<String, LearnError>;
+}
+
+/// Hyper-parameters that fit a [`Dataset`] into a [`Model`].
+pub trait Learner {
+    fn describe(&self) -> String;
+    /// Fit; `seed` drives every random choice the solver makes.
+    fn fit(&self, data: &Dataset, seed: u64) -> Result<Box<dyn Model>, LearnError>;
+}
+
+/// Index of the largest value (the first on ties); 0 for an empty slice.
+pub fn argmax(v: &[f64]) -> usize {
+    let mut best = 0;
+    for (i, &x) in v.iter().enumerate() {
+        if x > v[best] {
+            best = i;
+        }
+    }
+    best
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn dataset_roundtrip() {
+        let mut d = Dataset::new(2, 3);
+        d.push(&[1.0, 2.0], 2);
+        d.push(&[3.0, 4.0], 0);
+        assert_eq!(d.row(1), &[3.0, 4.0]);
+        assert_eq!(d.class_counts(), vec![1, 0, 1]);
+        assert_eq!(argmax(&[0.0, 2.0, 2.0]), 1);
+    }
+}
