@@ -1,1 +1,10 @@
+//! # hypodagger-policies
+//!
+//! Learners and the paper's action decoders.
+//!
+//! * [`svm`]: kernel SVM by SMO (libsvm's algorithm) and linear SVM by dual
+//!   coordinate descent (liblinear's), binary and one-vs-all, Platt-scaled.
+//! * [`decoders`]: MC, BE and B8 — three ways to turn one model's scores into
+//!   an action over any [`hypodagger::LocalActionSpace`].
 
+pub mod svm;
