@@ -44,7 +44,7 @@ impl FeatureMaps {
 
 /// k x k templates around a cell, one block per channel.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, default)]
 pub struct TemplateFeaturizer {
     /// Template side, odd (the paper: 3).
     pub size: usize,

@@ -23,6 +23,7 @@
 //! | [`local`] | [`LocalActionSpace`]: how an env offers actions and features to the paper's decoders |
 //! | [`learn`] | [`Dataset`], [`Learner`], [`Model`] (linfa-style: hyper-parameters fit data, return a model) |
 //! | [`policy`] | [`Policy`], [`Expert`] |
+//! | [`rollout`] | [`rollout::run_episode`]: one episode, policy or expert in control |
 //! | [`stats`] | means and confidence intervals |
 //! | [`io`] | atomic file writes |
 //! | [`seed`] | deterministic derivation of seeds from one base seed |
@@ -36,6 +37,7 @@ pub mod io;
 pub mod learn;
 pub mod local;
 pub mod policy;
+pub mod rollout;
 pub mod seed;
 pub mod stats;
 

@@ -8,3 +8,7 @@
 //!   an action over any [`hypodagger::LocalActionSpace`].
 
 pub mod svm;
+pub mod decoders;
+
+pub use decoders::{Decoder, DecoderKind, LearnedPolicy};
+pub use svm::{SvmConfig, SvmLearner, SvmModel};

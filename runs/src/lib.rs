@@ -1,1 +1,195 @@
+//! # hypodagger-runs
+//!
+//! The `hypodagger` command line, and the jobs it runs:
+//!
+//! | command | what |
+//! |---|---|
+//! | `table` (default) | train MC, BE, B8, play the protocol with them, HP and the experts, print the paper's Table 1 |
+//! | `episode` | play one episode and write its JSON-lines trace |
+//! | `demos` | export the demonstration datasets (libsvm or CSV) |
+//! | `render` | draw the board, the hidden structure and the inverse-distance map (PNG + SVG) |
+//! | `bench` | measure env steps, per-step cost by board size, SVM fits and the default table |
+//!
+//! Exit codes: 0 success, 2 bad input (config, argument, file), 1 anything else.
 
+pub mod bench;
+pub mod config;
+pub mod demos;
+pub mod episode;
+pub mod mine;
+pub mod progress;
+pub mod render;
+pub mod table;
+
+use clap::{Parser, Subcommand};
+use config::RunConfig;
+use progress::Progress;
+use std::ffi::OsString;
+use std::io::{IsTerminal, Write};
+use std::path::{Path, PathBuf};
+
+/// Bad input: reported with exit code 2.
+#[derive(Debug)]
+pub struct UsageError(pub String);
+
+impl std::fmt::Display for UsageError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for UsageError {}
+
+/// Imitation learning of search policies under partial observability.
+///
+/// With no command, runs `table` on the embedded default config and writes
+/// to runs/out/default/.
+#[derive(Parser, Debug)]
+#[command(name = "hypodagger", version, about, long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    cmd: Option<Cmd>,
+    /// No progress output.
+    #[arg(long, global = true)]
+    quiet: bool,
+}
+
+#[derive(Subcommand, Debug)]
+enum Cmd {
+    /// Train the paper's agents and print its Table 1 on the protocol
+    /// (poses x starts). Writes DIR/table.md, table.csv, table.json.
+    Table {
+        /// Run config (TOML); default: the embedded runs/configs/default.toml.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Output folder; default: runs/out/<config name>/.
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// Play one episode and write its trace as JSON lines.
+    Episode {
+        /// MC, BE, B8, HP, info-gain, oracle or heuristic.
+        #[arg(long)]
+        agent: String,
+        /// Episode seed: draws the pose and the start cell.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Trace file (JSON lines); default: print to stdout.
+        #[arg(long)]
+        trace: Option<PathBuf>,
+        #[arg(long)]
+        config: Option<PathBuf>,
+    },
+    /// Export the demonstration datasets the agents are trained on, one file
+    /// per agent kind: OUT with .mc, .be, .b8 before its extension.
+    Demos {
+        /// Output path, e.g. runs/out/demos.libsvm -> demos.mc.libsvm, …
+        #[arg(long)]
+        out: PathBuf,
+        #[arg(long, value_enum, default_value_t = demos::Format::Libsvm)]
+        format: demos::Format,
+        #[arg(long)]
+        config: Option<PathBuf>,
+    },
+    /// Draw the paper's Figure 1: the board as the agent sees it, the hidden
+    /// structure and the inverse-distance map of the hypothesis set, after
+    /// each action of one episode (PNG and SVG).
+    Render {
+        /// Output folder.
+        #[arg(long, default_value = "runs/out/render")]
+        out: PathBuf,
+        /// The agent playing the episode (as for `episode`).
+        #[arg(long, default_value = "info-gain")]
+        agent: String,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        #[arg(long)]
+        config: Option<PathBuf>,
+    },
+    /// Measure speed: env steps per second, per-step cost on 10..160 boards,
+    /// SVM fit times and the wall time of the default table.
+    Bench {
+        /// Fewer repetitions (a quick look, noisier figures).
+        #[arg(long)]
+        quick: bool,
+        /// Skip timing the whole default table.
+        #[arg(long)]
+        no_table: bool,
+    },
+}
+
+fn load(config: &Option<PathBuf>) -> Result<RunConfig, UsageError> {
+    match config {
+        None => Ok(RunConfig::default_config()),
+        Some(p) => RunConfig::load(p).map_err(|e| UsageError(e.0)),
+    }
+}
+
+/// Run the command line `args` (the first is the program name); returns the
+/// exit code. Everything the binary does goes through here.
+pub fn run<I, T>(args: I) -> i32
+where
+    I: IntoIterator<Item = T>,
+    T: Into<OsString> + Clone,
+{
+    let cli = match Cli::try_parse_from(args) {
+        Ok(c) => c,
+        Err(e) => {
+            let _ = e.print();
+            return if e.use_stderr() { 2 } else { 0 };
+        }
+    };
+    match dispatch(cli) {
+        Ok(()) => 0,
+        Err(e) => {
+            let code = if e.downcast_ref::<UsageError>().is_some() { 2 } else { 1 };
+            eprintln!("error: {e:#}");
+            code
+        }
+    }
+}
+
+fn dispatch(cli: Cli) -> anyhow::Result<()> {
+    let progress = Progress::new(cli.quiet);
+    match cli.cmd {
+        None => table_cmd(&None, &None, progress),
+        Some(Cmd::Table { config, out }) => table_cmd(&config, &out, progress),
+        Some(Cmd::Episode { agent, seed, trace, config }) => {
+            let cfg = load(&config)?;
+            episode::run(&cfg, &agent, seed, trace.as_deref(), progress)
+        }
+        Some(Cmd::Demos { out, format, config }) => {
+            let cfg = load(&config)?;
+            demos::run(&cfg, &out, format, progress)
+        }
+        Some(Cmd::Render { out, agent, seed, config }) => {
+            let cfg = load(&config)?;
+            render::run(&cfg, &agent, seed, &out, progress)
+        }
+        Some(Cmd::Bench { quick, no_table }) => bench::run(quick, !no_table, progress),
+    }
+}
+
+fn table_cmd(config: &Option<PathBuf>, out: &Option<PathBuf>, progress: Progress) -> anyhow::Result<()> {
+    let cfg = load(config)?;
+    let dir = out.clone().unwrap_or_else(|| Path::new("runs/out").join(&cfg.name));
+    check_out_dir(&dir)?;
+    let t0 = std::time::Instant::now();
+    let result = table::run(&cfg, &progress)?;
+    table::write(&result, &dir)?;
+    let mut stdout = std::io::stdout().lock();
+    writeln!(stdout, "{}", table::terminal(&result, std::io::stdout().is_terminal()))?;
+    for f in &result.fits {
+        writeln!(stdout, "fit {}: {} on {} samples, {} support vectors, {:.3}s", f.agent, f.model, f.samples, f.support_vectors, f.seconds)?;
+    }
+    writeln!(stdout, "wrote {}/table.md, table.csv, table.json ({:.1}s)", dir.display(), t0.elapsed().as_secs_f64())?;
+    Ok(())
+}
+
+/// An output folder must be a folder (or not exist yet).
+pub fn check_out_dir(dir: &Path) -> Result<(), UsageError> {
+    if dir.exists() && !dir.is_dir() {
+        return Err(UsageError(format!("--out {}: exists and is not a folder", dir.display())));
+    }
+    Ok(())
+}

@@ -27,7 +27,7 @@ use std::sync::Arc;
 
 /// Board settings (the `[board]` table of a run config).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, default)]
 pub struct MinesweeperConfig {
     pub rows: usize,
     pub cols: usize,

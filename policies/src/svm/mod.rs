@@ -98,10 +98,10 @@ impl Default for SvmConfig {
         SvmConfig {
             solver: Solver::Kernel,
             kernel: KernelKind::Rbf,
-            c: 10.0,
+            c: 1.0,
             gamma: 2.0,
             loss: Loss::Hinge,
-            class_weight: ClassWeight::None,
+            class_weight: ClassWeight::Balanced,
             tolerance: 1e-3,
             cache_mb: 200,
             max_iter: 10_000_000,

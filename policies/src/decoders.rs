@@ -1,0 +1,200 @@
+//! The paper's agents as decoders over one model's scores.
+//!
+//! * **MC**: a multiclass model over the features at the agent's location;
+//!   each class is an action (minesweeper: a direction); illegal classes are
+//!   masked.
+//! * **BE**: a binary "actionable or not" model over a candidate's features;
+//!   every candidate in the whole world is scored and the best one is taken.
+//! * **B8**: the same kind of binary model over the local candidates only; the
+//!   best one it calls actionable (score > 0) is taken, and if it calls none
+//!   actionable the policy declines ([`Decision::NoAction`]), as in the paper.
+//!
+//! A decoder also turns an expert's choice in a state into training samples,
+//! so the same code labels behaviour-cloning demonstrations and DAgger's
+//! relabelled states.
+
+use hypodagger::learn::argmax;
+use hypodagger::{Dataset, Decision, Env, LocalActionSpace, Model, Policy, Scope};
+use rand::rngs::StdRng;
+use rand::seq::index::sample;
+use serde::{Deserialize, Serialize};
+
+/// Which decoder.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub enum DecoderKind {
+    #[serde(rename = "MC")]
+    Mc,
+    #[serde(rename = "BE")]
+    Be,
+    #[serde(rename = "B8")]
+    B8,
+}
+
+impl DecoderKind {
+    pub fn parse(s: &str) -> Option<Self> {
+        match s {
+            "MC" => Some(DecoderKind::Mc),
+            "BE" => Some(DecoderKind::Be),
+            "B8" => Some(DecoderKind::B8),
+            _ => None,
+        }
+    }
+    pub fn as_str(self) -> &'static str {
+        match self {
+            DecoderKind::Mc => "MC",
+            DecoderKind::Be => "BE",
+            DecoderKind::B8 => "B8",
+        }
+    }
+    /// The action scope this decoder acts in.
+    pub fn scope(self) -> Scope {
+        match self {
+            DecoderKind::Be => Scope::Global,
+            DecoderKind::Mc | DecoderKind::B8 => Scope::Local,
+        }
+    }
+}
+
+/// A decoder with its sampling settings.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Decoder {
+    pub kind: DecoderKind,
+    /// BE only: extra negatives per state, sampled from the global candidates
+    /// that are neither local nor the expert's choice.
+    pub extra_negatives: usize,
+}
+
+impl Decoder {
+    pub fn new(kind: DecoderKind) -> Self {
+        Decoder { kind, extra_negatives: 0 }
+    }
+
+    /// Classes of the model this decoder reads.
+    pub fn n_classes<S, Sp: LocalActionSpace<S>>(&self, space: &Sp) -> usize {
+        match self.kind {
+            DecoderKind::Mc => space.n_classes(),
+            DecoderKind::Be | DecoderKind::B8 => 2,
+        }
+    }
+
+    /// Feature length of the model this decoder reads.
+    pub fn dim<S, Sp: LocalActionSpace<S>>(&self, space: &Sp) -> usize {
+        match self.kind {
+            DecoderKind::Mc => space.state_dim(),
+            DecoderKind::Be | DecoderKind::B8 => space.candidate_dim(),
+        }
+    }
+
+    /// An empty dataset of the right shape.
+    pub fn dataset<S, Sp: LocalActionSpace<S>>(&self, space: &Sp) -> Dataset {
+        Dataset::new(self.dim(space), self.n_classes(space))
+    }
+
+    /// Add the samples of state `s` where the expert chose `expert`:
+    /// MC its class; BE and B8 the chosen candidate as positive and the other
+    /// local candidates as negatives (BE adds sampled global negatives).
+    /// Returns how many samples were added.
+    pub fn samples<S, Sp: LocalActionSpace<S>>(
+        &self,
+        space: &Sp,
+        s: &S,
+        expert: Sp::Action,
+        rng: &mut StdRng,
+        data: &mut Dataset,
+    ) -> usize {
+        let before = data.len();
+        match self.kind {
+            DecoderKind::Mc => {
+                if let Some(k) = space.action_class(s, expert) {
+                    let mut f = Vec::with_capacity(space.state_dim());
+                    space.state_features(s, &mut f);
+                    data.push(&f, k);
+                }
+            }
+            DecoderKind::Be | DecoderKind::B8 => {
+                let d = space.candidate_dim();
+                let (mut acts, mut feats) = (Vec::new(), Vec::new());
+                space.candidates(s, Scope::Local, &mut acts, &mut feats);
+                for (i, &a) in acts.iter().enumerate() {
+                    data.push(&feats[i * d..(i + 1) * d], usize::from(a == expert));
+                }
+                if self.kind == DecoderKind::Be && self.extra_negatives > 0 {
+                    let local = acts.clone();
+                    space.candidates(s, Scope::Global, &mut acts, &mut feats);
+                    let pool: Vec<usize> =
+                        (0..acts.len()).filter(|&i| acts[i] != expert && !local.contains(&acts[i])).collect();
+                    let k = self.extra_negatives.min(pool.len());
+                    for j in sample(rng, pool.len(), k).into_vec() {
+                        let i = pool[j];
+                        data.push(&feats[i * d..(i + 1) * d], 0);
+                    }
+                }
+            }
+        }
+        data.len() - before
+    }
+
+    /// The decoder's action in `s` under `model`.
+    pub fn decide<S, Sp: LocalActionSpace<S>>(&self, space: &Sp, model: &dyn Model, s: &S) -> Decision<Sp::Action> {
+        match self.kind {
+            DecoderKind::Mc => {
+                let mut f = Vec::with_capacity(space.state_dim());
+                space.state_features(s, &mut f);
+                let mut scores = vec![0.0; model.n_classes()];
+                model.scores(&f, &mut scores);
+                for (k, v) in scores.iter_mut().enumerate() {
+                    if space.class_action(s, k).is_none() {
+                        *v = f64::NEG_INFINITY;
+                    }
+                }
+                let k = argmax(&scores);
+                match space.class_action(s, k) {
+                    Some(a) => Decision::Act(a),
+                    None => Decision::NoAction,
+                }
+            }
+            DecoderKind::Be | DecoderKind::B8 => {
+                let d = space.candidate_dim();
+                let (mut acts, mut feats) = (Vec::new(), Vec::new());
+                space.candidates(s, self.kind.scope(), &mut acts, &mut feats);
+                let mut best: Option<(f64, Sp::Action)> = None;
+                let mut sc = [0.0; 2];
+                for (i, &a) in acts.iter().enumerate() {
+                    model.scores(&feats[i * d..(i + 1) * d], &mut sc);
+                    let margin = sc[1];
+                    if self.kind == DecoderKind::B8 && margin <= 0.0 {
+                        continue;
+                    }
+                    if best.is_none_or(|(m, _)| margin > m) {
+                        best = Some((margin, a));
+                    }
+                }
+                match best {
+                    Some((_, a)) => Decision::Act(a),
+                    None => Decision::NoAction,
+                }
+            }
+        }
+    }
+}
+
+/// A learned policy: an action space (featurizer), a decoder and a model.
+pub struct LearnedPolicy<Sp> {
+    pub name: String,
+    pub space: Sp,
+    pub decoder: Decoder,
+    pub model: Box<dyn Model>,
+}
+
+impl<E, Sp> Policy<E> for LearnedPolicy<Sp>
+where
+    E: Env,
+    Sp: LocalActionSpace<E::State, Action = E::Action>,
+{
+    fn name(&self) -> String {
+        self.name.clone()
+    }
+    fn decide(&mut self, state: &E::State) -> Decision<E::Action> {
+        self.decoder.decide(&self.space, self.model.as_ref(), state)
+    }
+}

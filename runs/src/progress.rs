@@ -1,0 +1,71 @@
+//! Progress reporting: indicatif bars on a terminal, plain lines otherwise,
+//! nothing with `--quiet`. All of it goes to stderr, so stdout stays the result.
+
+use indicatif::{ProgressBar, ProgressStyle};
+use std::io::IsTerminal;
+
+/// How to report progress.
+#[derive(Clone, Copy, Debug)]
+pub struct Progress {
+    quiet: bool,
+    tty: bool,
+}
+
+impl Progress {
+    pub fn new(quiet: bool) -> Self {
+        Progress { quiet, tty: std::io::stderr().is_terminal() }
+    }
+
+    /// A status line.
+    pub fn line(&self, msg: &str) {
+        if !self.quiet {
+            if self.tty {
+                eprintln!("{msg}");
+            } else {
+                eprintln!("[hypodagger] {msg}");
+            }
+        }
+    }
+
+    /// A bar of `len` steps.
+    pub fn bar(&self, len: u64, what: &str) -> Bar {
+        if self.quiet {
+            return Bar { pb: None, what: String::new(), plain: false, len };
+        }
+        if !self.tty {
+            eprintln!("[hypodagger] {what}: {len} steps");
+            return Bar { pb: None, what: what.into(), plain: true, len };
+        }
+        let pb = ProgressBar::new(len);
+        pb.set_style(
+            ProgressStyle::with_template("{msg:>16} [{bar:40}] {pos}/{len} {elapsed_precise} eta {eta}")
+                .expect("valid template")
+                .progress_chars("=> "),
+        );
+        pb.set_message(what.to_string());
+        Bar { pb: Some(pb), what: what.into(), plain: false, len }
+    }
+}
+
+/// A progress bar (or its plain or silent stand-in).
+pub struct Bar {
+    pb: Option<ProgressBar>,
+    what: String,
+    plain: bool,
+    len: u64,
+}
+
+impl Bar {
+    pub fn set(&self, pos: u64) {
+        if let Some(pb) = &self.pb {
+            pb.set_position(pos);
+        }
+    }
+    pub fn finish(&self) {
+        if let Some(pb) = &self.pb {
+            pb.finish_and_clear();
+        } else if self.plain {
+            eprintln!("[hypodagger] {}: done ({} steps)", self.what, self.len);
+        }
+    }
+}

@@ -1,0 +1,355 @@
+//! `hypodagger table`: train the paper's agents, play the protocol and print
+//! the paper's Table 1 (one column per pose: mean actions over successful
+//! trials and failures; best per pose highlighted), with success rates and
+//! mean actions with 95% confidence intervals.
+
+use crate::config::RunConfig;
+use crate::mine::{self, Agent, TrialSpec};
+use crate::progress::Progress;
+use hypodagger::grid::Cell;
+use hypodagger::io::write_atomic;
+use hypodagger::seed::derive;
+use hypodagger::stats::{mean_ci, wilson, MeanCi};
+use hypodagger::Outcome;
+use hypodagger_envs::minesweeper::Pose;
+use hypodagger_policies::DecoderKind;
+use serde::Serialize;
+use std::fmt::Write as _;
+use std::path::Path;
+
+/// One trial's result, as in `table.json`.
+#[derive(Clone, Debug, Serialize)]
+pub struct Trial {
+    pub agent: String,
+    pub pose_index: usize,
+    pub start_index: usize,
+    pub pose: Pose,
+    pub start: Cell,
+    pub success: bool,
+    pub actions: usize,
+    pub failure_reason: Option<String>,
+}
+
+/// Per pose: mean actions over successes and failures.
+#[derive(Clone, Debug, Serialize)]
+pub struct PoseCell {
+    pub pose_index: usize,
+    pub successes: usize,
+    pub failures: usize,
+    pub mean_actions: Option<f64>,
+    pub best: bool,
+}
+
+/// One row of the table.
+#[derive(Clone, Debug, Serialize)]
+pub struct Row {
+    pub agent: String,
+    /// `agent` or `expert` (reference row).
+    pub role: &'static str,
+    pub action_set: &'static str,
+    pub per_pose: Vec<PoseCell>,
+    pub trials: usize,
+    pub successes: usize,
+    pub success_rate: f64,
+    pub success_ci95: (f64, f64),
+    pub mean_actions: Option<f64>,
+    pub mean_actions_ci95: Option<f64>,
+    pub failures_by_reason: std::collections::BTreeMap<String, usize>,
+}
+
+/// Fit statistics of a learned agent.
+#[derive(Clone, Debug, Serialize)]
+pub struct FitInfo {
+    pub agent: String,
+    pub model: String,
+    pub samples: usize,
+    pub support_vectors: usize,
+    /// Wall time; kept out of the output files so they are byte-reproducible.
+    #[serde(skip)]
+    pub seconds: f64,
+}
+
+/// The whole result.
+#[derive(Clone, Debug, Serialize)]
+pub struct TableResult {
+    pub name: String,
+    pub seed: u64,
+    pub poses: Vec<Pose>,
+    pub demonstrations: serde_json::Value,
+    pub fits: Vec<FitInfo>,
+    pub rows: Vec<Row>,
+    pub trials: Vec<Trial>,
+}
+
+/// Train and evaluate everything the config asks for.
+pub fn run(cfg: &RunConfig, progress: &Progress) -> anyhow::Result<TableResult> {
+    let mut env = mine::env(cfg);
+    let learned: Vec<DecoderKind> =
+        cfg.table.agents.iter().filter_map(|a| DecoderKind::parse(a)).collect();
+    let mut fits = Vec::new();
+    let mut models = Vec::new();
+    let mut demo_info = serde_json::json!({ "expert": cfg.demos.expert, "episodes": 0 });
+    if !learned.is_empty() {
+        let bar = progress.bar(cfg.demos.episodes as u64, "demonstrations");
+        let demos = mine::demonstrations(cfg, |i| bar.set(i as u64));
+        bar.finish();
+        demo_info = serde_json::json!({
+            "expert": cfg.demos.expert,
+            "episodes": demos.episodes,
+            "expert_successes": demos.expert_successes,
+            "states": demos.states,
+            "samples": { "MC": demos.mc.len(), "BE": demos.be.len(), "B8": demos.b8.len() },
+        });
+        for &k in &learned {
+            progress.line(&format!("fitting {} on {} samples", k.as_str(), demos.get(k).len()));
+            let f = mine::fit(cfg, &demos, k)?;
+            fits.push(FitInfo {
+                agent: k.as_str().into(),
+                model: hypodagger::Model::describe(&f.model),
+                samples: f.samples,
+                support_vectors: f.model.n_support(),
+                seconds: f.seconds,
+            });
+            models.push((k, f.model));
+        }
+    }
+    let mut agents: Vec<(Agent, &'static str)> = Vec::new();
+    for name in &cfg.table.agents {
+        let a = match DecoderKind::parse(name) {
+            Some(k) => {
+                let m = models.iter().find(|(kk, _)| *kk == k).expect("fitted above").1.clone();
+                Agent::learned(cfg, k, m)
+            }
+            None => Agent::expert(cfg, name).expect("validated agent name"),
+        };
+        agents.push((a, "agent"));
+    }
+    for name in &cfg.table.experts {
+        agents.push((Agent::expert(cfg, name).expect("validated expert name"), "expert"));
+    }
+    let specs = mine::protocol(cfg, &env);
+    let bar = progress.bar((specs.len() * agents.len()) as u64, "protocol");
+    let mut trials = Vec::new();
+    let mut done = 0;
+    for (agent, _) in agents.iter_mut() {
+        for (ti, spec) in specs.iter().enumerate() {
+            let r = mine::play(&mut env, agent, spec, derive(cfg.seed, "trial", ti as u64), None);
+            trials.push(trial(&env, &agent.name(), spec, r.outcome, r.actions));
+            done += 1;
+            bar.set(done);
+        }
+    }
+    bar.finish();
+    let n_poses = specs.iter().map(|s| s.pose_index + 1).max().unwrap_or(0);
+    let mut rows: Vec<Row> = agents.iter().map(|(a, role)| row(&a.name(), role, a.action_set(), &trials, n_poses)).collect();
+    // Best per pose among the agents (not the reference rows): lowest mean.
+    for p in 0..n_poses {
+        let best = rows
+            .iter()
+            .filter(|r| r.role == "agent")
+            .filter_map(|r| r.per_pose[p].mean_actions)
+            .fold(f64::INFINITY, f64::min);
+        for r in rows.iter_mut().filter(|r| r.role == "agent") {
+            let c = &mut r.per_pose[p];
+            c.best = c.mean_actions.is_some_and(|m| (m - best).abs() < 1e-9);
+        }
+    }
+    let poses = (0..n_poses)
+        .map(|p| env.table().pose(specs.iter().find(|s| s.pose_index == p).expect("pose has trials").pose_id))
+        .collect();
+    Ok(TableResult { name: cfg.name.clone(), seed: cfg.seed, poses, demonstrations: demo_info, fits, rows, trials })
+}
+
+fn trial(env: &hypodagger_envs::minesweeper::Minesweeper, agent: &str, s: &TrialSpec, o: Outcome, actions: usize) -> Trial {
+    Trial {
+        agent: agent.into(),
+        pose_index: s.pose_index,
+        start_index: s.start_index,
+        pose: env.table().pose(s.pose_id),
+        start: s.start,
+        success: o.is_success(),
+        actions,
+        failure_reason: match o {
+            Outcome::Success => None,
+            Outcome::Failure(r) => Some(r.as_str().into()),
+        },
+    }
+}
+
+fn row(agent: &str, role: &'static str, action_set: &'static str, trials: &[Trial], n_poses: usize) -> Row {
+    let mine: Vec<&Trial> = trials.iter().filter(|t| t.agent == agent).collect();
+    let per_pose = (0..n_poses)
+        .map(|p| {
+            let ts: Vec<&&Trial> = mine.iter().filter(|t| t.pose_index == p).collect();
+            let wins: Vec<f64> = ts.iter().filter(|t| t.success).map(|t| t.actions as f64).collect();
+            PoseCell {
+                pose_index: p,
+                successes: wins.len(),
+                failures: ts.len() - wins.len(),
+                mean_actions: (!wins.is_empty()).then(|| wins.iter().sum::<f64>() / wins.len() as f64),
+                best: false,
+            }
+        })
+        .collect();
+    let wins: Vec<f64> = mine.iter().filter(|t| t.success).map(|t| t.actions as f64).collect();
+    let m: MeanCi = mean_ci(&wins);
+    let mut reasons = std::collections::BTreeMap::new();
+    for t in &mine {
+        if let Some(r) = &t.failure_reason {
+            *reasons.entry(r.clone()).or_insert(0) += 1;
+        }
+    }
+    Row {
+        agent: agent.into(),
+        role,
+        action_set,
+        per_pose,
+        trials: mine.len(),
+        successes: wins.len(),
+        success_rate: wins.len() as f64 / mine.len().max(1) as f64,
+        success_ci95: wilson(wins.len(), mine.len()),
+        mean_actions: (!wins.is_empty()).then_some(m.mean),
+        mean_actions_ci95: (!wins.is_empty()).then_some(m.half_width),
+        failures_by_reason: reasons,
+    }
+}
+
+fn cell_text(c: &PoseCell) -> String {
+    let mean = c.mean_actions.map_or("–".to_string(), |m| format!("{m:.1}"));
+    if c.failures > 0 {
+        format!("{mean};{}", c.failures)
+    } else {
+        mean
+    }
+}
+
+fn summary(r: &Row) -> (String, String) {
+    let sr = format!(
+        "{}/{} ({:.0}–{:.0}%)",
+        r.successes,
+        r.trials,
+        100.0 * r.success_ci95.0,
+        100.0 * r.success_ci95.1
+    );
+    let ma = match (r.mean_actions, r.mean_actions_ci95) {
+        (Some(m), Some(h)) => format!("{m:.2} ± {h:.2}"),
+        _ => "–".into(),
+    };
+    (sr, ma)
+}
+
+fn failures_text(r: &Row) -> String {
+    if r.failures_by_reason.is_empty() {
+        return "–".into();
+    }
+    r.failures_by_reason.iter().map(|(k, v)| format!("{k} {v}")).collect::<Vec<_>>().join(", ")
+}
+
+/// The table as Markdown: best per pose in bold, failures after `;`.
+pub fn markdown(t: &TableResult) -> String {
+    let n = t.poses.len();
+    let mut s = String::new();
+    let _ = writeln!(s, "# {}: modified minesweeper, {} poses x {} starts\n", t.name, n, t.rows.first().map_or(0, |r| r.trials / n.max(1)));
+    let _ = writeln!(
+        s,
+        "Each cell: mean actions over the successful trials of that pose; `;k` = k failures. **Bold**: best agent per pose (reference rows excluded).\n"
+    );
+    let mut head = "| Agent |".to_string();
+    let mut rule = "|---|".to_string();
+    for (i, p) in t.poses.iter().enumerate() {
+        let _ = write!(head, " Pose {} ({},{},{}°) |", i + 1, p.row, p.col, p.rotation);
+        rule.push_str("---|");
+    }
+    head.push_str(" Success (95% CI) | Mean actions (95% CI) | Failures |");
+    rule.push_str("---|---|---|");
+    let _ = writeln!(s, "{head}\n{rule}");
+    for r in &t.rows {
+        let name = if r.role == "expert" { format!("*{}* (expert)", r.agent) } else { format!("**{}**", r.agent) };
+        let _ = write!(s, "| {name} |");
+        for c in &r.per_pose {
+            let txt = cell_text(c);
+            let _ = write!(s, " {} |", if c.best { format!("**{txt}**") } else { txt });
+        }
+        let (sr, ma) = summary(r);
+        let _ = writeln!(s, " {sr} | {ma} | {} |", failures_text(r));
+    }
+    if !t.fits.is_empty() {
+        let _ = writeln!(s, "\n| Agent | Model | Samples | Support vectors |\n|---|---|---|---|");
+        for f in &t.fits {
+            let _ = writeln!(s, "| {} | {} | {} | {} |", f.agent, f.model, f.samples, f.support_vectors);
+        }
+    }
+    s
+}
+
+/// The table for a terminal: fixed-width columns, best per pose in green
+/// (or marked `*` when `color` is off).
+pub fn terminal(t: &TableResult, color: bool) -> String {
+    let mut s = String::new();
+    let _ = write!(s, "{:<12}", "agent");
+    for i in 0..t.poses.len() {
+        let _ = write!(s, "{:>9}", format!("pose{}", i + 1));
+    }
+    let _ = writeln!(s, "  {:<20} {:<16} failures", "success (95% CI)", "mean actions");
+    for r in &t.rows {
+        let name = if r.role == "expert" { format!("({})", r.agent) } else { r.agent.clone() };
+        let _ = write!(s, "{name:<12}");
+        for c in &r.per_pose {
+            let txt = cell_text(c);
+            if c.best && color {
+                let _ = write!(s, "{}\x1b[42;30m{txt}\x1b[0m", " ".repeat(9usize.saturating_sub(txt.chars().count())));
+            } else if c.best {
+                let _ = write!(s, "{:>9}", format!("{txt}*"));
+            } else {
+                let _ = write!(s, "{txt:>9}");
+            }
+        }
+        let (sr, ma) = summary(r);
+        let _ = writeln!(s, "  {sr:<20} {ma:<16} {}", failures_text(r));
+    }
+    s
+}
+
+/// One CSV row per agent and pose, plus an `all` row per agent.
+pub fn csv(t: &TableResult) -> String {
+    let mut s = String::from("agent,role,action_set,pose,successes,failures,mean_actions,best,success_rate,success_ci_low,success_ci_high,mean_actions_ci95\n");
+    let f = |x: Option<f64>| x.map_or(String::new(), |v| format!("{v:.4}"));
+    for r in &t.rows {
+        for c in &r.per_pose {
+            let _ = writeln!(
+                s,
+                "{},{},{},{},{},{},{},{},,,,",
+                r.agent,
+                r.role,
+                r.action_set,
+                c.pose_index + 1,
+                c.successes,
+                c.failures,
+                f(c.mean_actions),
+                c.best
+            );
+        }
+        let _ = writeln!(
+            s,
+            "{},{},{},all,{},{},{},,{:.4},{:.4},{:.4},{}",
+            r.agent,
+            r.role,
+            r.action_set,
+            r.successes,
+            r.trials - r.successes,
+            f(r.mean_actions),
+            r.success_rate,
+            r.success_ci95.0,
+            r.success_ci95.1,
+            f(r.mean_actions_ci95)
+        );
+    }
+    s
+}
+
+/// Write `table.md`, `table.csv` and `table.json` into `dir`, each atomically.
+pub fn write(t: &TableResult, dir: &Path) -> std::io::Result<()> {
+    write_atomic(&dir.join("table.json"), serde_json::to_string_pretty(t).expect("serialisable").as_bytes())?;
+    write_atomic(&dir.join("table.csv"), csv(t).as_bytes())?;
+    write_atomic(&dir.join("table.md"), markdown(t).as_bytes())
+}
