@@ -1,1 +1,122 @@
-pub fn run(_quick: bool, _table: bool, _p: crate::progress::Progress) -> anyhow::Result<()> { Ok(()) }
+//! `hypodagger bench`: the speed figures of the README.
+//!
+//! * env steps per second on the default board, hypothesis update included
+//!   (a seeded random walk over local actions, reset when an episode ends);
+//! * per-step cost on square boards of 10 to 160 cells: the env step with its
+//!   hypothesis update, and the features (exact EDT + a 3 x 3 template);
+//! * the SVM fit time of each agent on the default demonstration set;
+//! * the wall time of the whole default `table` run.
+//!
+//! Figures are medians over repetitions, on one thread.
+
+use crate::config::RunConfig;
+use crate::mine;
+use crate::progress::Progress;
+use hypodagger::features::{FeatureMaps, TemplateFeaturizer};
+use hypodagger::Env;
+use hypodagger_envs::minesweeper::{Minesweeper, MinesweeperConfig};
+use hypodagger_policies::DecoderKind;
+use rand::rngs::StdRng;
+use rand::{RngExt, SeedableRng};
+use std::hint::black_box;
+use std::time::Instant;
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+/// Mean seconds per env step and per feature computation over `steps`
+/// random local steps on an `n x n` board.
+fn per_step(n: usize, steps: usize, seed: u64) -> (f64, f64, usize) {
+    let mut env = Minesweeper::new(MinesweeperConfig { rows: n, cols: n, max_actions: usize::MAX, ..Default::default() })
+        .expect("valid board");
+    let mut rng = StdRng::seed_from_u64(seed);
+    let feat = TemplateFeaturizer::default();
+    let mut maps = FeatureMaps::new(n, n);
+    let mut out = Vec::with_capacity(9);
+    let (mut t_env, mut t_feat, mut done, mut episode) = (0.0, 0.0, 0usize, 0u64);
+    env.reset(episode);
+    let mut nbrs = Vec::with_capacity(8);
+    while done < steps {
+        while env.outcome().is_some() {
+            episode += 1;
+            env.reset(seed ^ episode);
+        }
+        nbrs.clear();
+        nbrs.extend(env.state().local_actions().map(|(_, c)| c));
+        let a = nbrs[rng.random_range(0..nbrs.len())];
+        let t = Instant::now();
+        black_box(env.step(a).expect("legal"));
+        t_env += t.elapsed().as_secs_f64();
+        let t = Instant::now();
+        maps.update(env.state().hypotheses(), false);
+        out.clear();
+        feat.extract(&maps, env.state().current(), &mut out);
+        black_box(&out);
+        t_feat += t.elapsed().as_secs_f64();
+        done += 1;
+    }
+    (t_env / steps as f64, t_feat / steps as f64, env.table().len())
+}
+
+pub fn run(quick: bool, with_table: bool, progress: Progress) -> anyhow::Result<()> {
+    let reps = if quick { 1 } else { 5 };
+    println!("## hypodagger bench ({} repetitions, medians, one thread)\n", reps);
+
+    let steps = if quick { 20_000 } else { 200_000 };
+    let sps = median((0..reps).map(|r| { let (e, _, _) = per_step(10, steps, r as u64); 1.0 / e }).collect());
+    println!("env steps per second, 10 x 10 board, hypothesis update included: {:.0}\n", sps);
+
+    println!("| board | poses | env step + hypothesis update (µs) | features: EDT + 3x3 template (µs) |");
+    println!("|---|---|---|---|");
+    for n in [10usize, 20, 40, 80, 160] {
+        let steps = ((if quick { 200_000 } else { 2_000_000 }) / (n * n)).max(50);
+        let mut e = Vec::new();
+        let mut f = Vec::new();
+        let mut poses = 0;
+        for r in 0..reps {
+            let (a, b, p) = per_step(n, steps, 100 + r as u64);
+            e.push(a);
+            f.push(b);
+            poses = p;
+        }
+        progress.line(&format!("board {n} x {n} done"));
+        println!("| {n} x {n} | {poses} | {:.2} | {:.2} |", median(e) * 1e6, median(f) * 1e6);
+    }
+
+    let cfg = RunConfig::default_config();
+    let t = Instant::now();
+    let demos = mine::demonstrations(&cfg, |_| {});
+    println!("\ndemonstrations ({} info-gain episodes, {} states): {:.3} s\n", demos.episodes, demos.states, t.elapsed().as_secs_f64());
+    println!("| agent | samples | SVM fit (ms) | support vectors |");
+    println!("|---|---|---|---|");
+    for kind in [DecoderKind::Mc, DecoderKind::Be, DecoderKind::B8] {
+        let mut times = Vec::new();
+        let mut sv = 0;
+        for _ in 0..reps {
+            let f = mine::fit(&cfg, &demos, kind)?;
+            times.push(f.seconds);
+            sv = f.model.n_support();
+        }
+        println!("| {} | {} | {:.1} | {} |", kind.as_str(), demos.get(kind).len(), median(times) * 1e3, sv);
+    }
+    let mut lin = cfg.clone();
+    lin.svm.solver = hypodagger_policies::svm::Solver::Linear;
+    for kind in [DecoderKind::Mc, DecoderKind::Be, DecoderKind::B8] {
+        let times: Vec<f64> = (0..reps).map(|_| mine::fit(&lin, &demos, kind).map(|f| f.seconds)).collect::<Result<_, _>>()?;
+        println!("| {} (linear DCD) | {} | {:.1} | – |", kind.as_str(), demos.get(kind).len(), median(times) * 1e3);
+    }
+
+    if with_table {
+        let quiet = Progress::new(true);
+        let times: Vec<f64> = (0..reps)
+            .map(|_| {
+                let t = Instant::now();
+                crate::table::run(&cfg, &quiet).map(|_| t.elapsed().as_secs_f64())
+            })
+            .collect::<Result<_, _>>()?;
+        println!("\nwhole default table (demonstrations, 3 fits, 6 rows x 100 trials): {:.3} s", median(times));
+    }
+    Ok(())
+}

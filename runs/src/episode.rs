@@ -1,1 +1,70 @@
-pub fn run(_c: &crate::config::RunConfig, _a: &str, _s: u64, _t: Option<&std::path::Path>, _p: crate::progress::Progress) -> anyhow::Result<()> { Ok(()) }
+//! `hypodagger episode`: play one episode and write its trace as JSON lines:
+//! a header (board, shape, rotations, true pose, start cell and its number),
+//! one line per action (the opened cell, what it revealed, the hypothesis
+//! count after it) and the outcome.
+
+use crate::config::RunConfig;
+use crate::mine::{self, TraceStep, TrialSpec};
+use crate::progress::Progress;
+use hypodagger::io::write_atomic;
+use hypodagger::{Env, HypothesisSet, Outcome};
+use serde_json::json;
+use std::io::Write;
+use std::path::Path;
+
+/// The trace of the episode drawn from `seed` with agent `agent`, as JSON lines.
+pub fn trace(cfg: &RunConfig, agent: &str, seed: u64) -> anyhow::Result<String> {
+    let mut a = mine::agent_by_name(cfg, agent)?;
+    let mut env = mine::env(cfg);
+    let (pose_id, start) = env.draw(seed);
+    let spec = TrialSpec { pose_index: 0, start_index: 0, pose_id, start };
+    env.reset_to(pose_id, start).expect("drawn starts are safe");
+    let header = json!({
+        "type": "header",
+        "agent": a.name(),
+        "action_set": a.action_set(),
+        "seed": seed,
+        "rows": cfg.board.rows,
+        "cols": cfg.board.cols,
+        "shape": env.shape().cells(),
+        "rotations": cfg.board.rotations,
+        "pose": env.truth().pose,
+        "start": { "row": start.row, "col": start.col, "number": env.state().opened()[start] },
+        "hypotheses": env.state().hypotheses().len(),
+    });
+    let mut steps: Vec<TraceStep> = Vec::new();
+    let r = mine::play(&mut env, &mut a, &spec, seed, Some(&mut steps));
+    let mut out = String::new();
+    out.push_str(&header.to_string());
+    out.push('\n');
+    for s in &steps {
+        let v = json!({ "type": "action", "step": s.step, "row": s.row, "col": s.col,
+                        "revealed": s.revealed, "number": s.number, "hypotheses": s.hypotheses });
+        out.push_str(&v.to_string());
+        out.push('\n');
+    }
+    let (result, reason) = match r.outcome {
+        Outcome::Success => ("success", None),
+        Outcome::Failure(f) => ("failure", Some(f.as_str())),
+    };
+    out.push_str(
+        &json!({ "type": "outcome", "result": result, "reason": reason, "actions": r.actions,
+                 "hypotheses": env.state().hypotheses().len() })
+        .to_string(),
+    );
+    out.push('\n');
+    Ok(out)
+}
+
+pub fn run(cfg: &RunConfig, agent: &str, seed: u64, path: Option<&Path>, progress: Progress) -> anyhow::Result<()> {
+    let t = trace(cfg, agent, seed)?;
+    match path {
+        Some(p) => {
+            write_atomic(p, t.as_bytes())?;
+            let last = t.lines().last().unwrap_or_default();
+            progress.line(&format!("wrote {} ({} actions): {last}", p.display(), t.lines().count() - 2));
+        }
+        None => std::io::stdout().lock().write_all(t.as_bytes())?,
+    }
+    Ok(())
+}

@@ -13,6 +13,7 @@
 //! Exit codes: 0 success, 2 bad input (config, argument, file), 1 anything else.
 
 pub mod bench;
+pub mod canvas;
 pub mod config;
 pub mod demos;
 pub mod episode;

@@ -244,3 +244,19 @@ pub fn play(
     )
     .unwrap_or_else(|e| panic!("agent {} took an illegal action: {e}", agent.name()))
 }
+
+/// Every name `--agent` accepts.
+pub const ALL_AGENT_NAMES: [&str; 7] = ["MC", "BE", "B8", "HP", "info-gain", "oracle", "heuristic"];
+
+/// Build any agent by name, training it on the config's demonstrations if it
+/// is a learned one. Unknown names are a [`crate::UsageError`].
+pub fn agent_by_name(cfg: &RunConfig, name: &str) -> anyhow::Result<Agent> {
+    if let Some(kind) = DecoderKind::parse(name) {
+        let demos = demonstrations(cfg, |_| {});
+        let f = fit(cfg, &demos, kind)?;
+        return Ok(Agent::learned(cfg, kind, f.model));
+    }
+    Agent::expert(cfg, name).ok_or_else(|| {
+        crate::UsageError(format!("--agent {name:?} is not an agent; known: {}", ALL_AGENT_NAMES.join(", "))).into()
+    })
+}

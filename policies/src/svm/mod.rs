@@ -83,8 +83,10 @@ pub struct SvmConfig {
     /// Loss of the linear solver.
     pub loss: Loss,
     pub class_weight: ClassWeight,
-    /// Stopping tolerance (KKT violation for SMO, projected-gradient spread for DCD).
+    /// SMO stopping tolerance on the maximal KKT violation (libsvm's `-e`, 0.001).
     pub tolerance: f64,
+    /// DCD stopping tolerance on the projected-gradient spread (liblinear's `-e`, 0.1).
+    pub linear_tolerance: f64,
     /// Kernel row cache of the SMO solver, in MiB.
     pub cache_mb: usize,
     /// Iteration cap (SMO iterations, or DCD epochs / 10).
@@ -103,6 +105,7 @@ impl Default for SvmConfig {
             loss: Loss::Hinge,
             class_weight: ClassWeight::Balanced,
             tolerance: 1e-3,
+            linear_tolerance: 0.1,
             cache_mb: 200,
             max_iter: 10_000_000,
             probability: true,
@@ -122,6 +125,9 @@ impl SvmConfig {
         }
         if !(self.tolerance > 0.0 && self.tolerance.is_finite()) {
             return Err(bad("svm.tolerance", self.tolerance, "must be a positive finite number"));
+        }
+        if !(self.linear_tolerance > 0.0 && self.linear_tolerance.is_finite()) {
+            return Err(bad("svm.linear_tolerance", self.linear_tolerance, "must be a positive finite number"));
         }
         if self.max_iter == 0 {
             return Err(bad("svm.max_iter", 0.0, "must be at least 1"));
@@ -283,7 +289,7 @@ impl BinarySvm {
                     &data.y,
                     &c,
                     cfg.loss,
-                    cfg.tolerance,
+                    cfg.linear_tolerance,
                     (cfg.max_iter / 10).max(1).min(100_000),
                     seed,
                 );
