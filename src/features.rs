@@ -74,7 +74,10 @@ impl TemplateFeaturizer {
             ));
         }
         if !self.padding.is_finite() {
-            return Err(format!("features.padding = {}: must be a finite number", self.padding));
+            return Err(format!(
+                "features.padding = {}: must be a finite number",
+                self.padding
+            ));
         }
         Ok(())
     }
@@ -122,8 +125,18 @@ mod tests {
 
     #[test]
     fn validation_names_the_field() {
-        let f = TemplateFeaturizer { size: 4, ..Default::default() };
+        let f = TemplateFeaturizer {
+            size: 4,
+            ..Default::default()
+        };
         assert!(f.validate().unwrap_err().contains("features.size = 4"));
-        assert_eq!(TemplateFeaturizer { mine_probability: true, ..Default::default() }.dim(), 18);
+        assert_eq!(
+            TemplateFeaturizer {
+                mine_probability: true,
+                ..Default::default()
+            }
+            .dim(),
+            18
+        );
     }
 }

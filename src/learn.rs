@@ -27,7 +27,11 @@ impl Dataset {
     /// Add one sample. Panics only on a programming error (wrong length or class).
     pub fn push(&mut self, features: &[f64], label: usize) {
         assert_eq!(features.len(), self.dim, "feature length");
-        assert!(label < self.n_classes, "label {label} >= {} classes", self.n_classes);
+        assert!(
+            label < self.n_classes,
+            "label {label} >= {} classes",
+            self.n_classes
+        );
         self.x.extend_from_slice(features);
         self.y.push(label as u32);
     }

@@ -35,5 +35,8 @@ pub fn run_episode<E: Env>(
             }
         }
     }
-    Ok(EpisodeResult { outcome: env.outcome().expect("loop ends with an outcome"), actions: env.actions_taken() })
+    Ok(EpisodeResult {
+        outcome: env.outcome().expect("loop ends with an outcome"),
+        actions: env.actions_taken(),
+    })
 }

@@ -66,7 +66,10 @@ pub struct Decoder {
 
 impl Decoder {
     pub fn new(kind: DecoderKind) -> Self {
-        Decoder { kind, extra_negatives: 0 }
+        Decoder {
+            kind,
+            extra_negatives: 0,
+        }
     }
 
     /// Classes of the model this decoder reads.
@@ -121,8 +124,9 @@ impl Decoder {
                 if self.kind == DecoderKind::Be && self.extra_negatives > 0 {
                     let local = acts.clone();
                     space.candidates(s, Scope::Global, &mut acts, &mut feats);
-                    let pool: Vec<usize> =
-                        (0..acts.len()).filter(|&i| acts[i] != expert && !local.contains(&acts[i])).collect();
+                    let pool: Vec<usize> = (0..acts.len())
+                        .filter(|&i| acts[i] != expert && !local.contains(&acts[i]))
+                        .collect();
                     let k = self.extra_negatives.min(pool.len());
                     for j in sample(rng, pool.len(), k).into_vec() {
                         let i = pool[j];
@@ -135,7 +139,12 @@ impl Decoder {
     }
 
     /// The decoder's action in `s` under `model`.
-    pub fn decide<S, Sp: LocalActionSpace<S>>(&self, space: &Sp, model: &dyn Model, s: &S) -> Decision<Sp::Action> {
+    pub fn decide<S, Sp: LocalActionSpace<S>>(
+        &self,
+        space: &Sp,
+        model: &dyn Model,
+        s: &S,
+    ) -> Decision<Sp::Action> {
         match self.kind {
             DecoderKind::Mc => {
                 let mut f = Vec::with_capacity(space.state_dim());

@@ -7,8 +7,8 @@
 //! * [`decoders`]: MC, BE and B8 — three ways to turn one model's scores into
 //!   an action over any [`hypodagger::LocalActionSpace`].
 
-pub mod svm;
 pub mod decoders;
+pub mod svm;
 
 pub use decoders::{Decoder, DecoderKind, LearnedPolicy};
 pub use svm::{SvmConfig, SvmLearner, SvmModel};

@@ -29,8 +29,13 @@ fn median(mut v: Vec<f64>) -> f64 {
 /// Mean seconds per env step and per feature computation over `steps`
 /// random local steps on an `n x n` board.
 fn per_step(n: usize, steps: usize, seed: u64) -> (f64, f64, usize) {
-    let mut env = Minesweeper::new(MinesweeperConfig { rows: n, cols: n, max_actions: usize::MAX, ..Default::default() })
-        .expect("valid board");
+    let mut env = Minesweeper::new(MinesweeperConfig {
+        rows: n,
+        cols: n,
+        max_actions: usize::MAX,
+        ..Default::default()
+    })
+    .expect("valid board");
     let mut rng = StdRng::seed_from_u64(seed);
     let feat = TemplateFeaturizer::default();
     let mut maps = FeatureMaps::new(n, n);
@@ -62,11 +67,24 @@ fn per_step(n: usize, steps: usize, seed: u64) -> (f64, f64, usize) {
 
 pub fn run(quick: bool, with_table: bool, progress: Progress) -> anyhow::Result<()> {
     let reps = if quick { 1 } else { 5 };
-    println!("## hypodagger bench ({} repetitions, medians, one thread)\n", reps);
+    println!(
+        "## hypodagger bench ({} repetitions, medians, one thread)\n",
+        reps
+    );
 
     let steps = if quick { 20_000 } else { 200_000 };
-    let sps = median((0..reps).map(|r| { let (e, _, _) = per_step(10, steps, r as u64); 1.0 / e }).collect());
-    println!("env steps per second, 10 x 10 board, hypothesis update included: {:.0}\n", sps);
+    let sps = median(
+        (0..reps)
+            .map(|r| {
+                let (e, _, _) = per_step(10, steps, r as u64);
+                1.0 / e
+            })
+            .collect(),
+    );
+    println!(
+        "env steps per second, 10 x 10 board, hypothesis update included: {:.0}\n",
+        sps
+    );
 
     println!("| board | poses | env step + hypothesis update (µs) | features: EDT + 3x3 template (µs) |");
     println!("|---|---|---|---|");
@@ -82,13 +100,22 @@ pub fn run(quick: bool, with_table: bool, progress: Progress) -> anyhow::Result<
             poses = p;
         }
         progress.line(&format!("board {n} x {n} done"));
-        println!("| {n} x {n} | {poses} | {:.2} | {:.2} |", median(e) * 1e6, median(f) * 1e6);
+        println!(
+            "| {n} x {n} | {poses} | {:.2} | {:.2} |",
+            median(e) * 1e6,
+            median(f) * 1e6
+        );
     }
 
     let cfg = RunConfig::default_config();
     let t = Instant::now();
     let demos = mine::demonstrations(&cfg, |_| {});
-    println!("\ndemonstrations ({} info-gain episodes, {} states): {:.3} s\n", demos.episodes, demos.states, t.elapsed().as_secs_f64());
+    println!(
+        "\ndemonstrations ({} info-gain episodes, {} states): {:.3} s\n",
+        demos.episodes,
+        demos.states,
+        t.elapsed().as_secs_f64()
+    );
     println!("| agent | samples | SVM fit (ms) | support vectors |");
     println!("|---|---|---|---|");
     for kind in [DecoderKind::Mc, DecoderKind::Be, DecoderKind::B8] {
@@ -99,13 +126,26 @@ pub fn run(quick: bool, with_table: bool, progress: Progress) -> anyhow::Result<
             times.push(f.seconds);
             sv = f.model.n_support();
         }
-        println!("| {} | {} | {:.1} | {} |", kind.as_str(), demos.get(kind).len(), median(times) * 1e3, sv);
+        println!(
+            "| {} | {} | {:.1} | {} |",
+            kind.as_str(),
+            demos.get(kind).len(),
+            median(times) * 1e3,
+            sv
+        );
     }
     let mut lin = cfg.clone();
     lin.svm.solver = hypodagger_policies::svm::Solver::Linear;
     for kind in [DecoderKind::Mc, DecoderKind::Be, DecoderKind::B8] {
-        let times: Vec<f64> = (0..reps).map(|_| mine::fit(&lin, &demos, kind).map(|f| f.seconds)).collect::<Result<_, _>>()?;
-        println!("| {} (linear DCD) | {} | {:.1} | – |", kind.as_str(), demos.get(kind).len(), median(times) * 1e3);
+        let times: Vec<f64> = (0..reps)
+            .map(|_| mine::fit(&lin, &demos, kind).map(|f| f.seconds))
+            .collect::<Result<_, _>>()?;
+        println!(
+            "| {} (linear DCD) | {} | {:.1} | – |",
+            kind.as_str(),
+            demos.get(kind).len(),
+            median(times) * 1e3
+        );
     }
 
     if with_table {
@@ -116,7 +156,10 @@ pub fn run(quick: bool, with_table: bool, progress: Progress) -> anyhow::Result<
                 crate::table::run(&cfg, &quiet).map(|_| t.elapsed().as_secs_f64())
             })
             .collect::<Result<_, _>>()?;
-        println!("\nwhole default table (demonstrations, 3 fits, 6 rows x 100 trials): {:.3} s", median(times));
+        println!(
+            "\nwhole default table (demonstrations, 3 fits, 6 rows x 100 trials): {:.3} s",
+            median(times)
+        );
     }
     Ok(())
 }

@@ -51,13 +51,20 @@ pub struct RunConfig {
 
 impl Default for DemosConfig {
     fn default() -> Self {
-        DemosConfig { expert: "info-gain".into(), episodes: 200, be_negatives: 8 }
+        DemosConfig {
+            expert: "info-gain".into(),
+            episodes: 200,
+            be_negatives: 8,
+        }
     }
 }
 
 impl Default for ProtocolConfig {
     fn default() -> Self {
-        ProtocolConfig { poses: 10, starts: 10 }
+        ProtocolConfig {
+            poses: 10,
+            starts: 10,
+        }
     }
 }
 
@@ -104,7 +111,8 @@ impl std::error::Error for ConfigError {}
 impl RunConfig {
     /// The embedded default.
     pub fn default_config() -> RunConfig {
-        RunConfig::parse(DEFAULT_TOML, "the embedded default config").expect("the embedded default config is valid")
+        RunConfig::parse(DEFAULT_TOML, "the embedded default config")
+            .expect("the embedded default config is valid")
     }
 
     /// Parse and validate TOML text; `origin` names the source in messages.
@@ -117,9 +125,13 @@ impl RunConfig {
                 let src = text.lines().nth(line - 1).unwrap_or("").trim();
                 format!(" at line {line}, column {col} (`{src}`)")
             });
-            ConfigError(format!("{origin}: TOML error{at}: {}", e.message().trim_end().replace('\n', " ")))
+            ConfigError(format!(
+                "{origin}: TOML error{at}: {}",
+                e.message().trim_end().replace('\n', " ")
+            ))
         })?;
-        cfg.validate().map_err(|m| ConfigError(format!("{origin}: {m}")))?;
+        cfg.validate()
+            .map_err(|m| ConfigError(format!("{origin}: {m}")))?;
         Ok(cfg)
     }
 
@@ -153,7 +165,10 @@ impl RunConfig {
         }
         for a in &self.table.agents {
             if !AGENT_NAMES.contains(&a.as_str()) {
-                return Err(format!("table.agents contains {a:?}: not an agent; known: {}", AGENT_NAMES.join(", ")));
+                return Err(format!(
+                    "table.agents contains {a:?}: not an agent; known: {}",
+                    AGENT_NAMES.join(", ")
+                ));
             }
         }
         for e in &self.table.experts {
@@ -183,8 +198,18 @@ mod tests {
     #[test]
     fn default_parses_and_roundtrips() {
         let c = RunConfig::default_config();
-        assert_eq!(c, RunConfig::default(), "default.toml and RunConfig::default agree");
-        assert_eq!(RunConfig::parse("name = \"small\"\n[board]\nrows = 6", "x").unwrap().board.cols, 10);
+        assert_eq!(
+            c,
+            RunConfig::default(),
+            "default.toml and RunConfig::default agree"
+        );
+        assert_eq!(
+            RunConfig::parse("name = \"small\"\n[board]\nrows = 6", "x")
+                .unwrap()
+                .board
+                .cols,
+            10
+        );
         assert_eq!(RunConfig::parse(&c.to_toml(), "x").unwrap(), c);
     }
 

@@ -28,7 +28,10 @@ pub enum Format {
 /// The path of one agent kind's file: `demos.libsvm` -> `demos.mc.libsvm`.
 pub fn kind_path(out: &Path, kind: DecoderKind) -> PathBuf {
     let tag = kind.as_str().to_lowercase();
-    let stem = out.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "demos".into());
+    let stem = out
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "demos".into());
     let name = match out.extension() {
         Some(e) => format!("{stem}.{tag}.{}", e.to_string_lossy()),
         None => format!("{stem}.{tag}"),
@@ -42,7 +45,13 @@ pub fn format(data: &Dataset, kind: DecoderKind, fmt: Format) -> String {
     let label = |y: usize| -> String {
         match kind {
             DecoderKind::Mc => y.to_string(),
-            _ => if y == 1 { "+1".into() } else { "-1".into() },
+            _ => {
+                if y == 1 {
+                    "+1".into()
+                } else {
+                    "-1".into()
+                }
+            }
         }
     };
     if fmt == Format::Csv {
@@ -71,7 +80,12 @@ pub fn format(data: &Dataset, kind: DecoderKind, fmt: Format) -> String {
 
 pub fn run(cfg: &RunConfig, out: &Path, fmt: Format, progress: Progress) -> anyhow::Result<()> {
     if out.is_dir() {
-        return Err(crate::UsageError(format!("--out {}: is a folder; give a file path such as {}/demos.libsvm", out.display(), out.display())).into());
+        return Err(crate::UsageError(format!(
+            "--out {}: is a folder; give a file path such as {}/demos.libsvm",
+            out.display(),
+            out.display()
+        ))
+        .into());
     }
     let bar = progress.bar(cfg.demos.episodes as u64, "demonstrations");
     let demos = mine::demonstrations(cfg, |i| bar.set(i as u64));
@@ -80,7 +94,13 @@ pub fn run(cfg: &RunConfig, out: &Path, fmt: Format, progress: Progress) -> anyh
         let p = kind_path(out, kind);
         let d = demos.get(kind);
         write_atomic(&p, format(d, kind, fmt).as_bytes())?;
-        println!("{}: {} samples x {} features -> {}", kind.as_str(), d.len(), d.dim(), p.display());
+        println!(
+            "{}: {} samples x {} features -> {}",
+            kind.as_str(),
+            d.len(),
+            d.dim(),
+            p.display()
+        );
     }
     Ok(())
 }
@@ -91,11 +111,17 @@ mod tests {
 
     #[test]
     fn paths_and_lines() {
-        assert_eq!(kind_path(Path::new("a/demos.libsvm"), DecoderKind::Mc), PathBuf::from("a/demos.mc.libsvm"));
+        assert_eq!(
+            kind_path(Path::new("a/demos.libsvm"), DecoderKind::Mc),
+            PathBuf::from("a/demos.mc.libsvm")
+        );
         assert_eq!(kind_path(Path::new("d"), DecoderKind::B8), PathBuf::from("d.b8"));
         let mut d = Dataset::new(2, 2);
         d.push(&[0.5, 0.0], 1);
         assert_eq!(format(&d, DecoderKind::B8, Format::Libsvm), "+1 1:0.5 2:0\n");
-        assert_eq!(format(&d, DecoderKind::B8, Format::Csv), "label,f0,f1\n+1,0.5,0\n");
+        assert_eq!(
+            format(&d, DecoderKind::B8, Format::Csv),
+            "label,f0,f1\n+1,0.5,0\n"
+        );
     }
 }

@@ -143,7 +143,11 @@ where
     match dispatch(cli) {
         Ok(()) => 0,
         Err(e) => {
-            let code = if e.downcast_ref::<UsageError>().is_some() { 2 } else { 1 };
+            let code = if e.downcast_ref::<UsageError>().is_some() {
+                2
+            } else {
+                1
+            };
             eprintln!("error: {e:#}");
             code
         }
@@ -155,7 +159,12 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
     match cli.cmd {
         None => table_cmd(&None, &None, progress),
         Some(Cmd::Table { config, out }) => table_cmd(&config, &out, progress),
-        Some(Cmd::Episode { agent, seed, trace, config }) => {
+        Some(Cmd::Episode {
+            agent,
+            seed,
+            trace,
+            config,
+        }) => {
             let cfg = load(&config)?;
             episode::run(&cfg, &agent, seed, trace.as_deref(), progress)
         }
@@ -163,7 +172,12 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
             let cfg = load(&config)?;
             demos::run(&cfg, &out, format, progress)
         }
-        Some(Cmd::Render { out, agent, seed, config }) => {
+        Some(Cmd::Render {
+            out,
+            agent,
+            seed,
+            config,
+        }) => {
             let cfg = load(&config)?;
             render::run(&cfg, &agent, seed, &out, progress)
         }
@@ -173,24 +187,42 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
 
 fn table_cmd(config: &Option<PathBuf>, out: &Option<PathBuf>, progress: Progress) -> anyhow::Result<()> {
     let cfg = load(config)?;
-    let dir = out.clone().unwrap_or_else(|| Path::new("runs/out").join(&cfg.name));
+    let dir = out
+        .clone()
+        .unwrap_or_else(|| Path::new("runs/out").join(&cfg.name));
     check_out_dir(&dir)?;
     let t0 = std::time::Instant::now();
     let result = table::run(&cfg, &progress)?;
     table::write(&result, &dir)?;
     let mut stdout = std::io::stdout().lock();
-    writeln!(stdout, "{}", table::terminal(&result, std::io::stdout().is_terminal()))?;
+    writeln!(
+        stdout,
+        "{}",
+        table::terminal(&result, std::io::stdout().is_terminal())
+    )?;
     for f in &result.fits {
-        writeln!(stdout, "fit {}: {} on {} samples, {} support vectors, {:.3}s", f.agent, f.model, f.samples, f.support_vectors, f.seconds)?;
+        writeln!(
+            stdout,
+            "fit {}: {} on {} samples, {} support vectors, {:.3}s",
+            f.agent, f.model, f.samples, f.support_vectors, f.seconds
+        )?;
     }
-    writeln!(stdout, "wrote {}/table.md, table.csv, table.json ({:.1}s)", dir.display(), t0.elapsed().as_secs_f64())?;
+    writeln!(
+        stdout,
+        "wrote {}/table.md, table.csv, table.json ({:.1}s)",
+        dir.display(),
+        t0.elapsed().as_secs_f64()
+    )?;
     Ok(())
 }
 
 /// An output folder must be a folder (or not exist yet).
 pub fn check_out_dir(dir: &Path) -> Result<(), UsageError> {
     if dir.exists() && !dir.is_dir() {
-        return Err(UsageError(format!("--out {}: exists and is not a folder", dir.display())));
+        return Err(UsageError(format!(
+            "--out {}: exists and is not a folder",
+            dir.display()
+        )));
     }
     Ok(())
 }

@@ -22,7 +22,14 @@ pub fn env(cfg: &RunConfig) -> Minesweeper {
 
 /// The decoder of a learned agent under `cfg`.
 pub fn decoder(cfg: &RunConfig, kind: DecoderKind) -> Decoder {
-    Decoder { kind, extra_negatives: if kind == DecoderKind::Be { cfg.demos.be_negatives } else { 0 } }
+    Decoder {
+        kind,
+        extra_negatives: if kind == DecoderKind::Be {
+            cfg.demos.be_negatives
+        } else {
+            0
+        },
+    }
 }
 
 /// The demonstration datasets, one per decoder kind.
@@ -80,7 +87,14 @@ pub fn demonstrations(cfg: &RunConfig, mut progress: impl FnMut(usize)) -> Demos
         progress(i + 1);
     }
     let [mc, be, b8] = sets;
-    Demos { mc, be, b8, episodes: cfg.demos.episodes, states, expert_successes: wins }
+    Demos {
+        mc,
+        be,
+        b8,
+        episodes: cfg.demos.episodes,
+        states,
+        expert_successes: wins,
+    }
 }
 
 /// A fitted agent model and how long the fit took.
@@ -96,31 +110,42 @@ pub fn fit(cfg: &RunConfig, demos: &Demos, kind: DecoderKind) -> Result<Fitted, 
     let data = demos.get(kind);
     let t = Instant::now();
     let model = SvmLearner::new(cfg.svm.clone()).fit_svm(data, derive(cfg.seed, "fit", kind as u64))?;
-    Ok(Fitted { kind, model, seconds: t.elapsed().as_secs_f64(), samples: data.len() })
+    Ok(Fitted {
+        kind,
+        model,
+        seconds: t.elapsed().as_secs_f64(),
+        samples: data.len(),
+    })
 }
 
 /// An agent that can play the env: a learned policy or an expert.
 pub enum Agent {
-    Learned(LearnedPolicy<MineActions>),
-    Expert { name: String, expert: Box<dyn Expert<Minesweeper> + Send> },
+    Learned(Box<LearnedPolicy<MineActions>>),
+    Expert {
+        name: String,
+        expert: Box<dyn Expert<Minesweeper> + Send>,
+    },
 }
 
 impl Agent {
     /// A learned agent from a fitted model.
     pub fn learned(cfg: &RunConfig, kind: DecoderKind, model: SvmModel) -> Agent {
-        Agent::Learned(LearnedPolicy {
+        Agent::Learned(Box::new(LearnedPolicy {
             name: kind.as_str().into(),
             space: MineActions::new(cfg.features.clone()),
             decoder: decoder(cfg, kind),
             model: Box::new(model),
-        })
+        }))
     }
 
     /// An expert (or the heuristic player HP) by name.
     pub fn expert(cfg: &RunConfig, name: &str) -> Option<Agent> {
         let expert_name = if name == "HP" { "heuristic" } else { name };
         let expert = experts::by_name(expert_name, derive(cfg.seed, "heuristic", 0))?;
-        Some(Agent::Expert { name: name.into(), expert })
+        Some(Agent::Expert {
+            name: name.into(),
+            expert,
+        })
     }
 
     pub fn name(&self) -> String {
@@ -140,14 +165,14 @@ impl Agent {
 
     pub fn reset(&mut self, episode_seed: u64) {
         match self {
-            Agent::Learned(p) => Policy::<Minesweeper>::reset(p, episode_seed),
+            Agent::Learned(p) => Policy::<Minesweeper>::reset(p.as_mut(), episode_seed),
             Agent::Expert { expert, .. } => expert.reset(episode_seed),
         }
     }
 
     pub fn act(&mut self, env: &Minesweeper) -> Decision<Cell> {
         match self {
-            Agent::Learned(p) => Policy::<Minesweeper>::decide(p, env.state()),
+            Agent::Learned(p) => Policy::<Minesweeper>::decide(p.as_mut(), env.state()),
             Agent::Expert { expert, .. } => query(expert.as_mut(), env),
         }
     }
@@ -179,7 +204,9 @@ pub fn protocol(cfg: &RunConfig, env: &Minesweeper) -> Vec<TrialSpec> {
     let mut trials = Vec::new();
     for (pi, &pose_id) in poses.iter().enumerate() {
         let fp = table.footprint(pose_id);
-        let safe: Vec<u32> = (0..(table.rows() * table.cols()) as u32).filter(|i| fp.binary_search(i).is_err()).collect();
+        let safe: Vec<u32> = (0..(table.rows() * table.cols()) as u32)
+            .filter(|i| fp.binary_search(i).is_err())
+            .collect();
         let mut rng = StdRng::seed_from_u64(derive(cfg.seed, "eval-starts", pi as u64));
         let mut starts: Vec<u32> = Vec::new();
         while starts.len() < cfg.protocol.starts.min(safe.len()) {
@@ -190,7 +217,12 @@ pub fn protocol(cfg: &RunConfig, env: &Minesweeper) -> Vec<TrialSpec> {
         }
         for (si, &s) in starts.iter().enumerate() {
             let start = Cell::new(s as usize / table.cols(), s as usize % table.cols());
-            trials.push(TrialSpec { pose_index: pi, start_index: si, pose_id, start });
+            trials.push(TrialSpec {
+                pose_index: pi,
+                start_index: si,
+                pose_id,
+                start,
+            });
         }
     }
     trials
@@ -217,7 +249,8 @@ pub fn play(
     episode_seed: u64,
     mut trace: Option<&mut Vec<TraceStep>>,
 ) -> EpisodeResult {
-    env.reset_to(trial.pose_id, trial.start).expect("protocol starts are safe");
+    env.reset_to(trial.pose_id, trial.start)
+        .expect("protocol starts are safe");
     agent.reset(episode_seed);
     let mut step = 0;
     run_episode(
@@ -257,6 +290,10 @@ pub fn agent_by_name(cfg: &RunConfig, name: &str) -> anyhow::Result<Agent> {
         return Ok(Agent::learned(cfg, kind, f.model));
     }
     Agent::expert(cfg, name).ok_or_else(|| {
-        crate::UsageError(format!("--agent {name:?} is not an agent; known: {}", ALL_AGENT_NAMES.join(", "))).into()
+        crate::UsageError(format!(
+            "--agent {name:?} is not an agent; known: {}",
+            ALL_AGENT_NAMES.join(", ")
+        ))
+        .into()
     })
 }

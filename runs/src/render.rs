@@ -5,7 +5,7 @@
 
 use crate::canvas::{hex, viridis, Canvas, Rgb};
 use crate::config::RunConfig;
-use crate::mine::{self, TrialSpec};
+use crate::mine;
 use crate::progress::Progress;
 use hypodagger::features::FeatureMaps;
 use hypodagger::grid::{Cell, Grid};
@@ -111,7 +111,10 @@ pub fn svg(f: &Frame) -> String {
     let pw = cols * CELL;
     let (w, h) = (3 * pw + 4 * GAP, rows * CELL + 3 * GAP);
     let mut s = String::new();
-    let _ = writeln!(s, r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w}" height="{h}" viewBox="0 0 {w} {h}" font-family="sans-serif">"#);
+    let _ = writeln!(
+        s,
+        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w}" height="{h}" viewBox="0 0 {w} {h}" font-family="sans-serif">"#
+    );
     let _ = writeln!(s, r#"<rect width="{w}" height="{h}" fill="white"/>"#);
     let titles = [
         format!("(a) board, step {}", f.step),
@@ -121,7 +124,11 @@ pub fn svg(f: &Frame) -> String {
     for (panel, title) in titles.iter().enumerate() {
         let x0 = GAP + panel * (pw + GAP);
         let y0 = 2 * GAP;
-        let _ = writeln!(s, r#"<text x="{x0}" y="{}" font-size="13">{title}</text>"#, GAP + 4);
+        let _ = writeln!(
+            s,
+            r#"<text x="{x0}" y="{}" font-size="13">{title}</text>"#,
+            GAP + 4
+        );
         for r in 0..rows {
             for c in 0..cols {
                 let cell = Cell::new(r, c);
@@ -146,7 +153,11 @@ pub fn svg(f: &Frame) -> String {
         }
         if panel == 0 {
             let (x, y) = (x0 + f.current.col * CELL, y0 + f.current.row * CELL);
-            let _ = writeln!(s, r##"<rect x="{x}" y="{y}" width="{CELL}" height="{CELL}" fill="none" stroke="{}" stroke-width="3"/>"##, hex(CURRENT));
+            let _ = writeln!(
+                s,
+                r##"<rect x="{x}" y="{y}" width="{CELL}" height="{CELL}" fill="none" stroke="{}" stroke-width="3"/>"##,
+                hex(CURRENT)
+            );
         }
     }
     s.push_str("</svg>\n");
@@ -158,7 +169,6 @@ pub fn frames(cfg: &RunConfig, agent: &str, seed: u64) -> anyhow::Result<Vec<Fra
     let mut a = mine::agent_by_name(cfg, agent)?;
     let mut env = mine::env(cfg);
     let (pose_id, start) = env.draw(seed);
-    let spec = TrialSpec { pose_index: 0, start_index: 0, pose_id, start };
     env.reset_to(pose_id, start).expect("drawn starts are safe");
     let mut maps = FeatureMaps::new(cfg.board.rows, cfg.board.cols);
     let mut out = vec![frame(&env, 0, &mut maps)];
@@ -171,7 +181,6 @@ pub fn frames(cfg: &RunConfig, agent: &str, seed: u64) -> anyhow::Result<Vec<Fra
             out.push(frame(e, n, &mut maps));
         },
     )?;
-    let _ = spec;
     Ok(out)
 }
 
@@ -186,6 +195,10 @@ pub fn run(cfg: &RunConfig, agent: &str, seed: u64, dir: &Path, progress: Progre
     png(last).save_png(&dir.join("figure1.png"))?;
     write_atomic(&dir.join("figure1.svg"), svg(last).as_bytes())?;
     progress.line(&format!("{} frames", fs.len()));
-    println!("wrote {}/step_000..{:03}.png/.svg and figure1.png/.svg (the last frame)", dir.display(), last.step);
+    println!(
+        "wrote {}/step_000..{:03}.png/.svg and figure1.png/.svg (the last frame)",
+        dir.display(),
+        last.step
+    );
     Ok(())
 }

@@ -26,13 +26,23 @@ fn rejects(name: &str, edit: impl Fn(&str) -> String, needle: &str) {
     let out = d.join("out");
     std::fs::create_dir_all(&out).unwrap();
     std::fs::write(out.join("table.json"), "precious").unwrap();
-    let o = bin().args(["table", "--quiet", "--config"]).arg(&cfg).arg("--out").arg(&out).output().unwrap();
+    let o = bin()
+        .args(["table", "--quiet", "--config"])
+        .arg(&cfg)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "{name}: exit code; stderr: {err}");
     assert!(err.contains(needle), "{name}: stderr lacks {needle:?}: {err}");
     assert_eq!(err.trim().lines().count(), 1, "{name}: one message, got: {err}");
     assert!(!err.contains("panicked"), "{name}: {err}");
-    assert_eq!(std::fs::read_to_string(out.join("table.json")).unwrap(), "precious", "{name}: output touched");
+    assert_eq!(
+        std::fs::read_to_string(out.join("table.json")).unwrap(),
+        "precious",
+        "{name}: output touched"
+    );
     assert_eq!(std::fs::read_dir(&out).unwrap().count(), 1, "{name}: files added");
     std::fs::remove_dir_all(d).unwrap();
 }
@@ -46,17 +56,32 @@ fn replace(from: &'static str, to: &'static str) -> impl Fn(&str) -> String {
 
 #[test]
 fn board_smaller_than_shape() {
-    rejects("small", replace("rows = 10\ncols = 10", "rows = 2\ncols = 10"), "board.rows x board.cols = 2 x 10 is smaller than the shape");
+    rejects(
+        "small",
+        replace("rows = 10\ncols = 10", "rows = 2\ncols = 10"),
+        "board.rows x board.cols = 2 x 10 is smaller than the shape",
+    );
 }
 
 #[test]
 fn empty_shape() {
-    rejects("empty", replace(r####"shape = ["#.#", "###", "#.#"]"####, "shape = []"), "board.shape is empty");
+    rejects(
+        "empty",
+        replace(r####"shape = ["#.#", "###", "#.#"]"####, "shape = []"),
+        "board.shape is empty",
+    );
 }
 
 #[test]
 fn ragged_shape() {
-    rejects("ragged", replace(r####"shape = ["#.#", "###", "#.#"]"####, r####"shape = ["#.#", "##", "#.#"]"####), "board.shape is ragged");
+    rejects(
+        "ragged",
+        replace(
+            r####"shape = ["#.#", "###", "#.#"]"####,
+            r####"shape = ["#.#", "##", "#.#"]"####,
+        ),
+        "board.shape is ragged",
+    );
 }
 
 #[test]
@@ -71,25 +96,49 @@ fn zero_template() {
 
 #[test]
 fn unknown_agent() {
-    rejects("agent", replace(r#"agents = ["MC", "BE", "B8", "HP"]"#, r#"agents = ["MC", "XX"]"#), "table.agents contains \"XX\"");
+    rejects(
+        "agent",
+        replace(r#"agents = ["MC", "BE", "B8", "HP"]"#, r#"agents = ["MC", "XX"]"#),
+        "table.agents contains \"XX\"",
+    );
 }
 
 #[test]
 fn unknown_expert() {
-    rejects("expert", replace(r#"expert = "info-gain""#, r#"expert = "psychic""#), "demos.expert = \"psychic\"");
-    rejects("expert2", replace(r#"experts = ["info-gain", "oracle"]"#, r#"experts = ["guru"]"#), "table.experts contains \"guru\"");
+    rejects(
+        "expert",
+        replace(r#"expert = "info-gain""#, r#"expert = "psychic""#),
+        "demos.expert = \"psychic\"",
+    );
+    rejects(
+        "expert2",
+        replace(r#"experts = ["info-gain", "oracle"]"#, r#"experts = ["guru"]"#),
+        "table.experts contains \"guru\"",
+    );
 }
 
 #[test]
 fn zero_trials() {
     rejects("trials", replace("poses = 10", "poses = 0"), "protocol.poses = 0");
-    rejects("starts", replace("starts = 10", "starts = 0"), "protocol.starts = 0");
+    rejects(
+        "starts",
+        replace("starts = 10", "starts = 0"),
+        "protocol.starts = 0",
+    );
 }
 
 #[test]
 fn malformed_toml() {
-    rejects("toml", replace("[board]", "[board"), "TOML error at line 10, column 7 (`[board`): unclosed table");
-    rejects("type", replace("rows = 10", "rows = \"ten\""), "(`rows = \"ten\"`): invalid type: string \"ten\"");
+    rejects(
+        "toml",
+        replace("[board]", "[board"),
+        "TOML error at line 10, column 7 (`[board`): unclosed table",
+    );
+    rejects(
+        "type",
+        replace("rows = 10", "rows = \"ten\""),
+        "(`rows = \"ten\"`): invalid type: string \"ten\"",
+    );
 }
 
 #[test]
@@ -99,7 +148,10 @@ fn bad_svm_value() {
 
 #[test]
 fn missing_config_file() {
-    let o = bin().args(["table", "--quiet", "--config", "/nonexistent/x.toml"]).output().unwrap();
+    let o = bin()
+        .args(["table", "--quiet", "--config", "/nonexistent/x.toml"])
+        .output()
+        .unwrap();
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("cannot read config /nonexistent/x.toml"));
 }
@@ -111,7 +163,10 @@ fn unknown_episode_agent_and_bad_flag() {
     assert!(String::from_utf8_lossy(&o.stderr).contains("--agent \"ZZ\" is not an agent"));
     let o = bin().args(["table", "--frobnicate"]).output().unwrap();
     assert_eq!(o.status.code(), Some(2));
-    let o = bin().args(["episode", "--agent", "MC", "--seed", "minus-one"]).output().unwrap();
+    let o = bin()
+        .args(["episode", "--agent", "MC", "--seed", "minus-one"])
+        .output()
+        .unwrap();
     assert_eq!(o.status.code(), Some(2));
 }
 
@@ -129,7 +184,11 @@ fn help_explains() {
 fn traces_are_reproducible_and_well_formed() {
     let d = tmp("trace");
     let run = |p: &Path| {
-        let o = bin().args(["episode", "--quiet", "--agent", "MC", "--seed", "11", "--trace"]).arg(p).output().unwrap();
+        let o = bin()
+            .args(["episode", "--quiet", "--agent", "MC", "--seed", "11", "--trace"])
+            .arg(p)
+            .output()
+            .unwrap();
         assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
         std::fs::read_to_string(p).unwrap()
     };
@@ -157,12 +216,20 @@ fn demos_export_both_formats() {
     let d = tmp("demos");
     for (fmt, ext) in [("libsvm", "libsvm"), ("csv", "csv")] {
         let out = d.join(format!("demos.{ext}"));
-        let o = bin().args(["demos", "--quiet", "--format", fmt, "--out"]).arg(&out).output().unwrap();
+        let o = bin()
+            .args(["demos", "--quiet", "--format", fmt, "--out"])
+            .arg(&out)
+            .output()
+            .unwrap();
         assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
         for kind in ["mc", "be", "b8"] {
             let text = std::fs::read_to_string(d.join(format!("demos.{kind}.{ext}"))).unwrap();
             let first = text.lines().nth(usize::from(fmt == "csv")).unwrap();
-            let fields = if fmt == "csv" { first.split(',').count() } else { first.split(' ').count() };
+            let fields = if fmt == "csv" {
+                first.split(',').count()
+            } else {
+                first.split(' ').count()
+            };
             assert_eq!(fields, 10, "{kind} {fmt}: label + 9 features: {first}");
         }
     }
@@ -172,7 +239,11 @@ fn demos_export_both_formats() {
 #[test]
 fn render_writes_pictures() {
     let d = tmp("render");
-    let o = bin().args(["render", "--quiet", "--agent", "oracle", "--seed", "5", "--out"]).arg(&d).output().unwrap();
+    let o = bin()
+        .args(["render", "--quiet", "--agent", "oracle", "--seed", "5", "--out"])
+        .arg(&d)
+        .output()
+        .unwrap();
     assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
     let png = std::fs::read(d.join("figure1.png")).unwrap();
     assert_eq!(&png[1..4], b"PNG");
@@ -182,5 +253,24 @@ fn render_writes_pictures() {
     assert_eq!((w, h), (3 * 280 + 80, 280 + 40));
     let svg = std::fs::read_to_string(d.join("step_000.svg")).unwrap();
     assert!(svg.starts_with("<svg") && svg.contains("inverse distance"));
+    std::fs::remove_dir_all(d).unwrap();
+}
+
+#[test]
+fn no_arguments_runs_the_default_table() {
+    // `cargo run --release` runs the binary with no arguments from the repository root.
+    let d = tmp("noargs");
+    let o = bin().current_dir(&d).env("NO_COLOR", "1").output().unwrap();
+    assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    for row in ["MC", "BE", "B8", "HP", "(info-gain)", "(oracle)"] {
+        assert!(
+            stdout.lines().any(|l| l.starts_with(row)),
+            "table lacks row {row}: {stdout}"
+        );
+    }
+    for f in ["table.md", "table.csv", "table.json"] {
+        assert!(d.join("runs/out/default").join(f).is_file(), "{f} missing");
+    }
     std::fs::remove_dir_all(d).unwrap();
 }

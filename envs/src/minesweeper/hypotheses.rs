@@ -53,13 +53,20 @@ impl PoseTable {
             }
             for r in 0..=rows - s.height() {
                 for c in 0..=cols - s.width() {
-                    let mut fp: Vec<u32> =
-                        s.cells().iter().map(|&(dr, dc)| ((r + dr) * cols + c + dc) as u32).collect();
+                    let mut fp: Vec<u32> = s
+                        .cells()
+                        .iter()
+                        .map(|&(dr, dc)| ((r + dr) * cols + c + dc) as u32)
+                        .collect();
                     fp.sort_unstable();
                     if !seen.insert(fp.clone()) {
                         continue;
                     }
-                    t.poses.push(Pose { row: r, col: c, rotation: rot });
+                    t.poses.push(Pose {
+                        row: r,
+                        col: c,
+                        rotation: rot,
+                    });
                     t.cells.extend_from_slice(&fp);
                     t.bbox.push([
                         r as u32,
@@ -172,7 +179,11 @@ impl MineHypotheses {
                 coverage.as_mut_slice()[f as usize] += 1;
             }
         }
-        MineHypotheses { alive: (0..table.len() as u32).collect(), table, coverage }
+        MineHypotheses {
+            alive: (0..table.len() as u32).collect(),
+            table,
+            coverage,
+        }
     }
 
     pub fn table(&self) -> &Arc<PoseTable> {
@@ -275,7 +286,16 @@ mod tests {
     #[test]
     fn outcome_counts_neighbours() {
         let t = table(10);
-        let id = t.id_of(Pose { row: 2, col: 2, rotation: 0 }, &Shape::parse(&["#.#".into(), "###".into(), "#.#".into()]).unwrap()).unwrap();
+        let id = t
+            .id_of(
+                Pose {
+                    row: 2,
+                    col: 2,
+                    rotation: 0,
+                },
+                &Shape::parse(&["#.#".into(), "###".into(), "#.#".into()]).unwrap(),
+            )
+            .unwrap();
         assert_eq!(t.outcome(id, Cell::new(2, 3)), 5); // the notch above the bar
         assert_eq!(t.outcome(id, Cell::new(3, 3)), MINE_OUTCOME);
         assert_eq!(t.outcome(id, Cell::new(0, 0)), 0);
@@ -287,13 +307,13 @@ mod tests {
         let h = MineHypotheses::full(table(8));
         let mut hist = Vec::new();
         h.outcome_histograms(&mut hist);
-        for i in 0..64 {
+        for (i, got) in hist.iter().enumerate() {
             let cell = Cell::new(i / 8, i % 8);
             let mut direct = [0u32; 10];
             for &id in h.alive() {
                 direct[h.table().outcome(id as usize, cell)] += 1;
             }
-            assert_eq!(hist[i], direct, "cell {cell:?}");
+            assert_eq!(*got, direct, "cell {cell:?}");
         }
     }
 }

@@ -14,7 +14,9 @@ impl Shape {
     /// problem: empty, ragged, an unknown character, or no `#` at all.
     pub fn parse(rows: &[String]) -> Result<Shape, String> {
         if rows.is_empty() {
-            return Err("board.shape is empty: give rows of '#' and '.', e.g. [\"#.#\", \"###\", \"#.#\"]".into());
+            return Err(
+                "board.shape is empty: give rows of '#' and '.', e.g. [\"#.#\", \"###\", \"#.#\"]".into(),
+            );
         }
         let width = rows[0].chars().count();
         let mut cells = Vec::new();
@@ -99,7 +101,10 @@ mod tests {
         assert_eq!(s.rotated(180), s);
         let r = s.rotated(90);
         assert_ne!(r, s);
-        assert_eq!(r.cells(), &[(0, 0), (0, 1), (0, 2), (1, 1), (2, 0), (2, 1), (2, 2)]);
+        assert_eq!(
+            r.cells(),
+            &[(0, 0), (0, 1), (0, 2), (1, 1), (2, 0), (2, 1), (2, 2)]
+        );
         assert_eq!(s.rotated(360), s);
     }
 
@@ -113,7 +118,9 @@ mod tests {
     #[test]
     fn bad_shapes() {
         assert!(Shape::parse(&[]).unwrap_err().contains("empty"));
-        assert!(Shape::parse(&["#.".into(), "#".into()]).unwrap_err().contains("ragged"));
+        assert!(Shape::parse(&["#.".into(), "#".into()])
+            .unwrap_err()
+            .contains("ragged"));
         assert!(Shape::parse(&["...".into()]).unwrap_err().contains("no '#'"));
         assert!(Shape::parse(&["#x".into()]).unwrap_err().contains("'x'"));
     }

@@ -7,6 +7,7 @@
 //! Hinge (L1) loss: `0 ≤ a_i ≤ C_i`; squared hinge (L2) loss: `a_i ≥ 0` with
 //! `1 / (2 C_i)` added to the diagonal.
 
+use super::Problem;
 use rand::rngs::StdRng;
 use rand::seq::SliceRandom;
 use rand::SeedableRng;
@@ -29,18 +30,10 @@ pub struct LinearSolution {
     pub epochs: usize,
 }
 
-/// Fit on row-major `x` (`dim` columns), labels `y` in {+1, -1}, per-sample
-/// bounds `c`, to projected-gradient spread `eps`.
-pub fn solve(
-    dim: usize,
-    x: &[f64],
-    y: &[f64],
-    c: &[f64],
-    loss: Loss,
-    eps: f64,
-    max_epochs: usize,
-    seed: u64,
-) -> LinearSolution {
+/// Fit to projected-gradient spread `eps` (at most `max_epochs` passes in a
+/// seeded random order).
+pub fn solve(p: &Problem, loss: Loss, eps: f64, max_epochs: usize, seed: u64) -> LinearSolution {
+    let Problem { dim, x, y, c } = *p;
     let n = y.len();
     let row = |i: usize| &x[i * dim..(i + 1) * dim];
     let (upper, diag): (Vec<f64>, Vec<f64>) = match loss {
@@ -50,7 +43,9 @@ pub fn solve(
     // w has dim + 1 entries: the last is the bias weight of the constant 1.
     let mut w = vec![0.0; dim + 1];
     let mut alpha = vec![0.0; n];
-    let qd: Vec<f64> = (0..n).map(|i| row(i).iter().map(|v| v * v).sum::<f64>() + 1.0 + diag[i]).collect();
+    let qd: Vec<f64> = (0..n)
+        .map(|i| row(i).iter().map(|v| v * v).sum::<f64>() + 1.0 + diag[i])
+        .collect();
     let mut order: Vec<usize> = (0..n).collect();
     let mut rng = StdRng::seed_from_u64(seed);
     let mut epochs = 0;
@@ -95,7 +90,12 @@ pub fn solve(
 pub fn primal(dim: usize, x: &[f64], y: &[f64], c: &[f64], loss: Loss, w: &[f64], b: f64) -> f64 {
     let mut obj = 0.5 * (w.iter().map(|v| v * v).sum::<f64>() + b * b);
     for i in 0..y.len() {
-        let f: f64 = x[i * dim..(i + 1) * dim].iter().zip(w).map(|(a, b)| a * b).sum::<f64>() + b;
+        let f: f64 = x[i * dim..(i + 1) * dim]
+            .iter()
+            .zip(w)
+            .map(|(a, b)| a * b)
+            .sum::<f64>()
+            + b;
         let m = (1.0 - y[i] * f).max(0.0);
         obj += c[i] * if loss == Loss::Hinge { m } else { m * m };
     }

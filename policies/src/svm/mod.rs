@@ -20,13 +20,24 @@ use std::collections::HashMap;
 
 pub use dcd::Loss;
 
+/// A binary problem for either solver: row-major samples, labels ±1 and the
+/// upper bound `C_i` of each dual variable.
+pub struct Problem<'a> {
+    pub dim: usize,
+    pub x: &'a [f64],
+    pub y: &'a [f64],
+    pub c: &'a [f64],
+}
+
 /// A kernel function.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case", tag = "type")]
 pub enum Kernel {
     Linear,
     /// `exp(-gamma |x - y|²)`
-    Rbf { gamma: f64 },
+    Rbf {
+        gamma: f64,
+    },
 }
 
 impl Kernel {
@@ -116,7 +127,11 @@ impl Default for SvmConfig {
 impl SvmConfig {
     /// Check the values; the message names the field.
     pub fn validate(&self) -> Result<(), LearnError> {
-        let bad = |name, value: f64, why| LearnError::HyperParameter { name, value: value.to_string(), why };
+        let bad = |name, value: f64, why| LearnError::HyperParameter {
+            name,
+            value: value.to_string(),
+            why,
+        };
         if !(self.c > 0.0 && self.c.is_finite()) {
             return Err(bad("svm.c", self.c, "must be a positive finite number"));
         }
@@ -124,10 +139,18 @@ impl SvmConfig {
             return Err(bad("svm.gamma", self.gamma, "must be a positive finite number"));
         }
         if !(self.tolerance > 0.0 && self.tolerance.is_finite()) {
-            return Err(bad("svm.tolerance", self.tolerance, "must be a positive finite number"));
+            return Err(bad(
+                "svm.tolerance",
+                self.tolerance,
+                "must be a positive finite number",
+            ));
         }
         if !(self.linear_tolerance > 0.0 && self.linear_tolerance.is_finite()) {
-            return Err(bad("svm.linear_tolerance", self.linear_tolerance, "must be a positive finite number"));
+            return Err(bad(
+                "svm.linear_tolerance",
+                self.linear_tolerance,
+                "must be a positive finite number",
+            ));
         }
         if self.max_iter == 0 {
             return Err(bad("svm.max_iter", 0.0, "must be at least 1"));
@@ -166,7 +189,10 @@ impl Compressed {
     /// Merge identical `(x, label)` pairs, keeping first-occurrence order.
     pub fn new<'a>(dim: usize, rows: impl Iterator<Item = (&'a [f64], f64, f64)>) -> Self {
         let mut index: HashMap<(Vec<u64>, u64), usize> = HashMap::new();
-        let mut c = Compressed { dim, ..Default::default() };
+        let mut c = Compressed {
+            dim,
+            ..Default::default()
+        };
         for (x, y, w) in rows {
             let key = (x.iter().map(|v| v.to_bits()).collect::<Vec<_>>(), y.to_bits());
             match index.get(&key) {
@@ -195,7 +221,13 @@ impl Compressed {
 #[serde(rename_all = "kebab-case", tag = "form")]
 pub enum Decision {
     /// `f(x) = Σ coef_i K(sv_i, x) − rho`
-    Kernel { kernel: Kernel, dim: usize, sv: Vec<f64>, coef: Vec<f64>, rho: f64 },
+    Kernel {
+        kernel: Kernel,
+        dim: usize,
+        sv: Vec<f64>,
+        coef: Vec<f64>,
+        rho: f64,
+    },
     /// `f(x) = w·x + b`
     Linear { w: Vec<f64>, b: f64 },
     /// Only one class was seen in training: a constant score.
@@ -205,7 +237,13 @@ pub enum Decision {
 impl Decision {
     pub fn value(&self, x: &[f64]) -> f64 {
         match self {
-            Decision::Kernel { kernel, dim, sv, coef, rho } => {
+            Decision::Kernel {
+                kernel,
+                dim,
+                sv,
+                coef,
+                rho,
+            } => {
                 let mut s = -rho;
                 for (k, c) in coef.iter().enumerate() {
                     s += c * kernel.eval(&sv[k * dim..(k + 1) * dim], x);
@@ -237,11 +275,20 @@ pub struct BinarySvm {
 impl BinarySvm {
     /// Fit on merged samples labelled ±1.
     pub fn fit(cfg: &SvmConfig, data: &Compressed, seed: u64) -> BinarySvm {
-        let n_pos: f64 = data.y.iter().zip(&data.weight).filter(|(y, _)| **y > 0.0).map(|(_, w)| w).sum();
+        let n_pos: f64 = data
+            .y
+            .iter()
+            .zip(&data.weight)
+            .filter(|(y, _)| **y > 0.0)
+            .map(|(_, w)| w)
+            .sum();
         let n_neg: f64 = data.weight.iter().sum::<f64>() - n_pos;
         if n_pos == 0.0 || n_neg == 0.0 {
             let value = if n_pos > 0.0 { 1.0 } else { -1.0 };
-            return BinarySvm { decision: Decision::Constant { value }, platt: None };
+            return BinarySvm {
+                decision: Decision::Constant { value },
+                platt: None,
+            };
         }
         let (wp, wn) = match cfg.class_weight {
             ClassWeight::None => (1.0, 1.0),
@@ -259,7 +306,12 @@ impl BinarySvm {
         let decision = match cfg.solver {
             Solver::Kernel => {
                 let kernel = cfg.kernel();
-                let p = smo::Problem { dim: data.dim, x: &data.x, y: &data.y, c: &c };
+                let p = smo::Problem {
+                    dim: data.dim,
+                    x: &data.x,
+                    y: &data.y,
+                    c: &c,
+                };
                 let s = smo::solve(&p, kernel, cfg.tolerance, cfg.cache_mb, cfg.max_iter);
                 let mut sv = Vec::new();
                 let mut coef = Vec::new();
@@ -279,26 +331,36 @@ impl BinarySvm {
                     }
                     Decision::Linear { w, b: -s.rho }
                 } else {
-                    Decision::Kernel { kernel, dim: data.dim, sv, coef, rho: s.rho }
+                    Decision::Kernel {
+                        kernel,
+                        dim: data.dim,
+                        sv,
+                        coef,
+                        rho: s.rho,
+                    }
                 }
             }
             Solver::Linear => {
+                let p = Problem {
+                    dim: data.dim,
+                    x: &data.x,
+                    y: &data.y,
+                    c: &c,
+                };
                 let s = dcd::solve(
-                    data.dim,
-                    &data.x,
-                    &data.y,
-                    &c,
+                    &p,
                     cfg.loss,
                     cfg.linear_tolerance,
-                    (cfg.max_iter / 10).max(1).min(100_000),
+                    (cfg.max_iter / 10).clamp(1, 100_000),
                     seed,
                 );
                 Decision::Linear { w: s.w, b: s.b }
             }
         };
         let platt = cfg.probability.then(|| {
-            let f: Vec<f64> =
-                (0..data.len()).map(|i| decision.value(&data.x[i * data.dim..(i + 1) * data.dim])).collect();
+            let f: Vec<f64> = (0..data.len())
+                .map(|i| decision.value(&data.x[i * data.dim..(i + 1) * data.dim]))
+                .collect();
             platt::fit(&f, &data.y, &data.weight)
         });
         BinarySvm { decision, platt }
@@ -410,12 +472,19 @@ impl SvmLearner {
         let dim = data.dim();
         let k = data.n_classes();
         // Merge identical (x, class) first; every binary problem starts from it.
-        let merged = Compressed::new(dim, (0..data.len()).map(|i| (data.row(i), data.label(i) as f64, 1.0)));
+        let merged = Compressed::new(
+            dim,
+            (0..data.len()).map(|i| (data.row(i), data.label(i) as f64, 1.0)),
+        );
         let problem = |positive: usize| {
             Compressed::new(
                 dim,
                 (0..merged.len()).map(|i| {
-                    let y = if merged.y[i] as usize == positive { 1.0 } else { -1.0 };
+                    let y = if merged.y[i] as usize == positive {
+                        1.0
+                    } else {
+                        -1.0
+                    };
                     (&merged.x[i * dim..(i + 1) * dim], y, merged.weight[i])
                 }),
             )
@@ -424,11 +493,22 @@ impl SvmLearner {
             vec![BinarySvm::fit(&self.config, &problem(1), seed)]
         } else {
             (0..k)
-                .map(|c| BinarySvm::fit(&self.config, &problem(c), hypodagger::seed::derive(seed, "ova", c as u64)))
+                .map(|c| {
+                    BinarySvm::fit(
+                        &self.config,
+                        &problem(c),
+                        hypodagger::seed::derive(seed, "ova", c as u64),
+                    )
+                })
                 .collect()
         };
         let form = if k == 2 { "binary" } else { "ova" };
-        Ok(SvmModel { describe: format!("{form}-svm {}", self.config.describe()), dim, n_classes: k, machines })
+        Ok(SvmModel {
+            describe: format!("{form}-svm {}", self.config.describe()),
+            dim,
+            n_classes: k,
+            machines,
+        })
     }
 }
 

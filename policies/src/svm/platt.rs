@@ -17,7 +17,11 @@ pub fn fit(f: &[f64], y: &[f64], w: &[f64]) -> (f64, f64) {
         for i in 0..f.len() {
             let fab = f[i] * a + b;
             s += w[i]
-                * if fab >= 0.0 { t[i] * fab + (1.0 + (-fab).exp()).ln() } else { (t[i] - 1.0) * fab + (1.0 + fab.exp()).ln() };
+                * if fab >= 0.0 {
+                    t[i] * fab + (1.0 + (-fab).exp()).ln()
+                } else {
+                    (t[i] - 1.0) * fab + (1.0 + fab.exp()).ln()
+                };
         }
         s
     };
@@ -85,7 +89,16 @@ mod tests {
     #[test]
     fn separates_and_orders() {
         let f: Vec<f64> = (-10..=10).map(|i| i as f64 / 5.0).collect();
-        let y: Vec<f64> = f.iter().map(|&v| if v + 0.1 * (v * 7.0).sin() > 0.0 { 1.0 } else { -1.0 }).collect();
+        let y: Vec<f64> = f
+            .iter()
+            .map(|&v| {
+                if v + 0.1 * (v * 7.0).sin() > 0.0 {
+                    1.0
+                } else {
+                    -1.0
+                }
+            })
+            .collect();
         let w = vec![1.0; f.len()];
         let (a, b) = fit(&f, &y, &w);
         assert!(a < 0.0, "higher decision value, higher probability: A = {a}");

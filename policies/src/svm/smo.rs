@@ -8,6 +8,7 @@
 //! with a per-sample bound `C_i` (class weight times sample multiplicity).
 
 use super::Kernel;
+pub use super::Problem;
 
 const TAU: f64 = 1e-12;
 
@@ -73,17 +74,6 @@ impl RowCache {
     }
 }
 
-/// The problem handed to [`solve`].
-pub struct Problem<'a> {
-    pub dim: usize,
-    /// Row-major samples.
-    pub x: &'a [f64],
-    /// Labels, +1 or -1.
-    pub y: &'a [f64],
-    /// Upper bound of each dual variable.
-    pub c: &'a [f64],
-}
-
 /// The dual solution.
 #[derive(Clone, Debug)]
 pub struct Solution {
@@ -99,6 +89,7 @@ pub struct Solution {
 
 /// Solve the dual to tolerance `eps` on the maximal violating pair
 /// (`m(a) − M(a) < eps`, libsvm's stopping rule).
+#[allow(clippy::needless_range_loop)] // i, j, t index several arrays in step
 pub fn solve(p: &Problem, kernel: Kernel, eps: f64, cache_mb: usize, max_iter: usize) -> Solution {
     let n = p.y.len();
     let row = |i: usize| &p.x[i * p.dim..(i + 1) * p.dim];
@@ -257,17 +248,27 @@ pub fn solve(p: &Problem, kernel: Kernel, eps: f64, cache_mb: usize, max_iter: u
         0.0
     };
     let objective = alpha.iter().zip(&g).map(|(a, gi)| a * (gi - 1.0)).sum::<f64>() / 2.0;
-    Solution { alpha, rho, gradient: g, iterations: iter, objective }
+    Solution {
+        alpha,
+        rho,
+        gradient: g,
+        iterations: iter,
+        objective,
+    }
 }
 
 /// The maximal KKT violation `m(a) − M(a)` of a dual point, with the gradient
 /// recomputed from scratch (for tests and diagnostics).
+#[allow(clippy::needless_range_loop)]
 pub fn kkt_violation(p: &Problem, kernel: Kernel, alpha: &[f64]) -> f64 {
     let n = p.y.len();
     let row = |i: usize| &p.x[i * p.dim..(i + 1) * p.dim];
     let g: Vec<f64> = (0..n)
         .map(|i| {
-            (0..n).map(|j| p.y[i] * p.y[j] * kernel.eval(row(i), row(j)) * alpha[j]).sum::<f64>() - 1.0
+            (0..n)
+                .map(|j| p.y[i] * p.y[j] * kernel.eval(row(i), row(j)) * alpha[j])
+                .sum::<f64>()
+                - 1.0
         })
         .collect();
     let (mut m_up, mut m_low) = (f64::NEG_INFINITY, f64::INFINITY);

@@ -1,0 +1,47 @@
+//! Every agent, learned or not, only takes legal actions in its own action
+//! set: local agents (MC, B8, HP, the experts) a neighbour of the current
+//! cell, BE an unopened cell anywhere.
+
+use hypodagger::Env;
+use hypodagger_runs::config::RunConfig;
+use hypodagger_runs::mine::{self, Agent};
+use proptest::prelude::*;
+use std::sync::{Mutex, OnceLock};
+
+fn agents() -> &'static Mutex<Vec<Agent>> {
+    static A: OnceLock<Mutex<Vec<Agent>>> = OnceLock::new();
+    A.get_or_init(|| {
+        let cfg = RunConfig::default_config();
+        let v = mine::ALL_AGENT_NAMES
+            .iter()
+            .map(|n| mine::agent_by_name(&cfg, n).unwrap())
+            .collect();
+        Mutex::new(v)
+    })
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(40))]
+    #[test]
+    fn agents_take_only_legal_actions(seed in any::<u64>()) {
+        let cfg = RunConfig::default_config();
+        let mut env = mine::env(&cfg);
+        let mut agents = agents().lock().unwrap();
+        for agent in agents.iter_mut() {
+            let (pose_id, start) = env.draw(seed);
+            env.reset_to(pose_id, start).unwrap();
+            agent.reset(seed);
+            let global = agent.action_set() == "global";
+            while env.outcome().is_none() {
+                let hypodagger::Decision::Act(a) = agent.act(&env) else { break };
+                let s = env.state();
+                if global {
+                    prop_assert!(!s.is_open(a), "{} re-opened {a:?}", agent.name());
+                } else {
+                    prop_assert!(s.is_local(a), "{} left the neighbourhood: {a:?} from {:?}", agent.name(), s.current());
+                }
+                prop_assert!(env.step(a).is_ok());
+            }
+        }
+    }
+}
