@@ -19,10 +19,14 @@ fn main() {
         eprintln!("cannot read {}: {e}", args[1]);
         std::process::exit(2)
     });
-    let parse = |i: usize, d: f64| args.get(i).map_or(Ok(d), |s| s.parse::<f64>()).unwrap_or_else(|e| {
-        eprintln!("argument {i} = {:?}: {e}", args[i]);
-        std::process::exit(2)
-    });
+    let parse = |i: usize, d: f64| {
+        args.get(i)
+            .map_or(Ok(d), |s| s.parse::<f64>())
+            .unwrap_or_else(|e| {
+                eprintln!("argument {i} = {:?}: {e}", args[i]);
+                std::process::exit(2)
+            })
+    };
     let mut rows: Vec<(i64, Vec<f64>)> = Vec::new();
     let mut dim = 0;
     for (n, line) in text.lines().enumerate() {
@@ -59,7 +63,11 @@ fn main() {
     let cfg = SvmConfig {
         c: parse(2, 1.0),
         gamma: parse(3, 2.0),
-        class_weight: if args.get(4).map(String::as_str) == Some("none") { ClassWeight::None } else { ClassWeight::Balanced },
+        class_weight: if args.get(4).map(String::as_str) == Some("none") {
+            ClassWeight::None
+        } else {
+            ClassWeight::Balanced
+        },
         ..Default::default()
     };
     let t = std::time::Instant::now();
@@ -68,7 +76,9 @@ fn main() {
         std::process::exit(2)
     });
     let secs = t.elapsed().as_secs_f64();
-    let correct = (0..data.len()).filter(|&i| m.predict(data.row(i)) == data.label(i)).count();
+    let correct = (0..data.len())
+        .filter(|&i| m.predict(data.row(i)) == data.label(i))
+        .count();
     println!(
         "{} samples x {dim}, {} classes: {} support vectors (merged), train accuracy {:.4}, fit {:.3}s",
         data.len(),

@@ -118,7 +118,14 @@ fn same_config_gives_the_same_bytes() {
         hypodagger_runs::run(["hypodagger", "table", "--quiet", "--out", d.to_str().unwrap()]),
         0
     );
-    for f in ["table.json", "table.csv", "table.md"] {
+    for f in [
+        "table.json",
+        "table.csv",
+        "table.md",
+        "models/MC.json",
+        "models/BE.json",
+        "models/B8.json",
+    ] {
         assert_eq!(
             std::fs::read(first.join(f)).unwrap(),
             std::fs::read(d.join(f)).unwrap(),
@@ -128,4 +135,20 @@ fn same_config_gives_the_same_bytes() {
     let md = std::fs::read_to_string(d.join("table.md")).unwrap();
     assert!(md.contains("| **MC** |") && md.contains("Success (95% CI)"));
     std::fs::remove_dir_all(d).unwrap();
+}
+
+#[test]
+fn saved_models_load_and_decide_like_the_run() {
+    use hypodagger::Model;
+    let (dir, _) = default_table();
+    let m = hypodagger_policies::SvmModel::from_json(
+        &std::fs::read_to_string(dir.join("models/MC.json")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!((m.n_classes(), m.dim()), (8, 9));
+    // Refit from the same config: the same model, bit for bit.
+    let cfg = hypodagger_runs::config::RunConfig::default_config();
+    let demos = hypodagger_runs::mine::demonstrations(&cfg, |_| {});
+    let f = hypodagger_runs::mine::fit(&cfg, &demos, hypodagger_policies::DecoderKind::Mc).unwrap();
+    assert_eq!(f.model, m);
 }

@@ -79,6 +79,9 @@ pub struct TableResult {
     pub fits: Vec<FitInfo>,
     pub rows: Vec<Row>,
     pub trials: Vec<Trial>,
+    /// The fitted models, written to `models/<agent>.json`.
+    #[serde(skip)]
+    pub models: Vec<(DecoderKind, hypodagger_policies::SvmModel)>,
 }
 
 /// Train and evaluate everything the config asks for.
@@ -189,6 +192,7 @@ pub fn run(cfg: &RunConfig, progress: &Progress) -> anyhow::Result<TableResult> 
         fits,
         rows,
         trials,
+        models,
     })
 }
 
@@ -422,8 +426,16 @@ pub fn csv(t: &TableResult) -> String {
     s
 }
 
-/// Write `table.md`, `table.csv` and `table.json` into `dir`, each atomically.
+/// Write `table.md`, `table.csv`, `table.json` and `models/<agent>.json`
+/// (loadable with `SvmModel::from_json`) into `dir`, each atomically.
 pub fn write(t: &TableResult, dir: &Path) -> std::io::Result<()> {
+    for (k, m) in &t.models {
+        let json = hypodagger::Model::to_json(m).map_err(std::io::Error::other)?;
+        write_atomic(
+            &dir.join("models").join(format!("{}.json", k.as_str())),
+            json.as_bytes(),
+        )?;
+    }
     write_atomic(
         &dir.join("table.json"),
         serde_json::to_string_pretty(t).expect("serialisable").as_bytes(),
