@@ -58,7 +58,7 @@ struct Cli {
 #[derive(Subcommand, Debug)]
 enum Cmd {
     /// Train the paper's agents and print its Table 1 on the protocol
-    /// (poses x starts). Writes DIR/table.md, table.csv, table.json.
+    /// (poses x starts). Writes DIR/table.md, table.csv, table.json and DIR/models/*.json.
     Table {
         /// Run config (TOML); default: the embedded runs/configs/default.toml.
         #[arg(long)]
@@ -209,7 +209,7 @@ fn table_cmd(config: &Option<PathBuf>, out: &Option<PathBuf>, progress: Progress
     }
     writeln!(
         stdout,
-        "wrote {}/table.md, table.csv, table.json ({:.1}s)",
+        "wrote {}/table.md, table.csv, table.json, models/*.json ({:.1}s)",
         dir.display(),
         t0.elapsed().as_secs_f64()
     )?;
