@@ -18,6 +18,9 @@ pub struct FeatureMaps {
     pub idt: Grid<f64>,
     /// Share of hypotheses covering each cell (kept only when asked for).
     pub probability: Grid<f64>,
+    /// What the agent has observed where, filled by the env's action space
+    /// (minesweeper: 1 on opened cells) when the `opened` channel is on.
+    pub observed: Grid<f64>,
     support: Grid<bool>,
     dt: DistanceTransform,
 }
@@ -27,6 +30,7 @@ impl FeatureMaps {
         FeatureMaps {
             idt: Grid::filled(rows, cols, 0.0),
             probability: Grid::filled(rows, cols, 0.0),
+            observed: Grid::filled(rows, cols, 0.0),
             support: Grid::filled(rows, cols, false),
             dt: DistanceTransform::new(),
         }
@@ -42,7 +46,9 @@ impl FeatureMaps {
     }
 }
 
-/// k x k templates around a cell, one block per channel.
+/// k x k templates around a cell, one block per channel (inverse distance,
+/// then the optional probability and observed channels), row-major within a
+/// block: a CNN reads the vector as `channels x size x size`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct TemplateFeaturizer {
@@ -52,6 +58,8 @@ pub struct TemplateFeaturizer {
     pub padding: f64,
     /// Add the probability channel after the inverse distance channel.
     pub mine_probability: bool,
+    /// Add the observed-cells channel (1 where opened) last.
+    pub opened: bool,
 }
 
 impl Default for TemplateFeaturizer {
@@ -60,6 +68,7 @@ impl Default for TemplateFeaturizer {
             size: 3,
             padding: 0.0,
             mine_probability: false,
+            opened: false,
         }
     }
 }
@@ -83,7 +92,7 @@ impl TemplateFeaturizer {
     }
 
     pub fn channels(&self) -> usize {
-        1 + usize::from(self.mine_probability)
+        1 + usize::from(self.mine_probability) + usize::from(self.opened)
     }
 
     /// Length of one feature vector.
@@ -96,6 +105,9 @@ impl TemplateFeaturizer {
         read_patch(&maps.idt, at, self.size, self.padding, out);
         if self.mine_probability {
             read_patch(&maps.probability, at, self.size, self.padding, out);
+        }
+        if self.opened {
+            read_patch(&maps.observed, at, self.size, self.padding, out);
         }
     }
 }

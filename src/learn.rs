@@ -99,6 +99,14 @@ pub trait Model: Send + Sync {
     /// Decision scores, one per class, into `out` (`out.len() == n_classes`).
     /// For a binary model `out = [-f(x), f(x)]` with `f(x) > 0` meaning class 1.
     fn scores(&self, x: &[f64], out: &mut [f64]);
+    /// Scores of `n` row-major samples into `out` (`n * n_classes`); models
+    /// with a per-call overhead (neural nets) do this in one forward pass.
+    fn scores_batch(&self, xs: &[f64], n: usize, out: &mut [f64]) {
+        let (d, k) = (self.dim(), self.n_classes());
+        for i in 0..n {
+            self.scores(&xs[i * d..(i + 1) * d], &mut out[i * k..(i + 1) * k]);
+        }
+    }
     /// Class probabilities into `out` (sums to 1).
     fn probabilities(&self, x: &[f64], out: &mut [f64]);
     /// The most likely class.
@@ -107,15 +115,38 @@ pub trait Model: Send + Sync {
         self.scores(x, &mut s);
         argmax(&s)
     }
-    /// The model as JSON, loadable again by its crate.
-    fn to_json(&self) -> Result<String, LearnError>;
+    /// The model serialised (JSON for the SVMs and linear models, safetensors
+    /// for neural nets), loadable again by its crate's `load_model`.
+    fn to_bytes(&self) -> Result<Vec<u8>, LearnError>;
+    /// File extension of [`Model::to_bytes`].
+    fn file_extension(&self) -> &'static str {
+        "json"
+    }
+    fn clone_box(&self) -> Box<dyn Model>;
+    /// For learners that warm-start from a model of their own kind.
+    fn as_any(&self) -> &dyn std::any::Any;
 }
 
 /// Hyper-parameters that fit a [`Dataset`] into a [`Model`].
-pub trait Learner {
+pub trait Learner: Send + Sync {
     fn describe(&self) -> String;
     /// Fit; `seed` drives every random choice the solver makes.
     fn fit(&self, data: &Dataset, seed: u64) -> Result<Box<dyn Model>, LearnError>;
+    /// Fit starting from `previous` (a model this learner fitted on a subset
+    /// of `data`) where the learner supports warm starts; by default, from scratch.
+    fn fit_from(
+        &self,
+        data: &Dataset,
+        seed: u64,
+        previous: Option<&dyn Model>,
+    ) -> Result<Box<dyn Model>, LearnError> {
+        let _ = previous;
+        self.fit(data, seed)
+    }
+    /// Whether [`Learner::fit_from`] uses `previous`.
+    fn supports_warm_start(&self) -> bool {
+        false
+    }
 }
 
 /// Index of the largest value (the first on ties); 0 for an empty slice.

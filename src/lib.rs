@@ -18,6 +18,7 @@
 //! | [`env`] | the Gymnasium-shaped [`Env`] trait, [`Step`], [`Outcome`] |
 //! | [`hypothesis`] | the [`HypothesisSet`] trait (counts, coverage, probabilities) |
 //! | [`grid`] | a dense row-major [`Grid`] and cell arithmetic |
+//! | [`dagger`] | the DAgger loop: β schedules, roll-in, relabelling, aggregation, refit, evaluation |
 //! | [`edt`] | exact Euclidean distance transform (Felzenszwalb–Huttenlocher) and the inverse distance map |
 //! | [`features`] | local k x k templates read from feature maps |
 //! | [`local`] | [`LocalActionSpace`]: how an env offers actions and features to the paper's decoders |
@@ -28,6 +29,7 @@
 //! | [`io`] | atomic file writes |
 //! | [`seed`] | deterministic derivation of seeds from one base seed |
 
+pub mod dagger;
 pub mod edt;
 pub mod env;
 pub mod features;

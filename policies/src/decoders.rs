@@ -13,6 +13,7 @@
 //! so the same code labels behaviour-cloning demonstrations and DAgger's
 //! relabelled states.
 
+use hypodagger::dagger::Decode;
 use hypodagger::learn::argmax;
 use hypodagger::{Dataset, Decision, Env, LocalActionSpace, Model, Policy, Scope};
 use rand::rngs::StdRng;
@@ -163,14 +164,13 @@ impl Decoder {
                 }
             }
             DecoderKind::Be | DecoderKind::B8 => {
-                let d = space.candidate_dim();
                 let (mut acts, mut feats) = (Vec::new(), Vec::new());
                 space.candidates(s, self.kind.scope(), &mut acts, &mut feats);
                 let mut best: Option<(f64, Sp::Action)> = None;
-                let mut sc = [0.0; 2];
+                let mut sc = vec![0.0; 2 * acts.len()];
+                model.scores_batch(&feats, acts.len(), &mut sc);
                 for (i, &a) in acts.iter().enumerate() {
-                    model.scores(&feats[i * d..(i + 1) * d], &mut sc);
-                    let margin = sc[1];
+                    let margin = sc[2 * i + 1];
                     if self.kind == DecoderKind::B8 && margin <= 0.0 {
                         continue;
                     }
@@ -187,11 +187,29 @@ impl Decoder {
     }
 }
 
-/// A learned policy: an action space (featurizer), a decoder and a model.
-pub struct LearnedPolicy<Sp> {
-    pub name: String,
+/// A decoder over an action space: what the DAgger loop needs to turn
+/// expert labels into samples and a model into actions.
+pub struct Decoding<Sp> {
     pub space: Sp,
     pub decoder: Decoder,
+}
+
+impl<S, Sp: LocalActionSpace<S>> Decode<S, Sp::Action> for Decoding<Sp> {
+    fn empty_dataset(&self) -> Dataset {
+        self.decoder.dataset(&self.space)
+    }
+    fn add_samples(&self, s: &S, expert: Sp::Action, rng: &mut StdRng, data: &mut Dataset) -> usize {
+        self.decoder.samples(&self.space, s, expert, rng, data)
+    }
+    fn decide(&self, model: &dyn Model, s: &S) -> Decision<Sp::Action> {
+        self.decoder.decide(&self.space, model, s)
+    }
+}
+
+/// A learned policy: a decoder over an action space, and a model.
+pub struct LearnedPolicy<Sp> {
+    pub name: String,
+    pub decoding: Decoding<Sp>,
     pub model: Box<dyn Model>,
 }
 
@@ -204,6 +222,8 @@ where
         self.name.clone()
     }
     fn decide(&mut self, state: &E::State) -> Decision<E::Action> {
-        self.decoder.decide(&self.space, self.model.as_ref(), state)
+        self.decoding
+            .decoder
+            .decide(&self.decoding.space, self.model.as_ref(), state)
     }
 }

@@ -10,5 +10,7 @@
 pub mod decoders;
 pub mod svm;
 
-pub use decoders::{Decoder, DecoderKind, LearnedPolicy};
+pub use decoders::{Decoder, DecoderKind, Decoding, LearnedPolicy};
 pub use svm::{SvmConfig, SvmLearner, SvmModel};
+pub mod linear;
+pub mod nn;

@@ -9,7 +9,7 @@ use hypodagger::seed::derive;
 use hypodagger::{Dataset, Decision, Env, Expert, HypothesisSet, Policy};
 use hypodagger_envs::minesweeper::{MineActions, Minesweeper, Reveal};
 use hypodagger_experts::minesweeper as experts;
-use hypodagger_policies::{Decoder, DecoderKind, LearnedPolicy, SvmLearner, SvmModel};
+use hypodagger_policies::{Decoder, DecoderKind, Decoding, LearnedPolicy, SvmLearner, SvmModel};
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
 use serde::Serialize;
@@ -132,8 +132,10 @@ impl Agent {
     pub fn learned(cfg: &RunConfig, kind: DecoderKind, model: SvmModel) -> Agent {
         Agent::Learned(Box::new(LearnedPolicy {
             name: kind.as_str().into(),
-            space: MineActions::new(cfg.features.clone()),
-            decoder: decoder(cfg, kind),
+            decoding: Decoding {
+                space: MineActions::new(cfg.features.clone()),
+                decoder: decoder(cfg, kind),
+            },
             model: Box::new(model),
         }))
     }
@@ -158,7 +160,7 @@ impl Agent {
     /// The action set the agent acts in.
     pub fn action_set(&self) -> &'static str {
         match self {
-            Agent::Learned(p) if p.decoder.kind == DecoderKind::Be => "global",
+            Agent::Learned(p) if p.decoding.decoder.kind == DecoderKind::Be => "global",
             _ => "local",
         }
     }

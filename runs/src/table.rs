@@ -430,7 +430,7 @@ pub fn csv(t: &TableResult) -> String {
 /// (loadable with `SvmModel::from_json`) into `dir`, each atomically.
 pub fn write(t: &TableResult, dir: &Path) -> std::io::Result<()> {
     for (k, m) in &t.models {
-        let json = hypodagger::Model::to_json(m).map_err(std::io::Error::other)?;
+        let json = m.to_json().map_err(std::io::Error::other)?;
         write_atomic(
             &dir.join("models").join(format!("{}.json", k.as_str())),
             json.as_bytes(),

@@ -402,6 +402,11 @@ impl MineActions {
             *maps = FeatureMaps::new(s.rows(), s.cols());
         }
         maps.update(s.hypotheses(), self.featurizer.mine_probability);
+        if self.featurizer.opened {
+            for (o, c) in maps.observed.as_mut_slice().iter_mut().zip(s.opened().as_slice()) {
+                *o = f64::from(u8::from(c.is_some()));
+            }
+        }
         f(maps)
     }
 }

@@ -390,7 +390,7 @@ pub struct SvmModel {
 }
 
 impl SvmModel {
-    /// Load a model saved by [`Model::to_json`].
+    /// Load a model saved by [`SvmModel::to_json`].
     pub fn from_json(s: &str) -> Result<SvmModel, LearnError> {
         let m: SvmModel = serde_json::from_str(s).map_err(|e| LearnError::Format(e.to_string()))?;
         let expect = if m.n_classes == 2 { 1 } else { m.n_classes };
@@ -402,6 +402,11 @@ impl SvmModel {
             )));
         }
         Ok(m)
+    }
+
+    /// The model as JSON.
+    pub fn to_json(&self) -> Result<String, LearnError> {
+        serde_json::to_string(self).map_err(|e| LearnError::Format(e.to_string()))
     }
 
     /// Total support vectors over all machines.
@@ -447,8 +452,14 @@ impl Model for SvmModel {
             }
         }
     }
-    fn to_json(&self) -> Result<String, LearnError> {
-        serde_json::to_string(self).map_err(|e| LearnError::Format(e.to_string()))
+    fn to_bytes(&self) -> Result<Vec<u8>, LearnError> {
+        self.to_json().map(String::into_bytes)
+    }
+    fn clone_box(&self) -> Box<dyn Model> {
+        Box::new(self.clone())
+    }
+    fn as_any(&self) -> &dyn std::any::Any {
+        self
     }
 }
 

@@ -1,0 +1,428 @@
+//! DAgger (Ross, Gordon & Bagnell, *A Reduction of Imitation Learning and
+//! Structured Prediction to No-Regret Online Learning*, AISTATS 2011,
+//! Algorithm 3.1), generic over the env, the expert, the decoder (how labels
+//! become samples and scores become actions) and the learner.
+//!
+//! Round 0 is behaviour cloning: the expert acts. In round `i` the roll-in is
+//! a per-step mixture: with probability `β_i` the expert acts, otherwise the
+//! current learned policy. Every visited state is labelled by the expert,
+//! whichever acted; the new samples join all earlier rounds' and the learner
+//! is refit (from scratch, or warm-started where the learner supports it).
+//! Each round's policy is evaluated on a fixed protocol and on a separate
+//! validation protocol; the returned policy is the best round on validation,
+//! or the last.
+//!
+//! The loop is a value ([`DaggerState`]) advanced one round at a time by
+//! [`Dagger::round`], so callers can checkpoint between rounds and resume.
+//! Every random choice is drawn from streams derived from the base seed and
+//! the round and episode indices, so a resumed run replays exactly.
+
+use crate::env::{Env, FailureReason, Outcome};
+use crate::learn::{Dataset, LearnError, Learner, Model};
+use crate::policy::{query, Decision, Expert};
+use crate::rollout::run_episode;
+use crate::seed::derive;
+use rand::rngs::StdRng;
+use rand::{RngExt, SeedableRng};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::time::Instant;
+
+/// The expert's share of control in round `i`.
+pub trait BetaSchedule: Send + Sync {
+    fn beta(&self, round: usize) -> f64;
+}
+
+impl<F: Fn(usize) -> f64 + Send + Sync> BetaSchedule for F {
+    fn beta(&self, round: usize) -> f64 {
+        self(round)
+    }
+}
+
+/// The β schedules of the paper and Ross et al.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum Schedule {
+    /// β = 1 in round 0, then 0 (Ross et al.'s favourite).
+    Indicator,
+    /// β = p^i.
+    Exponential { p: f64 },
+    /// β falls linearly from 1 in round 0 to 0 in round `rounds`.
+    Linear { rounds: usize },
+    /// β fixed (round 0 is still pure expert).
+    Constant { beta: f64 },
+}
+
+impl Schedule {
+    /// Check the parameters; the message names the field.
+    pub fn validate(&self) -> Result<(), String> {
+        match *self {
+            Schedule::Exponential { p } if !(0.0..=1.0).contains(&p) => {
+                Err(format!("schedule.p = {p}: must lie in [0, 1]"))
+            }
+            Schedule::Constant { beta } if !(0.0..=1.0).contains(&beta) => {
+                Err(format!("schedule.beta = {beta}: must lie in [0, 1]"))
+            }
+            Schedule::Linear { rounds: 0 } => {
+                Err("schedule.rounds = 0: the ramp needs at least one round".into())
+            }
+            _ => Ok(()),
+        }
+    }
+}
+
+impl BetaSchedule for Schedule {
+    fn beta(&self, round: usize) -> f64 {
+        match *self {
+            Schedule::Indicator => f64::from(u8::from(round == 0)),
+            Schedule::Exponential { p } => p.powi(round as i32),
+            Schedule::Linear { rounds } => (1.0 - round as f64 / rounds as f64).max(0.0),
+            Schedule::Constant { beta } => beta,
+        }
+    }
+}
+
+/// How labels become samples and model scores become actions (the paper's
+/// MC, BE and B8 decoders implement this over an env's action space).
+pub trait Decode<S, A> {
+    /// An empty dataset of the right shape.
+    fn empty_dataset(&self) -> Dataset;
+    /// Add the samples of state `s` where the expert chose `expert`.
+    fn add_samples(&self, s: &S, expert: A, rng: &mut StdRng, data: &mut Dataset) -> usize;
+    /// The action of `model` in `s`.
+    fn decide(&self, model: &dyn Model, s: &S) -> Decision<A>;
+}
+
+/// A fixed list of evaluation episodes.
+pub trait Protocol<E: Env> {
+    fn len(&self) -> usize;
+    fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+    /// Start episode `i` of the protocol in `env`.
+    fn start(&self, env: &mut E, i: usize);
+}
+
+/// A protocol of `env.reset(seed)` episodes.
+pub struct SeedProtocol(pub Vec<u64>);
+
+impl<E: Env> Protocol<E> for SeedProtocol {
+    fn len(&self) -> usize {
+        self.0.len()
+    }
+    fn start(&self, env: &mut E, i: usize) {
+        env.reset(self.0[i]);
+    }
+}
+
+/// Which round's policy a run returns.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Selection {
+    /// The best round on the validation protocol (ties: the earliest).
+    BestValidation,
+    Last,
+}
+
+/// Loop settings.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct DaggerSettings {
+    pub rounds: usize,
+    /// Roll-in episodes per round.
+    pub episodes_per_round: usize,
+    /// Stop when this many expert labels have been asked for in total.
+    pub label_budget: Option<usize>,
+    /// Refit from the previous round's model where the learner supports it.
+    pub warm_start: bool,
+    pub selection: Selection,
+    pub seed: u64,
+}
+
+/// Results of playing a protocol.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Evaluation {
+    pub trials: usize,
+    pub successes: usize,
+    pub success_rate: f64,
+    /// Mean actions over the successful trials (`None` without any).
+    pub mean_actions: Option<f64>,
+    pub failures: BTreeMap<String, usize>,
+}
+
+/// One row of a learning curve.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RoundMetrics {
+    pub round: usize,
+    pub beta: f64,
+    /// Expert labels asked for in this round's roll-ins.
+    pub labels: usize,
+    pub labels_total: usize,
+    pub episodes: usize,
+    /// Samples in the aggregated dataset.
+    pub dataset_size: usize,
+    pub eval: Evaluation,
+    pub validation: Evaluation,
+    /// Share of held-out expert states where the policy picks the expert's action.
+    pub agreement: f64,
+    /// Wall time of the fit (not part of any reproducible output).
+    #[serde(skip)]
+    pub fit_seconds: f64,
+}
+
+/// Everything a run carries from one round to the next: what a checkpoint holds.
+pub struct DaggerState {
+    /// The next round to run.
+    pub next_round: usize,
+    pub data: Dataset,
+    pub model: Option<Box<dyn Model>>,
+    /// The selected round and its model so far.
+    pub best: Option<(usize, Box<dyn Model>)>,
+    pub curve: Vec<RoundMetrics>,
+    pub labels_total: usize,
+    /// The label budget ran out.
+    pub exhausted: bool,
+}
+
+impl DaggerState {
+    pub fn new(data: Dataset) -> Self {
+        DaggerState {
+            next_round: 0,
+            data,
+            model: None,
+            best: None,
+            curve: Vec::new(),
+            labels_total: 0,
+            exhausted: false,
+        }
+    }
+}
+
+/// Errors of a round.
+#[derive(Debug, thiserror::Error)]
+pub enum DaggerError {
+    #[error("fit failed in round {round}: {source}")]
+    Fit { round: usize, source: LearnError },
+    #[error("environment error in round {round}: {source}")]
+    Env {
+        round: usize,
+        source: crate::env::EnvError,
+    },
+}
+
+/// One DAgger run: the pieces, borrowed.
+pub struct Dagger<'a, E: Env, X: ?Sized, D> {
+    pub env: &'a mut E,
+    pub expert: &'a mut X,
+    pub decode: &'a D,
+    pub learner: &'a dyn Learner,
+    pub schedule: &'a dyn BetaSchedule,
+    pub settings: &'a DaggerSettings,
+    pub eval: &'a dyn Protocol<E>,
+    pub validation: &'a dyn Protocol<E>,
+    /// Held-out states labelled by the expert, for the agreement metric.
+    pub heldout: &'a [(E::State, E::Action)],
+    /// Per-round label targets (behaviour cloning on a matched label count):
+    /// round `i` rolls in until `targets[i]` labels in total, ignoring
+    /// `episodes_per_round`.
+    pub label_targets: Option<&'a [usize]>,
+    /// Stream name of the roll-in seeds (different runs may share or not).
+    pub stream: &'a str,
+}
+
+impl<'a, E, X, D> Dagger<'a, E, X, D>
+where
+    E: Env,
+    X: Expert<E> + ?Sized,
+    D: Decode<E::State, E::Action>,
+{
+    /// Whether the run has more rounds to go.
+    pub fn done(&self, state: &DaggerState) -> bool {
+        state.next_round >= self.settings.rounds || state.exhausted
+    }
+
+    /// Run round `state.next_round` and record its metrics.
+    pub fn round(&mut self, state: &mut DaggerState) -> Result<RoundMetrics, DaggerError> {
+        let round = state.next_round;
+        let s = self.settings;
+        let beta = if round == 0 {
+            1.0
+        } else {
+            self.schedule.beta(round).clamp(0.0, 1.0)
+        };
+        let round_seed = derive(s.seed, self.stream, round as u64);
+        let mut labels = 0usize;
+        let mut episodes = 0usize;
+        let target = self.label_targets.map(|t| t[round.min(t.len() - 1)]);
+        let budget = s.label_budget.unwrap_or(usize::MAX);
+        loop {
+            let enough = match target {
+                Some(t) => state.labels_total >= t,
+                None => episodes >= s.episodes_per_round,
+            };
+            if enough || state.labels_total >= budget || episodes >= 1_000_000 {
+                break;
+            }
+            let ep_seed = derive(round_seed, "episode", episodes as u64);
+            let mut mix = StdRng::seed_from_u64(derive(ep_seed, "mix", 0));
+            let mut sample_rng = StdRng::seed_from_u64(derive(ep_seed, "samples", 0));
+            self.env.reset(ep_seed);
+            self.expert.reset(ep_seed);
+            episodes += 1;
+            while self.env.outcome().is_none() {
+                if state.labels_total >= budget || target.is_some_and(|t| state.labels_total >= t) {
+                    break;
+                }
+                let Decision::Act(label) = query(self.expert, self.env) else {
+                    break;
+                };
+                labels += 1;
+                state.labels_total += 1;
+                self.decode
+                    .add_samples(self.env.state(), label, &mut sample_rng, &mut state.data);
+                let expert_acts = mix.random::<f64>() < beta;
+                let action = match (&state.model, expert_acts) {
+                    (Some(m), false) => match self.decode.decide(m.as_ref(), self.env.state()) {
+                        Decision::Act(a) => a,
+                        Decision::NoAction => break,
+                    },
+                    _ => label,
+                };
+                self.env
+                    .step(action)
+                    .map_err(|source| DaggerError::Env { round, source })?;
+            }
+        }
+        if state.labels_total >= budget {
+            state.exhausted = true;
+        }
+        let t = Instant::now();
+        let fit_seed = derive(s.seed, "fit", round as u64);
+        let prev = if s.warm_start {
+            state.model.as_deref()
+        } else {
+            None
+        };
+        let model = self
+            .learner
+            .fit_from(&state.data, fit_seed, prev)
+            .map_err(|source| DaggerError::Fit { round, source })?;
+        let fit_seconds = t.elapsed().as_secs_f64();
+        let eval = evaluate(self.env, self.decode, model.as_ref(), self.eval);
+        let validation = evaluate(self.env, self.decode, model.as_ref(), self.validation);
+        let agreement = if self.heldout.is_empty() {
+            0.0
+        } else {
+            let hits = self
+                .heldout
+                .iter()
+                .filter(|(st, a)| self.decode.decide(model.as_ref(), st) == Decision::Act(*a))
+                .count();
+            hits as f64 / self.heldout.len() as f64
+        };
+        let metrics = RoundMetrics {
+            round,
+            beta,
+            labels,
+            labels_total: state.labels_total,
+            episodes,
+            dataset_size: state.data.len(),
+            eval,
+            validation,
+            agreement,
+            fit_seconds,
+        };
+        let better = match (&state.best, s.selection) {
+            (None, _) | (_, Selection::Last) => true,
+            (Some((r, _)), Selection::BestValidation) => {
+                metrics.validation.success_rate > state.curve[*r].validation.success_rate
+            }
+        };
+        if better {
+            state.best = Some((round, model.clone_box()));
+        }
+        state.model = Some(model);
+        state.curve.push(metrics.clone());
+        state.next_round += 1;
+        Ok(metrics)
+    }
+}
+
+/// Play every episode of `protocol` with the decoded model.
+pub fn evaluate<E: Env, D: Decode<E::State, E::Action>>(
+    env: &mut E,
+    decode: &D,
+    model: &dyn Model,
+    protocol: &dyn Protocol<E>,
+) -> Evaluation {
+    let mut ev = Evaluation {
+        trials: protocol.len(),
+        ..Default::default()
+    };
+    let mut actions = 0usize;
+    for i in 0..protocol.len() {
+        protocol.start(env, i);
+        let r = run_episode(env, |e| decode.decide(model, e.state()), |_, _, _| {})
+            .expect("decoders only choose legal actions");
+        match r.outcome {
+            Outcome::Success => {
+                ev.successes += 1;
+                actions += r.actions;
+            }
+            Outcome::Failure(f) => *ev.failures.entry(f.as_str().to_string()).or_insert(0) += 1,
+        }
+    }
+    ev.success_rate = ev.successes as f64 / ev.trials.max(1) as f64;
+    ev.mean_actions = (ev.successes > 0).then(|| actions as f64 / ev.successes as f64);
+    ev
+}
+
+/// Roll out the expert on `seeds` and keep every visited state with its label.
+pub fn expert_states<E, X>(env: &mut E, expert: &mut X, seeds: &[u64]) -> Vec<(E::State, E::Action)>
+where
+    E: Env,
+    E::State: Clone,
+    X: Expert<E> + ?Sized,
+{
+    let mut out = Vec::new();
+    for &seed in seeds {
+        env.reset(seed);
+        expert.reset(seed);
+        while env.outcome().is_none() {
+            let Decision::Act(a) = query(expert, env) else {
+                break;
+            };
+            out.push((env.state().clone(), a));
+            if env.step(a).is_err() {
+                break;
+            }
+        }
+    }
+    out
+}
+
+/// Failure reasons in a fixed order, for tables.
+pub const FAILURE_REASONS: [FailureReason; 3] = [
+    FailureReason::Mine,
+    FailureReason::Budget,
+    FailureReason::NoAction,
+];
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn schedules() {
+        assert_eq!(Schedule::Indicator.beta(0), 1.0);
+        assert_eq!(Schedule::Indicator.beta(3), 0.0);
+        assert_eq!(Schedule::Exponential { p: 0.5 }.beta(2), 0.25);
+        assert_eq!(Schedule::Linear { rounds: 4 }.beta(1), 0.75);
+        assert_eq!(Schedule::Linear { rounds: 4 }.beta(9), 0.0);
+        assert!(Schedule::Constant { beta: 1.5 }
+            .validate()
+            .unwrap_err()
+            .contains("schedule.beta = 1.5"));
+        let f = |r: usize| 1.0 / (1.0 + r as f64);
+        assert_eq!(BetaSchedule::beta(&f, 1), 0.5);
+    }
+}
