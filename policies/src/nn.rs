@@ -304,7 +304,9 @@ impl NetLearner {
         init: Option<&NetModel>,
     ) -> Result<NetModel, LearnError> {
         let t = &self.train;
-        if t.epochs == 0 || t.batch_size == 0 || !(t.learning_rate > 0.0) || !(t.weight_decay >= 0.0) {
+        let lr_ok = t.learning_rate > 0.0 && t.learning_rate.is_finite();
+        let wd_ok = t.weight_decay >= 0.0 && t.weight_decay.is_finite();
+        if t.epochs == 0 || t.batch_size == 0 || !lr_ok || !wd_ok {
             return Err(LearnError::HyperParameter {
                 name: "train",
                 value: format!("{t:?}"),
