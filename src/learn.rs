@@ -65,6 +65,46 @@ impl Dataset {
     pub fn labels(&self) -> impl Iterator<Item = usize> + '_ {
         self.y.iter().map(|&v| v as usize)
     }
+    /// The dataset as bytes: `dim`, `n_classes`, `len` (u64 LE), the features
+    /// (f64 LE, row-major) and the labels (u32 LE). Exact, for checkpoints.
+    pub fn to_bytes(&self) -> Vec<u8> {
+        let mut b = Vec::with_capacity(24 + self.x.len() * 8 + self.y.len() * 4);
+        for v in [self.dim, self.n_classes, self.y.len()] {
+            b.extend_from_slice(&(v as u64).to_le_bytes());
+        }
+        for v in &self.x {
+            b.extend_from_slice(&v.to_le_bytes());
+        }
+        for v in &self.y {
+            b.extend_from_slice(&v.to_le_bytes());
+        }
+        b
+    }
+
+    /// Read [`Dataset::to_bytes`]; `None` if the bytes are not a whole, consistent dataset.
+    pub fn from_bytes(b: &[u8]) -> Option<Dataset> {
+        let word = |i: usize| -> Option<usize> {
+            let s = b.get(i * 8..i * 8 + 8)?;
+            usize::try_from(u64::from_le_bytes(s.try_into().ok()?)).ok()
+        };
+        let (dim, n_classes, len) = (word(0)?, word(1)?, word(2)?);
+        let nx = len.checked_mul(dim)?;
+        if b.len() != 24 + nx.checked_mul(8)? + len.checked_mul(4)? {
+            return None;
+        }
+        let x: Vec<f64> = (0..nx)
+            .map(|i| f64::from_le_bytes(b[24 + 8 * i..32 + 8 * i].try_into().expect("8 bytes")))
+            .collect();
+        let o = 24 + 8 * nx;
+        let y: Vec<u32> = (0..len)
+            .map(|i| u32::from_le_bytes(b[o + 4 * i..o + 4 * i + 4].try_into().expect("4 bytes")))
+            .collect();
+        if y.iter().any(|&v| v as usize >= n_classes) {
+            return None;
+        }
+        Some(Dataset { dim, n_classes, x, y })
+    }
+
     /// Samples per class.
     pub fn class_counts(&self) -> Vec<usize> {
         let mut c = vec![0; self.n_classes];
@@ -172,5 +212,8 @@ mod tests {
         assert_eq!(d.row(1), &[3.0, 4.0]);
         assert_eq!(d.class_counts(), vec![1, 0, 1]);
         assert_eq!(argmax(&[0.0, 2.0, 2.0]), 1);
+        let b = d.to_bytes();
+        assert_eq!(Dataset::from_bytes(&b).unwrap(), d);
+        assert!(Dataset::from_bytes(&b[..b.len() - 1]).is_none());
     }
 }

@@ -14,3 +14,6 @@ pub use decoders::{Decoder, DecoderKind, Decoding, LearnedPolicy};
 pub use svm::{SvmConfig, SvmLearner, SvmModel};
 pub mod linear;
 pub mod nn;
+pub mod registry;
+
+pub use registry::{load_model, LearnerSpec};

@@ -93,6 +93,23 @@ impl Default for RunConfig {
     }
 }
 
+/// Deserialize TOML, with one-line errors naming the line, column and text.
+pub fn from_toml<T: serde::de::DeserializeOwned>(text: &str, origin: &str) -> Result<T, ConfigError> {
+    toml::from_str(text).map_err(|e| {
+        let at = e.span().map_or(String::new(), |s| {
+            let before = &text[..s.start.min(text.len())];
+            let line = before.matches('\n').count() + 1;
+            let col = before.len() - before.rfind('\n').map_or(0, |i| i + 1) + 1;
+            let src = text.lines().nth(line - 1).unwrap_or("").trim();
+            format!(" at line {line}, column {col} (`{src}`)")
+        });
+        ConfigError(format!(
+            "{origin}: TOML error{at}: {}",
+            e.message().trim_end().replace('\n', " ")
+        ))
+    })
+}
+
 /// The agent names a table may list.
 pub const AGENT_NAMES: [&str; 4] = ["MC", "BE", "B8", "HP"];
 

@@ -8,6 +8,7 @@
 //! | `episode` | play one episode and write its JSON-lines trace |
 //! | `demos` | export the demonstration datasets (libsvm or CSV) |
 //! | `render` | draw the board, the hidden structure and the inverse-distance map (PNG + SVG) |
+//! | `dagger` | the DAgger loop over learners and seeds, with behaviour cloning as the baseline; learning curves |
 //! | `bench` | measure env steps, per-step cost by board size, SVM fits and the default table |
 //!
 //! Exit codes: 0 success, 2 bad input (config, argument, file), 1 anything else.
@@ -15,9 +16,11 @@
 pub mod bench;
 pub mod canvas;
 pub mod config;
+pub mod dagger;
 pub mod demos;
 pub mod episode;
 pub mod mine;
+pub mod plot;
 pub mod progress;
 pub mod render;
 pub mod table;
@@ -43,8 +46,8 @@ impl std::error::Error for UsageError {}
 
 /// Imitation learning of search policies under partial observability.
 ///
-/// With no command, runs `table` on the embedded default config and writes
-/// to runs/out/default/.
+/// With no command, runs `table` on the embedded default config (writing
+/// runs/out/default/), then the default DAgger comparison (runs/out/dagger/).
 #[derive(Parser, Debug)]
 #[command(name = "hypodagger", version, about, long_about = None)]
 struct Cli {
@@ -66,6 +69,28 @@ enum Cmd {
         /// Output folder; default: runs/out/<config name>/.
         #[arg(long)]
         out: Option<PathBuf>,
+    },
+    /// Run DAgger (Ross et al. 2011) for every learner and seed of a config,
+    /// with behaviour cloning on the same number of expert labels as the
+    /// baseline. Writes curve.csv/json/svg/png, timing.csv, models/ and a
+    /// checkpoint per round.
+    Dagger {
+        /// DAgger config (TOML); default: the embedded runs/configs/dagger.toml.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Run folder; default: runs/out/<config name>/.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Continue the run in --out from its checkpoints (same config only).
+        #[arg(long)]
+        resume: bool,
+        /// Runs in parallel (learner x seed); default: the number of cores.
+        /// Results do not depend on it.
+        #[arg(long)]
+        threads: Option<usize>,
+        /// Stop every run after this round, as if interrupted (for testing --resume).
+        #[arg(long, hide = true)]
+        stop_after: Option<usize>,
     },
     /// Play one episode and write its trace as JSON lines.
     Episode {
@@ -157,7 +182,17 @@ where
 fn dispatch(cli: Cli) -> anyhow::Result<()> {
     let progress = Progress::new(cli.quiet);
     match cli.cmd {
-        None => table_cmd(&None, &None, progress),
+        None => {
+            table_cmd(&None, &None, progress)?;
+            dagger_cmd(&None, &None, false, None, None, progress)
+        }
+        Some(Cmd::Dagger {
+            config,
+            out,
+            resume,
+            threads,
+            stop_after,
+        }) => dagger_cmd(&config, &out, resume, threads, stop_after, progress),
         Some(Cmd::Table { config, out }) => table_cmd(&config, &out, progress),
         Some(Cmd::Episode {
             agent,
@@ -213,6 +248,52 @@ fn table_cmd(config: &Option<PathBuf>, out: &Option<PathBuf>, progress: Progress
         dir.display(),
         t0.elapsed().as_secs_f64()
     )?;
+    Ok(())
+}
+
+fn dagger_cmd(
+    config: &Option<PathBuf>,
+    out: &Option<PathBuf>,
+    resume: bool,
+    threads: Option<usize>,
+    stop_after: Option<usize>,
+    progress: Progress,
+) -> anyhow::Result<()> {
+    let cfg = match config {
+        None => dagger::DaggerConfig::default_config(),
+        Some(p) => dagger::DaggerConfig::load(p).map_err(|e| UsageError(e.0))?,
+    };
+    if threads == Some(0) {
+        return Err(UsageError("--threads 0: give at least 1".into()).into());
+    }
+    let threads = threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let dir = out
+        .clone()
+        .unwrap_or_else(|| Path::new("runs/out").join(&cfg.name));
+    let opts = dagger::Options {
+        out: dir,
+        resume,
+        threads,
+        stop_after,
+    };
+    let t0 = std::time::Instant::now();
+    let o = dagger::run(&cfg, &opts, &progress)?;
+    let mut stdout = std::io::stdout().lock();
+    if o.stopped {
+        writeln!(
+            stdout,
+            "stopped after round {}; continue with --resume --out {}",
+            stop_after.unwrap_or(0),
+            o.dir.display()
+        )?;
+    } else {
+        write!(stdout, "{}", dagger::summary_text(&o))?;
+        writeln!(
+            stdout,
+            "dagger: {:.1}s on {threads} threads",
+            t0.elapsed().as_secs_f64()
+        )?;
+    }
     Ok(())
 }
 

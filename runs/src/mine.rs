@@ -193,33 +193,39 @@ pub struct TrialSpec {
 /// distinct random safe start cells (fewer if the board has fewer), all drawn
 /// from the `eval` streams of the base seed.
 pub fn protocol(cfg: &RunConfig, env: &Minesweeper) -> Vec<TrialSpec> {
+    trials(env, cfg.seed, cfg.protocol.poses, cfg.protocol.starts, "eval")
+}
+
+/// `poses` distinct random poses x `starts` distinct safe starts, from the
+/// streams `<stream>-poses` and `<stream>-starts` of `seed`.
+pub fn trials(env: &Minesweeper, seed: u64, poses: usize, starts: usize, stream: &str) -> Vec<TrialSpec> {
     let table = env.table();
-    let mut rng = StdRng::seed_from_u64(derive(cfg.seed, "eval-poses", 0));
-    let mut poses: Vec<usize> = Vec::new();
-    let n_poses = cfg.protocol.poses.min(table.len());
-    while poses.len() < n_poses {
+    let mut rng = StdRng::seed_from_u64(derive(seed, &format!("{stream}-poses"), 0));
+    let mut chosen: Vec<usize> = Vec::new();
+    let n_poses = poses.min(table.len());
+    while chosen.len() < n_poses {
         let p = rng.random_range(0..table.len());
-        if !poses.contains(&p) {
-            poses.push(p);
+        if !chosen.contains(&p) {
+            chosen.push(p);
         }
     }
-    let mut trials = Vec::new();
-    for (pi, &pose_id) in poses.iter().enumerate() {
+    let mut out = Vec::new();
+    for (pi, &pose_id) in chosen.iter().enumerate() {
         let fp = table.footprint(pose_id);
         let safe: Vec<u32> = (0..(table.rows() * table.cols()) as u32)
             .filter(|i| fp.binary_search(i).is_err())
             .collect();
-        let mut rng = StdRng::seed_from_u64(derive(cfg.seed, "eval-starts", pi as u64));
-        let mut starts: Vec<u32> = Vec::new();
-        while starts.len() < cfg.protocol.starts.min(safe.len()) {
+        let mut rng = StdRng::seed_from_u64(derive(seed, &format!("{stream}-starts"), pi as u64));
+        let mut picked: Vec<u32> = Vec::new();
+        while picked.len() < starts.min(safe.len()) {
             let s = safe[rng.random_range(0..safe.len())];
-            if !starts.contains(&s) {
-                starts.push(s);
+            if !picked.contains(&s) {
+                picked.push(s);
             }
         }
-        for (si, &s) in starts.iter().enumerate() {
+        for (si, &s) in picked.iter().enumerate() {
             let start = Cell::new(s as usize / table.cols(), s as usize % table.cols());
-            trials.push(TrialSpec {
+            out.push(TrialSpec {
                 pose_index: pi,
                 start_index: si,
                 pose_id,
@@ -227,7 +233,21 @@ pub fn protocol(cfg: &RunConfig, env: &Minesweeper) -> Vec<TrialSpec> {
             });
         }
     }
-    trials
+    out
+}
+
+/// A list of trials as a DAgger evaluation protocol.
+pub struct MineProtocol(pub Vec<TrialSpec>);
+
+impl hypodagger::dagger::Protocol<Minesweeper> for MineProtocol {
+    fn len(&self) -> usize {
+        self.0.len()
+    }
+    fn start(&self, env: &mut Minesweeper, i: usize) {
+        let t = &self.0[i];
+        env.reset_to(t.pose_id, t.start)
+            .expect("protocol starts are safe");
+    }
 }
 
 /// One action of a trial, as written to traces.

@@ -51,7 +51,7 @@ impl Progress {
         }
         let pb = ProgressBar::new(len);
         pb.set_style(
-            ProgressStyle::with_template("{msg:>16} [{bar:40}] {pos}/{len} {elapsed_precise} eta {eta}")
+            ProgressStyle::with_template("[{bar:30}] {pos}/{len} {elapsed_precise} eta {eta} {msg}")
                 .expect("valid template")
                 .progress_chars("=> "),
         );
@@ -79,6 +79,15 @@ impl Bar {
             pb.set_position(pos);
         }
     }
+    /// A status message: the bar's text on a terminal, a line otherwise.
+    pub fn message(&self, msg: &str) {
+        if let Some(pb) = &self.pb {
+            pb.set_message(msg.to_string());
+        } else if self.plain {
+            eprintln!("[hypodagger] {msg}");
+        }
+    }
+
     pub fn finish(&self) {
         if let Some(pb) = &self.pb {
             pb.finish_and_clear();

@@ -1,0 +1,190 @@
+//! Learners by name, for configs: `model = { type = "svm", c = 1.0 }`, and
+//! loading any saved model back.
+
+use crate::linear::{
+    CrammerSingerConfig, CrammerSingerLearner, LinearModel, LogisticConfig, LogisticLearner,
+};
+use crate::nn::{Arch, NetLearner, NetModel, TrainConfig};
+use crate::svm::{SvmConfig, SvmLearner, SvmModel};
+use hypodagger::features::TemplateFeaturizer;
+use hypodagger::{LearnError, Learner, Model};
+use serde::{Deserialize, Serialize};
+
+/// The learner type names a config may use.
+pub const LEARNER_TYPES: [&str; 5] = ["svm", "crammer-singer", "logistic", "mlp", "cnn"];
+
+/// An MLP over the template.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MlpSpec {
+    pub hidden: Vec<usize>,
+    pub epochs: usize,
+    pub batch_size: usize,
+    pub learning_rate: f64,
+    pub weight_decay: f64,
+}
+
+impl Default for MlpSpec {
+    fn default() -> Self {
+        let t = TrainConfig::default();
+        MlpSpec {
+            hidden: vec![64, 64],
+            epochs: t.epochs,
+            batch_size: t.batch_size,
+            learning_rate: t.learning_rate,
+            weight_decay: t.weight_decay,
+        }
+    }
+}
+
+/// A CNN over a larger multi-channel window (set `features.size`, and the
+/// channels with `features.mine_probability` / `features.opened`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CnnSpec {
+    pub conv: Vec<usize>,
+    pub hidden: usize,
+    pub epochs: usize,
+    pub batch_size: usize,
+    pub learning_rate: f64,
+    pub weight_decay: f64,
+}
+
+impl Default for CnnSpec {
+    fn default() -> Self {
+        let t = TrainConfig::default();
+        CnnSpec {
+            conv: vec![8, 16],
+            hidden: 64,
+            epochs: 20,
+            batch_size: t.batch_size,
+            learning_rate: t.learning_rate,
+            weight_decay: t.weight_decay,
+        }
+    }
+}
+
+/// A learner and its hyper-parameters, as written in a config.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "type", rename_all = "kebab-case")]
+pub enum LearnerSpec {
+    /// Kernel (SMO) or linear (DCD) SVM, binary or one-vs-all.
+    Svm(SvmConfig),
+    /// Crammer–Singer multiclass linear SVM.
+    CrammerSinger(CrammerSingerConfig),
+    /// Multinomial logistic regression.
+    Logistic(LogisticConfig),
+    Mlp(MlpSpec),
+    Cnn(CnnSpec),
+}
+
+impl LearnerSpec {
+    pub fn type_name(&self) -> &'static str {
+        match self {
+            LearnerSpec::Svm(_) => "svm",
+            LearnerSpec::CrammerSinger(_) => "crammer-singer",
+            LearnerSpec::Logistic(_) => "logistic",
+            LearnerSpec::Mlp(_) => "mlp",
+            LearnerSpec::Cnn(_) => "cnn",
+        }
+    }
+
+    /// Build the learner for features of `featurizer`'s shape.
+    pub fn build(&self, featurizer: &TemplateFeaturizer) -> Result<Box<dyn Learner>, LearnError> {
+        Ok(match self {
+            LearnerSpec::Svm(c) => {
+                c.validate()?;
+                Box::new(SvmLearner::new(c.clone()))
+            }
+            LearnerSpec::CrammerSinger(c) => Box::new(CrammerSingerLearner { config: c.clone() }),
+            LearnerSpec::Logistic(c) => Box::new(LogisticLearner { config: c.clone() }),
+            LearnerSpec::Mlp(m) => Box::new(NetLearner {
+                arch: Arch::Mlp {
+                    dim: 0,
+                    hidden: m.hidden.clone(),
+                    classes: 0,
+                },
+                train: TrainConfig {
+                    epochs: m.epochs,
+                    batch_size: m.batch_size,
+                    learning_rate: m.learning_rate,
+                    weight_decay: m.weight_decay,
+                },
+            }),
+            LearnerSpec::Cnn(c) => Box::new(NetLearner {
+                arch: Arch::Cnn {
+                    channels: featurizer.channels(),
+                    size: featurizer.size,
+                    conv: c.conv.clone(),
+                    hidden: c.hidden,
+                    classes: 0,
+                },
+                train: TrainConfig {
+                    epochs: c.epochs,
+                    batch_size: c.batch_size,
+                    learning_rate: c.learning_rate,
+                    weight_decay: c.weight_decay,
+                },
+            }),
+        })
+    }
+}
+
+/// Load any model saved by [`Model::to_bytes`]: the JSON models (SVMs,
+/// logistic, Crammer–Singer) or a safetensors net.
+pub fn load_model(bytes: &[u8]) -> Result<Box<dyn Model>, LearnError> {
+    if bytes.first() == Some(&b'{') {
+        let text = std::str::from_utf8(bytes).map_err(|e| LearnError::Format(e.to_string()))?;
+        let v: serde_json::Value =
+            serde_json::from_str(text).map_err(|e| LearnError::Format(e.to_string()))?;
+        if v.get("machines").is_some() {
+            Ok(Box::new(SvmModel::from_json(text)?))
+        } else {
+            Ok(Box::new(LinearModel::from_json(text)?))
+        }
+    } else {
+        Ok(Box::new(NetModel::from_safetensors(bytes)?))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use hypodagger::Dataset;
+
+    #[test]
+    fn specs_parse_build_and_models_reload() {
+        let mut d = Dataset::new(9, 8);
+        for i in 0..80 {
+            let x: Vec<f64> = (0..9).map(|j| ((i * 5 + j * 7) % 13) as f64 / 12.0).collect();
+            d.push(&x, i % 8);
+        }
+        let feat = TemplateFeaturizer::default();
+        for text in [
+            r#"type = "svm""#,
+            r#"type = "svm"
+               solver = "linear""#,
+            r#"type = "crammer-singer""#,
+            r#"type = "logistic""#,
+            r#"type = "mlp"
+               hidden = [8]
+               epochs = 2"#,
+        ] {
+            let spec: LearnerSpec = toml::from_str(text).unwrap();
+            let m = spec.build(&feat).unwrap().fit(&d, 3).unwrap();
+            let back = load_model(&m.to_bytes().unwrap()).unwrap();
+            let (mut a, mut b) = ([0.0; 8], [0.0; 8]);
+            m.scores(d.row(5), &mut a);
+            back.scores(d.row(5), &mut b);
+            assert_eq!(a, b, "{text}");
+        }
+        let e = toml::from_str::<LearnerSpec>(r#"type = "forest""#)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("forest"), "{e}");
+        let e = toml::from_str::<LearnerSpec>("type = \"mlp\"\nhiden = [3]")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("hiden"), "{e}");
+    }
+}

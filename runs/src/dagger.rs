@@ -1,0 +1,908 @@
+//! `hypodagger dagger`: the DAgger loop over one or more learners and seeds,
+//! against behaviour cloning on the same number of expert labels, with
+//! per-round checkpoints, `--resume`, learning curves (CSV, JSON, SVG, PNG)
+//! and the selected models.
+//!
+//! Run folder:
+//!
+//! | file | what |
+//! |---|---|
+//! | `config.toml` | the resolved config (`--resume` checks it) |
+//! | `curve.csv`, `curve.json` | one row per learner, method (`dagger`/`bc`), seed and round; byte-reproducible |
+//! | `curve.svg`, `curve.png` | success rate and mean actions against round and against expert labels |
+//! | `timing.csv` | fit seconds per round (wall time, so not reproducible) |
+//! | `models/` | the selected model of each learner and seed |
+//! | `checkpoints/` | one file per learner, seed and method, rewritten atomically each round |
+
+use crate::config::{ConfigError, ProtocolConfig};
+use crate::mine::{self, MineProtocol};
+use crate::plot::{self, Figure, Panel, Series};
+use crate::progress::Progress;
+use crate::UsageError;
+use hypodagger::dagger::{
+    expert_states, Dagger, DaggerSettings, DaggerState, RoundMetrics, Schedule, Selection,
+};
+use hypodagger::features::TemplateFeaturizer;
+use hypodagger::io::write_atomic;
+use hypodagger::seed::derive;
+use hypodagger::stats::mean_ci;
+use hypodagger::{Dataset, Learner, Model};
+use hypodagger_envs::minesweeper::{MineActions, MineState, Minesweeper, MinesweeperConfig};
+use hypodagger_experts::minesweeper as experts;
+use hypodagger_policies::{load_model, Decoder, DecoderKind, Decoding, LearnerSpec};
+use serde::{Deserialize, Serialize};
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Mutex;
+
+/// The embedded default (`runs/configs/dagger.toml`).
+pub const DEFAULT_TOML: &str = include_str!("../configs/dagger.toml");
+
+/// The `[dagger]` table.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LoopConfig {
+    pub rounds: usize,
+    pub episodes_per_round: usize,
+    pub schedule: Schedule,
+    pub label_budget: Option<usize>,
+    pub warm_start: bool,
+    pub selection: Selection,
+    pub baseline: bool,
+    pub be_negatives: usize,
+}
+
+impl Default for LoopConfig {
+    fn default() -> Self {
+        LoopConfig {
+            rounds: 8,
+            episodes_per_round: 10,
+            schedule: Schedule::Indicator,
+            label_budget: None,
+            warm_start: false,
+            selection: Selection::BestValidation,
+            baseline: true,
+            be_negatives: 8,
+        }
+    }
+}
+
+/// One learner of a run: a name, a decoder, a model and optionally its own features.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LearnerEntry {
+    pub name: String,
+    /// MC, BE or B8.
+    pub decoder: String,
+    pub model: LearnerSpec,
+    /// Features for this learner (default: the run's `[features]`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub features: Option<TemplateFeaturizer>,
+}
+
+/// A DAgger run config.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DaggerConfig {
+    pub name: String,
+    pub env: String,
+    pub seed: u64,
+    pub seeds: Vec<u64>,
+    pub expert: String,
+    pub heldout_episodes: usize,
+    #[serde(default)]
+    pub board: MinesweeperConfig,
+    #[serde(default)]
+    pub features: TemplateFeaturizer,
+    #[serde(default)]
+    pub dagger: LoopConfig,
+    #[serde(default)]
+    pub protocol: ProtocolConfig,
+    #[serde(default = "default_validation")]
+    pub validation: ProtocolConfig,
+    pub learners: Vec<LearnerEntry>,
+}
+
+fn default_validation() -> ProtocolConfig {
+    ProtocolConfig { poses: 10, starts: 5 }
+}
+
+impl DaggerConfig {
+    pub fn default_config() -> DaggerConfig {
+        DaggerConfig::parse(DEFAULT_TOML, "the embedded default DAgger config")
+            .expect("the embedded default is valid")
+    }
+
+    pub fn parse(text: &str, origin: &str) -> Result<DaggerConfig, ConfigError> {
+        let cfg: DaggerConfig = crate::config::from_toml(text, origin)?;
+        cfg.validate()
+            .map_err(|m| ConfigError(format!("{origin}: {m}")))?;
+        Ok(cfg)
+    }
+
+    pub fn load(path: &Path) -> Result<DaggerConfig, ConfigError> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| ConfigError(format!("cannot read config {}: {e}", path.display())))?;
+        DaggerConfig::parse(&text, &format!("config {}", path.display()))
+    }
+
+    pub fn validate(&self) -> Result<(), String> {
+        if self.env != "minesweeper" {
+            return Err(format!(
+                "env = {:?}: unknown environment; known: minesweeper",
+                self.env
+            ));
+        }
+        self.board.validate()?;
+        self.features.validate()?;
+        if !experts::EXPERT_NAMES.contains(&self.expert.as_str()) {
+            return Err(format!(
+                "expert = {:?} is not an expert; known: {}",
+                self.expert,
+                experts::EXPERT_NAMES.join(", ")
+            ));
+        }
+        if self.seeds.is_empty() {
+            return Err("seeds = []: give at least one seed".into());
+        }
+        let mut s = self.seeds.clone();
+        s.sort_unstable();
+        s.dedup();
+        if s.len() != self.seeds.len() {
+            return Err(format!("seeds = {:?}: repeated seeds", self.seeds));
+        }
+        let d = &self.dagger;
+        if d.rounds == 0 {
+            return Err("dagger.rounds = 0: run at least one round".into());
+        }
+        if d.episodes_per_round == 0 {
+            return Err("dagger.episodes_per_round = 0: roll in at least one episode per round".into());
+        }
+        if d.label_budget == Some(0) {
+            return Err("dagger.label_budget = 0: allow at least one label (or leave it out)".into());
+        }
+        d.schedule.validate().map_err(|e| format!("dagger.{e}"))?;
+        for (what, p) in [("protocol", &self.protocol), ("validation", &self.validation)] {
+            if p.poses == 0 || p.starts == 0 {
+                return Err(format!(
+                    "{what}.poses x {what}.starts = {} x {}: needs at least one trial",
+                    p.poses, p.starts
+                ));
+            }
+        }
+        if self.learners.is_empty() {
+            return Err("learners is empty: add at least one [[learners]] entry".into());
+        }
+        for (i, l) in self.learners.iter().enumerate() {
+            if l.name.is_empty()
+                || !l
+                    .name
+                    .chars()
+                    .all(|c| c.is_ascii_alphanumeric() || "-_.".contains(c))
+            {
+                return Err(format!(
+                    "learners[{i}].name = {:?}: use letters, digits, '-', '_' or '.'",
+                    l.name
+                ));
+            }
+            if self.learners[..i].iter().any(|o| o.name == l.name) {
+                return Err(format!("learners[{i}].name = {:?} is used twice", l.name));
+            }
+            if DecoderKind::parse(&l.decoder).is_none() {
+                return Err(format!(
+                    "learners[{i}].decoder = {:?}: not a decoder; known: MC, BE, B8",
+                    l.decoder
+                ));
+            }
+            if let Some(f) = &l.features {
+                f.validate().map_err(|e| format!("learners[{i}].{e}"))?;
+            }
+            l.model
+                .build(self.featurizer(l))
+                .map_err(|e| format!("learners[{i}].model: {e}"))?;
+        }
+        Ok(())
+    }
+
+    pub fn featurizer<'a>(&'a self, l: &'a LearnerEntry) -> &'a TemplateFeaturizer {
+        l.features.as_ref().unwrap_or(&self.features)
+    }
+
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).expect("configs serialise")
+    }
+}
+
+/// Which roll-in a curve row belongs to.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Method {
+    Dagger,
+    /// Behaviour cloning on the same number of labels.
+    Bc,
+}
+
+impl Method {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Method::Dagger => "dagger",
+            Method::Bc => "bc",
+        }
+    }
+}
+
+/// One learner's run on one seed with one method.
+#[derive(Serialize)]
+pub struct RunResult {
+    pub learner: String,
+    pub method: Method,
+    pub seed: u64,
+    pub curve: Vec<RoundMetrics>,
+    pub selected_round: usize,
+    #[serde(skip)]
+    pub fit_seconds: Vec<f64>,
+    #[serde(skip)]
+    pub selected_model: Option<Box<dyn Model>>,
+}
+
+/// Shared, precomputed pieces.
+struct Shared {
+    eval: MineProtocol,
+    validation: MineProtocol,
+    heldout: Vec<(MineState, hypodagger::grid::Cell)>,
+}
+
+// ---- checkpoints -----------------------------------------------------------
+
+const MAGIC: &[u8] = b"HYPODAGGER-CHECKPOINT 1\n";
+
+#[derive(Serialize, Deserialize)]
+struct CkptHeader {
+    config_digest: u64,
+    learner: String,
+    method: Method,
+    seed: u64,
+    next_round: usize,
+    labels_total: usize,
+    exhausted: bool,
+    curve: Vec<RoundMetrics>,
+    fit_seconds: Vec<f64>,
+    best_round: Option<usize>,
+    data_len: usize,
+    model_len: usize,
+    best_len: usize,
+    checksum: u64,
+}
+
+fn fnv(bytes: &[u8]) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for &b in bytes {
+        h ^= u64::from(b);
+        h = h.wrapping_mul(0x0100_0000_01b3);
+    }
+    h
+}
+
+fn ckpt_path(dir: &Path, learner: &str, seed: u64, method: Method) -> PathBuf {
+    dir.join("checkpoints")
+        .join(learner)
+        .join(format!("seed{seed}-{}.ckpt", method.as_str()))
+}
+
+fn save_ckpt(
+    path: &Path,
+    digest: u64,
+    learner: &str,
+    method: Method,
+    seed: u64,
+    st: &DaggerState,
+    fits: &[f64],
+) -> anyhow::Result<()> {
+    let data = st.data.to_bytes();
+    let model = st
+        .model
+        .as_ref()
+        .map(|m| m.to_bytes())
+        .transpose()?
+        .unwrap_or_default();
+    let best = st
+        .best
+        .as_ref()
+        .map(|(_, m)| m.to_bytes())
+        .transpose()?
+        .unwrap_or_default();
+    let mut body = Vec::with_capacity(data.len() + model.len() + best.len());
+    body.extend_from_slice(&data);
+    body.extend_from_slice(&model);
+    body.extend_from_slice(&best);
+    let h = CkptHeader {
+        config_digest: digest,
+        learner: learner.into(),
+        method,
+        seed,
+        next_round: st.next_round,
+        labels_total: st.labels_total,
+        exhausted: st.exhausted,
+        curve: st.curve.clone(),
+        fit_seconds: fits.to_vec(),
+        best_round: st.best.as_ref().map(|b| b.0),
+        data_len: data.len(),
+        model_len: model.len(),
+        best_len: best.len(),
+        checksum: fnv(&body),
+    };
+    let mut out = MAGIC.to_vec();
+    out.extend_from_slice(serde_json::to_string(&h)?.as_bytes());
+    out.push(b'\n');
+    out.extend_from_slice(&body);
+    write_atomic(path, &out)?;
+    Ok(())
+}
+
+fn load_ckpt(path: &Path, digest: u64) -> Result<Option<(DaggerState, Vec<f64>)>, UsageError> {
+    let bytes = match std::fs::read(path) {
+        Ok(b) => b,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+        Err(e) => {
+            return Err(UsageError(format!(
+                "cannot read checkpoint {}: {e}",
+                path.display()
+            )))
+        }
+    };
+    let bad = |why: &str| {
+        UsageError(format!(
+            "checkpoint {} is corrupt or truncated ({why}); delete it to redo that run",
+            path.display()
+        ))
+    };
+    let rest = bytes
+        .strip_prefix(MAGIC)
+        .ok_or_else(|| bad("not a hypodagger checkpoint"))?;
+    let nl = rest
+        .iter()
+        .position(|&b| b == b'\n')
+        .ok_or_else(|| bad("no header"))?;
+    let h: CkptHeader = serde_json::from_slice(&rest[..nl]).map_err(|e| bad(&format!("header: {e}")))?;
+    let body = &rest[nl + 1..];
+    if body.len() != h.data_len + h.model_len + h.best_len || fnv(body) != h.checksum {
+        return Err(bad("length or checksum mismatch"));
+    }
+    if h.config_digest != digest {
+        return Err(UsageError(format!(
+            "checkpoint {} was written by a different config",
+            path.display()
+        )));
+    }
+    let data = Dataset::from_bytes(&body[..h.data_len]).ok_or_else(|| bad("dataset"))?;
+    let load = |b: &[u8]| -> Result<Option<Box<dyn Model>>, UsageError> {
+        if b.is_empty() {
+            Ok(None)
+        } else {
+            load_model(b).map(Some).map_err(|e| bad(&format!("model: {e}")))
+        }
+    };
+    let model = load(&body[h.data_len..h.data_len + h.model_len])?;
+    let best = load(&body[h.data_len + h.model_len..])?;
+    let best = match (h.best_round, best) {
+        (Some(r), Some(m)) => Some((r, m)),
+        (None, None) => None,
+        _ => return Err(bad("selected model")),
+    };
+    if h.curve.len() != h.next_round || h.fit_seconds.len() != h.next_round {
+        return Err(bad("curve length"));
+    }
+    let st = DaggerState {
+        next_round: h.next_round,
+        data,
+        model,
+        best,
+        curve: h.curve,
+        labels_total: h.labels_total,
+        exhausted: h.exhausted,
+    };
+    Ok(Some((st, h.fit_seconds)))
+}
+
+// ---- one job -----------------------------------------------------------------
+
+struct JobCtx<'a> {
+    cfg: &'a DaggerConfig,
+    shared: &'a Shared,
+    dir: &'a Path,
+    digest: u64,
+    stop_after: Option<usize>,
+}
+
+/// A job's result: its runs, `None` if stopped early, or the error.
+type JobOutcome = anyhow::Result<Option<Vec<RunResult>>>;
+
+/// Run (or resume) one learner on one seed: DAgger, then the BC baseline.
+/// Returns `None` if it stopped early (`--stop-after`).
+fn run_job(
+    ctx: &JobCtx,
+    li: usize,
+    seed: u64,
+    on_round: &dyn Fn(&str),
+) -> anyhow::Result<Option<Vec<RunResult>>> {
+    let cfg = ctx.cfg;
+    let entry = &cfg.learners[li];
+    let feat = cfg.featurizer(entry).clone();
+    let kind = DecoderKind::parse(&entry.decoder).expect("validated decoder");
+    let decoding = Decoding {
+        space: MineActions::new(feat.clone()),
+        decoder: Decoder {
+            kind,
+            extra_negatives: if kind == DecoderKind::Be {
+                cfg.dagger.be_negatives
+            } else {
+                0
+            },
+        },
+    };
+    let learner: Box<dyn Learner> = entry.model.build(&feat)?;
+    let run_seed = derive(cfg.seed, "dagger-seed", seed);
+    let mut env = Minesweeper::new(cfg.board.clone())?;
+    let mut expert = experts::by_name(&cfg.expert, derive(run_seed, "expert", 0)).expect("validated expert");
+    let mut out = Vec::new();
+    let mut targets: Vec<usize> = Vec::new();
+    let methods: &[Method] = if cfg.dagger.baseline {
+        &[Method::Dagger, Method::Bc]
+    } else {
+        &[Method::Dagger]
+    };
+    for &method in methods {
+        let bc_schedule = Schedule::Constant { beta: 1.0 };
+        let schedule = if method == Method::Bc {
+            &bc_schedule
+        } else {
+            &cfg.dagger.schedule
+        };
+        let settings = DaggerSettings {
+            rounds: if method == Method::Bc {
+                targets.len()
+            } else {
+                cfg.dagger.rounds
+            },
+            episodes_per_round: cfg.dagger.episodes_per_round,
+            label_budget: cfg.dagger.label_budget,
+            warm_start: cfg.dagger.warm_start && learner.supports_warm_start(),
+            selection: cfg.dagger.selection,
+            seed: run_seed,
+        };
+        let path = ckpt_path(ctx.dir, &entry.name, seed, method);
+        let (mut state, mut fits) = match load_ckpt(&path, ctx.digest)? {
+            Some(s) => s,
+            None => (
+                DaggerState::new(hypodagger::dagger::Decode::empty_dataset(&decoding)),
+                Vec::new(),
+            ),
+        };
+        let mut dagger = Dagger {
+            env: &mut env,
+            expert: expert.as_mut(),
+            decode: &decoding,
+            learner: learner.as_ref(),
+            schedule,
+            settings: &settings,
+            eval: &ctx.shared.eval,
+            validation: &ctx.shared.validation,
+            heldout: &ctx.shared.heldout,
+            label_targets: if method == Method::Bc {
+                Some(&targets)
+            } else {
+                None
+            },
+            stream: method.as_str(),
+        };
+        while !dagger.done(&state) {
+            if ctx.stop_after.is_some_and(|k| state.next_round > k) {
+                return Ok(None);
+            }
+            let m = dagger.round(&mut state)?;
+            fits.push(m.fit_seconds);
+            save_ckpt(&path, ctx.digest, &entry.name, method, seed, &state, &fits)?;
+            on_round(&format!(
+                "{} seed {seed} {} round {}/{}: success {:.2}, labels {}, {} samples, fit {:.2}s",
+                entry.name,
+                method.as_str(),
+                m.round + 1,
+                settings.rounds,
+                m.eval.success_rate,
+                m.labels_total,
+                m.dataset_size,
+                m.fit_seconds
+            ));
+        }
+        if method == Method::Dagger {
+            targets = state.curve.iter().map(|m| m.labels_total).collect();
+        }
+        let (selected_round, selected_model) = match state.best.take() {
+            Some((r, m)) => (r, Some(m)),
+            None => (0, None),
+        };
+        out.push(RunResult {
+            learner: entry.name.clone(),
+            method,
+            seed,
+            curve: state.curve,
+            selected_round,
+            fit_seconds: fits,
+            selected_model,
+        });
+    }
+    Ok(Some(out))
+}
+
+// ---- outputs ---------------------------------------------------------------
+
+fn opt(x: Option<f64>) -> String {
+    x.map_or(String::new(), |v| format!("{v:.6}"))
+}
+
+/// `curve.csv`: one row per learner, method, seed and round.
+pub fn curve_csv(cfg: &DaggerConfig, runs: &[RunResult]) -> String {
+    let mut s = String::from(
+        "learner,decoder,model,method,seed,round,beta,labels,labels_total,episodes,dataset_size,success_rate,successes,trials,mean_actions,fail_mine,fail_budget,fail_no_action,agreement,val_success_rate,selected\n",
+    );
+    for r in runs {
+        let e = cfg
+            .learners
+            .iter()
+            .find(|l| l.name == r.learner)
+            .expect("run of a configured learner");
+        for m in &r.curve {
+            let f = |k: &str| m.eval.failures.get(k).copied().unwrap_or(0);
+            let _ = writeln!(
+                s,
+                "{},{},{},{},{},{},{:.6},{},{},{},{},{:.6},{},{},{},{},{},{},{:.6},{:.6},{}",
+                r.learner,
+                e.decoder,
+                e.model.type_name(),
+                r.method.as_str(),
+                r.seed,
+                m.round,
+                m.beta,
+                m.labels,
+                m.labels_total,
+                m.episodes,
+                m.dataset_size,
+                m.eval.success_rate,
+                m.eval.successes,
+                m.eval.trials,
+                opt(m.eval.mean_actions),
+                f("mine"),
+                f("budget"),
+                f("no-action"),
+                m.agreement,
+                m.validation.success_rate,
+                m.round == r.selected_round
+            );
+        }
+    }
+    s
+}
+
+/// Mean and 95% interval over seeds, per round, of `value`.
+fn band(
+    runs: &[&RunResult],
+    x: impl Fn(&RoundMetrics) -> f64,
+    value: impl Fn(&RoundMetrics) -> Option<f64>,
+) -> Vec<(f64, f64, f64, f64)> {
+    let rounds = runs.iter().map(|r| r.curve.len()).min().unwrap_or(0);
+    (0..rounds)
+        .map(|i| {
+            let xs: Vec<f64> = runs.iter().map(|r| x(&r.curve[i])).collect();
+            let vs: Vec<f64> = runs.iter().filter_map(|r| value(&r.curve[i])).collect();
+            let m = mean_ci(&vs);
+            let xm = xs.iter().sum::<f64>() / xs.len() as f64;
+            (xm, m.mean, m.mean - m.half_width, m.mean + m.half_width)
+        })
+        .collect()
+}
+
+/// The learning-curve figure.
+pub fn figure(cfg: &DaggerConfig, runs: &[RunResult]) -> Figure {
+    let mut panels = Vec::new();
+    type Metric = fn(&RoundMetrics) -> Option<f64>;
+    let metrics: [(&str, &str, Metric); 2] = [
+        ("success rate", "success rate", |m| Some(m.eval.success_rate)),
+        ("mean actions (successes)", "actions", |m| m.eval.mean_actions),
+    ];
+    type Axis = fn(&RoundMetrics) -> f64;
+    let axes: [(&str, Axis); 2] = [
+        ("round", |m| m.round as f64),
+        ("expert labels", |m| m.labels_total as f64),
+    ];
+    for (title, ylab, metric) in metrics {
+        for (xlab, axis) in axes {
+            let mut series = Vec::new();
+            for (li, l) in cfg.learners.iter().enumerate() {
+                for method in [Method::Dagger, Method::Bc] {
+                    let rs: Vec<&RunResult> = runs
+                        .iter()
+                        .filter(|r| r.learner == l.name && r.method == method)
+                        .collect();
+                    if rs.is_empty() {
+                        continue;
+                    }
+                    series.push(Series {
+                        name: format!(
+                            "{} {}",
+                            l.name,
+                            if method == Method::Dagger {
+                                "DAgger"
+                            } else {
+                                "BC (same labels)"
+                            }
+                        ),
+                        color: plot::palette(li),
+                        dashed: method == Method::Bc,
+                        points: band(&rs, axis, metric),
+                    });
+                }
+            }
+            panels.push(Panel {
+                title: format!("{title} vs {xlab}"),
+                x_label: xlab.into(),
+                y_label: ylab.into(),
+                series,
+            });
+        }
+    }
+    Figure {
+        title: format!(
+            "{}: {} on {} seeds (mean, 95% CI)",
+            cfg.name,
+            cfg.env,
+            cfg.seeds.len()
+        ),
+        columns: 2,
+        panels,
+    }
+}
+
+/// Per learner and method: the selected rounds' evaluation over seeds.
+#[derive(Clone, Debug, Serialize)]
+pub struct Summary {
+    pub learner: String,
+    pub method: Method,
+    pub seeds: usize,
+    pub success_rate: f64,
+    pub success_ci95: f64,
+    pub mean_actions: Option<f64>,
+    pub labels_total: f64,
+}
+
+pub fn summaries(cfg: &DaggerConfig, runs: &[RunResult]) -> Vec<Summary> {
+    let mut v = Vec::new();
+    for l in &cfg.learners {
+        for method in [Method::Dagger, Method::Bc] {
+            let rs: Vec<&RunResult> = runs
+                .iter()
+                .filter(|r| r.learner == l.name && r.method == method)
+                .collect();
+            if rs.is_empty() {
+                continue;
+            }
+            let sel: Vec<&RoundMetrics> = rs.iter().map(|r| &r.curve[r.selected_round]).collect();
+            let sr = mean_ci(&sel.iter().map(|m| m.eval.success_rate).collect::<Vec<_>>());
+            let acts: Vec<f64> = sel.iter().filter_map(|m| m.eval.mean_actions).collect();
+            v.push(Summary {
+                learner: l.name.clone(),
+                method,
+                seeds: rs.len(),
+                success_rate: sr.mean,
+                success_ci95: sr.half_width,
+                mean_actions: (!acts.is_empty()).then(|| acts.iter().sum::<f64>() / acts.len() as f64),
+                labels_total: rs
+                    .iter()
+                    .map(|r| r.curve.last().map_or(0, |m| m.labels_total) as f64)
+                    .sum::<f64>()
+                    / rs.len() as f64,
+            });
+        }
+    }
+    v
+}
+
+// ---- the command -----------------------------------------------------------
+
+/// Options of `hypodagger dagger`.
+pub struct Options {
+    pub out: PathBuf,
+    pub resume: bool,
+    pub threads: usize,
+    /// Stop every run after this round (simulates an interrupted run).
+    pub stop_after: Option<usize>,
+}
+
+/// What a finished run wrote.
+pub struct Outcome {
+    pub summaries: Vec<Summary>,
+    pub dir: PathBuf,
+    pub stopped: bool,
+}
+
+fn first_difference(a: &str, b: &str) -> String {
+    for (i, (x, y)) in a.lines().zip(b.lines()).enumerate() {
+        if x != y {
+            return format!("line {}: `{}` there, `{}` here", i + 1, x.trim(), y.trim());
+        }
+    }
+    "their lengths differ".into()
+}
+
+pub fn run(cfg: &DaggerConfig, opts: &Options, progress: &Progress) -> anyhow::Result<Outcome> {
+    let dir = &opts.out;
+    crate::check_out_dir(dir)?;
+    let toml_text = cfg.to_toml();
+    let digest = fnv(toml_text.as_bytes());
+    let saved = dir.join("config.toml");
+    if opts.resume {
+        let old = std::fs::read_to_string(&saved).map_err(|e| {
+            UsageError(format!(
+                "--resume {}: no run to resume there ({}: {e})",
+                dir.display(),
+                saved.display()
+            ))
+        })?;
+        if old != toml_text {
+            return Err(UsageError(format!(
+                "--resume {}: the run there was made by a different config ({}); resume with the same config or use another --out",
+                dir.display(),
+                first_difference(&old, &toml_text)
+            ))
+            .into());
+        }
+    } else if dir.join("checkpoints").exists() {
+        std::fs::remove_dir_all(dir.join("checkpoints"))?;
+    }
+    write_atomic(&saved, toml_text.as_bytes())?;
+
+    let env = Minesweeper::new(cfg.board.clone())?;
+    let mut env2 = env.clone();
+    let mut expert = experts::by_name(&cfg.expert, derive(cfg.seed, "heldout-expert", 0)).expect("validated");
+    let heldout_seeds: Vec<u64> = (0..cfg.heldout_episodes as u64)
+        .map(|i| derive(cfg.seed, "heldout", i))
+        .collect();
+    let shared = Shared {
+        eval: MineProtocol(mine::trials(
+            &env,
+            cfg.seed,
+            cfg.protocol.poses,
+            cfg.protocol.starts,
+            "eval",
+        )),
+        validation: MineProtocol(mine::trials(
+            &env,
+            cfg.seed,
+            cfg.validation.poses,
+            cfg.validation.starts,
+            "validation",
+        )),
+        heldout: expert_states(&mut env2, expert.as_mut(), &heldout_seeds),
+    };
+    let jobs: Vec<(usize, u64)> = (0..cfg.learners.len())
+        .flat_map(|li| cfg.seeds.iter().map(move |&s| (li, s)))
+        .collect();
+    let ctx = JobCtx {
+        cfg,
+        shared: &shared,
+        dir,
+        digest,
+        stop_after: opts.stop_after,
+    };
+    let results: Mutex<Vec<Option<JobOutcome>>> = Mutex::new((0..jobs.len()).map(|_| None).collect());
+    let next = AtomicUsize::new(0);
+    let per_job = cfg.dagger.rounds * if cfg.dagger.baseline { 2 } else { 1 };
+    let bar = progress.bar((jobs.len() * per_job) as u64, "dagger rounds");
+    let done = AtomicUsize::new(0);
+    let threads = opts.threads.clamp(1, jobs.len().max(1));
+    std::thread::scope(|sc| {
+        for _ in 0..threads {
+            sc.spawn(|| loop {
+                let j = next.fetch_add(1, Ordering::SeqCst);
+                if j >= jobs.len() {
+                    break;
+                }
+                let (li, seed) = jobs[j];
+                let on_round = |msg: &str| {
+                    let d = done.fetch_add(1, Ordering::SeqCst) + 1;
+                    bar.set(d as u64);
+                    bar.message(msg);
+                };
+                let r = run_job(&ctx, li, seed, &on_round);
+                results.lock().expect("no poisoned lock")[j] = Some(r);
+            });
+        }
+    });
+    bar.finish();
+    let mut runs = Vec::new();
+    let mut stopped = false;
+    for r in results.into_inner().expect("no poisoned lock") {
+        match r.expect("every job ran") {
+            Ok(Some(v)) => runs.extend(v),
+            Ok(None) => stopped = true,
+            Err(e) => return Err(e),
+        }
+    }
+    if stopped {
+        return Ok(Outcome {
+            summaries: Vec::new(),
+            dir: dir.clone(),
+            stopped: true,
+        });
+    }
+    write_outputs(cfg, &runs, dir)?;
+    Ok(Outcome {
+        summaries: summaries(cfg, &runs),
+        dir: dir.clone(),
+        stopped: false,
+    })
+}
+
+fn write_outputs(cfg: &DaggerConfig, runs: &[RunResult], dir: &Path) -> anyhow::Result<()> {
+    write_atomic(&dir.join("curve.csv"), curve_csv(cfg, runs).as_bytes())?;
+    let json = serde_json::json!({
+        "name": cfg.name,
+        "env": cfg.env,
+        "expert": cfg.expert,
+        "seeds": cfg.seeds,
+        "runs": runs,
+        "summary": summaries(cfg, runs),
+    });
+    write_atomic(
+        &dir.join("curve.json"),
+        serde_json::to_string_pretty(&json)?.as_bytes(),
+    )?;
+    let fig = figure(cfg, runs);
+    write_atomic(&dir.join("curve.svg"), plot::svg(&fig).as_bytes())?;
+    plot::png(&fig).save_png(&dir.join("curve.png"))?;
+    let mut t = String::from("learner,method,seed,round,fit_seconds\n");
+    for r in runs {
+        for (i, s) in r.fit_seconds.iter().enumerate() {
+            let _ = writeln!(t, "{},{},{},{},{:.4}", r.learner, r.method.as_str(), r.seed, i, s);
+        }
+    }
+    write_atomic(&dir.join("timing.csv"), t.as_bytes())?;
+    for r in runs.iter().filter(|r| r.method == Method::Dagger) {
+        if let Some(m) = &r.selected_model {
+            let p = dir
+                .join("models")
+                .join(format!("{}-seed{}.{}", r.learner, r.seed, m.file_extension()));
+            write_atomic(&p, &m.to_bytes()?)?;
+        }
+    }
+    Ok(())
+}
+
+/// A short table of the summaries, for stdout.
+pub fn summary_text(o: &Outcome) -> String {
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "{:<12} {:<7} {:>6} {:>22} {:>13} {:>8}",
+        "learner", "method", "seeds", "success (selected round)", "mean actions", "labels"
+    );
+    for x in &o.summaries {
+        let _ = writeln!(
+            s,
+            "{:<12} {:<7} {:>6} {:>15.3} ± {:<5.3} {:>13} {:>8.0}",
+            x.learner,
+            x.method.as_str(),
+            x.seeds,
+            x.success_rate,
+            x.success_ci95,
+            x.mean_actions.map_or("–".into(), |v| format!("{v:.2}")),
+            x.labels_total
+        );
+    }
+    let _ = writeln!(
+        s,
+        "wrote {0}/curve.csv, curve.json, curve.svg, curve.png, timing.csv, models/",
+        o.dir.display()
+    );
+    s
+}
