@@ -20,12 +20,10 @@ fn main() {
         std::process::exit(2)
     });
     let parse = |i: usize, d: f64| {
-        args.get(i)
-            .map_or(Ok(d), |s| s.parse::<f64>())
-            .unwrap_or_else(|e| {
-                eprintln!("argument {i} = {:?}: {e}", args[i]);
-                std::process::exit(2)
-            })
+        args.get(i).map_or(Ok(d), |s| s.parse::<f64>()).unwrap_or_else(|e| {
+            eprintln!("argument {i} = {:?}: {e}", args[i]);
+            std::process::exit(2)
+        })
     };
     let mut rows: Vec<(i64, Vec<f64>)> = Vec::new();
     let mut dim = 0;
@@ -76,9 +74,7 @@ fn main() {
         std::process::exit(2)
     });
     let secs = t.elapsed().as_secs_f64();
-    let correct = (0..data.len())
-        .filter(|&i| m.predict(data.row(i)) == data.label(i))
-        .count();
+    let correct = (0..data.len()).filter(|&i| m.predict(data.row(i)) == data.label(i)).count();
     println!(
         "{} samples x {dim}, {} classes: {} support vectors (merged), train accuracy {:.4}, fit {:.3}s",
         data.len(),

@@ -203,10 +203,7 @@ pub enum DaggerError {
     #[error("fit failed in round {round}: {source}")]
     Fit { round: usize, source: LearnError },
     #[error("environment error in round {round}: {source}")]
-    Env {
-        round: usize,
-        source: crate::env::EnvError,
-    },
+    Env { round: usize, source: crate::env::EnvError },
 }
 
 /// One DAgger run: the pieces, borrowed.
@@ -244,11 +241,7 @@ where
     pub fn round(&mut self, state: &mut DaggerState) -> Result<RoundMetrics, DaggerError> {
         let round = state.next_round;
         let s = self.settings;
-        let beta = if round == 0 {
-            1.0
-        } else {
-            self.schedule.beta(round).clamp(0.0, 1.0)
-        };
+        let beta = if round == 0 { 1.0 } else { self.schedule.beta(round).clamp(0.0, 1.0) };
         let round_seed = derive(s.seed, self.stream, round as u64);
         let mut labels = 0usize;
         let mut episodes = 0usize;
@@ -277,8 +270,7 @@ where
                 };
                 labels += 1;
                 state.labels_total += 1;
-                self.decode
-                    .add_samples(self.env.state(), label, &mut sample_rng, &mut state.data);
+                self.decode.add_samples(self.env.state(), label, &mut sample_rng, &mut state.data);
                 let expert_acts = mix.random::<f64>() < beta;
                 let action = match (&state.model, expert_acts) {
                     (Some(m), false) => match self.decode.decide(m.as_ref(), self.env.state()) {
@@ -287,9 +279,7 @@ where
                     },
                     _ => label,
                 };
-                self.env
-                    .step(action)
-                    .map_err(|source| DaggerError::Env { round, source })?;
+                self.env.step(action).map_err(|source| DaggerError::Env { round, source })?;
             }
         }
         if state.labels_total >= budget {
@@ -297,11 +287,7 @@ where
         }
         let t = Instant::now();
         let fit_seed = derive(s.seed, "fit", round as u64);
-        let prev = if s.warm_start {
-            state.model.as_deref()
-        } else {
-            None
-        };
+        let prev = if s.warm_start { state.model.as_deref() } else { None };
         let model = self
             .learner
             .fit_from(&state.data, fit_seed, prev)
@@ -354,10 +340,7 @@ pub fn evaluate<E: Env, D: Decode<E::State, E::Action>>(
     model: &dyn Model,
     protocol: &dyn Protocol<E>,
 ) -> Evaluation {
-    let mut ev = Evaluation {
-        trials: protocol.len(),
-        ..Default::default()
-    };
+    let mut ev = Evaluation { trials: protocol.len(), ..Default::default() };
     let mut actions = 0usize;
     for i in 0..protocol.len() {
         protocol.start(env, i);
@@ -401,11 +384,8 @@ where
 }
 
 /// Failure reasons in a fixed order, for tables.
-pub const FAILURE_REASONS: [FailureReason; 3] = [
-    FailureReason::Mine,
-    FailureReason::Budget,
-    FailureReason::NoAction,
-];
+pub const FAILURE_REASONS: [FailureReason; 3] =
+    [FailureReason::Mine, FailureReason::Budget, FailureReason::NoAction];
 
 #[cfg(test)]
 mod tests {
@@ -418,10 +398,7 @@ mod tests {
         assert_eq!(Schedule::Exponential { p: 0.5 }.beta(2), 0.25);
         assert_eq!(Schedule::Linear { rounds: 4 }.beta(1), 0.75);
         assert_eq!(Schedule::Linear { rounds: 4 }.beta(9), 0.0);
-        assert!(Schedule::Constant { beta: 1.5 }
-            .validate()
-            .unwrap_err()
-            .contains("schedule.beta = 1.5"));
+        assert!(Schedule::Constant { beta: 1.5 }.validate().unwrap_err().contains("schedule.beta = 1.5"));
         let f = |r: usize| 1.0 / (1.0 + r as f64);
         assert_eq!(BetaSchedule::beta(&f, 1), 0.5);
     }

@@ -83,12 +83,7 @@ impl DistanceTransform {
             for r in 0..rows {
                 self.f[r] = o[r * cols + c];
             }
-            dt1d(
-                &self.f[..rows],
-                &mut self.d[..rows],
-                &mut self.v[..rows],
-                &mut self.z[..rows + 1],
-            );
+            dt1d(&self.f[..rows], &mut self.d[..rows], &mut self.v[..rows], &mut self.z[..rows + 1]);
             for r in 0..rows {
                 o[r * cols + c] = self.d[r];
             }
@@ -97,12 +92,7 @@ impl DistanceTransform {
         for r in 0..rows {
             let row = &mut o[r * cols..(r + 1) * cols];
             self.f[..cols].copy_from_slice(row);
-            dt1d(
-                &self.f[..cols],
-                &mut self.d[..cols],
-                &mut self.v[..cols],
-                &mut self.z[..cols + 1],
-            );
+            dt1d(&self.f[..cols], &mut self.d[..cols], &mut self.v[..cols], &mut self.z[..cols + 1]);
             row.copy_from_slice(&self.d[..cols]);
         }
     }
@@ -112,11 +102,7 @@ impl DistanceTransform {
     pub fn inverse(&mut self, sites: &Grid<bool>, out: &mut Grid<f64>) {
         self.squared(sites, out);
         for v in out.as_mut_slice() {
-            *v = if *v >= FAR * 0.5 {
-                0.0
-            } else {
-                1.0 / (1.0 + v.sqrt())
-            };
+            *v = if *v >= FAR * 0.5 { 0.0 } else { 1.0 / (1.0 + v.sqrt()) };
         }
     }
 }

@@ -64,12 +64,7 @@ pub struct TemplateFeaturizer {
 
 impl Default for TemplateFeaturizer {
     fn default() -> Self {
-        TemplateFeaturizer {
-            size: 3,
-            padding: 0.0,
-            mine_probability: false,
-            opened: false,
-        }
+        TemplateFeaturizer { size: 3, padding: 0.0, mine_probability: false, opened: false }
     }
 }
 
@@ -83,10 +78,7 @@ impl TemplateFeaturizer {
             ));
         }
         if !self.padding.is_finite() {
-            return Err(format!(
-                "features.padding = {}: must be a finite number",
-                self.padding
-            ));
+            return Err(format!("features.padding = {}: must be a finite number", self.padding));
         }
         Ok(())
     }
@@ -137,18 +129,8 @@ mod tests {
 
     #[test]
     fn validation_names_the_field() {
-        let f = TemplateFeaturizer {
-            size: 4,
-            ..Default::default()
-        };
+        let f = TemplateFeaturizer { size: 4, ..Default::default() };
         assert!(f.validate().unwrap_err().contains("features.size = 4"));
-        assert_eq!(
-            TemplateFeaturizer {
-                mine_probability: true,
-                ..Default::default()
-            }
-            .dim(),
-            18
-        );
+        assert_eq!(TemplateFeaturizer { mine_probability: true, ..Default::default() }.dim(), 18);
     }
 }

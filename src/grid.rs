@@ -18,16 +18,8 @@ impl Cell {
 /// The 8-neighbourhood offsets (dr, dc), clockwise from north:
 /// N, NE, E, SE, S, SW, W, NW. Class `k` of a direction-valued decoder is
 /// `DIRECTIONS[k]`.
-pub const DIRECTIONS: [(isize, isize); 8] = [
-    (-1, 0),
-    (-1, 1),
-    (0, 1),
-    (1, 1),
-    (1, 0),
-    (1, -1),
-    (0, -1),
-    (-1, -1),
-];
+pub const DIRECTIONS: [(isize, isize); 8] =
+    [(-1, 0), (-1, 1), (0, 1), (1, 1), (1, 0), (1, -1), (0, -1), (-1, -1)];
 
 /// Short names of [`DIRECTIONS`], for traces and tables.
 pub const DIRECTION_NAMES: [&str; 8] = ["N", "NE", "E", "SE", "S", "SW", "W", "NW"];
@@ -43,11 +35,7 @@ pub struct Grid<T> {
 impl<T: Clone> Grid<T> {
     /// A `rows x cols` grid filled with `value`.
     pub fn filled(rows: usize, cols: usize, value: T) -> Self {
-        Grid {
-            rows,
-            cols,
-            data: vec![value; rows * cols],
-        }
+        Grid { rows, cols, data: vec![value; rows * cols] }
     }
 
     /// Set every cell to `value`, keeping the allocation.
@@ -107,10 +95,7 @@ impl<T> Grid<T> {
     }
     /// The on-grid 8-neighbours of `c` with their direction index.
     pub fn neighbours(&self, c: Cell) -> impl Iterator<Item = (usize, Cell)> + '_ {
-        DIRECTIONS
-            .iter()
-            .enumerate()
-            .filter_map(move |(k, &(dr, dc))| self.offset(c, dr, dc).map(|n| (k, n)))
+        DIRECTIONS.iter().enumerate().filter_map(move |(k, &(dr, dc))| self.offset(c, dr, dc).map(|n| (k, n)))
     }
 }
 

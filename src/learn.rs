@@ -16,22 +16,13 @@ pub struct Dataset {
 impl Dataset {
     /// An empty dataset of `dim` features and `n_classes` classes.
     pub fn new(dim: usize, n_classes: usize) -> Self {
-        Dataset {
-            dim,
-            n_classes,
-            x: Vec::new(),
-            y: Vec::new(),
-        }
+        Dataset { dim, n_classes, x: Vec::new(), y: Vec::new() }
     }
 
     /// Add one sample. Panics only on a programming error (wrong length or class).
     pub fn push(&mut self, features: &[f64], label: usize) {
         assert_eq!(features.len(), self.dim, "feature length");
-        assert!(
-            label < self.n_classes,
-            "label {label} >= {} classes",
-            self.n_classes
-        );
+        assert!(label < self.n_classes, "label {label} >= {} classes", self.n_classes);
         self.x.extend_from_slice(features);
         self.y.push(label as u32);
     }
@@ -121,11 +112,7 @@ pub enum LearnError {
     #[error("cannot fit on an empty dataset")]
     Empty,
     #[error("invalid hyper-parameter {name} = {value}: {why}")]
-    HyperParameter {
-        name: &'static str,
-        value: String,
-        why: &'static str,
-    },
+    HyperParameter { name: &'static str, value: String, why: &'static str },
     #[error("model file: {0}")]
     Format(String),
 }

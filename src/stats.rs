@@ -34,26 +34,14 @@ pub fn t975(df: usize) -> f64 {
 pub fn mean_ci(xs: &[f64]) -> MeanCi {
     let n = xs.len();
     if n == 0 {
-        return MeanCi {
-            n,
-            mean: f64::NAN,
-            half_width: f64::NAN,
-        };
+        return MeanCi { n, mean: f64::NAN, half_width: f64::NAN };
     }
     let mean = xs.iter().sum::<f64>() / n as f64;
     if n < 2 {
-        return MeanCi {
-            n,
-            mean,
-            half_width: 0.0,
-        };
+        return MeanCi { n, mean, half_width: 0.0 };
     }
     let var = xs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1) as f64;
-    MeanCi {
-        n,
-        mean,
-        half_width: t975(n - 1) * (var / n as f64).sqrt(),
-    }
+    MeanCi { n, mean, half_width: t975(n - 1) * (var / n as f64).sqrt() }
 }
 
 /// Wilson score 95% interval of a proportion `k / n`: `(low, high)`.
@@ -81,10 +69,7 @@ mod tests {
         // sd = 1.2910, se = 0.6455, t(3) = 3.182
         assert!((m.half_width - 3.182 * 0.645_497).abs() < 1e-4);
         let (lo, hi) = wilson(90, 100);
-        assert!(
-            (lo - 0.8256).abs() < 1e-3 && (hi - 0.9448).abs() < 1e-3,
-            "{lo} {hi}"
-        );
+        assert!((lo - 0.8256).abs() < 1e-3 && (hi - 0.9448).abs() < 1e-3, "{lo} {hi}");
         assert!((t975(31) - 2.0395).abs() < 2e-3);
         assert!((t975(120) - 1.9799).abs() < 1e-3);
     }

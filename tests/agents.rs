@@ -12,10 +12,7 @@ fn agents() -> &'static Mutex<Vec<Agent>> {
     static A: OnceLock<Mutex<Vec<Agent>>> = OnceLock::new();
     A.get_or_init(|| {
         let cfg = RunConfig::default_config();
-        let v = mine::ALL_AGENT_NAMES
-            .iter()
-            .map(|n| mine::agent_by_name(&cfg, n).unwrap())
-            .collect();
+        let v = mine::ALL_AGENT_NAMES.iter().map(|n| mine::agent_by_name(&cfg, n).unwrap()).collect();
         Mutex::new(v)
     })
 }

@@ -32,12 +32,7 @@ fn table_json_has_four_agents_with_100_trials_each() {
         // 10 poses x 10 starts, each pair once.
         let mut pairs: Vec<(u64, u64)> = mine
             .iter()
-            .map(|t| {
-                (
-                    t["pose_index"].as_u64().unwrap(),
-                    t["start_index"].as_u64().unwrap(),
-                )
-            })
+            .map(|t| (t["pose_index"].as_u64().unwrap(), t["start_index"].as_u64().unwrap()))
             .collect();
         pairs.sort_unstable();
         pairs.dedup();
@@ -52,12 +47,8 @@ fn table_json_has_four_agents_with_100_trials_each() {
             assert!(t["actions"].as_u64().unwrap() <= 100);
         }
     }
-    let rows: Vec<&str> = v["rows"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|r| r["agent"].as_str().unwrap())
-        .collect();
+    let rows: Vec<&str> =
+        v["rows"].as_array().unwrap().iter().map(|r| r["agent"].as_str().unwrap()).collect();
     assert_eq!(rows, ["MC", "BE", "B8", "HP", "info-gain", "oracle"]);
 }
 
@@ -66,12 +57,7 @@ fn every_agent_plays_the_same_trials() {
     let (_, v) = default_table();
     let trials = v["trials"].as_array().unwrap();
     let key = |t: &Value| {
-        (
-            t["pose_index"].clone(),
-            t["start_index"].clone(),
-            t["pose"].clone(),
-            t["start"].clone(),
-        )
+        (t["pose_index"].clone(), t["start_index"].clone(), t["pose"].clone(), t["start"].clone())
     };
     let mc: Vec<_> = trials.iter().filter(|t| t["agent"] == "MC").map(key).collect();
     for agent in ["BE", "B8", "HP", "info-gain", "oracle"] {
@@ -83,20 +69,12 @@ fn every_agent_plays_the_same_trials() {
 #[test]
 fn mc_succeeds_in_at_least_90_of_100() {
     let (_, v) = default_table();
-    let mc = v["rows"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .find(|r| r["agent"] == "MC")
-        .unwrap();
+    let mc = v["rows"].as_array().unwrap().iter().find(|r| r["agent"] == "MC").unwrap();
     let wins = mc["successes"].as_u64().unwrap();
     assert!(wins >= 90, "MC won {wins}/100");
     // The summary agrees with the trials.
     let trials = v["trials"].as_array().unwrap();
-    let counted = trials
-        .iter()
-        .filter(|t| t["agent"] == "MC" && t["success"] == true)
-        .count() as u64;
+    let counted = trials.iter().filter(|t| t["agent"] == "MC" && t["success"] == true).count() as u64;
     assert_eq!(wins, counted);
 }
 
@@ -104,33 +82,16 @@ fn mc_succeeds_in_at_least_90_of_100() {
 fn oracle_never_opens_a_mine_on_the_protocol() {
     let (_, v) = default_table();
     let trials = v["trials"].as_array().unwrap();
-    assert!(trials
-        .iter()
-        .filter(|t| t["agent"] == "oracle")
-        .all(|t| t["failure_reason"] != "mine"));
+    assert!(trials.iter().filter(|t| t["agent"] == "oracle").all(|t| t["failure_reason"] != "mine"));
 }
 
 #[test]
 fn same_config_gives_the_same_bytes() {
     let (first, _) = default_table();
     let d = out_dir("again");
-    assert_eq!(
-        hypodagger_runs::run(["hypodagger", "table", "--quiet", "--out", d.to_str().unwrap()]),
-        0
-    );
-    for f in [
-        "table.json",
-        "table.csv",
-        "table.md",
-        "models/MC.json",
-        "models/BE.json",
-        "models/B8.json",
-    ] {
-        assert_eq!(
-            std::fs::read(first.join(f)).unwrap(),
-            std::fs::read(d.join(f)).unwrap(),
-            "{f} differs"
-        );
+    assert_eq!(hypodagger_runs::run(["hypodagger", "table", "--quiet", "--out", d.to_str().unwrap()]), 0);
+    for f in ["table.json", "table.csv", "table.md", "models/MC.json", "models/BE.json", "models/B8.json"] {
+        assert_eq!(std::fs::read(first.join(f)).unwrap(), std::fs::read(d.join(f)).unwrap(), "{f} differs");
     }
     let md = std::fs::read_to_string(d.join("table.md")).unwrap();
     assert!(md.contains("| **MC** |") && md.contains("Success (95% CI)"));

@@ -48,11 +48,7 @@ struct Bfs {
 impl Bfs {
     fn run(grid: &Grid<Option<u8>>, start: Cell, walkable: impl Fn(usize) -> bool) -> Bfs {
         let n = grid.len();
-        let mut b = Bfs {
-            dist: vec![u32::MAX; n],
-            parent: vec![u32::MAX; n],
-            order: Vec::new(),
-        };
+        let mut b = Bfs { dist: vec![u32::MAX; n], parent: vec![u32::MAX; n], order: Vec::new() };
         let s = grid.index(start);
         b.dist[s] = 0;
         let mut q = VecDeque::from([s]);
@@ -149,11 +145,7 @@ impl InfoGain {
             }
         }
         if let Some((_, d, _, u, v)) = best2 {
-            return if d == 1 {
-                opened.cell(u)
-            } else {
-                opened.cell(bfs.first_step(v))
-            };
+            return if d == 1 { opened.cell(u) } else { opened.cell(bfs.first_step(v)) };
         }
 
         // Phase 3: every neighbour may be a mine: the least likely one.
@@ -221,9 +213,7 @@ impl Oracle {
         // in by mines): stay safe, preferring unopened neighbours.
         let mut safe: Vec<(usize, Cell)> = s.local_actions().filter(|&(_, c)| !truth.mines[c]).collect();
         safe.sort_by_key(|&(_, c)| (s.is_open(c), opened.index(c)));
-        safe.first()
-            .map(|&(_, c)| c)
-            .unwrap_or_else(|| s.local_actions().next().expect("a neighbour").1)
+        safe.first().map(|&(_, c)| c).unwrap_or_else(|| s.local_actions().next().expect("a neighbour").1)
     }
 }
 
@@ -253,17 +243,11 @@ pub struct Heuristic {
 
 impl Heuristic {
     pub fn new(seed: u64) -> Self {
-        Heuristic {
-            seed,
-            rng: StdRng::seed_from_u64(seed),
-            maps: None,
-        }
+        Heuristic { seed, rng: StdRng::seed_from_u64(seed), maps: None }
     }
 
     pub fn choose(&mut self, s: &MineState) -> Cell {
-        let maps = self
-            .maps
-            .get_or_insert_with(|| FeatureMaps::new(s.rows(), s.cols()));
+        let maps = self.maps.get_or_insert_with(|| FeatureMaps::new(s.rows(), s.cols()));
         if maps.idt.rows() != s.rows() || maps.idt.cols() != s.cols() {
             *maps = FeatureMaps::new(s.rows(), s.cols());
         }
@@ -271,21 +255,12 @@ impl Heuristic {
         let cov = s.hypotheses().coverage();
         let nbrs: Vec<Cell> = s.local_actions().map(|(_, c)| c).collect();
         let tiers: [Vec<Cell>; 3] = [
-            nbrs.iter()
-                .copied()
-                .filter(|&c| !s.is_open(c) && cov[c] == 0)
-                .collect(),
+            nbrs.iter().copied().filter(|&c| !s.is_open(c) && cov[c] == 0).collect(),
             nbrs.iter().copied().filter(|&c| !s.is_open(c)).collect(),
             nbrs,
         ];
-        let tier = tiers
-            .iter()
-            .find(|t| !t.is_empty())
-            .expect("every cell has a neighbour");
-        let top = tier
-            .iter()
-            .map(|&c| maps.idt[c])
-            .fold(f64::NEG_INFINITY, f64::max);
+        let tier = tiers.iter().find(|t| !t.is_empty()).expect("every cell has a neighbour");
+        let top = tier.iter().map(|&c| maps.idt[c]).fold(f64::NEG_INFINITY, f64::max);
         let ties: Vec<Cell> = tier.iter().copied().filter(|&c| maps.idt[c] == top).collect();
         ties[self.rng.random_range(0..ties.len())]
     }
@@ -318,9 +293,7 @@ mod tests {
         env.reset(seed);
         ex.reset(seed);
         while env.outcome().is_none() {
-            let Decision::Act(a) = query(ex, env) else {
-                panic!("experts always act")
-            };
+            let Decision::Act(a) = query(ex, env) else { panic!("experts always act") };
             assert!(env.state().is_local(a), "experts act in the local set");
             env.step(a).unwrap();
         }
@@ -331,9 +304,7 @@ mod tests {
     fn info_gain_solves_most_games() {
         let mut env = Minesweeper::new(MinesweeperConfig::default()).unwrap();
         let mut ex = InfoGain::default();
-        let wins = (0..100)
-            .filter(|&s| play(&mut env, &mut ex, s).0.is_success())
-            .count();
+        let wins = (0..100).filter(|&s| play(&mut env, &mut ex, s).0.is_success()).count();
         assert!(wins >= 95, "info-gain won {wins}/100");
     }
 

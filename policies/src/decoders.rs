@@ -67,10 +67,7 @@ pub struct Decoder {
 
 impl Decoder {
     pub fn new(kind: DecoderKind) -> Self {
-        Decoder {
-            kind,
-            extra_negatives: 0,
-        }
+        Decoder { kind, extra_negatives: 0 }
     }
 
     /// Classes of the model this decoder reads.
@@ -125,9 +122,8 @@ impl Decoder {
                 if self.kind == DecoderKind::Be && self.extra_negatives > 0 {
                     let local = acts.clone();
                     space.candidates(s, Scope::Global, &mut acts, &mut feats);
-                    let pool: Vec<usize> = (0..acts.len())
-                        .filter(|&i| acts[i] != expert && !local.contains(&acts[i]))
-                        .collect();
+                    let pool: Vec<usize> =
+                        (0..acts.len()).filter(|&i| acts[i] != expert && !local.contains(&acts[i])).collect();
                     let k = self.extra_negatives.min(pool.len());
                     for j in sample(rng, pool.len(), k).into_vec() {
                         let i = pool[j];
@@ -222,8 +218,6 @@ where
         self.name.clone()
     }
     fn decide(&mut self, state: &E::State) -> Decision<E::Action> {
-        self.decoding
-            .decoder
-            .decide(&self.decoding.space, self.model.as_ref(), state)
+        self.decoding.decoder.decide(&self.decoding.space, self.model.as_ref(), state)
     }
 }

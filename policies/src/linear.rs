@@ -84,10 +84,7 @@ impl Model for LinearModel {
 
 /// Merge identical (x, class) samples.
 fn merged(data: &Dataset) -> Compressed {
-    Compressed::new(
-        data.dim(),
-        (0..data.len()).map(|i| (data.row(i), data.label(i) as f64, 1.0)),
-    )
+    Compressed::new(data.dim(), (0..data.len()).map(|i| (data.row(i), data.label(i) as f64, 1.0)))
 }
 
 /// Multinomial logistic regression hyper-parameters.
@@ -104,11 +101,7 @@ pub struct LogisticConfig {
 
 impl Default for LogisticConfig {
     fn default() -> Self {
-        LogisticConfig {
-            l2: 1e-4,
-            max_iter: 500,
-            tolerance: 1e-6,
-        }
+        LogisticConfig { l2: 1e-4, max_iter: 500, tolerance: 1e-6 }
     }
 }
 
@@ -286,11 +279,7 @@ pub struct CrammerSingerConfig {
 
 impl Default for CrammerSingerConfig {
     fn default() -> Self {
-        CrammerSingerConfig {
-            c: 1.0,
-            tolerance: 0.1,
-            max_epochs: 1000,
-        }
+        CrammerSingerConfig { c: 1.0, tolerance: 0.1, max_epochs: 1000 }
     }
 }
 
@@ -338,9 +327,8 @@ impl CrammerSingerLearner {
         let n = cz.len();
         let mut w = vec![0.0; k * d1];
         let mut alpha = vec![0.0; n * k];
-        let norms: Vec<f64> = (0..n)
-            .map(|i| cz.x[i * d..(i + 1) * d].iter().map(|v| v * v).sum::<f64>() + 1.0)
-            .collect();
+        let norms: Vec<f64> =
+            (0..n).map(|i| cz.x[i * d..(i + 1) * d].iter().map(|v| v * v).sum::<f64>() + 1.0).collect();
         let mut order: Vec<usize> = (0..n).collect();
         let mut rng = StdRng::seed_from_u64(seed);
         let (mut g, mut b, mut new) = (vec![0.0; k], vec![0.0; k], vec![0.0; k]);
@@ -424,13 +412,7 @@ mod tests {
     #[test]
     fn logistic_fits_and_has_a_zero_gradient() {
         let d = blobs();
-        let l = LogisticLearner {
-            config: LogisticConfig {
-                l2: 1e-2,
-                max_iter: 1000,
-                tolerance: 1e-9,
-            },
-        };
+        let l = LogisticLearner { config: LogisticConfig { l2: 1e-2, max_iter: 1000, tolerance: 1e-9 } };
         let m = l.fit_linear(&d, None).unwrap();
         assert!((0..d.len()).all(|i| m.predict(d.row(i)) == d.label(i)));
         let c = merged(&d);
@@ -473,11 +455,7 @@ mod tests {
     fn crammer_singer_separates_blobs() {
         let d = blobs();
         let m = CrammerSingerLearner {
-            config: CrammerSingerConfig {
-                c: 10.0,
-                tolerance: 1e-3,
-                max_epochs: 10_000,
-            },
+            config: CrammerSingerConfig { c: 10.0, tolerance: 1e-3, max_epochs: 10_000 },
         }
         .fit_linear(&d, 3)
         .unwrap();

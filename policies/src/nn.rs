@@ -37,12 +37,7 @@ pub struct TrainConfig {
 
 impl Default for TrainConfig {
     fn default() -> Self {
-        TrainConfig {
-            epochs: 40,
-            batch_size: 64,
-            learning_rate: 3e-3,
-            weight_decay: 1e-4,
-        }
+        TrainConfig { epochs: 40, batch_size: 64, learning_rate: 3e-3, weight_decay: 1e-4 }
     }
 }
 
@@ -51,20 +46,10 @@ impl Default for TrainConfig {
 #[serde(tag = "type", rename_all = "kebab-case", deny_unknown_fields)]
 pub enum Arch {
     /// Fully connected layers with ReLU between them.
-    Mlp {
-        dim: usize,
-        hidden: Vec<usize>,
-        classes: usize,
-    },
+    Mlp { dim: usize, hidden: Vec<usize>, classes: usize },
     /// 3 x 3 convolutions (padding 1, ReLU) over a `channels x size x size`
     /// window, then one hidden fully connected layer.
-    Cnn {
-        channels: usize,
-        size: usize,
-        conv: Vec<usize>,
-        hidden: usize,
-        classes: usize,
-    },
+    Cnn { channels: usize, size: usize, conv: Vec<usize>, hidden: usize, classes: usize },
 }
 
 impl Arch {
@@ -92,13 +77,7 @@ impl Arch {
                     fan = h;
                 }
             }
-            Arch::Cnn {
-                channels,
-                size,
-                conv,
-                hidden,
-                classes,
-            } => {
+            Arch::Cnn { channels, size, conv, hidden, classes } => {
                 let mut c_in = *channels;
                 for (i, &c) in conv.iter().enumerate() {
                     v.push((format!("conv{i}.weight"), vec![c, c_in, 3, 3], c_in * 9));
@@ -129,9 +108,7 @@ impl Arch {
                 }
                 Ok(h)
             }
-            Arch::Cnn {
-                channels, size, conv, ..
-            } => {
+            Arch::Cnn { channels, size, conv, .. } => {
                 let n = x.dim(0)?;
                 let mut h = x.reshape((n, *channels, *size, *size))?;
                 for l in 0..conv.len() {
@@ -170,9 +147,7 @@ impl NetModel {
         let map = candle_core::safetensors::load_buffer(bytes, &Device::Cpu).map_err(ce)?;
         let mut params = Vec::new();
         for (name, shape, _) in arch.shapes() {
-            let t = map
-                .get(&name)
-                .ok_or_else(|| LearnError::Format(format!("missing tensor {name}")))?;
+            let t = map.get(&name).ok_or_else(|| LearnError::Format(format!("missing tensor {name}")))?;
             if t.dims() != shape.as_slice() {
                 return Err(LearnError::Format(format!(
                     "tensor {name}: shape {:?}, expected {shape:?}",
@@ -181,28 +156,18 @@ impl NetModel {
             }
             params.push(t.clone());
         }
-        Ok(NetModel {
-            arch,
-            params,
-            describe,
-        })
+        Ok(NetModel { arch, params, describe })
     }
 
     fn logits(&self, xs: &[f64], n: usize) -> candle_core::Result<Vec<f32>> {
         let x: Vec<f32> = xs.iter().map(|&v| v as f32).collect();
         let x = Tensor::from_vec(x, (n, self.arch.dim()), &Device::Cpu)?;
-        self.arch
-            .forward(&self.params, &x)?
-            .flatten_all()?
-            .to_vec1::<f32>()
+        self.arch.forward(&self.params, &x)?.flatten_all()?.to_vec1::<f32>()
     }
 
     /// The flat parameters (for tests and warm starts).
     pub fn parameters(&self) -> candle_core::Result<Vec<Vec<f32>>> {
-        self.params
-            .iter()
-            .map(|t| t.flatten_all()?.to_vec1::<f32>())
-            .collect()
+        self.params.iter().map(|t| t.flatten_all()?.to_vec1::<f32>()).collect()
     }
 }
 
@@ -238,10 +203,7 @@ impl Model for NetModel {
     fn to_bytes(&self) -> Result<Vec<u8>, LearnError> {
         let names: Vec<String> = self.arch.shapes().into_iter().map(|s| s.0).collect();
         let meta = HashMap::from([
-            (
-                "arch".to_string(),
-                serde_json::to_string(&self.arch).expect("serialisable"),
-            ),
+            ("arch".to_string(), serde_json::to_string(&self.arch).expect("serialisable")),
             ("describe".to_string(), self.describe.clone()),
         ]);
         safetensors::serialize(names.iter().zip(self.params.iter()), Some(meta))
@@ -278,12 +240,7 @@ impl NetLearner {
                 *dim = data.dim();
                 *classes = data.n_classes();
             }
-            Arch::Cnn {
-                channels,
-                size,
-                classes,
-                ..
-            } => {
+            Arch::Cnn { channels, size, classes, .. } => {
                 if *channels * *size * *size != data.dim() {
                     return Err(LearnError::HyperParameter {
                         name: "cnn.channels x cnn.size²",
@@ -320,11 +277,7 @@ impl NetLearner {
         let dev = Device::Cpu;
         let mut rng = StdRng::seed_from_u64(seed);
         let vars: Vec<Var> = match init.filter(|m| m.arch == arch) {
-            Some(m) => m
-                .params
-                .iter()
-                .map(|p| Var::from_tensor(p).map_err(ce))
-                .collect::<Result<_, _>>()?,
+            Some(m) => m.params.iter().map(|p| Var::from_tensor(p).map_err(ce)).collect::<Result<_, _>>()?,
             None => arch
                 .shapes()
                 .into_iter()
@@ -336,18 +289,12 @@ impl NetLearner {
                 })
                 .collect::<Result<_, _>>()?,
         };
-        let c = Compressed::new(
-            data.dim(),
-            (0..data.len()).map(|i| (data.row(i), data.label(i) as f64, 1.0)),
-        );
+        let c =
+            Compressed::new(data.dim(), (0..data.len()).map(|i| (data.row(i), data.label(i) as f64, 1.0)));
         let d = data.dim();
         let mut opt = AdamW::new(
             vars.clone(),
-            ParamsAdamW {
-                lr: t.learning_rate,
-                weight_decay: t.weight_decay,
-                ..Default::default()
-            },
+            ParamsAdamW { lr: t.learning_rate, weight_decay: t.weight_decay, ..Default::default() },
         )
         .map_err(ce)?;
         let mut order: Vec<usize> = (0..c.len()).collect();
@@ -372,37 +319,20 @@ impl NetLearner {
                 let params: Vec<Tensor> = vars.iter().map(|v| v.as_tensor().clone()).collect();
                 let logits = arch.forward(&params, &x).map_err(ce)?;
                 let logp = candle_nn::ops::log_softmax(&logits, D::Minus1).map_err(ce)?;
-                let nll = logp
-                    .gather(&y, 1)
-                    .map_err(ce)?
-                    .squeeze(1)
-                    .map_err(ce)?
-                    .neg()
-                    .map_err(ce)?;
+                let nll = logp.gather(&y, 1).map_err(ce)?.squeeze(1).map_err(ce)?.neg().map_err(ce)?;
                 let loss = (nll * w).map_err(ce)?.mean_all().map_err(ce)?;
                 opt.backward_step(&loss).map_err(ce)?;
             }
         }
-        let params: Vec<Tensor> = vars
-            .iter()
-            .map(|v| v.as_tensor().to_dtype(DType::F32))
-            .collect::<Result<_, _>>()
-            .map_err(ce)?;
+        let params: Vec<Tensor> =
+            vars.iter().map(|v| v.as_tensor().to_dtype(DType::F32)).collect::<Result<_, _>>().map_err(ce)?;
         let describe = match &arch {
             Arch::Mlp { hidden, .. } => format!("mlp{hidden:?}"),
-            Arch::Cnn {
-                channels,
-                size,
-                conv,
-                hidden,
-                ..
-            } => format!("cnn({channels}x{size}x{size}, conv {conv:?}, fc {hidden})"),
+            Arch::Cnn { channels, size, conv, hidden, .. } => {
+                format!("cnn({channels}x{size}x{size}, conv {conv:?}, fc {hidden})")
+            }
         };
-        Ok(NetModel {
-            arch,
-            params,
-            describe,
-        })
+        Ok(NetModel { arch, params, describe })
     }
 }
 
@@ -443,27 +373,14 @@ mod tests {
     #[test]
     fn mlp_learns_xor_deterministically_and_roundtrips() {
         let l = NetLearner {
-            arch: Arch::Mlp {
-                dim: 0,
-                hidden: vec![16],
-                classes: 0,
-            },
-            train: TrainConfig {
-                epochs: 300,
-                batch_size: 4,
-                learning_rate: 0.03,
-                weight_decay: 0.0,
-            },
+            arch: Arch::Mlp { dim: 0, hidden: vec![16], classes: 0 },
+            train: TrainConfig { epochs: 300, batch_size: 4, learning_rate: 0.03, weight_decay: 0.0 },
         };
         let m = l.fit_net(&xor(), 7, None).unwrap();
         let d = xor();
         assert!((0..4).all(|i| m.predict(d.row(i)) == d.label(i)));
         let again = l.fit_net(&xor(), 7, None).unwrap();
-        assert_eq!(
-            m.parameters().unwrap(),
-            again.parameters().unwrap(),
-            "same seed, same weights"
-        );
+        assert_eq!(m.parameters().unwrap(), again.parameters().unwrap(), "same seed, same weights");
         let back = NetModel::from_safetensors(&m.to_bytes().unwrap()).unwrap();
         assert_eq!(back.parameters().unwrap(), m.parameters().unwrap());
         assert_eq!(back.arch, m.arch);
@@ -478,17 +395,8 @@ mod tests {
             d.push(&x, i % 3);
         }
         let l = NetLearner {
-            arch: Arch::Cnn {
-                channels: 2,
-                size: 5,
-                conv: vec![4],
-                hidden: 8,
-                classes: 0,
-            },
-            train: TrainConfig {
-                epochs: 3,
-                ..Default::default()
-            },
+            arch: Arch::Cnn { channels: 2, size: 5, conv: vec![4], hidden: 8, classes: 0 },
+            train: TrainConfig { epochs: 3, ..Default::default() },
         };
         let m = l.fit_net(&d, 1, None).unwrap();
         let mut one = [0.0; 3];
@@ -500,19 +408,9 @@ mod tests {
             assert!((all[3 + k] - one[k]).abs() < 1e-5);
         }
         let bad = NetLearner {
-            arch: Arch::Cnn {
-                channels: 3,
-                size: 5,
-                conv: vec![4],
-                hidden: 8,
-                classes: 0,
-            },
+            arch: Arch::Cnn { channels: 3, size: 5, conv: vec![4], hidden: 8, classes: 0 },
             ..l
         };
-        assert!(bad
-            .fit_net(&d, 1, None)
-            .unwrap_err()
-            .to_string()
-            .contains("cnn.channels"));
+        assert!(bad.fit_net(&d, 1, None).unwrap_err().to_string().contains("cnn.channels"));
     }
 }

@@ -99,11 +99,7 @@ impl LearnerSpec {
             LearnerSpec::CrammerSinger(c) => Box::new(CrammerSingerLearner { config: c.clone() }),
             LearnerSpec::Logistic(c) => Box::new(LogisticLearner { config: c.clone() }),
             LearnerSpec::Mlp(m) => Box::new(NetLearner {
-                arch: Arch::Mlp {
-                    dim: 0,
-                    hidden: m.hidden.clone(),
-                    classes: 0,
-                },
+                arch: Arch::Mlp { dim: 0, hidden: m.hidden.clone(), classes: 0 },
                 train: TrainConfig {
                     epochs: m.epochs,
                     batch_size: m.batch_size,
@@ -178,13 +174,9 @@ mod tests {
             back.scores(d.row(5), &mut b);
             assert_eq!(a, b, "{text}");
         }
-        let e = toml::from_str::<LearnerSpec>(r#"type = "forest""#)
-            .unwrap_err()
-            .to_string();
+        let e = toml::from_str::<LearnerSpec>(r#"type = "forest""#).unwrap_err().to_string();
         assert!(e.contains("forest"), "{e}");
-        let e = toml::from_str::<LearnerSpec>("type = \"mlp\"\nhiden = [3]")
-            .unwrap_err()
-            .to_string();
+        let e = toml::from_str::<LearnerSpec>("type = \"mlp\"\nhiden = [3]").unwrap_err().to_string();
         assert!(e.contains("hiden"), "{e}");
     }
 }

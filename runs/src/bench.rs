@@ -67,10 +67,7 @@ fn per_step(n: usize, steps: usize, seed: u64) -> (f64, f64, usize) {
 
 pub fn run(quick: bool, with_table: bool, progress: Progress) -> anyhow::Result<()> {
     let reps = if quick { 1 } else { 5 };
-    println!(
-        "## hypodagger bench ({} repetitions, medians, one thread)\n",
-        reps
-    );
+    println!("## hypodagger bench ({} repetitions, medians, one thread)\n", reps);
 
     let steps = if quick { 20_000 } else { 200_000 };
     let sps = median(
@@ -81,10 +78,7 @@ pub fn run(quick: bool, with_table: bool, progress: Progress) -> anyhow::Result<
             })
             .collect(),
     );
-    println!(
-        "env steps per second, 10 x 10 board, hypothesis update included: {:.0}\n",
-        sps
-    );
+    println!("env steps per second, 10 x 10 board, hypothesis update included: {:.0}\n", sps);
 
     println!("| board | poses | env step + hypothesis update (µs) | features: EDT + 3x3 template (µs) |");
     println!("|---|---|---|---|");
@@ -100,11 +94,7 @@ pub fn run(quick: bool, with_table: bool, progress: Progress) -> anyhow::Result<
             poses = p;
         }
         progress.line(&format!("board {n} x {n} done"));
-        println!(
-            "| {n} x {n} | {poses} | {:.2} | {:.2} |",
-            median(e) * 1e6,
-            median(f) * 1e6
-        );
+        println!("| {n} x {n} | {poses} | {:.2} | {:.2} |", median(e) * 1e6, median(f) * 1e6);
     }
 
     let cfg = RunConfig::default_config();
@@ -126,20 +116,13 @@ pub fn run(quick: bool, with_table: bool, progress: Progress) -> anyhow::Result<
             times.push(f.seconds);
             sv = f.model.n_support();
         }
-        println!(
-            "| {} | {} | {:.1} | {} |",
-            kind.as_str(),
-            demos.get(kind).len(),
-            median(times) * 1e3,
-            sv
-        );
+        println!("| {} | {} | {:.1} | {} |", kind.as_str(), demos.get(kind).len(), median(times) * 1e3, sv);
     }
     let mut lin = cfg.clone();
     lin.svm.solver = hypodagger_policies::svm::Solver::Linear;
     for kind in [DecoderKind::Mc, DecoderKind::Be, DecoderKind::B8] {
-        let times: Vec<f64> = (0..reps)
-            .map(|_| mine::fit(&lin, &demos, kind).map(|f| f.seconds))
-            .collect::<Result<_, _>>()?;
+        let times: Vec<f64> =
+            (0..reps).map(|_| mine::fit(&lin, &demos, kind).map(|f| f.seconds)).collect::<Result<_, _>>()?;
         println!(
             "| {} (linear DCD) | {} | {:.1} | – |",
             kind.as_str(),

@@ -33,11 +33,7 @@ impl Canvas {
         for _ in 0..width * height {
             pixels.extend_from_slice(&background);
         }
-        Canvas {
-            width,
-            height,
-            pixels,
-        }
+        Canvas { width, height, pixels }
     }
 
     pub fn pixel(&self, x: usize, y: usize) -> Rgb {

@@ -51,20 +51,13 @@ pub struct RunConfig {
 
 impl Default for DemosConfig {
     fn default() -> Self {
-        DemosConfig {
-            expert: "info-gain".into(),
-            episodes: 200,
-            be_negatives: 8,
-        }
+        DemosConfig { expert: "info-gain".into(), episodes: 200, be_negatives: 8 }
     }
 }
 
 impl Default for ProtocolConfig {
     fn default() -> Self {
-        ProtocolConfig {
-            poses: 10,
-            starts: 10,
-        }
+        ProtocolConfig { poses: 10, starts: 10 }
     }
 }
 
@@ -103,10 +96,7 @@ pub fn from_toml<T: serde::de::DeserializeOwned>(text: &str, origin: &str) -> Re
             let src = text.lines().nth(line - 1).unwrap_or("").trim();
             format!(" at line {line}, column {col} (`{src}`)")
         });
-        ConfigError(format!(
-            "{origin}: TOML error{at}: {}",
-            e.message().trim_end().replace('\n', " ")
-        ))
+        ConfigError(format!("{origin}: TOML error{at}: {}", e.message().trim_end().replace('\n', " ")))
     })
 }
 
@@ -142,13 +132,9 @@ impl RunConfig {
                 let src = text.lines().nth(line - 1).unwrap_or("").trim();
                 format!(" at line {line}, column {col} (`{src}`)")
             });
-            ConfigError(format!(
-                "{origin}: TOML error{at}: {}",
-                e.message().trim_end().replace('\n', " ")
-            ))
+            ConfigError(format!("{origin}: TOML error{at}: {}", e.message().trim_end().replace('\n', " ")))
         })?;
-        cfg.validate()
-            .map_err(|m| ConfigError(format!("{origin}: {m}")))?;
+        cfg.validate().map_err(|m| ConfigError(format!("{origin}: {m}")))?;
         Ok(cfg)
     }
 
@@ -215,18 +201,8 @@ mod tests {
     #[test]
     fn default_parses_and_roundtrips() {
         let c = RunConfig::default_config();
-        assert_eq!(
-            c,
-            RunConfig::default(),
-            "default.toml and RunConfig::default agree"
-        );
-        assert_eq!(
-            RunConfig::parse("name = \"small\"\n[board]\nrows = 6", "x")
-                .unwrap()
-                .board
-                .cols,
-            10
-        );
+        assert_eq!(c, RunConfig::default(), "default.toml and RunConfig::default agree");
+        assert_eq!(RunConfig::parse("name = \"small\"\n[board]\nrows = 6", "x").unwrap().board.cols, 10);
         assert_eq!(RunConfig::parse(&c.to_toml(), "x").unwrap(), c);
     }
 

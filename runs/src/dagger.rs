@@ -116,8 +116,7 @@ impl DaggerConfig {
 
     pub fn parse(text: &str, origin: &str) -> Result<DaggerConfig, ConfigError> {
         let cfg: DaggerConfig = crate::config::from_toml(text, origin)?;
-        cfg.validate()
-            .map_err(|m| ConfigError(format!("{origin}: {m}")))?;
+        cfg.validate().map_err(|m| ConfigError(format!("{origin}: {m}")))?;
         Ok(cfg)
     }
 
@@ -129,10 +128,7 @@ impl DaggerConfig {
 
     pub fn validate(&self) -> Result<(), String> {
         if self.env != "minesweeper" {
-            return Err(format!(
-                "env = {:?}: unknown environment; known: minesweeper",
-                self.env
-            ));
+            return Err(format!("env = {:?}: unknown environment; known: minesweeper", self.env));
         }
         self.board.validate()?;
         self.features.validate()?;
@@ -175,12 +171,7 @@ impl DaggerConfig {
             return Err("learners is empty: add at least one [[learners]] entry".into());
         }
         for (i, l) in self.learners.iter().enumerate() {
-            if l.name.is_empty()
-                || !l
-                    .name
-                    .chars()
-                    .all(|c| c.is_ascii_alphanumeric() || "-_.".contains(c))
-            {
+            if l.name.is_empty() || !l.name.chars().all(|c| c.is_ascii_alphanumeric() || "-_.".contains(c)) {
                 return Err(format!(
                     "learners[{i}].name = {:?}: use letters, digits, '-', '_' or '.'",
                     l.name
@@ -198,9 +189,7 @@ impl DaggerConfig {
             if let Some(f) = &l.features {
                 f.validate().map_err(|e| format!("learners[{i}].{e}"))?;
             }
-            l.model
-                .build(self.featurizer(l))
-                .map_err(|e| format!("learners[{i}].model: {e}"))?;
+            l.model.build(self.featurizer(l)).map_err(|e| format!("learners[{i}].model: {e}"))?;
         }
         Ok(())
     }
@@ -236,6 +225,8 @@ impl Method {
 #[derive(Serialize)]
 pub struct RunResult {
     pub learner: String,
+    pub decoder: String,
+    pub model: String,
     pub method: Method,
     pub seed: u64,
     pub curve: Vec<RoundMetrics>,
@@ -244,6 +235,32 @@ pub struct RunResult {
     pub fit_seconds: Vec<f64>,
     #[serde(skip)]
     pub selected_model: Option<Box<dyn Model>>,
+}
+
+/// A learner plugged into the loop: from a config entry, or written outside
+/// the crates (see `examples/custom_learner.rs`).
+pub struct Plugged {
+    pub name: String,
+    pub decoder: DecoderKind,
+    /// What the curve files call the model (`svm`, `mlp`, `knn`, …).
+    pub model_type: String,
+    pub features: TemplateFeaturizer,
+    pub learner: Box<dyn Learner>,
+}
+
+impl Plugged {
+    /// The learner of config entry `l`.
+    pub fn from_entry(cfg: &DaggerConfig, l: &LearnerEntry) -> anyhow::Result<Plugged> {
+        let features = cfg.featurizer(l).clone();
+        Ok(Plugged {
+            name: l.name.clone(),
+            decoder: DecoderKind::parse(&l.decoder)
+                .ok_or_else(|| UsageError(format!("decoder {:?}", l.decoder)))?,
+            model_type: l.model.type_name().into(),
+            learner: l.model.build(&features)?,
+            features,
+        })
+    }
 }
 
 /// Shared, precomputed pieces.
@@ -285,9 +302,7 @@ fn fnv(bytes: &[u8]) -> u64 {
 }
 
 fn ckpt_path(dir: &Path, learner: &str, seed: u64, method: Method) -> PathBuf {
-    dir.join("checkpoints")
-        .join(learner)
-        .join(format!("seed{seed}-{}.ckpt", method.as_str()))
+    dir.join("checkpoints").join(learner).join(format!("seed{seed}-{}.ckpt", method.as_str()))
 }
 
 fn save_ckpt(
@@ -300,18 +315,8 @@ fn save_ckpt(
     fits: &[f64],
 ) -> anyhow::Result<()> {
     let data = st.data.to_bytes();
-    let model = st
-        .model
-        .as_ref()
-        .map(|m| m.to_bytes())
-        .transpose()?
-        .unwrap_or_default();
-    let best = st
-        .best
-        .as_ref()
-        .map(|(_, m)| m.to_bytes())
-        .transpose()?
-        .unwrap_or_default();
+    let model = st.model.as_ref().map(|m| m.to_bytes()).transpose()?.unwrap_or_default();
+    let best = st.best.as_ref().map(|(_, m)| m.to_bytes()).transpose()?.unwrap_or_default();
     let mut body = Vec::with_capacity(data.len() + model.len() + best.len());
     body.extend_from_slice(&data);
     body.extend_from_slice(&model);
@@ -344,12 +349,7 @@ fn load_ckpt(path: &Path, digest: u64) -> Result<Option<(DaggerState, Vec<f64>)>
     let bytes = match std::fs::read(path) {
         Ok(b) => b,
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
-        Err(e) => {
-            return Err(UsageError(format!(
-                "cannot read checkpoint {}: {e}",
-                path.display()
-            )))
-        }
+        Err(e) => return Err(UsageError(format!("cannot read checkpoint {}: {e}", path.display()))),
     };
     let bad = |why: &str| {
         UsageError(format!(
@@ -357,23 +357,15 @@ fn load_ckpt(path: &Path, digest: u64) -> Result<Option<(DaggerState, Vec<f64>)>
             path.display()
         ))
     };
-    let rest = bytes
-        .strip_prefix(MAGIC)
-        .ok_or_else(|| bad("not a hypodagger checkpoint"))?;
-    let nl = rest
-        .iter()
-        .position(|&b| b == b'\n')
-        .ok_or_else(|| bad("no header"))?;
+    let rest = bytes.strip_prefix(MAGIC).ok_or_else(|| bad("not a hypodagger checkpoint"))?;
+    let nl = rest.iter().position(|&b| b == b'\n').ok_or_else(|| bad("no header"))?;
     let h: CkptHeader = serde_json::from_slice(&rest[..nl]).map_err(|e| bad(&format!("header: {e}")))?;
     let body = &rest[nl + 1..];
     if body.len() != h.data_len + h.model_len + h.best_len || fnv(body) != h.checksum {
         return Err(bad("length or checksum mismatch"));
     }
     if h.config_digest != digest {
-        return Err(UsageError(format!(
-            "checkpoint {} was written by a different config",
-            path.display()
-        )));
+        return Err(UsageError(format!("checkpoint {} was written by a different config", path.display())));
     }
     let data = Dataset::from_bytes(&body[..h.data_len]).ok_or_else(|| bad("dataset"))?;
     let load = |b: &[u8]| -> Result<Option<Box<dyn Model>>, UsageError> {
@@ -409,8 +401,10 @@ fn load_ckpt(path: &Path, digest: u64) -> Result<Option<(DaggerState, Vec<f64>)>
 
 struct JobCtx<'a> {
     cfg: &'a DaggerConfig,
+    plugged: &'a [Plugged],
     shared: &'a Shared,
-    dir: &'a Path,
+    /// Where checkpoints go; `None`: no checkpoints.
+    dir: Option<&'a Path>,
     digest: u64,
     stop_after: Option<usize>,
 }
@@ -427,73 +421,53 @@ fn run_job(
     on_round: &dyn Fn(&str),
 ) -> anyhow::Result<Option<Vec<RunResult>>> {
     let cfg = ctx.cfg;
-    let entry = &cfg.learners[li];
-    let feat = cfg.featurizer(entry).clone();
-    let kind = DecoderKind::parse(&entry.decoder).expect("validated decoder");
+    let entry = &ctx.plugged[li];
+    let kind = entry.decoder;
     let decoding = Decoding {
-        space: MineActions::new(feat.clone()),
+        space: MineActions::new(entry.features.clone()),
         decoder: Decoder {
             kind,
-            extra_negatives: if kind == DecoderKind::Be {
-                cfg.dagger.be_negatives
-            } else {
-                0
-            },
+            extra_negatives: if kind == DecoderKind::Be { cfg.dagger.be_negatives } else { 0 },
         },
     };
-    let learner: Box<dyn Learner> = entry.model.build(&feat)?;
+    let learner = entry.learner.as_ref();
     let run_seed = derive(cfg.seed, "dagger-seed", seed);
     let mut env = Minesweeper::new(cfg.board.clone())?;
     let mut expert = experts::by_name(&cfg.expert, derive(run_seed, "expert", 0)).expect("validated expert");
     let mut out = Vec::new();
     let mut targets: Vec<usize> = Vec::new();
-    let methods: &[Method] = if cfg.dagger.baseline {
-        &[Method::Dagger, Method::Bc]
-    } else {
-        &[Method::Dagger]
-    };
+    let methods: &[Method] =
+        if cfg.dagger.baseline { &[Method::Dagger, Method::Bc] } else { &[Method::Dagger] };
     for &method in methods {
         let bc_schedule = Schedule::Constant { beta: 1.0 };
-        let schedule = if method == Method::Bc {
-            &bc_schedule
-        } else {
-            &cfg.dagger.schedule
-        };
+        let schedule = if method == Method::Bc { &bc_schedule } else { &cfg.dagger.schedule };
         let settings = DaggerSettings {
-            rounds: if method == Method::Bc {
-                targets.len()
-            } else {
-                cfg.dagger.rounds
-            },
+            rounds: if method == Method::Bc { targets.len() } else { cfg.dagger.rounds },
             episodes_per_round: cfg.dagger.episodes_per_round,
             label_budget: cfg.dagger.label_budget,
             warm_start: cfg.dagger.warm_start && learner.supports_warm_start(),
             selection: cfg.dagger.selection,
             seed: run_seed,
         };
-        let path = ckpt_path(ctx.dir, &entry.name, seed, method);
-        let (mut state, mut fits) = match load_ckpt(&path, ctx.digest)? {
-            Some(s) => s,
-            None => (
-                DaggerState::new(hypodagger::dagger::Decode::empty_dataset(&decoding)),
-                Vec::new(),
-            ),
+        let path = ctx.dir.map(|d| ckpt_path(d, &entry.name, seed, method));
+        let loaded = match &path {
+            Some(p) => load_ckpt(p, ctx.digest)?,
+            None => None,
         };
+        let (mut state, mut fits) = loaded.unwrap_or_else(|| {
+            (DaggerState::new(hypodagger::dagger::Decode::empty_dataset(&decoding)), Vec::new())
+        });
         let mut dagger = Dagger {
             env: &mut env,
             expert: expert.as_mut(),
             decode: &decoding,
-            learner: learner.as_ref(),
+            learner,
             schedule,
             settings: &settings,
             eval: &ctx.shared.eval,
             validation: &ctx.shared.validation,
             heldout: &ctx.shared.heldout,
-            label_targets: if method == Method::Bc {
-                Some(&targets)
-            } else {
-                None
-            },
+            label_targets: if method == Method::Bc { Some(&targets) } else { None },
             stream: method.as_str(),
         };
         while !dagger.done(&state) {
@@ -502,7 +476,9 @@ fn run_job(
             }
             let m = dagger.round(&mut state)?;
             fits.push(m.fit_seconds);
-            save_ckpt(&path, ctx.digest, &entry.name, method, seed, &state, &fits)?;
+            if let Some(p) = &path {
+                save_ckpt(p, ctx.digest, &entry.name, method, seed, &state, &fits)?;
+            }
             on_round(&format!(
                 "{} seed {seed} {} round {}/{}: success {:.2}, labels {}, {} samples, fit {:.2}s",
                 entry.name,
@@ -524,6 +500,8 @@ fn run_job(
         };
         out.push(RunResult {
             learner: entry.name.clone(),
+            decoder: entry.decoder.as_str().into(),
+            model: entry.model_type.clone(),
             method,
             seed,
             curve: state.curve,
@@ -542,24 +520,19 @@ fn opt(x: Option<f64>) -> String {
 }
 
 /// `curve.csv`: one row per learner, method, seed and round.
-pub fn curve_csv(cfg: &DaggerConfig, runs: &[RunResult]) -> String {
+pub fn curve_csv(runs: &[RunResult]) -> String {
     let mut s = String::from(
         "learner,decoder,model,method,seed,round,beta,labels,labels_total,episodes,dataset_size,success_rate,successes,trials,mean_actions,fail_mine,fail_budget,fail_no_action,agreement,val_success_rate,selected\n",
     );
     for r in runs {
-        let e = cfg
-            .learners
-            .iter()
-            .find(|l| l.name == r.learner)
-            .expect("run of a configured learner");
         for m in &r.curve {
             let f = |k: &str| m.eval.failures.get(k).copied().unwrap_or(0);
             let _ = writeln!(
                 s,
                 "{},{},{},{},{},{},{:.6},{},{},{},{},{:.6},{},{},{},{},{},{},{:.6},{:.6},{}",
                 r.learner,
-                e.decoder,
-                e.model.type_name(),
+                r.decoder,
+                r.model,
                 r.method.as_str(),
                 r.seed,
                 m.round,
@@ -582,6 +555,17 @@ pub fn curve_csv(cfg: &DaggerConfig, runs: &[RunResult]) -> String {
         }
     }
     s
+}
+
+/// The learner names of `runs`, in order of first appearance.
+pub fn learner_names(runs: &[RunResult]) -> Vec<String> {
+    let mut v: Vec<String> = Vec::new();
+    for r in runs {
+        if !v.contains(&r.learner) {
+            v.push(r.learner.clone());
+        }
+    }
+    v
 }
 
 /// Mean and 95% interval over seeds, per round, of `value`.
@@ -611,31 +595,23 @@ pub fn figure(cfg: &DaggerConfig, runs: &[RunResult]) -> Figure {
         ("mean actions (successes)", "actions", |m| m.eval.mean_actions),
     ];
     type Axis = fn(&RoundMetrics) -> f64;
-    let axes: [(&str, Axis); 2] = [
-        ("round", |m| m.round as f64),
-        ("expert labels", |m| m.labels_total as f64),
-    ];
+    let axes: [(&str, Axis); 2] =
+        [("round", |m| m.round as f64), ("expert labels", |m| m.labels_total as f64)];
     for (title, ylab, metric) in metrics {
         for (xlab, axis) in axes {
             let mut series = Vec::new();
-            for (li, l) in cfg.learners.iter().enumerate() {
+            for (li, name) in learner_names(runs).iter().enumerate() {
                 for method in [Method::Dagger, Method::Bc] {
-                    let rs: Vec<&RunResult> = runs
-                        .iter()
-                        .filter(|r| r.learner == l.name && r.method == method)
-                        .collect();
+                    let rs: Vec<&RunResult> =
+                        runs.iter().filter(|r| &r.learner == name && r.method == method).collect();
                     if rs.is_empty() {
                         continue;
                     }
                     series.push(Series {
                         name: format!(
                             "{} {}",
-                            l.name,
-                            if method == Method::Dagger {
-                                "DAgger"
-                            } else {
-                                "BC (same labels)"
-                            }
+                            name,
+                            if method == Method::Dagger { "DAgger" } else { "BC (same labels)" }
                         ),
                         color: plot::palette(li),
                         dashed: method == Method::Bc,
@@ -652,12 +628,7 @@ pub fn figure(cfg: &DaggerConfig, runs: &[RunResult]) -> Figure {
         }
     }
     Figure {
-        title: format!(
-            "{}: {} on {} seeds (mean, 95% CI)",
-            cfg.name,
-            cfg.env,
-            cfg.seeds.len()
-        ),
+        title: format!("{}: {} on {} seeds (mean, 95% CI)", cfg.name, cfg.env, cfg.seeds.len()),
         columns: 2,
         panels,
     }
@@ -675,14 +646,12 @@ pub struct Summary {
     pub labels_total: f64,
 }
 
-pub fn summaries(cfg: &DaggerConfig, runs: &[RunResult]) -> Vec<Summary> {
+pub fn summaries(runs: &[RunResult]) -> Vec<Summary> {
     let mut v = Vec::new();
-    for l in &cfg.learners {
+    for name in learner_names(runs) {
         for method in [Method::Dagger, Method::Bc] {
-            let rs: Vec<&RunResult> = runs
-                .iter()
-                .filter(|r| r.learner == l.name && r.method == method)
-                .collect();
+            let rs: Vec<&RunResult> =
+                runs.iter().filter(|r| r.learner == name && r.method == method).collect();
             if rs.is_empty() {
                 continue;
             }
@@ -690,7 +659,7 @@ pub fn summaries(cfg: &DaggerConfig, runs: &[RunResult]) -> Vec<Summary> {
             let sr = mean_ci(&sel.iter().map(|m| m.eval.success_rate).collect::<Vec<_>>());
             let acts: Vec<f64> = sel.iter().filter_map(|m| m.eval.mean_actions).collect();
             v.push(Summary {
-                learner: l.name.clone(),
+                learner: name.clone(),
                 method,
                 seeds: rs.len(),
                 success_rate: sr.mean,
@@ -760,21 +729,45 @@ pub fn run(cfg: &DaggerConfig, opts: &Options, progress: &Progress) -> anyhow::R
         std::fs::remove_dir_all(dir.join("checkpoints"))?;
     }
     write_atomic(&saved, toml_text.as_bytes())?;
+    let plugged: Vec<Plugged> =
+        cfg.learners.iter().map(|l| Plugged::from_entry(cfg, l)).collect::<anyhow::Result<_>>()?;
+    let (runs, stopped) =
+        engine(cfg, &plugged, Some(dir.as_path()), digest, opts.stop_after, opts.threads, progress)?;
+    if stopped {
+        return Ok(Outcome { summaries: Vec::new(), dir: dir.clone(), stopped: true });
+    }
+    write_outputs(cfg, &runs, dir)?;
+    Ok(Outcome { summaries: summaries(&runs), dir: dir.clone(), stopped: false })
+}
 
+/// Run DAgger (and the BC baseline if the config asks) for learners that
+/// need not come from a config — the loop a custom learner plugs into. No
+/// checkpoints; returns every run, in the order learners x seeds.
+pub fn run_plugged(
+    cfg: &DaggerConfig,
+    plugged: &[Plugged],
+    threads: usize,
+) -> anyhow::Result<Vec<RunResult>> {
+    Ok(engine(cfg, plugged, None, 0, None, threads, &Progress::new(true))?.0)
+}
+
+/// The jobs (learner x seed) on `threads` worker threads; results in job order.
+fn engine(
+    cfg: &DaggerConfig,
+    plugged: &[Plugged],
+    dir: Option<&Path>,
+    digest: u64,
+    stop_after: Option<usize>,
+    threads: usize,
+    progress: &Progress,
+) -> anyhow::Result<(Vec<RunResult>, bool)> {
     let env = Minesweeper::new(cfg.board.clone())?;
     let mut env2 = env.clone();
     let mut expert = experts::by_name(&cfg.expert, derive(cfg.seed, "heldout-expert", 0)).expect("validated");
-    let heldout_seeds: Vec<u64> = (0..cfg.heldout_episodes as u64)
-        .map(|i| derive(cfg.seed, "heldout", i))
-        .collect();
+    let heldout_seeds: Vec<u64> =
+        (0..cfg.heldout_episodes as u64).map(|i| derive(cfg.seed, "heldout", i)).collect();
     let shared = Shared {
-        eval: MineProtocol(mine::trials(
-            &env,
-            cfg.seed,
-            cfg.protocol.poses,
-            cfg.protocol.starts,
-            "eval",
-        )),
+        eval: MineProtocol(mine::trials(&env, cfg.seed, cfg.protocol.poses, cfg.protocol.starts, "eval")),
         validation: MineProtocol(mine::trials(
             &env,
             cfg.seed,
@@ -784,24 +777,16 @@ pub fn run(cfg: &DaggerConfig, opts: &Options, progress: &Progress) -> anyhow::R
         )),
         heldout: expert_states(&mut env2, expert.as_mut(), &heldout_seeds),
     };
-    let jobs: Vec<(usize, u64)> = (0..cfg.learners.len())
-        .flat_map(|li| cfg.seeds.iter().map(move |&s| (li, s)))
-        .collect();
-    let ctx = JobCtx {
-        cfg,
-        shared: &shared,
-        dir,
-        digest,
-        stop_after: opts.stop_after,
-    };
+    let jobs: Vec<(usize, u64)> =
+        (0..plugged.len()).flat_map(|li| cfg.seeds.iter().map(move |&s| (li, s))).collect();
+    let ctx = JobCtx { cfg, plugged, shared: &shared, dir, digest, stop_after };
     let results: Mutex<Vec<Option<JobOutcome>>> = Mutex::new((0..jobs.len()).map(|_| None).collect());
     let next = AtomicUsize::new(0);
     let per_job = cfg.dagger.rounds * if cfg.dagger.baseline { 2 } else { 1 };
     let bar = progress.bar((jobs.len() * per_job) as u64, "dagger rounds");
     let done = AtomicUsize::new(0);
-    let threads = opts.threads.clamp(1, jobs.len().max(1));
     std::thread::scope(|sc| {
-        for _ in 0..threads {
+        for _ in 0..threads.clamp(1, jobs.len().max(1)) {
             sc.spawn(|| loop {
                 let j = next.fetch_add(1, Ordering::SeqCst);
                 if j >= jobs.len() {
@@ -828,35 +813,20 @@ pub fn run(cfg: &DaggerConfig, opts: &Options, progress: &Progress) -> anyhow::R
             Err(e) => return Err(e),
         }
     }
-    if stopped {
-        return Ok(Outcome {
-            summaries: Vec::new(),
-            dir: dir.clone(),
-            stopped: true,
-        });
-    }
-    write_outputs(cfg, &runs, dir)?;
-    Ok(Outcome {
-        summaries: summaries(cfg, &runs),
-        dir: dir.clone(),
-        stopped: false,
-    })
+    Ok((runs, stopped))
 }
 
 fn write_outputs(cfg: &DaggerConfig, runs: &[RunResult], dir: &Path) -> anyhow::Result<()> {
-    write_atomic(&dir.join("curve.csv"), curve_csv(cfg, runs).as_bytes())?;
+    write_atomic(&dir.join("curve.csv"), curve_csv(runs).as_bytes())?;
     let json = serde_json::json!({
         "name": cfg.name,
         "env": cfg.env,
         "expert": cfg.expert,
         "seeds": cfg.seeds,
         "runs": runs,
-        "summary": summaries(cfg, runs),
+        "summary": summaries(runs),
     });
-    write_atomic(
-        &dir.join("curve.json"),
-        serde_json::to_string_pretty(&json)?.as_bytes(),
-    )?;
+    write_atomic(&dir.join("curve.json"), serde_json::to_string_pretty(&json)?.as_bytes())?;
     let fig = figure(cfg, runs);
     write_atomic(&dir.join("curve.svg"), plot::svg(&fig).as_bytes())?;
     plot::png(&fig).save_png(&dir.join("curve.png"))?;
@@ -869,9 +839,7 @@ fn write_outputs(cfg: &DaggerConfig, runs: &[RunResult], dir: &Path) -> anyhow::
     write_atomic(&dir.join("timing.csv"), t.as_bytes())?;
     for r in runs.iter().filter(|r| r.method == Method::Dagger) {
         if let Some(m) = &r.selected_model {
-            let p = dir
-                .join("models")
-                .join(format!("{}-seed{}.{}", r.learner, r.seed, m.file_extension()));
+            let p = dir.join("models").join(format!("{}-seed{}.{}", r.learner, r.seed, m.file_extension()));
             write_atomic(&p, &m.to_bytes()?)?;
         }
     }

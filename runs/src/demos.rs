@@ -28,10 +28,7 @@ pub enum Format {
 /// The path of one agent kind's file: `demos.libsvm` -> `demos.mc.libsvm`.
 pub fn kind_path(out: &Path, kind: DecoderKind) -> PathBuf {
     let tag = kind.as_str().to_lowercase();
-    let stem = out
-        .file_stem()
-        .map(|s| s.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "demos".into());
+    let stem = out.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "demos".into());
     let name = match out.extension() {
         Some(e) => format!("{stem}.{tag}.{}", e.to_string_lossy()),
         None => format!("{stem}.{tag}"),
@@ -94,13 +91,7 @@ pub fn run(cfg: &RunConfig, out: &Path, fmt: Format, progress: Progress) -> anyh
         let p = kind_path(out, kind);
         let d = demos.get(kind);
         write_atomic(&p, format(d, kind, fmt).as_bytes())?;
-        println!(
-            "{}: {} samples x {} features -> {}",
-            kind.as_str(),
-            d.len(),
-            d.dim(),
-            p.display()
-        );
+        println!("{}: {} samples x {} features -> {}", kind.as_str(), d.len(), d.dim(), p.display());
     }
     Ok(())
 }
@@ -119,9 +110,6 @@ mod tests {
         let mut d = Dataset::new(2, 2);
         d.push(&[0.5, 0.0], 1);
         assert_eq!(format(&d, DecoderKind::B8, Format::Libsvm), "+1 1:0.5 2:0\n");
-        assert_eq!(
-            format(&d, DecoderKind::B8, Format::Csv),
-            "label,f0,f1\n+1,0.5,0\n"
-        );
+        assert_eq!(format(&d, DecoderKind::B8, Format::Csv), "label,f0,f1\n+1,0.5,0\n");
     }
 }

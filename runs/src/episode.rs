@@ -17,12 +17,7 @@ pub fn trace(cfg: &RunConfig, agent: &str, seed: u64) -> anyhow::Result<String> 
     let mut a = mine::agent_by_name(cfg, agent)?;
     let mut env = mine::env(cfg);
     let (pose_id, start) = env.draw(seed);
-    let spec = TrialSpec {
-        pose_index: 0,
-        start_index: 0,
-        pose_id,
-        start,
-    };
+    let spec = TrialSpec { pose_index: 0, start_index: 0, pose_id, start };
     env.reset_to(pose_id, start).expect("drawn starts are safe");
     let header = json!({
         "type": "header",
@@ -73,11 +68,7 @@ pub fn run(
         Some(p) => {
             write_atomic(p, t.as_bytes())?;
             let last = t.lines().last().unwrap_or_default();
-            progress.line(&format!(
-                "wrote {} ({} actions): {last}",
-                p.display(),
-                t.lines().count() - 2
-            ));
+            progress.line(&format!("wrote {} ({} actions): {last}", p.display(), t.lines().count() - 2));
         }
         None => std::io::stdout().lock().write_all(t.as_bytes())?,
     }

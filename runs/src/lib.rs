@@ -168,11 +168,7 @@ where
     match dispatch(cli) {
         Ok(()) => 0,
         Err(e) => {
-            let code = if e.downcast_ref::<UsageError>().is_some() {
-                2
-            } else {
-                1
-            };
+            let code = if e.downcast_ref::<UsageError>().is_some() { 2 } else { 1 };
             eprintln!("error: {e:#}");
             code
         }
@@ -186,20 +182,11 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
             table_cmd(&None, &None, progress)?;
             dagger_cmd(&None, &None, false, None, None, progress)
         }
-        Some(Cmd::Dagger {
-            config,
-            out,
-            resume,
-            threads,
-            stop_after,
-        }) => dagger_cmd(&config, &out, resume, threads, stop_after, progress),
+        Some(Cmd::Dagger { config, out, resume, threads, stop_after }) => {
+            dagger_cmd(&config, &out, resume, threads, stop_after, progress)
+        }
         Some(Cmd::Table { config, out }) => table_cmd(&config, &out, progress),
-        Some(Cmd::Episode {
-            agent,
-            seed,
-            trace,
-            config,
-        }) => {
+        Some(Cmd::Episode { agent, seed, trace, config }) => {
             let cfg = load(&config)?;
             episode::run(&cfg, &agent, seed, trace.as_deref(), progress)
         }
@@ -207,12 +194,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
             let cfg = load(&config)?;
             demos::run(&cfg, &out, format, progress)
         }
-        Some(Cmd::Render {
-            out,
-            agent,
-            seed,
-            config,
-        }) => {
+        Some(Cmd::Render { out, agent, seed, config }) => {
             let cfg = load(&config)?;
             render::run(&cfg, &agent, seed, &out, progress)
         }
@@ -222,19 +204,13 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
 
 fn table_cmd(config: &Option<PathBuf>, out: &Option<PathBuf>, progress: Progress) -> anyhow::Result<()> {
     let cfg = load(config)?;
-    let dir = out
-        .clone()
-        .unwrap_or_else(|| Path::new("runs/out").join(&cfg.name));
+    let dir = out.clone().unwrap_or_else(|| Path::new("runs/out").join(&cfg.name));
     check_out_dir(&dir)?;
     let t0 = std::time::Instant::now();
     let result = table::run(&cfg, &progress)?;
     table::write(&result, &dir)?;
     let mut stdout = std::io::stdout().lock();
-    writeln!(
-        stdout,
-        "{}",
-        table::terminal(&result, std::io::stdout().is_terminal())
-    )?;
+    writeln!(stdout, "{}", table::terminal(&result, std::io::stdout().is_terminal()))?;
     for f in &result.fits {
         writeln!(
             stdout,
@@ -267,15 +243,8 @@ fn dagger_cmd(
         return Err(UsageError("--threads 0: give at least 1".into()).into());
     }
     let threads = threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
-    let dir = out
-        .clone()
-        .unwrap_or_else(|| Path::new("runs/out").join(&cfg.name));
-    let opts = dagger::Options {
-        out: dir,
-        resume,
-        threads,
-        stop_after,
-    };
+    let dir = out.clone().unwrap_or_else(|| Path::new("runs/out").join(&cfg.name));
+    let opts = dagger::Options { out: dir, resume, threads, stop_after };
     let t0 = std::time::Instant::now();
     let o = dagger::run(&cfg, &opts, &progress)?;
     let mut stdout = std::io::stdout().lock();
@@ -288,11 +257,7 @@ fn dagger_cmd(
         )?;
     } else {
         write!(stdout, "{}", dagger::summary_text(&o))?;
-        writeln!(
-            stdout,
-            "dagger: {:.1}s on {threads} threads",
-            t0.elapsed().as_secs_f64()
-        )?;
+        writeln!(stdout, "dagger: {:.1}s on {threads} threads", t0.elapsed().as_secs_f64())?;
     }
     Ok(())
 }
@@ -300,10 +265,7 @@ fn dagger_cmd(
 /// An output folder must be a folder (or not exist yet).
 pub fn check_out_dir(dir: &Path) -> Result<(), UsageError> {
     if dir.exists() && !dir.is_dir() {
-        return Err(UsageError(format!(
-            "--out {}: exists and is not a folder",
-            dir.display()
-        )));
+        return Err(UsageError(format!("--out {}: exists and is not a folder", dir.display())));
     }
     Ok(())
 }

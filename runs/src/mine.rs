@@ -22,14 +22,7 @@ pub fn env(cfg: &RunConfig) -> Minesweeper {
 
 /// The decoder of a learned agent under `cfg`.
 pub fn decoder(cfg: &RunConfig, kind: DecoderKind) -> Decoder {
-    Decoder {
-        kind,
-        extra_negatives: if kind == DecoderKind::Be {
-            cfg.demos.be_negatives
-        } else {
-            0
-        },
-    }
+    Decoder { kind, extra_negatives: if kind == DecoderKind::Be { cfg.demos.be_negatives } else { 0 } }
 }
 
 /// The demonstration datasets, one per decoder kind.
@@ -87,14 +80,7 @@ pub fn demonstrations(cfg: &RunConfig, mut progress: impl FnMut(usize)) -> Demos
         progress(i + 1);
     }
     let [mc, be, b8] = sets;
-    Demos {
-        mc,
-        be,
-        b8,
-        episodes: cfg.demos.episodes,
-        states,
-        expert_successes: wins,
-    }
+    Demos { mc, be, b8, episodes: cfg.demos.episodes, states, expert_successes: wins }
 }
 
 /// A fitted agent model and how long the fit took.
@@ -110,21 +96,13 @@ pub fn fit(cfg: &RunConfig, demos: &Demos, kind: DecoderKind) -> Result<Fitted, 
     let data = demos.get(kind);
     let t = Instant::now();
     let model = SvmLearner::new(cfg.svm.clone()).fit_svm(data, derive(cfg.seed, "fit", kind as u64))?;
-    Ok(Fitted {
-        kind,
-        model,
-        seconds: t.elapsed().as_secs_f64(),
-        samples: data.len(),
-    })
+    Ok(Fitted { kind, model, seconds: t.elapsed().as_secs_f64(), samples: data.len() })
 }
 
 /// An agent that can play the env: a learned policy or an expert.
 pub enum Agent {
     Learned(Box<LearnedPolicy<MineActions>>),
-    Expert {
-        name: String,
-        expert: Box<dyn Expert<Minesweeper> + Send>,
-    },
+    Expert { name: String, expert: Box<dyn Expert<Minesweeper> + Send> },
 }
 
 impl Agent {
@@ -132,10 +110,7 @@ impl Agent {
     pub fn learned(cfg: &RunConfig, kind: DecoderKind, model: SvmModel) -> Agent {
         Agent::Learned(Box::new(LearnedPolicy {
             name: kind.as_str().into(),
-            decoding: Decoding {
-                space: MineActions::new(cfg.features.clone()),
-                decoder: decoder(cfg, kind),
-            },
+            decoding: Decoding { space: MineActions::new(cfg.features.clone()), decoder: decoder(cfg, kind) },
             model: Box::new(model),
         }))
     }
@@ -144,10 +119,7 @@ impl Agent {
     pub fn expert(cfg: &RunConfig, name: &str) -> Option<Agent> {
         let expert_name = if name == "HP" { "heuristic" } else { name };
         let expert = experts::by_name(expert_name, derive(cfg.seed, "heuristic", 0))?;
-        Some(Agent::Expert {
-            name: name.into(),
-            expert,
-        })
+        Some(Agent::Expert { name: name.into(), expert })
     }
 
     pub fn name(&self) -> String {
@@ -212,9 +184,8 @@ pub fn trials(env: &Minesweeper, seed: u64, poses: usize, starts: usize, stream:
     let mut out = Vec::new();
     for (pi, &pose_id) in chosen.iter().enumerate() {
         let fp = table.footprint(pose_id);
-        let safe: Vec<u32> = (0..(table.rows() * table.cols()) as u32)
-            .filter(|i| fp.binary_search(i).is_err())
-            .collect();
+        let safe: Vec<u32> =
+            (0..(table.rows() * table.cols()) as u32).filter(|i| fp.binary_search(i).is_err()).collect();
         let mut rng = StdRng::seed_from_u64(derive(seed, &format!("{stream}-starts"), pi as u64));
         let mut picked: Vec<u32> = Vec::new();
         while picked.len() < starts.min(safe.len()) {
@@ -225,12 +196,7 @@ pub fn trials(env: &Minesweeper, seed: u64, poses: usize, starts: usize, stream:
         }
         for (si, &s) in picked.iter().enumerate() {
             let start = Cell::new(s as usize / table.cols(), s as usize % table.cols());
-            out.push(TrialSpec {
-                pose_index: pi,
-                start_index: si,
-                pose_id,
-                start,
-            });
+            out.push(TrialSpec { pose_index: pi, start_index: si, pose_id, start });
         }
     }
     out
@@ -245,8 +211,7 @@ impl hypodagger::dagger::Protocol<Minesweeper> for MineProtocol {
     }
     fn start(&self, env: &mut Minesweeper, i: usize) {
         let t = &self.0[i];
-        env.reset_to(t.pose_id, t.start)
-            .expect("protocol starts are safe");
+        env.reset_to(t.pose_id, t.start).expect("protocol starts are safe");
     }
 }
 
@@ -271,8 +236,7 @@ pub fn play(
     episode_seed: u64,
     mut trace: Option<&mut Vec<TraceStep>>,
 ) -> EpisodeResult {
-    env.reset_to(trial.pose_id, trial.start)
-        .expect("protocol starts are safe");
+    env.reset_to(trial.pose_id, trial.start).expect("protocol starts are safe");
     agent.reset(episode_seed);
     let mut step = 0;
     run_episode(
@@ -312,10 +276,7 @@ pub fn agent_by_name(cfg: &RunConfig, name: &str) -> anyhow::Result<Agent> {
         return Ok(Agent::learned(cfg, kind, f.model));
     }
     Agent::expert(cfg, name).ok_or_else(|| {
-        crate::UsageError(format!(
-            "--agent {name:?} is not an agent; known: {}",
-            ALL_AGENT_NAMES.join(", ")
-        ))
-        .into()
+        crate::UsageError(format!("--agent {name:?} is not an agent; known: {}", ALL_AGENT_NAMES.join(", ")))
+            .into()
     })
 }

@@ -62,18 +62,10 @@ fn ticks(lo: f64, hi: f64) -> Vec<f64> {
     let span = (hi - lo).max(1e-9);
     let raw = span / 5.0;
     let mag = 10f64.powf(raw.log10().floor());
-    let step = [1.0, 2.0, 2.5, 5.0, 10.0]
-        .iter()
-        .map(|m| m * mag)
-        .find(|s| span / s <= 6.0)
-        .unwrap_or(mag * 10.0);
-    let (k0, k1) = (
-        (lo / step - 1e-9).ceil() as i64,
-        (hi / step + 1e-9).floor() as i64,
-    );
-    (k0..=k1)
-        .map(|k| ((k as f64 * step) * 1e9).round() / 1e9)
-        .collect()
+    let step =
+        [1.0, 2.0, 2.5, 5.0, 10.0].iter().map(|m| m * mag).find(|s| span / s <= 6.0).unwrap_or(mag * 10.0);
+    let (k0, k1) = ((lo / step - 1e-9).ceil() as i64, (hi / step + 1e-9).floor() as i64);
+    (k0..=k1).map(|k| ((k as f64 * step) * 1e9).round() / 1e9).collect()
 }
 
 fn tick_label(v: f64) -> String {
@@ -146,11 +138,7 @@ fn size(f: &Figure) -> (f64, f64, usize) {
     let cols = f.columns.max(1);
     let rows = f.panels.len().div_ceil(cols);
     let legend = legend_entries(f).len().div_ceil(3);
-    (
-        cols as f64 * PW,
-        HEAD + rows as f64 * PH + legend as f64 * LEGEND_ROW + 10.0,
-        rows,
-    )
+    (cols as f64 * PW, HEAD + rows as f64 * PH + legend as f64 * LEGEND_ROW + 10.0, rows)
 }
 
 fn frames(f: &Figure) -> Vec<Frame> {
@@ -160,12 +148,7 @@ fn frames(f: &Figure) -> Vec<Frame> {
         .enumerate()
         .map(|(i, p)| {
             let (xr, yr) = ranges(p);
-            Frame {
-                ox: (i % cols) as f64 * PW,
-                oy: HEAD + (i / cols) as f64 * PH,
-                xr,
-                yr,
-            }
+            Frame { ox: (i % cols) as f64 * PW, oy: HEAD + (i / cols) as f64 * PH, xr, yr }
         })
         .collect()
 }
@@ -241,15 +224,9 @@ pub fn svg(f: &Figure) -> String {
             esc(&p.y_label)
         );
         for se in &p.series {
-            let pts: Vec<_> = se
-                .points
-                .iter()
-                .filter(|q| q.0.is_finite() && q.1.is_finite())
-                .collect();
-            let band: Vec<_> = pts
-                .iter()
-                .filter(|q| q.2.is_finite() && q.3.is_finite() && q.3 > q.2)
-                .collect();
+            let pts: Vec<_> = se.points.iter().filter(|q| q.0.is_finite() && q.1.is_finite()).collect();
+            let band: Vec<_> =
+                pts.iter().filter(|q| q.2.is_finite() && q.3.is_finite() && q.3 > q.2).collect();
             if band.len() >= 2 {
                 let mut d = String::new();
                 for q in &band {
@@ -269,11 +246,7 @@ pub fn svg(f: &Figure) -> String {
             for q in &pts {
                 let _ = write!(d, "{:.1},{:.1} ", fr.x(q.0), fr.y(q.1));
             }
-            let dash = if se.dashed {
-                r#" stroke-dasharray="6 4""#
-            } else {
-                ""
-            };
+            let dash = if se.dashed { r#" stroke-dasharray="6 4""# } else { "" };
             let _ = writeln!(
                 s,
                 r#"<polyline points="{}" fill="none" stroke="{}" stroke-width="2"{dash}/>"#,
@@ -361,13 +334,7 @@ pub fn text(cv: &mut Canvas, s: &str, x: f64, y: f64, px: f32, anchor: f64, c: R
         if let Some(o) = font.outline_glyph(g) {
             let bb = o.px_bounds();
             o.draw(|gx, gy, cov| {
-                blend(
-                    cv,
-                    bb.min.x as i64 + gx as i64,
-                    bb.min.y as i64 + gy as i64,
-                    c,
-                    f64::from(cov),
-                );
+                blend(cv, bb.min.x as i64 + gx as i64, bb.min.y as i64 + gy as i64, c, f64::from(cov));
             });
         }
         pen += scaled.h_advance(id);
@@ -394,38 +361,22 @@ pub fn png(f: &Figure) -> Canvas {
             line(&mut cv, (x, b), (x, b + 4.0), [68, 68, 68], 1.0, false, &mut ph);
             text(&mut cv, &tick_label(tv), x, b + 16.0, 11.0, 0.5, black);
         }
-        for (a, z) in [
-            ((l, t), (r, t)),
-            ((r, t), (r, b)),
-            ((r, b), (l, b)),
-            ((l, b), (l, t)),
-        ] {
+        for (a, z) in [((l, t), (r, t)), ((r, t), (r, b)), ((r, b), (l, b)), ((l, b), (l, t))] {
             line(&mut cv, a, z, [68, 68, 68], 1.0, false, &mut ph);
         }
         text(&mut cv, &p.x_label, (l + r) / 2.0, b + 34.0, 12.0, 0.5, black);
         text(&mut cv, &p.y_label, l, t - 6.0, 12.0, 0.0, black);
         for se in &p.series {
-            let pts: Vec<_> = se
-                .points
-                .iter()
-                .filter(|q| q.0.is_finite() && q.1.is_finite())
-                .copied()
-                .collect();
+            let pts: Vec<_> =
+                se.points.iter().filter(|q| q.0.is_finite() && q.1.is_finite()).copied().collect();
             // Band: fill each pixel column between the interpolated low and high.
-            let band: Vec<_> = pts
-                .iter()
-                .filter(|q| q.2.is_finite() && q.3.is_finite() && q.3 > q.2)
-                .copied()
-                .collect();
+            let band: Vec<_> =
+                pts.iter().filter(|q| q.2.is_finite() && q.3.is_finite() && q.3 > q.2).copied().collect();
             for wnd in band.windows(2) {
                 let (a, z) = (wnd[0], wnd[1]);
                 let (xa, xz) = (fr.x(a.0), fr.x(z.0));
                 for px in xa.ceil() as i64..=xz.floor() as i64 {
-                    let t = if xz > xa {
-                        (px as f64 - xa) / (xz - xa)
-                    } else {
-                        0.0
-                    };
+                    let t = if xz > xa { (px as f64 - xa) / (xz - xa) } else { 0.0 };
                     let lo = fr.y(a.2 + t * (z.2 - a.2));
                     let hi = fr.y(a.3 + t * (z.3 - a.3));
                     for py in hi.ceil() as i64..=lo.floor() as i64 {
@@ -468,14 +419,7 @@ mod tests {
             color: palette(0),
             dashed: false,
             points: (0..5)
-                .map(|i| {
-                    (
-                        i as f64,
-                        0.5 + 0.1 * i as f64,
-                        0.45 + 0.1 * i as f64,
-                        0.55 + 0.1 * i as f64,
-                    )
-                })
+                .map(|i| (i as f64, 0.5 + 0.1 * i as f64, 0.45 + 0.1 * i as f64, 0.55 + 0.1 * i as f64))
                 .collect(),
         };
         let mut t = s.clone();
@@ -503,14 +447,11 @@ mod tests {
     fn png_has_text_and_lines() {
         let cv = png(&fig());
         // The title is dark ink near the top centre.
-        let dark = (0..cv.width)
-            .filter(|&x| (8..26).any(|y| cv.pixel(x, y)[0] < 100))
-            .count();
+        let dark = (0..cv.width).filter(|&x| (8..26).any(|y| cv.pixel(x, y)[0] < 100)).count();
         assert!(dark > 20, "title text drawn: {dark} dark columns");
         // The series colour appears.
-        let blue = (0..cv.width * cv.height)
-            .filter(|&i| cv.pixel(i % cv.width, i / cv.width) == palette(0))
-            .count();
+        let blue =
+            (0..cv.width * cv.height).filter(|&i| cv.pixel(i % cv.width, i / cv.width) == palette(0)).count();
         assert!(blue > 50, "{blue}");
         let s = svg(&fig());
         assert!(s.contains("stroke-dasharray") && s.contains("MC-SVM bc") && s.contains("<polygon"));

@@ -13,10 +13,7 @@ pub struct Progress {
 
 impl Progress {
     pub fn new(quiet: bool) -> Self {
-        Progress {
-            quiet,
-            tty: std::io::stderr().is_terminal(),
-        }
+        Progress { quiet, tty: std::io::stderr().is_terminal() }
     }
 
     /// A status line.
@@ -33,21 +30,11 @@ impl Progress {
     /// A bar of `len` steps.
     pub fn bar(&self, len: u64, what: &str) -> Bar {
         if self.quiet {
-            return Bar {
-                pb: None,
-                what: String::new(),
-                plain: false,
-                len,
-            };
+            return Bar { pb: None, what: String::new(), plain: false, len };
         }
         if !self.tty {
             eprintln!("[hypodagger] {what}: {len} steps");
-            return Bar {
-                pb: None,
-                what: what.into(),
-                plain: true,
-                len,
-            };
+            return Bar { pb: None, what: what.into(), plain: true, len };
         }
         let pb = ProgressBar::new(len);
         pb.set_style(
@@ -56,12 +43,7 @@ impl Progress {
                 .progress_chars("=> "),
         );
         pb.set_message(what.to_string());
-        Bar {
-            pb: Some(pb),
-            what: what.into(),
-            plain: false,
-            len,
-        }
+        Bar { pb: Some(pb), what: what.into(), plain: false, len }
     }
 }
 

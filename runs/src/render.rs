@@ -40,10 +40,8 @@ pub struct Frame {
 pub fn frame(env: &Minesweeper, step: usize, maps: &mut FeatureMaps) -> Frame {
     let s = env.state();
     maps.update(s.hypotheses(), false);
-    let exploded = env
-        .last_opened()
-        .filter(|o| o.reveal == hypodagger_envs::minesweeper::Reveal::Mine)
-        .map(|o| o.cell);
+    let exploded =
+        env.last_opened().filter(|o| o.reveal == hypodagger_envs::minesweeper::Reveal::Mine).map(|o| o.cell);
     Frame {
         step,
         opened: s.opened().clone(),
@@ -124,11 +122,7 @@ pub fn svg(f: &Frame) -> String {
     for (panel, title) in titles.iter().enumerate() {
         let x0 = GAP + panel * (pw + GAP);
         let y0 = 2 * GAP;
-        let _ = writeln!(
-            s,
-            r#"<text x="{x0}" y="{}" font-size="13">{title}</text>"#,
-            GAP + 4
-        );
+        let _ = writeln!(s, r#"<text x="{x0}" y="{}" font-size="13">{title}</text>"#, GAP + 4);
         for r in 0..rows {
             for c in 0..cols {
                 let cell = Cell::new(r, c);

@@ -87,12 +87,7 @@ pub struct TableResult {
 /// Train and evaluate everything the config asks for.
 pub fn run(cfg: &RunConfig, progress: &Progress) -> anyhow::Result<TableResult> {
     let mut env = mine::env(cfg);
-    let learned: Vec<DecoderKind> = cfg
-        .table
-        .agents
-        .iter()
-        .filter_map(|a| DecoderKind::parse(a))
-        .collect();
+    let learned: Vec<DecoderKind> = cfg.table.agents.iter().filter_map(|a| DecoderKind::parse(a)).collect();
     let mut fits = Vec::new();
     let mut models = Vec::new();
     let mut demo_info = serde_json::json!({ "expert": cfg.demos.expert, "episodes": 0 });
@@ -108,11 +103,7 @@ pub fn run(cfg: &RunConfig, progress: &Progress) -> anyhow::Result<TableResult> 
             "samples": { "MC": demos.mc.len(), "BE": demos.be.len(), "B8": demos.b8.len() },
         });
         for &k in &learned {
-            progress.line(&format!(
-                "fitting {} on {} samples",
-                k.as_str(),
-                demos.get(k).len()
-            ));
+            progress.line(&format!("fitting {} on {} samples", k.as_str(), demos.get(k).len()));
             let f = mine::fit(cfg, &demos, k)?;
             fits.push(FitInfo {
                 agent: k.as_str().into(),
@@ -128,12 +119,7 @@ pub fn run(cfg: &RunConfig, progress: &Progress) -> anyhow::Result<TableResult> 
     for name in &cfg.table.agents {
         let a = match DecoderKind::parse(name) {
             Some(k) => {
-                let m = models
-                    .iter()
-                    .find(|(kk, _)| *kk == k)
-                    .expect("fitted above")
-                    .1
-                    .clone();
+                let m = models.iter().find(|(kk, _)| *kk == k).expect("fitted above").1.clone();
                 Agent::learned(cfg, k, m)
             }
             None => Agent::expert(cfg, name).expect("validated agent name"),
@@ -157,10 +143,8 @@ pub fn run(cfg: &RunConfig, progress: &Progress) -> anyhow::Result<TableResult> 
     }
     bar.finish();
     let n_poses = specs.iter().map(|s| s.pose_index + 1).max().unwrap_or(0);
-    let mut rows: Vec<Row> = agents
-        .iter()
-        .map(|(a, role)| row(&a.name(), role, a.action_set(), &trials, n_poses))
-        .collect();
+    let mut rows: Vec<Row> =
+        agents.iter().map(|(a, role)| row(&a.name(), role, a.action_set(), &trials, n_poses)).collect();
     // Best per pose among the agents (not the reference rows): lowest mean.
     for p in 0..n_poses {
         let best = rows
@@ -174,15 +158,7 @@ pub fn run(cfg: &RunConfig, progress: &Progress) -> anyhow::Result<TableResult> 
         }
     }
     let poses = (0..n_poses)
-        .map(|p| {
-            env.table().pose(
-                specs
-                    .iter()
-                    .find(|s| s.pose_index == p)
-                    .expect("pose has trials")
-                    .pose_id,
-            )
-        })
+        .map(|p| env.table().pose(specs.iter().find(|s| s.pose_index == p).expect("pose has trials").pose_id))
         .collect();
     Ok(TableResult {
         name: cfg.name.clone(),
@@ -223,11 +199,7 @@ fn row(agent: &str, role: &'static str, action_set: &'static str, trials: &[Tria
     let per_pose = (0..n_poses)
         .map(|p| {
             let ts: Vec<&&Trial> = mine.iter().filter(|t| t.pose_index == p).collect();
-            let wins: Vec<f64> = ts
-                .iter()
-                .filter(|t| t.success)
-                .map(|t| t.actions as f64)
-                .collect();
+            let wins: Vec<f64> = ts.iter().filter(|t| t.success).map(|t| t.actions as f64).collect();
             PoseCell {
                 pose_index: p,
                 successes: wins.len(),
@@ -237,11 +209,7 @@ fn row(agent: &str, role: &'static str, action_set: &'static str, trials: &[Tria
             }
         })
         .collect();
-    let wins: Vec<f64> = mine
-        .iter()
-        .filter(|t| t.success)
-        .map(|t| t.actions as f64)
-        .collect();
+    let wins: Vec<f64> = mine.iter().filter(|t| t.success).map(|t| t.actions as f64).collect();
     let m: MeanCi = mean_ci(&wins);
     let mut reasons = std::collections::BTreeMap::new();
     for t in &mine {
@@ -292,11 +260,7 @@ fn failures_text(r: &Row) -> String {
     if r.failures_by_reason.is_empty() {
         return "–".into();
     }
-    r.failures_by_reason
-        .iter()
-        .map(|(k, v)| format!("{k} {v}"))
-        .collect::<Vec<_>>()
-        .join(", ")
+    r.failures_by_reason.iter().map(|(k, v)| format!("{k} {v}")).collect::<Vec<_>>().join(", ")
 }
 
 /// The table as Markdown: best per pose in bold, failures after `;`.
@@ -324,11 +288,8 @@ pub fn markdown(t: &TableResult) -> String {
     rule.push_str("---|---|---|");
     let _ = writeln!(s, "{head}\n{rule}");
     for r in &t.rows {
-        let name = if r.role == "expert" {
-            format!("*{}* (expert)", r.agent)
-        } else {
-            format!("**{}**", r.agent)
-        };
+        let name =
+            if r.role == "expert" { format!("*{}* (expert)", r.agent) } else { format!("**{}**", r.agent) };
         let _ = write!(s, "| {name} |");
         for c in &r.per_pose {
             let txt = cell_text(c);
@@ -338,16 +299,9 @@ pub fn markdown(t: &TableResult) -> String {
         let _ = writeln!(s, " {sr} | {ma} | {} |", failures_text(r));
     }
     if !t.fits.is_empty() {
-        let _ = writeln!(
-            s,
-            "\n| Agent | Model | Samples | Support vectors |\n|---|---|---|---|"
-        );
+        let _ = writeln!(s, "\n| Agent | Model | Samples | Support vectors |\n|---|---|---|---|");
         for f in &t.fits {
-            let _ = writeln!(
-                s,
-                "| {} | {} | {} | {} |",
-                f.agent, f.model, f.samples, f.support_vectors
-            );
+            let _ = writeln!(s, "| {} | {} | {} | {} |", f.agent, f.model, f.samples, f.support_vectors);
         }
     }
     s
@@ -363,11 +317,7 @@ pub fn terminal(t: &TableResult, color: bool) -> String {
     }
     let _ = writeln!(s, "  {:<20} {:<16} failures", "success (95% CI)", "mean actions");
     for r in &t.rows {
-        let name = if r.role == "expert" {
-            format!("({})", r.agent)
-        } else {
-            r.agent.clone()
-        };
+        let name = if r.role == "expert" { format!("({})", r.agent) } else { r.agent.clone() };
         let _ = write!(s, "{name:<12}");
         for c in &r.per_pose {
             let txt = cell_text(c);
@@ -431,15 +381,9 @@ pub fn csv(t: &TableResult) -> String {
 pub fn write(t: &TableResult, dir: &Path) -> std::io::Result<()> {
     for (k, m) in &t.models {
         let json = m.to_json().map_err(std::io::Error::other)?;
-        write_atomic(
-            &dir.join("models").join(format!("{}.json", k.as_str())),
-            json.as_bytes(),
-        )?;
+        write_atomic(&dir.join("models").join(format!("{}.json", k.as_str())), json.as_bytes())?;
     }
-    write_atomic(
-        &dir.join("table.json"),
-        serde_json::to_string_pretty(t).expect("serialisable").as_bytes(),
-    )?;
+    write_atomic(&dir.join("table.json"), serde_json::to_string_pretty(t).expect("serialisable").as_bytes())?;
     write_atomic(&dir.join("table.csv"), csv(t).as_bytes())?;
     write_atomic(&dir.join("table.md"), markdown(t).as_bytes())
 }

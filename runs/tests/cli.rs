@@ -26,13 +26,7 @@ fn rejects(name: &str, edit: impl Fn(&str) -> String, needle: &str) {
     let out = d.join("out");
     std::fs::create_dir_all(&out).unwrap();
     std::fs::write(out.join("table.json"), "precious").unwrap();
-    let o = bin()
-        .args(["table", "--quiet", "--config"])
-        .arg(&cfg)
-        .arg("--out")
-        .arg(&out)
-        .output()
-        .unwrap();
+    let o = bin().args(["table", "--quiet", "--config"]).arg(&cfg).arg("--out").arg(&out).output().unwrap();
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "{name}: exit code; stderr: {err}");
     assert!(err.contains(needle), "{name}: stderr lacks {needle:?}: {err}");
@@ -65,21 +59,14 @@ fn board_smaller_than_shape() {
 
 #[test]
 fn empty_shape() {
-    rejects(
-        "empty",
-        replace(r####"shape = ["#.#", "###", "#.#"]"####, "shape = []"),
-        "board.shape is empty",
-    );
+    rejects("empty", replace(r####"shape = ["#.#", "###", "#.#"]"####, "shape = []"), "board.shape is empty");
 }
 
 #[test]
 fn ragged_shape() {
     rejects(
         "ragged",
-        replace(
-            r####"shape = ["#.#", "###", "#.#"]"####,
-            r####"shape = ["#.#", "##", "#.#"]"####,
-        ),
+        replace(r####"shape = ["#.#", "###", "#.#"]"####, r####"shape = ["#.#", "##", "#.#"]"####),
         "board.shape is ragged",
     );
 }
@@ -120,11 +107,7 @@ fn unknown_expert() {
 #[test]
 fn zero_trials() {
     rejects("trials", replace("poses = 10", "poses = 0"), "protocol.poses = 0");
-    rejects(
-        "starts",
-        replace("starts = 10", "starts = 0"),
-        "protocol.starts = 0",
-    );
+    rejects("starts", replace("starts = 10", "starts = 0"), "protocol.starts = 0");
 }
 
 #[test]
@@ -148,10 +131,7 @@ fn bad_svm_value() {
 
 #[test]
 fn missing_config_file() {
-    let o = bin()
-        .args(["table", "--quiet", "--config", "/nonexistent/x.toml"])
-        .output()
-        .unwrap();
+    let o = bin().args(["table", "--quiet", "--config", "/nonexistent/x.toml"]).output().unwrap();
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("cannot read config /nonexistent/x.toml"));
 }
@@ -163,10 +143,7 @@ fn unknown_episode_agent_and_bad_flag() {
     assert!(String::from_utf8_lossy(&o.stderr).contains("--agent \"ZZ\" is not an agent"));
     let o = bin().args(["table", "--frobnicate"]).output().unwrap();
     assert_eq!(o.status.code(), Some(2));
-    let o = bin()
-        .args(["episode", "--agent", "MC", "--seed", "minus-one"])
-        .output()
-        .unwrap();
+    let o = bin().args(["episode", "--agent", "MC", "--seed", "minus-one"]).output().unwrap();
     assert_eq!(o.status.code(), Some(2));
 }
 
@@ -216,20 +193,12 @@ fn demos_export_both_formats() {
     let d = tmp("demos");
     for (fmt, ext) in [("libsvm", "libsvm"), ("csv", "csv")] {
         let out = d.join(format!("demos.{ext}"));
-        let o = bin()
-            .args(["demos", "--quiet", "--format", fmt, "--out"])
-            .arg(&out)
-            .output()
-            .unwrap();
+        let o = bin().args(["demos", "--quiet", "--format", fmt, "--out"]).arg(&out).output().unwrap();
         assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
         for kind in ["mc", "be", "b8"] {
             let text = std::fs::read_to_string(d.join(format!("demos.{kind}.{ext}"))).unwrap();
             let first = text.lines().nth(usize::from(fmt == "csv")).unwrap();
-            let fields = if fmt == "csv" {
-                first.split(',').count()
-            } else {
-                first.split(' ').count()
-            };
+            let fields = if fmt == "csv" { first.split(',').count() } else { first.split(' ').count() };
             assert_eq!(fields, 10, "{kind} {fmt}: label + 9 features: {first}");
         }
     }
@@ -264,10 +233,7 @@ fn no_arguments_runs_the_default_table() {
     assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
     let stdout = String::from_utf8_lossy(&o.stdout);
     for row in ["MC", "BE", "B8", "HP", "(info-gain)", "(oracle)"] {
-        assert!(
-            stdout.lines().any(|l| l.starts_with(row)),
-            "table lacks row {row}: {stdout}"
-        );
+        assert!(stdout.lines().any(|l| l.starts_with(row)), "table lacks row {row}: {stdout}");
     }
     for f in ["table.md", "table.csv", "table.json"] {
         assert!(d.join("runs/out/default").join(f).is_file(), "{f} missing");

@@ -38,14 +38,8 @@ impl PoseTable {
     /// `rows x cols` board.
     pub fn new(rows: usize, cols: usize, shape: &Shape, rotations: &[u32]) -> PoseTable {
         let mut seen = HashSet::new();
-        let mut t = PoseTable {
-            rows,
-            cols,
-            k: shape.len(),
-            poses: Vec::new(),
-            cells: Vec::new(),
-            bbox: Vec::new(),
-        };
+        let mut t =
+            PoseTable { rows, cols, k: shape.len(), poses: Vec::new(), cells: Vec::new(), bbox: Vec::new() };
         for &rot in rotations {
             let s = shape.rotated(rot);
             if s.height() > rows || s.width() > cols {
@@ -53,20 +47,13 @@ impl PoseTable {
             }
             for r in 0..=rows - s.height() {
                 for c in 0..=cols - s.width() {
-                    let mut fp: Vec<u32> = s
-                        .cells()
-                        .iter()
-                        .map(|&(dr, dc)| ((r + dr) * cols + c + dc) as u32)
-                        .collect();
+                    let mut fp: Vec<u32> =
+                        s.cells().iter().map(|&(dr, dc)| ((r + dr) * cols + c + dc) as u32).collect();
                     fp.sort_unstable();
                     if !seen.insert(fp.clone()) {
                         continue;
                     }
-                    t.poses.push(Pose {
-                        row: r,
-                        col: c,
-                        rotation: rot,
-                    });
+                    t.poses.push(Pose { row: r, col: c, rotation: rot });
                     t.cells.extend_from_slice(&fp);
                     t.bbox.push([
                         r as u32,
@@ -103,11 +90,8 @@ impl PoseTable {
     /// the id of the first pose with that footprint).
     pub fn id_of(&self, pose: Pose, shape: &Shape) -> Option<usize> {
         let s = shape.rotated(pose.rotation);
-        let mut fp: Vec<u32> = s
-            .cells()
-            .iter()
-            .map(|&(dr, dc)| ((pose.row + dr) * self.cols + pose.col + dc) as u32)
-            .collect();
+        let mut fp: Vec<u32> =
+            s.cells().iter().map(|&(dr, dc)| ((pose.row + dr) * self.cols + pose.col + dc) as u32).collect();
         fp.sort_unstable();
         (0..self.len()).find(|&i| self.footprint(i) == fp.as_slice())
     }
@@ -179,11 +163,7 @@ impl MineHypotheses {
                 coverage.as_mut_slice()[f as usize] += 1;
             }
         }
-        MineHypotheses {
-            alive: (0..table.len() as u32).collect(),
-            table,
-            coverage,
-        }
+        MineHypotheses { alive: (0..table.len() as u32).collect(), table, coverage }
     }
 
     pub fn table(&self) -> &Arc<PoseTable> {
@@ -288,11 +268,7 @@ mod tests {
         let t = table(10);
         let id = t
             .id_of(
-                Pose {
-                    row: 2,
-                    col: 2,
-                    rotation: 0,
-                },
+                Pose { row: 2, col: 2, rotation: 0 },
                 &Shape::parse(&["#.#".into(), "###".into(), "#.#".into()]).unwrap(),
             )
             .unwrap();

@@ -59,9 +59,7 @@ impl MinesweeperConfig {
             return Err("board.rotations is empty: allow at least one of 0, 90, 180, 270".into());
         }
         if let Some(r) = self.rotations.iter().find(|r| ![0, 90, 180, 270].contains(*r)) {
-            return Err(format!(
-                "board.rotations contains {r}: allowed are 0, 90, 180 and 270"
-            ));
+            return Err(format!("board.rotations contains {r}: allowed are 0, 90, 180 and 270"));
         }
         let fits = self.rotations.iter().any(|&r| {
             let s = shape.rotated(r);
@@ -127,9 +125,7 @@ impl MineState {
     }
     /// Global actions: every unopened cell.
     pub fn global_actions(&self) -> impl Iterator<Item = Cell> + '_ {
-        (0..self.opened.len())
-            .filter(|&i| self.opened.as_slice()[i].is_none())
-            .map(|i| self.opened.cell(i))
+        (0..self.opened.len()).filter(|&i| self.opened.as_slice()[i].is_none()).map(|i| self.opened.cell(i))
     }
     /// Whether `a` is a legal local action (a neighbour of the current cell).
     pub fn is_local(&self, a: Cell) -> bool {
@@ -216,30 +212,19 @@ impl Minesweeper {
         let n = self.cfg.rows * self.cfg.cols;
         // The k-th safe cell, k uniform over the safe cells.
         let k = rng.random_range(0..n - fp.len());
-        let i = (0..n as u32)
-            .filter(|i| fp.binary_search(i).is_err())
-            .nth(k)
-            .expect("k < safe cells");
-        (
-            pose_id,
-            Cell::new(i as usize / self.cfg.cols, i as usize % self.cfg.cols),
-        )
+        let i = (0..n as u32).filter(|i| fp.binary_search(i).is_err()).nth(k).expect("k < safe cells");
+        (pose_id, Cell::new(i as usize / self.cfg.cols, i as usize % self.cfg.cols))
     }
 
     /// Start an episode with the structure at pose `pose_id` and the agent at
     /// `start`, which is opened. Errors if `start` is off the board or a mine.
     pub fn reset_to(&mut self, pose_id: usize, start: Cell) -> Result<(), EnvError> {
         if pose_id >= self.table.len() {
-            return Err(EnvError::Config(format!(
-                "pose id {pose_id} >= {} poses",
-                self.table.len()
-            )));
+            return Err(EnvError::Config(format!("pose id {pose_id} >= {} poses", self.table.len())));
         }
         let (rows, cols) = (self.cfg.rows, self.cfg.cols);
         if start.row >= rows || start.col >= cols {
-            return Err(EnvError::Config(format!(
-                "start {start:?} is off the {rows} x {cols} board"
-            )));
+            return Err(EnvError::Config(format!("start {start:?} is off the {rows} x {cols} board")));
         }
         let mut mines = Grid::filled(rows, cols, false);
         for &f in self.table.footprint(pose_id) {
@@ -252,12 +237,7 @@ impl Minesweeper {
         for i in 0..rows * cols {
             numbers.as_mut_slice()[i] = self.table.outcome(pose_id, mines.cell(i)) as u8;
         }
-        self.truth = MineTruth {
-            pose_id,
-            pose: self.table.pose(pose_id),
-            mines,
-            numbers,
-        };
+        self.truth = MineTruth { pose_id, pose: self.table.pose(pose_id), mines, numbers };
         self.state.opened.fill(None);
         self.state.hypotheses = MineHypotheses::full(self.table.clone());
         self.state.current = start;
@@ -324,10 +304,7 @@ impl Env for Minesweeper {
             } else {
                 "already open and not a neighbour of the current cell".into()
             };
-            return Err(EnvError::IllegalAction {
-                action: format!("open ({}, {})", a.row, a.col),
-                why,
-            });
+            return Err(EnvError::IllegalAction { action: format!("open ({}, {})", a.row, a.col), why });
         }
         self.actions += 1;
         self.state.current = a;
@@ -335,33 +312,17 @@ impl Env for Minesweeper {
             self.last = None;
         } else if self.open(a) == Reveal::Mine {
             self.outcome = Some(Outcome::Failure(FailureReason::Mine));
-            return Ok(Step {
-                terminated: true,
-                truncated: false,
-                outcome: self.outcome,
-            });
+            return Ok(Step { terminated: true, truncated: false, outcome: self.outcome });
         }
         if self.state.hypotheses.len() == 1 {
             self.outcome = Some(Outcome::Success);
-            return Ok(Step {
-                terminated: true,
-                truncated: false,
-                outcome: self.outcome,
-            });
+            return Ok(Step { terminated: true, truncated: false, outcome: self.outcome });
         }
         if self.actions >= self.cfg.max_actions {
             self.outcome = Some(Outcome::Failure(FailureReason::Budget));
-            return Ok(Step {
-                terminated: false,
-                truncated: true,
-                outcome: self.outcome,
-            });
+            return Ok(Step { terminated: false, truncated: true, outcome: self.outcome });
         }
-        Ok(Step {
-            terminated: false,
-            truncated: false,
-            outcome: None,
-        })
+        Ok(Step { terminated: false, truncated: false, outcome: None })
     }
 
     fn actions_taken(&self) -> usize {
@@ -384,10 +345,7 @@ pub struct MineActions {
 
 impl MineActions {
     pub fn new(featurizer: TemplateFeaturizer) -> Self {
-        MineActions {
-            featurizer,
-            maps: RefCell::new(None),
-        }
+        MineActions { featurizer, maps: RefCell::new(None) }
     }
 
     pub fn featurizer(&self) -> &TemplateFeaturizer {

@@ -15,7 +15,7 @@ impl Shape {
     pub fn parse(rows: &[String]) -> Result<Shape, String> {
         if rows.is_empty() {
             return Err(
-                "board.shape is empty: give rows of '#' and '.', e.g. [\"#.#\", \"###\", \"#.#\"]".into(),
+                "board.shape is empty: give rows of '#' and '.', e.g. [\"#.#\", \"###\", \"#.#\"]".into()
             );
         }
         let width = rows[0].chars().count();
@@ -101,10 +101,7 @@ mod tests {
         assert_eq!(s.rotated(180), s);
         let r = s.rotated(90);
         assert_ne!(r, s);
-        assert_eq!(
-            r.cells(),
-            &[(0, 0), (0, 1), (0, 2), (1, 1), (2, 0), (2, 1), (2, 2)]
-        );
+        assert_eq!(r.cells(), &[(0, 0), (0, 1), (0, 2), (1, 1), (2, 0), (2, 1), (2, 2)]);
         assert_eq!(s.rotated(360), s);
     }
 
@@ -118,9 +115,7 @@ mod tests {
     #[test]
     fn bad_shapes() {
         assert!(Shape::parse(&[]).unwrap_err().contains("empty"));
-        assert!(Shape::parse(&["#.".into(), "#".into()])
-            .unwrap_err()
-            .contains("ragged"));
+        assert!(Shape::parse(&["#.".into(), "#".into()]).unwrap_err().contains("ragged"));
         assert!(Shape::parse(&["...".into()]).unwrap_err().contains("no '#'"));
         assert!(Shape::parse(&["#x".into()]).unwrap_err().contains("'x'"));
     }

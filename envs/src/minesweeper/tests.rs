@@ -2,13 +2,7 @@ use super::*;
 use proptest::prelude::*;
 
 fn env(rows: usize, cols: usize, rotations: Vec<u32>) -> Minesweeper {
-    Minesweeper::new(MinesweeperConfig {
-        rows,
-        cols,
-        rotations,
-        ..Default::default()
-    })
-    .unwrap()
+    Minesweeper::new(MinesweeperConfig { rows, cols, rotations, ..Default::default() }).unwrap()
 }
 
 /// Every pose of the table consistent with every opened cell, enumerated from scratch.
@@ -41,14 +35,8 @@ fn reset_opens_a_safe_start() {
 fn off_board_and_open_far_cells_are_errors() {
     let mut e = env(10, 10, vec![0]);
     e.reset_to(0, Cell::new(9, 9)).unwrap();
-    assert!(matches!(
-        e.step(Cell::new(10, 9)),
-        Err(EnvError::IllegalAction { .. })
-    ));
-    assert!(
-        e.step(Cell::new(9, 9)).is_err(),
-        "the current cell is open and not a neighbour"
-    );
+    assert!(matches!(e.step(Cell::new(10, 9)), Err(EnvError::IllegalAction { .. })));
+    assert!(e.step(Cell::new(9, 9)).is_err(), "the current cell is open and not a neighbour");
     let mut legal = Vec::new();
     e.legal_actions(&mut legal);
     assert!(legal.iter().all(|&c| e.state().is_legal(c)));
@@ -59,17 +47,7 @@ fn off_board_and_open_far_cells_are_errors() {
 fn mine_ends_the_episode() {
     let mut e = env(10, 10, vec![0]);
     // H at (3,3): its centre (4,4) is a mine; open it through the global set.
-    let id = e
-        .table()
-        .id_of(
-            Pose {
-                row: 3,
-                col: 3,
-                rotation: 0,
-            },
-            e.shape(),
-        )
-        .unwrap();
+    let id = e.table().id_of(Pose { row: 3, col: 3, rotation: 0 }, e.shape()).unwrap();
     e.reset_to(id, Cell::new(0, 0)).unwrap();
     let s = e.step(Cell::new(4, 4)).unwrap();
     assert!(s.terminated);
@@ -94,11 +72,7 @@ fn re_entering_costs_an_action_and_reveals_nothing() {
 
 #[test]
 fn budget_truncates() {
-    let mut e = Minesweeper::new(MinesweeperConfig {
-        max_actions: 3,
-        ..Default::default()
-    })
-    .unwrap();
+    let mut e = Minesweeper::new(MinesweeperConfig { max_actions: 3, ..Default::default() }).unwrap();
     e.reset_to(e.table().len() - 1, Cell::new(0, 0)).unwrap();
     let mut last = None;
     for a in [Cell::new(0, 1), Cell::new(0, 0), Cell::new(0, 1)] {

@@ -43,9 +43,7 @@ pub fn solve(p: &Problem, loss: Loss, eps: f64, max_epochs: usize, seed: u64) ->
     // w has dim + 1 entries: the last is the bias weight of the constant 1.
     let mut w = vec![0.0; dim + 1];
     let mut alpha = vec![0.0; n];
-    let qd: Vec<f64> = (0..n)
-        .map(|i| row(i).iter().map(|v| v * v).sum::<f64>() + 1.0 + diag[i])
-        .collect();
+    let qd: Vec<f64> = (0..n).map(|i| row(i).iter().map(|v| v * v).sum::<f64>() + 1.0 + diag[i]).collect();
     let mut order: Vec<usize> = (0..n).collect();
     let mut rng = StdRng::seed_from_u64(seed);
     let mut epochs = 0;
@@ -90,12 +88,7 @@ pub fn solve(p: &Problem, loss: Loss, eps: f64, max_epochs: usize, seed: u64) ->
 pub fn primal(dim: usize, x: &[f64], y: &[f64], c: &[f64], loss: Loss, w: &[f64], b: f64) -> f64 {
     let mut obj = 0.5 * (w.iter().map(|v| v * v).sum::<f64>() + b * b);
     for i in 0..y.len() {
-        let f: f64 = x[i * dim..(i + 1) * dim]
-            .iter()
-            .zip(w)
-            .map(|(a, b)| a * b)
-            .sum::<f64>()
-            + b;
+        let f: f64 = x[i * dim..(i + 1) * dim].iter().zip(w).map(|(a, b)| a * b).sum::<f64>() + b;
         let m = (1.0 - y[i] * f).max(0.0);
         obj += c[i] * if loss == Loss::Hinge { m } else { m * m };
     }

@@ -127,11 +127,7 @@ impl Default for SvmConfig {
 impl SvmConfig {
     /// Check the values; the message names the field.
     pub fn validate(&self) -> Result<(), LearnError> {
-        let bad = |name, value: f64, why| LearnError::HyperParameter {
-            name,
-            value: value.to_string(),
-            why,
-        };
+        let bad = |name, value: f64, why| LearnError::HyperParameter { name, value: value.to_string(), why };
         if !(self.c > 0.0 && self.c.is_finite()) {
             return Err(bad("svm.c", self.c, "must be a positive finite number"));
         }
@@ -139,11 +135,7 @@ impl SvmConfig {
             return Err(bad("svm.gamma", self.gamma, "must be a positive finite number"));
         }
         if !(self.tolerance > 0.0 && self.tolerance.is_finite()) {
-            return Err(bad(
-                "svm.tolerance",
-                self.tolerance,
-                "must be a positive finite number",
-            ));
+            return Err(bad("svm.tolerance", self.tolerance, "must be a positive finite number"));
         }
         if !(self.linear_tolerance > 0.0 && self.linear_tolerance.is_finite()) {
             return Err(bad(
@@ -189,10 +181,7 @@ impl Compressed {
     /// Merge identical `(x, label)` pairs, keeping first-occurrence order.
     pub fn new<'a>(dim: usize, rows: impl Iterator<Item = (&'a [f64], f64, f64)>) -> Self {
         let mut index: HashMap<(Vec<u64>, u64), usize> = HashMap::new();
-        let mut c = Compressed {
-            dim,
-            ..Default::default()
-        };
+        let mut c = Compressed { dim, ..Default::default() };
         for (x, y, w) in rows {
             let key = (x.iter().map(|v| v.to_bits()).collect::<Vec<_>>(), y.to_bits());
             match index.get(&key) {
@@ -221,13 +210,7 @@ impl Compressed {
 #[serde(rename_all = "kebab-case", tag = "form")]
 pub enum Decision {
     /// `f(x) = Σ coef_i K(sv_i, x) − rho`
-    Kernel {
-        kernel: Kernel,
-        dim: usize,
-        sv: Vec<f64>,
-        coef: Vec<f64>,
-        rho: f64,
-    },
+    Kernel { kernel: Kernel, dim: usize, sv: Vec<f64>, coef: Vec<f64>, rho: f64 },
     /// `f(x) = w·x + b`
     Linear { w: Vec<f64>, b: f64 },
     /// Only one class was seen in training: a constant score.
@@ -237,13 +220,7 @@ pub enum Decision {
 impl Decision {
     pub fn value(&self, x: &[f64]) -> f64 {
         match self {
-            Decision::Kernel {
-                kernel,
-                dim,
-                sv,
-                coef,
-                rho,
-            } => {
+            Decision::Kernel { kernel, dim, sv, coef, rho } => {
                 let mut s = -rho;
                 for (k, c) in coef.iter().enumerate() {
                     s += c * kernel.eval(&sv[k * dim..(k + 1) * dim], x);
@@ -275,20 +252,11 @@ pub struct BinarySvm {
 impl BinarySvm {
     /// Fit on merged samples labelled ±1.
     pub fn fit(cfg: &SvmConfig, data: &Compressed, seed: u64) -> BinarySvm {
-        let n_pos: f64 = data
-            .y
-            .iter()
-            .zip(&data.weight)
-            .filter(|(y, _)| **y > 0.0)
-            .map(|(_, w)| w)
-            .sum();
+        let n_pos: f64 = data.y.iter().zip(&data.weight).filter(|(y, _)| **y > 0.0).map(|(_, w)| w).sum();
         let n_neg: f64 = data.weight.iter().sum::<f64>() - n_pos;
         if n_pos == 0.0 || n_neg == 0.0 {
             let value = if n_pos > 0.0 { 1.0 } else { -1.0 };
-            return BinarySvm {
-                decision: Decision::Constant { value },
-                platt: None,
-            };
+            return BinarySvm { decision: Decision::Constant { value }, platt: None };
         }
         let (wp, wn) = match cfg.class_weight {
             ClassWeight::None => (1.0, 1.0),
@@ -306,12 +274,7 @@ impl BinarySvm {
         let decision = match cfg.solver {
             Solver::Kernel => {
                 let kernel = cfg.kernel();
-                let p = smo::Problem {
-                    dim: data.dim,
-                    x: &data.x,
-                    y: &data.y,
-                    c: &c,
-                };
+                let p = smo::Problem { dim: data.dim, x: &data.x, y: &data.y, c: &c };
                 let s = smo::solve(&p, kernel, cfg.tolerance, cfg.cache_mb, cfg.max_iter);
                 let mut sv = Vec::new();
                 let mut coef = Vec::new();
@@ -331,22 +294,11 @@ impl BinarySvm {
                     }
                     Decision::Linear { w, b: -s.rho }
                 } else {
-                    Decision::Kernel {
-                        kernel,
-                        dim: data.dim,
-                        sv,
-                        coef,
-                        rho: s.rho,
-                    }
+                    Decision::Kernel { kernel, dim: data.dim, sv, coef, rho: s.rho }
                 }
             }
             Solver::Linear => {
-                let p = Problem {
-                    dim: data.dim,
-                    x: &data.x,
-                    y: &data.y,
-                    c: &c,
-                };
+                let p = Problem { dim: data.dim, x: &data.x, y: &data.y, c: &c };
                 let s = dcd::solve(
                     &p,
                     cfg.loss,
@@ -358,9 +310,8 @@ impl BinarySvm {
             }
         };
         let platt = cfg.probability.then(|| {
-            let f: Vec<f64> = (0..data.len())
-                .map(|i| decision.value(&data.x[i * data.dim..(i + 1) * data.dim]))
-                .collect();
+            let f: Vec<f64> =
+                (0..data.len()).map(|i| decision.value(&data.x[i * data.dim..(i + 1) * data.dim])).collect();
             platt::fit(&f, &data.y, &data.weight)
         });
         BinarySvm { decision, platt }
@@ -483,19 +434,12 @@ impl SvmLearner {
         let dim = data.dim();
         let k = data.n_classes();
         // Merge identical (x, class) first; every binary problem starts from it.
-        let merged = Compressed::new(
-            dim,
-            (0..data.len()).map(|i| (data.row(i), data.label(i) as f64, 1.0)),
-        );
+        let merged = Compressed::new(dim, (0..data.len()).map(|i| (data.row(i), data.label(i) as f64, 1.0)));
         let problem = |positive: usize| {
             Compressed::new(
                 dim,
                 (0..merged.len()).map(|i| {
-                    let y = if merged.y[i] as usize == positive {
-                        1.0
-                    } else {
-                        -1.0
-                    };
+                    let y = if merged.y[i] as usize == positive { 1.0 } else { -1.0 };
                     (&merged.x[i * dim..(i + 1) * dim], y, merged.weight[i])
                 }),
             )
@@ -505,11 +449,7 @@ impl SvmLearner {
         } else {
             (0..k)
                 .map(|c| {
-                    BinarySvm::fit(
-                        &self.config,
-                        &problem(c),
-                        hypodagger::seed::derive(seed, "ova", c as u64),
-                    )
+                    BinarySvm::fit(&self.config, &problem(c), hypodagger::seed::derive(seed, "ova", c as u64))
                 })
                 .collect()
         };

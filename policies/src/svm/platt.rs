@@ -89,16 +89,8 @@ mod tests {
     #[test]
     fn separates_and_orders() {
         let f: Vec<f64> = (-10..=10).map(|i| i as f64 / 5.0).collect();
-        let y: Vec<f64> = f
-            .iter()
-            .map(|&v| {
-                if v + 0.1 * (v * 7.0).sin() > 0.0 {
-                    1.0
-                } else {
-                    -1.0
-                }
-            })
-            .collect();
+        let y: Vec<f64> =
+            f.iter().map(|&v| if v + 0.1 * (v * 7.0).sin() > 0.0 { 1.0 } else { -1.0 }).collect();
         let w = vec![1.0; f.len()];
         let (a, b) = fit(&f, &y, &w);
         assert!(a < 0.0, "higher decision value, higher probability: A = {a}");

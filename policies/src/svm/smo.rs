@@ -248,13 +248,7 @@ pub fn solve(p: &Problem, kernel: Kernel, eps: f64, cache_mb: usize, max_iter: u
         0.0
     };
     let objective = alpha.iter().zip(&g).map(|(a, gi)| a * (gi - 1.0)).sum::<f64>() / 2.0;
-    Solution {
-        alpha,
-        rho,
-        gradient: g,
-        iterations: iter,
-        objective,
-    }
+    Solution { alpha, rho, gradient: g, iterations: iter, objective }
 }
 
 /// The maximal KKT violation `m(a) − M(a)` of a dual point, with the gradient
@@ -264,12 +258,7 @@ pub fn kkt_violation(p: &Problem, kernel: Kernel, alpha: &[f64]) -> f64 {
     let n = p.y.len();
     let row = |i: usize| &p.x[i * p.dim..(i + 1) * p.dim];
     let g: Vec<f64> = (0..n)
-        .map(|i| {
-            (0..n)
-                .map(|j| p.y[i] * p.y[j] * kernel.eval(row(i), row(j)) * alpha[j])
-                .sum::<f64>()
-                - 1.0
-        })
+        .map(|i| (0..n).map(|j| p.y[i] * p.y[j] * kernel.eval(row(i), row(j)) * alpha[j]).sum::<f64>() - 1.0)
         .collect();
     let (mut m_up, mut m_low) = (f64::NEG_INFINITY, f64::INFINITY);
     for t in 0..n {

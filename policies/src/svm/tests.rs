@@ -21,11 +21,7 @@ fn generated() -> (Vec<f64>, Vec<f64>) {
         let a = (0.7 * t).sin() * 2.0 + 0.3 * (3.1 * t).cos();
         let b = (1.3 * t).cos() * 2.0;
         x.extend_from_slice(&[a, b]);
-        y.push(if a + 0.5 * b + 0.4 * (5.1 * t).sin() > 0.2 {
-            1.0
-        } else {
-            -1.0
-        });
+        y.push(if a + 0.5 * b + 0.4 * (5.1 * t).sin() > 0.2 { 1.0 } else { -1.0 });
     }
     (x, y)
 }
@@ -47,18 +43,9 @@ fn smo_hand_checked_separable_pair() {
     let x = [0.0, 0.0, 2.0, 0.0];
     let y = [-1.0, 1.0];
     let c = [1e6, 1e6];
-    let p = Problem {
-        dim: 2,
-        x: &x,
-        y: &y,
-        c: &c,
-    };
+    let p = Problem { dim: 2, x: &x, y: &y, c: &c };
     let s = smo::solve(&p, Kernel::Linear, 1e-9, 1, 1000);
-    assert!(
-        (s.alpha[0] - 0.5).abs() < 1e-9 && (s.alpha[1] - 0.5).abs() < 1e-9,
-        "{:?}",
-        s.alpha
-    );
+    assert!((s.alpha[0] - 0.5).abs() < 1e-9 && (s.alpha[1] - 0.5).abs() < 1e-9, "{:?}", s.alpha);
     assert!((s.rho - 1.0).abs() < 1e-9, "b = -rho = {}", -s.rho);
 }
 
@@ -68,13 +55,7 @@ fn smo_rbf_solves_xor() {
     for (x, l) in [([0.0, 0.0], 0), ([1.0, 1.0], 0), ([0.0, 1.0], 1), ([1.0, 0.0], 1)] {
         d.push(&x, l);
     }
-    let m = SvmLearner::new(SvmConfig {
-        gamma: 1.0,
-        c: 100.0,
-        ..Default::default()
-    })
-    .fit_svm(&d, 0)
-    .unwrap();
+    let m = SvmLearner::new(SvmConfig { gamma: 1.0, c: 100.0, ..Default::default() }).fit_svm(&d, 0).unwrap();
     for i in 0..4 {
         assert_eq!(m.predict(d.row(i)), d.label(i));
     }
@@ -87,18 +68,7 @@ fn dcd_hand_checked_separable_pair() {
     let x = [0.0, 0.0, 2.0, 0.0];
     let y = [-1.0, 1.0];
     let c = [1e6, 1e6];
-    let s = dcd::solve(
-        &Problem {
-            dim: 2,
-            x: &x,
-            y: &y,
-            c: &c,
-        },
-        Loss::Hinge,
-        1e-10,
-        100_000,
-        7,
-    );
+    let s = dcd::solve(&Problem { dim: 2, x: &x, y: &y, c: &c }, Loss::Hinge, 1e-10, 100_000, 7);
     assert!(
         (s.w[0] - 1.0).abs() < 1e-6 && s.w[1].abs() < 1e-9 && (s.b + 1.0).abs() < 1e-6,
         "{:?} {}",
@@ -113,12 +83,7 @@ fn smo_satisfies_kkt_and_matches_libsvm() {
     let (x, y) = generated();
     let c = vec![1.0; 60];
     let k = Kernel::Rbf { gamma: 0.5 };
-    let p = Problem {
-        dim: 2,
-        x: &x,
-        y: &y,
-        c: &c,
-    };
+    let p = Problem { dim: 2, x: &x, y: &y, c: &c };
     let s = smo::solve(&p, k, 1e-6, 1, 1_000_000);
     let v = smo::kkt_violation(&p, k, &s.alpha);
     assert!(v < 1e-5, "KKT violation {v}");
@@ -128,11 +93,7 @@ fn smo_satisfies_kkt_and_matches_libsvm() {
     // dual objective -12.0634890295, intercept -0.1708083944, 20 support vectors.
     let obj = dual_objective(&x, &y, k, &s.alpha);
     assert!((obj - -12.063_489_029_5).abs() < 1e-5, "dual objective {obj}");
-    assert!(
-        (s.objective - obj).abs() < 1e-6,
-        "tracked objective {} vs {obj}",
-        s.objective
-    );
+    assert!((s.objective - obj).abs() < 1e-6, "tracked objective {} vs {obj}", s.objective);
     assert!((-s.rho - -0.170_808_394_4).abs() < 1e-3, "intercept {}", -s.rho);
     assert_eq!(s.alpha.iter().filter(|&&a| a > 0.0).count(), 20);
 }
@@ -153,13 +114,8 @@ fn smo_linear_kernel_matches_libsvm() {
     };
     let m = SvmLearner::new(cfg).fit_svm(&d, 0).unwrap();
     // scikit-learn 1.9.1 SVC(C=1, kernel='linear'): w = (1.78352583, 0.70054486), b = -0.6741141995.
-    let Decision::Linear { w, b } = &m.machines[0].decision else {
-        panic!("linear kernel collapses to w")
-    };
-    assert!(
-        (w[0] - 1.783_525_83).abs() < 1e-4 && (w[1] - 0.700_544_86).abs() < 1e-4,
-        "{w:?}"
-    );
+    let Decision::Linear { w, b } = &m.machines[0].decision else { panic!("linear kernel collapses to w") };
+    assert!((w[0] - 1.783_525_83).abs() < 1e-4 && (w[1] - 0.700_544_86).abs() < 1e-4, "{w:?}");
     assert!((b - -0.674_114_199_5).abs() < 1e-4, "{b}");
 }
 
@@ -190,32 +146,11 @@ fn dcd_satisfies_kkt_and_matches_liblinear() {
     let c = vec![1.0; 60];
     // scikit-learn 1.9.1 LinearSVC(C=1, dual=True, intercept_scaling=1, tol=1e-10):
     let reference = [
-        (
-            Loss::Hinge,
-            [1.783_525_99, 0.700_545_04],
-            -0.674_114_005_6,
-            9.316_586_706_3,
-        ),
-        (
-            Loss::SquaredHinge,
-            [1.590_996_94, 0.701_529_91],
-            -0.471_988_375_9,
-            8.277_744_657_8,
-        ),
+        (Loss::Hinge, [1.783_525_99, 0.700_545_04], -0.674_114_005_6, 9.316_586_706_3),
+        (Loss::SquaredHinge, [1.590_996_94, 0.701_529_91], -0.471_988_375_9, 8.277_744_657_8),
     ];
     for (loss, w, b, primal) in reference {
-        let s = dcd::solve(
-            &Problem {
-                dim: 2,
-                x: &x,
-                y: &y,
-                c: &c,
-            },
-            loss,
-            1e-9,
-            1_000_000,
-            3,
-        );
+        let s = dcd::solve(&Problem { dim: 2, x: &x, y: &y, c: &c }, loss, 1e-9, 1_000_000, 3);
         let v = dcd_kkt(&x, &y, &c, loss, &s);
         assert!(v < 1e-8, "{loss:?}: KKT violation {v}");
         let p = dcd::primal(2, &x, &y, &c, loss, &s.w, s.b);
@@ -237,21 +172,9 @@ fn merging_duplicates_is_exact() {
             d3.push(&x[2 * i..2 * i + 2], l);
         }
     }
-    let base = SvmConfig {
-        gamma: 0.5,
-        tolerance: 1e-8,
-        probability: false,
-        ..Default::default()
-    };
-    let m3 = SvmLearner::new(SvmConfig {
-        c: 1.0,
-        ..base.clone()
-    })
-    .fit_svm(&d3, 0)
-    .unwrap();
-    let m1 = SvmLearner::new(SvmConfig { c: 3.0, ..base })
-        .fit_svm(&d1, 0)
-        .unwrap();
+    let base = SvmConfig { gamma: 0.5, tolerance: 1e-8, probability: false, ..Default::default() };
+    let m3 = SvmLearner::new(SvmConfig { c: 1.0, ..base.clone() }).fit_svm(&d3, 0).unwrap();
+    let m1 = SvmLearner::new(SvmConfig { c: 3.0, ..base }).fit_svm(&d1, 0).unwrap();
     for i in 0..60 {
         let (a, b) = (m1.machines[0].value(d1.row(i)), m3.machines[0].value(d1.row(i)));
         assert!((a - b).abs() < 1e-5, "{a} vs {b}");
@@ -264,12 +187,7 @@ fn ova_and_json_roundtrip() {
     for i in 0..30 {
         d.push(&[i as f64 / 10.0], i / 10);
     }
-    let m = SvmLearner::new(SvmConfig {
-        gamma: 5.0,
-        ..Default::default()
-    })
-    .fit_svm(&d, 1)
-    .unwrap();
+    let m = SvmLearner::new(SvmConfig { gamma: 5.0, ..Default::default() }).fit_svm(&d, 1).unwrap();
     let correct = (0..30).filter(|&i| m.predict(d.row(i)) == d.label(i)).count();
     assert!(correct >= 28, "{correct}/30");
     let back = SvmModel::from_json(&m.to_json().unwrap()).unwrap();
@@ -282,10 +200,6 @@ fn ova_and_json_roundtrip() {
 
 #[test]
 fn bad_hyper_parameters_are_named() {
-    let e = SvmLearner::new(SvmConfig {
-        c: -1.0,
-        ..Default::default()
-    })
-    .fit_svm(&Dataset::new(1, 2), 0);
+    let e = SvmLearner::new(SvmConfig { c: -1.0, ..Default::default() }).fit_svm(&Dataset::new(1, 2), 0);
     assert!(e.unwrap_err().to_string().contains("svm.c = -1"));
 }
