@@ -725,6 +725,15 @@ pub fn run(cfg: &DaggerConfig, opts: &Options, progress: &Progress) -> anyhow::R
             ))
             .into());
         }
+        // Check every checkpoint before any run continues, so a corrupt one
+        // stops the resume before anything is written.
+        for l in &cfg.learners {
+            for &seed in &cfg.seeds {
+                for m in [Method::Dagger, Method::Bc] {
+                    load_ckpt(&ckpt_path(dir, &l.name, seed, m), digest)?;
+                }
+            }
+        }
     } else if dir.join("checkpoints").exists() {
         std::fs::remove_dir_all(dir.join("checkpoints"))?;
     }

@@ -1,0 +1,273 @@
+//! The `dagger` command end to end through the binary: reproducibility across
+//! runs and thread counts, interruption and `--resume`, swapping learners by
+//! config, the PNG plot, and bad input (exit 2, run folder untouched).
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_hypodagger"))
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("hd-dagger-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// A small but complete config: two learners, two seeds, three rounds.
+const SMALL: &str = r#"
+name = "small"
+env = "minesweeper"
+seed = 7
+seeds = [1, 2]
+expert = "info-gain"
+heldout_episodes = 10
+[dagger]
+rounds = 3
+episodes_per_round = 4
+schedule = { kind = "indicator" }
+[protocol]
+poses = 4
+starts = 3
+[validation]
+poses = 3
+starts = 2
+[[learners]]
+name = "MC-SVM"
+decoder = "MC"
+model = { type = "svm", class_weight = "balanced" }
+[[learners]]
+name = "B8-LR"
+decoder = "B8"
+model = { type = "logistic" }
+"#;
+
+fn run(dir: &Path, cfg: &str, extra: &[&str]) -> std::process::Output {
+    let c = dir.join("cfg.toml");
+    std::fs::write(&c, cfg).unwrap();
+    bin()
+        .args(["dagger", "--quiet", "--config"])
+        .arg(&c)
+        .arg("--out")
+        .arg(dir.join("run"))
+        .args(extra)
+        .output()
+        .unwrap()
+}
+
+fn ok(o: &std::process::Output) {
+    assert_eq!(o.status.code(), Some(0), "stderr: {}", String::from_utf8_lossy(&o.stderr));
+}
+
+fn read(p: &Path) -> Vec<u8> {
+    std::fs::read(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+}
+
+#[test]
+fn same_config_same_bytes_on_one_and_two_threads() {
+    let a = tmp("t1");
+    let b = tmp("t2");
+    let c = tmp("t2again");
+    ok(&run(&a, SMALL, &["--threads", "1"]));
+    ok(&run(&b, SMALL, &["--threads", "2"]));
+    ok(&run(&c, SMALL, &["--threads", "2"]));
+    for f in ["curve.csv", "curve.json", "curve.svg", "curve.png", "models/MC-SVM-seed1.json"] {
+        assert_eq!(read(&a.join("run").join(f)), read(&b.join("run").join(f)), "{f}: 1 vs 2 threads");
+        assert_eq!(read(&b.join("run").join(f)), read(&c.join("run").join(f)), "{f}: run twice");
+    }
+    let csv = String::from_utf8(read(&a.join("run/curve.csv"))).unwrap();
+    // 2 learners x 2 seeds x 2 methods x 3 rounds, plus the header.
+    assert_eq!(csv.lines().count(), 1 + 2 * 2 * 2 * 3);
+    for d in [a, b, c] {
+        std::fs::remove_dir_all(d).unwrap();
+    }
+}
+
+#[test]
+fn stopped_run_resumes_to_the_same_curve() {
+    let full = tmp("full");
+    ok(&run(&full, SMALL, &[]));
+    let part = tmp("part");
+    let o = run(&part, SMALL, &["--stop-after", "0"]);
+    ok(&o);
+    assert!(String::from_utf8_lossy(&o.stdout).contains("stopped after round 0"));
+    assert!(!part.join("run/curve.csv").exists(), "a stopped run writes no curve");
+    assert!(part.join("run/checkpoints/MC-SVM/seed1-dagger.ckpt").is_file());
+    // Resume in two steps, the second after round 1.
+    ok(&run(&part, SMALL, &["--resume", "--stop-after", "1"]));
+    ok(&run(&part, SMALL, &["--resume"]));
+    assert_eq!(read(&full.join("run/curve.csv")), read(&part.join("run/curve.csv")));
+    assert_eq!(read(&full.join("run/curve.json")), read(&part.join("run/curve.json")));
+    std::fs::remove_dir_all(full).unwrap();
+    std::fs::remove_dir_all(part).unwrap();
+}
+
+#[test]
+fn killed_run_resumes_to_the_same_curve() {
+    let full = tmp("kfull");
+    ok(&run(&full, SMALL, &[]));
+    let part = tmp("kpart");
+    let c = part.join("cfg.toml");
+    std::fs::write(&c, SMALL).unwrap();
+    let mut child = bin()
+        .args(["dagger", "--quiet", "--threads", "1", "--config"])
+        .arg(&c)
+        .arg("--out")
+        .arg(part.join("run"))
+        .spawn()
+        .unwrap();
+    // Kill it as soon as the first checkpoint exists (or whenever it finished).
+    let first = part.join("run/checkpoints/MC-SVM/seed1-dagger.ckpt");
+    let t = std::time::Instant::now();
+    while !first.exists() && t.elapsed().as_secs() < 60 && child.try_wait().unwrap().is_none() {
+        std::thread::sleep(std::time::Duration::from_millis(2));
+    }
+    let _ = child.kill();
+    let _ = child.wait();
+    ok(&run(&part, SMALL, &["--resume"]));
+    assert_eq!(read(&full.join("run/curve.csv")), read(&part.join("run/curve.csv")));
+    std::fs::remove_dir_all(full).unwrap();
+    std::fs::remove_dir_all(part).unwrap();
+}
+
+/// Expect exit 2, `needle` in stderr and the run folder byte-for-byte as before.
+fn rejects(dir: &Path, cfg: &str, extra: &[&str], needle: &str) {
+    let snapshot = |d: &Path| -> Vec<(PathBuf, Vec<u8>)> {
+        let mut v = Vec::new();
+        let mut stack = vec![d.to_path_buf()];
+        while let Some(p) = stack.pop() {
+            if let Ok(rd) = std::fs::read_dir(&p) {
+                for e in rd {
+                    let e = e.unwrap().path();
+                    if e.is_dir() {
+                        stack.push(e);
+                    } else {
+                        v.push((e.clone(), std::fs::read(&e).unwrap()));
+                    }
+                }
+            }
+        }
+        v.sort();
+        v
+    };
+    let before = snapshot(&dir.join("run"));
+    let o = run(dir, cfg, extra);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{needle}: stderr {err}");
+    assert!(err.contains(needle), "stderr lacks {needle:?}: {err}");
+    assert!(!err.contains("panicked"), "{err}");
+    assert_eq!(before, snapshot(&dir.join("run")), "{needle}: run folder changed");
+}
+
+#[test]
+fn bad_input_is_refused_without_touching_the_run() {
+    let d = tmp("bad");
+    ok(&run(&d, SMALL, &[]));
+    let swap = |a: &str, b: &str| {
+        assert!(SMALL.contains(a), "{a}");
+        SMALL.replace(a, b)
+    };
+    rejects(&d, &swap(r#"type = "logistic""#, r#"type = "forest""#), &[], "unknown variant `forest`");
+    rejects(&d, &swap(r#"decoder = "B8""#, r#"decoder = "B9""#), &[], "learners[1].decoder = \"B9\"");
+    rejects(&d, &swap(r#"kind = "indicator""#, r#"kind = "cosine""#), &[], "unknown variant `cosine`");
+    rejects(
+        &d,
+        &swap(r#"{ kind = "indicator" }"#, r#"{ kind = "constant", beta = 1.5 }"#),
+        &[],
+        "dagger.schedule.beta = 1.5",
+    );
+    rejects(
+        &d,
+        &swap(r#"{ kind = "indicator" }"#, r#"{ kind = "exponential", p = -0.5 }"#),
+        &[],
+        "dagger.schedule.p = -0.5",
+    );
+    rejects(&d, &swap("rounds = 3", "rounds = 0"), &[], "dagger.rounds = 0");
+    rejects(&d, &swap("seeds = [1, 2]", "seeds = []"), &[], "seeds = []");
+    rejects(&d, SMALL, &["--threads", "0"], "--threads 0");
+    // A resume with another config, and from an empty folder.
+    rejects(
+        &d,
+        &swap("episodes_per_round = 4", "episodes_per_round = 5"),
+        &["--resume"],
+        "made by a different config",
+    );
+    let empty = tmp("empty");
+    rejects(&empty, SMALL, &["--resume"], "no run to resume");
+    // A truncated checkpoint.
+    let ck = d.join("run/checkpoints/B8-LR/seed2-bc.ckpt");
+    let bytes = read(&ck);
+    std::fs::write(&ck, &bytes[..bytes.len() - 7]).unwrap();
+    rejects(&d, SMALL, &["--resume"], "is corrupt or truncated");
+    std::fs::write(&ck, b"garbage").unwrap();
+    rejects(&d, SMALL, &["--resume"], "is corrupt or truncated");
+    std::fs::remove_dir_all(d).unwrap();
+    std::fs::remove_dir_all(empty).unwrap();
+}
+
+#[test]
+fn learners_swap_by_config_alone() {
+    let d = tmp("swap");
+    let mut cfg = SMALL.split("[[learners]]").next().unwrap().replace("seeds = [1, 2]", "seeds = [3]");
+    cfg.push_str(
+        r#"
+[[learners]]
+name = "MC-CS"
+decoder = "MC"
+model = { type = "crammer-singer" }
+[[learners]]
+name = "BE-DCD"
+decoder = "BE"
+model = { type = "svm", solver = "linear", loss = "squared-hinge" }
+[[learners]]
+name = "MC-MLP"
+decoder = "MC"
+model = { type = "mlp", hidden = [16], epochs = 5 }
+[[learners]]
+name = "MC-CNN"
+decoder = "MC"
+features = { size = 5, mine_probability = true, opened = true }
+model = { type = "cnn", conv = [4], hidden = 8, epochs = 2 }
+"#,
+    );
+    ok(&run(&d, &cfg, &[]));
+    let csv = String::from_utf8(read(&d.join("run/curve.csv"))).unwrap();
+    for (name, model) in
+        [("MC-CS", "crammer-singer"), ("BE-DCD", "svm"), ("MC-MLP", "mlp"), ("MC-CNN", "cnn")]
+    {
+        assert!(
+            csv.lines().any(|l| l.starts_with(&format!("{name},")) && l.contains(&format!(",{model},"))),
+            "{name}"
+        );
+    }
+    assert!(d.join("run/models/MC-CNN-seed3.safetensors").is_file());
+    assert!(d.join("run/models/MC-CS-seed3.json").is_file());
+    std::fs::remove_dir_all(d).unwrap();
+}
+
+#[test]
+fn curve_png_renders_its_text() {
+    let d = tmp("png");
+    ok(&run(&d, SMALL, &[]));
+    let png = read(&d.join("run/curve.png"));
+    assert_eq!(&png[1..4], b"PNG");
+    let w = u32::from_be_bytes(png[16..20].try_into().unwrap());
+    let h = u32::from_be_bytes(png[20..24].try_into().unwrap());
+    assert_eq!(w, 920, "two panels of 460 px");
+    assert!(h > 600, "{h}");
+    // Decode it and look for the title's ink in the top band, rendered from
+    // the bundled font (no fontconfig on CI machines).
+    let dec = png::Decoder::new(std::io::Cursor::new(png));
+    let mut r = dec.read_info().unwrap();
+    let mut buf = vec![0; r.output_buffer_size().unwrap()];
+    let info = r.next_frame(&mut buf).unwrap();
+    let dark = (0..info.width as usize)
+        .filter(|&x| (6..26).any(|y| buf[(y * info.width as usize + x) * 3] < 90))
+        .count();
+    assert!(dark > 100, "title ink in {dark} columns");
+    let svg = String::from_utf8(read(&d.join("run/curve.svg"))).unwrap();
+    assert!(svg.contains("success rate vs expert labels") && svg.contains("MC-SVM BC (same labels)"));
+    std::fs::remove_dir_all(d).unwrap();
+}
