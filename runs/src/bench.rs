@@ -65,7 +65,68 @@ fn per_step(n: usize, steps: usize, seed: u64) -> (f64, f64, usize) {
     (t_env / steps as f64, t_feat / steps as f64, env.table().len())
 }
 
-pub fn run(quick: bool, with_table: bool, progress: Progress) -> anyhow::Result<()> {
+/// One DAgger run per learner (seed 1, no baseline): mean wall time of a
+/// round, and the fit time and dataset size of the last round.
+fn dagger_rounds(quick: bool) -> anyhow::Result<()> {
+    use crate::dagger::{run_plugged, DaggerConfig, LearnerEntry, Plugged};
+    use hypodagger_policies::LearnerSpec;
+    let mut cfg = DaggerConfig::default_config();
+    cfg.seeds = vec![1];
+    cfg.dagger.baseline = false;
+    if quick {
+        cfg.dagger.rounds = 3;
+    }
+    let spec = |t: &str| -> LearnerSpec { toml::from_str(t).expect("valid learner spec") };
+    let svm = r#"type = "svm"
+class_weight = "balanced""#;
+    let mut entries = vec![
+        ("MC-SVM", "MC", spec(svm), None),
+        ("B8-SVM", "B8", spec(svm), None),
+        ("BE-SVM", "BE", spec(svm), None),
+        ("MC-DCD", "MC", spec("type = \"svm\"\nsolver = \"linear\""), None),
+        ("MC-CS", "MC", spec("type = \"crammer-singer\""), None),
+        ("MC-LR", "MC", spec("type = \"logistic\""), None),
+        ("MC-MLP", "MC", cfg.learners[2].model.clone(), None),
+    ];
+    let cnn_feat = TemplateFeaturizer { size: 9, mine_probability: true, opened: true, ..Default::default() };
+    entries.push(("MC-CNN", "MC", spec("type = \"cnn\""), Some(cnn_feat)));
+    println!("\n| learner | rounds | mean round (s) | last fit (s) | last dataset |");
+    println!("|---|---|---|---|---|");
+    for (name, dec, model, features) in entries {
+        let entry = LearnerEntry { name: name.into(), decoder: dec.into(), model, features };
+        let plugged = Plugged::from_entry(&cfg, &entry)?;
+        let t = Instant::now();
+        let runs = run_plugged(&cfg, &[plugged], 1)?;
+        let secs = t.elapsed().as_secs_f64();
+        let r = &runs[0];
+        let last = r.curve.last().expect("at least one round");
+        println!(
+            "| {name} | {} | {:.3} | {:.3} | {} |",
+            r.curve.len(),
+            secs / r.curve.len() as f64,
+            r.fit_seconds.last().copied().unwrap_or(0.0),
+            last.dataset_size
+        );
+    }
+    let dir = std::env::temp_dir().join(format!("hypodagger-bench-{}", std::process::id()));
+    let opts = crate::dagger::Options {
+        out: dir.clone(),
+        resume: false,
+        threads: std::thread::available_parallelism().map_or(1, |n| n.get()),
+        stop_after: None,
+    };
+    let t = Instant::now();
+    crate::dagger::run(&DaggerConfig::default_config(), &opts, &Progress::new(true))?;
+    println!(
+        "\ndefault DAgger comparison (3 learners x 5 seeds x 10 rounds, DAgger + BC, {} threads): {:.2} s",
+        opts.threads,
+        t.elapsed().as_secs_f64()
+    );
+    let _ = std::fs::remove_dir_all(dir);
+    Ok(())
+}
+
+pub fn run(quick: bool, with_table: bool, with_dagger: bool, progress: Progress) -> anyhow::Result<()> {
     let reps = if quick { 1 } else { 5 };
     println!("## hypodagger bench ({} repetitions, medians, one thread)\n", reps);
 
@@ -143,6 +204,9 @@ pub fn run(quick: bool, with_table: bool, progress: Progress) -> anyhow::Result<
             "\nwhole default table (demonstrations, 3 fits, 6 rows x 100 trials): {:.3} s",
             median(times)
         );
+    }
+    if with_dagger {
+        dagger_rounds(quick)?;
     }
     Ok(())
 }

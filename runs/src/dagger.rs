@@ -56,9 +56,9 @@ pub struct LoopConfig {
 impl Default for LoopConfig {
     fn default() -> Self {
         LoopConfig {
-            rounds: 8,
+            rounds: 10,
             episodes_per_round: 10,
-            schedule: Schedule::Indicator,
+            schedule: Schedule::Exponential { p: 0.5 },
             label_budget: None,
             warm_start: false,
             selection: Selection::BestValidation,
@@ -81,9 +81,10 @@ pub struct LearnerEntry {
     pub features: Option<TemplateFeaturizer>,
 }
 
-/// A DAgger run config.
+/// A DAgger run config. Every field left out takes the value of the
+/// embedded `runs/configs/dagger.toml`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, default)]
 pub struct DaggerConfig {
     pub name: String,
     pub env: String,
@@ -91,21 +92,60 @@ pub struct DaggerConfig {
     pub seeds: Vec<u64>,
     pub expert: String,
     pub heldout_episodes: usize,
-    #[serde(default)]
     pub board: MinesweeperConfig,
-    #[serde(default)]
     pub features: TemplateFeaturizer,
-    #[serde(default)]
     pub dagger: LoopConfig,
-    #[serde(default)]
     pub protocol: ProtocolConfig,
-    #[serde(default = "default_validation")]
     pub validation: ProtocolConfig,
     pub learners: Vec<LearnerEntry>,
 }
 
-fn default_validation() -> ProtocolConfig {
-    ProtocolConfig { poses: 10, starts: 5 }
+impl Default for DaggerConfig {
+    /// The same values as `runs/configs/dagger.toml` (a test checks it).
+    fn default() -> Self {
+        let svm = || {
+            LearnerSpec::Svm(hypodagger_policies::SvmConfig {
+                c: 1.0,
+                gamma: 2.0,
+                class_weight: hypodagger_policies::svm::ClassWeight::Balanced,
+                ..Default::default()
+            })
+        };
+        let entry = |name: &str, decoder: &str, model| LearnerEntry {
+            name: name.into(),
+            decoder: decoder.into(),
+            model,
+            features: None,
+        };
+        DaggerConfig {
+            name: "dagger".into(),
+            env: "minesweeper".into(),
+            seed: 2015,
+            seeds: vec![1, 2, 3, 4, 5],
+            expert: "info-gain".into(),
+            heldout_episodes: 50,
+            board: MinesweeperConfig::default(),
+            features: TemplateFeaturizer::default(),
+            dagger: LoopConfig::default(),
+            protocol: ProtocolConfig { poses: 10, starts: 10 },
+            validation: ProtocolConfig { poses: 10, starts: 5 },
+            learners: vec![
+                entry("MC-SVM", "MC", svm()),
+                entry("B8-SVM", "B8", svm()),
+                entry(
+                    "MC-MLP",
+                    "MC",
+                    LearnerSpec::Mlp(hypodagger_policies::registry::MlpSpec {
+                        hidden: vec![64, 64],
+                        epochs: 200,
+                        batch_size: 64,
+                        learning_rate: 0.003,
+                        weight_decay: 0.0001,
+                    }),
+                ),
+            ],
+        }
+    }
 }
 
 impl DaggerConfig {
@@ -200,6 +240,18 @@ impl DaggerConfig {
 
     pub fn to_toml(&self) -> String {
         toml::to_string(self).expect("configs serialise")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn embedded_default_equals_default() {
+        assert_eq!(DaggerConfig::default_config(), DaggerConfig::default());
+        let small = DaggerConfig::parse("name = \"x\"\n[dagger]\nrounds = 2", "t").unwrap();
+        assert_eq!((small.dagger.rounds, small.learners.len()), (2, 3));
     }
 }
 
@@ -791,9 +843,10 @@ fn engine(
     let ctx = JobCtx { cfg, plugged, shared: &shared, dir, digest, stop_after };
     let results: Mutex<Vec<Option<JobOutcome>>> = Mutex::new((0..jobs.len()).map(|_| None).collect());
     let next = AtomicUsize::new(0);
-    let per_job = cfg.dagger.rounds * if cfg.dagger.baseline { 2 } else { 1 };
-    let bar = progress.bar((jobs.len() * per_job) as u64, "dagger rounds");
-    let done = AtomicUsize::new(0);
+    let per_job = (cfg.dagger.rounds * if cfg.dagger.baseline { 2 } else { 1 }) as u64;
+    let items: Vec<(u64, String)> =
+        plugged.iter().map(|p| (per_job * cfg.seeds.len() as u64, p.name.clone())).collect();
+    let bars = progress.bars(&items);
     std::thread::scope(|sc| {
         for _ in 0..threads.clamp(1, jobs.len().max(1)) {
             sc.spawn(|| loop {
@@ -802,9 +855,9 @@ fn engine(
                     break;
                 }
                 let (li, seed) = jobs[j];
+                let bar = &bars.bars[li];
                 let on_round = |msg: &str| {
-                    let d = done.fetch_add(1, Ordering::SeqCst) + 1;
-                    bar.set(d as u64);
+                    bar.inc();
                     bar.message(msg);
                 };
                 let r = run_job(&ctx, li, seed, &on_round);
@@ -812,7 +865,7 @@ fn engine(
             });
         }
     });
-    bar.finish();
+    bars.bars.iter().for_each(|b| b.finish());
     let mut runs = Vec::new();
     let mut stopped = false;
     for r in results.into_inner().expect("no poisoned lock") {
@@ -876,10 +929,9 @@ pub fn summary_text(o: &Outcome) -> String {
             x.labels_total
         );
     }
-    let _ = writeln!(
-        s,
-        "wrote {0}/curve.csv, curve.json, curve.svg, curve.png, timing.csv, models/",
-        o.dir.display()
-    );
+    let d = o.dir.display();
+    let _ =
+        writeln!(s, "curves: {d}/curve.csv, {d}/curve.json (timing: {d}/timing.csv, models: {d}/models/)");
+    let _ = writeln!(s, "plots:  {d}/curve.png, {d}/curve.svg");
     s
 }

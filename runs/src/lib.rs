@@ -133,7 +133,8 @@ enum Cmd {
         config: Option<PathBuf>,
     },
     /// Measure speed: env steps per second, per-step cost on 10..160 boards,
-    /// SVM fit times and the wall time of the default table.
+    /// SVM fit times, the wall time of the default table, one DAgger round
+    /// per learner and the default DAgger comparison.
     Bench {
         /// Fewer repetitions (a quick look, noisier figures).
         #[arg(long)]
@@ -141,6 +142,9 @@ enum Cmd {
         /// Skip timing the whole default table.
         #[arg(long)]
         no_table: bool,
+        /// Skip the DAgger rounds and the default DAgger comparison.
+        #[arg(long)]
+        no_dagger: bool,
     },
 }
 
@@ -198,7 +202,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
             let cfg = load(&config)?;
             render::run(&cfg, &agent, seed, &out, progress)
         }
-        Some(Cmd::Bench { quick, no_table }) => bench::run(quick, !no_table, progress),
+        Some(Cmd::Bench { quick, no_table, no_dagger }) => bench::run(quick, !no_table, !no_dagger, progress),
     }
 }
 

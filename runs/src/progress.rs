@@ -1,7 +1,7 @@
 //! Progress reporting: indicatif bars on a terminal, plain lines otherwise,
 //! nothing with `--quiet`. All of it goes to stderr, so stdout stays the result.
 
-use indicatif::{ProgressBar, ProgressStyle};
+use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
 use std::io::IsTerminal;
 
 /// How to report progress.
@@ -47,6 +47,36 @@ impl Progress {
     }
 }
 
+/// Several bars drawn together (one per learner, say).
+pub struct Bars {
+    _multi: Option<MultiProgress>,
+    pub bars: Vec<Bar>,
+}
+
+impl Progress {
+    /// One bar per `(len, label)`; on a terminal they are drawn together.
+    pub fn bars(&self, items: &[(u64, String)]) -> Bars {
+        if self.quiet || !self.tty {
+            return Bars { _multi: None, bars: items.iter().map(|(n, w)| self.bar(*n, w)).collect() };
+        }
+        let multi = MultiProgress::new();
+        let style =
+            ProgressStyle::with_template("{prefix:>10} [{bar:30}] {pos}/{len} {elapsed_precise} {msg}")
+                .expect("valid template")
+                .progress_chars("=> ");
+        let bars = items
+            .iter()
+            .map(|(n, w)| {
+                let pb = multi.add(ProgressBar::new(*n));
+                pb.set_style(style.clone());
+                pb.set_prefix(w.clone());
+                Bar { pb: Some(pb), what: w.clone(), plain: false, len: *n }
+            })
+            .collect();
+        Bars { _multi: Some(multi), bars }
+    }
+}
+
 /// A progress bar (or its plain or silent stand-in).
 pub struct Bar {
     pb: Option<ProgressBar>,
@@ -56,6 +86,13 @@ pub struct Bar {
 }
 
 impl Bar {
+    /// Advance by one step.
+    pub fn inc(&self) {
+        if let Some(pb) = &self.pb {
+            pb.inc(1);
+        }
+    }
+
     pub fn set(&self, pos: u64) {
         if let Some(pb) = &self.pb {
             pb.set_position(pos);
