@@ -51,7 +51,10 @@ fn default_comparison_dagger_beats_bc_for_mc_svm_and_the_curve_shows_it() {
                 assert_eq!(f(d, "labels_total"), total);
                 assert_eq!(f(b, "labels_total"), f(d, "labels_total"), "BC is matched on labels");
                 let beta = hypodagger::dagger::BetaSchedule::beta(&cfg.dagger.schedule, i);
-                assert!((f(d, "beta") - if i == 0 { 1.0 } else { beta }).abs() < 1e-6, "the configured schedule");
+                assert!(
+                    (f(d, "beta") - if i == 0 { 1.0 } else { beta }).abs() < 1e-6,
+                    "the configured schedule"
+                );
                 assert_eq!(f(b, "beta"), 1.0);
             }
             for run in [&dg, &bc] {

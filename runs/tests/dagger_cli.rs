@@ -271,3 +271,40 @@ fn curve_png_renders_its_text() {
     assert!(svg.contains("success rate vs expert labels") && svg.contains("MC-SVM BC (same labels)"));
     std::fs::remove_dir_all(d).unwrap();
 }
+
+#[test]
+fn warm_started_runs_resume_exactly_and_budgets_end_runs() {
+    let warm = SMALL.split("[[learners]]").next().unwrap().replace(
+        "schedule = { kind = \"indicator\" }",
+        "schedule = { kind = \"indicator\" }\nwarm_start = true",
+    ) + r#"
+[[learners]]
+name = "MC-LR"
+decoder = "MC"
+model = { type = "logistic" }
+[[learners]]
+name = "MC-MLP"
+decoder = "MC"
+model = { type = "mlp", hidden = [8], epochs = 3 }
+"#;
+    let full = tmp("wfull");
+    ok(&run(&full, &warm, &[]));
+    let part = tmp("wpart");
+    ok(&run(&part, &warm, &["--stop-after", "1"]));
+    ok(&run(&part, &warm, &["--resume"]));
+    assert_eq!(read(&full.join("run/curve.csv")), read(&part.join("run/curve.csv")));
+
+    // A label budget ends each run as soon as it is spent.
+    let budget = tmp("budget");
+    let cfg = SMALL.replace("episodes_per_round = 4", "episodes_per_round = 4\nlabel_budget = 30");
+    ok(&run(&budget, &cfg, &[]));
+    let csv = String::from_utf8(read(&budget.join("run/curve.csv"))).unwrap();
+    let totals: Vec<u64> =
+        csv.lines().skip(1).map(|l| l.split(',').nth(8).unwrap().parse().unwrap()).collect();
+    assert!(totals.iter().all(|&t| t <= 30), "{totals:?}");
+    assert!(totals.contains(&30), "the budget is spent: {totals:?}");
+    assert!(csv.lines().count() - 1 < 2 * 2 * 2 * 3, "runs end early");
+    for d in [full, part, budget] {
+        std::fs::remove_dir_all(d).unwrap();
+    }
+}
