@@ -18,6 +18,8 @@ pub enum FailureReason {
     /// The policy declined to act (the paper's B8 agent when it calls no
     /// neighbour actionable).
     NoAction,
+    /// The target was pushed or dragged off the table.
+    TargetLost,
 }
 
 impl FailureReason {
@@ -26,6 +28,7 @@ impl FailureReason {
             FailureReason::Mine => "mine",
             FailureReason::Budget => "budget",
             FailureReason::NoAction => "no-action",
+            FailureReason::TargetLost => "target-lost",
         }
     }
 }

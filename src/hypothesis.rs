@@ -8,17 +8,12 @@ use crate::grid::Grid;
 /// new observation; the true pose is never removed (a property test in each
 /// env checks this).
 pub trait HypothesisSet {
-    /// The observation type the set is updated from.
-    type Observation;
-
     /// Number of poses still consistent.
     fn len(&self) -> usize;
     /// `true` when no pose is left (only possible with inconsistent input).
     fn is_empty(&self) -> bool {
         self.len() == 0
     }
-    /// Remove every pose inconsistent with `obs`; returns how many were removed.
-    fn observe(&mut self, obs: &Self::Observation) -> usize;
     /// Per cell: how many poses cover it.
     fn coverage(&self) -> &Grid<u32>;
     /// Per cell: the share of poses that cover it (the mine probability in
@@ -43,4 +38,10 @@ pub trait HypothesisSet {
             *o = c > 0;
         }
     }
+}
+
+/// Updating a hypothesis set from an observation of type `O`.
+pub trait Observe<O> {
+    /// Make the set consistent with `obs`; returns how many poses were removed.
+    fn observe(&mut self, obs: &O) -> usize;
 }

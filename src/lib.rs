@@ -45,7 +45,7 @@ pub mod stats;
 
 pub use env::{Env, EnvError, FailureReason, Outcome, Step};
 pub use grid::Grid;
-pub use hypothesis::HypothesisSet;
+pub use hypothesis::{HypothesisSet, Observe};
 pub use learn::{Dataset, LearnError, Learner, Model};
 pub use local::{LocalActionSpace, Scope};
 pub use policy::{Decision, Expert, Policy};

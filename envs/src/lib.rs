@@ -8,4 +8,5 @@
 //! * [`minesweeper`]: the paper's modified minesweeper, where the mines form
 //!   one hidden structure (default an H) and the agent must find its pose.
 
+pub mod clutter;
 pub mod minesweeper;

@@ -2,7 +2,7 @@
 
 use super::shape::Shape;
 use hypodagger::grid::{Cell, Grid};
-use hypodagger::HypothesisSet;
+use hypodagger::{HypothesisSet, Observe};
 use serde::{Deserialize, Serialize};
 use std::collections::HashSet;
 use std::sync::Arc;
@@ -218,12 +218,16 @@ fn consistent(t: &PoseTable, id: usize, obs: &Opened) -> bool {
 }
 
 impl HypothesisSet for MineHypotheses {
-    type Observation = Opened;
-
     fn len(&self) -> usize {
         self.alive.len()
     }
 
+    fn coverage(&self) -> &Grid<u32> {
+        &self.coverage
+    }
+}
+
+impl Observe<Opened> for MineHypotheses {
     fn observe(&mut self, obs: &Opened) -> usize {
         let before = self.alive.len();
         let t = &*self.table;
@@ -238,10 +242,6 @@ impl HypothesisSet for MineHypotheses {
             keep
         });
         before - self.alive.len()
-    }
-
-    fn coverage(&self) -> &Grid<u32> {
-        &self.coverage
     }
 }
 

@@ -18,7 +18,9 @@ pub use shape::Shape;
 
 use hypodagger::features::{FeatureMaps, TemplateFeaturizer};
 use hypodagger::grid::{Cell, Grid, DIRECTIONS};
-use hypodagger::{Env, EnvError, FailureReason, HypothesisSet, LocalActionSpace, Outcome, Scope, Step};
+use hypodagger::{
+    Env, EnvError, FailureReason, HypothesisSet, LocalActionSpace, Observe, Outcome, Scope, Step,
+};
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
 use serde::{Deserialize, Serialize};

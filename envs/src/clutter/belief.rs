@@ -1,0 +1,272 @@
+//! The hypothesis set for the target and its projection onto the table plane.
+//!
+//! Poses are `(x, z)` on a table grid (default 1 cm) times a few yaw bins.
+//! A pose is consistent with an observation if the target there would lie on
+//! the table, would not be seen by the camera — every sample point of its box
+//! is behind an observed surface (or outside the image) — and would not
+//! overlap observed occupied space (object points higher than the target
+//! standing over its footprint). Once the classifier recognises the target,
+//! the set collapses to the grid pose nearest its estimate.
+//!
+//! Objects move when the robot acts, so the set is rebuilt from the current
+//! observation each step (`H_t = φ(Z_t, O)`, as in the paper), not filtered
+//! from the previous one.
+
+use super::camera::{Camera, DepthImage};
+use super::perception::Percept;
+use super::scene::V3;
+use hypodagger::grid::Grid;
+use hypodagger::{HypothesisSet, Observe};
+use serde::{Deserialize, Serialize};
+
+/// Hypothesis grid settings.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct BeliefConfig {
+    /// Cell side, metres.
+    pub cell: f32,
+    /// Yaw bins over 180 degrees (the target's box is symmetric under a half turn).
+    pub yaw_bins: usize,
+    /// A sample point counts as seen when the camera sees this far past it, metres.
+    pub visibility_margin: f32,
+}
+
+impl Default for BeliefConfig {
+    fn default() -> Self {
+        BeliefConfig { cell: 0.01, yaw_bins: 4, visibility_margin: 0.01 }
+    }
+}
+
+/// One hypothesis: a grid cell and a yaw bin.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub struct TargetPose {
+    pub col: usize,
+    pub row: usize,
+    pub yaw_bin: usize,
+}
+
+/// The target's box and the grid.
+#[derive(Clone, Debug)]
+pub struct PoseGrid {
+    pub cfg: BeliefConfig,
+    pub cols: usize,
+    pub rows: usize,
+    pub table: [f32; 2],
+    /// Target box: width (x), depth, height.
+    pub size: [f32; 3],
+}
+
+impl PoseGrid {
+    pub fn new(cfg: BeliefConfig, table: [f32; 2], size: [f32; 3]) -> Result<PoseGrid, String> {
+        if cfg.cell.is_nan() || cfg.cell <= 0.0 || cfg.yaw_bins == 0 {
+            return Err(format!(
+                "belief.cell = {}, belief.yaw_bins = {}: must be positive",
+                cfg.cell, cfg.yaw_bins
+            ));
+        }
+        let cols = (table[0] / cfg.cell).round() as usize;
+        let rows = (table[1] / cfg.cell).round() as usize;
+        Ok(PoseGrid { cfg, cols, rows, table, size })
+    }
+
+    pub fn len(&self) -> usize {
+        self.cols * self.rows * self.cfg.yaw_bins
+    }
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+    pub fn pose(&self, id: usize) -> TargetPose {
+        let k = self.cfg.yaw_bins;
+        TargetPose { col: (id / k) % self.cols, row: id / k / self.cols, yaw_bin: id % k }
+    }
+    pub fn id(&self, p: TargetPose) -> usize {
+        (p.row * self.cols + p.col) * self.cfg.yaw_bins + p.yaw_bin
+    }
+    /// Centre (x, z) and yaw of a pose.
+    pub fn centre(&self, p: TargetPose) -> (f32, f32, f32) {
+        let c = self.cfg.cell;
+        let yaw = p.yaw_bin as f32 * std::f32::consts::PI / self.cfg.yaw_bins as f32;
+        ((p.col as f32 + 0.5) * c, (p.row as f32 + 0.5) * c, yaw)
+    }
+    /// The grid pose nearest `(x, z, yaw)`.
+    pub fn snap(&self, x: f32, z: f32, yaw: f32) -> Option<TargetPose> {
+        let c = self.cfg.cell;
+        if x < 0.0 || z < 0.0 || x >= self.table[0] || z >= self.table[1] {
+            return None;
+        }
+        let step = std::f32::consts::PI / self.cfg.yaw_bins as f32;
+        let y = yaw.rem_euclid(std::f32::consts::PI);
+        let yaw_bin = ((y / step).round() as usize) % self.cfg.yaw_bins;
+        Some(TargetPose {
+            col: ((x / c) as usize).min(self.cols - 1),
+            row: ((z / c) as usize).min(self.rows - 1),
+            yaw_bin,
+        })
+    }
+
+    /// Footprint corners and sample points of the target's box at `p`:
+    /// a 3 x 3 grid on the top face and 3 points along each side at mid-height.
+    pub fn samples(&self, p: TargetPose) -> (Vec<(f32, f32)>, Vec<V3>) {
+        let (x, z, yaw) = self.centre(p);
+        let (hw, hd, h) = (self.size[0] / 2.0, self.size[1] / 2.0, self.size[2]);
+        let (c, s) = (yaw.cos(), yaw.sin());
+        // Model x along (cos, -sin) in (x, z) (a rotation about +y), model depth along (sin, cos).
+        let at = |u: f32, v: f32, y: f32| V3::new(x + u * c + v * s, y, z - u * s + v * c);
+        let corners = [(-hw, -hd), (hw, -hd), (hw, hd), (-hw, hd)]
+            .iter()
+            .map(|&(u, v)| {
+                let q = at(u, v, 0.0);
+                (q.x, q.z)
+            })
+            .collect();
+        let mut pts = Vec::with_capacity(21);
+        for a in [-0.8, 0.0, 0.8] {
+            for b in [-0.8, 0.0, 0.8] {
+                pts.push(at(a * hw, b * hd, h));
+            }
+        }
+        for t in [-0.8, 0.0, 0.8] {
+            pts.push(at(t * hw, -hd, h / 2.0));
+            pts.push(at(t * hw, hd, h / 2.0));
+            pts.push(at(-hw, t * hd, h / 2.0));
+            pts.push(at(hw, t * hd, h / 2.0));
+        }
+        (corners, pts)
+    }
+}
+
+/// The table-plane maps perception gives, on the hypothesis grid.
+#[derive(Clone, Debug)]
+pub struct PlaneMaps {
+    /// 1 where object points stand over the cell.
+    pub occupancy: Grid<f64>,
+    /// Highest observed point over the cell, metres.
+    pub height: Grid<f64>,
+}
+
+/// The hypothesis set.
+#[derive(Clone, Debug)]
+pub struct ClutterHypotheses {
+    pub grid: PoseGrid,
+    alive: Vec<u32>,
+    /// Consistent poses per cell (over yaw bins).
+    coverage: Grid<u32>,
+    pub maps: PlaneMaps,
+    /// The target was recognised (the set is its estimate).
+    pub recognised: bool,
+}
+
+/// One observation: the depth image and what perception made of it.
+pub struct ClutterObservation<'a> {
+    pub image: &'a DepthImage,
+    pub camera: &'a Camera,
+    pub percept: &'a Percept,
+}
+
+impl ClutterHypotheses {
+    pub fn new(grid: PoseGrid) -> Self {
+        let (c, r) = (grid.cols, grid.rows);
+        ClutterHypotheses {
+            alive: (0..grid.len() as u32).collect(),
+            coverage: Grid::filled(r, c, grid.cfg.yaw_bins as u32),
+            maps: PlaneMaps { occupancy: Grid::filled(r, c, 0.0), height: Grid::filled(r, c, 0.0) },
+            recognised: false,
+            grid,
+        }
+    }
+
+    pub fn alive(&self) -> &[u32] {
+        &self.alive
+    }
+    pub fn contains(&self, p: TargetPose) -> bool {
+        self.alive.binary_search(&(self.grid.id(p) as u32)).is_ok()
+    }
+
+    /// Whether pose `id` is consistent with the observation (ignoring recognition).
+    pub fn consistent(&self, id: usize, obs: &ClutterObservation) -> bool {
+        let g = &self.grid;
+        let p = g.pose(id);
+        let (corners, pts) = g.samples(p);
+        if corners.iter().any(|&(x, z)| x < 0.0 || z < 0.0 || x > g.table[0] || z > g.table[1]) {
+            return false;
+        }
+        // Occupied: something taller than the target stands over a footprint cell.
+        let (cx, cz, _) = g.centre(p);
+        let r = 0.5 * g.size[1];
+        let c0 = ((cx - r) / g.cfg.cell).floor().max(0.0) as usize;
+        let c1 = (((cx + r) / g.cfg.cell) as usize).min(g.cols - 1);
+        let r0 = ((cz - r) / g.cfg.cell).floor().max(0.0) as usize;
+        let r1 = (((cz + r) / g.cfg.cell) as usize).min(g.rows - 1);
+        for row in r0..=r1 {
+            for col in c0..=c1 {
+                if self.maps.height.as_slice()[row * g.cols + col] > f64::from(g.size[2]) + 0.005 {
+                    return false;
+                }
+            }
+        }
+        // Seen: the camera sees past a sample point.
+        for q in pts {
+            if let Some((pix, dist)) = obs.camera.project(q) {
+                if obs.image.depth[pix] > dist + g.cfg.visibility_margin {
+                    return false;
+                }
+            }
+        }
+        true
+    }
+
+    fn rebuild_coverage(&mut self) {
+        self.coverage.fill(0);
+        let k = self.grid.cfg.yaw_bins;
+        for &id in &self.alive {
+            self.coverage.as_mut_slice()[id as usize / k] += 1;
+        }
+    }
+}
+
+impl HypothesisSet for ClutterHypotheses {
+    fn len(&self) -> usize {
+        self.alive.len()
+    }
+
+    fn coverage(&self) -> &Grid<u32> {
+        &self.coverage
+    }
+}
+
+impl<'a> Observe<ClutterObservation<'a>> for ClutterHypotheses {
+    /// Rebuild the set from one observation (see the module docs); returns
+    /// how many poses of the full grid are inconsistent.
+    fn observe(&mut self, obs: &ClutterObservation<'a>) -> usize {
+        let g = self.grid.clone();
+        let g = &g;
+        // Table-plane maps from the object points.
+        self.maps.occupancy.fill(0.0);
+        self.maps.height.fill(0.0);
+        for q in &obs.percept.points {
+            if q.p.x < 0.0 || q.p.z < 0.0 {
+                continue;
+            }
+            let (col, row) = ((q.p.x / g.cfg.cell) as usize, (q.p.z / g.cfg.cell) as usize);
+            if col < g.cols && row < g.rows {
+                let i = row * g.cols + col;
+                self.maps.occupancy.as_mut_slice()[i] = 1.0;
+                let h = &mut self.maps.height.as_mut_slice()[i];
+                *h = h.max(f64::from(q.height));
+            }
+        }
+        self.recognised = false;
+        if let Some(d) = obs.percept.target.map(|t| &obs.percept.detections[t]) {
+            if let Some(p) = g.snap(d.x, d.z, d.yaw) {
+                self.alive = vec![g.id(p) as u32];
+                self.recognised = true;
+                self.rebuild_coverage();
+                return g.len() - 1;
+            }
+        }
+        let alive: Vec<u32> = (0..g.len() as u32).filter(|&id| self.consistent(id as usize, obs)).collect();
+        self.alive = alive;
+        self.rebuild_coverage();
+        self.grid.len() - self.alive.len()
+    }
+}

@@ -1,0 +1,423 @@
+//! The clutter search environment.
+
+use super::belief::{BeliefConfig, ClutterHypotheses, ClutterObservation, PoseGrid, TargetPose};
+use super::camera::{Camera, CameraConfig, DepthImage};
+use super::objects::{Geometry, ObjectDb};
+use super::perception::{perceive, Percept, PerceptionConfig};
+use super::robot::{self, Executed, Primitive, RobotConfig};
+use super::scene::{draw_layout, PhysicsConfig, SceneConfig, Snapshot, World, V3};
+use hypodagger::seed::derive;
+use hypodagger::{Env, EnvError, FailureReason, HypothesisSet, Observe, Outcome, Step};
+use rand::rngs::StdRng;
+use rand::SeedableRng;
+use serde::{Deserialize, Serialize};
+
+/// Everything about the clutter env (the `[clutter]` table of a config).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ClutterConfig {
+    pub scene: SceneConfig,
+    pub camera: CameraConfig,
+    pub perception: PerceptionConfig,
+    pub belief: BeliefConfig,
+    pub robot: RobotConfig,
+    pub physics: PhysicsConfig,
+    /// Actions before the episode is truncated.
+    pub max_actions: usize,
+    /// The object database (TOML text); default: the embedded one.
+    #[serde(skip)]
+    pub objects: Option<String>,
+}
+
+impl Default for ClutterConfig {
+    fn default() -> Self {
+        ClutterConfig {
+            scene: SceneConfig::default(),
+            camera: CameraConfig::default(),
+            perception: PerceptionConfig::default(),
+            belief: BeliefConfig::default(),
+            robot: RobotConfig::default(),
+            physics: PhysicsConfig::default(),
+            max_actions: 10,
+            objects: None,
+        }
+    }
+}
+
+/// An action: a primitive on a detected object, by one arm.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub struct ClutterAction {
+    /// Index of the detection in the current state.
+    pub detection: usize,
+    pub primitive: Primitive,
+    /// 0 left, 1 right.
+    pub arm: u8,
+}
+
+/// What the agent sees.
+#[derive(Clone, Debug)]
+pub struct ClutterState {
+    /// The depth image (distances only; no ground truth).
+    pub depth: Vec<f32>,
+    pub width: usize,
+    pub height: usize,
+    pub percept: Percept,
+    pub hypotheses: ClutterHypotheses,
+    /// Where the last action acted (x, z).
+    pub last: Option<(f32, f32)>,
+    /// Every feasible action now.
+    pub feasible: Vec<ClutterAction>,
+}
+
+/// The hidden part.
+#[derive(Clone, Debug)]
+pub struct ClutterTruth {
+    pub snapshot: Snapshot,
+    /// The object each pixel sees (-1: table, floor or nothing).
+    pub hit: Vec<i32>,
+    /// Pixels of the target the camera sees.
+    pub target_pixels: usize,
+    /// Objects (not discarded) below the table top or off it.
+    pub fallen: Vec<usize>,
+}
+
+/// The clutter env.
+pub struct Clutter {
+    pub cfg: ClutterConfig,
+    pub db: ObjectDb,
+    pub camera: Camera,
+    pub target_model: usize,
+    clutter_models: Vec<usize>,
+    grid: PoseGrid,
+    state: ClutterState,
+    truth: ClutterTruth,
+    episode_seed: u64,
+    actions: usize,
+    outcome: Option<Outcome>,
+    last_exec: Option<Executed>,
+}
+
+impl Clutter {
+    /// Build (validating every setting) and reset to seed 0.
+    pub fn new(cfg: ClutterConfig) -> Result<Clutter, EnvError> {
+        let bad = |m: String| EnvError::Config(m);
+        let db = match &cfg.objects {
+            Some(t) => ObjectDb::parse(t),
+            None => Ok(ObjectDb::default_db()),
+        }
+        .map_err(bad)?;
+        let s = &cfg.scene;
+        if !(s.table[0] > 0.0 && s.table[1] > 0.0) {
+            return Err(bad(format!("clutter.scene.table = {:?}: sizes must be positive", s.table)));
+        }
+        let target_model = db.index_of(&s.target).ok_or_else(|| {
+            bad(format!("clutter.scene.target = {:?} is not in the object database", s.target))
+        })?;
+        let (tl, _) = db.models[target_model].footprint();
+        if tl >= s.table[0].min(s.table[1]) {
+            return Err(bad(format!(
+                "clutter.scene.target {:?} ({tl} m long) is larger than the table {:?}",
+                s.target, s.table
+            )));
+        }
+        let size = match db.models[target_model].geometry {
+            Geometry::Box { size, .. } => size,
+            Geometry::Cylinder { radius, height, .. } => [2.0 * radius, 2.0 * radius, height],
+        };
+        let clutter_models: Vec<usize> = if s.clutter.is_empty() {
+            (0..db.models.len()).filter(|&i| i != target_model).collect()
+        } else {
+            s.clutter
+                .iter()
+                .map(|n| {
+                    db.index_of(n).ok_or_else(|| {
+                        bad(format!("clutter.scene.clutter: {n:?} is not in the object database"))
+                    })
+                })
+                .collect::<Result<_, _>>()?
+        };
+        if clutter_models.is_empty() && s.objects > 0 {
+            return Err(bad("clutter.scene.clutter: no clutter models to draw from".into()));
+        }
+        let area: f32 =
+            clutter_models.iter().map(|&m| std::f32::consts::PI * db.models[m].radius().powi(2)).sum::<f32>()
+                / clutter_models.len().max(1) as f32;
+        if area * s.objects as f32 > 0.6 * s.table[0] * s.table[1] {
+            return Err(bad(format!(
+                "clutter.scene.objects = {}: that many objects do not fit on a {} x {} table",
+                s.objects, s.table[0], s.table[1]
+            )));
+        }
+        if cfg.max_actions == 0 {
+            return Err(bad("clutter.max_actions = 0: allow at least one action".into()));
+        }
+        let camera = Camera::new(cfg.camera.clone()).map_err(|e| bad(format!("clutter.{e}")))?;
+        let centre = V3::new(s.table[0] / 2.0, 0.0, s.table[1] / 2.0);
+        if camera.project(centre).is_none() {
+            return Err(bad("clutter.camera does not see the centre of the table".into()));
+        }
+        let grid =
+            PoseGrid::new(cfg.belief.clone(), s.table, size).map_err(|e| bad(format!("clutter.{e}")))?;
+        let empty = Snapshot { objects: Vec::new(), target: 0 };
+        let mut env = Clutter {
+            state: ClutterState {
+                depth: Vec::new(),
+                width: camera.cfg.width,
+                height: camera.cfg.height,
+                percept: Percept {
+                    plane: [0.0; 3],
+                    points: Vec::new(),
+                    cluster_of: Vec::new(),
+                    detections: Vec::new(),
+                    target: None,
+                },
+                hypotheses: ClutterHypotheses::new(grid.clone()),
+                last: None,
+                feasible: Vec::new(),
+            },
+            truth: ClutterTruth { snapshot: empty, hit: Vec::new(), target_pixels: 0, fallen: Vec::new() },
+            cfg,
+            db,
+            camera,
+            target_model,
+            clutter_models,
+            grid,
+            episode_seed: 0,
+            actions: 0,
+            outcome: None,
+            last_exec: None,
+        };
+        env.try_reset(0)?;
+        Ok(env)
+    }
+
+    /// Draw a layout from `seed` (retrying until the target is hidden, if the
+    /// config asks), settle it and observe it.
+    pub fn try_reset(&mut self, seed: u64) -> Result<(), EnvError> {
+        let s = self.cfg.scene.clone();
+        let cam_xz = (self.camera.origin.x, self.camera.origin.z);
+        for attempt in 0..s.placement_tries.max(1) {
+            let mut rng = StdRng::seed_from_u64(derive(seed, "layout", attempt as u64));
+            let Some(snap) =
+                draw_layout(&self.db, &s, self.target_model, &self.clutter_models, Some(cam_xz), &mut rng)
+            else {
+                continue;
+            };
+            let mut w = World::build(&self.db, &snap, s.table, &self.cfg.physics);
+            w.settle(self.cfg.physics.settle_steps);
+            let snap = w.snapshot(&snap);
+            let img = self.camera.render(&w);
+            let tp = img.hit.iter().filter(|&&h| h == snap.target as i32).count();
+            if s.require_hidden && tp > 0 {
+                continue;
+            }
+            self.episode_seed = seed;
+            self.actions = 0;
+            self.outcome = None;
+            self.last_exec = None;
+            self.state.last = None;
+            self.observe(snap, img);
+            return Ok(());
+        }
+        Err(EnvError::Config(format!(
+            "clutter.scene: no layout of {} objects{} found in {} tries; use fewer objects, a larger table or more tries",
+            s.objects,
+            if s.require_hidden { " hiding the target" } else { "" },
+            s.placement_tries
+        )))
+    }
+
+    fn observe(&mut self, snap: Snapshot, img: DepthImage) {
+        let step_seed = derive(self.episode_seed, "perceive", self.actions as u64);
+        let percept =
+            perceive(&img, &self.camera, &self.db, self.target_model, &self.cfg.perception, step_seed);
+        let obs = ClutterObservation { image: &img, camera: &self.camera, percept: &percept };
+        self.state.hypotheses.observe(&obs);
+        let fallen = snap
+            .objects
+            .iter()
+            .enumerate()
+            .filter(|(_, o)| !o.discarded && !self.on_table(o.translation))
+            .map(|(i, _)| i)
+            .collect();
+        self.truth.target_pixels = img.hit.iter().filter(|&&h| h == snap.target as i32).count();
+        self.truth.hit = img.hit;
+        self.truth.fallen = fallen;
+        self.truth.snapshot = snap;
+        self.state.depth = img.depth;
+        self.state.percept = percept;
+        self.state.feasible = self.feasible_actions();
+    }
+
+    fn on_table(&self, p: [f32; 3]) -> bool {
+        let t = self.cfg.scene.table;
+        p[1] > -0.01 && p[0] >= 0.0 && p[2] >= 0.0 && p[0] <= t[0] && p[2] <= t[1]
+    }
+
+    /// Why `a` cannot be executed now, if it cannot.
+    pub fn infeasible(&self, a: &ClutterAction) -> Option<String> {
+        let d = self.state.percept.detections.get(a.detection)?;
+        let r = &self.cfg.robot;
+        let base = r.bases.get(a.arm as usize).map(|b| (b[0], b[1]));
+        let Some((bx, bz)) = base else { return Some(format!("arm {} does not exist", a.arm)) };
+        let reach = |x: f32, z: f32| ((x - bx).powi(2) + (z - bz).powi(2)).sqrt() <= r.reach;
+        match a.primitive {
+            Primitive::Pick => {
+                if !reach(d.x, d.z) {
+                    return Some(format!(
+                        "object at ({:.2}, {:.2}) is out of arm {}'s reach",
+                        d.x, d.z, a.arm
+                    ));
+                }
+                if d.extent.1 > r.gripper_width {
+                    return Some(format!(
+                        "object is {:.3} m wide, the gripper opens {:.3} m",
+                        d.extent.1, r.gripper_width
+                    ));
+                }
+                None
+            }
+            Primitive::Push(_) => {
+                let (dx, dz) = a.primitive.direction().expect("a push has a direction");
+                let back = d.extent.0 / 2.0 + 0.04;
+                let (sx, sz) = (d.x - dx * back, d.z - dz * back);
+                if !reach(sx, sz) {
+                    return Some(format!("push start ({sx:.2}, {sz:.2}) is out of arm {}'s reach", a.arm));
+                }
+                None
+            }
+        }
+    }
+
+    fn feasible_actions(&self) -> Vec<ClutterAction> {
+        let mut v = Vec::new();
+        for detection in 0..self.state.percept.detections.len() {
+            for primitive in Primitive::ALL {
+                for arm in 0..2u8 {
+                    let a = ClutterAction { detection, primitive, arm };
+                    if self.infeasible(&a).is_none() {
+                        v.push(a);
+                    }
+                }
+            }
+        }
+        v
+    }
+
+    /// Run `a` on a world built from the current snapshot; the settled
+    /// snapshot after it (for the env's step and the oracle's look-ahead).
+    pub fn simulate(&self, a: &ClutterAction) -> (Snapshot, World, Executed) {
+        let d = &self.state.percept.detections[a.detection];
+        let mut w = World::build(&self.db, &self.truth.snapshot, self.cfg.scene.table, &self.cfg.physics);
+        let t = self.cfg.scene.table;
+        let exec = match a.primitive {
+            Primitive::Pick => robot::pick(&mut w, d.x, d.z, V3::new(t[0] + 0.4, 0.0, t[1] / 2.0)),
+            Primitive::Push(_) => {
+                let dir = a.primitive.direction().expect("push");
+                let back = d.extent.0 / 2.0 + 0.04;
+                let y = (d.top / 2.0).clamp(0.008, 0.04);
+                robot::push(
+                    &mut w,
+                    robot::Stroke {
+                        x: d.x,
+                        z: d.z,
+                        y,
+                        dir,
+                        start_back: back,
+                        length: back + d.extent.0 / 2.0 + self.cfg.robot.push_distance,
+                    },
+                    &self.cfg.robot,
+                )
+            }
+        };
+        w.settle(self.cfg.physics.settle_steps);
+        let mut snap = w.snapshot(&self.truth.snapshot);
+        for (i, b) in w.bodies.iter().enumerate() {
+            if b.is_none() {
+                snap.objects[i].discarded = true;
+            }
+        }
+        (snap, w, exec)
+    }
+
+    /// The target pose snapped to the hypothesis grid (where it is on the table).
+    pub fn true_pose(&self) -> Option<TargetPose> {
+        let o = &self.truth.snapshot.objects[self.truth.snapshot.target];
+        self.grid.snap(o.translation[0], o.translation[2], o.yaw())
+    }
+
+    pub fn last_executed(&self) -> Option<&Executed> {
+        self.last_exec.as_ref()
+    }
+    pub fn grid(&self) -> &PoseGrid {
+        &self.grid
+    }
+}
+
+impl Env for Clutter {
+    type Action = ClutterAction;
+    type State = ClutterState;
+    type Truth = ClutterTruth;
+
+    fn reset(&mut self, seed: u64) {
+        if let Err(e) = self.try_reset(seed) {
+            panic!("{e} (check the config with Clutter::new and use try_reset for a Result)");
+        }
+    }
+
+    fn state(&self) -> &ClutterState {
+        &self.state
+    }
+    fn truth(&self) -> &ClutterTruth {
+        &self.truth
+    }
+    fn legal_actions(&self, out: &mut Vec<ClutterAction>) {
+        out.clear();
+        out.extend_from_slice(&self.state.feasible);
+    }
+
+    fn step(&mut self, a: ClutterAction) -> Result<Step, EnvError> {
+        if self.outcome.is_some() {
+            return Err(EnvError::EpisodeOver);
+        }
+        if a.detection >= self.state.percept.detections.len() {
+            return Err(EnvError::IllegalAction {
+                action: format!("{a:?}"),
+                why: "no such detection".into(),
+            });
+        }
+        if let Some(why) = self.infeasible(&a) {
+            return Err(EnvError::IllegalAction {
+                action: format!("{} on detection {} by arm {}", a.primitive.name(), a.detection, a.arm),
+                why,
+            });
+        }
+        let d = &self.state.percept.detections[a.detection];
+        let at = (d.x, d.z);
+        let (snap, w, exec) = self.simulate(&a);
+        self.actions += 1;
+        self.last_exec = Some(exec);
+        let img = self.camera.render(&w);
+        self.observe(snap, img);
+        self.state.last = Some(at);
+        let target = self.truth.snapshot.objects[self.truth.snapshot.target];
+        self.outcome = if target.discarded || !self.on_table(target.translation) {
+            Some(Outcome::Failure(FailureReason::TargetLost))
+        } else if self.state.hypotheses.recognised && self.state.hypotheses.len() == 1 {
+            Some(Outcome::Success)
+        } else if self.actions >= self.cfg.max_actions {
+            Some(Outcome::Failure(FailureReason::Budget))
+        } else {
+            None
+        };
+        let truncated = self.outcome == Some(Outcome::Failure(FailureReason::Budget));
+        Ok(Step { terminated: self.outcome.is_some() && !truncated, truncated, outcome: self.outcome })
+    }
+
+    fn actions_taken(&self) -> usize {
+        self.actions
+    }
+    fn outcome(&self) -> Option<Outcome> {
+        self.outcome
+    }
+}

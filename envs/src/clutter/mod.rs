@@ -1,0 +1,13 @@
+//! Object search in tabletop clutter: a dual-arm robot looks for a target
+//! hidden among objects on a table, simulated with rapier3d.
+
+pub mod belief;
+pub mod camera;
+pub mod env;
+pub mod objects;
+pub mod perception;
+pub mod robot;
+pub mod scene;
+#[cfg(test)]
+mod tests;
+pub use env::{Clutter, ClutterAction, ClutterConfig, ClutterState, ClutterTruth};
