@@ -10,4 +10,5 @@
 //!   neighbour whose true number eliminates the most hypotheses.
 //! * [`minesweeper::Heuristic`]: the paper's heuristic player HP.
 
+pub mod clutter;
 pub mod minesweeper;

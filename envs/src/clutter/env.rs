@@ -3,7 +3,7 @@
 use super::belief::{BeliefConfig, ClutterHypotheses, ClutterObservation, PoseGrid, TargetPose};
 use super::camera::{Camera, CameraConfig, DepthImage};
 use super::objects::{Geometry, ObjectDb};
-use super::perception::{perceive, Percept, PerceptionConfig};
+use super::perception::{perceive, Detection, Percept, PerceptionConfig};
 use super::robot::{self, Executed, Primitive, RobotConfig};
 use super::scene::{draw_layout, PhysicsConfig, SceneConfig, Snapshot, World, V3};
 use hypodagger::seed::derive;
@@ -307,37 +307,13 @@ impl Clutter {
     /// Run `a` on a world built from the current snapshot; the settled
     /// snapshot after it (for the env's step and the oracle's look-ahead).
     pub fn simulate(&self, a: &ClutterAction) -> (Snapshot, World, Executed) {
-        let d = &self.state.percept.detections[a.detection];
-        let mut w = World::build(&self.db, &self.truth.snapshot, self.cfg.scene.table, &self.cfg.physics);
-        let t = self.cfg.scene.table;
-        let exec = match a.primitive {
-            Primitive::Pick => robot::pick(&mut w, d.x, d.z, V3::new(t[0] + 0.4, 0.0, t[1] / 2.0)),
-            Primitive::Push(_) => {
-                let dir = a.primitive.direction().expect("push");
-                let back = d.extent.0 / 2.0 + 0.04;
-                let y = (d.top / 2.0).clamp(0.008, 0.04);
-                robot::push(
-                    &mut w,
-                    robot::Stroke {
-                        x: d.x,
-                        z: d.z,
-                        y,
-                        dir,
-                        start_back: back,
-                        length: back + d.extent.0 / 2.0 + self.cfg.robot.push_distance,
-                    },
-                    &self.cfg.robot,
-                )
-            }
-        };
-        w.settle(self.cfg.physics.settle_steps);
-        let mut snap = w.snapshot(&self.truth.snapshot);
-        for (i, b) in w.bodies.iter().enumerate() {
-            if b.is_none() {
-                snap.objects[i].discarded = true;
-            }
-        }
-        (snap, w, exec)
+        simulate(
+            &self.cfg,
+            &self.db,
+            &self.truth.snapshot,
+            &self.state.percept.detections[a.detection],
+            a.primitive,
+        )
     }
 
     /// The target pose snapped to the hypothesis grid (where it is on the table).
@@ -420,4 +396,46 @@ impl Env for Clutter {
     fn outcome(&self) -> Option<Outcome> {
         self.outcome
     }
+}
+
+/// Execute `primitive` on the object seen as `d`, in a world built from
+/// `snap`, and settle it. The env steps with this; the clairvoyant oracle
+/// looks ahead with it, so its predictions are exactly the env's physics.
+pub fn simulate(
+    cfg: &ClutterConfig,
+    db: &ObjectDb,
+    snap: &Snapshot,
+    d: &Detection,
+    primitive: Primitive,
+) -> (Snapshot, World, Executed) {
+    let mut w = World::build(db, snap, cfg.scene.table, &cfg.physics);
+    let t = cfg.scene.table;
+    let exec = match primitive {
+        Primitive::Pick => robot::pick(&mut w, d.x, d.z, V3::new(t[0] + 0.4, 0.0, t[1] / 2.0)),
+        Primitive::Push(_) => {
+            let dir = primitive.direction().expect("push");
+            let back = d.extent.0 / 2.0 + 0.04;
+            let y = (d.top / 2.0).clamp(0.008, 0.04);
+            robot::push(
+                &mut w,
+                robot::Stroke {
+                    x: d.x,
+                    z: d.z,
+                    y,
+                    dir,
+                    start_back: back,
+                    length: back + d.extent.0 / 2.0 + cfg.robot.push_distance,
+                },
+                &cfg.robot,
+            )
+        }
+    };
+    w.settle(cfg.physics.settle_steps);
+    let mut snap = w.snapshot(snap);
+    for (i, b) in w.bodies.iter().enumerate() {
+        if b.is_none() {
+            snap.objects[i].discarded = true;
+        }
+    }
+    (snap, w, exec)
 }

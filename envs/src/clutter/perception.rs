@@ -40,8 +40,8 @@ impl Default for PerceptionConfig {
             ransac_iterations: 64,
             table_band: 0.3,
             cluster_radius: 0.035,
-            min_cluster_points: 6,
-            min_target_points: 8,
+            min_cluster_points: 3,
+            min_target_points: 3,
             noise_xy: 0.003,
             noise_yaw_deg: 5.0,
         }

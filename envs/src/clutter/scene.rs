@@ -125,6 +125,10 @@ impl World {
             );
             bodies.push(Some(body));
         }
+        // One step fills the broad phase, so ray casts see the new colliders
+        // (`detect_collisions` would, but it also keeps new bodies out of the
+        // solver's islands). The objects are at rest, so nothing moves.
+        w.step();
         World { physics: w, bodies, models: snap.objects.iter().map(|o| o.model).collect() }
     }
 

@@ -70,3 +70,32 @@ fn smoke_episode() {
         }
     }
 }
+
+#[test]
+fn a_push_moves_a_box() {
+    use super::robot::*;
+    let db = ObjectDb::default_db();
+    let m = db.index_of("tea-box").unwrap();
+    let h = db.models[m].height();
+    let snap = Snapshot {
+        objects: vec![ObjState {
+            model: m,
+            translation: [0.4, h / 2.0, 0.3],
+            rotation: Quat::IDENTITY.to_array(),
+            discarded: false,
+        }],
+        target: 0,
+    };
+    let mut w = World::build(&db, &snap, [0.8, 0.6], &PhysicsConfig::default());
+    w.settle(200);
+    let before = w.snapshot(&snap).objects[0].translation;
+    let e = push(
+        &mut w,
+        Stroke { x: 0.4, z: 0.3, y: 0.04, dir: (1.0, 0.0), start_back: 0.1, length: 0.26 },
+        &RobotConfig::default(),
+    );
+    w.settle(300);
+    let after = w.snapshot(&snap).objects[0].translation;
+    eprintln!("{before:?} -> {after:?} {e:?}");
+    assert!(after[0] - before[0] > 0.05, "{before:?} -> {after:?}");
+}

@@ -1,0 +1,244 @@
+//! Experts for object search in clutter.
+
+use hypodagger::{Decision, Expert, HypothesisSet};
+use hypodagger_envs::clutter::camera::Camera;
+use hypodagger_envs::clutter::env::{
+    simulate, Clutter, ClutterAction, ClutterConfig, ClutterState, ClutterTruth,
+};
+use hypodagger_envs::clutter::objects::ObjectDb;
+use hypodagger_envs::clutter::perception::perceive;
+use hypodagger_envs::clutter::robot::Primitive;
+use std::collections::HashMap;
+
+/// The expert names a clutter config may use.
+pub const EXPERT_NAMES: [&str; 3] = ["oracle", "info-gain", "heuristic"];
+
+/// Build a clutter expert by name for the env `cfg` describes.
+pub fn by_name(name: &str, env: &Clutter) -> Option<Box<dyn Expert<Clutter> + Send>> {
+    match name {
+        "oracle" => Some(Box::new(Oracle::new(env))),
+        "info-gain" => Some(Box::new(InfoGain::new(env))),
+        "heuristic" => Some(Box::new(Heuristic)),
+        _ => None,
+    }
+}
+
+/// Which detections stand in front of pose samples: per alive hypothesis,
+/// the clusters whose points occlude at least one of its sample points.
+fn occluders(
+    env_cam: &Camera,
+    s: &ClutterState,
+    samples: impl Fn(usize) -> Vec<hypodagger_envs::clutter::scene::V3>,
+    ids: &[u32],
+) -> HashMap<usize, usize> {
+    let mut pixel_cluster: HashMap<usize, usize> = HashMap::new();
+    for (i, q) in s.percept.points.iter().enumerate() {
+        let c = s.percept.cluster_of[i];
+        if c != usize::MAX {
+            pixel_cluster.insert(q.pixel, c);
+        }
+    }
+    let mut behind: HashMap<usize, usize> = HashMap::new();
+    for &id in ids {
+        let mut seen = Vec::new();
+        for p in samples(id as usize) {
+            if let Some((pix, _)) = env_cam.project(p) {
+                if let Some(&c) = pixel_cluster.get(&pix) {
+                    if !seen.contains(&c) {
+                        seen.push(c);
+                    }
+                }
+            }
+        }
+        for c in seen {
+            *behind.entry(c).or_insert(0) += 1;
+        }
+    }
+    behind
+}
+
+/// The clairvoyant oracle: knows where the target is, tries every reachable
+/// action on the objects in front of it in the env's own physics, and takes
+/// the one that uncovers most of the target (pixels the camera then sees,
+/// checked by ray casting), preferring cheaper actions (pushes over picks).
+pub struct Oracle {
+    cfg: ClutterConfig,
+    db: ObjectDb,
+    camera: Camera,
+    target_size: [f32; 3],
+    target_model: usize,
+}
+
+impl Oracle {
+    pub fn new(env: &Clutter) -> Self {
+        Oracle {
+            cfg: env.cfg.clone(),
+            db: env.db.clone(),
+            camera: env.camera.clone(),
+            target_size: env.grid().size,
+            target_model: env.target_model,
+        }
+    }
+
+    pub fn choose(&self, s: &ClutterState, truth: &ClutterTruth) -> Option<ClutterAction> {
+        // The detections in front of the true target.
+        let t = truth.snapshot.objects[truth.snapshot.target];
+        let (x, z, yaw) = (t.translation[0], t.translation[2], t.yaw());
+        let (c, sn) = (yaw.cos(), yaw.sin());
+        let (hw, hd, h) = (self.target_size[0] / 2.0, self.target_size[1] / 2.0, self.target_size[2]);
+        let pts: Vec<_> = [(-hw, -hd), (hw, -hd), (hw, hd), (-hw, hd), (0.0, 0.0)]
+            .iter()
+            .map(|&(u, v)| {
+                hypodagger_envs::clutter::scene::V3::new(x + u * c + v * sn, h, z - u * sn + v * c)
+            })
+            .collect();
+        // Candidates: actions on what stands in front of the target or next to it.
+        let front = occluders(&self.camera, s, |_| pts.clone(), &[0]);
+        let near = |d: usize| {
+            let det = &s.percept.detections[d];
+            ((det.x - x).powi(2) + (det.z - z).powi(2)).sqrt() < 0.12
+        };
+        let candidates: Vec<&ClutterAction> =
+            s.feasible.iter().filter(|a| front.contains_key(&a.detection) || near(a.detection)).collect();
+        let candidates = if candidates.is_empty() { s.feasible.iter().collect() } else { candidates };
+        // Score: recognised after the action first, then target pixels seen, then cost.
+        let mut best: Option<(usize, f32, ClutterAction)> = None;
+        for &a in candidates {
+            if best.is_some_and(|b| b.2.detection == a.detection && b.2.primitive == a.primitive) {
+                continue; // the other arm does the same
+            }
+            let (snap, w, _) = simulate(
+                &self.cfg,
+                &self.db,
+                &truth.snapshot,
+                &s.percept.detections[a.detection],
+                a.primitive,
+            );
+            let tt = snap.objects[snap.target];
+            let tb = self.cfg.scene.table;
+            if tt.discarded
+                || tt.translation[1] < -0.01
+                || tt.translation[0] < 0.0
+                || tt.translation[2] < 0.0
+                || tt.translation[0] > tb[0]
+                || tt.translation[2] > tb[1]
+            {
+                continue;
+            }
+            let img = self.camera.render(&w);
+            let seen = img.hit.iter().filter(|&&hh| hh == snap.target as i32).count();
+            let p = perceive(&img, &self.camera, &self.db, self.target_model, &self.cfg.perception, 0);
+            let px = seen + if p.target.is_some() { 1_000_000 } else { 0 };
+            let cost = a.primitive.cost();
+            let better = match best {
+                None => true,
+                Some((bp, bc, _)) => px > bp || (px == bp && cost < bc),
+            };
+            if better {
+                best = Some((px, cost, a));
+            }
+        }
+        best.map(|b| b.2).or_else(|| s.feasible.first().copied())
+    }
+}
+
+impl Expert<Clutter> for Oracle {
+    fn name(&self) -> String {
+        "oracle".into()
+    }
+    fn reads_truth(&self) -> bool {
+        true
+    }
+    fn label(&mut self, s: &ClutterState, truth: Option<&ClutterTruth>) -> Decision<ClutterAction> {
+        let truth = truth.expect("the oracle declares reads_truth");
+        self.choose(s, truth).map_or(Decision::NoAction, Decision::Act)
+    }
+}
+
+/// The belief-only information-gain expert: for each reachable action, the
+/// hypothesis mass it is expected to reveal — the hypotheses behind the
+/// object it acts on (a pick reveals them all, a push about half) — per unit
+/// of action cost; ties go to the first action.
+pub struct InfoGain {
+    camera: Camera,
+}
+
+/// Share of the hypotheses behind an object that a push is expected to reveal.
+pub const PUSH_REVEALS: f32 = 0.5;
+
+impl InfoGain {
+    pub fn new(env: &Clutter) -> Self {
+        InfoGain { camera: env.camera.clone() }
+    }
+
+    /// Hypotheses behind each detection.
+    pub fn mass_behind(&self, s: &ClutterState) -> HashMap<usize, usize> {
+        let g = &s.hypotheses.grid;
+        occluders(&self.camera, s, |id| g.samples(g.pose(id)).1, s.hypotheses.alive())
+    }
+
+    pub fn choose(&self, s: &ClutterState) -> Option<ClutterAction> {
+        let behind = self.mass_behind(s);
+        let score = |a: &ClutterAction| {
+            let m = *behind.get(&a.detection).unwrap_or(&0) as f32;
+            let share = if a.primitive == Primitive::Pick { 1.0 } else { PUSH_REVEALS };
+            m * share / a.primitive.cost()
+        };
+        let mut best: Option<(f32, ClutterAction)> = None;
+        for a in &s.feasible {
+            let v = score(a);
+            if best.is_none_or(|(b, _)| v > b) {
+                best = Some((v, *a));
+            }
+        }
+        let _ = s.hypotheses.len();
+        best.map(|b| b.1)
+    }
+}
+
+impl Expert<Clutter> for InfoGain {
+    fn name(&self) -> String {
+        "info-gain".into()
+    }
+    fn reads_truth(&self) -> bool {
+        false
+    }
+    fn label(&mut self, s: &ClutterState, _truth: Option<&ClutterTruth>) -> Decision<ClutterAction> {
+        self.choose(s).map_or(Decision::NoAction, Decision::Act)
+    }
+}
+
+/// The mechanical-search baseline: pick the largest reachable object (by
+/// visible volume); if nothing can be picked, push the largest away from the robot.
+pub struct Heuristic;
+
+impl Heuristic {
+    pub fn choose(s: &ClutterState) -> Option<ClutterAction> {
+        let vol = |a: &ClutterAction| {
+            let d = &s.percept.detections[a.detection];
+            d.extent.0 * d.extent.1 * d.top
+        };
+        let largest = |p: &dyn Fn(&ClutterAction) -> bool| {
+            s.feasible
+                .iter()
+                .filter(|a| p(a))
+                .max_by(|a, b| vol(a).total_cmp(&vol(b)).then(b.detection.cmp(&a.detection)))
+                .copied()
+        };
+        largest(&|a| a.primitive == Primitive::Pick)
+            .or_else(|| largest(&|a| a.primitive == Primitive::Push(1)))
+            .or_else(|| s.feasible.first().copied())
+    }
+}
+
+impl Expert<Clutter> for Heuristic {
+    fn name(&self) -> String {
+        "heuristic".into()
+    }
+    fn reads_truth(&self) -> bool {
+        false
+    }
+    fn label(&mut self, s: &ClutterState, _truth: Option<&ClutterTruth>) -> Decision<ClutterAction> {
+        Heuristic::choose(s).map_or(Decision::NoAction, Decision::Act)
+    }
+}
