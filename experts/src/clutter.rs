@@ -127,7 +127,16 @@ impl Oracle {
             }
             let img = self.camera.render(&w);
             let seen = img.hit.iter().filter(|&&hh| hh == snap.target as i32).count();
-            let p = perceive(&img, &self.camera, &self.db, self.target_model, &self.cfg.perception, 0);
+            let models: Vec<usize> = snap.objects.iter().map(|o| o.model).collect();
+            let p = perceive(
+                &img,
+                &self.camera,
+                &self.db,
+                Some(&models),
+                self.target_model,
+                &self.cfg.perception,
+                0,
+            );
             let px = seen + if p.target.is_some() { 1_000_000 } else { 0 };
             let cost = a.primitive.cost();
             let better = match best {

@@ -63,7 +63,11 @@ pub fn run(
     path: Option<&Path>,
     progress: Progress,
 ) -> anyhow::Result<()> {
-    let t = trace(cfg, agent, seed)?;
+    emit(&trace(cfg, agent, seed)?, path, progress)
+}
+
+/// Write a trace to `path` (atomically) or stdout.
+pub fn emit(t: &str, path: Option<&Path>, progress: Progress) -> anyhow::Result<()> {
     match path {
         Some(p) => {
             write_atomic(p, t.as_bytes())?;

@@ -15,6 +15,7 @@
 
 pub mod bench;
 pub mod canvas;
+pub mod clutter;
 pub mod config;
 pub mod dagger;
 pub mod demos;
@@ -58,12 +59,25 @@ struct Cli {
     quiet: bool,
 }
 
+/// Which environment a command runs on.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum EnvKind {
+    /// The paper's modified minesweeper.
+    Minesweeper,
+    /// Object search in tabletop clutter (rapier3d).
+    Clutter,
+}
+
 #[derive(Subcommand, Debug)]
 enum Cmd {
     /// Train the paper's agents and print its Table 1 on the protocol
     /// (poses x starts). Writes DIR/table.md, table.csv, table.json and DIR/models/*.json.
     Table {
-        /// Run config (TOML); default: the embedded runs/configs/default.toml.
+        /// The environment; clutter runs 10 target placements x 10 layouts.
+        #[arg(long, value_enum, default_value_t = EnvKind::Minesweeper)]
+        env: EnvKind,
+        /// Run config (TOML); default: the embedded runs/configs/default.toml
+        /// (runs/configs/clutter.toml with --env clutter).
         #[arg(long)]
         config: Option<PathBuf>,
         /// Output folder; default: runs/out/<config name>/.
@@ -97,6 +111,8 @@ enum Cmd {
         /// MC, BE, B8, HP, info-gain, oracle or heuristic.
         #[arg(long)]
         agent: String,
+        #[arg(long, value_enum, default_value_t = EnvKind::Minesweeper)]
+        env: EnvKind,
         /// Episode seed: draws the pose and the start cell.
         #[arg(long, default_value_t = 0)]
         seed: u64,
@@ -183,16 +199,21 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
     let progress = Progress::new(cli.quiet);
     match cli.cmd {
         None => {
-            table_cmd(&None, &None, progress)?;
+            table_cmd(EnvKind::Minesweeper, &None, &None, progress)?;
             dagger_cmd(&None, &None, false, None, None, progress)
         }
         Some(Cmd::Dagger { config, out, resume, threads, stop_after }) => {
             dagger_cmd(&config, &out, resume, threads, stop_after, progress)
         }
-        Some(Cmd::Table { config, out }) => table_cmd(&config, &out, progress),
-        Some(Cmd::Episode { agent, seed, trace, config }) => {
+        Some(Cmd::Table { env, config, out }) => table_cmd(env, &config, &out, progress),
+        Some(Cmd::Episode { agent, env: EnvKind::Minesweeper, seed, trace, config }) => {
             let cfg = load(&config)?;
             episode::run(&cfg, &agent, seed, trace.as_deref(), progress)
+        }
+        Some(Cmd::Episode { agent, env: EnvKind::Clutter, seed, trace, config }) => {
+            let cfg = load_clutter(&config)?;
+            let t = clutter::trace(&cfg, &agent, seed)?;
+            episode::emit(&t, trace.as_deref(), progress)
         }
         Some(Cmd::Demos { out, format, config }) => {
             let cfg = load(&config)?;
@@ -206,7 +227,36 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
     }
 }
 
-fn table_cmd(config: &Option<PathBuf>, out: &Option<PathBuf>, progress: Progress) -> anyhow::Result<()> {
+fn load_clutter(config: &Option<PathBuf>) -> Result<clutter::ClutterRunConfig, UsageError> {
+    match config {
+        None => Ok(clutter::ClutterRunConfig::default_config()),
+        Some(p) => clutter::ClutterRunConfig::load(p).map_err(|e| UsageError(e.0)),
+    }
+}
+
+fn table_cmd(
+    env: EnvKind,
+    config: &Option<PathBuf>,
+    out: &Option<PathBuf>,
+    progress: Progress,
+) -> anyhow::Result<()> {
+    if env == EnvKind::Clutter {
+        let cfg = load_clutter(config)?;
+        let dir = out.clone().unwrap_or_else(|| Path::new("runs/out").join(&cfg.name));
+        check_out_dir(&dir)?;
+        let t0 = std::time::Instant::now();
+        let result = clutter::run_table(&cfg, &progress)?;
+        table::write(&result, &dir)?;
+        let mut stdout = std::io::stdout().lock();
+        writeln!(stdout, "{}", table::terminal(&result, std::io::stdout().is_terminal()))?;
+        writeln!(
+            stdout,
+            "wrote {}/table.md, table.csv, table.json, models/*.json ({:.1}s)",
+            dir.display(),
+            t0.elapsed().as_secs_f64()
+        )?;
+        return Ok(());
+    }
     let cfg = load(config)?;
     let dir = out.clone().unwrap_or_else(|| Path::new("runs/out").join(&cfg.name));
     check_out_dir(&dir)?;

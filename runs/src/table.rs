@@ -6,12 +6,10 @@
 use crate::config::RunConfig;
 use crate::mine::{self, Agent, TrialSpec};
 use crate::progress::Progress;
-use hypodagger::grid::Cell;
 use hypodagger::io::write_atomic;
 use hypodagger::seed::derive;
 use hypodagger::stats::{mean_ci, wilson, MeanCi};
 use hypodagger::Outcome;
-use hypodagger_envs::minesweeper::Pose;
 use hypodagger_policies::DecoderKind;
 use serde::Serialize;
 use std::fmt::Write as _;
@@ -23,8 +21,10 @@ pub struct Trial {
     pub agent: String,
     pub pose_index: usize,
     pub start_index: usize,
-    pub pose: Pose,
-    pub start: Cell,
+    /// What defines the trial in the env: the structure pose and start cell
+    /// (minesweeper), the placement and layout seeds (clutter).
+    #[serde(flatten)]
+    pub detail: serde_json::Map<String, serde_json::Value>,
     pub success: bool,
     pub actions: usize,
     pub failure_reason: Option<String>,
@@ -74,7 +74,11 @@ pub struct FitInfo {
 pub struct TableResult {
     pub name: String,
     pub seed: u64,
-    pub poses: Vec<Pose>,
+    /// What the table calls each trial column, and each column's label.
+    pub env: String,
+    pub column_name: String,
+    pub row_name: String,
+    pub columns: Vec<String>,
     pub demonstrations: serde_json::Value,
     pub fits: Vec<FitInfo>,
     pub rows: Vec<Row>,
@@ -143,9 +147,56 @@ pub fn run(cfg: &RunConfig, progress: &Progress) -> anyhow::Result<TableResult> 
     }
     bar.finish();
     let n_poses = specs.iter().map(|s| s.pose_index + 1).max().unwrap_or(0);
+    let columns = (0..n_poses)
+        .map(|p| {
+            let pose =
+                env.table().pose(specs.iter().find(|s| s.pose_index == p).expect("pose has trials").pose_id);
+            format!("Pose {} ({},{},{}°)", p + 1, pose.row, pose.col, pose.rotation)
+        })
+        .collect();
+    let roles: Vec<(String, &'static str, &'static str)> =
+        agents.iter().map(|(a, role)| (a.name(), *role, a.action_set())).collect();
+    Ok(assemble(
+        Header {
+            name: cfg.name.clone(),
+            seed: cfg.seed,
+            env: "modified minesweeper".into(),
+            column_name: "pose".into(),
+            row_name: "start".into(),
+            columns,
+        },
+        demo_info,
+        fits,
+        &roles,
+        trials,
+        models,
+    ))
+}
+
+/// Names and labels of a table.
+pub struct Header {
+    pub name: String,
+    pub seed: u64,
+    pub env: String,
+    pub column_name: String,
+    pub row_name: String,
+    pub columns: Vec<String>,
+}
+
+/// Rows (per agent: per-column means and failures, success rate, mean
+/// actions with intervals) and the best agent per column, from the trials.
+pub fn assemble(
+    h: Header,
+    demonstrations: serde_json::Value,
+    fits: Vec<FitInfo>,
+    agents: &[(String, &'static str, &'static str)],
+    trials: Vec<Trial>,
+    models: Vec<(DecoderKind, hypodagger_policies::SvmModel)>,
+) -> TableResult {
+    let n_poses = h.columns.len();
     let mut rows: Vec<Row> =
-        agents.iter().map(|(a, role)| row(&a.name(), role, a.action_set(), &trials, n_poses)).collect();
-    // Best per pose among the agents (not the reference rows): lowest mean.
+        agents.iter().map(|(name, role, set)| row(name, role, set, &trials, n_poses)).collect();
+    // Best per column among the agents (not the reference rows): lowest mean.
     for p in 0..n_poses {
         let best = rows
             .iter()
@@ -157,19 +208,19 @@ pub fn run(cfg: &RunConfig, progress: &Progress) -> anyhow::Result<TableResult> 
             c.best = c.mean_actions.is_some_and(|m| (m - best).abs() < 1e-9);
         }
     }
-    let poses = (0..n_poses)
-        .map(|p| env.table().pose(specs.iter().find(|s| s.pose_index == p).expect("pose has trials").pose_id))
-        .collect();
-    Ok(TableResult {
-        name: cfg.name.clone(),
-        seed: cfg.seed,
-        poses,
-        demonstrations: demo_info,
+    TableResult {
+        name: h.name,
+        seed: h.seed,
+        env: h.env,
+        column_name: h.column_name,
+        row_name: h.row_name,
+        columns: h.columns,
+        demonstrations,
         fits,
         rows,
         trials,
         models,
-    })
+    }
 }
 
 fn trial(
@@ -183,8 +234,10 @@ fn trial(
         agent: agent.into(),
         pose_index: s.pose_index,
         start_index: s.start_index,
-        pose: env.table().pose(s.pose_id),
-        start: s.start,
+        detail: serde_json::json!({ "pose": env.table().pose(s.pose_id), "start": s.start })
+            .as_object()
+            .expect("an object")
+            .clone(),
         success: o.is_success(),
         actions,
         failure_reason: match o {
@@ -265,23 +318,27 @@ fn failures_text(r: &Row) -> String {
 
 /// The table as Markdown: best per pose in bold, failures after `;`.
 pub fn markdown(t: &TableResult) -> String {
-    let n = t.poses.len();
+    let n = t.columns.len();
     let mut s = String::new();
     let _ = writeln!(
         s,
-        "# {}: modified minesweeper, {} poses x {} starts\n",
+        "# {}: {}, {} {}s x {} {}s\n",
         t.name,
+        t.env,
         n,
-        t.rows.first().map_or(0, |r| r.trials / n.max(1))
+        t.column_name,
+        t.rows.first().map_or(0, |r| r.trials / n.max(1)),
+        t.row_name
     );
     let _ = writeln!(
         s,
-        "Each cell: mean actions over the successful trials of that pose; `;k` = k failures. **Bold**: best agent per pose (reference rows excluded).\n"
+        "Each cell: mean actions over the successful trials of that {0}; `;k` = k failures. **Bold**: best agent per {0} (reference rows excluded).\n",
+        t.column_name
     );
     let mut head = "| Agent |".to_string();
     let mut rule = "|---|".to_string();
-    for (i, p) in t.poses.iter().enumerate() {
-        let _ = write!(head, " Pose {} ({},{},{}°) |", i + 1, p.row, p.col, p.rotation);
+    for c in &t.columns {
+        let _ = write!(head, " {c} |");
         rule.push_str("---|");
     }
     head.push_str(" Success (95% CI) | Mean actions (95% CI) | Failures |");
@@ -312,8 +369,8 @@ pub fn markdown(t: &TableResult) -> String {
 pub fn terminal(t: &TableResult, color: bool) -> String {
     let mut s = String::new();
     let _ = write!(s, "{:<12}", "agent");
-    for i in 0..t.poses.len() {
-        let _ = write!(s, "{:>9}", format!("pose{}", i + 1));
+    for i in 0..t.columns.len() {
+        let _ = write!(s, "{:>9}", format!("{}{}", &t.column_name[..t.column_name.len().min(4)], i + 1));
     }
     let _ = writeln!(s, "  {:<20} {:<16} failures", "success (95% CI)", "mean actions");
     for r in &t.rows {

@@ -104,8 +104,12 @@ impl PoseGrid {
         })
     }
 
-    /// Footprint corners and sample points of the target's box at `p`:
-    /// a 3 x 3 grid on the top face and 3 points along each side at mid-height.
+    /// Footprint corners of the target's box at `p`, and the sample points
+    /// the visibility test uses: points on the top face along the long axis
+    /// that lie inside the real box for *every* pose this grid pose stands
+    /// for (centre within half a cell diagonal, yaw within half a bin). The
+    /// test is then conservative: the true pose, snapped, is never dropped
+    /// because its discretised box pokes out from behind an occluder.
     pub fn samples(&self, p: TargetPose) -> (Vec<(f32, f32)>, Vec<V3>) {
         let (x, z, yaw) = self.centre(p);
         let (hw, hd, h) = (self.size[0] / 2.0, self.size[1] / 2.0, self.size[2]);
@@ -119,18 +123,10 @@ impl PoseGrid {
                 (q.x, q.z)
             })
             .collect();
-        let mut pts = Vec::with_capacity(21);
-        for a in [-0.8, 0.0, 0.8] {
-            for b in [-0.8, 0.0, 0.8] {
-                pts.push(at(a * hw, b * hd, h));
-            }
-        }
-        for t in [-0.8, 0.0, 0.8] {
-            pts.push(at(t * hw, -hd, h / 2.0));
-            pts.push(at(t * hw, hd, h / 2.0));
-            pts.push(at(-hw, t * hd, h / 2.0));
-            pts.push(at(hw, t * hd, h / 2.0));
-        }
+        let half_bin = std::f32::consts::PI / self.cfg.yaw_bins as f32 / 2.0;
+        let slack = self.cfg.cell * std::f32::consts::FRAC_1_SQRT_2;
+        let reach = (hw - slack).min((hd - slack) / half_bin.sin().max(1e-6)).max(0.0);
+        let pts = [-1.0f32, 0.0, 1.0].iter().map(|&t| at(t * reach, 0.0, h)).collect();
         (corners, pts)
     }
 }

@@ -191,15 +191,27 @@ impl Clutter {
         Ok(env)
     }
 
-    /// Draw a layout from `seed` (retrying until the target is hidden, if the
-    /// config asks), settle it and observe it.
+    /// Draw a scene from `seed`: [`Clutter::try_reset_with`] with the same seed for both.
     pub fn try_reset(&mut self, seed: u64) -> Result<(), EnvError> {
+        self.try_reset_with(seed, seed)
+    }
+
+    /// Draw the target's placement from `placement` and the clutter layout
+    /// from `layout` (retrying layouts until the target is hidden, if the
+    /// config asks; after half the tries the placement is redrawn too),
+    /// settle the scene and observe it.
+    pub fn try_reset_with(&mut self, placement: u64, layout: u64) -> Result<(), EnvError> {
+        let seed = derive(placement, "episode", layout);
         let s = self.cfg.scene.clone();
         let cam_xz = (self.camera.origin.x, self.camera.origin.z);
-        for attempt in 0..s.placement_tries.max(1) {
-            let mut rng = StdRng::seed_from_u64(derive(seed, "layout", attempt as u64));
+        let tries = s.placement_tries.max(1);
+        for attempt in 0..tries {
+            let t_attempt = if attempt < tries / 2 { 0 } else { attempt as u64 };
+            let mut trng = StdRng::seed_from_u64(derive(placement, "target", t_attempt));
+            let mut rng = StdRng::seed_from_u64(derive(layout, "layout", attempt as u64));
+            let clutter = &self.clutter_models;
             let Some(snap) =
-                draw_layout(&self.db, &s, self.target_model, &self.clutter_models, Some(cam_xz), &mut rng)
+                draw_layout(&self.db, &s, self.target_model, clutter, Some(cam_xz), &mut trng, &mut rng)
             else {
                 continue;
             };
@@ -217,6 +229,10 @@ impl Clutter {
             self.last_exec = None;
             self.state.last = None;
             self.observe(snap, img);
+            if self.state.hypotheses.recognised {
+                // Only without `require_hidden`: the target is in sight from the start.
+                self.outcome = Some(Outcome::Success);
+            }
             return Ok(());
         }
         Err(EnvError::Config(format!(
@@ -229,8 +245,16 @@ impl Clutter {
 
     fn observe(&mut self, snap: Snapshot, img: DepthImage) {
         let step_seed = derive(self.episode_seed, "perceive", self.actions as u64);
-        let percept =
-            perceive(&img, &self.camera, &self.db, self.target_model, &self.cfg.perception, step_seed);
+        let models: Vec<usize> = snap.objects.iter().map(|o| o.model).collect();
+        let percept = perceive(
+            &img,
+            &self.camera,
+            &self.db,
+            Some(&models),
+            self.target_model,
+            &self.cfg.perception,
+            step_seed,
+        );
         let obs = ClutterObservation { image: &img, camera: &self.camera, percept: &percept };
         self.state.hypotheses.observe(&obs);
         let fallen = snap

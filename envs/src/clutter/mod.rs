@@ -11,3 +11,4 @@ pub mod scene;
 #[cfg(test)]
 mod tests;
 pub use env::{Clutter, ClutterAction, ClutterConfig, ClutterState, ClutterTruth};
+pub mod actions;

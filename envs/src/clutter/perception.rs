@@ -116,10 +116,18 @@ fn height(plane: &[f32; 3], p: V3) -> f32 {
 }
 
 /// Run perception on `img` (seeded: RANSAC samples and classifier noise).
+///
+/// The classifier is simulated: given `models` (the model of each object in
+/// the scene) it names a cluster by the object most of its pixels belong to,
+/// as a trained detector would, and estimates the pose from the points with
+/// noise; the target counts as recognised only from `min_target_points`
+/// visible points. Without `models` it matches the cluster's extent and
+/// height against the database.
 pub fn perceive(
     img: &DepthImage,
     cam: &Camera,
     db: &ObjectDb,
+    models: Option<&[usize]>,
     target_model: usize,
     cfg: &PerceptionConfig,
     seed: u64,
@@ -238,20 +246,32 @@ pub fn perceive(
         let (e1, e2) = (hi1 - lo1, hi2 - lo2);
         let extent = (e1.max(e2), e1.min(e2));
         let top = c.iter().map(|&i| points[i].height).fold(0.0, f32::max);
-        let class = (0..db.models.len())
-            .min_by(|&a, &b| {
-                let score = |m: usize| {
-                    let model = &db.models[m];
-                    let (l, s) = model.footprint();
-                    // What is seen is at most the model: penalise seeing more than it has.
-                    (top - model.height()).abs() * 2.0
-                        + (extent.0 - l).max(0.0)
-                        + (extent.1 - s).max(0.0)
-                        + 0.3 * ((l - extent.0).abs() + (s - extent.1).abs())
-                };
-                score(a).total_cmp(&score(b))
-            })
-            .expect("the database is not empty");
+        let majority = models.and_then(|ms| {
+            let mut votes: HashMap<usize, usize> = HashMap::new();
+            for &i in c {
+                let h = img.hit[points[i].pixel];
+                if h >= 0 {
+                    *votes.entry(ms[h as usize]).or_insert(0) += 1;
+                }
+            }
+            votes.into_iter().max_by_key(|&(m, n)| (n, std::cmp::Reverse(m))).map(|(m, _)| m)
+        });
+        let class = majority.unwrap_or_else(|| {
+            (0..db.models.len())
+                .min_by(|&a, &b| {
+                    let score = |m: usize| {
+                        let model = &db.models[m];
+                        let (l, s) = model.footprint();
+                        // What is seen is at most the model: penalise seeing more than it has.
+                        (top - model.height()).abs() * 2.0
+                            + (extent.0 - l).max(0.0)
+                            + (extent.1 - s).max(0.0)
+                            + 0.3 * ((l - extent.0).abs() + (s - extent.1).abs())
+                    };
+                    score(a).total_cmp(&score(b))
+                })
+                .expect("the database is not empty")
+        });
         let yaw = angle + rng.random_range(-1.0f32..1.0) * cfg.noise_yaw_deg.to_radians();
         let d = Detection {
             class,

@@ -206,7 +206,7 @@ fn fits(x: f32, z: f32, r: f32, placed: &[(f32, f32, f32)], table: [f32; 2], mar
         && placed.iter().all(|&(px, pz, pr)| ((x - px).powi(2) + (z - pz).powi(2)).sqrt() >= r + pr + margin)
 }
 
-/// Draw one layout: the target anywhere, then (if the camera is given) one
+/// Draw one layout: the target anywhere (from `target_rng`), then (if the camera is given) one
 /// tall object between it and the camera, then the rest wherever they fit.
 /// `None` if the objects did not fit.
 pub fn draw_layout(
@@ -215,6 +215,7 @@ pub fn draw_layout(
     target: usize,
     clutter: &[usize],
     camera_xz: Option<(f32, f32)>,
+    target_rng: &mut impl rand::RngExt,
     rng: &mut impl rand::RngExt,
 ) -> Option<Snapshot> {
     let mut placed: Vec<(f32, f32, f32)> = Vec::new();
@@ -231,11 +232,11 @@ pub fn draw_layout(
     };
     let tr = db.models[target].radius();
     let (tx, tz) = (0..100).find_map(|_| {
-        let x = rng.random_range(tr + cfg.margin..cfg.table[0] - tr - cfg.margin);
-        let z = rng.random_range(tr + cfg.margin..cfg.table[1] - tr - cfg.margin);
+        let x = target_rng.random_range(tr + cfg.margin..cfg.table[0] - tr - cfg.margin);
+        let z = target_rng.random_range(tr + cfg.margin..cfg.table[1] - tr - cfg.margin);
         fits(x, z, tr, &placed, cfg.table, cfg.margin).then_some((x, z))
     })?;
-    put(target, tx, tz, rng.random_range(0.0..std::f32::consts::PI), &mut objects);
+    put(target, tx, tz, target_rng.random_range(0.0..std::f32::consts::PI), &mut objects);
     placed.push((tx, tz, tr));
     let mut models: Vec<usize> =
         (0..cfg.objects).map(|_| clutter[rng.random_range(0..clutter.len())]).collect();
