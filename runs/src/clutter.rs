@@ -69,6 +69,9 @@ impl Default for TableConfig {
 pub struct ClutterRunConfig {
     pub name: String,
     pub seed: u64,
+    /// An object database replacing the embedded one (TOML, as
+    /// `envs/assets/objects.toml`), relative to the config file.
+    pub objects_file: Option<String>,
     pub clutter: ClutterConfig,
     pub features: ClutterFeatures,
     pub demos: DemosConfig,
@@ -82,6 +85,7 @@ impl Default for ClutterRunConfig {
         ClutterRunConfig {
             name: "clutter".into(),
             seed: 2015,
+            objects_file: None,
             clutter: ClutterConfig::default(),
             features: ClutterFeatures::default(),
             demos: DemosConfig::default(),
@@ -102,7 +106,18 @@ impl ClutterRunConfig {
     }
 
     pub fn parse(text: &str, origin: &str) -> Result<ClutterRunConfig, ConfigError> {
-        let cfg: ClutterRunConfig = from_toml(text, origin)?;
+        Self::parse_in(text, origin, std::path::Path::new("."))
+    }
+
+    /// Parse, reading `objects_file` relative to `dir`.
+    fn parse_in(text: &str, origin: &str, dir: &std::path::Path) -> Result<ClutterRunConfig, ConfigError> {
+        let mut cfg: ClutterRunConfig = from_toml(text, origin)?;
+        if let Some(f) = &cfg.objects_file {
+            let p = dir.join(f);
+            let db = std::fs::read_to_string(&p)
+                .map_err(|e| ConfigError(format!("{origin}: objects_file {}: {e}", p.display())))?;
+            cfg.clutter.objects = Some(db);
+        }
         cfg.validate().map_err(|m| ConfigError(format!("{origin}: {m}")))?;
         Ok(cfg)
     }
@@ -110,7 +125,8 @@ impl ClutterRunConfig {
     pub fn load(path: &std::path::Path) -> Result<ClutterRunConfig, ConfigError> {
         let text = std::fs::read_to_string(path)
             .map_err(|e| ConfigError(format!("cannot read config {}: {e}", path.display())))?;
-        ClutterRunConfig::parse(&text, &format!("config {}", path.display()))
+        let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(std::path::Path::new("."));
+        ClutterRunConfig::parse_in(&text, &format!("config {}", path.display()), dir)
     }
 
     pub fn validate(&self) -> Result<(), String> {
@@ -259,6 +275,12 @@ fn agent(
     Ok(Agent::Expert { name: name.into(), expert })
 }
 
+/// Any clutter agent by name, trained on the config's demonstrations if learned.
+pub fn agent_by_name(cfg: &ClutterRunConfig, env: &mut Clutter, name: &str) -> anyhow::Result<Agent> {
+    let demos = if DecoderKind::parse(name).is_some() { demonstrations(cfg, env)? } else { Vec::new() };
+    agent(cfg, env, name, &demos, &mut Vec::new(), &mut Vec::new())
+}
+
 /// The protocol's scene seeds: placements x layouts.
 pub fn protocol(cfg: &ClutterRunConfig) -> Vec<(usize, usize, u64, u64)> {
     let mut v = Vec::new();
@@ -346,8 +368,7 @@ pub fn run_table(cfg: &ClutterRunConfig, progress: &Progress) -> anyhow::Result<
 /// One clutter episode as JSON lines.
 pub fn trace(cfg: &ClutterRunConfig, name: &str, seed: u64) -> anyhow::Result<String> {
     let mut env = cfg.env();
-    let demos = if DecoderKind::parse(name).is_some() { demonstrations(cfg, &mut env)? } else { Vec::new() };
-    let mut a = agent(cfg, &env, name, &demos, &mut Vec::new(), &mut Vec::new())?;
+    let mut a = agent_by_name(cfg, &mut env, name)?;
     env.try_reset_with(seed, seed)?;
     let mut out = String::new();
     let t = env.truth();

@@ -24,6 +24,7 @@ pub mod mine;
 pub mod plot;
 pub mod progress;
 pub mod render;
+pub mod render_clutter;
 pub mod table;
 
 use clap::{Parser, Subcommand};
@@ -137,6 +138,8 @@ enum Cmd {
     /// structure and the inverse-distance map of the hypothesis set, after
     /// each action of one episode (PNG and SVG).
     Render {
+        #[arg(long, value_enum, default_value_t = EnvKind::Minesweeper)]
+        env: EnvKind,
         /// Output folder.
         #[arg(long, default_value = "runs/out/render")]
         out: PathBuf,
@@ -219,9 +222,20 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
             let cfg = load(&config)?;
             demos::run(&cfg, &out, format, progress)
         }
-        Some(Cmd::Render { out, agent, seed, config }) => {
+        Some(Cmd::Render { env: EnvKind::Minesweeper, out, agent, seed, config }) => {
             let cfg = load(&config)?;
             render::run(&cfg, &agent, seed, &out, progress)
+        }
+        Some(Cmd::Render { env: EnvKind::Clutter, out, agent, seed, config }) => {
+            let cfg = load_clutter(&config)?;
+            let agent = if agent == "info-gain" && config.is_none() { "oracle".to_string() } else { agent };
+            let n = render_clutter::run(&cfg, &agent, seed, &out)?;
+            println!(
+                "wrote {}/clutter_step_000..{:03}.png and clutter.png (the last frame)",
+                out.display(),
+                n - 1
+            );
+            Ok(())
         }
         Some(Cmd::Bench { quick, no_table, no_dagger }) => bench::run(quick, !no_table, !no_dagger, progress),
     }

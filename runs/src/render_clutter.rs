@@ -1,0 +1,150 @@
+//! `hypodagger render --env clutter`: pictures like the paper's Figures 3-4
+//! for the start and after every action of one episode: the scene from
+//! above, the depth image, the point-cloud clusters, the hypotheses projected
+//! onto the table, the occupancy grid and the inverse distance map.
+
+use crate::canvas::{viridis, Canvas, Rgb};
+use crate::clutter::ClutterRunConfig;
+use crate::plot::{palette, text};
+use hypodagger::edt::DistanceTransform;
+use hypodagger::grid::Grid;
+use hypodagger::rollout::run_episode;
+use hypodagger::{Env, HypothesisSet};
+use hypodagger_envs::clutter::objects::Geometry;
+use hypodagger_envs::clutter::Clutter;
+use std::path::Path;
+
+const PW: usize = 320;
+const PH: usize = 240;
+const TITLE: usize = 22;
+
+fn panel_origin(i: usize) -> (usize, usize) {
+    ((i % 3) * (PW + 10) + 10, (i / 3) * (PH + TITLE + 10) + TITLE + 10)
+}
+
+/// Draw a grid map (rows = table depth, cols = width) into a panel, with the
+/// far side of the table at the top.
+fn draw_map(cv: &mut Canvas, i: usize, g: &Grid<f64>, max: f64) {
+    let (ox, oy) = panel_origin(i);
+    for py in 0..PH {
+        for px in 0..PW {
+            let c = px * g.cols() / PW;
+            let r = (PH - 1 - py) * g.rows() / PH;
+            let v = g.as_slice()[r * g.cols() + c] / max.max(1e-12);
+            cv.rect(ox + px, oy + py, 1, 1, viridis(v));
+        }
+    }
+}
+
+/// One frame of the episode.
+pub fn frame(env: &Clutter, step: usize) -> Canvas {
+    let rows = 2;
+    let mut cv = Canvas::new(3 * (PW + 10) + 10, rows * (PH + TITLE + 10) + 10, [255, 255, 255]);
+    let s = env.state();
+    let t = env.truth();
+    let table = env.cfg.scene.table;
+    let titles = [
+        format!("scene from above, step {step}"),
+        "depth image".to_string(),
+        format!("clusters ({} detections)", s.percept.detections.len()),
+        format!("hypotheses |H| = {}", s.hypotheses.len()),
+        "occupancy grid".to_string(),
+        "inverse distance transform".to_string(),
+    ];
+    for (i, title) in titles.iter().enumerate() {
+        let (ox, oy) = panel_origin(i);
+        text(&mut cv, title, ox as f64, (oy - 6) as f64, 13.0, 0.0, [30, 30, 30]);
+    }
+    // (a) Scene from above: footprints, the target in red.
+    let (ox, oy) = panel_origin(0);
+    cv.rect(ox, oy, PW, PH, [222, 204, 170]);
+    let to_px = |x: f32, z: f32| -> (f64, f64) {
+        (
+            ox as f64 + f64::from(x / table[0]) * PW as f64,
+            oy as f64 + (1.0 - f64::from(z / table[1])) * PH as f64,
+        )
+    };
+    for (k, o) in t.snapshot.objects.iter().enumerate() {
+        if o.discarded {
+            continue;
+        }
+        let m = &env.db.models[o.model];
+        let color: Rgb = if k == t.snapshot.target { [220, 30, 30] } else { palette(k) };
+        let yaw = o.yaw();
+        let (c, sn) = (yaw.cos(), yaw.sin());
+        let inside = |x: f32, z: f32| -> bool {
+            let (dx, dz) = (x - o.translation[0], z - o.translation[2]);
+            match m.geometry {
+                Geometry::Box { size, .. } => {
+                    let u = dx * c - dz * sn;
+                    let v = dx * sn + dz * c;
+                    u.abs() <= size[0] / 2.0 && v.abs() <= size[1] / 2.0
+                }
+                Geometry::Cylinder { radius, .. } => dx * dx + dz * dz <= radius * radius,
+            }
+        };
+        for py in 0..PH {
+            for px in 0..PW {
+                let x = (px as f32 + 0.5) / PW as f32 * table[0];
+                let z = (1.0 - (py as f32 + 0.5) / PH as f32) * table[1];
+                if inside(x, z) {
+                    cv.rect(ox + px, oy + py, 1, 1, color);
+                }
+            }
+        }
+    }
+    for b in env.cfg.robot.bases {
+        let (x, y) = to_px(b[0], b[1].max(0.0));
+        cv.rect((x as usize).saturating_sub(4), (y as usize).saturating_sub(8), 8, 8, [40, 40, 40]);
+    }
+    // (b) Depth and (c) clusters, in image space.
+    let (w, h) = (s.width, s.height);
+    let finite: Vec<f32> = s.depth.iter().copied().filter(|d| d.is_finite()).collect();
+    let (lo, hi) =
+        (finite.iter().copied().fold(f32::MAX, f32::min), finite.iter().copied().fold(0.0, f32::max));
+    let mut cluster_px = vec![usize::MAX; w * h];
+    for (i, q) in s.percept.points.iter().enumerate() {
+        cluster_px[q.pixel] = s.percept.cluster_of[i];
+    }
+    for (pi, panel) in [(1usize, false), (2, true)] {
+        let (ox, oy) = panel_origin(pi);
+        for py in 0..PH {
+            for px in 0..PW {
+                let i = (py * h / PH) * w + px * w / PW;
+                let d = s.depth[i];
+                let g =
+                    if d.is_finite() { (255.0 * (1.0 - (d - lo) / (hi - lo).max(1e-6))) as u8 } else { 0 };
+                let c = if panel && cluster_px[i] != usize::MAX { palette(cluster_px[i]) } else { [g, g, g] };
+                cv.rect(ox + px, oy + py, 1, 1, c);
+            }
+        }
+    }
+    // (d) hypotheses, (e) occupancy, (f) inverse distance, on the table grid.
+    let cov = s.hypotheses.coverage();
+    let covf = Grid::from_vec(cov.rows(), cov.cols(), cov.as_slice().iter().map(|&v| f64::from(v)).collect())
+        .expect("shape");
+    let maxc = covf.as_slice().iter().copied().fold(0.0, f64::max);
+    draw_map(&mut cv, 3, &covf, maxc);
+    draw_map(&mut cv, 4, &s.hypotheses.maps.occupancy, 1.0);
+    let mut support = Grid::filled(cov.rows(), cov.cols(), false);
+    s.hypotheses.support(&mut support);
+    let mut idt = Grid::filled(cov.rows(), cov.cols(), 0.0);
+    DistanceTransform::new().inverse(&support, &mut idt);
+    draw_map(&mut cv, 5, &idt, 1.0);
+    cv
+}
+
+/// Play one episode with `agent` and draw every frame into `dir`.
+pub fn run(cfg: &ClutterRunConfig, agent: &str, seed: u64, dir: &Path) -> anyhow::Result<usize> {
+    crate::check_out_dir(dir)?;
+    let mut env = cfg.env();
+    let mut a = crate::clutter::agent_by_name(cfg, &mut env, agent)?;
+    env.try_reset_with(seed, seed)?;
+    let mut frames = vec![frame(&env, 0)];
+    run_episode(&mut env, |e| a.act(e), |e, _, _| frames.push(frame(e, frames.len())))?;
+    for (i, f) in frames.iter().enumerate() {
+        f.save_png(&dir.join(format!("clutter_step_{i:03}.png")))?;
+    }
+    frames.last().expect("the start frame").save_png(&dir.join("clutter.png"))?;
+    Ok(frames.len())
+}

@@ -1,0 +1,155 @@
+//! The clutter commands through the binary: the table, traces, pictures and
+//! bad input.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_hypodagger"))
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("hd-clutter-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+const SMALL: &str = r#"
+name = "small-clutter"
+[demos]
+episodes = 4
+[protocol]
+placements = 2
+layouts = 2
+"#;
+
+fn table(dir: &Path, cfg: &str) -> std::process::Output {
+    let c = dir.join("cfg.toml");
+    std::fs::write(&c, cfg).unwrap();
+    bin()
+        .args(["table", "--env", "clutter", "--quiet", "--config"])
+        .arg(&c)
+        .arg("--out")
+        .arg(dir.join("out"))
+        .output()
+        .unwrap()
+}
+
+#[test]
+fn small_table_writes_its_files() {
+    let d = tmp("table");
+    let o = table(&d, SMALL);
+    assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("out/table.json")).unwrap()).unwrap();
+    for agent in ["BE", "B8", "HP", "oracle", "info-gain"] {
+        let n = v["trials"].as_array().unwrap().iter().filter(|t| t["agent"] == agent).count();
+        assert_eq!(n, 4, "{agent}");
+    }
+    assert!(
+        d.join("out/table.md").is_file()
+            && d.join("out/table.csv").is_file()
+            && d.join("out/models/BE.json").is_file()
+    );
+    std::fs::remove_dir_all(d).unwrap();
+}
+
+#[test]
+fn traces_are_byte_identical_for_a_seed() {
+    let d = tmp("trace");
+    let run = |f: &str| {
+        let p = d.join(f);
+        let o = bin()
+            .args(["episode", "--env", "clutter", "--quiet", "--agent", "HP", "--seed", "5", "--trace"])
+            .arg(&p)
+            .output()
+            .unwrap();
+        assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
+        std::fs::read(p).unwrap()
+    };
+    let (a, b) = (run("a.jsonl"), run("b.jsonl"));
+    assert_eq!(a, b);
+    let text = String::from_utf8(a).unwrap();
+    let lines: Vec<serde_json::Value> = text.lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    assert_eq!(lines[0]["type"], "header");
+    for l in &lines[1..lines.len() - 1] {
+        for k in ["primitive", "arm", "object_class", "feasible", "hypotheses", "target_visible_points"] {
+            assert!(l.get(k).is_some(), "action line lacks {k}: {l}");
+        }
+    }
+    assert_eq!(lines.last().unwrap()["type"], "outcome");
+    std::fs::remove_dir_all(d).unwrap();
+}
+
+#[test]
+fn render_shows_a_real_depth_image() {
+    let d = tmp("render");
+    let o = bin()
+        .args(["render", "--env", "clutter", "--quiet", "--agent", "oracle", "--seed", "2", "--out"])
+        .arg(&d)
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
+    let png = std::fs::read(d.join("clutter_step_000.png")).unwrap();
+    let dec = png::Decoder::new(std::io::Cursor::new(png));
+    let mut r = dec.read_info().unwrap();
+    let mut buf = vec![0; r.output_buffer_size().unwrap()];
+    let info = r.next_frame(&mut buf).unwrap();
+    assert_eq!((info.width, info.height), (3 * 330 + 10, 2 * 272 + 10));
+    // The depth panel (second, top row) is not constant.
+    let (ox, oy) = (340usize, 32usize);
+    let mut values = std::collections::BTreeSet::new();
+    for y in (oy..oy + 240).step_by(7) {
+        for x in (ox..ox + 320).step_by(7) {
+            values.insert(buf[(y * info.width as usize + x) * 3]);
+        }
+    }
+    assert!(values.len() > 10, "depth image has {} grey levels", values.len());
+    std::fs::remove_dir_all(d).unwrap();
+}
+
+fn rejects(name: &str, cfg: &str, files: &[(&str, String)], needle: &str) {
+    let d = tmp(name);
+    for (f, text) in files {
+        std::fs::write(d.join(f), text).unwrap();
+    }
+    let o = table(&d, cfg);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{name}: {err}");
+    assert!(err.contains(needle), "{name}: stderr lacks {needle:?}: {err}");
+    assert!(!d.join("out").exists(), "{name}: wrote output");
+    std::fs::remove_dir_all(d).unwrap();
+}
+
+#[test]
+fn bad_clutter_input() {
+    let db = hypodagger_envs::clutter::objects::DEFAULT_OBJECTS;
+    rejects(
+        "size",
+        "objects_file = \"db.toml\"",
+        &[("db.toml", db.replace("radius = 0.045", "radius = -0.045"))],
+        "(mug): size -0.045 must be positive",
+    );
+    rejects(
+        "mass",
+        "objects_file = \"db.toml\"",
+        &[("db.toml", db.replace("mass = 0.45", "mass = 0.0"))],
+        "(cereal-box): mass 0 must be positive",
+    );
+    rejects("target", "[clutter.scene]\ntable = [0.05, 0.05]", &[], "larger than the table");
+    rejects("count", "[clutter.scene]\nobjects = 40", &[], "do not fit");
+    rejects(
+        "tries",
+        "[clutter.scene]\nobjects = 15\nplacement_tries = 2",
+        &[],
+        "no layout of 15 objects hiding the target found in 2 tries",
+    );
+    rejects(
+        "camera",
+        "[clutter.camera]\nlook_at = [0.4, 1.5, -3.0]",
+        &[],
+        "does not see the centre of the table",
+    );
+    rejects("nonpositive", "[clutter.scene]\ntable = [0.8, -0.6]", &[], "sizes must be positive");
+}
