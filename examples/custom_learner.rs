@@ -1,6 +1,7 @@
 //! A learner written outside the crates — k-nearest neighbours — plugged into
 //! the DAgger loop. `cargo run --release --example custom_learner`
 use hypodagger::{Dataset, LearnError, Learner, Model};
+use hypodagger_envs::minesweeper::MineActions;
 use hypodagger_policies::DecoderKind;
 use hypodagger_runs::dagger::{run_plugged, DaggerConfig, Plugged, RunResult};
 
@@ -46,14 +47,9 @@ fn knn_curves(seeds: usize, rounds: usize) -> anyhow::Result<Vec<RunResult>> {
     cfg.seeds.truncate(seeds);
     cfg.dagger.rounds = rounds;
     let learner = Box::new(KnnLearner { k: 5 });
-    let features = cfg.features.clone();
-    let knn = Plugged {
-        name: "MC-kNN".into(),
-        decoder: DecoderKind::Mc,
-        model_type: "knn".into(),
-        features,
-        learner,
-    };
+    let space = MineActions::new(cfg.features.clone());
+    let knn =
+        Plugged { name: "MC-kNN".into(), decoder: DecoderKind::Mc, model_type: "knn".into(), space, learner };
     run_plugged(&cfg, &[knn], 2)
 }
 

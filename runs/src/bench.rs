@@ -126,6 +126,76 @@ class_weight = "balanced""#;
     Ok(())
 }
 
+/// The cost of one clutter action, by stage, and of the clutter table.
+fn clutter_bench(quick: bool, with_table: bool) -> anyhow::Result<()> {
+    use hypodagger::{LocalActionSpace, Observe, Scope};
+    use hypodagger_envs::clutter::actions::{ClutterActions, ClutterFeatures};
+    use hypodagger_envs::clutter::belief::{ClutterHypotheses, ClutterObservation};
+    use hypodagger_envs::clutter::perception::perceive;
+    use hypodagger_envs::clutter::scene::World;
+    use hypodagger_envs::clutter::{Clutter, ClutterConfig};
+    let mut env = Clutter::new(ClutterConfig::default())?;
+    let space = ClutterActions::new(ClutterFeatures::default());
+    let n = if quick { 20 } else { 120 };
+    let (mut t_sim, mut t_render, mut t_perceive, mut t_belief, mut t_feat, mut t_step) =
+        (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
+    let mut done = 0;
+    let mut seed = 0u64;
+    let mut rng = StdRng::seed_from_u64(1);
+    while done < n {
+        env.try_reset(seed)?;
+        seed += 1;
+        while env.outcome().is_none() && done < n {
+            let s = env.state();
+            let a = s.feasible[rng.random_range(0..s.feasible.len())];
+            // The stages of a step, timed one by one on the same action.
+            let t = Instant::now();
+            let (snap, w, _) = env.simulate(&a);
+            t_sim += t.elapsed().as_secs_f64();
+            let t = Instant::now();
+            let img = env.camera.render(&w);
+            t_render += t.elapsed().as_secs_f64();
+            let t = Instant::now();
+            let models: Vec<usize> = snap.objects.iter().map(|o| o.model).collect();
+            let p =
+                perceive(&img, &env.camera, &env.db, Some(&models), env.target_model, &env.cfg.perception, 0);
+            t_perceive += t.elapsed().as_secs_f64();
+            let t = Instant::now();
+            let mut h = ClutterHypotheses::new(env.grid().clone());
+            h.observe(&ClutterObservation { image: &img, camera: &env.camera, percept: &p });
+            t_belief += t.elapsed().as_secs_f64();
+            let _: (&World, usize) = (&w, h.alive().len());
+            let t = Instant::now();
+            let (mut acts, mut feats) = (Vec::new(), Vec::new());
+            space.candidates(env.state(), Scope::Global, &mut acts, &mut feats);
+            black_box(&feats);
+            t_feat += t.elapsed().as_secs_f64();
+            let t = Instant::now();
+            env.step(a)?;
+            t_step += t.elapsed().as_secs_f64();
+            done += 1;
+        }
+    }
+    let ms = |v: f64| v / n as f64 * 1e3;
+    println!("\n| clutter action, mean of {n} random feasible actions (ms) | |\n|---|---|");
+    println!("| physics: execute the primitive and settle | {:.2} |", ms(t_sim));
+    println!("| depth image (80 x 60 ray casts) | {:.2} |", ms(t_render));
+    println!("| perception: plane fit, clustering, classifier | {:.2} |", ms(t_perceive));
+    println!("| hypothesis set (4800 cells x 4 yaw bins) | {:.2} |", ms(t_belief));
+    println!("| features of every candidate action | {:.2} |", ms(t_feat));
+    println!("| the whole env step | {:.2} |", ms(t_step));
+    if with_table {
+        let cfg = crate::clutter::ClutterRunConfig::default_config();
+        let t = Instant::now();
+        crate::clutter::run_table(&cfg, &Progress::new(true))?;
+        println!(
+            "\nclutter table (40 oracle demonstrations, 2 fits, 5 rows x 100 scenes): {:.2} s",
+            t.elapsed().as_secs_f64()
+        );
+    }
+    Ok(())
+}
+
 pub fn run(quick: bool, with_table: bool, with_dagger: bool, progress: Progress) -> anyhow::Result<()> {
     let reps = if quick { 1 } else { 5 };
     println!("## hypodagger bench ({} repetitions, medians, one thread)\n", reps);
@@ -205,6 +275,7 @@ pub fn run(quick: bool, with_table: bool, with_dagger: bool, progress: Progress)
             median(times)
         );
     }
+    clutter_bench(quick, with_table)?;
     if with_dagger {
         dagger_rounds(quick)?;
     }

@@ -19,6 +19,7 @@ use crate::mine::{self, MineProtocol};
 use crate::plot::{self, Figure, Panel, Series};
 use crate::progress::Progress;
 use crate::UsageError;
+use hypodagger::dagger::Protocol;
 use hypodagger::dagger::{
     expert_states, Dagger, DaggerSettings, DaggerState, RoundMetrics, Schedule, Selection,
 };
@@ -27,7 +28,10 @@ use hypodagger::io::write_atomic;
 use hypodagger::seed::derive;
 use hypodagger::stats::mean_ci;
 use hypodagger::{Dataset, Learner, Model};
-use hypodagger_envs::minesweeper::{MineActions, MineState, Minesweeper, MinesweeperConfig};
+use hypodagger::{Env, Expert, LocalActionSpace};
+use hypodagger_envs::clutter::actions::{ClutterActions, ClutterFeatures};
+use hypodagger_envs::clutter::Clutter;
+use hypodagger_envs::minesweeper::{MineActions, Minesweeper, MinesweeperConfig};
 use hypodagger_experts::minesweeper as experts;
 use hypodagger_policies::{load_model, Decoder, DecoderKind, Decoding, LearnerSpec};
 use serde::{Deserialize, Serialize};
@@ -97,7 +101,19 @@ pub struct DaggerConfig {
     pub dagger: LoopConfig,
     pub protocol: ProtocolConfig,
     pub validation: ProtocolConfig,
+    /// The clutter env and its features (with `env = "clutter"`; the
+    /// protocols then read `poses` as target placements and `starts` as
+    /// clutter layouts).
+    pub clutter: ClutterSection,
     pub learners: Vec<LearnerEntry>,
+}
+
+/// The `[clutter]` table of a DAgger config.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ClutterSection {
+    pub env: hypodagger_envs::clutter::ClutterConfig,
+    pub features: ClutterFeatures,
 }
 
 impl Default for DaggerConfig {
@@ -129,6 +145,7 @@ impl Default for DaggerConfig {
             dagger: LoopConfig::default(),
             protocol: ProtocolConfig { poses: 10, starts: 10 },
             validation: ProtocolConfig { poses: 10, starts: 5 },
+            clutter: ClutterSection::default(),
             learners: vec![
                 entry("MC-SVM", "MC", svm()),
                 entry("B8-SVM", "B8", svm()),
@@ -167,16 +184,34 @@ impl DaggerConfig {
     }
 
     pub fn validate(&self) -> Result<(), String> {
-        if self.env != "minesweeper" {
-            return Err(format!("env = {:?}: unknown environment; known: minesweeper", self.env));
-        }
-        self.board.validate()?;
-        self.features.validate()?;
-        if !experts::EXPERT_NAMES.contains(&self.expert.as_str()) {
+        let names: &[&str] = match self.env.as_str() {
+            "minesweeper" => {
+                self.board.validate()?;
+                self.features.validate()?;
+                &experts::EXPERT_NAMES
+            }
+            "clutter" => {
+                Clutter::new(self.clutter.env.clone()).map_err(|e| e.to_string())?;
+                if let Some(i) = self.learners.iter().position(|l| l.features.is_some()) {
+                    return Err(format!("learners[{i}].features: clutter learners read [clutter.features]"));
+                }
+                if let Some(i) = self.learners.iter().position(|l| l.model.type_name() == "cnn") {
+                    return Err(format!(
+                        "learners[{i}].model: the cnn reads minesweeper windows; use svm, logistic or mlp"
+                    ));
+                }
+                &hypodagger_experts::clutter::EXPERT_NAMES
+            }
+            other => {
+                return Err(format!("env = {other:?}: unknown environment; known: minesweeper, clutter"))
+            }
+        };
+        if !names.contains(&self.expert.as_str()) {
             return Err(format!(
-                "expert = {:?} is not an expert; known: {}",
+                "expert = {:?} is not a {} expert; known: {}",
                 self.expert,
-                experts::EXPERT_NAMES.join(", ")
+                self.env,
+                names.join(", ")
             ));
         }
         if self.seeds.is_empty() {
@@ -291,18 +326,19 @@ pub struct RunResult {
 
 /// A learner plugged into the loop: from a config entry, or written outside
 /// the crates (see `examples/custom_learner.rs`).
-pub struct Plugged {
+pub struct Plugged<Sp = MineActions> {
     pub name: String,
     pub decoder: DecoderKind,
     /// What the curve files call the model (`svm`, `mlp`, `knn`, …).
     pub model_type: String,
-    pub features: TemplateFeaturizer,
+    /// The env's action space with its features.
+    pub space: Sp,
     pub learner: Box<dyn Learner>,
 }
 
-impl Plugged {
-    /// The learner of config entry `l`.
-    pub fn from_entry(cfg: &DaggerConfig, l: &LearnerEntry) -> anyhow::Result<Plugged> {
+impl Plugged<MineActions> {
+    /// The minesweeper learner of config entry `l`.
+    pub fn from_entry(cfg: &DaggerConfig, l: &LearnerEntry) -> anyhow::Result<Plugged<MineActions>> {
         let features = cfg.featurizer(l).clone();
         Ok(Plugged {
             name: l.name.clone(),
@@ -310,16 +346,122 @@ impl Plugged {
                 .ok_or_else(|| UsageError(format!("decoder {:?}", l.decoder)))?,
             model_type: l.model.type_name().into(),
             learner: l.model.build(&features)?,
-            features,
+            space: MineActions::new(features),
         })
     }
 }
 
+impl Plugged<ClutterActions> {
+    /// The clutter learner of config entry `l`.
+    pub fn from_clutter_entry(
+        cfg: &DaggerConfig,
+        l: &LearnerEntry,
+    ) -> anyhow::Result<Plugged<ClutterActions>> {
+        Ok(Plugged {
+            name: l.name.clone(),
+            decoder: DecoderKind::parse(&l.decoder)
+                .ok_or_else(|| UsageError(format!("decoder {:?}", l.decoder)))?,
+            model_type: l.model.type_name().into(),
+            learner: l.model.build(&cfg.features)?,
+            space: ClutterActions::new(cfg.clutter.features.clone()),
+        })
+    }
+}
+
+/// What the loop needs from an environment: the env itself, experts, and
+/// the evaluation and validation protocols. One implementation per env.
+pub trait Kit: Sync {
+    type E: Env;
+    type Space: LocalActionSpace<<Self::E as Env>::State, Action = <Self::E as Env>::Action> + Clone + Sync;
+    fn make_env(&self) -> anyhow::Result<Self::E>;
+    fn make_expert(&self, env: &Self::E, seed: u64) -> Box<dyn Expert<Self::E> + Send>;
+    /// The evaluation and the validation protocol.
+    fn protocols(&self, env: &mut Self::E) -> anyhow::Result<Protocols<Self::E>>;
+}
+
+/// The evaluation and the validation protocol of a kit.
+pub type Protocols<E> = (Proto<E>, Proto<E>);
+
+/// A protocol shared by the worker threads.
+pub type Proto<E> = Box<dyn Protocol<E> + Sync>;
+
+/// The minesweeper kit.
+pub struct MineKit<'a>(pub &'a DaggerConfig);
+
+impl Kit for MineKit<'_> {
+    type E = Minesweeper;
+    type Space = MineActions;
+    fn make_env(&self) -> anyhow::Result<Minesweeper> {
+        Ok(Minesweeper::new(self.0.board.clone())?)
+    }
+    fn make_expert(&self, _env: &Minesweeper, seed: u64) -> Box<dyn Expert<Minesweeper> + Send> {
+        experts::by_name(&self.0.expert, seed).expect("validated expert")
+    }
+    fn protocols(&self, env: &mut Minesweeper) -> anyhow::Result<Protocols<Minesweeper>> {
+        let c = self.0;
+        Ok((
+            Box::new(MineProtocol(mine::trials(env, c.seed, c.protocol.poses, c.protocol.starts, "eval"))),
+            Box::new(MineProtocol(mine::trials(
+                env,
+                c.seed,
+                c.validation.poses,
+                c.validation.starts,
+                "validation",
+            ))),
+        ))
+    }
+}
+
+/// Clutter scenes (placement seed, layout seed) as a protocol.
+pub struct ClutterProtocol(pub Vec<(u64, u64)>);
+
+impl Protocol<Clutter> for ClutterProtocol {
+    fn len(&self) -> usize {
+        self.0.len()
+    }
+    fn start(&self, env: &mut Clutter, i: usize) {
+        let (p, l) = self.0[i];
+        env.try_reset_with(p, l).expect("protocol scenes are checked when the protocol is made");
+    }
+}
+
+/// The clutter kit.
+pub struct ClutterKit<'a>(pub &'a DaggerConfig);
+
+impl Kit for ClutterKit<'_> {
+    type E = Clutter;
+    type Space = ClutterActions;
+    fn make_env(&self) -> anyhow::Result<Clutter> {
+        Ok(Clutter::new(self.0.clutter.env.clone())?)
+    }
+    fn make_expert(&self, env: &Clutter, _seed: u64) -> Box<dyn Expert<Clutter> + Send> {
+        hypodagger_experts::clutter::by_name(&self.0.expert, env).expect("validated expert")
+    }
+    fn protocols(&self, env: &mut Clutter) -> anyhow::Result<Protocols<Clutter>> {
+        let c = self.0;
+        let mut make = |stream: &str, p: &ProtocolConfig| -> anyhow::Result<ClutterProtocol> {
+            let mut v = Vec::new();
+            for i in 0..p.poses {
+                for j in 0..p.starts {
+                    let pair = (
+                        derive(c.seed, &format!("{stream}-placement"), i as u64),
+                        derive(c.seed, &format!("{stream}-layout"), j as u64),
+                    );
+                    env.try_reset_with(pair.0, pair.1)?;
+                    v.push(pair);
+                }
+            }
+            Ok(ClutterProtocol(v))
+        };
+        Ok((Box::new(make("eval", &c.protocol)?), Box::new(make("validation", &c.validation)?)))
+    }
+}
+
 /// Shared, precomputed pieces.
-struct Shared {
-    eval: MineProtocol,
-    validation: MineProtocol,
-    heldout: Vec<(MineState, hypodagger::grid::Cell)>,
+struct Shared<E: Env> {
+    eval: Proto<E>,
+    validation: Proto<E>,
+    heldout: Vec<(E::State, E::Action)>,
 }
 
 // ---- checkpoints -----------------------------------------------------------
@@ -451,10 +593,11 @@ fn load_ckpt(path: &Path, digest: u64) -> Result<Option<(DaggerState, Vec<f64>)>
 
 // ---- one job -----------------------------------------------------------------
 
-struct JobCtx<'a> {
+struct JobCtx<'a, K: Kit> {
+    kit: &'a K,
     cfg: &'a DaggerConfig,
-    plugged: &'a [Plugged],
-    shared: &'a Shared,
+    plugged: &'a [Plugged<K::Space>],
+    shared: &'a Shared<K::E>,
     /// Where checkpoints go; `None`: no checkpoints.
     dir: Option<&'a Path>,
     digest: u64,
@@ -466,17 +609,12 @@ type JobOutcome = anyhow::Result<Option<Vec<RunResult>>>;
 
 /// Run (or resume) one learner on one seed: DAgger, then the BC baseline.
 /// Returns `None` if it stopped early (`--stop-after`).
-fn run_job(
-    ctx: &JobCtx,
-    li: usize,
-    seed: u64,
-    on_round: &dyn Fn(&str),
-) -> anyhow::Result<Option<Vec<RunResult>>> {
+fn run_job<K: Kit>(ctx: &JobCtx<K>, li: usize, seed: u64, on_round: &dyn Fn(&str)) -> JobOutcome {
     let cfg = ctx.cfg;
     let entry = &ctx.plugged[li];
     let kind = entry.decoder;
     let decoding = Decoding {
-        space: MineActions::new(entry.features.clone()),
+        space: entry.space.clone(),
         decoder: Decoder {
             kind,
             extra_negatives: if kind == DecoderKind::Be { cfg.dagger.be_negatives } else { 0 },
@@ -484,8 +622,8 @@ fn run_job(
     };
     let learner = entry.learner.as_ref();
     let run_seed = derive(cfg.seed, "dagger-seed", seed);
-    let mut env = Minesweeper::new(cfg.board.clone())?;
-    let mut expert = experts::by_name(&cfg.expert, derive(run_seed, "expert", 0)).expect("validated expert");
+    let mut env = ctx.kit.make_env()?;
+    let mut expert = ctx.kit.make_expert(&env, derive(run_seed, "expert", 0));
     let mut out = Vec::new();
     let mut targets: Vec<usize> = Vec::new();
     let methods: &[Method] =
@@ -516,8 +654,8 @@ fn run_job(
             learner,
             schedule,
             settings: &settings,
-            eval: &ctx.shared.eval,
-            validation: &ctx.shared.validation,
+            eval: ctx.shared.eval.as_ref(),
+            validation: ctx.shared.validation.as_ref(),
             heldout: &ctx.shared.heldout,
             label_targets: if method == Method::Bc { Some(&targets) } else { None },
             stream: method.as_str(),
@@ -790,10 +928,19 @@ pub fn run(cfg: &DaggerConfig, opts: &Options, progress: &Progress) -> anyhow::R
         std::fs::remove_dir_all(dir.join("checkpoints"))?;
     }
     write_atomic(&saved, toml_text.as_bytes())?;
-    let plugged: Vec<Plugged> =
-        cfg.learners.iter().map(|l| Plugged::from_entry(cfg, l)).collect::<anyhow::Result<_>>()?;
-    let (runs, stopped) =
-        engine(cfg, &plugged, Some(dir.as_path()), digest, opts.stop_after, opts.threads, progress)?;
+    let (d, stop, threads) = (Some(dir.as_path()), opts.stop_after, opts.threads);
+    let (runs, stopped) = if cfg.env == "clutter" {
+        let plugged: Vec<Plugged<ClutterActions>> = cfg
+            .learners
+            .iter()
+            .map(|l| Plugged::from_clutter_entry(cfg, l))
+            .collect::<anyhow::Result<_>>()?;
+        engine(&ClutterKit(cfg), cfg, &plugged, d, digest, stop, threads, progress)?
+    } else {
+        let plugged: Vec<Plugged> =
+            cfg.learners.iter().map(|l| Plugged::from_entry(cfg, l)).collect::<anyhow::Result<_>>()?;
+        engine(&MineKit(cfg), cfg, &plugged, d, digest, stop, threads, progress)?
+    };
     if stopped {
         return Ok(Outcome { summaries: Vec::new(), dir: dir.clone(), stopped: true });
     }
@@ -809,38 +956,35 @@ pub fn run_plugged(
     plugged: &[Plugged],
     threads: usize,
 ) -> anyhow::Result<Vec<RunResult>> {
-    Ok(engine(cfg, plugged, None, 0, None, threads, &Progress::new(true))?.0)
+    Ok(engine(&MineKit(cfg), cfg, plugged, None, 0, None, threads, &Progress::new(true))?.0)
 }
 
 /// The jobs (learner x seed) on `threads` worker threads; results in job order.
-fn engine(
+#[allow(clippy::too_many_arguments)]
+fn engine<K: Kit>(
+    kit: &K,
     cfg: &DaggerConfig,
-    plugged: &[Plugged],
+    plugged: &[Plugged<K::Space>],
     dir: Option<&Path>,
     digest: u64,
     stop_after: Option<usize>,
     threads: usize,
     progress: &Progress,
-) -> anyhow::Result<(Vec<RunResult>, bool)> {
-    let env = Minesweeper::new(cfg.board.clone())?;
-    let mut env2 = env.clone();
-    let mut expert = experts::by_name(&cfg.expert, derive(cfg.seed, "heldout-expert", 0)).expect("validated");
+) -> anyhow::Result<(Vec<RunResult>, bool)>
+where
+    <K::E as Env>::State: Clone + Sync,
+    <K::E as Env>::Action: Sync,
+{
+    let mut env = kit.make_env()?;
+    let mut expert = kit.make_expert(&env, derive(cfg.seed, "heldout-expert", 0));
     let heldout_seeds: Vec<u64> =
         (0..cfg.heldout_episodes as u64).map(|i| derive(cfg.seed, "heldout", i)).collect();
-    let shared = Shared {
-        eval: MineProtocol(mine::trials(&env, cfg.seed, cfg.protocol.poses, cfg.protocol.starts, "eval")),
-        validation: MineProtocol(mine::trials(
-            &env,
-            cfg.seed,
-            cfg.validation.poses,
-            cfg.validation.starts,
-            "validation",
-        )),
-        heldout: expert_states(&mut env2, expert.as_mut(), &heldout_seeds),
-    };
+    let (eval, validation) = kit.protocols(&mut env)?;
+    let heldout = expert_states(&mut env, expert.as_mut(), &heldout_seeds);
+    let shared = Shared { eval, validation, heldout };
     let jobs: Vec<(usize, u64)> =
         (0..plugged.len()).flat_map(|li| cfg.seeds.iter().map(move |&s| (li, s))).collect();
-    let ctx = JobCtx { cfg, plugged, shared: &shared, dir, digest, stop_after };
+    let ctx = JobCtx { kit, cfg, plugged, shared: &shared, dir, digest, stop_after };
     let results: Mutex<Vec<Option<JobOutcome>>> = Mutex::new((0..jobs.len()).map(|_| None).collect());
     let next = AtomicUsize::new(0);
     let per_job = (cfg.dagger.rounds * if cfg.dagger.baseline { 2 } else { 1 }) as u64;

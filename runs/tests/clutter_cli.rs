@@ -153,3 +153,60 @@ fn bad_clutter_input() {
     );
     rejects("nonpositive", "[clutter.scene]\ntable = [0.8, -0.6]", &[], "sizes must be positive");
 }
+
+#[test]
+fn dagger_runs_on_clutter_and_writes_its_curves() {
+    let d = tmp("dagger");
+    let cfg = r#"
+name = "tiny-clutter"
+env = "clutter"
+seeds = [1]
+expert = "oracle"
+heldout_episodes = 2
+[dagger]
+rounds = 2
+episodes_per_round = 3
+[protocol]
+poses = 2
+starts = 2
+[validation]
+poses = 1
+starts = 2
+[[learners]]
+name = "BE-SVM"
+decoder = "BE"
+model = { type = "svm", gamma = 0.5, class_weight = "balanced" }
+"#;
+    let c = d.join("cfg.toml");
+    std::fs::write(&c, cfg).unwrap();
+    let o = bin()
+        .args(["dagger", "--quiet", "--config"])
+        .arg(&c)
+        .arg("--out")
+        .arg(d.join("run"))
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
+    let csv = std::fs::read_to_string(d.join("run/curve.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 1 + 2 * 2, "1 learner x 1 seed x 2 methods x 2 rounds");
+    assert!(csv.lines().skip(1).all(|l| l.starts_with("BE-SVM,BE,svm,")));
+    for f in ["curve.json", "curve.svg", "curve.png", "timing.csv", "models/BE-SVM-seed1.json"] {
+        assert!(d.join("run").join(f).is_file(), "{f}");
+    }
+    // A clutter config refuses minesweeper-only pieces.
+    std::fs::write(
+        &c,
+        cfg.replace(r#"{ type = "svm", gamma = 0.5, class_weight = "balanced" }"#, r#"{ type = "cnn" }"#),
+    )
+    .unwrap();
+    let o = bin()
+        .args(["dagger", "--quiet", "--config"])
+        .arg(&c)
+        .arg("--out")
+        .arg(d.join("run2"))
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("the cnn reads minesweeper windows"));
+    std::fs::remove_dir_all(d).unwrap();
+}

@@ -359,10 +359,13 @@ impl Env for Clutter {
     type State = ClutterState;
     type Truth = ClutterTruth;
 
+    /// Reset from `seed`; should no hidden layout be found for it, the next
+    /// derived seeds are tried (a config that works at all works for some).
     fn reset(&mut self, seed: u64) {
-        if let Err(e) = self.try_reset(seed) {
-            panic!("{e} (check the config with Clutter::new and use try_reset for a Result)");
+        if self.try_reset(seed).is_ok() || (1..16).any(|k| self.try_reset(derive(seed, "retry", k)).is_ok()) {
+            return;
         }
+        panic!("no scene could be drawn for seed {seed}: the clutter config is (nearly) infeasible");
     }
 
     fn state(&self) -> &ClutterState {

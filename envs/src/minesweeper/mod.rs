@@ -24,8 +24,7 @@ use hypodagger::{
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
 use serde::{Deserialize, Serialize};
-use std::cell::RefCell;
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 
 /// Board settings (the `[board]` table of a run config).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -342,12 +341,13 @@ impl Env for Minesweeper {
 /// inverse distance map around the cell.
 pub struct MineActions {
     featurizer: TemplateFeaturizer,
-    maps: RefCell<Option<FeatureMaps>>,
+    /// Reused buffers (a clone starts with its own).
+    maps: Mutex<Option<FeatureMaps>>,
 }
 
 impl MineActions {
     pub fn new(featurizer: TemplateFeaturizer) -> Self {
-        MineActions { featurizer, maps: RefCell::new(None) }
+        MineActions { featurizer, maps: Mutex::new(None) }
     }
 
     pub fn featurizer(&self) -> &TemplateFeaturizer {
@@ -356,7 +356,7 @@ impl MineActions {
 
     /// Compute the feature maps of `s` and run `f` on them.
     pub fn with_maps<R>(&self, s: &MineState, f: impl FnOnce(&FeatureMaps) -> R) -> R {
-        let mut slot = self.maps.borrow_mut();
+        let mut slot = self.maps.lock().unwrap_or_else(|e| e.into_inner());
         let maps = slot.get_or_insert_with(|| FeatureMaps::new(s.rows(), s.cols()));
         if maps.idt.rows() != s.rows() || maps.idt.cols() != s.cols() {
             *maps = FeatureMaps::new(s.rows(), s.cols());
