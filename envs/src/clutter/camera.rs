@@ -118,7 +118,7 @@ impl Camera {
         let mut hit = vec![-1; n];
         let q = world.physics.query_pipeline();
         for (i, dir) in self.rays.iter().enumerate() {
-            let ray = Ray::new(self.origin, *dir);
+            let ray = parry3d::query::Ray::new(self.origin, *dir);
             if let Some((h, toi)) = q.cast_ray(&ray, self.cfg.max_range, true) {
                 depth[i] = toi;
                 let ud = world.physics.colliders[h].user_data;
