@@ -2,7 +2,6 @@
 //! colliders of the physics world.
 
 use super::scene::{World, V3};
-use rapier3d::prelude::*;
 use serde::{Deserialize, Serialize};
 
 /// Camera settings.
