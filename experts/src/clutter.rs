@@ -3,10 +3,9 @@
 use hypodagger::{Decision, Expert, HypothesisSet};
 use hypodagger_envs::clutter::camera::Camera;
 use hypodagger_envs::clutter::env::{
-    simulate, Clutter, ClutterAction, ClutterConfig, ClutterState, ClutterTruth,
+    perceive_scene, simulate, Clutter, ClutterAction, ClutterConfig, ClutterState, ClutterTruth,
 };
 use hypodagger_envs::clutter::objects::ObjectDb;
-use hypodagger_envs::clutter::perception::perceive;
 use hypodagger_envs::clutter::robot::Primitive;
 use std::collections::HashMap;
 
@@ -127,16 +126,7 @@ impl Oracle {
             }
             let img = self.camera.render(&w);
             let seen = img.hit.iter().filter(|&&hh| hh == snap.target as i32).count();
-            let models: Vec<usize> = snap.objects.iter().map(|o| o.model).collect();
-            let p = perceive(
-                &img,
-                &self.camera,
-                &self.db,
-                Some(&models),
-                self.target_model,
-                &self.cfg.perception,
-                0,
-            );
+            let p = perceive_scene(&self.cfg, &self.camera, &self.db, self.target_model, &snap, &img, 0);
             let px = seen + if p.target.is_some() { 1_000_000 } else { 0 };
             let cost = a.primitive.cost();
             let better = match best {

@@ -131,8 +131,7 @@ fn clutter_bench(quick: bool, with_table: bool) -> anyhow::Result<()> {
     use hypodagger::{LocalActionSpace, Observe, Scope};
     use hypodagger_envs::clutter::actions::{ClutterActions, ClutterFeatures};
     use hypodagger_envs::clutter::belief::{ClutterHypotheses, ClutterObservation};
-    use hypodagger_envs::clutter::perception::perceive;
-    use hypodagger_envs::clutter::scene::World;
+    use hypodagger_envs::clutter::env::perceive_scene;
     use hypodagger_envs::clutter::{Clutter, ClutterConfig};
     let mut env = Clutter::new(ClutterConfig::default())?;
     let space = ClutterActions::new(ClutterFeatures::default());
@@ -156,15 +155,13 @@ fn clutter_bench(quick: bool, with_table: bool) -> anyhow::Result<()> {
             let img = env.camera.render(&w);
             t_render += t.elapsed().as_secs_f64();
             let t = Instant::now();
-            let models: Vec<usize> = snap.objects.iter().map(|o| o.model).collect();
-            let p =
-                perceive(&img, &env.camera, &env.db, Some(&models), env.target_model, &env.cfg.perception, 0);
+            let p = perceive_scene(&env.cfg, &env.camera, &env.db, env.target_model, &snap, &img, 0);
             t_perceive += t.elapsed().as_secs_f64();
             let t = Instant::now();
             let mut h = ClutterHypotheses::new(env.grid().clone());
             h.observe(&ClutterObservation { image: &img, camera: &env.camera, percept: &p });
             t_belief += t.elapsed().as_secs_f64();
-            let _: (&World, usize) = (&w, h.alive().len());
+            black_box(h.alive().len());
             let t = Instant::now();
             let (mut acts, mut feats) = (Vec::new(), Vec::new());
             space.candidates(env.state(), Scope::Global, &mut acts, &mut feats);

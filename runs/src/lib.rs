@@ -254,28 +254,24 @@ fn table_cmd(
     out: &Option<PathBuf>,
     progress: Progress,
 ) -> anyhow::Result<()> {
-    if env == EnvKind::Clutter {
-        let cfg = load_clutter(config)?;
-        let dir = out.clone().unwrap_or_else(|| Path::new("runs/out").join(&cfg.name));
-        check_out_dir(&dir)?;
-        let t0 = std::time::Instant::now();
-        let result = clutter::run_table(&cfg, &progress)?;
-        table::write(&result, &dir)?;
-        let mut stdout = std::io::stdout().lock();
-        writeln!(stdout, "{}", table::terminal(&result, std::io::stdout().is_terminal()))?;
-        writeln!(
-            stdout,
-            "wrote {}/table.md, table.csv, table.json, models/*.json ({:.1}s)",
-            dir.display(),
-            t0.elapsed().as_secs_f64()
-        )?;
-        return Ok(());
-    }
-    let cfg = load(config)?;
-    let dir = out.clone().unwrap_or_else(|| Path::new("runs/out").join(&cfg.name));
-    check_out_dir(&dir)?;
     let t0 = std::time::Instant::now();
-    let result = table::run(&cfg, &progress)?;
+    let out_dir = |name: &str| -> Result<PathBuf, UsageError> {
+        let dir = out.clone().unwrap_or_else(|| Path::new("runs/out").join(name));
+        check_out_dir(&dir)?;
+        Ok(dir)
+    };
+    let (result, dir) = match env {
+        EnvKind::Minesweeper => {
+            let cfg = load(config)?;
+            let dir = out_dir(&cfg.name)?;
+            (table::run(&cfg, &progress)?, dir)
+        }
+        EnvKind::Clutter => {
+            let cfg = load_clutter(config)?;
+            let dir = out_dir(&cfg.name)?;
+            (clutter::run_table(&cfg, &progress)?, dir)
+        }
+    };
     table::write(&result, &dir)?;
     let mut stdout = std::io::stdout().lock();
     writeln!(stdout, "{}", table::terminal(&result, std::io::stdout().is_terminal()))?;

@@ -245,16 +245,8 @@ impl Clutter {
 
     fn observe(&mut self, snap: Snapshot, img: DepthImage) {
         let step_seed = derive(self.episode_seed, "perceive", self.actions as u64);
-        let models: Vec<usize> = snap.objects.iter().map(|o| o.model).collect();
-        let percept = perceive(
-            &img,
-            &self.camera,
-            &self.db,
-            Some(&models),
-            self.target_model,
-            &self.cfg.perception,
-            step_seed,
-        );
+        let percept =
+            perceive_scene(&self.cfg, &self.camera, &self.db, self.target_model, &snap, &img, step_seed);
         let obs = ClutterObservation { image: &img, camera: &self.camera, percept: &percept };
         self.state.hypotheses.observe(&obs);
         let fallen = snap
@@ -465,4 +457,19 @@ pub fn simulate(
         }
     }
     (snap, w, exec)
+}
+
+/// Perception on the depth image of scene `snap`, with the simulated
+/// classifier told which model each object is (see [`perceive`]).
+pub fn perceive_scene(
+    cfg: &ClutterConfig,
+    camera: &Camera,
+    db: &ObjectDb,
+    target_model: usize,
+    snap: &Snapshot,
+    img: &DepthImage,
+    seed: u64,
+) -> Percept {
+    let models: Vec<usize> = snap.objects.iter().map(|o| o.model).collect();
+    perceive(img, camera, db, Some(&models), target_model, &cfg.perception, seed)
 }
