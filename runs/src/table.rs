@@ -54,6 +54,8 @@ pub struct Row {
     pub success_ci95: (f64, f64),
     pub mean_actions: Option<f64>,
     pub mean_actions_ci95: Option<f64>,
+    /// Standard deviation of the actions over the successful trials.
+    pub actions_sd: Option<f64>,
     pub failures_by_reason: std::collections::BTreeMap<String, usize>,
 }
 
@@ -281,6 +283,9 @@ fn row(agent: &str, role: &'static str, action_set: &'static str, trials: &[Tria
         success_ci95: wilson(wins.len(), mine.len()),
         mean_actions: (!wins.is_empty()).then_some(m.mean),
         mean_actions_ci95: (!wins.is_empty()).then_some(m.half_width),
+        actions_sd: (wins.len() > 1).then(|| {
+            (wins.iter().map(|x| (x - m.mean).powi(2)).sum::<f64>() / (wins.len() - 1) as f64).sqrt()
+        }),
         failures_by_reason: reasons,
     }
 }
