@@ -51,7 +51,7 @@ impl std::error::Error for UsageError {}
 /// With no command, runs `table` on the embedded default config (writing
 /// runs/out/default/), then the default DAgger comparison (runs/out/dagger/).
 #[derive(Parser, Debug)]
-#[command(name = "hypodagger", version, about, long_about = None)]
+#[command(name = "hypodagger", version)]
 struct Cli {
     #[command(subcommand)]
     cmd: Option<Cmd>,
@@ -136,7 +136,9 @@ enum Cmd {
     },
     /// Draw the paper's Figure 1: the board as the agent sees it, the hidden
     /// structure and the inverse-distance map of the hypothesis set, after
-    /// each action of one episode (PNG and SVG).
+    /// each action of one episode (PNG and SVG). With --env clutter, its
+    /// Figures 3-4: scene, depth image, clusters, hypotheses, occupancy and
+    /// inverse distance (PNG).
     Render {
         #[arg(long, value_enum, default_value_t = EnvKind::Minesweeper)]
         env: EnvKind,
