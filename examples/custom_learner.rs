@@ -35,6 +35,10 @@ struct KnnLearner {
 #[rustfmt::skip]
 impl Learner for KnnLearner {
     fn describe(&self) -> String { format!("knn(k={})", self.k) }
+    /// Called by the loop before round 0: a bad k fails before any roll-in.
+    fn validate(&self) -> Result<(), LearnError> {
+        Ok(hypodagger::check::count("knn.k", self.k, 1, 1000)?)
+    }
     fn fit(&self, data: &Dataset, _seed: u64) -> Result<Box<dyn Model>, LearnError> {
         if data.is_empty() { return Err(LearnError::Empty); }
         Ok(Box::new(Knn { k: self.k, data: data.clone() }))
@@ -42,11 +46,11 @@ impl Learner for KnnLearner {
 }
 
 /// DAgger with the kNN learner on the MC decoder, for `seeds` seeds and `rounds` rounds.
-fn knn_curves(seeds: usize, rounds: usize) -> anyhow::Result<Vec<RunResult>> {
+fn knn_curves(seeds: usize, rounds: usize, k: usize) -> anyhow::Result<Vec<RunResult>> {
     let mut cfg = DaggerConfig::default_config();
     cfg.seeds.truncate(seeds);
     cfg.dagger.rounds = rounds;
-    let learner = Box::new(KnnLearner { k: 5 });
+    let learner = Box::new(KnnLearner { k });
     let space = MineActions::new(cfg.features.clone());
     let knn =
         Plugged { name: "MC-kNN".into(), decoder: DecoderKind::Mc, model_type: "knn".into(), space, learner };
@@ -54,7 +58,7 @@ fn knn_curves(seeds: usize, rounds: usize) -> anyhow::Result<Vec<RunResult>> {
 }
 
 fn main() -> anyhow::Result<()> {
-    for r in knn_curves(2, 4)? {
+    for r in knn_curves(2, 4, 5)? {
         let c: Vec<String> = r.curve.iter().map(|m| format!("{:.2}", m.eval.success_rate)).collect();
         println!("{} seed {} {}: success by round {}", r.learner, r.seed, r.method.as_str(), c.join(" "));
     }
@@ -63,7 +67,13 @@ fn main() -> anyhow::Result<()> {
 
 #[test]
 fn knn_runs_through_the_loop() {
-    let runs = knn_curves(1, 2).unwrap();
+    let runs = knn_curves(1, 2, 5).unwrap();
     assert_eq!(runs.len(), 2, "DAgger and its BC baseline");
     assert!(runs.iter().all(|r| r.curve.len() == 2 && r.curve[1].labels_total > r.curve[0].labels_total));
+}
+
+#[test]
+fn a_plugged_learner_is_validated_before_round_0() {
+    let e = knn_curves(1, 2, 0).err().expect("k = 0 is refused").to_string();
+    assert!(e.contains("learner MC-kNN") && e.contains("knn.k = 0: must be at least 1"), "{e}");
 }

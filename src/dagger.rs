@@ -164,6 +164,10 @@ pub struct RoundMetrics {
     pub validation: Evaluation,
     /// Share of held-out expert states where the policy picks the expert's action.
     pub agreement: f64,
+    /// Solvers of this round's fit that stopped at their iteration cap
+    /// ([`Model::unconverged`]); empty when the fit converged.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub unconverged: Vec<String>,
     /// Wall time of the fit (not part of any reproducible output).
     #[serde(skip)]
     pub fit_seconds: f64,
@@ -200,6 +204,8 @@ impl DaggerState {
 /// Errors of a round.
 #[derive(Debug, thiserror::Error)]
 pub enum DaggerError {
+    #[error("{0}")]
+    Learner(LearnError),
     #[error("fit failed in round {round}: {source}")]
     Fit { round: usize, source: LearnError },
     #[error("environment error in round {round}: {source}")]
@@ -238,9 +244,14 @@ where
     }
 
     /// Run round `state.next_round` and record its metrics.
+    /// Before round 0 the learner's hyper-parameters are checked
+    /// ([`Learner::validate`]), so a bad value fails before any roll-in.
     pub fn round(&mut self, state: &mut DaggerState) -> Result<RoundMetrics, DaggerError> {
         let round = state.next_round;
         let s = self.settings;
+        if round == 0 {
+            self.learner.validate().map_err(DaggerError::Learner)?;
+        }
         let beta = if round == 0 { 1.0 } else { self.schedule.beta(round).clamp(0.0, 1.0) };
         let round_seed = derive(s.seed, self.stream, round as u64);
         let mut labels = 0usize;
@@ -315,6 +326,7 @@ where
             eval,
             validation,
             agreement,
+            unconverged: model.unconverged(),
             fit_seconds,
         };
         let better = match (&state.best, s.selection) {

@@ -71,12 +71,13 @@ impl Default for TemplateFeaturizer {
 impl TemplateFeaturizer {
     /// Check the settings; the message names the field.
     pub fn validate(&self) -> Result<(), String> {
-        if self.size == 0 || self.size % 2 == 0 {
+        if self.size == 0 || self.size.is_multiple_of(2) {
             return Err(format!(
                 "features.size = {}: the template side must be odd and positive (1, 3, 5, …)",
                 self.size
             ));
         }
+        crate::check::count("features.size", self.size, 1, crate::check::limits::TEMPLATE)?;
         if !self.padding.is_finite() {
             return Err(format!("features.padding = {}: must be a finite number", self.padding));
         }

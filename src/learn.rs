@@ -111,10 +111,19 @@ impl Dataset {
 pub enum LearnError {
     #[error("cannot fit on an empty dataset")]
     Empty,
-    #[error("invalid hyper-parameter {name} = {value}: {why}")]
-    HyperParameter { name: &'static str, value: String, why: &'static str },
+    /// A hyper-parameter out of range: the message names it and its value
+    /// (as the [`crate::check`] functions write it).
+    #[error("invalid hyper-parameter {0}")]
+    HyperParameter(String),
     #[error("model file: {0}")]
     Format(String),
+}
+
+impl From<String> for LearnError {
+    /// A [`crate::check`] message about a hyper-parameter.
+    fn from(msg: String) -> Self {
+        LearnError::HyperParameter(msg)
+    }
 }
 
 /// A fitted classifier.
@@ -150,6 +159,13 @@ pub trait Model: Send + Sync {
         "json"
     }
     fn clone_box(&self) -> Box<dyn Model>;
+    /// The solvers of this fit that stopped at their iteration cap before
+    /// meeting their tolerance, one line each (e.g. `smo, class 3: 100
+    /// iterations (max_iter)`); empty when every solver converged or the
+    /// learner has no iterative solver. The loop and the table report them.
+    fn unconverged(&self) -> Vec<String> {
+        Vec::new()
+    }
     /// For learners that warm-start from a model of their own kind.
     fn as_any(&self) -> &dyn std::any::Any;
 }
@@ -157,6 +173,12 @@ pub trait Model: Send + Sync {
 /// Hyper-parameters that fit a [`Dataset`] into a [`Model`].
 pub trait Learner: Send + Sync {
     fn describe(&self) -> String;
+    /// Check the hyper-parameters without fitting. Configs call it when they
+    /// load and the DAgger loop before round 0, so a bad value stops a run
+    /// before any work or file; the error names the parameter and its value.
+    fn validate(&self) -> Result<(), LearnError> {
+        Ok(())
+    }
     /// Fit; `seed` drives every random choice the solver makes.
     fn fit(&self, data: &Dataset, seed: u64) -> Result<Box<dyn Model>, LearnError>;
     /// Fit starting from `previous` (a model this learner fitted on a subset

@@ -18,6 +18,7 @@
 //! | [`env`] | the Gymnasium-shaped [`Env`] trait, [`Step`], [`Outcome`] |
 //! | [`hypothesis`] | the [`HypothesisSet`] trait (counts, coverage, probabilities) |
 //! | [`grid`] | a dense row-major [`Grid`] and cell arithmetic |
+//! | [`check`] | checks of config values and resource bounds, with messages naming the field |
 //! | [`dagger`] | the DAgger loop: β schedules, roll-in, relabelling, aggregation, refit, evaluation |
 //! | [`edt`] | exact Euclidean distance transform (Felzenszwalb–Huttenlocher) and the inverse distance map |
 //! | [`features`] | local k x k templates read from feature maps |
@@ -29,6 +30,7 @@
 //! | [`io`] | atomic file writes |
 //! | [`seed`] | deterministic derivation of seeds from one base seed |
 
+pub mod check;
 pub mod dagger;
 pub mod edt;
 pub mod env;

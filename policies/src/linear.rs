@@ -21,6 +21,10 @@ pub struct LinearModel {
     pub w: Vec<f64>,
     /// Scores are log-probabilities up to a constant (logistic) or margins (SVM).
     pub probabilistic: bool,
+    /// Set when the solver stopped at its iteration cap before meeting its
+    /// tolerance: what it ran.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub capped: Option<String>,
 }
 
 impl LinearModel {
@@ -80,6 +84,9 @@ impl Model for LinearModel {
     fn as_any(&self) -> &dyn std::any::Any {
         self
     }
+    fn unconverged(&self) -> Vec<String> {
+        self.capped.iter().cloned().collect()
+    }
 }
 
 /// Merge identical (x, class) samples.
@@ -109,6 +116,17 @@ impl Default for LogisticConfig {
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct LogisticLearner {
     pub config: LogisticConfig,
+}
+
+impl LogisticConfig {
+    /// Check the values; the message names the field (`logistic.FIELD`).
+    pub fn validate(&self) -> Result<(), LearnError> {
+        use hypodagger::check::{self, limits};
+        check::non_negative("logistic.l2", self.l2)?;
+        check::count("logistic.max_iter", self.max_iter, 1, limits::ITERATIONS)?;
+        check::positive("logistic.tolerance", self.tolerance)?;
+        Ok(())
+    }
 }
 
 impl LogisticLearner {
@@ -153,13 +171,7 @@ impl LogisticLearner {
 
     pub fn fit_linear(&self, data: &Dataset, init: Option<&LinearModel>) -> Result<LinearModel, LearnError> {
         let cfg = &self.config;
-        if !(cfg.l2 >= 0.0 && cfg.l2.is_finite()) {
-            return Err(LearnError::HyperParameter {
-                name: "logistic.l2",
-                value: cfg.l2.to_string(),
-                why: "must be >= 0",
-            });
-        }
+        cfg.validate()?;
         if data.is_empty() {
             return Err(LearnError::Empty);
         }
@@ -175,10 +187,14 @@ impl LogisticLearner {
         let (mut ss, mut ys): (Vec<Vec<f64>>, Vec<Vec<f64>>) = (Vec::new(), Vec::new());
         let dot = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| x * y).sum::<f64>();
         let mut g_new = vec![0.0; n];
-        for _ in 0..cfg.max_iter {
+        let mut converged = false;
+        let mut iterations = 0;
+        while iterations < cfg.max_iter {
             if g.iter().fold(0.0f64, |m, v| m.max(v.abs())) < cfg.tolerance {
+                converged = true;
                 break;
             }
+            iterations += 1;
             // Two-loop recursion for the direction -H g.
             let mut q = g.clone();
             let mut alphas = Vec::with_capacity(ss.len());
@@ -233,6 +249,8 @@ impl LogisticLearner {
                 }
             }
             if improved.abs() < 1e-12 * f.abs().max(1.0) {
+                // No progress at machine precision: as converged as it gets.
+                converged = true;
                 break;
             }
         }
@@ -242,6 +260,7 @@ impl LogisticLearner {
             n_classes: k,
             w,
             probabilistic: true,
+            capped: (!converged).then(|| format!("l-bfgs: {iterations} iterations (max_iter)")),
         })
     }
 }
@@ -249,6 +268,9 @@ impl LogisticLearner {
 impl Learner for LogisticLearner {
     fn describe(&self) -> String {
         format!("logistic(l2={})", self.config.l2)
+    }
+    fn validate(&self) -> Result<(), LearnError> {
+        self.config.validate()
     }
     fn fit(&self, data: &Dataset, _seed: u64) -> Result<Box<dyn Model>, LearnError> {
         Ok(Box::new(self.fit_linear(data, None)?))
@@ -283,6 +305,17 @@ impl Default for CrammerSingerConfig {
     }
 }
 
+impl CrammerSingerConfig {
+    /// Check the values; the message names the field (`crammer_singer.FIELD`).
+    pub fn validate(&self) -> Result<(), LearnError> {
+        use hypodagger::check::{self, limits};
+        check::positive("crammer_singer.c", self.c)?;
+        check::positive("crammer_singer.tolerance", self.tolerance)?;
+        check::count("crammer_singer.max_epochs", self.max_epochs, 1, limits::ITERATIONS)?;
+        Ok(())
+    }
+}
+
 /// The Crammer–Singer multiclass SVM, linear, by the sequential dual method.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct CrammerSingerLearner {
@@ -311,13 +344,7 @@ fn cs_subproblem(a: f64, b: &[f64], y: usize, c: f64, out: &mut [f64]) {
 impl CrammerSingerLearner {
     pub fn fit_linear(&self, data: &Dataset, seed: u64) -> Result<LinearModel, LearnError> {
         let cfg = &self.config;
-        if !(cfg.c > 0.0 && cfg.c.is_finite()) {
-            return Err(LearnError::HyperParameter {
-                name: "crammer_singer.c",
-                value: cfg.c.to_string(),
-                why: "must be positive",
-            });
-        }
+        cfg.validate()?;
         if data.is_empty() {
             return Err(LearnError::Empty);
         }
@@ -332,7 +359,10 @@ impl CrammerSingerLearner {
         let mut order: Vec<usize> = (0..n).collect();
         let mut rng = StdRng::seed_from_u64(seed);
         let (mut g, mut b, mut new) = (vec![0.0; k], vec![0.0; k], vec![0.0; k]);
-        for _ in 0..cfg.max_epochs {
+        let mut converged = false;
+        let mut epochs = 0;
+        while epochs < cfg.max_epochs {
+            epochs += 1;
             order.shuffle(&mut rng);
             let mut worst = 0.0f64;
             for &i in &order {
@@ -372,6 +402,7 @@ impl CrammerSingerLearner {
                 }
             }
             if worst < cfg.tolerance {
+                converged = true;
                 break;
             }
         }
@@ -381,6 +412,7 @@ impl CrammerSingerLearner {
             n_classes: k,
             w,
             probabilistic: false,
+            capped: (!converged).then(|| format!("crammer-singer: {epochs} epochs (max_epochs)")),
         })
     }
 }
@@ -388,6 +420,9 @@ impl CrammerSingerLearner {
 impl Learner for CrammerSingerLearner {
     fn describe(&self) -> String {
         format!("crammer-singer(C={})", self.config.c)
+    }
+    fn validate(&self) -> Result<(), LearnError> {
+        self.config.validate()
     }
     fn fit(&self, data: &Dataset, seed: u64) -> Result<Box<dyn Model>, LearnError> {
         Ok(Box::new(self.fit_linear(data, seed)?))

@@ -65,6 +65,16 @@ impl Arch {
         }
     }
 
+    /// A short description, e.g. `mlp[64, 64]`.
+    pub fn describe(&self) -> String {
+        match self {
+            Arch::Mlp { hidden, .. } => format!("mlp{hidden:?}"),
+            Arch::Cnn { channels, size, conv, hidden, .. } => {
+                format!("cnn({channels}x{size}x{size}, conv {conv:?}, fc {hidden})")
+            }
+        }
+    }
+
     /// Parameter names and shapes, in order, with their fan-in.
     fn shapes(&self) -> Vec<(String, Vec<usize>, usize)> {
         let mut v = Vec::new();
@@ -143,7 +153,8 @@ impl NetModel {
             .ok_or_else(|| LearnError::Format("safetensors without metadata".into()))?;
         let arch: Arch = serde_json::from_str(info.get("arch").map_or("", String::as_str))
             .map_err(|e| LearnError::Format(format!("arch metadata: {e}")))?;
-        let describe = info.get("describe").cloned().unwrap_or_default();
+        // Files from before the description was derived also carry it.
+        let describe = info.get("describe").cloned().unwrap_or_else(|| arch.describe());
         let map = candle_core::safetensors::load_buffer(bytes, &Device::Cpu).map_err(ce)?;
         let mut params = Vec::new();
         for (name, shape, _) in arch.shapes() {
@@ -202,10 +213,10 @@ impl Model for NetModel {
     }
     fn to_bytes(&self) -> Result<Vec<u8>, LearnError> {
         let names: Vec<String> = self.arch.shapes().into_iter().map(|s| s.0).collect();
-        let meta = HashMap::from([
-            ("arch".to_string(), serde_json::to_string(&self.arch).expect("serialisable")),
-            ("describe".to_string(), self.describe.clone()),
-        ]);
+        // One metadata entry: safetensors writes its metadata map in hash
+        // order, so a second key would make the bytes differ run to run.
+        let meta =
+            HashMap::from([("arch".to_string(), serde_json::to_string(&self.arch).expect("serialisable"))]);
         safetensors::serialize(names.iter().zip(self.params.iter()), Some(meta))
             .map_err(|e| LearnError::Format(e.to_string()))
     }
@@ -233,6 +244,29 @@ pub struct NetLearner {
 }
 
 impl NetLearner {
+    /// Check the architecture and the training settings; the message names
+    /// the field (`mlp.FIELD` or `cnn.FIELD`).
+    pub fn check(&self) -> Result<(), LearnError> {
+        use hypodagger::check::{self, limits};
+        let (p, widths): (&str, Vec<(&str, usize)>) = match &self.arch {
+            Arch::Mlp { hidden, .. } => ("mlp", hidden.iter().map(|&h| ("hidden", h)).collect()),
+            Arch::Cnn { conv, hidden, .. } => {
+                ("cnn", conv.iter().map(|&c| ("conv", c)).chain([("hidden", *hidden)]).collect())
+            }
+        };
+        let layers = widths.len();
+        check::count(&format!("{p}: layers"), layers, 0, limits::LAYERS)?;
+        for (what, w) in widths {
+            check::count(&format!("{p}.{what} entry"), w, 1, limits::UNITS)?;
+        }
+        let t = &self.train;
+        check::count(&format!("{p}.epochs"), t.epochs, 1, limits::ITERATIONS)?;
+        check::count(&format!("{p}.batch_size"), t.batch_size, 1, 1 << 20)?;
+        check::positive(&format!("{p}.learning_rate"), t.learning_rate)?;
+        check::non_negative(&format!("{p}.weight_decay"), t.weight_decay)?;
+        Ok(())
+    }
+
     fn arch_for(&self, data: &Dataset) -> Result<Arch, LearnError> {
         let mut a = self.arch.clone();
         match &mut a {
@@ -242,11 +276,13 @@ impl NetLearner {
             }
             Arch::Cnn { channels, size, classes, .. } => {
                 if *channels * *size * *size != data.dim() {
-                    return Err(LearnError::HyperParameter {
-                        name: "cnn.channels x cnn.size²",
-                        value: format!("{} x {}² = {}", channels, size, *channels * *size * *size),
-                        why: "must equal the feature length (features.size² x channels)",
-                    });
+                    return Err(LearnError::HyperParameter(format!(
+                        "cnn window {} x {}² = {}: must equal the feature length {} (features.size² x channels)",
+                        channels,
+                        size,
+                        *channels * *size * *size,
+                        data.dim()
+                    )));
                 }
                 *classes = data.n_classes();
             }
@@ -260,16 +296,8 @@ impl NetLearner {
         seed: u64,
         init: Option<&NetModel>,
     ) -> Result<NetModel, LearnError> {
+        self.check()?;
         let t = &self.train;
-        let lr_ok = t.learning_rate > 0.0 && t.learning_rate.is_finite();
-        let wd_ok = t.weight_decay >= 0.0 && t.weight_decay.is_finite();
-        if t.epochs == 0 || t.batch_size == 0 || !lr_ok || !wd_ok {
-            return Err(LearnError::HyperParameter {
-                name: "train",
-                value: format!("{t:?}"),
-                why: "epochs and batch_size >= 1, learning_rate > 0, weight_decay >= 0",
-            });
-        }
         if data.is_empty() {
             return Err(LearnError::Empty);
         }
@@ -326,12 +354,7 @@ impl NetLearner {
         }
         let params: Vec<Tensor> =
             vars.iter().map(|v| v.as_tensor().to_dtype(DType::F32)).collect::<Result<_, _>>().map_err(ce)?;
-        let describe = match &arch {
-            Arch::Mlp { hidden, .. } => format!("mlp{hidden:?}"),
-            Arch::Cnn { channels, size, conv, hidden, .. } => {
-                format!("cnn({channels}x{size}x{size}, conv {conv:?}, fc {hidden})")
-            }
-        };
+        let describe = arch.describe();
         Ok(NetModel { arch, params, describe })
     }
 }
@@ -339,6 +362,9 @@ impl NetLearner {
 impl Learner for NetLearner {
     fn describe(&self) -> String {
         format!("{:?}", self.arch)
+    }
+    fn validate(&self) -> Result<(), LearnError> {
+        self.check()
     }
     fn fit(&self, data: &Dataset, seed: u64) -> Result<Box<dyn Model>, LearnError> {
         Ok(Box::new(self.fit_net(data, seed, None)?))
@@ -381,9 +407,12 @@ mod tests {
         assert!((0..4).all(|i| m.predict(d.row(i)) == d.label(i)));
         let again = l.fit_net(&xor(), 7, None).unwrap();
         assert_eq!(m.parameters().unwrap(), again.parameters().unwrap(), "same seed, same weights");
+        for _ in 0..8 {
+            assert_eq!(m.to_bytes().unwrap(), again.to_bytes().unwrap(), "same weights, same file bytes");
+        }
         let back = NetModel::from_safetensors(&m.to_bytes().unwrap()).unwrap();
         assert_eq!(back.parameters().unwrap(), m.parameters().unwrap());
-        assert_eq!(back.arch, m.arch);
+        assert_eq!((&back.arch, back.describe()), (&m.arch, m.describe()));
         assert!(NetModel::from_safetensors(b"not a model").is_err());
     }
 
@@ -411,6 +440,10 @@ mod tests {
             arch: Arch::Cnn { channels: 3, size: 5, conv: vec![4], hidden: 8, classes: 0 },
             ..l
         };
-        assert!(bad.fit_net(&d, 1, None).unwrap_err().to_string().contains("cnn.channels"));
+        assert!(bad
+            .fit_net(&d, 1, None)
+            .unwrap_err()
+            .to_string()
+            .contains("cnn window 3 x 5² = 75: must equal the feature length"));
     }
 }

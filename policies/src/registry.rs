@@ -89,13 +89,17 @@ impl LearnerSpec {
         }
     }
 
-    /// Build the learner for features of `featurizer`'s shape.
+    /// Build the learner for features of `featurizer`'s shape, checking
+    /// every hyper-parameter ([`Learner::validate`]).
     pub fn build(&self, featurizer: &TemplateFeaturizer) -> Result<Box<dyn Learner>, LearnError> {
-        Ok(match self {
-            LearnerSpec::Svm(c) => {
-                c.validate()?;
-                Box::new(SvmLearner::new(c.clone()))
-            }
+        let learner = self.build_unchecked(featurizer);
+        learner.validate()?;
+        Ok(learner)
+    }
+
+    fn build_unchecked(&self, featurizer: &TemplateFeaturizer) -> Box<dyn Learner> {
+        match self {
+            LearnerSpec::Svm(c) => Box::new(SvmLearner::new(c.clone())),
             LearnerSpec::CrammerSinger(c) => Box::new(CrammerSingerLearner { config: c.clone() }),
             LearnerSpec::Logistic(c) => Box::new(LogisticLearner { config: c.clone() }),
             LearnerSpec::Mlp(m) => Box::new(NetLearner {
@@ -122,7 +126,7 @@ impl LearnerSpec {
                     weight_decay: c.weight_decay,
                 },
             }),
-        })
+        }
     }
 }
 
@@ -178,5 +182,66 @@ mod tests {
         assert!(e.contains("forest"), "{e}");
         let e = toml::from_str::<LearnerSpec>("type = \"mlp\"\nhiden = [3]").unwrap_err().to_string();
         assert!(e.contains("hiden"), "{e}");
+    }
+
+    fn blobs() -> Dataset {
+        let mut d = Dataset::new(2, 3);
+        for i in 0..60 {
+            let c = i % 3;
+            let t = i as f64 * 0.37;
+            d.push(&[c as f64 + 0.4 * t.sin(), (c * c) as f64 * 0.5 + 0.4 * t.cos()], c);
+        }
+        d
+    }
+
+    #[test]
+    fn solvers_at_their_cap_are_reported_and_converged_ones_are_not() {
+        let feat = TemplateFeaturizer::default();
+        let d = blobs();
+        for (capped, converged) in [
+            ("type = \"svm\"\nmax_iter = 1", "type = \"svm\""),
+            ("type = \"svm\"\nsolver = \"linear\"\nmax_iter = 10", "type = \"svm\"\nsolver = \"linear\""),
+            ("type = \"logistic\"\nmax_iter = 1", "type = \"logistic\""),
+            ("type = \"crammer-singer\"\nmax_epochs = 1", "type = \"crammer-singer\""),
+        ] {
+            let fit = |t: &str| {
+                let spec: LearnerSpec = toml::from_str(t).unwrap();
+                spec.build(&feat).unwrap().fit(&d, 1).unwrap()
+            };
+            let m = fit(capped);
+            assert!(!m.unconverged().is_empty(), "{capped}: no report");
+            // The report survives saving (it is part of the model file).
+            assert_eq!(
+                load_model(&m.to_bytes().unwrap()).unwrap().unconverged(),
+                m.unconverged(),
+                "{capped}"
+            );
+            assert!(
+                fit(converged).unconverged().is_empty(),
+                "{converged}: {:?}",
+                fit(converged).unconverged()
+            );
+        }
+    }
+
+    #[test]
+    fn every_learner_validates_its_hyper_parameters() {
+        let feat = TemplateFeaturizer::default();
+        for (text, needle) in [
+            ("type = \"svm\"\nc = -1.0", "svm.c = -1"),
+            ("type = \"svm\"\ngamma = nan", "svm.gamma = NaN"),
+            ("type = \"svm\"\ncache_mb = 0", "svm.cache_mb = 0"),
+            ("type = \"crammer-singer\"\ntolerance = 0.0", "crammer_singer.tolerance = 0"),
+            ("type = \"logistic\"\nl2 = -1.0", "logistic.l2 = -1"),
+            ("type = \"mlp\"\nepochs = 0", "mlp.epochs = 0"),
+            ("type = \"mlp\"\nhidden = [0]", "mlp.hidden entry = 0"),
+            ("type = \"mlp\"\nweight_decay = -1.0", "mlp.weight_decay = -1"),
+            ("type = \"cnn\"\nconv = [5000]", "cnn.conv entry = 5000"),
+            ("type = \"cnn\"\nlearning_rate = inf", "cnn.learning_rate = inf"),
+        ] {
+            let spec: LearnerSpec = toml::from_str(text).unwrap();
+            let e = spec.build(&feat).err().unwrap_or_else(|| panic!("{text}: accepted")).to_string();
+            assert!(e.contains(needle), "{text}: {e}");
+        }
     }
 }

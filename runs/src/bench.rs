@@ -113,7 +113,7 @@ class_weight = "balanced""#;
         out: dir.clone(),
         resume: false,
         threads: std::thread::available_parallelism().map_or(1, |n| n.get()),
-        stop_after: None,
+        halt: Default::default(),
     };
     let t = Instant::now();
     crate::dagger::run(&DaggerConfig::default_config(), &opts, &Progress::new(true))?;

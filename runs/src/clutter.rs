@@ -8,7 +8,7 @@ use crate::UsageError;
 use hypodagger::policy::query;
 use hypodagger::rollout::run_episode;
 use hypodagger::seed::derive;
-use hypodagger::{Dataset, Decision, Env, Expert, HypothesisSet, Model, Outcome};
+use hypodagger::{Dataset, Decision, Env, Expert, HypothesisSet, Outcome};
 use hypodagger_envs::clutter::actions::{ClutterActions, ClutterFeatures};
 use hypodagger_envs::clutter::{Clutter, ClutterAction, ClutterConfig};
 use hypodagger_experts::clutter as experts;
@@ -130,14 +130,17 @@ impl ClutterRunConfig {
     }
 
     pub fn validate(&self) -> Result<(), String> {
-        Clutter::new(self.clutter.clone()).map_err(|e| e.to_string())?;
+        use hypodagger::check::{self, limits};
+        check::file_name("name", &self.name)?;
+        self.features.validate_as("features")?;
         self.svm.validate().map_err(|e| e.to_string())?;
-        if self.features.size == 0 || self.features.size.is_multiple_of(2) {
-            return Err(format!("features.size = {}: must be odd and positive", self.features.size));
-        }
-        if self.features.cell.is_nan() || self.features.cell <= 0.0 {
-            return Err(format!("features.cell = {}: must be positive", self.features.cell));
-        }
+        check::count("demos.episodes", self.demos.episodes, 1, limits::EPISODES)?;
+        check::count("demos.be_negatives", self.demos.be_negatives, 0, 10_000)?;
+        check::product(
+            "protocol.placements x protocol.layouts",
+            &[self.protocol.placements, self.protocol.layouts],
+            limits::EPISODES,
+        )?;
         if !experts::EXPERT_NAMES.contains(&self.demos.expert.as_str()) {
             return Err(format!(
                 "demos.expert = {:?}: known: {}",
@@ -167,6 +170,11 @@ impl ClutterRunConfig {
                 ));
             }
         }
+        if self.table.agents.is_empty() && self.table.experts.is_empty() {
+            return Err("table.agents and table.experts are both empty: nothing to evaluate".into());
+        }
+        // Last: builds the env and draws its first scene.
+        Clutter::new(self.clutter.clone()).map_err(|e| e.to_string())?;
         Ok(())
     }
 
@@ -256,13 +264,7 @@ fn agent(
         let data = &demos.iter().find(|(k, _)| *k == kind).expect("every kind").1;
         let t = std::time::Instant::now();
         let model = SvmLearner::new(cfg.svm.clone()).fit_svm(data, derive(cfg.seed, "fit", kind as u64))?;
-        fits.push(FitInfo {
-            agent: name.into(),
-            model: model.describe(),
-            samples: data.len(),
-            support_vectors: model.n_support(),
-            seconds: t.elapsed().as_secs_f64(),
-        });
+        fits.push(FitInfo::new(name, &model, data.len(), t.elapsed().as_secs_f64()));
         models.push((kind, model.clone()));
         return Ok(Agent::Learned { name: name.into(), decoding: cfg.decoding(kind), model });
     }

@@ -147,9 +147,18 @@ impl RunConfig {
 
     /// Check every field.
     pub fn validate(&self) -> Result<(), String> {
+        use hypodagger::check::{self, limits};
+        check::file_name("name", &self.name)?;
         self.board.validate()?;
         self.features.validate()?;
         self.svm.validate().map_err(|e| e.to_string())?;
+        check::count("demos.episodes", self.demos.episodes, 1, limits::EPISODES)?;
+        check::count("demos.be_negatives", self.demos.be_negatives, 0, limits::CELLS)?;
+        check::product(
+            "protocol.poses x protocol.starts",
+            &[self.protocol.poses, self.protocol.starts],
+            limits::EPISODES,
+        )?;
         if !hypodagger_experts::minesweeper::EXPERT_NAMES.contains(&self.demos.expert.as_str()) {
             return Err(format!(
                 "demos.expert = {:?} is not an expert; known: {}",

@@ -184,14 +184,29 @@ impl DaggerConfig {
     }
 
     pub fn validate(&self) -> Result<(), String> {
+        use hypodagger::check::{self, limits};
+        check::file_name("name", &self.name)?;
         let names: &[&str] = match self.env.as_str() {
             "minesweeper" => {
+                if self.clutter != ClutterSection::default() {
+                    return Err(
+                        "[clutter] is set but env = \"minesweeper\": set env = \"clutter\" or remove it"
+                            .into(),
+                    );
+                }
                 self.board.validate()?;
                 self.features.validate()?;
                 &experts::EXPERT_NAMES
             }
             "clutter" => {
-                Clutter::new(self.clutter.env.clone()).map_err(|e| e.to_string())?;
+                if self.board != MinesweeperConfig::default()
+                    || self.features != TemplateFeaturizer::default()
+                {
+                    return Err(
+                        "[board] or [features] is set but env = \"clutter\": clutter runs read [clutter.env] and [clutter.features]".into(),
+                    );
+                }
+                self.clutter.features.validate_as("clutter.features")?;
                 if let Some(i) = self.learners.iter().position(|l| l.features.is_some()) {
                     return Err(format!("learners[{i}].features: clutter learners read [clutter.features]"));
                 }
@@ -217,6 +232,8 @@ impl DaggerConfig {
         if self.seeds.is_empty() {
             return Err("seeds = []: give at least one seed".into());
         }
+        check::count("seeds: number of seeds", self.seeds.len(), 1, limits::RUNS)?;
+        check::count("heldout_episodes", self.heldout_episodes, 0, limits::EPISODES)?;
         let mut s = self.seeds.clone();
         s.sort_unstable();
         s.dedup();
@@ -233,6 +250,9 @@ impl DaggerConfig {
         if d.label_budget == Some(0) {
             return Err("dagger.label_budget = 0: allow at least one label (or leave it out)".into());
         }
+        check::count("dagger.rounds", d.rounds, 1, limits::ROUNDS)?;
+        check::count("dagger.episodes_per_round", d.episodes_per_round, 1, limits::EPISODES)?;
+        check::count("dagger.be_negatives", d.be_negatives, 0, 10_000)?;
         d.schedule.validate().map_err(|e| format!("dagger.{e}"))?;
         for (what, p) in [("protocol", &self.protocol), ("validation", &self.validation)] {
             if p.poses == 0 || p.starts == 0 {
@@ -241,17 +261,15 @@ impl DaggerConfig {
                     p.poses, p.starts
                 ));
             }
+            let what = format!("{what}.poses x {what}.starts");
+            check::product(&what, &[p.poses, p.starts], limits::EPISODES)?;
         }
         if self.learners.is_empty() {
             return Err("learners is empty: add at least one [[learners]] entry".into());
         }
+        check::count("learners: number of entries", self.learners.len(), 1, 100)?;
         for (i, l) in self.learners.iter().enumerate() {
-            if l.name.is_empty() || !l.name.chars().all(|c| c.is_ascii_alphanumeric() || "-_.".contains(c)) {
-                return Err(format!(
-                    "learners[{i}].name = {:?}: use letters, digits, '-', '_' or '.'",
-                    l.name
-                ));
-            }
+            check::file_name(&format!("learners[{i}].name"), &l.name)?;
             if self.learners[..i].iter().any(|o| o.name == l.name) {
                 return Err(format!("learners[{i}].name = {:?} is used twice", l.name));
             }
@@ -265,6 +283,10 @@ impl DaggerConfig {
                 f.validate().map_err(|e| format!("learners[{i}].{e}"))?;
             }
             l.model.build(self.featurizer(l)).map_err(|e| format!("learners[{i}].model: {e}"))?;
+        }
+        if self.env == "clutter" {
+            // Last: builds the env and draws its first scene.
+            Clutter::new(self.clutter.env.clone()).map_err(|e| e.to_string())?;
         }
         Ok(())
     }
@@ -601,7 +623,7 @@ struct JobCtx<'a, K: Kit> {
     /// Where checkpoints go; `None`: no checkpoints.
     dir: Option<&'a Path>,
     digest: u64,
-    stop_after: Option<usize>,
+    halt: Halt,
 }
 
 /// A job's result: its runs, `None` if stopped early, or the error.
@@ -609,7 +631,14 @@ type JobOutcome = anyhow::Result<Option<Vec<RunResult>>>;
 
 /// Run (or resume) one learner on one seed: DAgger, then the BC baseline.
 /// Returns `None` if it stopped early (`--stop-after`).
-fn run_job<K: Kit>(ctx: &JobCtx<K>, li: usize, seed: u64, on_round: &dyn Fn(&str)) -> JobOutcome {
+/// `on_round` gets a status line after every round, `warn` a warning.
+fn run_job<K: Kit>(
+    ctx: &JobCtx<K>,
+    li: usize,
+    seed: u64,
+    on_round: &dyn Fn(&str),
+    warn: &dyn Fn(&str),
+) -> JobOutcome {
     let cfg = ctx.cfg;
     let entry = &ctx.plugged[li];
     let kind = entry.decoder;
@@ -661,11 +690,22 @@ fn run_job<K: Kit>(ctx: &JobCtx<K>, li: usize, seed: u64, on_round: &dyn Fn(&str
             stream: method.as_str(),
         };
         while !dagger.done(&state) {
-            if ctx.stop_after.is_some_and(|k| state.next_round > k) {
+            if ctx.halt.stop_after.is_some_and(|k| state.next_round > k) {
                 return Ok(None);
+            }
+            if let Some(k) = ctx.halt.fail_after.filter(|&k| state.next_round > k) {
+                anyhow::bail!("{} seed {seed}: simulated failure after round {k} (--fail-after)", entry.name);
             }
             let m = dagger.round(&mut state)?;
             fits.push(m.fit_seconds);
+            for u in &m.unconverged {
+                warn(&format!(
+                    "{} seed {seed} {} round {}: the solver stopped at its iteration cap before converging ({u}); raise the cap or loosen the tolerance",
+                    entry.name,
+                    method.as_str(),
+                    m.round
+                ));
+            }
             if let Some(p) = &path {
                 save_ckpt(p, ctx.digest, &entry.name, method, seed, &state, &fits)?;
             }
@@ -873,8 +913,16 @@ pub struct Options {
     pub out: PathBuf,
     pub resume: bool,
     pub threads: usize,
-    /// Stop every run after this round (simulates an interrupted run).
+    /// Test hooks: end every run early.
+    pub halt: Halt,
+}
+
+/// Test hooks that end every run after a round: as if interrupted
+/// (`stop_after`, resumable) or as if that round had failed (`fail_after`).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Halt {
     pub stop_after: Option<usize>,
+    pub fail_after: Option<usize>,
 }
 
 /// What a finished run wrote.
@@ -882,6 +930,8 @@ pub struct Outcome {
     pub summaries: Vec<Summary>,
     pub dir: PathBuf,
     pub stopped: bool,
+    /// `--resume` found the run in `dir` finished (same config): nothing ran.
+    pub already_finished: bool,
 }
 
 fn first_difference(a: &str, b: &str) -> String {
@@ -893,14 +943,15 @@ fn first_difference(a: &str, b: &str) -> String {
     "their lengths differ".into()
 }
 
+/// Run (or with `opts.resume` continue) the config's DAgger runs. The run is
+/// built in `DIR.partial/` and replaces `opts.out` only once it has finished
+/// ([`crate::outdir`]); `--resume` continues `DIR.partial/` and deletes nothing.
 pub fn run(cfg: &DaggerConfig, opts: &Options, progress: &Progress) -> anyhow::Result<Outcome> {
     let dir = &opts.out;
-    crate::check_out_dir(dir)?;
     let toml_text = cfg.to_toml();
     let digest = fnv(toml_text.as_bytes());
-    let saved = dir.join("config.toml");
-    if opts.resume {
-        let old = std::fs::read_to_string(&saved).map_err(|e| {
+    let same_config = |saved: &Path, whose: &str| -> Result<(), UsageError> {
+        let old = std::fs::read_to_string(saved).map_err(|e| {
             UsageError(format!(
                 "--resume {}: no run to resume there ({}: {e})",
                 dir.display(),
@@ -909,26 +960,44 @@ pub fn run(cfg: &DaggerConfig, opts: &Options, progress: &Progress) -> anyhow::R
         })?;
         if old != toml_text {
             return Err(UsageError(format!(
-                "--resume {}: the run there was made by a different config ({}); resume with the same config or use another --out",
+                "--resume {}: the {whose} there was made by a different config ({}); resume with the same config or use another --out",
                 dir.display(),
                 first_difference(&old, &toml_text)
-            ))
-            .into());
+            )));
         }
-        // Check every checkpoint before any run continues, so a corrupt one
-        // stops the resume before anything is written.
-        for l in &cfg.learners {
-            for &seed in &cfg.seeds {
-                for m in [Method::Dagger, Method::Bc] {
-                    load_ckpt(&ckpt_path(dir, &l.name, seed, m), digest)?;
+        Ok(())
+    };
+    let staged = if opts.resume {
+        match crate::outdir::Staged::unfinished(dir)? {
+            Some(st) => {
+                same_config(&st.path().join("config.toml"), "unfinished run")?;
+                // Check every checkpoint before any run continues, so a corrupt
+                // one stops the resume before anything is written.
+                for l in &cfg.learners {
+                    for &seed in &cfg.seeds {
+                        for m in [Method::Dagger, Method::Bc] {
+                            load_ckpt(&ckpt_path(st.path(), &l.name, seed, m), digest)?;
+                        }
+                    }
                 }
+                st
+            }
+            None => {
+                same_config(&dir.join("config.toml"), "run")?;
+                return Ok(Outcome {
+                    summaries: Vec::new(),
+                    dir: dir.clone(),
+                    stopped: false,
+                    already_finished: true,
+                });
             }
         }
-    } else if dir.join("checkpoints").exists() {
-        std::fs::remove_dir_all(dir.join("checkpoints"))?;
-    }
-    write_atomic(&saved, toml_text.as_bytes())?;
-    let (d, stop, threads) = (Some(dir.as_path()), opts.stop_after, opts.threads);
+    } else {
+        let st = crate::outdir::Staged::fresh(dir, &crate::outdir::note)?;
+        write_atomic(&st.path().join("config.toml"), toml_text.as_bytes())?;
+        st
+    };
+    let (d, stop, threads) = (Some(staged.path()), opts.halt, opts.threads);
     let (runs, stopped) = if cfg.env == "clutter" {
         let plugged: Vec<Plugged<ClutterActions>> = cfg
             .learners
@@ -942,10 +1011,16 @@ pub fn run(cfg: &DaggerConfig, opts: &Options, progress: &Progress) -> anyhow::R
         engine(&MineKit(cfg), cfg, &plugged, d, digest, stop, threads, progress)?
     };
     if stopped {
-        return Ok(Outcome { summaries: Vec::new(), dir: dir.clone(), stopped: true });
+        return Ok(Outcome {
+            summaries: Vec::new(),
+            dir: dir.clone(),
+            stopped: true,
+            already_finished: false,
+        });
     }
-    write_outputs(cfg, &runs, dir)?;
-    Ok(Outcome { summaries: summaries(&runs), dir: dir.clone(), stopped: false })
+    write_outputs(cfg, &runs, staged.path())?;
+    staged.commit("dagger")?;
+    Ok(Outcome { summaries: summaries(&runs), dir: dir.clone(), stopped: false, already_finished: false })
 }
 
 /// Run DAgger (and the BC baseline if the config asks) for learners that
@@ -956,7 +1031,7 @@ pub fn run_plugged(
     plugged: &[Plugged],
     threads: usize,
 ) -> anyhow::Result<Vec<RunResult>> {
-    Ok(engine(&MineKit(cfg), cfg, plugged, None, 0, None, threads, &Progress::new(true))?.0)
+    Ok(engine(&MineKit(cfg), cfg, plugged, None, 0, Halt::default(), threads, &Progress::new(true))?.0)
 }
 
 /// The jobs (learner x seed) on `threads` worker threads; results in job order.
@@ -967,7 +1042,7 @@ fn engine<K: Kit>(
     plugged: &[Plugged<K::Space>],
     dir: Option<&Path>,
     digest: u64,
-    stop_after: Option<usize>,
+    halt: Halt,
     threads: usize,
     progress: &Progress,
 ) -> anyhow::Result<(Vec<RunResult>, bool)>
@@ -975,6 +1050,11 @@ where
     <K::E as Env>::State: Clone + Sync,
     <K::E as Env>::Action: Sync,
 {
+    // Every learner's hyper-parameters, before any work (a plugged-in
+    // learner's too; config learners were checked when the config loaded).
+    for p in plugged {
+        p.learner.validate().map_err(|e| UsageError(format!("learner {}: {e}", p.name)))?;
+    }
     let mut env = kit.make_env()?;
     let mut expert = kit.make_expert(&env, derive(cfg.seed, "heldout-expert", 0));
     let heldout_seeds: Vec<u64> =
@@ -984,9 +1064,11 @@ where
     let shared = Shared { eval, validation, heldout };
     let jobs: Vec<(usize, u64)> =
         (0..plugged.len()).flat_map(|li| cfg.seeds.iter().map(move |&s| (li, s))).collect();
-    let ctx = JobCtx { kit, cfg, plugged, shared: &shared, dir, digest, stop_after };
+    let ctx = JobCtx { kit, cfg, plugged, shared: &shared, dir, digest, halt };
     let results: Mutex<Vec<Option<JobOutcome>>> = Mutex::new((0..jobs.len()).map(|_| None).collect());
     let next = AtomicUsize::new(0);
+    // After a job fails, the workers start no new ones (its error is reported).
+    let failed = std::sync::atomic::AtomicBool::new(false);
     let per_job = (cfg.dagger.rounds * if cfg.dagger.baseline { 2 } else { 1 }) as u64;
     let items: Vec<(u64, String)> =
         plugged.iter().map(|p| (per_job * cfg.seeds.len() as u64, p.name.clone())).collect();
@@ -995,7 +1077,7 @@ where
         for _ in 0..threads.clamp(1, jobs.len().max(1)) {
             sc.spawn(|| loop {
                 let j = next.fetch_add(1, Ordering::SeqCst);
-                if j >= jobs.len() {
+                if j >= jobs.len() || failed.load(Ordering::SeqCst) {
                     break;
                 }
                 let (li, seed) = jobs[j];
@@ -1004,7 +1086,10 @@ where
                     bar.inc();
                     bar.message(msg);
                 };
-                let r = run_job(&ctx, li, seed, &on_round);
+                let r = run_job(&ctx, li, seed, &on_round, &|msg| bar.warn(msg));
+                if r.is_err() {
+                    failed.store(true, Ordering::SeqCst);
+                }
                 results.lock().expect("no poisoned lock")[j] = Some(r);
             });
         }
@@ -1012,8 +1097,10 @@ where
     bars.bars.iter().for_each(|b| b.finish());
     let mut runs = Vec::new();
     let mut stopped = false;
-    for r in results.into_inner().expect("no poisoned lock") {
-        match r.expect("every job ran") {
+    let results = results.into_inner().expect("no poisoned lock");
+    // The first failed job's error, in job order; without one every job ran.
+    for r in results.into_iter().flatten() {
+        match r {
             Ok(Some(v)) => runs.extend(v),
             Ok(None) => stopped = true,
             Err(e) => return Err(e),

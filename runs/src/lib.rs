@@ -21,6 +21,7 @@ pub mod dagger;
 pub mod demos;
 pub mod episode;
 pub mod mine;
+pub mod outdir;
 pub mod plot;
 pub mod progress;
 pub mod render;
@@ -81,9 +82,15 @@ enum Cmd {
         /// (runs/configs/clutter.toml with --env clutter).
         #[arg(long)]
         config: Option<PathBuf>,
-        /// Output folder; default: runs/out/<config name>/.
+        /// Output folder; default: runs/out/<config name>/. It is replaced as
+        /// a whole when the run succeeds (built in DIR.partial/ beside it), and
+        /// left as it was when the run fails.
         #[arg(long)]
         out: Option<PathBuf>,
+        /// Only validate the config and --out, say what would run, and exit
+        /// (0 when valid, 2 otherwise) without writing anything.
+        #[arg(long)]
+        check: bool,
     },
     /// Run DAgger (Ross et al. 2011) for every learner and seed of a config,
     /// with behaviour cloning on the same number of expert labels as the
@@ -93,12 +100,19 @@ enum Cmd {
         /// DAgger config (TOML); default: the embedded runs/configs/dagger.toml.
         #[arg(long)]
         config: Option<PathBuf>,
-        /// Run folder; default: runs/out/<config name>/.
+        /// Run folder; default: runs/out/<config name>/. The run is built in
+        /// DIR.partial/ beside it (checkpoints included) and replaces DIR as a
+        /// whole when it has finished; a failed or killed run leaves DIR as it was.
         #[arg(long)]
         out: Option<PathBuf>,
-        /// Continue the run in --out from its checkpoints (same config only).
+        /// Continue the unfinished run of --out (in DIR.partial/) from its
+        /// checkpoints (same config only).
         #[arg(long)]
         resume: bool,
+        /// Only validate the config and --out, say what would run, and exit
+        /// (0 when valid, 2 otherwise) without writing anything.
+        #[arg(long)]
+        check: bool,
         /// Runs in parallel (learner x seed); default: the number of cores.
         /// Results do not depend on it.
         #[arg(long)]
@@ -106,6 +120,9 @@ enum Cmd {
         /// Stop every run after this round, as if interrupted (for testing --resume).
         #[arg(long, hide = true)]
         stop_after: Option<usize>,
+        /// Fail every run after this round, as if its next round had failed (for testing).
+        #[arg(long, hide = true)]
+        fail_after: Option<usize>,
     },
     /// Play one episode and write its trace as JSON lines.
     Episode {
@@ -193,24 +210,54 @@ where
     match dispatch(cli) {
         Ok(()) => 0,
         Err(e) => {
-            let code = if e.downcast_ref::<UsageError>().is_some() { 2 } else { 1 };
-            eprintln!("error: {e:#}");
-            code
+            // Bad input: ours, and an env's setting that fails when used (a
+            // protocol scene no layout can be drawn for, say).
+            let bad_input = e.chain().any(|c| {
+                c.is::<UsageError>()
+                    || matches!(
+                        c.downcast_ref::<hypodagger::EnvError>(),
+                        Some(hypodagger::EnvError::Config(_))
+                    )
+            });
+            eprintln!("error: {}", one_message(&e));
+            if bad_input {
+                2
+            } else {
+                1
+            }
         }
     }
+}
+
+/// The error and its causes on one line, each cause once: a cause whose
+/// text the message already holds (errors that print their source) is skipped.
+pub fn one_message(e: &anyhow::Error) -> String {
+    let mut msg = String::new();
+    for c in e.chain() {
+        let t = c.to_string();
+        if t.is_empty() || msg.contains(&t) {
+            continue;
+        }
+        if !msg.is_empty() {
+            msg.push_str(": ");
+        }
+        msg.push_str(&t);
+    }
+    msg.replace('\n', " ")
 }
 
 fn dispatch(cli: Cli) -> anyhow::Result<()> {
     let progress = Progress::new(cli.quiet);
     match cli.cmd {
         None => {
-            table_cmd(EnvKind::Minesweeper, &None, &None, progress)?;
-            dagger_cmd(&None, &None, false, None, None, progress)
+            table_cmd(EnvKind::Minesweeper, &None, &None, false, progress)?;
+            dagger_cmd(&None, &None, false, None, dagger::Halt::default(), false, progress)
         }
-        Some(Cmd::Dagger { config, out, resume, threads, stop_after }) => {
-            dagger_cmd(&config, &out, resume, threads, stop_after, progress)
+        Some(Cmd::Dagger { config, out, resume, threads, stop_after, fail_after, check }) => {
+            let halt = dagger::Halt { stop_after, fail_after };
+            dagger_cmd(&config, &out, resume, threads, halt, check, progress)
         }
-        Some(Cmd::Table { env, config, out }) => table_cmd(env, &config, &out, progress),
+        Some(Cmd::Table { env, config, out, check }) => table_cmd(env, &config, &out, check, progress),
         Some(Cmd::Episode { agent, env: EnvKind::Minesweeper, seed, trace, config }) => {
             let cfg = load(&config)?;
             episode::run(&cfg, &agent, seed, trace.as_deref(), progress)
@@ -250,31 +297,69 @@ fn load_clutter(config: &Option<PathBuf>) -> Result<clutter::ClutterRunConfig, U
     }
 }
 
+/// The config of a `table` run, on either env.
+enum TableJob {
+    Mine(RunConfig),
+    Clutter(clutter::ClutterRunConfig),
+}
+
+impl TableJob {
+    fn load(env: EnvKind, config: &Option<PathBuf>) -> Result<TableJob, UsageError> {
+        Ok(match env {
+            EnvKind::Minesweeper => TableJob::Mine(load(config)?),
+            EnvKind::Clutter => TableJob::Clutter(load_clutter(config)?),
+        })
+    }
+
+    fn name(&self) -> &str {
+        match self {
+            TableJob::Mine(c) => &c.name,
+            TableJob::Clutter(c) => &c.name,
+        }
+    }
+
+    /// Rows and trials of the table.
+    fn size(&self) -> (usize, usize) {
+        match self {
+            TableJob::Mine(c) => {
+                (c.table.agents.len() + c.table.experts.len(), c.protocol.poses * c.protocol.starts)
+            }
+            TableJob::Clutter(c) => {
+                (c.table.agents.len() + c.table.experts.len(), c.protocol.placements * c.protocol.layouts)
+            }
+        }
+    }
+
+    fn run(&self, progress: &Progress) -> anyhow::Result<table::TableResult> {
+        match self {
+            TableJob::Mine(c) => table::run(c, progress),
+            TableJob::Clutter(c) => clutter::run_table(c, progress),
+        }
+    }
+}
+
 fn table_cmd(
     env: EnvKind,
     config: &Option<PathBuf>,
     out: &Option<PathBuf>,
+    check: bool,
     progress: Progress,
 ) -> anyhow::Result<()> {
     let t0 = std::time::Instant::now();
     let out_dir = |name: &str| -> Result<PathBuf, UsageError> {
         let dir = out.clone().unwrap_or_else(|| Path::new("runs/out").join(name));
-        check_out_dir(&dir)?;
+        outdir::check_replaceable(&dir)?;
         Ok(dir)
     };
-    let (result, dir) = match env {
-        EnvKind::Minesweeper => {
-            let cfg = load(config)?;
-            let dir = out_dir(&cfg.name)?;
-            (table::run(&cfg, &progress)?, dir)
-        }
-        EnvKind::Clutter => {
-            let cfg = load_clutter(config)?;
-            let dir = out_dir(&cfg.name)?;
-            (clutter::run_table(&cfg, &progress)?, dir)
-        }
-    };
-    table::write(&result, &dir)?;
+    let job = TableJob::load(env, config)?;
+    let dir = out_dir(job.name())?;
+    if check {
+        let (rows, trials) = job.size();
+        println!("config ok: {rows} table rows x {trials} trials; would write {}", dir.display());
+        return Ok(());
+    }
+    let result = job.run(&progress)?;
+    outdir::write_run(&dir, "table", |d| Ok(table::write(&result, d)?))?;
     let mut stdout = std::io::stdout().lock();
     writeln!(stdout, "{}", table::terminal(&result, std::io::stdout().is_terminal()))?;
     for f in &result.fits {
@@ -298,7 +383,8 @@ fn dagger_cmd(
     out: &Option<PathBuf>,
     resume: bool,
     threads: Option<usize>,
-    stop_after: Option<usize>,
+    halt: dagger::Halt,
+    check: bool,
     progress: Progress,
 ) -> anyhow::Result<()> {
     let cfg = match config {
@@ -310,28 +396,38 @@ fn dagger_cmd(
     }
     let threads = threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
     let dir = out.clone().unwrap_or_else(|| Path::new("runs/out").join(&cfg.name));
-    let opts = dagger::Options { out: dir, resume, threads, stop_after };
+    outdir::check_replaceable(&dir)?;
+    if check {
+        println!(
+            "config ok: {} learners x {} seeds x {} rounds ({}); would write {}",
+            cfg.learners.len(),
+            cfg.seeds.len(),
+            cfg.dagger.rounds,
+            if cfg.dagger.baseline { "DAgger and BC" } else { "DAgger" },
+            dir.display()
+        );
+        return Ok(());
+    }
+    let opts = dagger::Options { out: dir, resume, threads, halt };
     let t0 = std::time::Instant::now();
     let o = dagger::run(&cfg, &opts, &progress)?;
     let mut stdout = std::io::stdout().lock();
-    if o.stopped {
+    if o.already_finished {
+        writeln!(
+            stdout,
+            "the run in {} is finished and made by this config: nothing to resume",
+            o.dir.display()
+        )?;
+    } else if o.stopped {
         writeln!(
             stdout,
             "stopped after round {}; continue with --resume --out {}",
-            stop_after.unwrap_or(0),
+            halt.stop_after.unwrap_or(0),
             o.dir.display()
         )?;
     } else {
         write!(stdout, "{}", dagger::summary_text(&o))?;
         writeln!(stdout, "dagger: {:.1}s on {threads} threads", t0.elapsed().as_secs_f64())?;
-    }
-    Ok(())
-}
-
-/// An output folder must be a folder (or not exist yet).
-pub fn check_out_dir(dir: &Path) -> Result<(), UsageError> {
-    if dir.exists() && !dir.is_dir() {
-        return Err(UsageError(format!("--out {}: exists and is not a folder", dir.display())));
     }
     Ok(())
 }

@@ -4,6 +4,11 @@
 use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
 use std::io::IsTerminal;
 
+/// A warning on stderr: always printed, also with `--quiet`.
+pub fn warn(msg: &str) {
+    eprintln!("warning: {msg}");
+}
+
 /// How to report progress.
 #[derive(Clone, Copy, Debug)]
 pub struct Progress {
@@ -104,6 +109,14 @@ impl Bar {
             pb.set_message(msg.to_string());
         } else if self.plain {
             eprintln!("[hypodagger] {msg}");
+        }
+    }
+
+    /// A warning: always printed (also with `--quiet`), above the bars on a terminal.
+    pub fn warn(&self, msg: &str) {
+        match &self.pb {
+            Some(pb) => pb.println(format!("warning: {msg}")),
+            None => warn(msg),
         }
     }
 

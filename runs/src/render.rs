@@ -179,15 +179,18 @@ pub fn frames(cfg: &RunConfig, agent: &str, seed: u64) -> anyhow::Result<Vec<Fra
 }
 
 pub fn run(cfg: &RunConfig, agent: &str, seed: u64, dir: &Path, progress: Progress) -> anyhow::Result<()> {
-    crate::check_out_dir(dir)?;
+    crate::outdir::check_replaceable(dir)?;
     let fs = frames(cfg, agent, seed)?;
-    for f in &fs {
-        png(f).save_png(&dir.join(format!("step_{:03}.png", f.step)))?;
-        write_atomic(&dir.join(format!("step_{:03}.svg", f.step)), svg(f).as_bytes())?;
-    }
     let last = fs.last().expect("at least the start frame");
-    png(last).save_png(&dir.join("figure1.png"))?;
-    write_atomic(&dir.join("figure1.svg"), svg(last).as_bytes())?;
+    crate::outdir::write_run(dir, "render", |dir| {
+        for f in &fs {
+            png(f).save_png(&dir.join(format!("step_{:03}.png", f.step)))?;
+            write_atomic(&dir.join(format!("step_{:03}.svg", f.step)), svg(f).as_bytes())?;
+        }
+        png(last).save_png(&dir.join("figure1.png"))?;
+        write_atomic(&dir.join("figure1.svg"), svg(last).as_bytes())?;
+        Ok(())
+    })?;
     progress.line(&format!("{} frames", fs.len()));
     println!(
         "wrote {}/step_000..{:03}.png/.svg and figure1.png/.svg (the last frame)",

@@ -136,15 +136,18 @@ pub fn frame(env: &Clutter, step: usize) -> Canvas {
 
 /// Play one episode with `agent` and draw every frame into `dir`.
 pub fn run(cfg: &ClutterRunConfig, agent: &str, seed: u64, dir: &Path) -> anyhow::Result<usize> {
-    crate::check_out_dir(dir)?;
+    crate::outdir::check_replaceable(dir)?;
     let mut env = cfg.env();
     let mut a = crate::clutter::agent_by_name(cfg, &mut env, agent)?;
     env.try_reset_with(seed, seed)?;
     let mut frames = vec![frame(&env, 0)];
     run_episode(&mut env, |e| a.act(e), |e, _, _| frames.push(frame(e, frames.len())))?;
-    for (i, f) in frames.iter().enumerate() {
-        f.save_png(&dir.join(format!("clutter_step_{i:03}.png")))?;
-    }
-    frames.last().expect("the start frame").save_png(&dir.join("clutter.png"))?;
+    crate::outdir::write_run(dir, "render", |dir| {
+        for (i, f) in frames.iter().enumerate() {
+            f.save_png(&dir.join(format!("clutter_step_{i:03}.png")))?;
+        }
+        frames.last().expect("the start frame").save_png(&dir.join("clutter.png"))?;
+        Ok(())
+    })?;
     Ok(frames.len())
 }

@@ -66,9 +66,32 @@ pub struct FitInfo {
     pub model: String,
     pub samples: usize,
     pub support_vectors: usize,
+    /// Solvers that stopped at their iteration cap before converging.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub unconverged: Vec<String>,
     /// Wall time; kept out of the output files so they are byte-reproducible.
     #[serde(skip)]
     pub seconds: f64,
+}
+
+impl FitInfo {
+    /// The fit of `agent`; warns on stderr about solvers that stopped at their cap.
+    pub fn new(agent: &str, model: &hypodagger_policies::SvmModel, samples: usize, seconds: f64) -> FitInfo {
+        let unconverged = hypodagger::Model::unconverged(model);
+        for u in &unconverged {
+            crate::progress::warn(&format!(
+                "{agent}: the solver stopped at its iteration cap before converging ({u}); raise svm.max_iter or loosen the tolerance"
+            ));
+        }
+        FitInfo {
+            agent: agent.into(),
+            model: hypodagger::Model::describe(model),
+            samples,
+            support_vectors: model.n_support(),
+            unconverged,
+            seconds,
+        }
+    }
 }
 
 /// The whole result.
@@ -111,13 +134,7 @@ pub fn run(cfg: &RunConfig, progress: &Progress) -> anyhow::Result<TableResult> 
         for &k in &learned {
             progress.line(&format!("fitting {} on {} samples", k.as_str(), demos.get(k).len()));
             let f = mine::fit(cfg, &demos, k)?;
-            fits.push(FitInfo {
-                agent: k.as_str().into(),
-                model: hypodagger::Model::describe(&f.model),
-                samples: f.samples,
-                support_vectors: f.model.n_support(),
-                seconds: f.seconds,
-            });
+            fits.push(FitInfo::new(k.as_str(), &f.model, f.samples, f.seconds));
             models.push((k, f.model));
         }
     }

@@ -137,7 +137,12 @@ fn bad_clutter_input() {
         &[("db.toml", db.replace("mass = 0.45", "mass = 0.0"))],
         "(cereal-box): mass 0 must be positive",
     );
-    rejects("target", "[clutter.scene]\ntable = [0.05, 0.05]", &[], "larger than the table");
+    rejects(
+        "target",
+        "[clutter.scene]\ntable = [0.05, 0.05]",
+        &[],
+        "does not fit on the 0.05 x 0.05 m table",
+    );
     rejects("count", "[clutter.scene]\nobjects = 40", &[], "do not fit");
     rejects(
         "tries",
@@ -151,7 +156,12 @@ fn bad_clutter_input() {
         &[],
         "does not see the centre of the table",
     );
-    rejects("nonpositive", "[clutter.scene]\ntable = [0.8, -0.6]", &[], "sizes must be positive");
+    rejects(
+        "nonpositive",
+        "[clutter.scene]\ntable = [0.8, -0.6]",
+        &[],
+        "clutter.scene.table[1] = -0.6: must lie in",
+    );
 }
 
 #[test]

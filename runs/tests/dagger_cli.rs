@@ -93,8 +93,8 @@ fn stopped_run_resumes_to_the_same_curve() {
     let o = run(&part, SMALL, &["--stop-after", "0"]);
     ok(&o);
     assert!(String::from_utf8_lossy(&o.stdout).contains("stopped after round 0"));
-    assert!(!part.join("run/curve.csv").exists(), "a stopped run writes no curve");
-    assert!(part.join("run/checkpoints/MC-SVM/seed1-dagger.ckpt").is_file());
+    assert!(!part.join("run").exists(), "a stopped run leaves no run folder");
+    assert!(part.join("run.partial/checkpoints/MC-SVM/seed1-dagger.ckpt").is_file());
     // Resume in two steps, the second after round 1.
     ok(&run(&part, SMALL, &["--resume", "--stop-after", "1"]));
     ok(&run(&part, SMALL, &["--resume"]));
@@ -119,7 +119,7 @@ fn killed_run_resumes_to_the_same_curve() {
         .spawn()
         .unwrap();
     // Kill it as soon as the first checkpoint exists (or whenever it finished).
-    let first = part.join("run/checkpoints/MC-SVM/seed1-dagger.ckpt");
+    let first = part.join("run.partial/checkpoints/MC-SVM/seed1-dagger.ckpt");
     let t = std::time::Instant::now();
     while !first.exists() && t.elapsed().as_secs() < 60 && child.try_wait().unwrap().is_none() {
         std::thread::sleep(std::time::Duration::from_millis(2));
@@ -132,7 +132,8 @@ fn killed_run_resumes_to_the_same_curve() {
     std::fs::remove_dir_all(part).unwrap();
 }
 
-/// Expect exit 2, `needle` in stderr and the run folder byte-for-byte as before.
+/// Expect exit 2, `needle` in stderr and the run folder (and its unfinished
+/// `run.partial/`) byte-for-byte as before.
 fn rejects(dir: &Path, cfg: &str, extra: &[&str], needle: &str) {
     let snapshot = |d: &Path| -> Vec<(PathBuf, Vec<u8>)> {
         let mut v = Vec::new();
@@ -152,13 +153,15 @@ fn rejects(dir: &Path, cfg: &str, extra: &[&str], needle: &str) {
         v.sort();
         v
     };
-    let before = snapshot(&dir.join("run"));
+    let both = |d: &Path| (snapshot(&d.join("run")), snapshot(&d.join("run.partial")));
+    let before = both(dir);
     let o = run(dir, cfg, extra);
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "{needle}: stderr {err}");
     assert!(err.contains(needle), "stderr lacks {needle:?}: {err}");
     assert!(!err.contains("panicked"), "{err}");
-    assert_eq!(before, snapshot(&dir.join("run")), "{needle}: run folder changed");
+    assert_eq!(err.lines().count(), 1, "one line: {err}");
+    assert_eq!(before, both(dir), "{needle}: run folder changed");
 }
 
 #[test]
@@ -196,13 +199,18 @@ fn bad_input_is_refused_without_touching_the_run() {
     );
     let empty = tmp("empty");
     rejects(&empty, SMALL, &["--resume"], "no run to resume");
-    // A truncated checkpoint.
-    let ck = d.join("run/checkpoints/B8-LR/seed2-bc.ckpt");
+    // Resuming a finished run changes nothing.
+    let o = run(&d, SMALL, &["--resume"]);
+    ok(&o);
+    assert!(String::from_utf8_lossy(&o.stdout).contains("nothing to resume"));
+    // A truncated checkpoint of an unfinished run (stopped after round 0).
+    ok(&run(&empty, SMALL, &["--stop-after", "0"]));
+    let ck = empty.join("run.partial/checkpoints/B8-LR/seed2-dagger.ckpt");
     let bytes = read(&ck);
     std::fs::write(&ck, &bytes[..bytes.len() - 7]).unwrap();
-    rejects(&d, SMALL, &["--resume"], "is corrupt or truncated");
+    rejects(&empty, SMALL, &["--resume"], "is corrupt or truncated");
     std::fs::write(&ck, b"garbage").unwrap();
-    rejects(&d, SMALL, &["--resume"], "is corrupt or truncated");
+    rejects(&empty, SMALL, &["--resume"], "is corrupt or truncated");
     std::fs::remove_dir_all(d).unwrap();
     std::fs::remove_dir_all(empty).unwrap();
 }

@@ -34,6 +34,21 @@ impl Default for ClutterFeatures {
     }
 }
 
+impl ClutterFeatures {
+    /// Check the settings; the message names the field (`PREFIX.FIELD`).
+    pub fn validate_as(&self, prefix: &str) -> Result<(), String> {
+        use hypodagger::check;
+        check::within(&format!("{prefix}.cell"), self.cell, 0.001, 1.0)
+            .map_err(|e| format!("{e} (metres)"))?;
+        if self.size.is_multiple_of(2) {
+            return Err(format!("{prefix}.size = {}: the template side must be odd (1, 3, 5, …)", self.size));
+        }
+        check::count(&format!("{prefix}.size"), self.size, 1, check::limits::TEMPLATE)?;
+        check::within(&format!("{prefix}.local_radius"), self.local_radius, 0.0, 10.0)?;
+        Ok(())
+    }
+}
+
 /// The coarse maps of one state.
 #[derive(Clone, Debug)]
 pub struct CoarseMaps {

@@ -44,6 +44,126 @@ impl Default for ClutterConfig {
     }
 }
 
+impl ClutterConfig {
+    /// The object database: [`ClutterConfig::objects`] or the embedded one.
+    pub fn object_db(&self) -> Result<ObjectDb, String> {
+        match &self.objects {
+            Some(t) => ObjectDb::parse(t),
+            None => Ok(ObjectDb::default_db()),
+        }
+    }
+
+    /// The models clutter is drawn from.
+    fn clutter_models(&self, db: &ObjectDb) -> Result<Vec<usize>, String> {
+        let s = &self.scene;
+        if s.clutter.is_empty() {
+            let t = db.index_of(&s.target);
+            return Ok((0..db.models.len()).filter(|&i| Some(i) != t).collect());
+        }
+        s.clutter
+            .iter()
+            .map(|n| {
+                db.index_of(n)
+                    .ok_or_else(|| format!("clutter.scene.clutter: {n:?} is not in the object database"))
+            })
+            .collect()
+    }
+
+    /// Check every setting against itself and the object database; the
+    /// message names the field (`clutter.SECTION.FIELD`) and its value.
+    /// Counts that size memory or time (objects, pixels, hypothesis poses,
+    /// physics steps) have upper bounds.
+    pub fn validate_with(&self, db: &ObjectDb) -> Result<(), String> {
+        use hypodagger::check::{self, limits};
+        let s = &self.scene;
+        for (i, v) in s.table.iter().enumerate() {
+            check::within(&format!("clutter.scene.table[{i}]"), *v, 0.05, 10.0)
+                .map_err(|e| format!("{e} (metres)"))?;
+        }
+        check::count("clutter.scene.objects", s.objects, 0, 200)?;
+        check::count("clutter.scene.placement_tries", s.placement_tries, 1, 100_000)?;
+        check::non_negative("clutter.scene.margin", s.margin)?;
+        let target = db
+            .index_of(&s.target)
+            .ok_or_else(|| format!("clutter.scene.target = {:?} is not in the object database", s.target))?;
+        let clutter = self.clutter_models(db)?;
+        if clutter.is_empty() && s.objects > 0 {
+            return Err("clutter.scene.clutter: no clutter models to draw from".into());
+        }
+        // Every model is placed as a circle at least `margin` from the edges.
+        let side = s.table[0].min(s.table[1]);
+        for &m in std::iter::once(&target).chain(&clutter) {
+            let r = db.models[m].radius();
+            if 2.0 * (r + s.margin) >= side {
+                return Err(format!(
+                    "clutter.scene.margin = {}: {:?} (radius {r} m) with that margin on each side does not fit on the {} x {} m table",
+                    s.margin, db.models[m].name, s.table[0], s.table[1]
+                ));
+            }
+        }
+        let area: f32 =
+            clutter.iter().map(|&m| std::f32::consts::PI * db.models[m].radius().powi(2)).sum::<f32>()
+                / clutter.len().max(1) as f32;
+        if area * s.objects as f32 > 0.6 * s.table[0] * s.table[1] {
+            return Err(format!(
+                "clutter.scene.objects = {}: that many objects do not fit on a {} x {} table",
+                s.objects, s.table[0], s.table[1]
+            ));
+        }
+        check::count("clutter.max_actions", self.max_actions, 1, 1000)?;
+        let c = &self.camera;
+        for (i, v) in c.position.iter().chain(&c.look_at).enumerate() {
+            let name = if i < 3 {
+                format!("clutter.camera.position[{i}]")
+            } else {
+                format!("clutter.camera.look_at[{}]", i - 3)
+            };
+            check::within(&name, *v, -100.0, 100.0)?;
+        }
+        check::count("clutter.camera.width", c.width, 1, 4096)?;
+        check::count("clutter.camera.height", c.height, 1, 4096)?;
+        check::product("clutter.camera.width x clutter.camera.height", &[c.width, c.height], limits::PIXELS)?;
+        check::within("clutter.camera.max_range", c.max_range, 0.01, 100.0)?;
+        let camera = Camera::new(c.clone()).map_err(|e| format!("clutter.{e}"))?;
+        if camera.project(V3::new(s.table[0] / 2.0, 0.0, s.table[1] / 2.0)).is_none() {
+            return Err("clutter.camera does not see the centre of the table".into());
+        }
+        let p = &self.perception;
+        check::within("clutter.perception.plane_threshold", p.plane_threshold, 1e-5, 0.1)?;
+        check::count("clutter.perception.ransac_iterations", p.ransac_iterations, 1, 100_000)?;
+        check::within("clutter.perception.table_band", p.table_band, 1e-3, 10.0)?;
+        check::within("clutter.perception.cluster_radius", p.cluster_radius, 1e-4, 1.0)?;
+        check::count("clutter.perception.min_cluster_points", p.min_cluster_points, 1, limits::PIXELS)?;
+        check::count("clutter.perception.min_target_points", p.min_target_points, 1, limits::PIXELS)?;
+        check::within("clutter.perception.noise_xy", p.noise_xy, 0.0, 1.0)?;
+        check::within("clutter.perception.noise_yaw_deg", p.noise_yaw_deg, 0.0, 180.0)?;
+        let b = &self.belief;
+        check::within("clutter.belief.cell", b.cell, 1e-3, side.into())?;
+        check::count("clutter.belief.yaw_bins", b.yaw_bins, 1, 360)?;
+        check::within("clutter.belief.visibility_margin", b.visibility_margin, 0.0, 1.0)?;
+        let cells = |len: f32| (len / b.cell).round() as usize;
+        check::product(
+            "hypothesis poses (table / clutter.belief.cell, twice, x clutter.belief.yaw_bins)",
+            &[cells(s.table[0]), cells(s.table[1]), b.yaw_bins],
+            limits::POSES,
+        )?;
+        let r = &self.robot;
+        for (i, v) in r.bases.iter().flatten().enumerate() {
+            check::within(&format!("clutter.robot.bases[{}][{}]", i / 2, i % 2), *v, -10.0, 10.0)?;
+        }
+        check::within("clutter.robot.reach", r.reach, 0.01, 10.0)?;
+        check::within("clutter.robot.gripper_width", r.gripper_width, 0.001, 1.0)?;
+        check::within("clutter.robot.push_distance", r.push_distance, 0.001, 1.0)?;
+        check::within("clutter.robot.finger_radius", r.finger_radius, 0.001, 0.1)?;
+        check::within("clutter.robot.push_speed", r.push_speed, 0.01, 10.0)?;
+        let ph = &self.physics;
+        check::within("clutter.physics.dt", ph.dt, 1e-4, 0.1)?;
+        check::count("clutter.physics.settle_steps", ph.settle_steps, 1, 100_000)?;
+        check::within("clutter.physics.friction", ph.friction, 0.0, 10.0)?;
+        Ok(())
+    }
+}
+
 /// An action: a primitive on a detected object, by one arm.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
 pub struct ClutterAction {
@@ -98,64 +218,19 @@ pub struct Clutter {
 }
 
 impl Clutter {
-    /// Build (validating every setting) and reset to seed 0.
+    /// Build (validating every setting, [`ClutterConfig::validate_with`]) and reset to seed 0.
     pub fn new(cfg: ClutterConfig) -> Result<Clutter, EnvError> {
         let bad = |m: String| EnvError::Config(m);
-        let db = match &cfg.objects {
-            Some(t) => ObjectDb::parse(t),
-            None => Ok(ObjectDb::default_db()),
-        }
-        .map_err(bad)?;
+        let db = cfg.object_db().map_err(bad)?;
+        cfg.validate_with(&db).map_err(bad)?;
         let s = &cfg.scene;
-        if !(s.table[0] > 0.0 && s.table[1] > 0.0) {
-            return Err(bad(format!("clutter.scene.table = {:?}: sizes must be positive", s.table)));
-        }
-        let target_model = db.index_of(&s.target).ok_or_else(|| {
-            bad(format!("clutter.scene.target = {:?} is not in the object database", s.target))
-        })?;
-        let (tl, _) = db.models[target_model].footprint();
-        if tl >= s.table[0].min(s.table[1]) {
-            return Err(bad(format!(
-                "clutter.scene.target {:?} ({tl} m long) is larger than the table {:?}",
-                s.target, s.table
-            )));
-        }
+        let target_model = db.index_of(&s.target).expect("validated target");
         let size = match db.models[target_model].geometry {
             Geometry::Box { size, .. } => size,
             Geometry::Cylinder { radius, height, .. } => [2.0 * radius, 2.0 * radius, height],
         };
-        let clutter_models: Vec<usize> = if s.clutter.is_empty() {
-            (0..db.models.len()).filter(|&i| i != target_model).collect()
-        } else {
-            s.clutter
-                .iter()
-                .map(|n| {
-                    db.index_of(n).ok_or_else(|| {
-                        bad(format!("clutter.scene.clutter: {n:?} is not in the object database"))
-                    })
-                })
-                .collect::<Result<_, _>>()?
-        };
-        if clutter_models.is_empty() && s.objects > 0 {
-            return Err(bad("clutter.scene.clutter: no clutter models to draw from".into()));
-        }
-        let area: f32 =
-            clutter_models.iter().map(|&m| std::f32::consts::PI * db.models[m].radius().powi(2)).sum::<f32>()
-                / clutter_models.len().max(1) as f32;
-        if area * s.objects as f32 > 0.6 * s.table[0] * s.table[1] {
-            return Err(bad(format!(
-                "clutter.scene.objects = {}: that many objects do not fit on a {} x {} table",
-                s.objects, s.table[0], s.table[1]
-            )));
-        }
-        if cfg.max_actions == 0 {
-            return Err(bad("clutter.max_actions = 0: allow at least one action".into()));
-        }
+        let clutter_models = cfg.clutter_models(&db).expect("validated clutter models");
         let camera = Camera::new(cfg.camera.clone()).map_err(|e| bad(format!("clutter.{e}")))?;
-        let centre = V3::new(s.table[0] / 2.0, 0.0, s.table[1] / 2.0);
-        if camera.project(centre).is_none() {
-            return Err(bad("clutter.camera does not see the centre of the table".into()));
-        }
         let grid =
             PoseGrid::new(cfg.belief.clone(), s.table, size).map_err(|e| bad(format!("clutter.{e}")))?;
         let empty = Snapshot { objects: Vec::new(), target: 0 };

@@ -70,7 +70,12 @@ fn bad_configs_are_named() {
         Clutter::new(c).err().expect("rejected").to_string()
     };
     assert!(err(|c| c.scene.table = [0.0, 0.6]).contains("clutter.scene.table"));
-    assert!(err(|c| c.scene.table = [0.05, 0.05]).contains("larger than the table"));
+    assert!(err(|c| c.scene.table = [0.05, 0.05]).contains("does not fit on the 0.05 x 0.05 m table"));
+    assert!(err(|c| c.scene.margin = 0.5).contains("clutter.scene.margin = 0.5"));
+    assert!(err(|c| c.camera.position[1] = f32::NAN).contains("clutter.camera.position[1] = NaN"));
+    assert!(err(|c| c.camera.width = 5000).contains("clutter.camera.width = 5000"));
+    assert!(err(|c| c.belief.yaw_bins = 0).contains("clutter.belief.yaw_bins = 0"));
+    assert!(err(|c| c.physics.settle_steps = 0).contains("clutter.physics.settle_steps = 0"));
     assert!(err(|c| c.scene.objects = 60).contains("do not fit"));
     assert!(err(|c| c.camera.look_at = [0.4, 2.0, -5.0]).contains("does not see"));
     assert!(err(|c| c.objects = Some(super::objects::DEFAULT_OBJECTS.replace("mass = 0.05", "mass = 0.0")))

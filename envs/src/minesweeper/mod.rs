@@ -55,6 +55,10 @@ impl Default for MinesweeperConfig {
 impl MinesweeperConfig {
     /// Check every field; the message names the field and its value.
     pub fn validate(&self) -> Result<Shape, String> {
+        use hypodagger::check::{self, limits};
+        check::count("board.rows", self.rows, 1, limits::CELLS)?;
+        check::count("board.cols", self.cols, 1, limits::CELLS)?;
+        check::product("board.rows x board.cols", &[self.rows, self.cols], limits::CELLS)?;
         let shape = Shape::parse(&self.shape)?;
         if self.rotations.is_empty() {
             return Err("board.rotations is empty: allow at least one of 0, 90, 180, 270".into());
@@ -83,9 +87,23 @@ impl MinesweeperConfig {
                 shape.len()
             ));
         }
-        if self.max_actions == 0 {
-            return Err("board.max_actions = 0: allow at least one action".into());
-        }
+        check::count("board.max_actions", self.max_actions, 1, limits::ACTIONS)?;
+        let mut rotations = self.rotations.clone();
+        rotations.sort_unstable();
+        rotations.dedup();
+        let poses: usize = rotations
+            .iter()
+            .map(|&r| {
+                let s = shape.rotated(r);
+                (self.rows + 1).saturating_sub(s.height()) * (self.cols + 1).saturating_sub(s.width())
+            })
+            .sum();
+        check::count(
+            "poses of board.shape on the board (before merging equal footprints)",
+            poses,
+            1,
+            limits::POSES,
+        )?;
         Ok(shape)
     }
 }

@@ -28,6 +28,8 @@ pub struct LinearSolution {
     pub b: f64,
     pub alpha: Vec<f64>,
     pub epochs: usize,
+    /// The projected-gradient spread fell below `eps` (else: `max_epochs` ran out).
+    pub converged: bool,
 }
 
 /// Fit to projected-gradient spread `eps` (at most `max_epochs` passes in a
@@ -47,6 +49,7 @@ pub fn solve(p: &Problem, loss: Loss, eps: f64, max_epochs: usize, seed: u64) ->
     let mut order: Vec<usize> = (0..n).collect();
     let mut rng = StdRng::seed_from_u64(seed);
     let mut epochs = 0;
+    let mut converged = false;
     while epochs < max_epochs {
         epochs += 1;
         order.shuffle(&mut rng);
@@ -77,11 +80,12 @@ pub fn solve(p: &Problem, loss: Loss, eps: f64, max_epochs: usize, seed: u64) ->
             }
         }
         if pg_max - pg_min < eps {
+            converged = true;
             break;
         }
     }
     let b = w.pop().unwrap_or(0.0);
-    LinearSolution { w, b, alpha, epochs }
+    LinearSolution { w, b, alpha, epochs, converged }
 }
 
 /// The primal objective `½(|w|² + b²) + Σ C_i loss_i` (for tests).

@@ -125,28 +125,21 @@ impl Default for SvmConfig {
 }
 
 impl SvmConfig {
-    /// Check the values; the message names the field.
+    /// Check the values; the message names the field (as `svm.FIELD`).
     pub fn validate(&self) -> Result<(), LearnError> {
-        let bad = |name, value: f64, why| LearnError::HyperParameter { name, value: value.to_string(), why };
-        if !(self.c > 0.0 && self.c.is_finite()) {
-            return Err(bad("svm.c", self.c, "must be a positive finite number"));
-        }
-        if !(self.gamma > 0.0 && self.gamma.is_finite()) {
-            return Err(bad("svm.gamma", self.gamma, "must be a positive finite number"));
-        }
-        if !(self.tolerance > 0.0 && self.tolerance.is_finite()) {
-            return Err(bad("svm.tolerance", self.tolerance, "must be a positive finite number"));
-        }
-        if !(self.linear_tolerance > 0.0 && self.linear_tolerance.is_finite()) {
-            return Err(bad(
-                "svm.linear_tolerance",
-                self.linear_tolerance,
-                "must be a positive finite number",
-            ));
-        }
-        if self.max_iter == 0 {
-            return Err(bad("svm.max_iter", 0.0, "must be at least 1"));
-        }
+        self.validate_as("svm")
+    }
+
+    /// [`SvmConfig::validate`] with the fields named `PREFIX.FIELD`.
+    pub fn validate_as(&self, prefix: &str) -> Result<(), LearnError> {
+        use hypodagger::check::{self, limits};
+        let f = |field: &str| format!("{prefix}.{field}");
+        check::positive(&f("c"), self.c)?;
+        check::positive(&f("gamma"), self.gamma)?;
+        check::positive(&f("tolerance"), self.tolerance)?;
+        check::positive(&f("linear_tolerance"), self.linear_tolerance)?;
+        check::count(&f("cache_mb"), self.cache_mb, 1, 64 * 1024)?;
+        check::count(&f("max_iter"), self.max_iter, 1, limits::ITERATIONS)?;
         Ok(())
     }
 
@@ -247,6 +240,10 @@ pub struct BinarySvm {
     pub decision: Decision,
     /// Platt sigmoid `(A, B)`; `None` if not fitted.
     pub platt: Option<(f64, f64)>,
+    /// Set when the solver stopped at its iteration cap before meeting its
+    /// tolerance: what it ran (e.g. `smo: 100 iterations`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub capped: Option<String>,
 }
 
 impl BinarySvm {
@@ -256,7 +253,7 @@ impl BinarySvm {
         let n_neg: f64 = data.weight.iter().sum::<f64>() - n_pos;
         if n_pos == 0.0 || n_neg == 0.0 {
             let value = if n_pos > 0.0 { 1.0 } else { -1.0 };
-            return BinarySvm { decision: Decision::Constant { value }, platt: None };
+            return BinarySvm { decision: Decision::Constant { value }, platt: None, capped: None };
         }
         let (wp, wn) = match cfg.class_weight {
             ClassWeight::None => (1.0, 1.0),
@@ -271,11 +268,15 @@ impl BinarySvm {
             .zip(&data.weight)
             .map(|(&y, &w)| cfg.c * w * if y > 0.0 { wp } else { wn })
             .collect();
+        let mut capped = None;
         let decision = match cfg.solver {
             Solver::Kernel => {
                 let kernel = cfg.kernel();
                 let p = smo::Problem { dim: data.dim, x: &data.x, y: &data.y, c: &c };
                 let s = smo::solve(&p, kernel, cfg.tolerance, cfg.cache_mb, cfg.max_iter);
+                if !s.converged {
+                    capped = Some(format!("smo: {} iterations (max_iter)", s.iterations));
+                }
                 let mut sv = Vec::new();
                 let mut coef = Vec::new();
                 for (i, &a) in s.alpha.iter().enumerate() {
@@ -306,6 +307,9 @@ impl BinarySvm {
                     (cfg.max_iter / 10).clamp(1, 100_000),
                     seed,
                 );
+                if !s.converged {
+                    capped = Some(format!("dcd: {} epochs (max_iter / 10)", s.epochs));
+                }
                 Decision::Linear { w: s.w, b: s.b }
             }
         };
@@ -314,7 +318,7 @@ impl BinarySvm {
                 (0..data.len()).map(|i| decision.value(&data.x[i * data.dim..(i + 1) * data.dim])).collect();
             platt::fit(&f, &data.y, &data.weight)
         });
-        BinarySvm { decision, platt }
+        BinarySvm { decision, platt, capped }
     }
 
     pub fn value(&self, x: &[f64]) -> f64 {
@@ -412,6 +416,17 @@ impl Model for SvmModel {
     fn as_any(&self) -> &dyn std::any::Any {
         self
     }
+    fn unconverged(&self) -> Vec<String> {
+        let one = self.machines.len() == 1;
+        self.machines
+            .iter()
+            .enumerate()
+            .filter_map(|(k, m)| {
+                let c = m.capped.as_ref()?;
+                Some(if one { c.clone() } else { format!("{c}, class {k} vs rest") })
+            })
+            .collect()
+    }
 }
 
 /// The SVM learner: binary for 2 classes, one-vs-all otherwise.
@@ -466,6 +481,9 @@ impl SvmLearner {
 impl Learner for SvmLearner {
     fn describe(&self) -> String {
         self.config.describe()
+    }
+    fn validate(&self) -> Result<(), LearnError> {
+        self.config.validate()
     }
     fn fit(&self, data: &Dataset, seed: u64) -> Result<Box<dyn Model>, LearnError> {
         Ok(Box::new(self.fit_svm(data, seed)?))

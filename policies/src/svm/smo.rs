@@ -83,6 +83,8 @@ pub struct Solution {
     /// Gradient of the dual objective `Qa − e` at the solution.
     pub gradient: Vec<f64>,
     pub iterations: usize,
+    /// The stopping rule was met (else: `max_iter` ran out).
+    pub converged: bool,
     /// Dual objective `½ aᵀQa − eᵀa`.
     pub objective: f64,
 }
@@ -248,7 +250,7 @@ pub fn solve(p: &Problem, kernel: Kernel, eps: f64, cache_mb: usize, max_iter: u
         0.0
     };
     let objective = alpha.iter().zip(&g).map(|(a, gi)| a * (gi - 1.0)).sum::<f64>() / 2.0;
-    Solution { alpha, rho, gradient: g, iterations: iter, objective }
+    Solution { alpha, rho, gradient: g, iterations: iter, converged: iter < max_iter, objective }
 }
 
 /// The maximal KKT violation `m(a) − M(a)` of a dual point, with the gradient
