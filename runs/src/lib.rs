@@ -300,14 +300,14 @@ fn load_clutter(config: &Option<PathBuf>) -> Result<clutter::ClutterRunConfig, U
 /// The config of a `table` run, on either env.
 enum TableJob {
     Mine(RunConfig),
-    Clutter(clutter::ClutterRunConfig),
+    Clutter(Box<clutter::ClutterRunConfig>),
 }
 
 impl TableJob {
     fn load(env: EnvKind, config: &Option<PathBuf>) -> Result<TableJob, UsageError> {
         Ok(match env {
             EnvKind::Minesweeper => TableJob::Mine(load(config)?),
-            EnvKind::Clutter => TableJob::Clutter(load_clutter(config)?),
+            EnvKind::Clutter => TableJob::Clutter(Box::new(load_clutter(config)?)),
         })
     }
 
