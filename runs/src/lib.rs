@@ -298,16 +298,17 @@ fn load_clutter(config: &Option<PathBuf>) -> Result<clutter::ClutterRunConfig, U
 }
 
 /// The config of a `table` run, on either env.
+#[allow(clippy::large_enum_variant)] // one value per process
 enum TableJob {
     Mine(RunConfig),
-    Clutter(Box<clutter::ClutterRunConfig>),
+    Clutter(clutter::ClutterRunConfig),
 }
 
 impl TableJob {
     fn load(env: EnvKind, config: &Option<PathBuf>) -> Result<TableJob, UsageError> {
         Ok(match env {
             EnvKind::Minesweeper => TableJob::Mine(load(config)?),
-            EnvKind::Clutter => TableJob::Clutter(Box::new(load_clutter(config)?)),
+            EnvKind::Clutter => TableJob::Clutter(load_clutter(config)?),
         })
     }
 
