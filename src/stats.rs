@@ -1,5 +1,20 @@
-//! Means and 95% confidence intervals for the result tables.
+//! Means and 95% confidence intervals for the result tables, and the
+//! aggregate statistics of rliable (Agarwal, Schwarzer, Castro, Courville &
+//! Bellemare, *Deep Reinforcement Learning at the Edge of the Statistical
+//! Precipice*, NeurIPS 2021), written here:
+//!
+//! * scores are per run (a seed) and task (a config): [`Scores`];
+//! * [`iqm`]: the interquartile mean (25% trimmed mean, as scipy's
+//!   `trim_mean(x, 0.25)`), and [`mean`], over every run of every task;
+//! * [`stratified_bootstrap`]: percentile intervals from resampling the runs
+//!   of each task with replacement (rliable's `StratifiedBootstrap`,
+//!   default 50 000 repetitions, [`DEFAULT_REPS`]);
+//! * [`probability_of_improvement`]: P(X > Y), the Mann–Whitney U statistic
+//!   over `m x n` run pairs per task (ties count one half), averaged over
+//!   tasks, with [`poi_interval`] resampling X's and Y's runs independently.
 
+use rand::rngs::StdRng;
+use rand::{RngExt, SeedableRng};
 use serde::{Deserialize, Serialize};
 
 /// A mean with its 95% confidence half-width.
@@ -58,9 +73,201 @@ pub fn wilson(k: usize, n: usize) -> (f64, f64) {
     ((centre - half).max(0.0), (centre + half).min(1.0))
 }
 
+/// rliable's default number of bootstrap repetitions.
+pub const DEFAULT_REPS: usize = 50_000;
+
+/// Scores of one method: `scores[t]` holds one score per run (seed) of task
+/// `t` (a config); tasks may have different numbers of runs.
+pub type Scores = [Vec<f64>];
+
+/// The 25% trimmed mean of `xs`: sorted, `floor(n / 4)` values cut from each
+/// end, the rest averaged (scipy's `trim_mean(xs, 0.25)`). NaN when empty.
+pub fn trimmed_iqm(xs: &[f64]) -> f64 {
+    let mut v = xs.to_vec();
+    v.sort_by(f64::total_cmp);
+    let cut = v.len() / 4;
+    let mid = &v[cut..v.len() - cut];
+    if mid.is_empty() {
+        return f64::NAN;
+    }
+    mid.iter().sum::<f64>() / mid.len() as f64
+}
+
+/// Interquartile mean over every run of every task.
+pub fn iqm(s: &Scores) -> f64 {
+    trimmed_iqm(&s.concat())
+}
+
+/// Mean over every run of every task.
+pub fn mean(s: &Scores) -> f64 {
+    let all = s.concat();
+    all.iter().sum::<f64>() / all.len() as f64
+}
+
+/// P(X > Y) on one task: the share of run pairs where X's score is larger,
+/// ties counting one half.
+fn poi_task(x: &[f64], y: &[f64]) -> f64 {
+    let mut u = 0.0;
+    for a in x {
+        for b in y {
+            u += if a > b {
+                1.0
+            } else if a == b {
+                0.5
+            } else {
+                0.0
+            };
+        }
+    }
+    u / (x.len() * y.len()) as f64
+}
+
+/// Probability of improvement P(X > Y), averaged over tasks (the two methods
+/// must have the same tasks, in the same order).
+pub fn probability_of_improvement(x: &Scores, y: &Scores) -> f64 {
+    assert_eq!(x.len(), y.len(), "the same tasks");
+    x.iter().zip(y).map(|(a, b)| poi_task(a, b)).sum::<f64>() / x.len() as f64
+}
+
+/// A point estimate and its percentile interval.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Interval {
+    pub point: f64,
+    pub low: f64,
+    pub high: f64,
+}
+
+/// The `q`-quantile of sorted `v`, linearly interpolated (numpy's default).
+fn quantile(v: &[f64], q: f64) -> f64 {
+    let h = q * (v.len() - 1) as f64;
+    let (i, f) = (h.floor() as usize, h - h.floor());
+    if i + 1 < v.len() {
+        v[i] + f * (v[i + 1] - v[i])
+    } else {
+        v[i]
+    }
+}
+
+fn percentile_interval(point: f64, mut est: Vec<f64>, confidence: f64) -> Interval {
+    est.sort_by(f64::total_cmp);
+    let a = (1.0 - confidence) / 2.0;
+    Interval { point, low: quantile(&est, a), high: quantile(&est, 1.0 - a) }
+}
+
+/// Resample the runs of each task with replacement.
+fn resample(s: &Scores, rng: &mut StdRng, out: &mut [Vec<f64>]) {
+    for (task, o) in s.iter().zip(out.iter_mut()) {
+        o.clear();
+        o.extend((0..task.len()).map(|_| task[rng.random_range(0..task.len())]));
+    }
+}
+
+/// `stat` of `s` with its `confidence` percentile interval from `reps`
+/// stratified bootstrap resamples (runs resampled within each task), seeded.
+pub fn stratified_bootstrap(
+    s: &Scores,
+    stat: impl Fn(&Scores) -> f64,
+    reps: usize,
+    confidence: f64,
+    seed: u64,
+) -> Interval {
+    let mut rng = StdRng::seed_from_u64(seed);
+    let mut buf: Vec<Vec<f64>> = s.iter().map(|t| Vec::with_capacity(t.len())).collect();
+    let est = (0..reps.max(1))
+        .map(|_| {
+            resample(s, &mut rng, &mut buf);
+            stat(&buf)
+        })
+        .collect();
+    percentile_interval(stat(s), est, confidence)
+}
+
+/// P(X > Y) with its percentile interval, X's and Y's runs resampled
+/// independently within each task (rliable's `StratifiedIndependentBootstrap`).
+pub fn poi_interval(x: &Scores, y: &Scores, reps: usize, confidence: f64, seed: u64) -> Interval {
+    let mut rng = StdRng::seed_from_u64(seed);
+    let mut bx: Vec<Vec<f64>> = x.iter().map(|t| Vec::with_capacity(t.len())).collect();
+    let mut by: Vec<Vec<f64>> = y.iter().map(|t| Vec::with_capacity(t.len())).collect();
+    let est = (0..reps.max(1))
+        .map(|_| {
+            resample(x, &mut rng, &mut bx);
+            resample(y, &mut rng, &mut by);
+            probability_of_improvement(&bx, &by)
+        })
+        .collect();
+    percentile_interval(probability_of_improvement(x, y), est, confidence)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn iqm_and_mean_by_hand() {
+        // n = 8: two cut from each end, mean of 3, 4, 5, 6.
+        assert_eq!(trimmed_iqm(&[8.0, 1.0, 7.0, 2.0, 6.0, 3.0, 5.0, 4.0]), 4.5);
+        // n = 10: floor(2.5) = 2 cut, mean of 3..=8.
+        assert_eq!(trimmed_iqm(&(1..=10).map(f64::from).collect::<Vec<_>>()), 5.5);
+        // An outlier does not move it: mean of 2 and 3.
+        assert_eq!(trimmed_iqm(&[1.0, 2.0, 3.0, 100.0]), 2.5);
+        assert_eq!(trimmed_iqm(&[7.0]), 7.0);
+        assert_eq!(trimmed_iqm(&[1.0, 3.0]), 2.0);
+        assert!(trimmed_iqm(&[]).is_nan());
+        // Over tasks: every run of every task together.
+        let s = vec![vec![1.0, 2.0, 3.0, 4.0], vec![5.0, 6.0, 7.0, 8.0]];
+        assert_eq!((iqm(&s), mean(&s)), (4.5, 4.5));
+    }
+
+    #[test]
+    fn probability_of_improvement_by_hand() {
+        // 9 pairs: 1 < 2 three times (0), 2 = 2 three times (1.5), 3 > 2 three times (3).
+        assert_eq!(probability_of_improvement(&[vec![1.0, 2.0, 3.0]], &[vec![2.0, 2.0, 2.0]]), 0.5);
+        assert_eq!(probability_of_improvement(&[vec![3.0, 4.0]], &[vec![1.0, 2.0]]), 1.0);
+        // Identical scores: one half.
+        assert_eq!(probability_of_improvement(&[vec![0.9, 0.9]], &[vec![0.9, 0.9]]), 0.5);
+        // Averaged over tasks. Task 0: 3 > 1, so 1. Task 1, x = [1, 2] against
+        // y = [2, 3]: only the tie 2 = 2 counts, 0.5 of 4 pairs = 0.125.
+        let x = vec![vec![3.0], vec![1.0, 2.0]];
+        let y = vec![vec![1.0], vec![2.0, 3.0]];
+        assert_eq!(probability_of_improvement(&x, &y), (1.0 + 0.125) / 2.0);
+        assert_eq!(probability_of_improvement(&y, &x), (0.0 + 0.875) / 2.0, "P(Y > X) = 1 - P(X > Y)");
+    }
+
+    #[test]
+    fn bootstrap_is_seeded_and_exact_on_constants() {
+        let s = vec![vec![0.8, 0.9, 1.0, 0.7, 0.85]];
+        let a = stratified_bootstrap(&s, iqm, 2000, 0.95, 3);
+        assert_eq!(a, stratified_bootstrap(&s, iqm, 2000, 0.95, 3));
+        assert!(a.low <= a.point && a.point <= a.high && a.low >= 0.7 && a.high <= 1.0, "{a:?}");
+        let c = stratified_bootstrap(&[vec![0.5; 6], vec![0.5; 3]], mean, 500, 0.95, 1);
+        assert_eq!((c.point, c.low, c.high), (0.5, 0.5, 0.5));
+        // Strata stay apart: task 0 always 0, task 1 always 1, each with 2 runs, so every resample's mean is 0.5.
+        let c = stratified_bootstrap(&[vec![0.0, 0.0], vec![1.0, 1.0]], mean, 500, 0.95, 1);
+        assert_eq!((c.low, c.high), (0.5, 0.5));
+        let p = poi_interval(&[vec![3.0, 4.0]], &[vec![1.0, 2.0]], 500, 0.95, 2);
+        assert_eq!((p.point, p.low, p.high), (1.0, 1.0, 1.0));
+        // numpy: np.percentile([1, 2, 3, 4], [2.5, 97.5]) = [1.075, 3.925].
+        let v = [1.0, 2.0, 3.0, 4.0];
+        assert!((quantile(&v, 0.025) - 1.075).abs() < 1e-12 && (quantile(&v, 0.975) - 3.925).abs() < 1e-12);
+    }
+
+    #[test]
+    fn bootstrap_interval_covers_the_true_mean_about_95_percent_of_the_time() {
+        // 300 samples of 40 draws from U(0, 1) (true mean 0.5). The percentile
+        // interval's coverage is 95% up to O(1/n); with 300 trials the
+        // binomial sd is 1.3 points, so [0.89, 0.99] is a margin of 4 sd.
+        let mut rng = StdRng::seed_from_u64(11);
+        let trials = 300;
+        let covered = (0..trials)
+            .filter(|&t| {
+                let xs: Vec<f64> = (0..40).map(|_| rng.random::<f64>()).collect();
+                let ci = stratified_bootstrap(&[xs], mean, 2000, 0.95, t);
+                ci.low <= 0.5 && 0.5 <= ci.high
+            })
+            .count();
+        let rate = covered as f64 / trials as f64;
+        assert!((0.89..=0.99).contains(&rate), "coverage {rate}");
+    }
 
     #[test]
     fn known_values() {

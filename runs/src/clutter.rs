@@ -110,7 +110,11 @@ impl ClutterRunConfig {
     }
 
     /// Parse, reading `objects_file` relative to `dir`.
-    fn parse_in(text: &str, origin: &str, dir: &std::path::Path) -> Result<ClutterRunConfig, ConfigError> {
+    pub fn parse_in(
+        text: &str,
+        origin: &str,
+        dir: &std::path::Path,
+    ) -> Result<ClutterRunConfig, ConfigError> {
         let mut cfg: ClutterRunConfig = from_toml(text, origin)?;
         if let Some(f) = &cfg.objects_file {
             let p = dir.join(f);

@@ -26,6 +26,8 @@ pub mod plot;
 pub mod progress;
 pub mod render;
 pub mod render_clutter;
+pub mod report;
+pub mod sweep;
 pub mod table;
 
 use clap::{Parser, Subcommand};
@@ -123,6 +125,63 @@ enum Cmd {
         /// Fail every run after this round, as if its next round had failed (for testing).
         #[arg(long, hide = true)]
         fail_after: Option<usize>,
+    },
+    /// Run a sweep: a base config (table or dagger, either env) x base seeds
+    /// x a grid of overrides, one job folder each, in parallel; resumable.
+    ///
+    /// A spec (TOML):
+    ///
+    ///   name = "table-seeds"
+    ///   command = "table"                    # or "dagger"
+    ///   env = "minesweeper"                  # table only; or "clutter"
+    ///   config = "../configs/default.toml"   # relative to the spec; default: embedded
+    ///   seeds = "1..20"                      # inclusive range, or a list [1, 5, 9]
+    ///   [grid]                               # optional: every combination is a task
+    ///   "board.rows" = [10, 20]
+    ///   "svm.gamma" = [0.5, 2.0]
+    ///   [slurm]                              # optional, for --slurm
+    ///   cpus = 2
+    ///   time = "00:30:00"
+    ///   [report]
+    ///   reps = 50000                         # bootstrap repetitions
+    ///
+    /// Job j is task j / S on seed j % S (S seeds) and goes to DIR/jobs/tTTT-sSEED/.
+    /// A finished job is never run again: run the same command to continue a
+    /// killed sweep. --shard I --shards N runs the jobs with j % N == I (for
+    /// several processes or machines). Then `hypodagger report DIR`.
+    Sweep {
+        /// The sweep spec (TOML).
+        spec: PathBuf,
+        /// Sweep folder; default: runs/out/sweeps/<spec name>/.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Jobs in parallel; default: the number of cores. Results do not depend on it.
+        #[arg(long)]
+        workers: Option<usize>,
+        /// Run only shard I of --shards N (jobs j with j % N == I).
+        #[arg(long, requires = "shards")]
+        shard: Option<usize>,
+        #[arg(long, requires = "shard")]
+        shards: Option<usize>,
+        /// Write DIR/sweep.sbatch, a Slurm job array whose task I runs
+        /// `hypodagger sweep SPEC --out DIR --shard I --shards N`; submit it
+        /// when sbatch is on PATH, else print the command.
+        #[arg(long, conflicts_with = "shard")]
+        slurm: bool,
+        /// Only validate the spec and every job's config, and list the jobs.
+        #[arg(long)]
+        check: bool,
+    },
+    /// Aggregate a finished sweep into DIR/report.md, report.json and
+    /// report.svg/png: IQM and mean with stratified-bootstrap intervals over
+    /// seeds, probabilities of improvement, IQM learning curves (rliable's
+    /// statistics). Reads the job folders only, so shards and reruns merge.
+    Report {
+        /// The sweep folder.
+        dir: PathBuf,
+        /// Bootstrap repetitions (default: the spec's, 50000).
+        #[arg(long)]
+        reps: Option<usize>,
     },
     /// Play one episode and write its trace as JSON lines.
     Episode {
@@ -286,6 +345,18 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
             );
             Ok(())
         }
+        Some(Cmd::Sweep { spec, out, workers, shard, shards, slurm, check }) => {
+            sweep_cmd(&spec, &out, workers, shard.zip(shards), slurm, check, progress)
+        }
+        Some(Cmd::Report { dir, reps }) => {
+            let o = report::run(&dir, reps)?;
+            println!(
+                "report of {} jobs: {}",
+                o.jobs,
+                o.files.iter().map(|f| format!("{}/{f}", dir.display())).collect::<Vec<_>>().join(", ")
+            );
+            Ok(())
+        }
         Some(Cmd::Bench { quick, no_table, no_dagger }) => bench::run(quick, !no_table, !no_dagger, progress),
     }
 }
@@ -430,5 +501,94 @@ fn dagger_cmd(
         write!(stdout, "{}", dagger::summary_text(&o))?;
         writeln!(stdout, "dagger: {:.1}s on {threads} threads", t0.elapsed().as_secs_f64())?;
     }
+    Ok(())
+}
+
+fn sweep_cmd(
+    spec: &Path,
+    out: &Option<PathBuf>,
+    workers: Option<usize>,
+    shard: Option<(usize, usize)>,
+    slurm: bool,
+    check: bool,
+    progress: Progress,
+) -> anyhow::Result<()> {
+    let sw = sweep::Sweep::load(spec)?;
+    if let Some((i, n)) = shard {
+        if n == 0 || i >= n {
+            return Err(UsageError(format!("--shard {i} --shards {n}: need 0 <= shard < shards")).into());
+        }
+    }
+    if workers == Some(0) {
+        return Err(UsageError("--workers 0: give at least 1".into()).into());
+    }
+    let dir = out.clone().unwrap_or_else(|| Path::new("runs/out/sweeps").join(&sw.spec.name));
+    sweep::check_sweep_dir(&dir, &sw)?;
+    if check {
+        println!(
+            "spec ok: {} x {} tasks x {} seeds = {} jobs; would write {}",
+            sw.spec.command,
+            sw.tasks,
+            sw.seeds.len(),
+            sw.jobs.len(),
+            dir.display()
+        );
+        return Ok(());
+    }
+    if slurm {
+        return slurm_submit(&sw, spec, &dir);
+    }
+    let workers = workers.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let t0 = std::time::Instant::now();
+    let o = sweep::run(&sw, &sweep::SweepOptions { out: dir.clone(), workers, shard }, &progress)?;
+    println!(
+        "sweep {}: ran {} jobs, {} already finished ({} of {} jobs in this {}), {:.1}s on {workers} workers; \
+         next: hypodagger report {}",
+        sw.spec.name,
+        o.ran,
+        o.skipped,
+        o.mine,
+        o.total,
+        if shard.is_some() { "shard" } else { "sweep" },
+        t0.elapsed().as_secs_f64(),
+        dir.display()
+    );
+    Ok(())
+}
+
+/// Write the sbatch script of a sweep and submit it if sbatch is on PATH.
+fn slurm_submit(sw: &sweep::Sweep, spec: &Path, dir: &Path) -> anyhow::Result<()> {
+    let abs = |p: &Path| std::path::absolute(p).map_err(|e| UsageError(format!("{}: {e}", p.display())));
+    let (spec_abs, dir_abs) = (abs(spec)?, abs(dir)?);
+    let exe = std::env::current_exe()?;
+    let shards = sw.spec.slurm.tasks.unwrap_or(sw.jobs.len()).min(sw.jobs.len()).max(1);
+    let script = sweep::sbatch_script(sw, &spec_abs, &dir_abs, &exe, shards);
+    // The folder records the sweep before any array task starts.
+    hypodagger::io::write_atomic(&dir.join("sweep.toml"), sw.spec_text.as_bytes())?;
+    hypodagger::io::write_atomic(&dir.join("jobs.json"), sw.jobs_json().as_bytes())?;
+    std::fs::create_dir_all(dir.join("slurm"))?;
+    let path = dir.join("sweep.sbatch");
+    hypodagger::io::write_atomic(&path, script.as_bytes())?;
+    let has_sbatch = std::env::var_os("PATH")
+        .is_some_and(|p| std::env::split_paths(&p).any(|d| d.join("sbatch").is_file()));
+    if !has_sbatch {
+        println!(
+            "wrote {} ({} array tasks); submit it with: sbatch {}",
+            path.display(),
+            shards,
+            path.display()
+        );
+        return Ok(());
+    }
+    let o = std::process::Command::new("sbatch").arg("--parsable").arg(&path).output()?;
+    if !o.status.success() {
+        anyhow::bail!("sbatch {}: {}", path.display(), String::from_utf8_lossy(&o.stderr).trim());
+    }
+    let id = String::from_utf8_lossy(&o.stdout).trim().to_string();
+    println!(
+        "submitted job array {id} ({shards} tasks) from {}; when it is done: hypodagger report {}",
+        path.display(),
+        dir.display()
+    );
     Ok(())
 }

@@ -1,0 +1,536 @@
+//! `hypodagger report DIR`: the statistics of a sweep, read from its job
+//! folders alone (never from a process's memory), so a local run, a killed
+//! and resumed one and a Slurm array give the same bytes.
+//!
+//! Seeds are the runs and tasks (grid points) the tasks of rliable's
+//! statistics ([`hypodagger::stats`]): interquartile mean and mean with
+//! stratified-bootstrap percentile intervals, and probabilities of
+//! improvement. Writes `report.md`, `report.json` and, where there is a curve
+//! to draw, `report.svg` and `report.png`.
+//!
+//! * **table sweeps**: per agent, the success rate (IQM and mean over jobs),
+//!   the mean actions of successful trials, failures by reason, and P(X > Y)
+//!   on success for every pair of learned and heuristic agents;
+//! * **dagger sweeps**: per learner, DAgger and BC at equal expert labels —
+//!   the final round's success, the area under success-versus-labels (the
+//!   mean success over the label range, trapezoids), the selected round's
+//!   success with its own label count — P(DAgger > BC) on the final round
+//!   and on the area, and IQM learning curves with their bands.
+
+use crate::plot::{self, Figure, Panel, Series};
+use crate::sweep::{finished, JobInfo, ReportSpec};
+use crate::UsageError;
+use hypodagger::io::write_atomic;
+use hypodagger::seed::derive;
+use hypodagger::stats::{self, Interval};
+use serde::{Deserialize, Serialize};
+use serde_json::{json, Value};
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::path::Path;
+
+/// What `jobs.json` holds.
+#[derive(Deserialize)]
+struct JobsFile {
+    name: String,
+    command: String,
+    env: String,
+    seeds: Vec<u64>,
+    tasks: usize,
+    jobs: Vec<JobInfo>,
+    report: ReportSpec,
+}
+
+/// An IQM and a mean, each with its interval.
+#[derive(Clone, Debug, Serialize)]
+pub struct Aggregate {
+    pub iqm: Interval,
+    pub mean: Interval,
+}
+
+fn aggregate(s: &[Vec<f64>], r: &ReportSpec, seed: u64) -> Aggregate {
+    Aggregate {
+        iqm: stats::stratified_bootstrap(s, stats::iqm, r.reps, r.confidence, derive(seed, "iqm", 0)),
+        mean: stats::stratified_bootstrap(s, stats::mean, r.reps, r.confidence, derive(seed, "mean", 0)),
+    }
+}
+
+fn read_json(p: &Path) -> Result<Value, UsageError> {
+    let b = std::fs::read(p).map_err(|e| UsageError(format!("cannot read {}: {e}", p.display())))?;
+    serde_json::from_slice(&b).map_err(|e| UsageError(format!("{}: not valid JSON: {e}", p.display())))
+}
+
+fn fmt_i(i: &Interval) -> String {
+    format!("{:.3} ({:.3}–{:.3})", i.point, i.low, i.high)
+}
+
+/// What the report wrote.
+pub struct ReportOutcome {
+    pub files: Vec<String>,
+    pub jobs: usize,
+}
+
+/// Aggregate the sweep in `dir`; `reps` overrides the spec's repetitions.
+pub fn run(dir: &Path, reps: Option<usize>) -> anyhow::Result<ReportOutcome> {
+    let jf = dir.join("jobs.json");
+    if !jf.is_file() {
+        return Err(UsageError(format!("{}: no sweep here (no jobs.json)", dir.display())).into());
+    }
+    let mut jobs: JobsFile = serde_json::from_value(read_json(&jf)?)
+        .map_err(|e| UsageError(format!("{}: not a sweep's jobs.json: {e}", jf.display())))?;
+    if let Some(r) = reps {
+        hypodagger::check::count("--reps", r, 100, 10_000_000).map_err(UsageError)?;
+        jobs.report.reps = r;
+    }
+    let missing: Vec<usize> = jobs.jobs.iter().filter(|j| !finished(dir, j)).map(|j| j.index).collect();
+    if !missing.is_empty() {
+        return Err(UsageError(format!(
+            "{}: {} of {} jobs are not finished (e.g. job {}); run the sweep again (or its missing shards) to finish them",
+            dir.display(),
+            missing.len(),
+            jobs.jobs.len(),
+            missing[0]
+        ))
+        .into());
+    }
+    let (json, md, fig) = match jobs.command.as_str() {
+        "table" => table_report(dir, &jobs)?,
+        _ => dagger_report(dir, &jobs)?,
+    };
+    let mut files = vec!["report.md".to_string(), "report.json".to_string()];
+    write_atomic(&dir.join("report.json"), serde_json::to_string_pretty(&json)?.as_bytes())?;
+    write_atomic(&dir.join("report.md"), md.as_bytes())?;
+    if let Some(f) = fig {
+        write_atomic(&dir.join("report.svg"), plot::svg(&f).as_bytes())?;
+        plot::png(&f).save_png(&dir.join("report.png"))?;
+        files.extend(["report.svg".to_string(), "report.png".to_string()]);
+    }
+    Ok(ReportOutcome { files, jobs: jobs.jobs.len() })
+}
+
+/// Scores `[task][run]`.
+type RunScores = Vec<Vec<f64>>;
+
+/// `[task][seed]` from one value per job, in the jobs' order.
+fn by_task<T: Clone>(jobs: &JobsFile, values: impl IntoIterator<Item = T>) -> Vec<Vec<T>> {
+    let mut v: Vec<Vec<T>> = (0..jobs.tasks).map(|_| Vec::new()).collect();
+    for (j, x) in jobs.jobs.iter().zip(values) {
+        v[j.task].push(x);
+    }
+    v
+}
+
+fn header(jobs: &JobsFile) -> String {
+    let mut s = format!("# Sweep `{}`\n\n", jobs.name);
+    let _ = writeln!(
+        s,
+        "`hypodagger {}` ({}), {} task(s) x {} base seeds ({}) = {} jobs. Statistics over seeds (the runs) \
+         and tasks: interquartile mean (IQM) and mean with {:.0}% stratified-bootstrap percentile intervals \
+         ({} repetitions); P(X > Y) is the probability of improvement (ties count one half).\n",
+        jobs.command,
+        jobs.env,
+        jobs.tasks,
+        jobs.seeds.len(),
+        seed_list(&jobs.seeds),
+        jobs.jobs.len(),
+        jobs.report.confidence * 100.0,
+        jobs.report.reps
+    );
+    if jobs.tasks > 1 {
+        s.push_str("| task | overrides |\n|---|---|\n");
+        for t in 0..jobs.tasks {
+            let j = jobs.jobs.iter().find(|j| j.task == t).expect("every task has jobs");
+            let o: Vec<String> = j.overrides.iter().map(|(k, v)| format!("`{k} = {v}`")).collect();
+            let _ = writeln!(s, "| {t} | {} |", o.join(", "));
+        }
+        s.push('\n');
+    }
+    s
+}
+
+fn seed_list(s: &[u64]) -> String {
+    let contiguous = s.windows(2).all(|w| w[1] == w[0] + 1);
+    if contiguous && s.len() > 2 {
+        format!("{}..{}", s[0], s[s.len() - 1])
+    } else {
+        s.iter().map(|x| x.to_string()).collect::<Vec<_>>().join(", ")
+    }
+}
+
+// ---- table sweeps ---------------------------------------------------------
+
+type Report = (Value, String, Option<Figure>);
+
+fn table_report(dir: &Path, jobs: &JobsFile) -> Result<Report, UsageError> {
+    let tables: Vec<Value> = jobs
+        .jobs
+        .iter()
+        .map(|j| read_json(&dir.join(&j.dir).join("table.json")))
+        .collect::<Result<_, _>>()?;
+    let rows = |t: &Value| t["rows"].as_array().cloned().unwrap_or_default();
+    let agents: Vec<(String, String)> = rows(&tables[0])
+        .iter()
+        .map(|r| {
+            (r["agent"].as_str().unwrap_or("").to_string(), r["role"].as_str().unwrap_or("").to_string())
+        })
+        .collect();
+    let row_of = |t: &Value, a: &str| -> Result<Value, UsageError> {
+        rows(t)
+            .into_iter()
+            .find(|r| r["agent"] == a)
+            .ok_or_else(|| UsageError(format!("a job's table.json has no row {a:?}")))
+    };
+    let mut out = Vec::new();
+    let mut success: BTreeMap<String, RunScores> = BTreeMap::new();
+    let r = &jobs.report;
+    let mut md = header(jobs);
+    md.push_str("| agent | success IQM | success mean | mean actions (successes) | trials | failures |\n");
+    md.push_str("|---|---|---|---|---|---|\n");
+    for (ai, (a, role)) in agents.iter().enumerate() {
+        let mut rs = Vec::new();
+        for t in &tables {
+            rs.push(row_of(t, a)?);
+        }
+        let s = by_task(jobs, rs.iter().map(|row| row["success_rate"].as_f64().unwrap_or(f64::NAN)));
+        let acts: Vec<Vec<f64>> = by_task(jobs, rs.iter().map(|row| row["mean_actions"].as_f64()))
+            .into_iter()
+            .map(|t| t.into_iter().flatten().collect::<Vec<f64>>())
+            .collect();
+        let seed = derive(0x5eed, a, ai as u64);
+        let agg = aggregate(&s, r, seed);
+        let actions = if acts.iter().all(|t| !t.is_empty()) {
+            Some(stats::stratified_bootstrap(
+                &acts,
+                stats::mean,
+                r.reps,
+                r.confidence,
+                derive(seed, "actions", 0),
+            ))
+        } else {
+            None
+        };
+        let mut failures: BTreeMap<String, u64> = BTreeMap::new();
+        for row in &rs {
+            if let Some(m) = row["failures_by_reason"].as_object() {
+                for (why, n) in m {
+                    *failures.entry(why.clone()).or_insert(0) += n.as_u64().unwrap_or(0);
+                }
+            }
+        }
+        let trials: u64 = rs.iter().map(|row| row["trials"].as_u64().unwrap_or(0)).sum();
+        let fails = if failures.is_empty() {
+            "–".to_string()
+        } else {
+            failures.iter().map(|(k, v)| format!("{k} {v}")).collect::<Vec<_>>().join(", ")
+        };
+        let name = if role == "expert" { format!("*{a}* (expert)") } else { a.clone() };
+        let _ = writeln!(
+            md,
+            "| {name} | {} | {} | {} | {trials} | {fails} |",
+            fmt_i(&agg.iqm),
+            fmt_i(&agg.mean),
+            actions.as_ref().map_or("–".into(), |i| format!("{:.2} ({:.2}–{:.2})", i.point, i.low, i.high))
+        );
+        out.push(json!({
+            "agent": a, "role": role, "success": agg, "mean_actions": actions,
+            "trials": trials, "failures": failures,
+            "per_run_success": s,
+        }));
+        if role == "agent" {
+            success.insert(a.clone(), s);
+        }
+    }
+    let mut poi = Vec::new();
+    let names: Vec<&String> = agents.iter().filter(|(_, r)| r == "agent").map(|(a, _)| a).collect();
+    if names.len() > 1 {
+        md.push_str("\nP(row > column) on success rate, with its interval:\n\n| | ");
+        md.push_str(&names.iter().map(|n| n.as_str()).collect::<Vec<_>>().join(" | "));
+        md.push_str(" |\n|---|");
+        md.push_str(&"---|".repeat(names.len()));
+        md.push('\n');
+        for (xi, x) in names.iter().enumerate() {
+            let _ = write!(md, "| {x} |");
+            for (yi, y) in names.iter().enumerate() {
+                if xi == yi {
+                    md.push_str(" – |");
+                    continue;
+                }
+                let p = stats::poi_interval(
+                    &success[*x],
+                    &success[*y],
+                    r.reps,
+                    r.confidence,
+                    derive(0x901, x, yi as u64),
+                );
+                let _ = write!(md, " {} |", fmt_i(&p));
+                poi.push(json!({ "x": x, "y": y, "p": p }));
+            }
+            md.push('\n');
+        }
+    }
+    let fig = (jobs.tasks > 1).then(|| Figure {
+        title: format!("{}: success by task (IQM, {:.0}% CI over seeds)", jobs.name, r.confidence * 100.0),
+        columns: 1,
+        panels: vec![Panel {
+            title: "success rate by task".into(),
+            x_label: "task".into(),
+            y_label: "success rate".into(),
+            series: agents
+                .iter()
+                .enumerate()
+                .map(|(i, (a, _))| {
+                    let s = &out[i]["per_run_success"];
+                    let points = (0..jobs.tasks)
+                        .map(|t| {
+                            let runs: Vec<f64> = s[t]
+                                .as_array()
+                                .map_or(Vec::new(), |v| v.iter().filter_map(Value::as_f64).collect());
+                            let ci = stats::stratified_bootstrap(
+                                &[runs],
+                                stats::iqm,
+                                r.reps,
+                                r.confidence,
+                                derive(0x7a5c, a, t as u64),
+                            );
+                            (t as f64, ci.point, ci.low, ci.high)
+                        })
+                        .collect();
+                    Series { name: a.clone(), color: plot::palette(i), dashed: false, points }
+                })
+                .collect(),
+        }],
+    });
+    let json = json!({
+        "name": jobs.name, "command": jobs.command, "env": jobs.env, "seeds": jobs.seeds,
+        "tasks": jobs.tasks, "jobs": jobs.jobs.len(), "reps": r.reps, "confidence": r.confidence,
+        "agents": out, "probability_of_improvement": poi,
+    });
+    Ok((json, md, fig))
+}
+
+// ---- dagger sweeps --------------------------------------------------------
+
+/// One run's curve, read from curve.json.
+struct Curve {
+    /// (labels_total, success_rate) per round.
+    points: Vec<(f64, f64)>,
+    selected: usize,
+}
+
+impl Curve {
+    fn final_success(&self) -> f64 {
+        self.points.last().map_or(f64::NAN, |p| p.1)
+    }
+    /// Mean success over the label range (trapezoids); a one-round curve: its success.
+    fn auc(&self) -> f64 {
+        let p = &self.points;
+        if p.len() < 2 || p[p.len() - 1].0 <= p[0].0 {
+            return self.final_success();
+        }
+        let area: f64 = p.windows(2).map(|w| (w[1].0 - w[0].0) * (w[0].1 + w[1].1) / 2.0).sum();
+        area / (p[p.len() - 1].0 - p[0].0)
+    }
+}
+
+fn dagger_report(dir: &Path, jobs: &JobsFile) -> Result<Report, UsageError> {
+    // curves[learner][method][job]
+    let mut curves: BTreeMap<(usize, String), BTreeMap<String, Vec<Curve>>> = BTreeMap::new();
+    let mut order: Vec<String> = Vec::new();
+    for j in &jobs.jobs {
+        let v = read_json(&dir.join(&j.dir).join("curve.json"))?;
+        for run in v["runs"].as_array().cloned().unwrap_or_default() {
+            let learner = run["learner"].as_str().unwrap_or("").to_string();
+            if !order.contains(&learner) {
+                order.push(learner.clone());
+            }
+            let li = order.iter().position(|l| *l == learner).expect("just added");
+            let method = run["method"].as_str().unwrap_or("").to_string();
+            let points = run["curve"]
+                .as_array()
+                .map(|c| {
+                    c.iter()
+                        .map(|m| {
+                            (
+                                m["labels_total"].as_f64().unwrap_or(f64::NAN),
+                                m["eval"]["success_rate"].as_f64().unwrap_or(f64::NAN),
+                            )
+                        })
+                        .collect()
+                })
+                .unwrap_or_default();
+            let selected = run["selected_round"].as_u64().unwrap_or(0) as usize;
+            curves
+                .entry((li, learner))
+                .or_default()
+                .entry(method)
+                .or_default()
+                .push(Curve { points, selected });
+        }
+    }
+    let r = &jobs.report;
+    let n_jobs = jobs.jobs.len();
+    let mut md = header(jobs);
+    md.push_str(
+        "Each DAgger run is paired with behaviour cloning on the same seed, trained on exactly as many expert \
+         labels as DAgger had asked for by each round. *final*: the last round's success on the test \
+         protocol; *area*: the mean success over the label range (area under success versus labels, divided \
+         by its width); *selected*: the round picked on the validation protocol, with its own label count.\n\n",
+    );
+    md.push_str("| learner | method | final IQM | final mean | area IQM | selected mean (labels) |\n");
+    md.push_str("|---|---|---|---|---|---|\n");
+    let mut learners = Vec::new();
+    let mut entries = Vec::new();
+    let mut series = (Vec::new(), Vec::new());
+    for ((li, learner), methods) in &curves {
+        let mut entry = json!({ "learner": learner });
+        let mut scores: BTreeMap<String, (RunScores, RunScores)> = BTreeMap::new();
+        let mut methods: Vec<(&String, &Vec<Curve>)> = methods.iter().collect();
+        methods.sort_by_key(|(m, _)| *m != "dagger");
+        for (method, cs) in methods {
+            if cs.len() != n_jobs {
+                return Err(UsageError(format!(
+                    "{learner} {method}: {} runs for {n_jobs} jobs; is every job a one-seed run?",
+                    cs.len()
+                )));
+            }
+            let fin = by_task(jobs, cs.iter().map(Curve::final_success));
+            let auc = by_task(jobs, cs.iter().map(Curve::auc));
+            let sel = by_task(jobs, cs.iter().map(|c| c.points.get(c.selected).map_or(f64::NAN, |p| p.1)));
+            let sel_labels: Vec<f64> =
+                cs.iter().map(|c| c.points.get(c.selected).map_or(f64::NAN, |p| p.0)).collect();
+            let seed = derive(0xda66, learner, method.len() as u64);
+            let fa = aggregate(&fin, r, derive(seed, "final", 0));
+            let aa = aggregate(&auc, r, derive(seed, "auc", 0));
+            let sa = stats::stratified_bootstrap(
+                &sel,
+                stats::mean,
+                r.reps,
+                r.confidence,
+                derive(seed, "selected", 0),
+            );
+            let mean_labels = sel_labels.iter().sum::<f64>() / sel_labels.len() as f64;
+            let _ = writeln!(
+                md,
+                "| {learner} | {method} | {} | {} | {} | {} ({mean_labels:.0}) |",
+                fmt_i(&fa.iqm),
+                fmt_i(&fa.mean),
+                fmt_i(&aa.iqm),
+                fmt_i(&sa)
+            );
+            entry[method.as_str()] = json!({
+                "final": fa, "area": aa, "selected": sa, "selected_labels_mean": mean_labels,
+                "per_run_final": fin, "per_run_area": auc,
+            });
+            // IQM learning curves: per round, against the round and the mean labels.
+            let rounds = cs.iter().map(|c| c.points.len()).min().unwrap_or(0);
+            let (mut by_round, mut by_labels) = (Vec::new(), Vec::new());
+            for i in 0..rounds {
+                let s = by_task(jobs, cs.iter().map(|c| c.points[i].1));
+                let ci = stats::stratified_bootstrap(
+                    &s,
+                    stats::iqm,
+                    r.reps,
+                    r.confidence,
+                    derive(seed, "round", i as u64),
+                );
+                let labels = cs.iter().map(|c| c.points[i].0).sum::<f64>() / cs.len() as f64;
+                by_round.push((i as f64, ci.point, ci.low, ci.high));
+                by_labels.push((labels, ci.point, ci.low, ci.high));
+            }
+            let name =
+                format!("{learner} {}", if method == "dagger" { "DAgger" } else { "BC (same labels)" });
+            let dashed = method != "dagger";
+            series.0.push(Series { name: name.clone(), color: plot::palette(*li), dashed, points: by_round });
+            series.1.push(Series { name, color: plot::palette(*li), dashed, points: by_labels });
+            scores.insert(method.clone(), (fin, auc));
+        }
+        if let (Some(d), Some(b)) = (scores.get("dagger"), scores.get("bc")) {
+            let seed = derive(0x901, learner, 0);
+            let pf = stats::poi_interval(&d.0, &b.0, r.reps, r.confidence, derive(seed, "final", 0));
+            let pa = stats::poi_interval(&d.1, &b.1, r.reps, r.confidence, derive(seed, "area", 0));
+            // Paired: per seed, 1 if DAgger beat its own BC run, 1/2 on a tie, 0 else.
+            let wins = |x: &RunScores, y: &RunScores| -> RunScores {
+                x.iter()
+                    .zip(y)
+                    .map(|(a, b)| {
+                        a.iter()
+                            .zip(b)
+                            .map(|(p, q)| {
+                                if p > q {
+                                    1.0
+                                } else if p == q {
+                                    0.5
+                                } else {
+                                    0.0
+                                }
+                            })
+                            .collect()
+                    })
+                    .collect()
+            };
+            let wf = stats::stratified_bootstrap(
+                &wins(&d.0, &b.0),
+                stats::mean,
+                r.reps,
+                r.confidence,
+                derive(seed, "wins-final", 0),
+            );
+            let wa = stats::stratified_bootstrap(
+                &wins(&d.1, &b.1),
+                stats::mean,
+                r.reps,
+                r.confidence,
+                derive(seed, "wins-area", 0),
+            );
+            entry["p_dagger_beats_bc"] = json!({ "final": pf, "area": pa });
+            entry["paired_wins"] = json!({ "final": wf, "area": wa });
+            learners.push((learner.clone(), pf, pa, wf, wa));
+        }
+        entries.push(entry);
+    }
+    if !learners.is_empty() {
+        md.push_str(
+            "\nDAgger against BC at equal labels. P(DAgger > BC) is rliable's probability of improvement \
+             (every DAgger run against every BC run of a task); *wins* pairs each DAgger run with the BC run of \
+             its own seed (share of seeds where DAgger is better, ties one half):\n\n\
+             | learner | P(DAgger > BC), final | P(DAgger > BC), area | wins, final | wins, area |\n\
+             |---|---|---|---|---|\n",
+        );
+        for (l, pf, pa, wf, wa) in &learners {
+            let _ = writeln!(md, "| {l} | {} | {} | {} | {} |", fmt_i(pf), fmt_i(pa), fmt_i(wf), fmt_i(wa));
+        }
+        md.push_str(
+            "\nAn interval that contains 0.5 says no difference at this number of seeds; above 0.5, DAgger \
+             is better more often than not.\n",
+        );
+    }
+    let fig = Figure {
+        title: format!(
+            "{}: IQM success over {} seeds ({:.0}% CI)",
+            jobs.name,
+            jobs.seeds.len(),
+            r.confidence * 100.0
+        ),
+        columns: 2,
+        panels: vec![
+            Panel {
+                title: "success vs round".into(),
+                x_label: "round".into(),
+                y_label: "success rate".into(),
+                series: series.0,
+            },
+            Panel {
+                title: "success vs expert labels".into(),
+                x_label: "expert labels".into(),
+                y_label: "success rate".into(),
+                series: series.1,
+            },
+        ],
+    };
+    let json = json!({
+        "name": jobs.name, "command": jobs.command, "env": jobs.env, "seeds": jobs.seeds,
+        "tasks": jobs.tasks, "jobs": n_jobs, "reps": r.reps, "confidence": r.confidence,
+        "learners": entries,
+    });
+    Ok((json, md, Some(fig)))
+}

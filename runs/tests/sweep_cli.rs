@@ -1,0 +1,164 @@
+//! `sweep` and `report` through the binary: the report does not depend on
+//! the number of workers, on how the jobs were split into shards, or on a
+//! sweep being killed and continued; finished jobs never run twice; bad
+//! specs are refused before anything is written.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_hypodagger"))
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("hd-sweep-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn ok(o: &Output) {
+    assert_eq!(o.status.code(), Some(0), "stderr: {}", String::from_utf8_lossy(&o.stderr));
+}
+
+/// A table sweep: 2 tasks x 3 seeds of a small table.
+const TABLE_SPEC: &str = r#"
+name = "small-table"
+command = "table"
+config = "base.toml"
+seeds = "1..3"
+[grid]
+"demos.episodes" = [20, 40]
+[report]
+reps = 1000
+"#;
+
+const BASE: &str =
+    "name = \"b\"\n[protocol]\nposes = 3\nstarts = 2\n[table]\nagents = [\"MC\", \"HP\"]\nexperts = []\n";
+
+/// A DAgger sweep: one learner, 3 seeds, 3 rounds.
+const DAGGER_SPEC: &str = r#"
+name = "small-dagger"
+command = "dagger"
+seeds = [4, 5, 6]
+[grid]
+"dagger.rounds" = [3]
+"dagger.episodes_per_round" = [3]
+"protocol.poses" = [3]
+"protocol.starts" = [2]
+"validation.poses" = [2]
+"validation.starts" = [2]
+"heldout_episodes" = [5]
+"learners" = [[{ name = "MC-LR", decoder = "MC", model = { type = "logistic" } }]]
+[report]
+reps = 1000
+"#;
+
+fn sweep(dir: &Path, spec: &str, out: &str, extra: &[&str]) -> Output {
+    let s = dir.join("spec.toml");
+    std::fs::write(&s, spec).unwrap();
+    std::fs::write(dir.join("base.toml"), BASE).unwrap();
+    bin().args(["sweep", "--quiet"]).arg(&s).arg("--out").arg(dir.join(out)).args(extra).output().unwrap()
+}
+
+fn report(dir: &Path) -> Output {
+    bin().arg("report").arg(dir).output().unwrap()
+}
+
+fn read(p: &Path) -> Vec<u8> {
+    std::fs::read(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+}
+
+#[test]
+fn reports_do_not_depend_on_workers_shards_or_interruptions() {
+    for (name, spec) in [("table", TABLE_SPEC), ("dagger", DAGGER_SPEC)] {
+        let d = tmp(name);
+        ok(&sweep(&d, spec, "one", &["--workers", "1"]));
+        ok(&sweep(&d, spec, "two", &["--workers", "2"]));
+        // Three shards in three processes, the last one first.
+        for i in [2, 0, 1] {
+            ok(&sweep(&d, spec, "shards", &["--shard", &i.to_string(), "--shards", "3"]));
+        }
+        // A partial sweep has no report yet; the rest of it runs only the missing jobs.
+        ok(&sweep(&d, spec, "partial", &["--shard", "1", "--shards", "2"]));
+        let o = report(&d.join("partial"));
+        assert_eq!(o.status.code(), Some(2));
+        assert!(String::from_utf8_lossy(&o.stderr).contains("jobs are not finished"));
+        let o = sweep(&d, spec, "partial", &[]);
+        ok(&o);
+        let said = String::from_utf8_lossy(&o.stdout);
+        assert!(said.contains("already finished"), "{said}");
+        for out in ["one", "two", "shards", "partial"] {
+            ok(&report(&d.join(out)));
+        }
+        for f in ["report.md", "report.json", "jobs.json"] {
+            let one = read(&d.join("one").join(f));
+            for out in ["two", "shards", "partial"] {
+                assert_eq!(one, read(&d.join(out).join(f)), "{name} {f}: one worker vs {out}");
+            }
+        }
+        let md = String::from_utf8(read(&d.join("one/report.md"))).unwrap();
+        if name == "dagger" {
+            assert!(md.contains("P(DAgger > BC)") && md.contains("MC-LR"), "{md}");
+            assert!(d.join("one/report.png").is_file());
+        } else {
+            assert!(md.contains("| MC |") && md.contains("P(row > column)"), "{md}");
+        }
+        // A finished sweep runs nothing again.
+        let o = sweep(&d, spec, "one", &[]);
+        ok(&o);
+        assert!(String::from_utf8_lossy(&o.stdout).contains("ran 0 jobs"));
+        std::fs::remove_dir_all(d).unwrap();
+    }
+}
+
+#[test]
+fn bad_specs_are_refused_before_anything_is_written() {
+    let d = tmp("bad");
+    for (spec, needle) in [
+        (TABLE_SPEC.replace("\"1..3\"", "\"3..1\""), "the range is empty"),
+        (TABLE_SPEC.replace("[20, 40]", "[20, 0]"), "demos.episodes = 0"),
+        (TABLE_SPEC.replace("command = \"table\"", "command = \"plot\""), "command = \"plot\""),
+        (TABLE_SPEC.replace("config = \"base.toml\"", "config = \"missing.toml\""), "cannot read"),
+        (TABLE_SPEC.replace("reps = 1000", "reps = 0"), "report.reps = 0"),
+        (TABLE_SPEC.replace("[grid]", "bogus = 1\n[grid]"), "unknown field `bogus`"),
+    ] {
+        let o = sweep(&d, &spec, "out", &[]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{needle}: {err}");
+        assert!(err.contains(needle), "{needle}: {err}");
+        assert_eq!(err.lines().count(), 1, "{err}");
+        assert!(!d.join("out").exists(), "{needle}: wrote the sweep folder");
+    }
+    // Another sweep's folder is refused.
+    ok(&sweep(&d, TABLE_SPEC, "out", &["--shard", "0", "--shards", "6"]));
+    let o = sweep(&d, &TABLE_SPEC.replace("[20, 40]", "[20, 30]"), "out", &[]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("holds another sweep"));
+    std::fs::remove_dir_all(d).unwrap();
+}
+
+#[test]
+fn slurm_script_without_sbatch_on_path() {
+    let d = tmp("sbatch");
+    let s = d.join("spec.toml");
+    std::fs::write(&s, format!("{TABLE_SPEC}\n[slurm]\ntasks = 4\nmax_parallel = 2\ncpus = 2\n")).unwrap();
+    std::fs::write(d.join("base.toml"), BASE).unwrap();
+    let o = bin()
+        .args(["sweep", "--slurm"])
+        .arg(&s)
+        .arg("--out")
+        .arg(d.join("out"))
+        .env("PATH", "/nonexistent")
+        .output()
+        .unwrap();
+    ok(&o);
+    assert!(String::from_utf8_lossy(&o.stdout).contains("submit it with: sbatch"));
+    let script = String::from_utf8(read(&d.join("out/sweep.sbatch"))).unwrap();
+    for line in
+        ["#SBATCH --array=0-3%2", "#SBATCH --cpus-per-task=2", "--shard \"$SLURM_ARRAY_TASK_ID\" --shards 4"]
+    {
+        assert!(script.contains(line), "{line}: {script}");
+    }
+    std::fs::remove_dir_all(d).unwrap();
+}
