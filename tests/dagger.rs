@@ -1,5 +1,7 @@
 //! End to end: the default DAgger comparison (MC-SVM, B8-SVM, MC-MLP on 5
-//! seeds, each against behaviour cloning on the same number of labels).
+//! seeds, each against behaviour cloning on the same number of labels): the
+//! curve files are consistent, BC is matched on labels, the schedule is the
+//! configured one and the returned round is chosen on validation.
 
 use std::collections::BTreeMap;
 
@@ -16,7 +18,7 @@ fn f(r: &Row, k: &str) -> f64 {
 }
 
 #[test]
-fn default_comparison_dagger_beats_bc_for_mc_svm_and_the_curve_shows_it() {
+fn default_comparison_curves_are_consistent_matched_and_selected_on_validation() {
     // As the binary does: candle single-threaded, runs in parallel. (The only
     // test in this file, so nothing reads the environment concurrently.)
     std::env::set_var("RAYON_NUM_THREADS", "1");
@@ -62,11 +64,15 @@ fn default_comparison_dagger_beats_bc_for_mc_svm_and_the_curve_shows_it() {
                 assert_eq!(sel.len(), 1, "one selected round");
                 let best = run.iter().map(|r| f(r, "val_success_rate")).fold(f64::MIN, f64::max);
                 assert_eq!(f(sel[0], "val_success_rate"), best, "selected on validation");
+                let first = run.iter().find(|r| f(r, "val_success_rate") == best).unwrap();
+                assert_eq!(f(sel[0], "round"), f(first, "round"), "ties go to the earliest round");
             }
         }
     }
 
-    // The selected MC-SVM policies: DAgger at least as good as BC on the same labels.
+    // Whether DAgger beats BC is a question for many seeds (runs/sweeps/,
+    // `hypodagger report`), not for this one config; here: the summary is
+    // the mean of the selected rounds, and its labels are theirs.
     let mean_selected = |learner: &str, method: &str| -> f64 {
         let v: Vec<f64> = rs
             .iter()
@@ -75,14 +81,20 @@ fn default_comparison_dagger_beats_bc_for_mc_svm_and_the_curve_shows_it() {
             .collect();
         v.iter().sum::<f64>() / v.len() as f64
     };
-    let (d, b) = (mean_selected("MC-SVM", "dagger"), mean_selected("MC-SVM", "bc"));
-    assert!(d >= b, "MC-SVM: DAgger {d} < BC {b}");
+    let d = mean_selected("MC-SVM", "dagger");
     // curve.json holds the same summary.
     let json: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("curve.json")).unwrap()).unwrap();
     let s = json["summary"].as_array().unwrap();
     let mc = s.iter().find(|x| x["learner"] == "MC-SVM" && x["method"] == "dagger").unwrap();
     assert!((mc["success_rate"].as_f64().unwrap() - d).abs() < 1e-9);
+    let labels: Vec<f64> = rs
+        .iter()
+        .filter(|r| r["learner"] == "MC-SVM" && r["method"] == "dagger" && r["selected"] == "true")
+        .map(|r| f(r, "labels_total"))
+        .collect();
+    let mean_labels = labels.iter().sum::<f64>() / labels.len() as f64;
+    assert!((mc["labels_total"].as_f64().unwrap() - mean_labels).abs() < 1e-9, "the selected rounds' labels");
     for f in ["curve.svg", "curve.png", "timing.csv", "config.toml", "models/MC-MLP-seed1.safetensors"] {
         assert!(dir.join(f).is_file(), "{f}");
     }

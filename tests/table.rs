@@ -109,7 +109,7 @@ fn saved_models_load_and_decide_like_the_run() {
     assert_eq!((m.n_classes(), m.dim()), (8, 9));
     // Refit from the same config: the same model, bit for bit.
     let cfg = hypodagger_runs::config::RunConfig::default_config();
-    let demos = hypodagger_runs::mine::demonstrations(&cfg, |_| {});
+    let demos = hypodagger_runs::mine::demonstrations(&cfg, |_| {}).unwrap();
     let f = hypodagger_runs::mine::fit(&cfg, &demos, hypodagger_policies::DecoderKind::Mc).unwrap();
     assert_eq!(f.model, m);
 }

@@ -227,7 +227,7 @@ pub fn run(quick: bool, with_table: bool, with_dagger: bool, progress: Progress)
 
     let cfg = RunConfig::default_config();
     let t = Instant::now();
-    let demos = mine::demonstrations(&cfg, |_| {});
+    let demos = mine::demonstrations(&cfg, |_| {})?;
     println!(
         "\ndemonstrations ({} info-gain episodes, {} states): {:.3} s\n",
         demos.episodes,

@@ -144,7 +144,7 @@ impl Default for DaggerConfig {
             features: TemplateFeaturizer::default(),
             dagger: LoopConfig::default(),
             protocol: ProtocolConfig { poses: 10, starts: 10 },
-            validation: ProtocolConfig { poses: 10, starts: 5 },
+            validation: ProtocolConfig { poses: 20, starts: 10 },
             clutter: ClutterSection::default(),
             learners: vec![
                 entry("MC-SVM", "MC", svm()),
@@ -413,24 +413,33 @@ pub struct MineKit<'a>(pub &'a DaggerConfig);
 impl Kit for MineKit<'_> {
     type E = Minesweeper;
     type Space = MineActions;
+    /// The env with both protocols' (pose, start) pairs reserved, so every
+    /// roll-in and held-out episode is disjoint from them.
     fn make_env(&self) -> anyhow::Result<Minesweeper> {
-        Ok(Minesweeper::new(self.0.board.clone())?)
+        let mut env = Minesweeper::new(self.0.board.clone())?;
+        let (test, validation) = self.trials(&env);
+        env.reserve(test.iter().chain(&validation).map(|t| (t.pose_id, t.start)))?;
+        Ok(env)
     }
     fn make_expert(&self, _env: &Minesweeper, seed: u64) -> Box<dyn Expert<Minesweeper> + Send> {
         experts::by_name(&self.0.expert, seed).expect("validated expert")
     }
     fn protocols(&self, env: &mut Minesweeper) -> anyhow::Result<Protocols<Minesweeper>> {
+        let (test, validation) = self.trials(env);
+        Ok((Box::new(MineProtocol(test)), Box::new(MineProtocol(validation))))
+    }
+}
+
+impl MineKit<'_> {
+    /// The test trials, and the validation trials drawn disjoint from them.
+    pub fn trials(&self, env: &Minesweeper) -> (Vec<mine::TrialSpec>, Vec<mine::TrialSpec>) {
         let c = self.0;
-        Ok((
-            Box::new(MineProtocol(mine::trials(env, c.seed, c.protocol.poses, c.protocol.starts, "eval"))),
-            Box::new(MineProtocol(mine::trials(
-                env,
-                c.seed,
-                c.validation.poses,
-                c.validation.starts,
-                "validation",
-            ))),
-        ))
+        let test =
+            mine::trials(env, c.seed, c.protocol.poses, c.protocol.starts, "eval", &Default::default());
+        let taken = test.iter().map(|t| (t.pose_id, t.start)).collect();
+        let validation =
+            mine::trials(env, c.seed, c.validation.poses, c.validation.starts, "validation", &taken);
+        (test, validation)
     }
 }
 
@@ -873,6 +882,7 @@ pub struct Summary {
     pub success_rate: f64,
     pub success_ci95: f64,
     pub mean_actions: Option<f64>,
+    /// Mean expert labels of the selected rounds.
     pub labels_total: f64,
 }
 
@@ -895,11 +905,7 @@ pub fn summaries(runs: &[RunResult]) -> Vec<Summary> {
                 success_rate: sr.mean,
                 success_ci95: sr.half_width,
                 mean_actions: (!acts.is_empty()).then(|| acts.iter().sum::<f64>() / acts.len() as f64),
-                labels_total: rs
-                    .iter()
-                    .map(|r| r.curve.last().map_or(0, |m| m.labels_total) as f64)
-                    .sum::<f64>()
-                    / rs.len() as f64,
+                labels_total: sel.iter().map(|m| m.labels_total as f64).sum::<f64>() / sel.len() as f64,
             });
         }
     }
@@ -1144,13 +1150,13 @@ pub fn summary_text(o: &Outcome) -> String {
     let mut s = String::new();
     let _ = writeln!(
         s,
-        "{:<12} {:<7} {:>6} {:>22} {:>13} {:>8}",
-        "learner", "method", "seeds", "success (selected round)", "mean actions", "labels"
+        "{:<12} {:<7} {:>6} {:>22} {:>13} {:>18}",
+        "learner", "method", "seeds", "success (selected round)", "mean actions", "labels (selected)"
     );
     for x in &o.summaries {
         let _ = writeln!(
             s,
-            "{:<12} {:<7} {:>6} {:>15.3} ± {:<5.3} {:>13} {:>8.0}",
+            "{:<12} {:<7} {:>6} {:>15.3} ± {:<5.3} {:>13} {:>18.0}",
             x.learner,
             x.method.as_str(),
             x.seeds,

@@ -85,7 +85,7 @@ pub fn run(cfg: &RunConfig, out: &Path, fmt: Format, progress: Progress) -> anyh
         .into());
     }
     let bar = progress.bar(cfg.demos.episodes as u64, "demonstrations");
-    let demos = mine::demonstrations(cfg, |i| bar.set(i as u64));
+    let demos = mine::demonstrations(cfg, |i| bar.set(i as u64))?;
     bar.finish();
     for kind in [DecoderKind::Mc, DecoderKind::Be, DecoderKind::B8] {
         let p = kind_path(out, kind);

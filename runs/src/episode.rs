@@ -15,7 +15,7 @@ use std::path::Path;
 /// The trace of the episode drawn from `seed` with agent `agent`, as JSON lines.
 pub fn trace(cfg: &RunConfig, agent: &str, seed: u64) -> anyhow::Result<String> {
     let mut a = mine::agent_by_name(cfg, agent)?;
-    let mut env = mine::env(cfg);
+    let mut env = mine::env(cfg)?;
     let (pose_id, start) = env.draw(seed);
     let spec = TrialSpec { pose_index: 0, start_index: 0, pose_id, start };
     env.reset_to(pose_id, start).expect("drawn starts are safe");

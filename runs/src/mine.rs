@@ -15,9 +15,14 @@ use rand::{RngExt, SeedableRng};
 use serde::Serialize;
 use std::time::Instant;
 
-/// Build the env of a config.
-pub fn env(cfg: &RunConfig) -> Minesweeper {
-    Minesweeper::new(cfg.board.clone()).expect("configs are validated before use")
+/// Build the env of a config with the test protocol's (pose, start) pairs
+/// reserved ([`Minesweeper::reserve`]): demonstrations never start on a test
+/// trial. Fails (bad input) when the protocol would take over half the pairs.
+pub fn env(cfg: &RunConfig) -> Result<Minesweeper, hypodagger::EnvError> {
+    let mut env = Minesweeper::new(cfg.board.clone())?;
+    let test = protocol(cfg, &env);
+    env.reserve(test.iter().map(|t| (t.pose_id, t.start)))?;
+    Ok(env)
 }
 
 /// The decoder of a learned agent under `cfg`.
@@ -33,6 +38,8 @@ pub struct Demos {
     pub episodes: usize,
     pub states: usize,
     pub expert_successes: usize,
+    /// Distinct (pose, start) pairs of the demonstration episodes.
+    pub distinct_pairs: usize,
 }
 
 impl Demos {
@@ -48,17 +55,22 @@ impl Demos {
 /// Roll out the demonstrator for `cfg.demos.episodes` episodes (seeds from
 /// the `train` stream, disjoint from the protocol's) and label every state
 /// for every decoder.
-pub fn demonstrations(cfg: &RunConfig, mut progress: impl FnMut(usize)) -> Demos {
-    let mut env = env(cfg);
+pub fn demonstrations(
+    cfg: &RunConfig,
+    mut progress: impl FnMut(usize),
+) -> Result<Demos, hypodagger::EnvError> {
+    let mut env = env(cfg)?;
     let space = MineActions::new(cfg.features.clone());
     let decs = [DecoderKind::Mc, DecoderKind::Be, DecoderKind::B8].map(|k| decoder(cfg, k));
     let mut sets = decs.map(|d| d.dataset(&space));
     let mut expert = experts::by_name(&cfg.demos.expert, derive(cfg.seed, "demo-expert", 0))
         .expect("validated expert name");
     let (mut states, mut wins) = (0, 0);
+    let mut pairs = std::collections::HashSet::new();
     for i in 0..cfg.demos.episodes {
         let seed = derive(cfg.seed, "train", i as u64);
         env.reset(seed);
+        pairs.insert(env.draw(seed));
         expert.reset(seed);
         let mut rng = StdRng::seed_from_u64(derive(cfg.seed, "be-negatives", i as u64));
         let result = run_episode(
@@ -80,7 +92,15 @@ pub fn demonstrations(cfg: &RunConfig, mut progress: impl FnMut(usize)) -> Demos
         progress(i + 1);
     }
     let [mc, be, b8] = sets;
-    Demos { mc, be, b8, episodes: cfg.demos.episodes, states, expert_successes: wins }
+    Ok(Demos {
+        mc,
+        be,
+        b8,
+        episodes: cfg.demos.episodes,
+        states,
+        expert_successes: wins,
+        distinct_pairs: pairs.len(),
+    })
 }
 
 /// A fitted agent model and how long the fit took.
@@ -165,12 +185,20 @@ pub struct TrialSpec {
 /// distinct random safe start cells (fewer if the board has fewer), all drawn
 /// from the `eval` streams of the base seed.
 pub fn protocol(cfg: &RunConfig, env: &Minesweeper) -> Vec<TrialSpec> {
-    trials(env, cfg.seed, cfg.protocol.poses, cfg.protocol.starts, "eval")
+    trials(env, cfg.seed, cfg.protocol.poses, cfg.protocol.starts, "eval", &Default::default())
 }
 
 /// `poses` distinct random poses x `starts` distinct safe starts, from the
-/// streams `<stream>-poses` and `<stream>-starts` of `seed`.
-pub fn trials(env: &Minesweeper, seed: u64, poses: usize, starts: usize, stream: &str) -> Vec<TrialSpec> {
+/// streams `<stream>-poses` and `<stream>-starts` of `seed`, never a
+/// (pose, start) pair of `exclude`.
+pub fn trials(
+    env: &Minesweeper,
+    seed: u64,
+    poses: usize,
+    starts: usize,
+    stream: &str,
+    exclude: &std::collections::HashSet<(usize, Cell)>,
+) -> Vec<TrialSpec> {
     let table = env.table();
     let mut rng = StdRng::seed_from_u64(derive(seed, &format!("{stream}-poses"), 0));
     let mut chosen: Vec<usize> = Vec::new();
@@ -184,8 +212,10 @@ pub fn trials(env: &Minesweeper, seed: u64, poses: usize, starts: usize, stream:
     let mut out = Vec::new();
     for (pi, &pose_id) in chosen.iter().enumerate() {
         let fp = table.footprint(pose_id);
-        let safe: Vec<u32> =
-            (0..(table.rows() * table.cols()) as u32).filter(|i| fp.binary_search(i).is_err()).collect();
+        let cell = |i: u32| Cell::new(i as usize / table.cols(), i as usize % table.cols());
+        let safe: Vec<u32> = (0..(table.rows() * table.cols()) as u32)
+            .filter(|&i| fp.binary_search(&i).is_err() && !exclude.contains(&(pose_id, cell(i))))
+            .collect();
         let mut rng = StdRng::seed_from_u64(derive(seed, &format!("{stream}-starts"), pi as u64));
         let mut picked: Vec<u32> = Vec::new();
         while picked.len() < starts.min(safe.len()) {
@@ -195,7 +225,7 @@ pub fn trials(env: &Minesweeper, seed: u64, poses: usize, starts: usize, stream:
             }
         }
         for (si, &s) in picked.iter().enumerate() {
-            let start = Cell::new(s as usize / table.cols(), s as usize % table.cols());
+            let start = cell(s);
             out.push(TrialSpec { pose_index: pi, start_index: si, pose_id, start });
         }
     }
@@ -271,7 +301,7 @@ pub const ALL_AGENT_NAMES: [&str; 7] = ["MC", "BE", "B8", "HP", "info-gain", "or
 /// is a learned one. Unknown names are a [`crate::UsageError`].
 pub fn agent_by_name(cfg: &RunConfig, name: &str) -> anyhow::Result<Agent> {
     if let Some(kind) = DecoderKind::parse(name) {
-        let demos = demonstrations(cfg, |_| {});
+        let demos = demonstrations(cfg, |_| {})?;
         let f = fit(cfg, &demos, kind)?;
         return Ok(Agent::learned(cfg, kind, f.model));
     }

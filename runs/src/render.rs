@@ -161,7 +161,7 @@ pub fn svg(f: &Frame) -> String {
 /// Play one episode and draw every frame; returns the frames drawn.
 pub fn frames(cfg: &RunConfig, agent: &str, seed: u64) -> anyhow::Result<Vec<Frame>> {
     let mut a = mine::agent_by_name(cfg, agent)?;
-    let mut env = mine::env(cfg);
+    let mut env = mine::env(cfg)?;
     let (pose_id, start) = env.draw(seed);
     env.reset_to(pose_id, start).expect("drawn starts are safe");
     let mut maps = FeatureMaps::new(cfg.board.rows, cfg.board.cols);

@@ -115,19 +115,20 @@ pub struct TableResult {
 
 /// Train and evaluate everything the config asks for.
 pub fn run(cfg: &RunConfig, progress: &Progress) -> anyhow::Result<TableResult> {
-    let mut env = mine::env(cfg);
+    let mut env = mine::env(cfg)?;
     let learned: Vec<DecoderKind> = cfg.table.agents.iter().filter_map(|a| DecoderKind::parse(a)).collect();
     let mut fits = Vec::new();
     let mut models = Vec::new();
     let mut demo_info = serde_json::json!({ "expert": cfg.demos.expert, "episodes": 0 });
     if !learned.is_empty() {
         let bar = progress.bar(cfg.demos.episodes as u64, "demonstrations");
-        let demos = mine::demonstrations(cfg, |i| bar.set(i as u64));
+        let demos = mine::demonstrations(cfg, |i| bar.set(i as u64))?;
         bar.finish();
         demo_info = serde_json::json!({
             "expert": cfg.demos.expert,
             "episodes": demos.episodes,
             "expert_successes": demos.expert_successes,
+            "distinct_pairs": demos.distinct_pairs,
             "states": demos.states,
             "samples": { "MC": demos.mc.len(), "BE": demos.be.len(), "B8": demos.b8.len() },
         });
@@ -215,16 +216,21 @@ pub fn assemble(
     let n_poses = h.columns.len();
     let mut rows: Vec<Row> =
         agents.iter().map(|(name, role, set)| row(name, role, set, &trials, n_poses)).collect();
-    // Best per column among the agents (not the reference rows): lowest mean.
+    // Best per column among the agents (not the reference rows): fewest
+    // failures first, then the lowest mean actions of the successes.
     for p in 0..n_poses {
+        let key = |c: &PoseCell| c.mean_actions.map(|m| (c.failures, m));
         let best = rows
             .iter()
             .filter(|r| r.role == "agent")
-            .filter_map(|r| r.per_pose[p].mean_actions)
-            .fold(f64::INFINITY, f64::min);
+            .filter_map(|r| key(&r.per_pose[p]))
+            .min_by(|a, b| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)));
         for r in rows.iter_mut().filter(|r| r.role == "agent") {
             let c = &mut r.per_pose[p];
-            c.best = c.mean_actions.is_some_and(|m| (m - best).abs() < 1e-9);
+            c.best = match (key(c), best) {
+                (Some((f, m)), Some((bf, bm))) => f == bf && (m - bm).abs() < 1e-9,
+                _ => false,
+            };
         }
     }
     TableResult {
@@ -354,7 +360,7 @@ pub fn markdown(t: &TableResult) -> String {
     );
     let _ = writeln!(
         s,
-        "Each cell: mean actions over the successful trials of that {0}; `;k` = k failures. **Bold**: best agent per {0} (reference rows excluded).\n",
+        "Each cell: mean actions over the successful trials of that {0}; `;k` = k failures. **Bold**: best agent per {0} — fewest failures, then fewest actions (reference rows excluded).\n",
         t.column_name
     );
     let mut head = "| Agent |".to_string();

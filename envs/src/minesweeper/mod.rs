@@ -177,6 +177,10 @@ pub struct Minesweeper {
     actions: usize,
     outcome: Option<Outcome>,
     last: Option<Opened>,
+    /// (pose, start) pairs [`Minesweeper::draw`] never returns: the
+    /// evaluation and validation trials, so training episodes are disjoint
+    /// from them by construction.
+    reserved: Arc<std::collections::HashSet<(usize, Cell)>>,
 }
 
 impl Minesweeper {
@@ -204,9 +208,34 @@ impl Minesweeper {
             actions: 0,
             outcome: None,
             last: None,
+            reserved: Arc::default(),
         };
         env.reset(0);
         Ok(env)
+    }
+
+    /// Reserve (pose, start) pairs for evaluation: [`Minesweeper::draw`] and
+    /// so `reset(seed)` — every training, roll-in and held-out episode —
+    /// never start on them. [`Minesweeper::reset_to`] still does.
+    pub fn reserve(&mut self, pairs: impl IntoIterator<Item = (usize, Cell)>) -> Result<(), EnvError> {
+        let mut r = (*self.reserved).clone();
+        r.extend(pairs);
+        let n = self.table.len();
+        let total: usize =
+            (0..n).map(|p| self.cfg.rows * self.cfg.cols - self.table.footprint(p).len()).sum();
+        if r.len() * 2 > total {
+            return Err(EnvError::Config(format!(
+                "the protocols reserve {} of the board's {total} (pose, start) pairs; keep at least half for training",
+                r.len()
+            )));
+        }
+        self.reserved = Arc::new(r);
+        Ok(())
+    }
+
+    /// The reserved pairs.
+    pub fn reserved(&self) -> &std::collections::HashSet<(usize, Cell)> {
+        &self.reserved
     }
 
     pub fn config(&self) -> &MinesweeperConfig {
@@ -224,15 +253,23 @@ impl Minesweeper {
     }
 
     /// Draw a pose and a safe start cell from `seed` without starting.
+    /// Reserved pairs ([`Minesweeper::reserve`]) are redrawn, from the same
+    /// generator, so without reservations the draw is as before.
     pub fn draw(&self, seed: u64) -> (usize, Cell) {
         let mut rng = StdRng::seed_from_u64(seed);
-        let pose_id = rng.random_range(0..self.table.len());
-        let fp = self.table.footprint(pose_id);
-        let n = self.cfg.rows * self.cfg.cols;
-        // The k-th safe cell, k uniform over the safe cells.
-        let k = rng.random_range(0..n - fp.len());
-        let i = (0..n as u32).filter(|i| fp.binary_search(i).is_err()).nth(k).expect("k < safe cells");
-        (pose_id, Cell::new(i as usize / self.cfg.cols, i as usize % self.cfg.cols))
+        loop {
+            let pose_id = rng.random_range(0..self.table.len());
+            let fp = self.table.footprint(pose_id);
+            let n = self.cfg.rows * self.cfg.cols;
+            // The k-th safe cell, k uniform over the safe cells.
+            let k = rng.random_range(0..n - fp.len());
+            let i = (0..n as u32).filter(|i| fp.binary_search(i).is_err()).nth(k).expect("k < safe cells");
+            let start = Cell::new(i as usize / self.cfg.cols, i as usize % self.cfg.cols);
+            // At most half the pairs are reserved, so this ends quickly.
+            if !self.reserved.contains(&(pose_id, start)) {
+                return (pose_id, start);
+            }
+        }
     }
 
     /// Start an episode with the structure at pose `pose_id` and the agent at

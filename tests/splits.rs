@@ -1,0 +1,52 @@
+//! Training, validation and test (pose, start) pairs are disjoint by
+//! construction: the protocols are drawn first and reserved in the env, and
+//! every training, roll-in and held-out episode (`reset(seed)`) redraws a
+//! reserved pair.
+
+use hypodagger::Env;
+use hypodagger_runs::config::RunConfig;
+use hypodagger_runs::dagger::{DaggerConfig, Kit, MineKit};
+use std::collections::HashSet;
+
+#[test]
+fn table_demonstrations_never_start_on_a_test_trial() {
+    let cfg = RunConfig::default_config();
+    let env = hypodagger_runs::mine::env(&cfg).unwrap();
+    let test: HashSet<_> =
+        hypodagger_runs::mine::protocol(&cfg, &env).iter().map(|t| (t.pose_id, t.start)).collect();
+    assert_eq!(test.len(), cfg.protocol.poses * cfg.protocol.starts, "distinct test pairs");
+    assert_eq!(env.reserved(), &test);
+    // Many more training seeds than the default 200 demonstrations.
+    for i in 0..5000 {
+        let pair = env.draw(hypodagger::seed::derive(cfg.seed, "train", i));
+        assert!(!test.contains(&pair), "training seed {i} drew test pair {pair:?}");
+    }
+}
+
+#[test]
+fn dagger_roll_ins_validation_and_test_are_disjoint() {
+    let mut cfg = DaggerConfig::default_config();
+    cfg.validation.poses = 20;
+    cfg.validation.starts = 10;
+    let kit = MineKit(&cfg);
+    let mut env = kit.make_env().unwrap();
+    let (test, validation) = kit.trials(&env);
+    let t: HashSet<_> = test.iter().map(|x| (x.pose_id, x.start)).collect();
+    let v: HashSet<_> = validation.iter().map(|x| (x.pose_id, x.start)).collect();
+    assert_eq!((t.len(), v.len()), (test.len(), validation.len()), "no repeats within a split");
+    assert!(t.is_disjoint(&v), "validation shares {} pairs with test", t.intersection(&v).count());
+    for i in 0..5000u64 {
+        env.reset(i);
+        let s = env.state();
+        let pose = env.truth().pose_id;
+        assert!(!t.contains(&(pose, s.current())) && !v.contains(&(pose, s.current())), "seed {i}");
+    }
+}
+
+#[test]
+fn a_protocol_too_large_for_the_board_is_bad_input() {
+    let text = "name = \"tiny\"\n[board]\nrows = 4\ncols = 4\n[protocol]\nposes = 10\nstarts = 10\n";
+    let cfg = RunConfig::parse(text, "t").unwrap();
+    let e = hypodagger_runs::mine::env(&cfg).unwrap_err().to_string();
+    assert!(e.contains("keep at least half for training"), "{e}");
+}
