@@ -22,7 +22,7 @@ proptest! {
     #[test]
     fn agents_take_only_legal_actions(seed in any::<u64>()) {
         let cfg = RunConfig::default_config();
-        let mut env = mine::env(&cfg);
+        let mut env = mine::env(&cfg).unwrap();
         let mut agents = agents().lock().unwrap();
         for agent in agents.iter_mut() {
             let (pose_id, start) = env.draw(seed);
