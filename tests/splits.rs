@@ -5,7 +5,8 @@
 
 use hypodagger::Env;
 use hypodagger_runs::config::RunConfig;
-use hypodagger_runs::dagger::{DaggerConfig, Kit, MineKit};
+use hypodagger_runs::dagger::DaggerConfig;
+use hypodagger_runs::tasks::{ClutterTask, MineTask, Task};
 use std::collections::HashSet;
 
 #[test]
@@ -28,7 +29,7 @@ fn dagger_roll_ins_validation_and_test_are_disjoint() {
     let mut cfg = DaggerConfig::default_config();
     cfg.validation.poses = 20;
     cfg.validation.starts = 10;
-    let kit = MineKit(&cfg);
+    let kit = MineTask(&cfg);
     let mut env = kit.make_env().unwrap();
     let (test, validation) = kit.trials(&env);
     let t: HashSet<_> = test.iter().map(|x| (x.pose_id, x.start)).collect();
@@ -49,4 +50,21 @@ fn a_protocol_too_large_for_the_board_is_bad_input() {
     let cfg = RunConfig::parse(text, "t").unwrap();
     let e = hypodagger_runs::mine::env(&cfg).unwrap_err().to_string();
     assert!(e.contains("keep at least half for training"), "{e}");
+}
+
+#[test]
+fn clutter_protocol_scenes_are_never_training_scenes() {
+    // Training and roll-in scenes are `reset(s)`: placement and layout from
+    // the same seed. Protocol scenes pair seeds of their own streams.
+    let text =
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/runs/configs/dagger-clutter.toml"))
+            .unwrap();
+    let cfg = DaggerConfig::parse(&text, "dagger-clutter").unwrap();
+    let (test, validation) = ClutterTask(&cfg).pairs();
+    assert_eq!(test.len(), cfg.protocol.poses * cfg.protocol.starts);
+    let t: HashSet<_> = test.iter().collect();
+    let v: HashSet<_> = validation.iter().collect();
+    assert_eq!((t.len(), v.len()), (test.len(), validation.len()));
+    assert!(t.is_disjoint(&v));
+    assert!(test.iter().chain(&validation).all(|(p, l)| p != l), "a protocol scene is a reset(s) scene");
 }

@@ -29,6 +29,7 @@ pub mod render_clutter;
 pub mod report;
 pub mod sweep;
 pub mod table;
+pub mod tasks;
 
 use clap::{Parser, Subcommand};
 use config::RunConfig;
@@ -145,10 +146,15 @@ enum Cmd {
     ///   [report]
     ///   reps = 50000                         # bootstrap repetitions
     ///
-    /// Job j is task j / S on seed j % S (S seeds) and goes to DIR/jobs/tTTT-sSEED/.
-    /// A finished job is never run again: run the same command to continue a
-    /// killed sweep. --shard I --shards N runs the jobs with j % N == I (for
-    /// several processes or machines). Then `hypodagger report DIR`.
+    /// Job j is task j / S on seed j % S (S seeds) and goes to
+    /// DIR/jobs/tTTT-sSEED/, a run folder written atomically. A finished job is
+    /// never run again: run the same command to continue a killed sweep.
+    /// --shard I --shards N runs the jobs with j % N == I (several processes
+    /// or machines share DIR). --slurm writes and submits a Slurm job array of
+    /// such shards. Then: hypodagger report DIR.
+    ///
+    /// Example: hypodagger sweep runs/sweeps/table.toml && hypodagger report runs/out/sweeps/table
+    #[command(verbatim_doc_comment)]
     Sweep {
         /// The sweep spec (TOML).
         spec: PathBuf,
@@ -161,6 +167,7 @@ enum Cmd {
         /// Run only shard I of --shards N (jobs j with j % N == I).
         #[arg(long, requires = "shards")]
         shard: Option<usize>,
+        /// The number of shards the jobs are split into (with --shard).
         #[arg(long, requires = "shard")]
         shards: Option<usize>,
         /// Write DIR/sweep.sbatch, a Slurm job array whose task I runs

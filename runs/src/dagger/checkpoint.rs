@@ -1,0 +1,137 @@
+//! Checkpoints: one file per learner, seed and method, rewritten atomically
+//! after every round (aggregated dataset, current and selected model, curve
+//! so far), with a checksum; a corrupt or truncated one is bad input.
+
+use super::Method;
+use crate::UsageError;
+use hypodagger::dagger::{DaggerState, RoundMetrics};
+use hypodagger::io::write_atomic;
+use hypodagger::{Dataset, Model};
+use hypodagger_policies::load_model;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+const MAGIC: &[u8] = b"HYPODAGGER-CHECKPOINT 1\n";
+
+#[derive(Serialize, Deserialize)]
+struct CkptHeader {
+    config_digest: u64,
+    learner: String,
+    method: Method,
+    seed: u64,
+    next_round: usize,
+    labels_total: usize,
+    exhausted: bool,
+    curve: Vec<RoundMetrics>,
+    fit_seconds: Vec<f64>,
+    best_round: Option<usize>,
+    data_len: usize,
+    model_len: usize,
+    best_len: usize,
+    checksum: u64,
+}
+
+pub(super) fn fnv(bytes: &[u8]) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for &b in bytes {
+        h ^= u64::from(b);
+        h = h.wrapping_mul(0x0100_0000_01b3);
+    }
+    h
+}
+
+pub(super) fn ckpt_path(dir: &Path, learner: &str, seed: u64, method: Method) -> PathBuf {
+    dir.join("checkpoints").join(learner).join(format!("seed{seed}-{}.ckpt", method.as_str()))
+}
+
+pub(super) fn save_ckpt(
+    path: &Path,
+    digest: u64,
+    learner: &str,
+    method: Method,
+    seed: u64,
+    st: &DaggerState,
+    fits: &[f64],
+) -> anyhow::Result<()> {
+    let data = st.data.to_bytes();
+    let model = st.model.as_ref().map(|m| m.to_bytes()).transpose()?.unwrap_or_default();
+    let best = st.best.as_ref().map(|(_, m)| m.to_bytes()).transpose()?.unwrap_or_default();
+    let mut body = Vec::with_capacity(data.len() + model.len() + best.len());
+    body.extend_from_slice(&data);
+    body.extend_from_slice(&model);
+    body.extend_from_slice(&best);
+    let h = CkptHeader {
+        config_digest: digest,
+        learner: learner.into(),
+        method,
+        seed,
+        next_round: st.next_round,
+        labels_total: st.labels_total,
+        exhausted: st.exhausted,
+        curve: st.curve.clone(),
+        fit_seconds: fits.to_vec(),
+        best_round: st.best.as_ref().map(|b| b.0),
+        data_len: data.len(),
+        model_len: model.len(),
+        best_len: best.len(),
+        checksum: fnv(&body),
+    };
+    let mut out = MAGIC.to_vec();
+    out.extend_from_slice(serde_json::to_string(&h)?.as_bytes());
+    out.push(b'\n');
+    out.extend_from_slice(&body);
+    write_atomic(path, &out)?;
+    Ok(())
+}
+
+pub(super) fn load_ckpt(path: &Path, digest: u64) -> Result<Option<(DaggerState, Vec<f64>)>, UsageError> {
+    let bytes = match std::fs::read(path) {
+        Ok(b) => b,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+        Err(e) => return Err(UsageError(format!("cannot read checkpoint {}: {e}", path.display()))),
+    };
+    let bad = |why: &str| {
+        UsageError(format!(
+            "checkpoint {} is corrupt or truncated ({why}); delete it to redo that run",
+            path.display()
+        ))
+    };
+    let rest = bytes.strip_prefix(MAGIC).ok_or_else(|| bad("not a hypodagger checkpoint"))?;
+    let nl = rest.iter().position(|&b| b == b'\n').ok_or_else(|| bad("no header"))?;
+    let h: CkptHeader = serde_json::from_slice(&rest[..nl]).map_err(|e| bad(&format!("header: {e}")))?;
+    let body = &rest[nl + 1..];
+    if body.len() != h.data_len + h.model_len + h.best_len || fnv(body) != h.checksum {
+        return Err(bad("length or checksum mismatch"));
+    }
+    if h.config_digest != digest {
+        return Err(UsageError(format!("checkpoint {} was written by a different config", path.display())));
+    }
+    let data = Dataset::from_bytes(&body[..h.data_len]).ok_or_else(|| bad("dataset"))?;
+    let load = |b: &[u8]| -> Result<Option<Box<dyn Model>>, UsageError> {
+        if b.is_empty() {
+            Ok(None)
+        } else {
+            load_model(b).map(Some).map_err(|e| bad(&format!("model: {e}")))
+        }
+    };
+    let model = load(&body[h.data_len..h.data_len + h.model_len])?;
+    let best = load(&body[h.data_len + h.model_len..])?;
+    let best = match (h.best_round, best) {
+        (Some(r), Some(m)) => Some((r, m)),
+        (None, None) => None,
+        _ => return Err(bad("selected model")),
+    };
+    if h.curve.len() != h.next_round || h.fit_seconds.len() != h.next_round {
+        return Err(bad("curve length"));
+    }
+    let st = DaggerState {
+        next_round: h.next_round,
+        data,
+        model,
+        best,
+        curve: h.curve,
+        labels_total: h.labels_total,
+        exhausted: h.exhausted,
+    };
+    Ok(Some((st, h.fit_seconds)))
+}

@@ -1,0 +1,285 @@
+//! DAgger run configs (TOML): the `[dagger]` loop, the learners, the
+//! protocols and either env's section, all validated when they load.
+
+use crate::config::{ConfigError, ProtocolConfig};
+use hypodagger::dagger::{Schedule, Selection};
+use hypodagger::features::TemplateFeaturizer;
+use hypodagger_envs::clutter::actions::ClutterFeatures;
+use hypodagger_envs::clutter::Clutter;
+use hypodagger_envs::minesweeper::MinesweeperConfig;
+use hypodagger_experts::minesweeper as experts;
+use hypodagger_policies::{DecoderKind, LearnerSpec};
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// The embedded default (`runs/configs/dagger.toml`).
+pub const DEFAULT_TOML: &str = include_str!("../../configs/dagger.toml");
+
+/// The `[dagger]` table.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LoopConfig {
+    pub rounds: usize,
+    pub episodes_per_round: usize,
+    pub schedule: Schedule,
+    pub label_budget: Option<usize>,
+    pub warm_start: bool,
+    pub selection: Selection,
+    pub baseline: bool,
+    pub be_negatives: usize,
+}
+
+impl Default for LoopConfig {
+    fn default() -> Self {
+        LoopConfig {
+            rounds: 10,
+            episodes_per_round: 10,
+            schedule: Schedule::Exponential { p: 0.5 },
+            label_budget: None,
+            warm_start: false,
+            selection: Selection::BestValidation,
+            baseline: true,
+            be_negatives: 8,
+        }
+    }
+}
+
+/// One learner of a run: a name, a decoder, a model and optionally its own features.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LearnerEntry {
+    pub name: String,
+    /// MC, BE or B8.
+    pub decoder: String,
+    pub model: LearnerSpec,
+    /// Features for this learner (default: the run's `[features]`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub features: Option<TemplateFeaturizer>,
+}
+
+/// A DAgger run config. Every field left out takes the value of the
+/// embedded `runs/configs/dagger.toml`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DaggerConfig {
+    pub name: String,
+    pub env: String,
+    pub seed: u64,
+    pub seeds: Vec<u64>,
+    pub expert: String,
+    pub heldout_episodes: usize,
+    pub board: MinesweeperConfig,
+    pub features: TemplateFeaturizer,
+    pub dagger: LoopConfig,
+    pub protocol: ProtocolConfig,
+    pub validation: ProtocolConfig,
+    /// The clutter env and its features (with `env = "clutter"`; the
+    /// protocols then read `poses` as target placements and `starts` as
+    /// clutter layouts).
+    pub clutter: ClutterSection,
+    pub learners: Vec<LearnerEntry>,
+}
+
+/// The `[clutter]` table of a DAgger config.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ClutterSection {
+    pub env: hypodagger_envs::clutter::ClutterConfig,
+    pub features: ClutterFeatures,
+}
+
+impl Default for DaggerConfig {
+    /// The same values as `runs/configs/dagger.toml` (a test checks it).
+    fn default() -> Self {
+        let svm = || {
+            LearnerSpec::Svm(hypodagger_policies::SvmConfig {
+                c: 1.0,
+                gamma: 2.0,
+                class_weight: hypodagger_policies::svm::ClassWeight::Balanced,
+                ..Default::default()
+            })
+        };
+        let entry = |name: &str, decoder: &str, model| LearnerEntry {
+            name: name.into(),
+            decoder: decoder.into(),
+            model,
+            features: None,
+        };
+        DaggerConfig {
+            name: "dagger".into(),
+            env: "minesweeper".into(),
+            seed: 2015,
+            seeds: vec![1, 2, 3, 4, 5],
+            expert: "info-gain".into(),
+            heldout_episodes: 50,
+            board: MinesweeperConfig::default(),
+            features: TemplateFeaturizer::default(),
+            dagger: LoopConfig::default(),
+            protocol: ProtocolConfig { poses: 10, starts: 10 },
+            validation: ProtocolConfig { poses: 20, starts: 10 },
+            clutter: ClutterSection::default(),
+            learners: vec![
+                entry("MC-SVM", "MC", svm()),
+                entry("B8-SVM", "B8", svm()),
+                entry(
+                    "MC-MLP",
+                    "MC",
+                    LearnerSpec::Mlp(hypodagger_policies::registry::MlpSpec {
+                        hidden: vec![64, 64],
+                        epochs: 200,
+                        batch_size: 64,
+                        learning_rate: 0.003,
+                        weight_decay: 0.0001,
+                    }),
+                ),
+            ],
+        }
+    }
+}
+
+impl DaggerConfig {
+    pub fn default_config() -> DaggerConfig {
+        DaggerConfig::parse(DEFAULT_TOML, "the embedded default DAgger config")
+            .expect("the embedded default is valid")
+    }
+
+    pub fn parse(text: &str, origin: &str) -> Result<DaggerConfig, ConfigError> {
+        let cfg: DaggerConfig = crate::config::from_toml(text, origin)?;
+        cfg.validate().map_err(|m| ConfigError(format!("{origin}: {m}")))?;
+        Ok(cfg)
+    }
+
+    pub fn load(path: &Path) -> Result<DaggerConfig, ConfigError> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| ConfigError(format!("cannot read config {}: {e}", path.display())))?;
+        DaggerConfig::parse(&text, &format!("config {}", path.display()))
+    }
+
+    pub fn validate(&self) -> Result<(), String> {
+        use hypodagger::check::{self, limits};
+        check::file_name("name", &self.name)?;
+        let names: &[&str] = match self.env.as_str() {
+            "minesweeper" => {
+                if self.clutter != ClutterSection::default() {
+                    return Err(
+                        "[clutter] is set but env = \"minesweeper\": set env = \"clutter\" or remove it"
+                            .into(),
+                    );
+                }
+                self.board.validate()?;
+                self.features.validate()?;
+                &experts::EXPERT_NAMES
+            }
+            "clutter" => {
+                if self.board != MinesweeperConfig::default()
+                    || self.features != TemplateFeaturizer::default()
+                {
+                    return Err(
+                        "[board] or [features] is set but env = \"clutter\": clutter runs read [clutter.env] and [clutter.features]".into(),
+                    );
+                }
+                self.clutter.features.validate_as("clutter.features")?;
+                if let Some(i) = self.learners.iter().position(|l| l.features.is_some()) {
+                    return Err(format!("learners[{i}].features: clutter learners read [clutter.features]"));
+                }
+                if let Some(i) = self.learners.iter().position(|l| l.model.type_name() == "cnn") {
+                    return Err(format!(
+                        "learners[{i}].model: the cnn reads minesweeper windows; use svm, logistic or mlp"
+                    ));
+                }
+                &hypodagger_experts::clutter::EXPERT_NAMES
+            }
+            other => {
+                return Err(format!("env = {other:?}: unknown environment; known: minesweeper, clutter"))
+            }
+        };
+        if !names.contains(&self.expert.as_str()) {
+            return Err(format!(
+                "expert = {:?} is not a {} expert; known: {}",
+                self.expert,
+                self.env,
+                names.join(", ")
+            ));
+        }
+        if self.seeds.is_empty() {
+            return Err("seeds = []: give at least one seed".into());
+        }
+        check::count("seeds: number of seeds", self.seeds.len(), 1, limits::RUNS)?;
+        check::count("heldout_episodes", self.heldout_episodes, 0, limits::EPISODES)?;
+        let mut s = self.seeds.clone();
+        s.sort_unstable();
+        s.dedup();
+        if s.len() != self.seeds.len() {
+            return Err(format!("seeds = {:?}: repeated seeds", self.seeds));
+        }
+        let d = &self.dagger;
+        if d.rounds == 0 {
+            return Err("dagger.rounds = 0: run at least one round".into());
+        }
+        if d.episodes_per_round == 0 {
+            return Err("dagger.episodes_per_round = 0: roll in at least one episode per round".into());
+        }
+        if d.label_budget == Some(0) {
+            return Err("dagger.label_budget = 0: allow at least one label (or leave it out)".into());
+        }
+        check::count("dagger.rounds", d.rounds, 1, limits::ROUNDS)?;
+        check::count("dagger.episodes_per_round", d.episodes_per_round, 1, limits::EPISODES)?;
+        check::count("dagger.be_negatives", d.be_negatives, 0, 10_000)?;
+        d.schedule.validate().map_err(|e| format!("dagger.{e}"))?;
+        for (what, p) in [("protocol", &self.protocol), ("validation", &self.validation)] {
+            if p.poses == 0 || p.starts == 0 {
+                return Err(format!(
+                    "{what}.poses x {what}.starts = {} x {}: needs at least one trial",
+                    p.poses, p.starts
+                ));
+            }
+            let what = format!("{what}.poses x {what}.starts");
+            check::product(&what, &[p.poses, p.starts], limits::EPISODES)?;
+        }
+        if self.learners.is_empty() {
+            return Err("learners is empty: add at least one [[learners]] entry".into());
+        }
+        check::count("learners: number of entries", self.learners.len(), 1, 100)?;
+        for (i, l) in self.learners.iter().enumerate() {
+            check::file_name(&format!("learners[{i}].name"), &l.name)?;
+            if self.learners[..i].iter().any(|o| o.name == l.name) {
+                return Err(format!("learners[{i}].name = {:?} is used twice", l.name));
+            }
+            if DecoderKind::parse(&l.decoder).is_none() {
+                return Err(format!(
+                    "learners[{i}].decoder = {:?}: not a decoder; known: MC, BE, B8",
+                    l.decoder
+                ));
+            }
+            if let Some(f) = &l.features {
+                f.validate().map_err(|e| format!("learners[{i}].{e}"))?;
+            }
+            l.model.build(self.featurizer(l)).map_err(|e| format!("learners[{i}].model: {e}"))?;
+        }
+        if self.env == "clutter" {
+            // Last: builds the env and draws its first scene.
+            Clutter::new(self.clutter.env.clone()).map_err(|e| e.to_string())?;
+        }
+        Ok(())
+    }
+
+    pub fn featurizer<'a>(&'a self, l: &'a LearnerEntry) -> &'a TemplateFeaturizer {
+        l.features.as_ref().unwrap_or(&self.features)
+    }
+
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).expect("configs serialise")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn embedded_default_equals_default() {
+        assert_eq!(DaggerConfig::default_config(), DaggerConfig::default());
+        let small = DaggerConfig::parse("name = \"x\"\n[dagger]\nrounds = 2", "t").unwrap();
+        assert_eq!((small.dagger.rounds, small.learners.len()), (2, 3));
+    }
+}

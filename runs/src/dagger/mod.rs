@@ -1,0 +1,460 @@
+//! `hypodagger dagger`: the DAgger loop over one or more learners and seeds,
+//! against behaviour cloning on the same number of expert labels, with
+//! per-round checkpoints, `--resume`, learning curves (CSV, JSON, SVG, PNG)
+//! and the selected models.
+//!
+//! Run folder:
+//!
+//! | file | what |
+//! |---|---|
+//! | `config.toml` | the resolved config (`--resume` checks it) |
+//! | `curve.csv`, `curve.json` | one row per learner, method (`dagger`/`bc`), seed and round; byte-reproducible |
+//! | `curve.svg`, `curve.png` | success rate and mean actions against round and against expert labels |
+//! | `timing.csv` | fit seconds per round (wall time, so not reproducible) |
+//! | `models/` | the selected model of each learner and seed |
+//! | `checkpoints/` | one file per learner, seed and method, rewritten atomically each round |
+//!
+//! [`config`] holds the config, [`checkpoint`] the checkpoints, [`curves`]
+//! the output writers; what an env contributes is a [`crate::tasks::Task`].
+
+mod checkpoint;
+pub mod config;
+pub mod curves;
+
+pub use config::{ClutterSection, DaggerConfig, LearnerEntry, LoopConfig, DEFAULT_TOML};
+pub use curves::{curve_csv, figure, learner_names, summaries, summary_text, Summary};
+
+use crate::progress::Progress;
+use crate::tasks::{ClutterTask, MineTask, Proto, Task};
+use crate::UsageError;
+use checkpoint::{ckpt_path, fnv, load_ckpt, save_ckpt};
+use curves::write_outputs;
+use hypodagger::dagger::{expert_states, Dagger, DaggerSettings, DaggerState, RoundMetrics, Schedule};
+use hypodagger::io::write_atomic;
+use hypodagger::seed::derive;
+use hypodagger::Env;
+use hypodagger::{Learner, Model};
+use hypodagger_envs::clutter::actions::ClutterActions;
+use hypodagger_envs::minesweeper::MineActions;
+use hypodagger_policies::{Decoder, DecoderKind, Decoding};
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Mutex;
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Method {
+    Dagger,
+    /// Behaviour cloning on the same number of labels.
+    Bc,
+}
+
+impl Method {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Method::Dagger => "dagger",
+            Method::Bc => "bc",
+        }
+    }
+}
+
+/// One learner's run on one seed with one method.
+#[derive(Serialize)]
+pub struct RunResult {
+    pub learner: String,
+    pub decoder: String,
+    pub model: String,
+    pub method: Method,
+    pub seed: u64,
+    pub curve: Vec<RoundMetrics>,
+    pub selected_round: usize,
+    #[serde(skip)]
+    pub fit_seconds: Vec<f64>,
+    #[serde(skip)]
+    pub selected_model: Option<Box<dyn Model>>,
+}
+
+/// A learner plugged into the loop: from a config entry, or written outside
+/// the crates (see `examples/custom_learner.rs`).
+pub struct Plugged<Sp = MineActions> {
+    pub name: String,
+    pub decoder: DecoderKind,
+    /// What the curve files call the model (`svm`, `mlp`, `knn`, …).
+    pub model_type: String,
+    /// The env's action space with its features.
+    pub space: Sp,
+    pub learner: Box<dyn Learner>,
+}
+
+impl Plugged<MineActions> {
+    /// The minesweeper learner of config entry `l`.
+    pub fn from_entry(cfg: &DaggerConfig, l: &LearnerEntry) -> anyhow::Result<Plugged<MineActions>> {
+        let features = cfg.featurizer(l).clone();
+        Ok(Plugged {
+            name: l.name.clone(),
+            decoder: DecoderKind::parse(&l.decoder)
+                .ok_or_else(|| UsageError(format!("decoder {:?}", l.decoder)))?,
+            model_type: l.model.type_name().into(),
+            learner: l.model.build(&features)?,
+            space: MineActions::new(features),
+        })
+    }
+}
+
+impl Plugged<ClutterActions> {
+    /// The clutter learner of config entry `l`.
+    pub fn from_clutter_entry(
+        cfg: &DaggerConfig,
+        l: &LearnerEntry,
+    ) -> anyhow::Result<Plugged<ClutterActions>> {
+        Ok(Plugged {
+            name: l.name.clone(),
+            decoder: DecoderKind::parse(&l.decoder)
+                .ok_or_else(|| UsageError(format!("decoder {:?}", l.decoder)))?,
+            model_type: l.model.type_name().into(),
+            learner: l.model.build(&cfg.features)?,
+            space: ClutterActions::new(cfg.clutter.features.clone()),
+        })
+    }
+}
+
+/// Shared, precomputed pieces.
+struct Shared<E: Env> {
+    eval: Proto<E>,
+    validation: Proto<E>,
+    heldout: Vec<(E::State, E::Action)>,
+}
+
+// ---- one job -----------------------------------------------------------------
+
+struct JobCtx<'a, K: Task> {
+    task: &'a K,
+    cfg: &'a DaggerConfig,
+    plugged: &'a [Plugged<K::Space>],
+    shared: &'a Shared<K::E>,
+    /// Where checkpoints go; `None`: no checkpoints.
+    dir: Option<&'a Path>,
+    digest: u64,
+    halt: Halt,
+}
+
+/// A job's result: its runs, `None` if stopped early, or the error.
+type JobOutcome = anyhow::Result<Option<Vec<RunResult>>>;
+
+/// Run (or resume) one learner on one seed: DAgger, then the BC baseline.
+/// Returns `None` if it stopped early (`--stop-after`).
+/// `on_round` gets a status line after every round, `warn` a warning.
+fn run_job<K: Task>(
+    ctx: &JobCtx<K>,
+    li: usize,
+    seed: u64,
+    on_round: &dyn Fn(&str),
+    warn: &dyn Fn(&str),
+) -> JobOutcome {
+    let cfg = ctx.cfg;
+    let entry = &ctx.plugged[li];
+    let kind = entry.decoder;
+    let decoding = Decoding {
+        space: entry.space.clone(),
+        decoder: Decoder {
+            kind,
+            extra_negatives: if kind == DecoderKind::Be { cfg.dagger.be_negatives } else { 0 },
+        },
+    };
+    let learner = entry.learner.as_ref();
+    let run_seed = derive(cfg.seed, "dagger-seed", seed);
+    let mut env = ctx.task.make_env()?;
+    let mut expert = ctx.task.make_expert(&env, derive(run_seed, "expert", 0));
+    let mut out = Vec::new();
+    let mut targets: Vec<usize> = Vec::new();
+    let methods: &[Method] =
+        if cfg.dagger.baseline { &[Method::Dagger, Method::Bc] } else { &[Method::Dagger] };
+    for &method in methods {
+        let bc_schedule = Schedule::Constant { beta: 1.0 };
+        let schedule = if method == Method::Bc { &bc_schedule } else { &cfg.dagger.schedule };
+        let settings = DaggerSettings {
+            rounds: if method == Method::Bc { targets.len() } else { cfg.dagger.rounds },
+            episodes_per_round: cfg.dagger.episodes_per_round,
+            label_budget: cfg.dagger.label_budget,
+            warm_start: cfg.dagger.warm_start && learner.supports_warm_start(),
+            selection: cfg.dagger.selection,
+            seed: run_seed,
+        };
+        let path = ctx.dir.map(|d| ckpt_path(d, &entry.name, seed, method));
+        let loaded = match &path {
+            Some(p) => load_ckpt(p, ctx.digest)?,
+            None => None,
+        };
+        let (mut state, mut fits) = loaded.unwrap_or_else(|| {
+            (DaggerState::new(hypodagger::dagger::Decode::empty_dataset(&decoding)), Vec::new())
+        });
+        let mut dagger = Dagger {
+            env: &mut env,
+            expert: expert.as_mut(),
+            decode: &decoding,
+            learner,
+            schedule,
+            settings: &settings,
+            eval: ctx.shared.eval.as_ref(),
+            validation: ctx.shared.validation.as_ref(),
+            heldout: &ctx.shared.heldout,
+            label_targets: if method == Method::Bc { Some(&targets) } else { None },
+            stream: method.as_str(),
+        };
+        while !dagger.done(&state) {
+            if ctx.halt.stop_after.is_some_and(|k| state.next_round > k) {
+                return Ok(None);
+            }
+            if let Some(k) = ctx.halt.fail_after.filter(|&k| state.next_round > k) {
+                anyhow::bail!("{} seed {seed}: simulated failure after round {k} (--fail-after)", entry.name);
+            }
+            let m = dagger.round(&mut state)?;
+            fits.push(m.fit_seconds);
+            for u in &m.unconverged {
+                warn(&format!(
+                    "{} seed {seed} {} round {}: the solver stopped at its iteration cap before converging ({u}); raise the cap or loosen the tolerance",
+                    entry.name,
+                    method.as_str(),
+                    m.round
+                ));
+            }
+            if let Some(p) = &path {
+                save_ckpt(p, ctx.digest, &entry.name, method, seed, &state, &fits)?;
+            }
+            on_round(&format!(
+                "{} seed {seed} {} round {}/{}: success {:.2}, labels {}, {} samples, fit {:.2}s",
+                entry.name,
+                method.as_str(),
+                m.round + 1,
+                settings.rounds,
+                m.eval.success_rate,
+                m.labels_total,
+                m.dataset_size,
+                m.fit_seconds
+            ));
+        }
+        if method == Method::Dagger {
+            targets = state.curve.iter().map(|m| m.labels_total).collect();
+        }
+        let (selected_round, selected_model) = match state.best.take() {
+            Some((r, m)) => (r, Some(m)),
+            None => (0, None),
+        };
+        out.push(RunResult {
+            learner: entry.name.clone(),
+            decoder: entry.decoder.as_str().into(),
+            model: entry.model_type.clone(),
+            method,
+            seed,
+            curve: state.curve,
+            selected_round,
+            fit_seconds: fits,
+            selected_model,
+        });
+    }
+    Ok(Some(out))
+}
+
+// ---- the command -----------------------------------------------------------
+
+/// Options of `hypodagger dagger`.
+pub struct Options {
+    pub out: PathBuf,
+    pub resume: bool,
+    pub threads: usize,
+    /// Test hooks: end every run early.
+    pub halt: Halt,
+}
+
+/// Test hooks that end every run after a round: as if interrupted
+/// (`stop_after`, resumable) or as if that round had failed (`fail_after`).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Halt {
+    pub stop_after: Option<usize>,
+    pub fail_after: Option<usize>,
+}
+
+/// What a finished run wrote.
+pub struct Outcome {
+    pub summaries: Vec<Summary>,
+    pub dir: PathBuf,
+    pub stopped: bool,
+    /// `--resume` found the run in `dir` finished (same config): nothing ran.
+    pub already_finished: bool,
+}
+
+fn first_difference(a: &str, b: &str) -> String {
+    for (i, (x, y)) in a.lines().zip(b.lines()).enumerate() {
+        if x != y {
+            return format!("line {}: `{}` there, `{}` here", i + 1, x.trim(), y.trim());
+        }
+    }
+    "their lengths differ".into()
+}
+
+/// Run (or with `opts.resume` continue) the config's DAgger runs. The run is
+/// built in `DIR.partial/` and replaces `opts.out` only once it has finished
+/// ([`crate::outdir`]); `--resume` continues `DIR.partial/` and deletes nothing.
+pub fn run(cfg: &DaggerConfig, opts: &Options, progress: &Progress) -> anyhow::Result<Outcome> {
+    let dir = &opts.out;
+    let toml_text = cfg.to_toml();
+    let digest = fnv(toml_text.as_bytes());
+    let same_config = |saved: &Path, whose: &str| -> Result<(), UsageError> {
+        let old = std::fs::read_to_string(saved).map_err(|e| {
+            UsageError(format!(
+                "--resume {}: no run to resume there ({}: {e})",
+                dir.display(),
+                saved.display()
+            ))
+        })?;
+        if old != toml_text {
+            return Err(UsageError(format!(
+                "--resume {}: the {whose} there was made by a different config ({}); resume with the same config or use another --out",
+                dir.display(),
+                first_difference(&old, &toml_text)
+            )));
+        }
+        Ok(())
+    };
+    let staged = if opts.resume {
+        match crate::outdir::Staged::unfinished(dir)? {
+            Some(st) => {
+                same_config(&st.path().join("config.toml"), "unfinished run")?;
+                // Check every checkpoint before any run continues, so a corrupt
+                // one stops the resume before anything is written.
+                for l in &cfg.learners {
+                    for &seed in &cfg.seeds {
+                        for m in [Method::Dagger, Method::Bc] {
+                            load_ckpt(&ckpt_path(st.path(), &l.name, seed, m), digest)?;
+                        }
+                    }
+                }
+                st
+            }
+            None => {
+                same_config(&dir.join("config.toml"), "run")?;
+                return Ok(Outcome {
+                    summaries: Vec::new(),
+                    dir: dir.clone(),
+                    stopped: false,
+                    already_finished: true,
+                });
+            }
+        }
+    } else {
+        let st = crate::outdir::Staged::fresh(dir, &crate::outdir::note)?;
+        write_atomic(&st.path().join("config.toml"), toml_text.as_bytes())?;
+        st
+    };
+    let (d, stop, threads) = (Some(staged.path()), opts.halt, opts.threads);
+    let (runs, stopped) = if cfg.env == "clutter" {
+        let plugged: Vec<Plugged<ClutterActions>> = cfg
+            .learners
+            .iter()
+            .map(|l| Plugged::from_clutter_entry(cfg, l))
+            .collect::<anyhow::Result<_>>()?;
+        engine(&ClutterTask(cfg), cfg, &plugged, d, digest, stop, threads, progress)?
+    } else {
+        let plugged: Vec<Plugged> =
+            cfg.learners.iter().map(|l| Plugged::from_entry(cfg, l)).collect::<anyhow::Result<_>>()?;
+        engine(&MineTask(cfg), cfg, &plugged, d, digest, stop, threads, progress)?
+    };
+    if stopped {
+        return Ok(Outcome {
+            summaries: Vec::new(),
+            dir: dir.clone(),
+            stopped: true,
+            already_finished: false,
+        });
+    }
+    write_outputs(cfg, &runs, staged.path())?;
+    staged.commit("dagger")?;
+    Ok(Outcome { summaries: summaries(&runs), dir: dir.clone(), stopped: false, already_finished: false })
+}
+
+/// Run DAgger (and the BC baseline if the config asks) for learners that
+/// need not come from a config — the loop a custom learner plugs into. No
+/// checkpoints; returns every run, in the order learners x seeds.
+pub fn run_plugged(
+    cfg: &DaggerConfig,
+    plugged: &[Plugged],
+    threads: usize,
+) -> anyhow::Result<Vec<RunResult>> {
+    Ok(engine(&MineTask(cfg), cfg, plugged, None, 0, Halt::default(), threads, &Progress::new(true))?.0)
+}
+
+/// The jobs (learner x seed) on `threads` worker threads; results in job order.
+#[allow(clippy::too_many_arguments)]
+fn engine<K: Task>(
+    task: &K,
+    cfg: &DaggerConfig,
+    plugged: &[Plugged<K::Space>],
+    dir: Option<&Path>,
+    digest: u64,
+    halt: Halt,
+    threads: usize,
+    progress: &Progress,
+) -> anyhow::Result<(Vec<RunResult>, bool)>
+where
+    <K::E as Env>::State: Clone + Sync,
+    <K::E as Env>::Action: Sync,
+{
+    // Every learner's hyper-parameters, before any work (a plugged-in
+    // learner's too; config learners were checked when the config loaded).
+    for p in plugged {
+        p.learner.validate().map_err(|e| UsageError(format!("learner {}: {e}", p.name)))?;
+    }
+    let mut env = task.make_env()?;
+    let mut expert = task.make_expert(&env, derive(cfg.seed, "heldout-expert", 0));
+    let heldout_seeds: Vec<u64> =
+        (0..cfg.heldout_episodes as u64).map(|i| derive(cfg.seed, "heldout", i)).collect();
+    let (eval, validation) = task.protocols(&mut env)?;
+    let heldout = expert_states(&mut env, expert.as_mut(), &heldout_seeds);
+    let shared = Shared { eval, validation, heldout };
+    let jobs: Vec<(usize, u64)> =
+        (0..plugged.len()).flat_map(|li| cfg.seeds.iter().map(move |&s| (li, s))).collect();
+    let ctx = JobCtx { task, cfg, plugged, shared: &shared, dir, digest, halt };
+    let results: Mutex<Vec<Option<JobOutcome>>> = Mutex::new((0..jobs.len()).map(|_| None).collect());
+    let next = AtomicUsize::new(0);
+    // After a job fails, the workers start no new ones (its error is reported).
+    let failed = std::sync::atomic::AtomicBool::new(false);
+    let per_job = (cfg.dagger.rounds * if cfg.dagger.baseline { 2 } else { 1 }) as u64;
+    let items: Vec<(u64, String)> =
+        plugged.iter().map(|p| (per_job * cfg.seeds.len() as u64, p.name.clone())).collect();
+    let bars = progress.bars(&items);
+    std::thread::scope(|sc| {
+        for _ in 0..threads.clamp(1, jobs.len().max(1)) {
+            sc.spawn(|| loop {
+                let j = next.fetch_add(1, Ordering::SeqCst);
+                if j >= jobs.len() || failed.load(Ordering::SeqCst) {
+                    break;
+                }
+                let (li, seed) = jobs[j];
+                let bar = &bars.bars[li];
+                let on_round = |msg: &str| {
+                    bar.inc();
+                    bar.message(msg);
+                };
+                let r = run_job(&ctx, li, seed, &on_round, &|msg| bar.warn(msg));
+                if r.is_err() {
+                    failed.store(true, Ordering::SeqCst);
+                }
+                results.lock().expect("no poisoned lock")[j] = Some(r);
+            });
+        }
+    });
+    bars.bars.iter().for_each(|b| b.finish());
+    let mut runs = Vec::new();
+    let mut stopped = false;
+    let results = results.into_inner().expect("no poisoned lock");
+    // The first failed job's error, in job order; without one every job ran.
+    for r in results.into_iter().flatten() {
+        match r {
+            Ok(Some(v)) => runs.extend(v),
+            Ok(None) => stopped = true,
+            Err(e) => return Err(e),
+        }
+    }
+    Ok((runs, stopped))
+}
