@@ -28,6 +28,7 @@
 //! | [`rollout`] | [`rollout::run_episode`]: one episode, policy or expert in control |
 //! | [`stats`] | means and confidence intervals |
 //! | [`io`] | atomic file writes |
+//! | [`task`] | [`task::Task`]: what an env contributes to an experiment (env, experts, protocols) |
 //! | [`seed`] | deterministic derivation of seeds from one base seed |
 
 pub mod check;
@@ -44,6 +45,7 @@ pub mod policy;
 pub mod rollout;
 pub mod seed;
 pub mod stats;
+pub mod task;
 
 pub use env::{Env, EnvError, FailureReason, Outcome, Step};
 pub use grid::Grid;

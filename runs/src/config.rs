@@ -124,16 +124,7 @@ impl RunConfig {
 
     /// Parse and validate TOML text; `origin` names the source in messages.
     pub fn parse(text: &str, origin: &str) -> Result<RunConfig, ConfigError> {
-        let cfg: RunConfig = toml::from_str(text).map_err(|e| {
-            let at = e.span().map_or(String::new(), |s| {
-                let before = &text[..s.start.min(text.len())];
-                let line = before.matches('\n').count() + 1;
-                let col = before.len() - before.rfind('\n').map_or(0, |i| i + 1) + 1;
-                let src = text.lines().nth(line - 1).unwrap_or("").trim();
-                format!(" at line {line}, column {col} (`{src}`)")
-            });
-            ConfigError(format!("{origin}: TOML error{at}: {}", e.message().trim_end().replace('\n', " ")))
-        })?;
+        let cfg: RunConfig = from_toml(text, origin)?;
         cfg.validate().map_err(|m| ConfigError(format!("{origin}: {m}")))?;
         Ok(cfg)
     }

@@ -5,7 +5,7 @@ use crate::config::ProtocolConfig;
 use crate::dagger::DaggerConfig;
 use hypodagger::dagger::Protocol;
 use hypodagger::seed::derive;
-use hypodagger::Expert;
+use hypodagger::{EnvError, Expert};
 use hypodagger_envs::clutter::actions::ClutterActions;
 use hypodagger_envs::clutter::Clutter;
 
@@ -25,19 +25,19 @@ impl Protocol<Clutter> for ClutterProtocol {
     }
 }
 
-/// The clutter kit.
+/// The clutter task of a DAgger config.
 pub struct ClutterTask<'a>(pub &'a DaggerConfig);
 
 impl Task for ClutterTask<'_> {
     type E = Clutter;
     type Space = ClutterActions;
-    fn make_env(&self) -> anyhow::Result<Clutter> {
-        Ok(Clutter::new(self.0.clutter.env.clone())?)
+    fn make_env(&self) -> Result<Clutter, EnvError> {
+        Clutter::new(self.0.clutter.env.clone())
     }
     fn make_expert(&self, env: &Clutter, _seed: u64) -> Box<dyn Expert<Clutter> + Send> {
         hypodagger_experts::clutter::by_name(&self.0.expert, env).expect("validated expert")
     }
-    fn protocols(&self, env: &mut Clutter) -> anyhow::Result<Protocols<Clutter>> {
+    fn protocols(&self, env: &mut Clutter) -> Result<Protocols<Clutter>, EnvError> {
         let (test, validation) = self.pairs();
         for &(p, l) in test.iter().chain(&validation) {
             env.try_reset_with(p, l)?;

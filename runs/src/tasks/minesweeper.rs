@@ -3,11 +3,11 @@
 use super::{Protocols, Task};
 use crate::dagger::DaggerConfig;
 use crate::mine::{self, MineProtocol};
-use hypodagger::Expert;
+use hypodagger::{EnvError, Expert};
 use hypodagger_envs::minesweeper::{MineActions, Minesweeper};
 use hypodagger_experts::minesweeper as experts;
 
-/// The minesweeper kit.
+/// The minesweeper task of a DAgger config.
 pub struct MineTask<'a>(pub &'a DaggerConfig);
 
 impl Task for MineTask<'_> {
@@ -15,7 +15,7 @@ impl Task for MineTask<'_> {
     type Space = MineActions;
     /// The env with both protocols' (pose, start) pairs reserved, so every
     /// roll-in and held-out episode is disjoint from them.
-    fn make_env(&self) -> anyhow::Result<Minesweeper> {
+    fn make_env(&self) -> Result<Minesweeper, EnvError> {
         let mut env = Minesweeper::new(self.0.board.clone())?;
         let (test, validation) = self.trials(&env);
         env.reserve(test.iter().chain(&validation).map(|t| (t.pose_id, t.start)))?;
@@ -24,7 +24,7 @@ impl Task for MineTask<'_> {
     fn make_expert(&self, _env: &Minesweeper, seed: u64) -> Box<dyn Expert<Minesweeper> + Send> {
         experts::by_name(&self.0.expert, seed).expect("validated expert")
     }
-    fn protocols(&self, env: &mut Minesweeper) -> anyhow::Result<Protocols<Minesweeper>> {
+    fn protocols(&self, env: &mut Minesweeper) -> Result<Protocols<Minesweeper>, EnvError> {
         let (test, validation) = self.trials(env);
         Ok((Box::new(MineProtocol(test)), Box::new(MineProtocol(validation))))
     }
