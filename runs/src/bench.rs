@@ -32,7 +32,7 @@ fn per_step(n: usize, steps: usize, seed: u64) -> (f64, f64, usize) {
     let mut env = Minesweeper::new(MinesweeperConfig {
         rows: n,
         cols: n,
-        max_actions: usize::MAX,
+        max_actions: hypodagger::check::limits::ACTIONS,
         ..Default::default()
     })
     .expect("valid board");

@@ -240,3 +240,12 @@ fn no_arguments_runs_the_default_table() {
     }
     std::fs::remove_dir_all(d).unwrap();
 }
+
+#[test]
+fn the_quick_bench_runs() {
+    // Speed is reported, never asserted: this only checks that `bench` runs
+    // its configs (every one passes the validation the commands use).
+    let o = bin().args(["bench", "--quick", "--no-table", "--no-dagger", "--quiet"]).output().unwrap();
+    assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("env step + hypothesis update"));
+}
