@@ -148,6 +148,37 @@ fn header(jobs: &JobsFile) -> String {
     s
 }
 
+/// With several tasks: one row per `(name, scores)`, one column per task,
+/// each cell the task's mean over seeds with its bootstrap interval.
+fn per_task(md: &mut String, jobs: &JobsFile, what: &str, rows: &[(String, &RunScores)]) {
+    if jobs.tasks < 2 {
+        return;
+    }
+    let r = &jobs.report;
+    let _ = writeln!(md, "\n{what} per task (mean over seeds, {:.0}% interval):\n", r.confidence * 100.0);
+    md.push_str("| |");
+    for t in 0..jobs.tasks {
+        let _ = write!(md, " task {t} |");
+    }
+    md.push_str("\n|---|");
+    md.push_str(&"---|".repeat(jobs.tasks));
+    md.push('\n');
+    for (name, s) in rows {
+        let _ = write!(md, "| {name} |");
+        for (t, runs) in s.iter().enumerate() {
+            let ci = stats::stratified_bootstrap(
+                std::slice::from_ref(runs),
+                stats::mean,
+                r.reps,
+                r.confidence,
+                derive(0x7a5c, name, t as u64),
+            );
+            let _ = write!(md, " {} |", fmt_i(&ci));
+        }
+        md.push('\n');
+    }
+}
+
 fn seed_list(s: &[u64]) -> String {
     let contiguous = s.windows(2).all(|w| w[1] == w[0] + 1);
     if contiguous && s.len() > 2 {
@@ -268,6 +299,8 @@ fn table_report(dir: &Path, jobs: &JobsFile) -> Result<Report, UsageError> {
             md.push('\n');
         }
     }
+    let rows: Vec<(String, &RunScores)> = names.iter().map(|n| ((*n).clone(), &success[*n])).collect();
+    per_task(&mut md, jobs, "Success", &rows);
     let fig = (jobs.tasks > 1).then(|| Figure {
         title: format!("{}: success by task (IQM, {:.0}% CI over seeds)", jobs.name, r.confidence * 100.0),
         columns: 1,
@@ -380,6 +413,7 @@ fn dagger_report(dir: &Path, jobs: &JobsFile) -> Result<Report, UsageError> {
     md.push_str("|---|---|---|---|---|---|\n");
     let mut learners = Vec::new();
     let mut entries = Vec::new();
+    let mut finals: Vec<(String, RunScores)> = Vec::new();
     let mut series = (Vec::new(), Vec::new());
     for ((li, learner), methods) in &curves {
         let mut entry = json!({ "learner": learner });
@@ -442,6 +476,7 @@ fn dagger_report(dir: &Path, jobs: &JobsFile) -> Result<Report, UsageError> {
             let dashed = method != "dagger";
             series.0.push(Series { name: name.clone(), color: plot::palette(*li), dashed, points: by_round });
             series.1.push(Series { name, color: plot::palette(*li), dashed, points: by_labels });
+            finals.push((format!("{learner} {method}"), fin.clone()));
             scores.insert(method.clone(), (fin, auc));
         }
         if let (Some(d), Some(b)) = (scores.get("dagger"), scores.get("bc")) {
@@ -488,6 +523,8 @@ fn dagger_report(dir: &Path, jobs: &JobsFile) -> Result<Report, UsageError> {
         }
         entries.push(entry);
     }
+    let rows: Vec<(String, &RunScores)> = finals.iter().map(|(n, s)| (n.clone(), s)).collect();
+    per_task(&mut md, jobs, "Final-round success", &rows);
     if !learners.is_empty() {
         md.push_str(
             "\nDAgger against BC at equal labels. P(DAgger > BC) is rliable's probability of improvement \

@@ -103,6 +103,7 @@ fn reports_do_not_depend_on_workers_shards_or_interruptions() {
             assert!(d.join("one/report.png").is_file());
         } else {
             assert!(md.contains("| MC |") && md.contains("P(row > column)"), "{md}");
+            assert!(md.contains("Success per task") && md.contains("| task 1 |"), "{md}");
         }
         // A finished sweep runs nothing again.
         let o = sweep(&d, spec, "one", &[]);
