@@ -127,8 +127,9 @@ enum Cmd {
         #[arg(long, hide = true)]
         fail_after: Option<usize>,
     },
-    /// Run a sweep: a base config (table or dagger, either env) x base seeds
-    /// x a grid of overrides, one job folder each, in parallel; resumable.
+    /// Run a sweep: a base config x base seeds x a grid of overrides, one job folder each; resumable.
+    ///
+    /// The base config is a table or a dagger config, of either env; jobs run in parallel.
     ///
     /// A spec (TOML):
     ///
