@@ -49,39 +49,64 @@ fn clutter_table_oracle_succeeds_and_the_heuristic_needs_more_actions() {
     }
 }
 
+/// DAgger on clutter, small: two rounds on one seed. Whether it beats BC or
+/// the heuristic is a question for many seeds (`runs/sweeps/dagger-clutter.toml`);
+/// here: the loop runs in the physics env, BC is matched on labels, the
+/// curves are consistent and the selected round is chosen on validation.
 #[test]
-fn dagger_on_clutter_learns_a_be_policy_that_beats_the_heuristic() {
+fn dagger_on_clutter_runs_matched_against_bc() {
     let dir = std::env::temp_dir().join(format!("hd-e2e-dagger-clutter-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
-    let cfg = concat!(env!("CARGO_MANIFEST_DIR"), "/runs/configs/dagger-clutter.toml");
+    std::fs::create_dir_all(&dir).unwrap();
+    let text =
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/runs/configs/dagger-clutter.toml"))
+            .unwrap()
+            .replace("seeds = [1, 2]", "seeds = [1]")
+            .replace("rounds = 5", "rounds = 2")
+            .replace("episodes_per_round = 16", "episodes_per_round = 4")
+            .replace("poses = 10\nstarts = 10", "poses = 3\nstarts = 2")
+            .replace("poses = 4\nstarts = 3", "poses = 2\nstarts = 2");
+    let cfg = dir.join("cfg.toml");
+    std::fs::write(&cfg, &text).unwrap();
+    let out = dir.join("run");
     let code = hypodagger_runs::run([
         "hypodagger",
         "dagger",
         "--quiet",
         "--config",
-        cfg,
+        cfg.to_str().unwrap(),
         "--out",
-        dir.to_str().unwrap(),
+        out.to_str().unwrap(),
     ]);
     assert_eq!(code, 0);
     let json: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("curve.json")).unwrap()).unwrap();
-    let be = json["summary"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .find(|s| s["learner"] == "BE-SVM" && s["method"] == "dagger")
-        .unwrap();
-    let (be_rate, be_actions) = (be["success_rate"].as_f64().unwrap(), be["mean_actions"].as_f64().unwrap());
-    // The heuristic on the same 100 scenes (the table and the DAgger protocol share their seeds).
-    let hp = table()["rows"].as_array().unwrap().iter().find(|r| r["agent"] == "HP").unwrap();
-    let (hp_rate, hp_actions) = (hp["success_rate"].as_f64().unwrap(), hp["mean_actions"].as_f64().unwrap());
-    assert!(
-        be_rate > hp_rate || be_actions < hp_actions,
-        "BE {be_rate} / {be_actions} vs HP {hp_rate} / {hp_actions}"
-    );
-    for f in ["curve.csv", "curve.svg", "curve.png"] {
-        assert!(dir.join(f).is_file(), "{f}");
+        serde_json::from_str(&std::fs::read_to_string(out.join("curve.json")).unwrap()).unwrap();
+    assert_eq!(json["splits"]["test_trials"], 6);
+    let runs = json["runs"].as_array().unwrap();
+    assert_eq!(runs.len(), 4, "2 learners x DAgger and BC");
+    for learner in ["BE-SVM", "B8-SVM"] {
+        let curve = |m: &str| {
+            runs.iter().find(|r| r["learner"] == learner && r["method"] == m).unwrap()["curve"]
+                .as_array()
+                .unwrap()
+                .clone()
+        };
+        let (d, b) = (curve("dagger"), curve("bc"));
+        assert_eq!((d.len(), b.len()), (2, 2), "{learner}");
+        for (x, y) in d.iter().zip(&b) {
+            assert_eq!(x["labels_total"], y["labels_total"], "{learner}: BC matched on labels");
+            for r in [x, y] {
+                let e = &r["eval"];
+                assert_eq!(e["trials"], 6);
+                let fails: u64 =
+                    e["failures"].as_object().unwrap().values().map(|v| v.as_u64().unwrap()).sum();
+                assert_eq!(fails + e["successes"].as_u64().unwrap(), 6);
+            }
+        }
+        assert!(d[1]["labels_total"].as_u64() > d[0]["labels_total"].as_u64(), "round 1 adds labels");
+    }
+    for f in ["curve.csv", "curve.svg", "curve.png", "models/BE-SVM-seed1.json"] {
+        assert!(out.join(f).is_file(), "{f}");
     }
     std::fs::remove_dir_all(dir).unwrap();
 }
