@@ -104,22 +104,29 @@ pub fn mean(s: &Scores) -> f64 {
     all.iter().sum::<f64>() / all.len() as f64
 }
 
+/// 1 if `a > b`, one half on a tie, 0 otherwise.
+fn beats(a: f64, b: f64) -> f64 {
+    if a > b {
+        1.0
+    } else if a == b {
+        0.5
+    } else {
+        0.0
+    }
+}
+
 /// P(X > Y) on one task: the share of run pairs where X's score is larger,
 /// ties counting one half.
 fn poi_task(x: &[f64], y: &[f64]) -> f64 {
-    let mut u = 0.0;
-    for a in x {
-        for b in y {
-            u += if a > b {
-                1.0
-            } else if a == b {
-                0.5
-            } else {
-                0.0
-            };
-        }
-    }
+    let u: f64 = x.iter().map(|&a| y.iter().map(|&b| beats(a, b)).sum::<f64>()).sum();
     u / (x.len() * y.len()) as f64
+}
+
+/// Paired runs (run `i` of X against run `i` of Y, e.g. the same seed): per
+/// run 1 where X is better, one half on a tie, 0 otherwise. Its mean is the
+/// share of runs X wins.
+pub fn paired_wins(x: &Scores, y: &Scores) -> Vec<Vec<f64>> {
+    x.iter().zip(y).map(|(a, b)| a.iter().zip(b).map(|(&p, &q)| beats(p, q)).collect()).collect()
 }
 
 /// Probability of improvement P(X > Y), averaged over tasks (the two methods
@@ -231,6 +238,9 @@ mod tests {
         let y = vec![vec![1.0], vec![2.0, 3.0]];
         assert_eq!(probability_of_improvement(&x, &y), (1.0 + 0.125) / 2.0);
         assert_eq!(probability_of_improvement(&y, &x), (0.0 + 0.875) / 2.0, "P(Y > X) = 1 - P(X > Y)");
+        // Paired: run by run.
+        assert_eq!(paired_wins(&x, &y), vec![vec![1.0], vec![0.0, 0.0]]);
+        assert_eq!(paired_wins(&[vec![2.0, 1.0]], &[vec![2.0, 3.0]]), vec![vec![0.5, 0.0]]);
     }
 
     #[test]

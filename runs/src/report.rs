@@ -483,40 +483,12 @@ fn dagger_report(dir: &Path, jobs: &JobsFile) -> Result<Report, UsageError> {
             let seed = derive(0x901, learner, 0);
             let pf = stats::poi_interval(&d.0, &b.0, r.reps, r.confidence, derive(seed, "final", 0));
             let pa = stats::poi_interval(&d.1, &b.1, r.reps, r.confidence, derive(seed, "area", 0));
-            // Paired: per seed, 1 if DAgger beat its own BC run, 1/2 on a tie, 0 else.
-            let wins = |x: &RunScores, y: &RunScores| -> RunScores {
-                x.iter()
-                    .zip(y)
-                    .map(|(a, b)| {
-                        a.iter()
-                            .zip(b)
-                            .map(|(p, q)| {
-                                if p > q {
-                                    1.0
-                                } else if p == q {
-                                    0.5
-                                } else {
-                                    0.0
-                                }
-                            })
-                            .collect()
-                    })
-                    .collect()
+            // Paired: each DAgger run against the BC run of its own seed.
+            let wins = |x: &RunScores, y: &RunScores, what: &str| {
+                let w = stats::paired_wins(x, y);
+                stats::stratified_bootstrap(&w, stats::mean, r.reps, r.confidence, derive(seed, what, 0))
             };
-            let wf = stats::stratified_bootstrap(
-                &wins(&d.0, &b.0),
-                stats::mean,
-                r.reps,
-                r.confidence,
-                derive(seed, "wins-final", 0),
-            );
-            let wa = stats::stratified_bootstrap(
-                &wins(&d.1, &b.1),
-                stats::mean,
-                r.reps,
-                r.confidence,
-                derive(seed, "wins-area", 0),
-            );
+            let (wf, wa) = (wins(&d.0, &b.0, "wins-final"), wins(&d.1, &b.1, "wins-area"));
             entry["p_dagger_beats_bc"] = json!({ "final": pf, "area": pa });
             entry["paired_wins"] = json!({ "final": wf, "area": wa });
             learners.push((learner.clone(), pf, pa, wf, wa));
