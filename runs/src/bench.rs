@@ -184,7 +184,7 @@ fn clutter_bench(quick: bool, with_table: bool) -> anyhow::Result<()> {
     if with_table {
         let cfg = crate::clutter::ClutterRunConfig::default_config();
         let t = Instant::now();
-        crate::clutter::run_table(&cfg, &Progress::new(true))?;
+        crate::tasks::TableRun::run(&cfg, &Progress::new(true))?;
         println!(
             "\nclutter table (40 oracle demonstrations, 2 fits, 5 rows x 100 scenes): {:.2} s",
             t.elapsed().as_secs_f64()
@@ -244,7 +244,7 @@ pub fn run(quick: bool, with_table: bool, with_dagger: bool, progress: Progress)
             times.push(f.seconds);
             sv = f.model.n_support();
         }
-        println!("| {} | {} | {:.1} | {} |", kind.as_str(), demos.get(kind).len(), median(times) * 1e3, sv);
+        println!("| {} | {} | {:.1} | {} |", kind.as_str(), demos.of(kind).len(), median(times) * 1e3, sv);
     }
     let mut lin = cfg.clone();
     lin.svm.solver = hypodagger_policies::svm::Solver::Linear;
@@ -254,7 +254,7 @@ pub fn run(quick: bool, with_table: bool, with_dagger: bool, progress: Progress)
         println!(
             "| {} (linear DCD) | {} | {:.1} | – |",
             kind.as_str(),
-            demos.get(kind).len(),
+            demos.of(kind).len(),
             median(times) * 1e3
         );
     }
@@ -264,7 +264,7 @@ pub fn run(quick: bool, with_table: bool, with_dagger: bool, progress: Progress)
         let times: Vec<f64> = (0..reps)
             .map(|_| {
                 let t = Instant::now();
-                crate::table::run(&cfg, &quiet).map(|_| t.elapsed().as_secs_f64())
+                crate::tasks::TableRun::run(&cfg, &quiet).map(|_| t.elapsed().as_secs_f64())
             })
             .collect::<Result<_, _>>()?;
         println!(

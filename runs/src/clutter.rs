@@ -1,20 +1,16 @@
-//! The clutter jobs: `table --env clutter`, `episode --env clutter` and
-//! `render --env clutter`.
+//! The clutter table config, its agents, and one clutter episode as a
+//! trace (`episode --env clutter`); the table's side of the env is
+//! [`ClutterTable`].
 
+use crate::agents;
 use crate::config::{from_toml, ConfigError};
-use crate::progress::Progress;
-use crate::table::{self, FitInfo, Header, TableResult, Trial};
-use crate::UsageError;
-use hypodagger::policy::query;
+use crate::tasks::ClutterTable;
 use hypodagger::rollout::run_episode;
-use hypodagger::seed::derive;
-use hypodagger::{Dataset, Decision, Env, Expert, HypothesisSet, Outcome};
-use hypodagger_envs::clutter::actions::{ClutterActions, ClutterFeatures};
-use hypodagger_envs::clutter::{Clutter, ClutterAction, ClutterConfig};
+use hypodagger::{Decision, Env, HypothesisSet, Outcome};
+use hypodagger_envs::clutter::actions::ClutterFeatures;
+use hypodagger_envs::clutter::{Clutter, ClutterConfig};
 use hypodagger_experts::clutter as experts;
-use hypodagger_policies::{Decoder, DecoderKind, Decoding, SvmConfig, SvmLearner, SvmModel};
-use rand::rngs::StdRng;
-use rand::SeedableRng;
+use hypodagger_policies::SvmConfig;
 use serde::{Deserialize, Serialize};
 use serde_json::json;
 
@@ -185,196 +181,20 @@ impl ClutterRunConfig {
     pub fn env(&self) -> Clutter {
         Clutter::new(self.clutter.clone()).expect("validated config")
     }
-
-    fn decoding(&self, kind: DecoderKind) -> Decoding<ClutterActions> {
-        Decoding {
-            space: ClutterActions::new(self.features.clone()),
-            decoder: Decoder {
-                kind,
-                extra_negatives: if kind == DecoderKind::Be { self.demos.be_negatives } else { 0 },
-            },
-        }
-    }
 }
 
 /// A clutter agent.
-pub enum Agent {
-    Learned { name: String, decoding: Decoding<ClutterActions>, model: SvmModel },
-    Expert { name: String, expert: Box<dyn Expert<Clutter> + Send> },
-}
-
-impl Agent {
-    pub fn name(&self) -> String {
-        match self {
-            Agent::Learned { name, .. } | Agent::Expert { name, .. } => name.clone(),
-        }
-    }
-    pub fn action_set(&self) -> &'static str {
-        match self {
-            Agent::Learned { decoding, .. } if decoding.decoder.kind == DecoderKind::B8 => "local",
-            _ => "global",
-        }
-    }
-    pub fn act(&mut self, env: &Clutter) -> Decision<ClutterAction> {
-        match self {
-            Agent::Learned { decoding, model, .. } => {
-                hypodagger::dagger::Decode::decide(decoding, model, env.state())
-            }
-            Agent::Expert { expert, .. } => query(expert.as_mut(), env),
-        }
-    }
-}
-
-/// Demonstration datasets per decoder kind.
-pub fn demonstrations(
-    cfg: &ClutterRunConfig,
-    env: &mut Clutter,
-) -> anyhow::Result<Vec<(DecoderKind, Dataset)>> {
-    let kinds = [DecoderKind::Be, DecoderKind::B8, DecoderKind::Mc];
-    let decs: Vec<Decoding<ClutterActions>> = kinds.iter().map(|&k| cfg.decoding(k)).collect();
-    let mut sets: Vec<Dataset> = decs.iter().map(hypodagger::dagger::Decode::empty_dataset).collect();
-    let mut expert = experts::by_name(&cfg.demos.expert, env).expect("validated");
-    for i in 0..cfg.demos.episodes {
-        let seed = derive(cfg.seed, "train", i as u64);
-        env.try_reset_with(seed, seed)?;
-        let mut rng = StdRng::seed_from_u64(derive(cfg.seed, "be-negatives", i as u64));
-        run_episode(
-            env,
-            |e| {
-                let d = query(expert.as_mut(), e);
-                if let Decision::Act(a) = d {
-                    for (dec, set) in decs.iter().zip(sets.iter_mut()) {
-                        hypodagger::dagger::Decode::add_samples(dec, e.state(), a, &mut rng, set);
-                    }
-                }
-                d
-            },
-            |_, _, _| {},
-        )?;
-    }
-    Ok(kinds.into_iter().zip(sets).collect())
-}
-
-/// Build any clutter agent by name (training learned ones on `demos`).
-fn agent(
-    cfg: &ClutterRunConfig,
-    env: &Clutter,
-    name: &str,
-    demos: &[(DecoderKind, Dataset)],
-    fits: &mut Vec<FitInfo>,
-    models: &mut Vec<(DecoderKind, SvmModel)>,
-) -> anyhow::Result<Agent> {
-    if let Some(kind) = DecoderKind::parse(name) {
-        let data = &demos.iter().find(|(k, _)| *k == kind).expect("every kind").1;
-        let t = std::time::Instant::now();
-        let model = SvmLearner::new(cfg.svm.clone()).fit_svm(data, derive(cfg.seed, "fit", kind as u64))?;
-        fits.push(FitInfo::new(name, &model, data.len(), t.elapsed().as_secs_f64()));
-        models.push((kind, model.clone()));
-        return Ok(Agent::Learned { name: name.into(), decoding: cfg.decoding(kind), model });
-    }
-    let ex = if name == "HP" { "heuristic" } else { name };
-    let expert = experts::by_name(ex, env).ok_or_else(|| {
-        UsageError(format!(
-            "--agent {name:?} is not a clutter agent; known: BE, B8, MC, HP, oracle, info-gain, heuristic"
-        ))
-    })?;
-    Ok(Agent::Expert { name: name.into(), expert })
-}
+pub type Agent = agents::Agent<Clutter>;
 
 /// Any clutter agent by name, trained on the config's demonstrations if learned.
-pub fn agent_by_name(cfg: &ClutterRunConfig, env: &mut Clutter, name: &str) -> anyhow::Result<Agent> {
-    let demos = if DecoderKind::parse(name).is_some() { demonstrations(cfg, env)? } else { Vec::new() };
-    agent(cfg, env, name, &demos, &mut Vec::new(), &mut Vec::new())
-}
-
-/// The protocol's scene seeds: placements x layouts.
-pub fn protocol(cfg: &ClutterRunConfig) -> Vec<(usize, usize, u64, u64)> {
-    let mut v = Vec::new();
-    for p in 0..cfg.protocol.placements {
-        for l in 0..cfg.protocol.layouts {
-            v.push((
-                p,
-                l,
-                derive(cfg.seed, "eval-placement", p as u64),
-                derive(cfg.seed, "eval-layout", l as u64),
-            ));
-        }
-    }
-    v
-}
-
-/// The clutter table.
-pub fn run_table(cfg: &ClutterRunConfig, progress: &Progress) -> anyhow::Result<TableResult> {
-    let mut env = cfg.env();
-    let learned = cfg.table.agents.iter().any(|a| DecoderKind::parse(a).is_some());
-    let demos = if learned {
-        progress.line(&format!("demonstrations: {} {} episodes", cfg.demos.episodes, cfg.demos.expert));
-        demonstrations(cfg, &mut env)?
-    } else {
-        Vec::new()
-    };
-    let (mut fits, mut models) = (Vec::new(), Vec::new());
-    let mut agents: Vec<(Agent, &'static str)> = Vec::new();
-    for a in &cfg.table.agents {
-        agents.push((agent(cfg, &env, a, &demos, &mut fits, &mut models)?, "agent"));
-    }
-    for e in &cfg.table.experts {
-        agents.push((agent(cfg, &env, e, &demos, &mut fits, &mut models)?, "expert"));
-    }
-    let specs = protocol(cfg);
-    let bar = progress.bar((specs.len() * agents.len()) as u64, "clutter protocol");
-    let mut trials = Vec::new();
-    for (agent, _) in agents.iter_mut() {
-        for &(p, l, ps, ls) in &specs {
-            env.try_reset_with(ps, ls)?;
-            let r = run_episode(&mut env, |e| agent.act(e), |_, _, _| {})?;
-            trials.push(Trial {
-                agent: agent.name(),
-                pose_index: p,
-                start_index: l,
-                detail: json!({ "placement_seed": ps, "layout_seed": ls })
-                    .as_object()
-                    .expect("object")
-                    .clone(),
-                success: r.outcome.is_success(),
-                actions: r.actions,
-                failure_reason: match r.outcome {
-                    Outcome::Success => None,
-                    Outcome::Failure(f) => Some(f.as_str().into()),
-                },
-            });
-            bar.inc();
-        }
-    }
-    bar.finish();
-    let roles: Vec<(String, &'static str, &'static str)> =
-        agents.iter().map(|(a, r)| (a.name(), *r, a.action_set())).collect();
-    let demo_info = json!({
-        "expert": cfg.demos.expert,
-        "episodes": cfg.demos.episodes,
-        "samples": demos.iter().map(|(k, d)| (k.as_str().to_string(), d.len())).collect::<std::collections::BTreeMap<_, _>>(),
-    });
-    Ok(table::assemble(
-        Header {
-            name: cfg.name.clone(),
-            seed: cfg.seed,
-            env: "object search in clutter".into(),
-            column_name: "placement".into(),
-            row_name: "layout".into(),
-            columns: (1..=cfg.protocol.placements).map(|p| format!("Placement {p}")).collect(),
-        },
-        demo_info,
-        fits,
-        &roles,
-        trials,
-        models,
-    ))
+pub fn agent_by_name(cfg: &ClutterRunConfig, name: &str) -> anyhow::Result<Agent> {
+    agents::by_name(&ClutterTable(cfg), name)
 }
 
 /// One clutter episode as JSON lines.
 pub fn trace(cfg: &ClutterRunConfig, name: &str, seed: u64) -> anyhow::Result<String> {
+    let mut a = agent_by_name(cfg, name)?;
     let mut env = cfg.env();
-    let mut a = agent_by_name(cfg, &mut env, name)?;
     env.try_reset_with(seed, seed)?;
     let mut out = String::new();
     let t = env.truth();

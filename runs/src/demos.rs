@@ -89,7 +89,7 @@ pub fn run(cfg: &RunConfig, out: &Path, fmt: Format, progress: Progress) -> anyh
     bar.finish();
     for kind in [DecoderKind::Mc, DecoderKind::Be, DecoderKind::B8] {
         let p = kind_path(out, kind);
-        let d = demos.get(kind);
+        let d = demos.of(kind);
         write_atomic(&p, format(d, kind, fmt).as_bytes())?;
         println!("{}: {} samples x {} features -> {}", kind.as_str(), d.len(), d.dim(), p.display());
     }

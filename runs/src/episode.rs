@@ -33,7 +33,7 @@ pub fn trace(cfg: &RunConfig, agent: &str, seed: u64) -> anyhow::Result<String> 
         "hypotheses": env.state().hypotheses().len(),
     });
     let mut steps: Vec<TraceStep> = Vec::new();
-    let r = mine::play(&mut env, &mut a, &spec, seed, Some(&mut steps));
+    let r = mine::play(&mut env, &mut a, &spec, seed, Some(&mut steps))?;
     let mut out = String::new();
     out.push_str(&header.to_string());
     out.push('\n');

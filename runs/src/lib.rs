@@ -13,6 +13,7 @@
 //!
 //! Exit codes: 0 success, 2 bad input (config, argument, file), 1 anything else.
 
+pub mod agents;
 pub mod bench;
 pub mod canvas;
 pub mod clutter;
@@ -64,13 +65,9 @@ struct Cli {
     quiet: bool,
 }
 
-/// Which environment a command runs on.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
-pub enum EnvKind {
-    /// The paper's modified minesweeper.
-    Minesweeper,
-    /// Object search in tabletop clutter (rapier3d).
-    Clutter,
+/// The `--env` argument: a name in the registry ([`tasks::ENVS`]).
+fn env_arg() -> clap::builder::PossibleValuesParser {
+    clap::builder::PossibleValuesParser::new(tasks::env_names())
 }
 
 #[derive(Subcommand, Debug)]
@@ -79,8 +76,8 @@ enum Cmd {
     /// (poses x starts). Writes DIR/table.md, table.csv, table.json and DIR/models/*.json.
     Table {
         /// The environment; clutter runs 10 target placements x 10 layouts.
-        #[arg(long, value_enum, default_value_t = EnvKind::Minesweeper)]
-        env: EnvKind,
+        #[arg(long, value_parser = env_arg(), default_value = "minesweeper")]
+        env: String,
         /// Run config (TOML); default: the embedded runs/configs/default.toml
         /// (runs/configs/clutter.toml with --env clutter).
         #[arg(long)]
@@ -196,8 +193,8 @@ enum Cmd {
         /// MC, BE, B8, HP, info-gain, oracle or heuristic.
         #[arg(long)]
         agent: String,
-        #[arg(long, value_enum, default_value_t = EnvKind::Minesweeper)]
-        env: EnvKind,
+        #[arg(long, value_parser = env_arg(), default_value = "minesweeper")]
+        env: String,
         /// Episode seed: draws the pose and the start cell.
         #[arg(long, default_value_t = 0)]
         seed: u64,
@@ -224,8 +221,8 @@ enum Cmd {
     /// Figures 3-4: scene, depth image, clusters, hypotheses, occupancy and
     /// inverse distance (PNG).
     Render {
-        #[arg(long, value_enum, default_value_t = EnvKind::Minesweeper)]
-        env: EnvKind,
+        #[arg(long, value_parser = env_arg(), default_value = "minesweeper")]
+        env: String,
         /// Output folder.
         #[arg(long, default_value = "runs/out/render")]
         out: PathBuf,
@@ -317,32 +314,35 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
     let progress = Progress::new(cli.quiet);
     match cli.cmd {
         None => {
-            table_cmd(EnvKind::Minesweeper, &None, &None, false, progress)?;
+            table_cmd("minesweeper", &None, &None, false, progress)?;
             dagger_cmd(&None, &None, false, None, dagger::Halt::default(), false, progress)
         }
         Some(Cmd::Dagger { config, out, resume, threads, stop_after, fail_after, check }) => {
             let halt = dagger::Halt { stop_after, fail_after };
             dagger_cmd(&config, &out, resume, threads, halt, check, progress)
         }
-        Some(Cmd::Table { env, config, out, check }) => table_cmd(env, &config, &out, check, progress),
-        Some(Cmd::Episode { agent, env: EnvKind::Minesweeper, seed, trace, config }) => {
-            let cfg = load(&config)?;
-            episode::run(&cfg, &agent, seed, trace.as_deref(), progress)
-        }
-        Some(Cmd::Episode { agent, env: EnvKind::Clutter, seed, trace, config }) => {
-            let cfg = load_clutter(&config)?;
-            let t = clutter::trace(&cfg, &agent, seed)?;
-            episode::emit(&t, trace.as_deref(), progress)
-        }
+        Some(Cmd::Table { env, config, out, check }) => table_cmd(&env, &config, &out, check, progress),
+        Some(Cmd::Episode { agent, env, seed, trace, config }) => match env.as_str() {
+            "minesweeper" => {
+                let cfg = load(&config)?;
+                episode::run(&cfg, &agent, seed, trace.as_deref(), progress)
+            }
+            "clutter" => {
+                let cfg = load_clutter(&config)?;
+                let t = clutter::trace(&cfg, &agent, seed)?;
+                episode::emit(&t, trace.as_deref(), progress)
+            }
+            other => Err(UsageError(format!("episode --env {other}: no trace format for this env")).into()),
+        },
         Some(Cmd::Demos { out, format, config }) => {
             let cfg = load(&config)?;
             demos::run(&cfg, &out, format, progress)
         }
-        Some(Cmd::Render { env: EnvKind::Minesweeper, out, agent, seed, config }) => {
+        Some(Cmd::Render { env, out, agent, seed, config }) if env == "minesweeper" => {
             let cfg = load(&config)?;
             render::run(&cfg, &agent, seed, &out, progress)
         }
-        Some(Cmd::Render { env: EnvKind::Clutter, out, agent, seed, config }) => {
+        Some(Cmd::Render { env, out, agent, seed, config }) if env == "clutter" => {
             let cfg = load_clutter(&config)?;
             let agent = if agent == "info-gain" && config.is_none() { "oracle".to_string() } else { agent };
             let n = render_clutter::run(&cfg, &agent, seed, &out)?;
@@ -352,6 +352,9 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
                 n - 1
             );
             Ok(())
+        }
+        Some(Cmd::Render { env, .. }) => {
+            Err(UsageError(format!("render --env {env}: no drawing for this env")).into())
         }
         Some(Cmd::Sweep { spec, out, workers, shard, shards, slurm, check }) => {
             sweep_cmd(&spec, &out, workers, shard.zip(shards), slurm, check, progress)
@@ -376,50 +379,8 @@ fn load_clutter(config: &Option<PathBuf>) -> Result<clutter::ClutterRunConfig, U
     }
 }
 
-/// The config of a `table` run, on either env.
-#[allow(clippy::large_enum_variant)] // one value per process
-enum TableJob {
-    Mine(RunConfig),
-    Clutter(clutter::ClutterRunConfig),
-}
-
-impl TableJob {
-    fn load(env: EnvKind, config: &Option<PathBuf>) -> Result<TableJob, UsageError> {
-        Ok(match env {
-            EnvKind::Minesweeper => TableJob::Mine(load(config)?),
-            EnvKind::Clutter => TableJob::Clutter(load_clutter(config)?),
-        })
-    }
-
-    fn name(&self) -> &str {
-        match self {
-            TableJob::Mine(c) => &c.name,
-            TableJob::Clutter(c) => &c.name,
-        }
-    }
-
-    /// Rows and trials of the table.
-    fn size(&self) -> (usize, usize) {
-        match self {
-            TableJob::Mine(c) => {
-                (c.table.agents.len() + c.table.experts.len(), c.protocol.poses * c.protocol.starts)
-            }
-            TableJob::Clutter(c) => {
-                (c.table.agents.len() + c.table.experts.len(), c.protocol.placements * c.protocol.layouts)
-            }
-        }
-    }
-
-    fn run(&self, progress: &Progress) -> anyhow::Result<table::TableResult> {
-        match self {
-            TableJob::Mine(c) => table::run(c, progress),
-            TableJob::Clutter(c) => clutter::run_table(c, progress),
-        }
-    }
-}
-
 fn table_cmd(
-    env: EnvKind,
+    env: &str,
     config: &Option<PathBuf>,
     out: &Option<PathBuf>,
     check: bool,
@@ -431,7 +392,7 @@ fn table_cmd(
         outdir::check_replaceable(&dir)?;
         Ok(dir)
     };
-    let job = TableJob::load(env, config)?;
+    let job = tasks::env_entry(env)?.load_table(config.as_deref())?;
     let dir = out_dir(job.name())?;
     if check {
         let (rows, trials) = job.size();

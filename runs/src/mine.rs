@@ -1,15 +1,18 @@
-//! The minesweeper job: demonstrations, training the paper's agents, the
-//! evaluation protocol and playing one trial.
+//! The minesweeper pieces the commands share: the env of a config, its
+//! protocol trials, demonstrations and fits as the table makes them, and
+//! one trial played with a trace (the table's side of the env is
+//! [`MineTable`]).
 
+use crate::agents::{self, Demos};
 use crate::config::RunConfig;
+use crate::tasks::MineTable;
 use hypodagger::grid::Cell;
-use hypodagger::policy::query;
-use hypodagger::rollout::{run_episode, EpisodeResult};
+use hypodagger::rollout::EpisodeResult;
 use hypodagger::seed::derive;
-use hypodagger::{Dataset, Decision, Env, Expert, HypothesisSet, Policy};
-use hypodagger_envs::minesweeper::{MineActions, Minesweeper, Reveal};
-use hypodagger_experts::minesweeper as experts;
-use hypodagger_policies::{Decoder, DecoderKind, Decoding, LearnedPolicy, SvmLearner, SvmModel};
+use hypodagger::task::TableTask;
+use hypodagger::{Env, HypothesisSet};
+use hypodagger_envs::minesweeper::{Minesweeper, Reveal};
+use hypodagger_policies::{DecoderKind, SvmLearner, SvmModel};
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
 use serde::Serialize;
@@ -25,82 +28,11 @@ pub fn env(cfg: &RunConfig) -> Result<Minesweeper, hypodagger::EnvError> {
     Ok(env)
 }
 
-/// The decoder of a learned agent under `cfg`.
-pub fn decoder(cfg: &RunConfig, kind: DecoderKind) -> Decoder {
-    Decoder { kind, extra_negatives: if kind == DecoderKind::Be { cfg.demos.be_negatives } else { 0 } }
-}
-
-/// The demonstration datasets, one per decoder kind.
-pub struct Demos {
-    pub mc: Dataset,
-    pub be: Dataset,
-    pub b8: Dataset,
-    pub episodes: usize,
-    pub states: usize,
-    pub expert_successes: usize,
-    /// Distinct (pose, start) pairs of the demonstration episodes.
-    pub distinct_pairs: usize,
-}
-
-impl Demos {
-    pub fn get(&self, kind: DecoderKind) -> &Dataset {
-        match kind {
-            DecoderKind::Mc => &self.mc,
-            DecoderKind::Be => &self.be,
-            DecoderKind::B8 => &self.b8,
-        }
-    }
-}
-
-/// Roll out the demonstrator for `cfg.demos.episodes` episodes (seeds from
-/// the `train` stream, disjoint from the protocol's) and label every state
-/// for every decoder.
-pub fn demonstrations(
-    cfg: &RunConfig,
-    mut progress: impl FnMut(usize),
-) -> Result<Demos, hypodagger::EnvError> {
-    let mut env = env(cfg)?;
-    let space = MineActions::new(cfg.features.clone());
-    let decs = [DecoderKind::Mc, DecoderKind::Be, DecoderKind::B8].map(|k| decoder(cfg, k));
-    let mut sets = decs.map(|d| d.dataset(&space));
-    let mut expert = experts::by_name(&cfg.demos.expert, derive(cfg.seed, "demo-expert", 0))
-        .expect("validated expert name");
-    let (mut states, mut wins) = (0, 0);
-    let mut pairs = std::collections::HashSet::new();
-    for i in 0..cfg.demos.episodes {
-        let seed = derive(cfg.seed, "train", i as u64);
-        env.reset(seed);
-        pairs.insert(env.draw(seed));
-        expert.reset(seed);
-        let mut rng = StdRng::seed_from_u64(derive(cfg.seed, "be-negatives", i as u64));
-        let result = run_episode(
-            &mut env,
-            |e| {
-                let d = query(expert.as_mut(), e);
-                if let Decision::Act(a) = d {
-                    states += 1;
-                    for (dec, set) in decs.iter().zip(sets.iter_mut()) {
-                        dec.samples(&space, e.state(), a, &mut rng, set);
-                    }
-                }
-                d
-            },
-            |_, _, _| {},
-        )
-        .expect("experts take legal actions");
-        wins += usize::from(result.outcome.is_success());
-        progress(i + 1);
-    }
-    let [mc, be, b8] = sets;
-    Ok(Demos {
-        mc,
-        be,
-        b8,
-        episodes: cfg.demos.episodes,
-        states,
-        expert_successes: wins,
-        distinct_pairs: pairs.len(),
-    })
+/// The demonstrations of the config, labelled for MC, BE and B8 (see
+/// [`agents::demonstrations`]).
+pub fn demonstrations(cfg: &RunConfig, progress: impl FnMut(usize)) -> Result<Demos, hypodagger::EnvError> {
+    let task = MineTable(cfg);
+    agents::demonstrations(&task, &mut task.make_env()?, progress)
 }
 
 /// A fitted agent model and how long the fit took.
@@ -111,66 +43,16 @@ pub struct Fitted {
     pub samples: usize,
 }
 
-/// Fit the SVM of one decoder kind on its demonstrations.
+/// Fit the SVM of one decoder kind on its demonstrations, as the table does.
 pub fn fit(cfg: &RunConfig, demos: &Demos, kind: DecoderKind) -> Result<Fitted, hypodagger::LearnError> {
-    let data = demos.get(kind);
+    let data = demos.get(kind.as_str()).ok_or(hypodagger::LearnError::Empty)?;
     let t = Instant::now();
     let model = SvmLearner::new(cfg.svm.clone()).fit_svm(data, derive(cfg.seed, "fit", kind as u64))?;
     Ok(Fitted { kind, model, seconds: t.elapsed().as_secs_f64(), samples: data.len() })
 }
 
-/// An agent that can play the env: a learned policy or an expert.
-pub enum Agent {
-    Learned(Box<LearnedPolicy<MineActions>>),
-    Expert { name: String, expert: Box<dyn Expert<Minesweeper> + Send> },
-}
-
-impl Agent {
-    /// A learned agent from a fitted model.
-    pub fn learned(cfg: &RunConfig, kind: DecoderKind, model: SvmModel) -> Agent {
-        Agent::Learned(Box::new(LearnedPolicy {
-            name: kind.as_str().into(),
-            decoding: Decoding { space: MineActions::new(cfg.features.clone()), decoder: decoder(cfg, kind) },
-            model: Box::new(model),
-        }))
-    }
-
-    /// An expert (or the heuristic player HP) by name.
-    pub fn expert(cfg: &RunConfig, name: &str) -> Option<Agent> {
-        let expert_name = if name == "HP" { "heuristic" } else { name };
-        let expert = experts::by_name(expert_name, derive(cfg.seed, "heuristic", 0))?;
-        Some(Agent::Expert { name: name.into(), expert })
-    }
-
-    pub fn name(&self) -> String {
-        match self {
-            Agent::Learned(p) => p.name.clone(),
-            Agent::Expert { name, .. } => name.clone(),
-        }
-    }
-
-    /// The action set the agent acts in.
-    pub fn action_set(&self) -> &'static str {
-        match self {
-            Agent::Learned(p) if p.decoding.decoder.kind == DecoderKind::Be => "global",
-            _ => "local",
-        }
-    }
-
-    pub fn reset(&mut self, episode_seed: u64) {
-        match self {
-            Agent::Learned(p) => Policy::<Minesweeper>::reset(p.as_mut(), episode_seed),
-            Agent::Expert { expert, .. } => expert.reset(episode_seed),
-        }
-    }
-
-    pub fn act(&mut self, env: &Minesweeper) -> Decision<Cell> {
-        match self {
-            Agent::Learned(p) => Policy::<Minesweeper>::decide(p.as_mut(), env.state()),
-            Agent::Expert { expert, .. } => query(expert.as_mut(), env),
-        }
-    }
-}
+/// A minesweeper agent: a learned policy or an expert.
+pub type Agent = agents::Agent<Minesweeper>;
 
 /// One trial of the protocol.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
@@ -265,33 +147,27 @@ pub fn play(
     trial: &TrialSpec,
     episode_seed: u64,
     mut trace: Option<&mut Vec<TraceStep>>,
-) -> EpisodeResult {
-    env.reset_to(trial.pose_id, trial.start).expect("protocol starts are safe");
-    agent.reset(episode_seed);
+) -> anyhow::Result<EpisodeResult> {
+    env.reset_to(trial.pose_id, trial.start)?;
     let mut step = 0;
-    run_episode(
-        env,
-        |e| agent.act(e),
-        |e, a, _| {
-            step += 1;
-            if let Some(t) = trace.as_deref_mut() {
-                let (revealed, number) = match e.last_opened().map(|o| o.reveal) {
-                    None => ("already-open", None),
-                    Some(Reveal::Mine) => ("mine", None),
-                    Some(Reveal::Number(n)) => ("number", Some(n)),
-                };
-                t.push(TraceStep {
-                    step,
-                    row: a.row,
-                    col: a.col,
-                    revealed,
-                    number,
-                    hypotheses: e.state().hypotheses().len(),
-                });
-            }
-        },
-    )
-    .unwrap_or_else(|e| panic!("agent {} took an illegal action: {e}", agent.name()))
+    agent.play(env, episode_seed, |e, a, _| {
+        step += 1;
+        if let Some(t) = trace.as_deref_mut() {
+            let (revealed, number) = match e.last_opened().map(|o| o.reveal) {
+                None => ("already-open", None),
+                Some(Reveal::Mine) => ("mine", None),
+                Some(Reveal::Number(n)) => ("number", Some(n)),
+            };
+            t.push(TraceStep {
+                step,
+                row: a.row,
+                col: a.col,
+                revealed,
+                number,
+                hypotheses: e.state().hypotheses().len(),
+            });
+        }
+    })
 }
 
 /// Every name `--agent` accepts.
@@ -300,13 +176,5 @@ pub const ALL_AGENT_NAMES: [&str; 7] = ["MC", "BE", "B8", "HP", "info-gain", "or
 /// Build any agent by name, training it on the config's demonstrations if it
 /// is a learned one. Unknown names are a [`crate::UsageError`].
 pub fn agent_by_name(cfg: &RunConfig, name: &str) -> anyhow::Result<Agent> {
-    if let Some(kind) = DecoderKind::parse(name) {
-        let demos = demonstrations(cfg, |_| {})?;
-        let f = fit(cfg, &demos, kind)?;
-        return Ok(Agent::learned(cfg, kind, f.model));
-    }
-    Agent::expert(cfg, name).ok_or_else(|| {
-        crate::UsageError(format!("--agent {name:?} is not an agent; known: {}", ALL_AGENT_NAMES.join(", ")))
-            .into()
-    })
+    agents::by_name(&MineTable(cfg), name)
 }

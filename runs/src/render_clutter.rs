@@ -137,8 +137,8 @@ pub fn frame(env: &Clutter, step: usize) -> Canvas {
 /// Play one episode with `agent` and draw every frame into `dir`.
 pub fn run(cfg: &ClutterRunConfig, agent: &str, seed: u64, dir: &Path) -> anyhow::Result<usize> {
     crate::outdir::check_replaceable(dir)?;
+    let mut a = crate::clutter::agent_by_name(cfg, agent)?;
     let mut env = cfg.env();
-    let mut a = crate::clutter::agent_by_name(cfg, &mut env, agent)?;
     env.try_reset_with(seed, seed)?;
     let mut frames = vec![frame(&env, 0)];
     run_episode(&mut env, |e| a.act(e), |e, _, _| frames.push(frame(e, frames.len())))?;

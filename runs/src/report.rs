@@ -179,6 +179,21 @@ fn per_task(md: &mut String, jobs: &JobsFile, what: &str, rows: &[(String, &RunS
     }
 }
 
+/// Counts read from every job's file at JSON pointers: per count its
+/// minimum and maximum over jobs (JSON), and a line such as
+/// `100 test trials, 200 distinct demonstration pairs (198–200)`.
+fn splits(files: &[Value], what: &[(&str, &str)]) -> (Value, String) {
+    let mut json = serde_json::Map::new();
+    let mut text = Vec::new();
+    for (name, ptr) in what {
+        let v: Vec<u64> = files.iter().filter_map(|f| f.pointer(ptr).and_then(Value::as_u64)).collect();
+        let (Some(lo), Some(hi)) = (v.iter().min(), v.iter().max()) else { continue };
+        json.insert(name.replace(' ', "_"), json!({ "min": lo, "max": hi }));
+        text.push(if lo == hi { format!("{lo} {name}") } else { format!("{lo}–{hi} {name}") });
+    }
+    (Value::Object(json), if text.is_empty() { "not recorded".into() } else { text.join(", ") })
+}
+
 fn seed_list(s: &[u64]) -> String {
     let contiguous = s.windows(2).all(|w| w[1] == w[0] + 1);
     if contiguous && s.len() > 2 {
@@ -215,6 +230,19 @@ fn table_report(dir: &Path, jobs: &JobsFile) -> Result<Report, UsageError> {
     let mut success: BTreeMap<String, RunScores> = BTreeMap::new();
     let r = &jobs.report;
     let mut md = header(jobs);
+    let splits = splits(
+        &tables,
+        &[
+            ("test trials", "/rows/0/trials"),
+            ("demonstration episodes", "/demonstrations/episodes"),
+            ("distinct demonstration pairs", "/demonstrations/distinct_pairs"),
+        ],
+    );
+    let _ = writeln!(
+        md,
+        "Splits per job: {}. Test pairs are distinct, and no demonstration starts on one (tests/splits.rs).\n",
+        splits.1
+    );
     md.push_str("| agent | success IQM | success mean | mean actions (successes) | trials | failures |\n");
     md.push_str("|---|---|---|---|---|---|\n");
     for (ai, (a, role)) in agents.iter().enumerate() {
@@ -336,7 +364,7 @@ fn table_report(dir: &Path, jobs: &JobsFile) -> Result<Report, UsageError> {
     let json = json!({
         "name": jobs.name, "command": jobs.command, "env": jobs.env, "seeds": jobs.seeds,
         "tasks": jobs.tasks, "jobs": jobs.jobs.len(), "reps": r.reps, "confidence": r.confidence,
-        "agents": out, "probability_of_improvement": poi,
+        "splits": splits.0, "agents": out, "probability_of_improvement": poi,
     });
     Ok((json, md, fig))
 }
@@ -369,8 +397,20 @@ fn dagger_report(dir: &Path, jobs: &JobsFile) -> Result<Report, UsageError> {
     // curves[learner][method][job]
     let mut curves: BTreeMap<(usize, String), BTreeMap<String, Vec<Curve>>> = BTreeMap::new();
     let mut order: Vec<String> = Vec::new();
-    for j in &jobs.jobs {
-        let v = read_json(&dir.join(&j.dir).join("curve.json"))?;
+    let files: Vec<Value> = jobs
+        .jobs
+        .iter()
+        .map(|j| read_json(&dir.join(&j.dir).join("curve.json")))
+        .collect::<Result<_, _>>()?;
+    let splits = splits(
+        &files,
+        &[
+            ("test trials", "/splits/test_trials"),
+            ("validation trials", "/splits/validation_trials"),
+            ("held-out episodes", "/splits/heldout_episodes"),
+        ],
+    );
+    for v in &files {
         for run in v["runs"].as_array().cloned().unwrap_or_default() {
             let learner = run["learner"].as_str().unwrap_or("").to_string();
             if !order.contains(&learner) {
@@ -403,6 +443,12 @@ fn dagger_report(dir: &Path, jobs: &JobsFile) -> Result<Report, UsageError> {
     let r = &jobs.report;
     let n_jobs = jobs.jobs.len();
     let mut md = header(jobs);
+    let _ = writeln!(
+        md,
+        "Splits per job: {}. Test and validation trials are distinct and disjoint, and no roll-in or held-out \
+         episode starts on one (tests/splits.rs).\n",
+        splits.1
+    );
     md.push_str(
         "Each DAgger run is paired with behaviour cloning on the same seed, trained on exactly as many expert \
          labels as DAgger had asked for by each round. *final*: the last round's success on the test \
@@ -539,7 +585,7 @@ fn dagger_report(dir: &Path, jobs: &JobsFile) -> Result<Report, UsageError> {
     let json = json!({
         "name": jobs.name, "command": jobs.command, "env": jobs.env, "seeds": jobs.seeds,
         "tasks": jobs.tasks, "jobs": n_jobs, "reps": r.reps, "confidence": r.confidence,
-        "learners": entries,
+        "splits": splits.0, "learners": entries,
     });
     Ok((json, md, Some(fig)))
 }

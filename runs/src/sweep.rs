@@ -34,10 +34,12 @@
 //! not depend on the number of workers, the shard split or the order jobs
 //! ran in.
 
-use crate::config::{ConfigError, RunConfig};
+use crate::config::ConfigError;
+#[cfg(test)]
+use crate::config::RunConfig;
 use crate::dagger::{self, DaggerConfig};
 use crate::progress::Progress;
-use crate::{clutter, outdir, UsageError};
+use crate::{outdir, UsageError};
 use hypodagger::io::write_atomic;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -150,8 +152,8 @@ pub struct SweepSpec {
 
 /// What a job runs.
 pub enum JobConfig {
-    Table(Box<RunConfig>),
-    ClutterTable(Box<clutter::ClutterRunConfig>),
+    /// A table of any env.
+    Table(Box<dyn crate::tasks::TableRun>),
     Dagger(Box<DaggerConfig>),
 }
 
@@ -256,17 +258,16 @@ impl Sweep {
         hypodagger::check::file_name("name", &spec.name).map_err(e)?;
         let seeds = spec.seeds.expand().map_err(e)?;
         let env = spec.env.as_deref().unwrap_or("minesweeper");
-        match (spec.command.as_str(), env) {
-            ("table", "minesweeper" | "clutter") | ("dagger", "minesweeper") => {}
-            ("dagger", other) => {
+        let entry = crate::tasks::env_entry(env).map_err(|m| e(m.0))?;
+        match spec.command.as_str() {
+            "table" => {}
+            "dagger" if spec.env.is_none() => {}
+            "dagger" => {
                 return Err(e(format!(
-                "env = {other:?}: a dagger sweep takes its env from the base config's `env`; leave `env` out"
+                "env = {env:?}: a dagger sweep takes its env from the base config's `env`; leave `env` out"
             )))
             }
-            ("table", other) => {
-                return Err(e(format!("env = {other:?}: unknown environment; known: minesweeper, clutter")))
-            }
-            (other, _) => return Err(e(format!("command = {other:?}: known: table, dagger"))),
+            other => return Err(e(format!("command = {other:?}: known: table, dagger"))),
         }
         if let Some((k, _)) = spec.grid.iter().find(|(_, v)| v.is_empty()) {
             return Err(e(format!("grid.{k:?} is empty: give at least one value")));
@@ -299,11 +300,7 @@ impl Sweep {
                 (t, format!("config {}", p.display()), d)
             }
             None => {
-                let t = match (spec.command.as_str(), env) {
-                    ("dagger", _) => dagger::DEFAULT_TOML,
-                    (_, "clutter") => clutter::DEFAULT_TOML,
-                    _ => crate::config::DEFAULT_TOML,
-                };
+                let t = if spec.command == "dagger" { dagger::DEFAULT_TOML } else { entry.table_toml };
                 (t.to_string(), "the embedded default config".to_string(), PathBuf::from("."))
             }
         };
@@ -327,22 +324,14 @@ impl Sweep {
                 let text = toml::to_string(&doc).expect("a TOML table serialises");
                 let what = format!("{origin}: job task {t} seed {seed}");
                 let bad = |c: ConfigError| UsageError(c.0);
-                let (cfg, resolved) = match (spec.command.as_str(), env) {
-                    ("dagger", _) => {
-                        let c = DaggerConfig::parse(&text, &what).map_err(bad)?;
-                        let r = c.to_toml();
-                        (JobConfig::Dagger(Box::new(c)), r)
-                    }
-                    (_, "clutter") => {
-                        let c = clutter::ClutterRunConfig::parse_in(&text, &what, &base_dir).map_err(bad)?;
-                        let r = toml::to_string(&c).expect("configs serialise");
-                        (JobConfig::ClutterTable(Box::new(c)), r)
-                    }
-                    _ => {
-                        let c = RunConfig::parse(&text, &what).map_err(bad)?;
-                        let r = c.to_toml();
-                        (JobConfig::Table(Box::new(c)), r)
-                    }
+                let (cfg, resolved) = if spec.command == "dagger" {
+                    let c = DaggerConfig::parse(&text, &what).map_err(bad)?;
+                    let r = c.to_toml();
+                    (JobConfig::Dagger(Box::new(c)), r)
+                } else {
+                    let c = (entry.parse_table)(&text, &what, &base_dir).map_err(bad)?;
+                    let r = c.to_toml();
+                    (JobConfig::Table(c), r)
                 };
                 jobs.push(JobInfo {
                     index: t * seeds.len() + k,
@@ -470,16 +459,8 @@ fn run_job(sweep: &Sweep, j: usize, dir: &Path) -> anyhow::Result<()> {
     let quiet = Progress::new(true);
     match &sweep.configs[j] {
         JobConfig::Table(c) => {
-            let r = crate::table::run(c, &quiet)?;
+            let r = c.run(&quiet)?;
             let cfg = c.to_toml();
-            outdir::write_run(dir, "table", |d| {
-                crate::table::write(&r, d)?;
-                Ok(write_atomic(&d.join("config.toml"), cfg.as_bytes())?)
-            })
-        }
-        JobConfig::ClutterTable(c) => {
-            let r = clutter::run_table(c, &quiet)?;
-            let cfg = toml::to_string(c.as_ref()).expect("configs serialise");
             outdir::write_run(dir, "table", |d| {
                 crate::table::write(&r, d)?;
                 Ok(write_atomic(&d.join("config.toml"), cfg.as_bytes())?)
@@ -534,7 +515,10 @@ mod tests {
         assert_eq!((s.tasks, s.jobs.len(), s.seeds.clone()), (2, 6, vec![3, 4, 5]));
         assert_eq!((s.jobs[4].task, s.jobs[4].seed, s.jobs[4].dir.as_str()), (1, 4, "jobs/t001-s4"));
         match &s.configs[4] {
-            JobConfig::Table(c) => assert_eq!((c.board.rows, c.seed), (12, 4)),
+            JobConfig::Table(c) => {
+                let c = RunConfig::parse(&c.to_toml(), "job").unwrap();
+                assert_eq!((c.board.rows, c.seed), (12, 4))
+            }
             _ => panic!("a table job"),
         }
         let e = |t: &str| Sweep::parse(t, "spec", Path::new(".")).err().expect("refused").0;

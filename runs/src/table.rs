@@ -3,14 +3,13 @@
 //! trials and failures; best per pose highlighted), with success rates and
 //! mean actions with 95% confidence intervals.
 
-use crate::config::RunConfig;
-use crate::mine::{self, Agent, TrialSpec};
+use crate::agents::{self, Agent};
 use crate::progress::Progress;
 use hypodagger::io::write_atomic;
 use hypodagger::seed::derive;
 use hypodagger::stats::{mean_ci, wilson, MeanCi};
-use hypodagger::Outcome;
-use hypodagger_policies::DecoderKind;
+use hypodagger::task::TableTask;
+use hypodagger::{Model, Outcome};
 use serde::Serialize;
 use std::fmt::Write as _;
 use std::path::Path;
@@ -76,8 +75,8 @@ pub struct FitInfo {
 
 impl FitInfo {
     /// The fit of `agent`; warns on stderr about solvers that stopped at their cap.
-    pub fn new(agent: &str, model: &hypodagger_policies::SvmModel, samples: usize, seconds: f64) -> FitInfo {
-        let unconverged = hypodagger::Model::unconverged(model);
+    pub fn new(agent: &str, model: &dyn Model, samples: usize, seconds: f64) -> FitInfo {
+        let unconverged = model.unconverged();
         for u in &unconverged {
             crate::progress::warn(&format!(
                 "{agent}: the solver stopped at its iteration cap before converging ({u}); raise svm.max_iter or loosen the tolerance"
@@ -85,9 +84,12 @@ impl FitInfo {
         }
         FitInfo {
             agent: agent.into(),
-            model: hypodagger::Model::describe(model),
+            model: model.describe(),
             samples,
-            support_vectors: model.n_support(),
+            support_vectors: model
+                .as_any()
+                .downcast_ref::<hypodagger_policies::SvmModel>()
+                .map_or(0, hypodagger_policies::SvmModel::n_support),
             unconverged,
             seconds,
         }
@@ -95,7 +97,7 @@ impl FitInfo {
 }
 
 /// The whole result.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Serialize)]
 pub struct TableResult {
     pub name: String,
     pub seed: u64,
@@ -108,82 +110,84 @@ pub struct TableResult {
     pub fits: Vec<FitInfo>,
     pub rows: Vec<Row>,
     pub trials: Vec<Trial>,
-    /// The fitted models, written to `models/<agent>.json`.
+    /// The fitted models, written to `models/<agent>.<ext>`.
     #[serde(skip)]
-    pub models: Vec<(DecoderKind, hypodagger_policies::SvmModel)>,
+    pub models: Vec<(String, Box<dyn Model>)>,
 }
 
-/// Train and evaluate everything the config asks for.
-pub fn run(cfg: &RunConfig, progress: &Progress) -> anyhow::Result<TableResult> {
-    let mut env = mine::env(cfg)?;
-    let learned: Vec<DecoderKind> = cfg.table.agents.iter().filter_map(|a| DecoderKind::parse(a)).collect();
-    let mut fits = Vec::new();
-    let mut models = Vec::new();
-    let mut demo_info = serde_json::json!({ "expert": cfg.demos.expert, "episodes": 0 });
-    if !learned.is_empty() {
-        let bar = progress.bar(cfg.demos.episodes as u64, "demonstrations");
-        let demos = mine::demonstrations(cfg, |i| bar.set(i as u64))?;
+/// Train the task's agents on its demonstrations and play them and its
+/// reference experts on its test protocol: the whole table, any env.
+pub fn run<K: TableTask>(task: &K, name: &str, progress: &Progress) -> anyhow::Result<TableResult> {
+    let mut env = task.make_env()?;
+    let (agent_rows, expert_rows) = task.rows();
+    let learned = agent_rows
+        .iter()
+        .any(|a| matches!(task.player(&env, a), Some(hypodagger::task::Player::Learned { .. })));
+    let demos = if learned {
+        let bar = progress.bar(task.demo_episodes() as u64, "demonstrations");
+        let d = agents::demonstrations(task, &mut env, |i| bar.set(i as u64))?;
         bar.finish();
-        demo_info = serde_json::json!({
-            "expert": cfg.demos.expert,
-            "episodes": demos.episodes,
-            "expert_successes": demos.expert_successes,
-            "distinct_pairs": demos.distinct_pairs,
-            "states": demos.states,
-            "samples": { "MC": demos.mc.len(), "BE": demos.be.len(), "B8": demos.b8.len() },
-        });
-        for &k in &learned {
-            progress.line(&format!("fitting {} on {} samples", k.as_str(), demos.get(k).len()));
-            let f = mine::fit(cfg, &demos, k)?;
-            fits.push(FitInfo::new(k.as_str(), &f.model, f.samples, f.seconds));
-            models.push((k, f.model));
+        Some(d)
+    } else {
+        None
+    };
+    let demo_info = match &demos {
+        Some(d) => d.info(),
+        None => serde_json::json!({ "expert": task.demonstrator(&env).0, "episodes": 0 }),
+    };
+    let mut fits = Vec::new();
+    let mut players: Vec<(Agent<K::E>, &'static str)> = Vec::new();
+    for (names, role) in [(&agent_rows, "agent"), (&expert_rows, "expert")] {
+        for n in names {
+            if let (Some(d), Some(hypodagger::task::Player::Learned { decoder, .. })) =
+                (&demos, task.player(&env, n))
+            {
+                let samples = d.get(&decoder).map_or(0, |s| s.len());
+                progress.line(&format!("fitting {n} on {samples} samples"));
+            }
+            players.push((agents::build(task, &env, n, demos.as_ref(), &mut fits)?, role));
         }
     }
-    let mut agents: Vec<(Agent, &'static str)> = Vec::new();
-    for name in &cfg.table.agents {
-        let a = match DecoderKind::parse(name) {
-            Some(k) => {
-                let m = models.iter().find(|(kk, _)| *kk == k).expect("fitted above").1.clone();
-                Agent::learned(cfg, k, m)
-            }
-            None => Agent::expert(cfg, name).expect("validated agent name"),
-        };
-        agents.push((a, "agent"));
-    }
-    for name in &cfg.table.experts {
-        agents.push((Agent::expert(cfg, name).expect("validated expert name"), "expert"));
-    }
-    let specs = mine::protocol(cfg, &env);
-    let bar = progress.bar((specs.len() * agents.len()) as u64, "protocol");
+    let hypodagger::task::TableProtocol { protocol, trials: keys, layout } = task.test_protocol(&mut env)?;
+    let bar = progress.bar((keys.len() * players.len()) as u64, "protocol");
     let mut trials = Vec::new();
-    let mut done = 0;
-    for (agent, _) in agents.iter_mut() {
-        for (ti, spec) in specs.iter().enumerate() {
-            let r = mine::play(&mut env, agent, spec, derive(cfg.seed, "trial", ti as u64), None);
-            trials.push(trial(&env, &agent.name(), spec, r.outcome, r.actions));
-            done += 1;
-            bar.set(done);
+    for (agent, _) in players.iter_mut() {
+        for (ti, key) in keys.iter().enumerate() {
+            protocol.start(&mut env, ti);
+            let r = agent.play(&mut env, derive(task.seed(), "trial", ti as u64), |_, _, _| {})?;
+            trials.push(Trial {
+                agent: agent.name(),
+                pose_index: key.column,
+                start_index: key.row,
+                detail: key.detail.clone(),
+                success: r.outcome.is_success(),
+                actions: r.actions,
+                failure_reason: match r.outcome {
+                    Outcome::Success => None,
+                    Outcome::Failure(f) => Some(f.as_str().into()),
+                },
+            });
+            bar.inc();
         }
     }
     bar.finish();
-    let n_poses = specs.iter().map(|s| s.pose_index + 1).max().unwrap_or(0);
-    let columns = (0..n_poses)
-        .map(|p| {
-            let pose =
-                env.table().pose(specs.iter().find(|s| s.pose_index == p).expect("pose has trials").pose_id);
-            format!("Pose {} ({},{},{}°)", p + 1, pose.row, pose.col, pose.rotation)
+    let roles: Vec<(String, &'static str, &'static str)> =
+        players.iter().map(|(a, role)| (a.name(), *role, a.action_set())).collect();
+    let models = players
+        .into_iter()
+        .filter_map(|(a, _)| match a {
+            Agent::Learned { name, model, .. } => Some((name, model)),
+            Agent::Expert { .. } => None,
         })
         .collect();
-    let roles: Vec<(String, &'static str, &'static str)> =
-        agents.iter().map(|(a, role)| (a.name(), *role, a.action_set())).collect();
     Ok(assemble(
         Header {
-            name: cfg.name.clone(),
-            seed: cfg.seed,
-            env: "modified minesweeper".into(),
-            column_name: "pose".into(),
-            row_name: "start".into(),
-            columns,
+            name: name.into(),
+            seed: task.seed(),
+            env: layout.env,
+            column_name: layout.column_name,
+            row_name: layout.row_name,
+            columns: layout.columns,
         },
         demo_info,
         fits,
@@ -211,7 +215,7 @@ pub fn assemble(
     fits: Vec<FitInfo>,
     agents: &[(String, &'static str, &'static str)],
     trials: Vec<Trial>,
-    models: Vec<(DecoderKind, hypodagger_policies::SvmModel)>,
+    models: Vec<(String, Box<dyn Model>)>,
 ) -> TableResult {
     let n_poses = h.columns.len();
     let mut rows: Vec<Row> =
@@ -245,30 +249,6 @@ pub fn assemble(
         rows,
         trials,
         models,
-    }
-}
-
-fn trial(
-    env: &hypodagger_envs::minesweeper::Minesweeper,
-    agent: &str,
-    s: &TrialSpec,
-    o: Outcome,
-    actions: usize,
-) -> Trial {
-    Trial {
-        agent: agent.into(),
-        pose_index: s.pose_index,
-        start_index: s.start_index,
-        detail: serde_json::json!({ "pose": env.table().pose(s.pose_id), "start": s.start })
-            .as_object()
-            .expect("an object")
-            .clone(),
-        success: o.is_success(),
-        actions,
-        failure_reason: match o {
-            Outcome::Success => None,
-            Outcome::Failure(r) => Some(r.as_str().into()),
-        },
     }
 }
 
@@ -464,9 +444,9 @@ pub fn csv(t: &TableResult) -> String {
 /// Write `table.md`, `table.csv`, `table.json` and `models/<agent>.json`
 /// (loadable with `SvmModel::from_json`) into `dir`, each atomically.
 pub fn write(t: &TableResult, dir: &Path) -> std::io::Result<()> {
-    for (k, m) in &t.models {
-        let json = m.to_json().map_err(std::io::Error::other)?;
-        write_atomic(&dir.join("models").join(format!("{}.json", k.as_str())), json.as_bytes())?;
+    for (name, m) in &t.models {
+        let bytes = m.to_bytes().map_err(std::io::Error::other)?;
+        write_atomic(&dir.join("models").join(format!("{name}.{}", m.file_extension())), &bytes)?;
     }
     write_atomic(&dir.join("table.json"), serde_json::to_string_pretty(t).expect("serialisable").as_bytes())?;
     write_atomic(&dir.join("table.csv"), csv(t).as_bytes())?;

@@ -101,9 +101,13 @@ fn reports_do_not_depend_on_workers_shards_or_interruptions() {
         if name == "dagger" {
             assert!(md.contains("P(DAgger > BC)") && md.contains("MC-LR"), "{md}");
             assert!(d.join("one/report.png").is_file());
+            // The splits the spec asks for: 3 x 2 test, 2 x 2 validation.
+            let splits = "Splits per job: 6 test trials, 4 validation trials, 5 held-out episodes.";
+            assert!(md.contains(splits), "{md}");
         } else {
             assert!(md.contains("| MC |") && md.contains("P(row > column)"), "{md}");
             assert!(md.contains("Success per task") && md.contains("| task 1 |"), "{md}");
+            assert!(md.contains("Splits per job: 6 test trials, 20–40 demonstration episodes, "), "{md}");
         }
         // A finished sweep runs nothing again.
         let o = sweep(&d, spec, "one", &[]);

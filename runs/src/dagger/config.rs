@@ -2,6 +2,7 @@
 //! protocols and either env's section, all validated when they load.
 
 use crate::config::{ConfigError, ProtocolConfig};
+use crate::UsageError;
 use hypodagger::dagger::{Schedule, Selection};
 use hypodagger::features::TemplateFeaturizer;
 use hypodagger_envs::clutter::actions::ClutterFeatures;
@@ -55,6 +56,14 @@ pub struct LearnerEntry {
     /// Features for this learner (default: the run's `[features]`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub features: Option<TemplateFeaturizer>,
+}
+
+impl LearnerEntry {
+    /// The decoder, parsed (validated when the config loads).
+    pub fn decoder_kind(&self) -> Result<DecoderKind, UsageError> {
+        DecoderKind::parse(&self.decoder)
+            .ok_or_else(|| UsageError(format!("learner {}: decoder {:?}", self.name, self.decoder)))
+    }
 }
 
 /// A DAgger run config. Every field left out takes the value of the

@@ -25,7 +25,7 @@ pub use config::{ClutterSection, DaggerConfig, LearnerEntry, LoopConfig, DEFAULT
 pub use curves::{curve_csv, figure, learner_names, summaries, summary_text, Summary};
 
 use crate::progress::Progress;
-use crate::tasks::{ClutterTask, MineTask, Proto, Task};
+use crate::tasks::{Proto, Task};
 use crate::UsageError;
 use checkpoint::{ckpt_path, fnv, load_ckpt, save_ckpt};
 use curves::write_outputs;
@@ -34,7 +34,6 @@ use hypodagger::io::write_atomic;
 use hypodagger::seed::derive;
 use hypodagger::Env;
 use hypodagger::{Learner, Model};
-use hypodagger_envs::clutter::actions::ClutterActions;
 use hypodagger_envs::minesweeper::MineActions;
 use hypodagger_policies::{Decoder, DecoderKind, Decoding};
 use serde::{Deserialize, Serialize};
@@ -85,38 +84,6 @@ pub struct Plugged<Sp = MineActions> {
     /// The env's action space with its features.
     pub space: Sp,
     pub learner: Box<dyn Learner>,
-}
-
-impl Plugged<MineActions> {
-    /// The minesweeper learner of config entry `l`.
-    pub fn from_entry(cfg: &DaggerConfig, l: &LearnerEntry) -> anyhow::Result<Plugged<MineActions>> {
-        let features = cfg.featurizer(l).clone();
-        Ok(Plugged {
-            name: l.name.clone(),
-            decoder: DecoderKind::parse(&l.decoder)
-                .ok_or_else(|| UsageError(format!("decoder {:?}", l.decoder)))?,
-            model_type: l.model.type_name().into(),
-            learner: l.model.build(&features)?,
-            space: MineActions::new(features),
-        })
-    }
-}
-
-impl Plugged<ClutterActions> {
-    /// The clutter learner of config entry `l`.
-    pub fn from_clutter_entry(
-        cfg: &DaggerConfig,
-        l: &LearnerEntry,
-    ) -> anyhow::Result<Plugged<ClutterActions>> {
-        Ok(Plugged {
-            name: l.name.clone(),
-            decoder: DecoderKind::parse(&l.decoder)
-                .ok_or_else(|| UsageError(format!("decoder {:?}", l.decoder)))?,
-            model_type: l.model.type_name().into(),
-            learner: l.model.build(&cfg.features)?,
-            space: ClutterActions::new(cfg.clutter.features.clone()),
-        })
-    }
 }
 
 /// Shared, precomputed pieces.
@@ -347,19 +314,9 @@ pub fn run(cfg: &DaggerConfig, opts: &Options, progress: &Progress) -> anyhow::R
         write_atomic(&st.path().join("config.toml"), toml_text.as_bytes())?;
         st
     };
-    let (d, stop, threads) = (Some(staged.path()), opts.halt, opts.threads);
-    let (runs, stopped) = if cfg.env == "clutter" {
-        let plugged: Vec<Plugged<ClutterActions>> = cfg
-            .learners
-            .iter()
-            .map(|l| Plugged::from_clutter_entry(cfg, l))
-            .collect::<anyhow::Result<_>>()?;
-        engine(&ClutterTask(cfg), cfg, &plugged, d, digest, stop, threads, progress)?
-    } else {
-        let plugged: Vec<Plugged> =
-            cfg.learners.iter().map(|l| Plugged::from_entry(cfg, l)).collect::<anyhow::Result<_>>()?;
-        engine(&MineTask(cfg), cfg, &plugged, d, digest, stop, threads, progress)?
-    };
+    let engine =
+        Engine { dir: Some(staged.path()), digest, halt: opts.halt, threads: opts.threads, progress };
+    let (runs, stopped) = (crate::tasks::env_entry(&cfg.env)?.dagger)(cfg, &engine)?;
     if stopped {
         return Ok(Outcome {
             summaries: Vec::new(),
@@ -381,80 +338,94 @@ pub fn run_plugged(
     plugged: &[Plugged],
     threads: usize,
 ) -> anyhow::Result<Vec<RunResult>> {
-    Ok(engine(&MineTask(cfg), cfg, plugged, None, 0, Halt::default(), threads, &Progress::new(true))?.0)
+    let quiet = Progress::new(true);
+    let e = Engine { dir: None, digest: 0, halt: Halt::default(), threads, progress: &quiet };
+    Ok(e.run(&crate::tasks::MineTask(cfg), cfg, plugged)?.0)
 }
 
-/// The jobs (learner x seed) on `threads` worker threads; results in job order.
-#[allow(clippy::too_many_arguments)]
-fn engine<K: Task>(
-    task: &K,
-    cfg: &DaggerConfig,
-    plugged: &[Plugged<K::Space>],
-    dir: Option<&Path>,
-    digest: u64,
-    halt: Halt,
-    threads: usize,
-    progress: &Progress,
-) -> anyhow::Result<(Vec<RunResult>, bool)>
-where
-    <K::E as Env>::State: Clone + Sync,
-    <K::E as Env>::Action: Sync,
-{
-    // Every learner's hyper-parameters, before any work (a plugged-in
-    // learner's too; config learners were checked when the config loaded).
-    for p in plugged {
-        p.learner.validate().map_err(|e| UsageError(format!("learner {}: {e}", p.name)))?;
-    }
-    let mut env = task.make_env()?;
-    let mut expert = task.make_expert(&env, derive(cfg.seed, "heldout-expert", 0));
-    let heldout_seeds: Vec<u64> =
-        (0..cfg.heldout_episodes as u64).map(|i| derive(cfg.seed, "heldout", i)).collect();
-    let (eval, validation) = task.protocols(&mut env)?;
-    let heldout = expert_states(&mut env, expert.as_mut(), &heldout_seeds);
-    let shared = Shared { eval, validation, heldout };
-    let jobs: Vec<(usize, u64)> =
-        (0..plugged.len()).flat_map(|li| cfg.seeds.iter().map(move |&s| (li, s))).collect();
-    let ctx = JobCtx { task, cfg, plugged, shared: &shared, dir, digest, halt };
-    let results: Mutex<Vec<Option<JobOutcome>>> = Mutex::new((0..jobs.len()).map(|_| None).collect());
-    let next = AtomicUsize::new(0);
-    // After a job fails, the workers start no new ones (its error is reported).
-    let failed = std::sync::atomic::AtomicBool::new(false);
-    let per_job = (cfg.dagger.rounds * if cfg.dagger.baseline { 2 } else { 1 }) as u64;
-    let items: Vec<(u64, String)> =
-        plugged.iter().map(|p| (per_job * cfg.seeds.len() as u64, p.name.clone())).collect();
-    let bars = progress.bars(&items);
-    std::thread::scope(|sc| {
-        for _ in 0..threads.clamp(1, jobs.len().max(1)) {
-            sc.spawn(|| loop {
-                let j = next.fetch_add(1, Ordering::SeqCst);
-                if j >= jobs.len() || failed.load(Ordering::SeqCst) {
-                    break;
-                }
-                let (li, seed) = jobs[j];
-                let bar = &bars.bars[li];
-                let on_round = |msg: &str| {
-                    bar.inc();
-                    bar.message(msg);
-                };
-                let r = run_job(&ctx, li, seed, &on_round, &|msg| bar.warn(msg));
-                if r.is_err() {
-                    failed.store(true, Ordering::SeqCst);
-                }
-                results.lock().expect("no poisoned lock")[j] = Some(r);
-            });
+/// How the jobs of one DAgger config run: where checkpoints go, on how many
+/// threads, with which test hooks.
+pub struct Engine<'a> {
+    /// Where checkpoints go; `None`: no checkpoints.
+    pub dir: Option<&'a Path>,
+    /// The config's digest, recorded in checkpoints.
+    pub digest: u64,
+    pub halt: Halt,
+    pub threads: usize,
+    pub progress: &'a Progress,
+}
+
+impl Engine<'_> {
+    /// The jobs (learner x seed) of `task` on `threads` worker threads; results
+    /// in job order, and whether a test hook stopped them.
+    pub fn run<K: Task>(
+        &self,
+        task: &K,
+        cfg: &DaggerConfig,
+        plugged: &[Plugged<K::Space>],
+    ) -> anyhow::Result<(Vec<RunResult>, bool)>
+    where
+        <K::E as Env>::State: Clone + Sync,
+        <K::E as Env>::Action: Sync,
+    {
+        // Every learner's hyper-parameters, before any work (a plugged-in
+        // learner's too; config learners were checked when the config loaded).
+        for p in plugged {
+            p.learner.validate().map_err(|e| UsageError(format!("learner {}: {e}", p.name)))?;
         }
-    });
-    bars.bars.iter().for_each(|b| b.finish());
-    let mut runs = Vec::new();
-    let mut stopped = false;
-    let results = results.into_inner().expect("no poisoned lock");
-    // The first failed job's error, in job order; without one every job ran.
-    for r in results.into_iter().flatten() {
-        match r {
-            Ok(Some(v)) => runs.extend(v),
-            Ok(None) => stopped = true,
-            Err(e) => return Err(e),
+        let mut env = task.make_env()?;
+        let mut expert = task.make_expert(&env, derive(cfg.seed, "heldout-expert", 0));
+        let heldout_seeds: Vec<u64> =
+            (0..cfg.heldout_episodes as u64).map(|i| derive(cfg.seed, "heldout", i)).collect();
+        let (eval, validation) = task.protocols(&mut env)?;
+        let heldout = expert_states(&mut env, expert.as_mut(), &heldout_seeds);
+        let shared = Shared { eval, validation, heldout };
+        let jobs: Vec<(usize, u64)> =
+            (0..plugged.len()).flat_map(|li| cfg.seeds.iter().map(move |&s| (li, s))).collect();
+        let (dir, digest, halt, threads, progress) =
+            (self.dir, self.digest, self.halt, self.threads, self.progress);
+        let ctx = JobCtx { task, cfg, plugged, shared: &shared, dir, digest, halt };
+        let results: Mutex<Vec<Option<JobOutcome>>> = Mutex::new((0..jobs.len()).map(|_| None).collect());
+        let next = AtomicUsize::new(0);
+        // After a job fails, the workers start no new ones (its error is reported).
+        let failed = std::sync::atomic::AtomicBool::new(false);
+        let per_job = (cfg.dagger.rounds * if cfg.dagger.baseline { 2 } else { 1 }) as u64;
+        let items: Vec<(u64, String)> =
+            plugged.iter().map(|p| (per_job * cfg.seeds.len() as u64, p.name.clone())).collect();
+        let bars = progress.bars(&items);
+        std::thread::scope(|sc| {
+            for _ in 0..threads.clamp(1, jobs.len().max(1)) {
+                sc.spawn(|| loop {
+                    let j = next.fetch_add(1, Ordering::SeqCst);
+                    if j >= jobs.len() || failed.load(Ordering::SeqCst) {
+                        break;
+                    }
+                    let (li, seed) = jobs[j];
+                    let bar = &bars.bars[li];
+                    let on_round = |msg: &str| {
+                        bar.inc();
+                        bar.message(msg);
+                    };
+                    let r = run_job(&ctx, li, seed, &on_round, &|msg| bar.warn(msg));
+                    if r.is_err() {
+                        failed.store(true, Ordering::SeqCst);
+                    }
+                    results.lock().expect("no poisoned lock")[j] = Some(r);
+                });
+            }
+        });
+        bars.bars.iter().for_each(|b| b.finish());
+        let mut runs = Vec::new();
+        let mut stopped = false;
+        let results = results.into_inner().expect("no poisoned lock");
+        // The first failed job's error, in job order; without one every job ran.
+        for r in results.into_iter().flatten() {
+            match r {
+                Ok(Some(v)) => runs.extend(v),
+                Ok(None) => stopped = true,
+                Err(e) => return Err(e),
+            }
         }
+        Ok((runs, stopped))
     }
-    Ok((runs, stopped))
 }

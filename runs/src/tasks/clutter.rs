@@ -1,13 +1,17 @@
-//! The clutter task.
+//! The clutter tasks: the DAgger loop's ([`ClutterTask`]) and the table's
+//! ([`ClutterTable`]).
 
 use super::{Protocols, Task};
-use crate::config::ProtocolConfig;
-use crate::dagger::DaggerConfig;
+use crate::clutter::{ClutterRunConfig, AGENTS};
+use crate::dagger::{DaggerConfig, LearnerEntry, Plugged};
 use hypodagger::dagger::Protocol;
 use hypodagger::seed::derive;
+use hypodagger::task::{DynDecode, Player, TableLayout, TableProtocol, TableTask, TrialKey};
 use hypodagger::{EnvError, Expert};
 use hypodagger_envs::clutter::actions::ClutterActions;
 use hypodagger_envs::clutter::Clutter;
+use hypodagger_experts::clutter as experts;
+use hypodagger_policies::{Decoder, DecoderKind, Decoding, SvmLearner};
 
 /// A clutter scene: (placement seed, layout seed).
 pub type Scene = (u64, u64);
@@ -53,18 +57,170 @@ impl ClutterTask<'_> {
     /// the splits are disjoint scenes (`tests/splits.rs` checks the pairs).
     pub fn pairs(&self) -> (Vec<Scene>, Vec<Scene>) {
         let c = self.0;
-        let make = |stream: &str, p: &ProtocolConfig| -> Vec<Scene> {
-            let mut v = Vec::new();
-            for i in 0..p.poses {
-                for j in 0..p.starts {
-                    v.push((
-                        derive(c.seed, &format!("{stream}-placement"), i as u64),
-                        derive(c.seed, &format!("{stream}-layout"), j as u64),
-                    ));
-                }
-            }
-            v
+        (
+            scenes(c.seed, "eval", c.protocol.poses, c.protocol.starts),
+            scenes(c.seed, "validation", c.validation.poses, c.validation.starts),
+        )
+    }
+}
+
+/// `placements` x `layouts` scenes from the streams `<stream>-placement`
+/// and `<stream>-layout` of `seed`, placement-major.
+pub fn scenes(seed: u64, stream: &str, placements: usize, layouts: usize) -> Vec<Scene> {
+    let mut v = Vec::with_capacity(placements * layouts);
+    for i in 0..placements {
+        for j in 0..layouts {
+            v.push((
+                derive(seed, &format!("{stream}-placement"), i as u64),
+                derive(seed, &format!("{stream}-layout"), j as u64),
+            ));
+        }
+    }
+    v
+}
+
+/// The clutter task of a table config.
+pub struct ClutterTable<'a>(pub &'a ClutterRunConfig);
+
+impl TableTask for ClutterTable<'_> {
+    type E = Clutter;
+    fn seed(&self) -> u64 {
+        self.0.seed
+    }
+    /// Training scenes are `(s, s)`; test scenes have distinct seeds from
+    /// their own streams, so the two never meet.
+    fn make_env(&self) -> Result<Clutter, EnvError> {
+        Clutter::new(self.0.clutter.clone())
+    }
+    fn demonstrator(&self, env: &Clutter) -> (String, Box<dyn Expert<Clutter> + Send>) {
+        let name = &self.0.demos.expert;
+        (name.clone(), experts::by_name(name, env).expect("validated expert"))
+    }
+    fn demo_episodes(&self) -> usize {
+        self.0.demos.episodes
+    }
+    fn start_demo(&self, env: &mut Clutter, i: usize) -> Result<u64, EnvError> {
+        let seed = derive(self.0.seed, "train", i as u64);
+        env.try_reset_with(seed, seed)?;
+        Ok(seed)
+    }
+    fn decoders(&self) -> Vec<(String, DynDecode<Clutter>)> {
+        [DecoderKind::Be, DecoderKind::B8, DecoderKind::Mc]
+            .into_iter()
+            .map(|k| {
+                let d: DynDecode<Clutter> = Box::new(self.decoding(k));
+                (k.as_str().to_string(), d)
+            })
+            .collect()
+    }
+    fn rows(&self) -> (Vec<String>, Vec<String>) {
+        (self.0.table.agents.clone(), self.0.table.experts.clone())
+    }
+    fn player(&self, env: &Clutter, name: &str) -> Option<Player<Clutter>> {
+        let c = self.0;
+        if let Some(k) = DecoderKind::parse(name) {
+            return Some(Player::Learned {
+                decoder: k.as_str().into(),
+                learner: Box::new(SvmLearner::new(c.svm.clone())),
+                fit_seed: derive(c.seed, "fit", k as u64),
+            });
+        }
+        let expert = if name == "HP" { "heuristic" } else { name };
+        experts::by_name(expert, env).map(Player::Expert)
+    }
+    fn agent_names(&self) -> Vec<String> {
+        AGENTS.iter().chain(&experts::EXPERT_NAMES).map(|s| s.to_string()).collect()
+    }
+    fn action_set(&self, name: &str) -> &'static str {
+        if name == "B8" {
+            "local"
+        } else {
+            "global"
+        }
+    }
+    fn test_protocol(&self, env: &mut Clutter) -> Result<TableProtocol<Clutter>, EnvError> {
+        let p = &self.0.protocol;
+        let scenes = scenes(self.0.seed, "eval", p.placements, p.layouts);
+        let mut keys = Vec::with_capacity(scenes.len());
+        for (i, &(ps, ls)) in scenes.iter().enumerate() {
+            // Every scene is drawn once here, so a setting no layout can be
+            // drawn for fails before any agent plays.
+            env.try_reset_with(ps, ls)?;
+            keys.push(TrialKey {
+                column: i / p.layouts,
+                row: i % p.layouts,
+                detail: serde_json::json!({ "placement_seed": ps, "layout_seed": ls })
+                    .as_object()
+                    .expect("an object")
+                    .clone(),
+            });
+        }
+        let layout = TableLayout {
+            env: "object search in clutter".into(),
+            column_name: "placement".into(),
+            row_name: "layout".into(),
+            columns: (1..=p.placements).map(|i| format!("Placement {i}")).collect(),
         };
-        (make("eval", &c.protocol), make("validation", &c.validation))
+        Ok(TableProtocol { protocol: Box::new(ClutterProtocol(scenes)), trials: keys, layout })
+    }
+}
+
+impl ClutterTable<'_> {
+    /// The decoding of a learned agent of kind `kind`.
+    pub fn decoding(&self, kind: DecoderKind) -> Decoding<ClutterActions> {
+        let c = self.0;
+        Decoding {
+            space: ClutterActions::new(c.features.clone()),
+            decoder: Decoder {
+                kind,
+                extra_negatives: if kind == DecoderKind::Be { c.demos.be_negatives } else { 0 },
+            },
+        }
+    }
+}
+
+/// The clutter scene in the registry.
+pub const ENTRY: super::EnvEntry = super::EnvEntry {
+    name: "clutter",
+    table_toml: crate::clutter::DEFAULT_TOML,
+    parse_table: |text, origin, dir| Ok(Box::new(ClutterRunConfig::parse_in(text, origin, dir)?)),
+    dagger: |cfg, engine| {
+        let plugged: Vec<Plugged<ClutterActions>> = cfg
+            .learners
+            .iter()
+            .map(|l| Plugged::from_clutter_entry(cfg, l))
+            .collect::<anyhow::Result<_>>()?;
+        engine.run(&ClutterTask(cfg), cfg, &plugged)
+    },
+};
+
+impl Plugged<ClutterActions> {
+    /// The clutter learner of config entry `l`.
+    pub fn from_clutter_entry(
+        cfg: &DaggerConfig,
+        l: &LearnerEntry,
+    ) -> anyhow::Result<Plugged<ClutterActions>> {
+        Ok(Plugged {
+            name: l.name.clone(),
+            decoder: l.decoder_kind()?,
+            model_type: l.model.type_name().into(),
+            learner: l.model.build(&cfg.features)?,
+            space: ClutterActions::new(cfg.clutter.features.clone()),
+        })
+    }
+}
+
+impl super::TableRun for ClutterRunConfig {
+    fn name(&self) -> &str {
+        &self.name
+    }
+    fn size(&self) -> (usize, usize) {
+        (self.table.agents.len() + self.table.experts.len(), self.protocol.placements * self.protocol.layouts)
+    }
+    fn to_toml(&self) -> String {
+        toml::to_string(self).expect("configs serialise")
+    }
+    fn run(&self, progress: &crate::progress::Progress) -> anyhow::Result<crate::table::TableResult> {
+        crate::table::run(&ClutterTable(self), &self.name, progress)
     }
 }

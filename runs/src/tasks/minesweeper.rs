@@ -1,11 +1,16 @@
-//! The minesweeper task.
+//! The minesweeper tasks: the DAgger loop's ([`MineTask`]) and the table's
+//! ([`MineTable`]).
 
 use super::{Protocols, Task};
-use crate::dagger::DaggerConfig;
+use crate::config::RunConfig;
+use crate::dagger::{DaggerConfig, LearnerEntry, Plugged};
 use crate::mine::{self, MineProtocol};
-use hypodagger::{EnvError, Expert};
+use hypodagger::seed::derive;
+use hypodagger::task::{DynDecode, Player, TableLayout, TableProtocol, TableTask, TrialKey};
+use hypodagger::{Env, EnvError, Expert};
 use hypodagger_envs::minesweeper::{MineActions, Minesweeper};
 use hypodagger_experts::minesweeper as experts;
+use hypodagger_policies::{Decoder, DecoderKind, Decoding, SvmLearner};
 
 /// The minesweeper task of a DAgger config.
 pub struct MineTask<'a>(pub &'a DaggerConfig);
@@ -40,5 +45,152 @@ impl MineTask<'_> {
         let validation =
             mine::trials(env, c.seed, c.validation.poses, c.validation.starts, "validation", &taken);
         (test, validation)
+    }
+}
+
+/// The minesweeper task of a table config: the paper's Table 1.
+pub struct MineTable<'a>(pub &'a RunConfig);
+
+impl TableTask for MineTable<'_> {
+    type E = Minesweeper;
+    fn seed(&self) -> u64 {
+        self.0.seed
+    }
+    /// The env with the test protocol's (pose, start) pairs reserved.
+    fn make_env(&self) -> Result<Minesweeper, EnvError> {
+        mine::env(self.0)
+    }
+    fn demonstrator(&self, _env: &Minesweeper) -> (String, Box<dyn Expert<Minesweeper> + Send>) {
+        let c = self.0;
+        let e =
+            experts::by_name(&c.demos.expert, derive(c.seed, "demo-expert", 0)).expect("validated expert");
+        (c.demos.expert.clone(), e)
+    }
+    fn demo_episodes(&self) -> usize {
+        self.0.demos.episodes
+    }
+    fn start_demo(&self, env: &mut Minesweeper, i: usize) -> Result<u64, EnvError> {
+        let seed = derive(self.0.seed, "train", i as u64);
+        env.reset(seed);
+        let (pose, start) = env.draw(seed);
+        Ok(((pose as u64) << 32) | (start.row as u64) << 16 | start.col as u64)
+    }
+    fn decoders(&self) -> Vec<(String, DynDecode<Minesweeper>)> {
+        [DecoderKind::Mc, DecoderKind::Be, DecoderKind::B8]
+            .into_iter()
+            .map(|k| {
+                let d: DynDecode<Minesweeper> = Box::new(self.decoding(k));
+                (k.as_str().to_string(), d)
+            })
+            .collect()
+    }
+    fn rows(&self) -> (Vec<String>, Vec<String>) {
+        (self.0.table.agents.clone(), self.0.table.experts.clone())
+    }
+    fn player(&self, _env: &Minesweeper, name: &str) -> Option<Player<Minesweeper>> {
+        let c = self.0;
+        if let Some(k) = DecoderKind::parse(name) {
+            return Some(Player::Learned {
+                decoder: k.as_str().into(),
+                learner: Box::new(SvmLearner::new(c.svm.clone())),
+                fit_seed: derive(c.seed, "fit", k as u64),
+            });
+        }
+        let expert = if name == "HP" { "heuristic" } else { name };
+        experts::by_name(expert, derive(c.seed, "heuristic", 0)).map(Player::Expert)
+    }
+    fn agent_names(&self) -> Vec<String> {
+        mine::ALL_AGENT_NAMES.iter().map(|s| s.to_string()).collect()
+    }
+    fn action_set(&self, name: &str) -> &'static str {
+        if name == "BE" {
+            "global"
+        } else {
+            "local"
+        }
+    }
+    fn test_protocol(&self, env: &mut Minesweeper) -> Result<TableProtocol<Minesweeper>, EnvError> {
+        let specs = mine::protocol(self.0, env);
+        let keys = specs
+            .iter()
+            .map(|s| TrialKey {
+                column: s.pose_index,
+                row: s.start_index,
+                detail: serde_json::json!({ "pose": env.table().pose(s.pose_id), "start": s.start })
+                    .as_object()
+                    .expect("an object")
+                    .clone(),
+            })
+            .collect();
+        let n_poses = specs.iter().map(|s| s.pose_index + 1).max().unwrap_or(0);
+        let columns = (0..n_poses)
+            .map(|p| {
+                let id = specs.iter().find(|s| s.pose_index == p).expect("every pose has trials").pose_id;
+                let pose = env.table().pose(id);
+                format!("Pose {} ({},{},{}°)", p + 1, pose.row, pose.col, pose.rotation)
+            })
+            .collect();
+        let layout = TableLayout {
+            env: "modified minesweeper".into(),
+            column_name: "pose".into(),
+            row_name: "start".into(),
+            columns,
+        };
+        Ok(TableProtocol { protocol: Box::new(MineProtocol(specs)), trials: keys, layout })
+    }
+}
+
+impl MineTable<'_> {
+    /// The decoding of a learned agent of kind `kind`.
+    pub fn decoding(&self, kind: DecoderKind) -> Decoding<MineActions> {
+        let c = self.0;
+        Decoding {
+            space: MineActions::new(c.features.clone()),
+            decoder: Decoder {
+                kind,
+                extra_negatives: if kind == DecoderKind::Be { c.demos.be_negatives } else { 0 },
+            },
+        }
+    }
+}
+
+/// The minesweeper in the registry.
+pub const ENTRY: super::EnvEntry = super::EnvEntry {
+    name: "minesweeper",
+    table_toml: crate::config::DEFAULT_TOML,
+    parse_table: |text, origin, _dir| Ok(Box::new(RunConfig::parse(text, origin)?)),
+    dagger: |cfg, engine| {
+        let plugged: Vec<Plugged<MineActions>> =
+            cfg.learners.iter().map(|l| Plugged::from_entry(cfg, l)).collect::<anyhow::Result<_>>()?;
+        engine.run(&MineTask(cfg), cfg, &plugged)
+    },
+};
+
+impl Plugged<MineActions> {
+    /// The minesweeper learner of config entry `l`.
+    pub fn from_entry(cfg: &DaggerConfig, l: &LearnerEntry) -> anyhow::Result<Plugged<MineActions>> {
+        let features = cfg.featurizer(l).clone();
+        Ok(Plugged {
+            name: l.name.clone(),
+            decoder: l.decoder_kind()?,
+            model_type: l.model.type_name().into(),
+            learner: l.model.build(&features)?,
+            space: MineActions::new(features),
+        })
+    }
+}
+
+impl super::TableRun for RunConfig {
+    fn name(&self) -> &str {
+        &self.name
+    }
+    fn size(&self) -> (usize, usize) {
+        (self.table.agents.len() + self.table.experts.len(), self.protocol.poses * self.protocol.starts)
+    }
+    fn to_toml(&self) -> String {
+        RunConfig::to_toml(self)
+    }
+    fn run(&self, progress: &crate::progress::Progress) -> anyhow::Result<crate::table::TableResult> {
+        crate::table::run(&MineTable(self), &self.name, progress)
     }
 }

@@ -1,0 +1,197 @@
+//! What every table-like command does with a [`TableTask`], whatever the
+//! env: roll out the demonstrator and label its states for every decoder,
+//! fit the learned agents, build any agent by name and play it.
+
+use crate::table::FitInfo;
+use crate::UsageError;
+use hypodagger::policy::query;
+use hypodagger::rollout::{run_episode, EpisodeResult};
+use hypodagger::seed::derive;
+use hypodagger::task::{DynDecode, Player, TableTask};
+use hypodagger::{Dataset, Decision, Env, EnvError, Expert, Model};
+use rand::rngs::StdRng;
+use rand::SeedableRng;
+use std::collections::HashSet;
+use std::time::Instant;
+
+/// The demonstration datasets, one per decoder of the task.
+pub struct Demos {
+    /// (decoder name, its samples), in the task's decoder order.
+    pub sets: Vec<(String, Dataset)>,
+    pub expert: String,
+    pub episodes: usize,
+    /// States the demonstrator acted in (each labelled for every decoder).
+    pub states: usize,
+    pub expert_successes: usize,
+    /// Distinct initial situations (pose and start) of the episodes.
+    pub distinct_pairs: usize,
+}
+
+impl Demos {
+    /// The samples of decoder `name`.
+    pub fn get(&self, name: &str) -> Option<&Dataset> {
+        self.sets.iter().find(|(n, _)| n == name).map(|(_, d)| d)
+    }
+
+    /// The samples of decoder `kind`, which every task labels.
+    pub fn of(&self, kind: hypodagger_policies::DecoderKind) -> &Dataset {
+        self.get(kind.as_str()).expect("the paper's decoders are labelled by every task")
+    }
+
+    /// What `table.json` records about the demonstrations.
+    pub fn info(&self) -> serde_json::Value {
+        let samples: serde_json::Map<String, serde_json::Value> =
+            self.sets.iter().map(|(n, d)| (n.clone(), d.len().into())).collect();
+        serde_json::json!({
+            "expert": self.expert,
+            "episodes": self.episodes,
+            "expert_successes": self.expert_successes,
+            "distinct_pairs": self.distinct_pairs,
+            "states": self.states,
+            "samples": samples,
+        })
+    }
+}
+
+/// Roll out the task's demonstrator for its demonstration episodes and label
+/// every state it acted in for every decoder (negatives drawn from the
+/// `be-negatives` stream of each episode). `progress` gets the episodes done.
+pub fn demonstrations<K: TableTask>(
+    task: &K,
+    env: &mut K::E,
+    mut progress: impl FnMut(usize),
+) -> Result<Demos, EnvError> {
+    let decs = task.decoders();
+    let mut sets: Vec<Dataset> = decs.iter().map(|(_, d)| d.empty_dataset()).collect();
+    let (name, mut expert) = task.demonstrator(env);
+    let (mut states, mut wins) = (0, 0);
+    let mut pairs = HashSet::new();
+    for i in 0..task.demo_episodes() {
+        pairs.insert(task.start_demo(env, i)?);
+        expert.reset(derive(task.seed(), "train", i as u64));
+        let mut rng = StdRng::seed_from_u64(derive(task.seed(), "be-negatives", i as u64));
+        let result = run_episode(
+            env,
+            |e| {
+                let d = query(expert.as_mut(), e);
+                if let Decision::Act(a) = d {
+                    states += 1;
+                    for ((_, dec), set) in decs.iter().zip(sets.iter_mut()) {
+                        dec.add_samples(e.state(), a, &mut rng, set);
+                    }
+                }
+                d
+            },
+            |_, _, _| {},
+        )?;
+        wins += usize::from(result.outcome.is_success());
+        progress(i + 1);
+    }
+    Ok(Demos {
+        sets: decs.into_iter().map(|(n, _)| n).zip(sets).collect(),
+        expert: name,
+        episodes: task.demo_episodes(),
+        states,
+        expert_successes: wins,
+        distinct_pairs: pairs.len(),
+    })
+}
+
+/// An agent that plays the env: a fitted model read through its decoder, or
+/// a programmed player.
+pub enum Agent<E: Env> {
+    Learned { name: String, action_set: &'static str, decode: DynDecode<E>, model: Box<dyn Model> },
+    Expert { name: String, action_set: &'static str, expert: Box<dyn Expert<E> + Send> },
+}
+
+impl<E: Env> Agent<E> {
+    pub fn name(&self) -> String {
+        match self {
+            Agent::Learned { name, .. } | Agent::Expert { name, .. } => name.clone(),
+        }
+    }
+
+    /// `local` or `global`: where the agent acts.
+    pub fn action_set(&self) -> &'static str {
+        match self {
+            Agent::Learned { action_set, .. } | Agent::Expert { action_set, .. } => action_set,
+        }
+    }
+
+    /// The fitted model of a learned agent.
+    pub fn model(&self) -> Option<&dyn Model> {
+        match self {
+            Agent::Learned { model, .. } => Some(model.as_ref()),
+            Agent::Expert { .. } => None,
+        }
+    }
+
+    /// Start an episode (stochastic players reseed).
+    pub fn reset(&mut self, episode_seed: u64) {
+        if let Agent::Expert { expert, .. } = self {
+            expert.reset(episode_seed);
+        }
+    }
+
+    pub fn act(&mut self, env: &E) -> Decision<E::Action> {
+        match self {
+            Agent::Learned { decode, model, .. } => decode.decide(model.as_ref(), env.state()),
+            Agent::Expert { expert, .. } => query(expert.as_mut(), env),
+        }
+    }
+
+    /// Play the episode `env` was reset to; `seed` reseeds the agent and
+    /// `on_step` sees every action after it is taken.
+    pub fn play(
+        &mut self,
+        env: &mut E,
+        seed: u64,
+        on_step: impl FnMut(&E, E::Action, &hypodagger::Step),
+    ) -> anyhow::Result<EpisodeResult> {
+        self.reset(seed);
+        let name = self.name();
+        run_episode(env, |e| self.act(e), on_step)
+            .map_err(|e| anyhow::anyhow!("agent {name} took an illegal action: {e}"))
+    }
+}
+
+/// Build agent `name` of `task`; a learned one is fitted on `demos` and its
+/// fit recorded in `fits`. Unknown names are a [`UsageError`].
+pub fn build<K: TableTask>(
+    task: &K,
+    env: &K::E,
+    name: &str,
+    demos: Option<&Demos>,
+    fits: &mut Vec<FitInfo>,
+) -> anyhow::Result<Agent<K::E>> {
+    let action_set = task.action_set(name);
+    match task.player(env, name) {
+        None => Err(UsageError(format!(
+            "--agent {name:?} is not an agent; known: {}",
+            task.agent_names().join(", ")
+        ))
+        .into()),
+        Some(Player::Expert(expert)) => Ok(Agent::Expert { name: name.into(), action_set, expert }),
+        Some(Player::Learned { decoder, learner, fit_seed }) => {
+            let mut decs = task.decoders();
+            let at = decs.iter().position(|(n, _)| *n == decoder).expect("a task's players use its decoders");
+            let decode = decs.swap_remove(at).1;
+            let data = demos.and_then(|d| d.get(&decoder)).expect("demonstrations label every decoder");
+            let t = Instant::now();
+            let model = learner.fit(data, fit_seed)?;
+            fits.push(FitInfo::new(name, model.as_ref(), data.len(), t.elapsed().as_secs_f64()));
+            Ok(Agent::Learned { name: name.into(), action_set, decode, model })
+        }
+    }
+}
+
+/// Any agent by name, trained on the task's demonstrations if it is a
+/// learned one.
+pub fn by_name<K: TableTask>(task: &K, name: &str) -> anyhow::Result<Agent<K::E>> {
+    let mut env = task.make_env()?;
+    let demos = match task.player(&env, name) {
+        Some(Player::Learned { .. }) => Some(demonstrations(task, &mut env, |_| {})?),
+        _ => None,
+    };
+    build(task, &env, name, demos.as_ref(), &mut Vec::new())
+}
