@@ -20,6 +20,8 @@ pub enum FailureReason {
     NoAction,
     /// The target was pushed or dragged off the table.
     TargetLost,
+    /// The agent declared the target found where it is not.
+    WrongTarget,
 }
 
 impl FailureReason {
@@ -29,6 +31,7 @@ impl FailureReason {
             FailureReason::Budget => "budget",
             FailureReason::NoAction => "no-action",
             FailureReason::TargetLost => "target-lost",
+            FailureReason::WrongTarget => "wrong-target",
         }
     }
 }

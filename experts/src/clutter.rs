@@ -3,11 +3,13 @@
 use hypodagger::{Decision, Expert, HypothesisSet};
 use hypodagger_envs::clutter::camera::Camera;
 use hypodagger_envs::clutter::env::{
-    perceive_scene, simulate, Clutter, ClutterAction, ClutterConfig, ClutterState, ClutterTruth,
+    simulate, Clutter, ClutterAction, ClutterConfig, ClutterState, ClutterTruth,
 };
 use hypodagger_envs::clutter::objects::ObjectDb;
+use hypodagger_envs::clutter::perception::{perceive, Classify};
 use hypodagger_envs::clutter::robot::Primitive;
 use std::collections::HashMap;
+use std::sync::Arc;
 
 /// The expert names a clutter config may use.
 pub const EXPERT_NAMES: [&str; 3] = ["oracle", "info-gain", "heuristic"];
@@ -66,6 +68,7 @@ pub struct Oracle {
     camera: Camera,
     target_size: [f32; 3],
     target_model: usize,
+    classifier: Arc<dyn Classify>,
 }
 
 impl Oracle {
@@ -76,6 +79,7 @@ impl Oracle {
             camera: env.camera.clone(),
             target_size: env.grid().size,
             target_model: env.target_model,
+            classifier: env.classifier.clone(),
         }
     }
 
@@ -124,10 +128,24 @@ impl Oracle {
             {
                 continue;
             }
-            let img = self.camera.render(&w);
-            let seen = img.hit.iter().filter(|&&hh| hh == snap.target as i32).count();
-            let p = perceive_scene(&self.cfg, &self.camera, &self.db, self.target_model, &snap, &img, 0);
-            let px = seen + if p.target.is_some() { 1_000_000 } else { 0 };
+            let r = self.camera.render(&w, 0);
+            let seen = r.hit.iter().filter(|&&hh| hh == snap.target as i32).count();
+            let p = perceive(
+                &r.image,
+                &self.camera,
+                &self.db,
+                self.classifier.as_ref(),
+                self.target_model,
+                &self.cfg.perception,
+                0,
+            );
+            // Recognised where it is: what the env will count as found.
+            let tol = self.cfg.perception.declare_tolerance;
+            let found = p
+                .target
+                .map(|i| &p.detections[i])
+                .is_some_and(|d| (d.x - tt.translation[0]).hypot(d.z - tt.translation[2]) <= tol);
+            let px = seen + if found { 1_000_000 } else { 0 };
             let cost = a.primitive.cost();
             let better = match best {
                 None => true,

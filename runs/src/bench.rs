@@ -131,13 +131,24 @@ fn clutter_bench(quick: bool, with_table: bool) -> anyhow::Result<()> {
     use hypodagger::{LocalActionSpace, Observe, Scope};
     use hypodagger_envs::clutter::actions::{ClutterActions, ClutterFeatures};
     use hypodagger_envs::clutter::belief::{ClutterHypotheses, ClutterObservation};
-    use hypodagger_envs::clutter::env::perceive_scene;
+    use hypodagger_envs::clutter::perception::{perceive, ShapeMatch};
     use hypodagger_envs::clutter::{Clutter, ClutterConfig};
-    let mut env = Clutter::new(ClutterConfig::default())?;
+    let cfg = ClutterConfig::default();
+    let db = cfg.object_db().map_err(anyhow::Error::msg)?;
+    let t = Instant::now();
+    let vpt = hypodagger_envs::clutter::vision::Vpt::build(
+        &db,
+        &cfg.camera,
+        &cfg.vision,
+        cfg.perception.plane_threshold * 1.5,
+    );
+    let t_build = t.elapsed().as_secs_f64();
+    let mut env = Clutter::new(cfg)?;
+    let shape = ShapeMatch(env.db.clone());
     let space = ClutterActions::new(ClutterFeatures::default());
     let n = if quick { 20 } else { 120 };
-    let (mut t_sim, mut t_render, mut t_perceive, mut t_belief, mut t_feat, mut t_step) =
-        (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
+    // Per stage, one time per action.
+    let mut t: [Vec<f64>; 7] = Default::default();
     let mut done = 0;
     let mut seed = 0u64;
     let mut rng = StdRng::seed_from_u64(1);
@@ -148,39 +159,56 @@ fn clutter_bench(quick: bool, with_table: bool) -> anyhow::Result<()> {
             let s = env.state();
             let a = s.feasible[rng.random_range(0..s.feasible.len())];
             // The stages of a step, timed one by one on the same action.
-            let t = Instant::now();
-            let (snap, w, _) = env.simulate(&a);
-            t_sim += t.elapsed().as_secs_f64();
-            let t = Instant::now();
-            let img = env.camera.render(&w);
-            t_render += t.elapsed().as_secs_f64();
-            let t = Instant::now();
-            let p = perceive_scene(&env.cfg, &env.camera, &env.db, env.target_model, &snap, &img, 0);
-            t_perceive += t.elapsed().as_secs_f64();
-            let t = Instant::now();
+            let clock = Instant::now();
+            let (_, w, _) = env.simulate(&a);
+            t[0].push(clock.elapsed().as_secs_f64());
+            let clock = Instant::now();
+            let img = env.camera.render(&w, 0).image;
+            t[1].push(clock.elapsed().as_secs_f64());
+            let clock = Instant::now();
+            let bare = perceive(&img, &env.camera, &env.db, &shape, env.target_model, &env.cfg.perception, 0);
+            t[2].push(clock.elapsed().as_secs_f64());
+            black_box(bare.detections.len());
+            let clock = Instant::now();
+            let p = env.perceive(&img, 0);
+            t[3].push(clock.elapsed().as_secs_f64());
+            let clock = Instant::now();
             let mut h = ClutterHypotheses::new(env.grid().clone());
             h.observe(&ClutterObservation { image: &img, camera: &env.camera, percept: &p });
-            t_belief += t.elapsed().as_secs_f64();
+            t[4].push(clock.elapsed().as_secs_f64());
             black_box(h.alive().len());
-            let t = Instant::now();
+            let clock = Instant::now();
             let (mut acts, mut feats) = (Vec::new(), Vec::new());
             space.candidates(env.state(), Scope::Global, &mut acts, &mut feats);
             black_box(&feats);
-            t_feat += t.elapsed().as_secs_f64();
-            let t = Instant::now();
+            t[5].push(clock.elapsed().as_secs_f64());
+            let clock = Instant::now();
             env.step(a)?;
-            t_step += t.elapsed().as_secs_f64();
+            t[6].push(clock.elapsed().as_secs_f64());
             done += 1;
         }
     }
-    let ms = |v: f64| v / n as f64 * 1e3;
-    println!("\n| clutter action, mean of {n} random feasible actions (ms) | |\n|---|---|");
-    println!("| physics: execute the primitive and settle | {:.2} |", ms(t_sim));
-    println!("| depth image (80 x 60 ray casts) | {:.2} |", ms(t_render));
-    println!("| perception: plane fit, clustering, classifier | {:.2} |", ms(t_perceive));
-    println!("| hypothesis set (4800 cells x 4 yaw bins) | {:.2} |", ms(t_belief));
-    println!("| features of every candidate action | {:.2} |", ms(t_feat));
-    println!("| the whole env step | {:.2} |", ms(t_step));
+    let ms = |v: &[f64]| median(v.to_vec()) * 1e3;
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64 * 1e3;
+    let classify: Vec<f64> = t[3].iter().zip(&t[2]).map(|(a, b)| a - b).collect();
+    let c = &env.cfg;
+    println!(
+        "\n| clutter action, {n} random feasible actions, one core (ms) | median | mean |\n|---|---|---|"
+    );
+    let row = |name: &str, v: &[f64]| println!("| {name} | {:.2} | {:.2} |", ms(v), mean(v));
+    row("physics: execute the primitive and settle", &t[0]);
+    row(&format!("depth image ({} x {} ray casts with noise)", c.camera.width, c.camera.height), &t[1]);
+    row("perception without the classifier: plane fit, clustering", &t[2]);
+    row("the VPT classifier on every cluster (the rest of perception)", &classify);
+    row("hypothesis set", &t[4]);
+    row("features of every candidate action", &t[5]);
+    row("the whole env step", &t[6]);
+    println!(
+        "\nbuilding the classifier ({} models x {} views): {t_build:.2} s (then cached)",
+        vpt.n_models,
+        vpt.views.len() / vpt.n_models.max(1)
+    );
+
     if with_table {
         let cfg = crate::clutter::ClutterRunConfig::default_config();
         let t = Instant::now();

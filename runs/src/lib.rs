@@ -9,6 +9,9 @@
 //! | `demos` | export the demonstration datasets (libsvm or CSV) |
 //! | `render` | draw the board, the hidden structure and the inverse-distance map (PNG + SVG) |
 //! | `dagger` | the DAgger loop over learners and seeds, with behaviour cloning as the baseline; learning curves |
+//! | `sweep` | a base config x seeds x a grid of overrides, one job folder each; shards, Slurm |
+//! | `report` | rliable statistics of a finished sweep: IQM, bootstrap intervals, P(X > Y), curves |
+//! | `vision` | build or load the clutter classifier; `--confusion` measures it on held-out scenes |
 //! | `bench` | measure env steps, per-step cost by board size, SVM fits and the default table |
 //!
 //! Exit codes: 0 success, 2 bad input (config, argument, file), 1 anything else.
@@ -31,6 +34,7 @@ pub mod report;
 pub mod sweep;
 pub mod table;
 pub mod tasks;
+pub mod vision;
 
 use clap::{Parser, Subcommand};
 use config::RunConfig;
@@ -234,6 +238,23 @@ enum Cmd {
         #[arg(long)]
         config: Option<PathBuf>,
     },
+    /// The clutter scene's object classifier (the Viewpoint Pose Tree):
+    /// build it, or load it from its cache ($HYPODAGGER_CACHE, else the
+    /// system's temporary folder), and say what it holds. With --confusion,
+    /// measure it on held-out scenes: DIR/confusion.csv/json/png (true x
+    /// predicted class, `missed` when no cluster is mostly the object) and
+    /// recognition.csv/svg/png (rate against the object's visible fraction).
+    Vision {
+        /// Clutter config (TOML); default: the embedded runs/configs/clutter.toml.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Measure the confusion matrix on this many held-out scenes (default 100).
+        #[arg(long, num_args = 0..=1, default_missing_value = "100")]
+        confusion: Option<usize>,
+        /// Output folder of --confusion, replaced as a whole when it is done.
+        #[arg(long, default_value = "runs/out/vision")]
+        out: PathBuf,
+    },
     /// Measure speed: env steps per second, per-step cost on 10..160 boards,
     /// SVM fit times, the wall time of the default table, one DAgger round
     /// per learner and the default DAgger comparison.
@@ -367,6 +388,13 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
                 o.files.iter().map(|f| format!("{}/{f}", dir.display())).collect::<Vec<_>>().join(", ")
             );
             Ok(())
+        }
+        Some(Cmd::Vision { config, confusion, out }) => {
+            if confusion == Some(0) {
+                return Err(UsageError("--confusion 0: give at least one scene".into()).into());
+            }
+            let cfg = load_clutter(&config)?;
+            vision::run(&cfg, confusion, &out, &progress)
         }
         Some(Cmd::Bench { quick, no_table, no_dagger }) => bench::run(quick, !no_table, !no_dagger, progress),
     }

@@ -243,7 +243,15 @@ fn clutter_fields_are_checked_at_load() {
         "[clutter.camera]\nwidth = 2000\nheight = 2000\n",
         &["clutter.camera.width x clutter.camera.height = 2000 x 2000"],
     );
-    refused(&t, &clutter, "[clutter.perception]\nnoise_xy = nan\n", &["clutter.perception.noise_xy = NaN"]);
+    refused(
+        &t,
+        &clutter,
+        "[clutter.perception]\ndeclare_tolerance = nan\n",
+        &["clutter.perception.declare_tolerance = NaN"],
+    );
+    refused(&t, &clutter, "[clutter.perception]\nclassifier = \"oracle\"\n", &["classifier = \"oracle\""]);
+    refused(&t, &clutter, "[clutter.camera.noise]\nbase = -1.0\n", &["clutter.camera.noise.base = -1"]);
+    refused(&t, &clutter, "[clutter.vision]\nazimuths = 0\n", &["clutter.vision.azimuths = 0"]);
     refused(&t, &clutter, "[clutter.robot]\npush_speed = 0.0\n", &["clutter.robot.push_speed = 0"]);
     refused(&t, &clutter, "[clutter.physics]\ndt = 0.0\n", &["clutter.physics.dt = 0"]);
     refused(&t, &clutter, "[clutter.belief]\ncell = 0.0001\n", &["clutter.belief.cell = 0.0001"]);

@@ -200,10 +200,12 @@ impl ClutterHypotheses {
                 }
             }
         }
-        // Seen: the camera sees past a sample point.
+        // Seen: the camera sees past a sample point (a pixel that returned
+        // nothing says nothing).
         for q in pts {
             if let Some((pix, dist)) = obs.camera.project(q) {
-                if obs.image.depth[pix] > dist + g.cfg.visibility_margin {
+                let d = obs.image.depth[pix];
+                if d.is_finite() && d > dist + g.cfg.visibility_margin {
                     return false;
                 }
             }

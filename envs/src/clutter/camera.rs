@@ -1,8 +1,79 @@
 //! A fixed pinhole depth camera that renders by ray casting against the
-//! colliders of the physics world.
+//! colliders of the physics world, with the noise of a structured-light
+//! sensor.
+//!
+//! **Noise model** ([`DepthNoise`]): the axial model Nguyen, Izadi & Lovell
+//! measured for the Kinect (*Modeling Kinect Sensor Noise for Improved 3D
+//! Reconstruction and Tracking*, 3DIMPVT 2012): along the optical axis,
+//! `σ_z(z, θ) = base + quadratic (z − reference)² + incidence θ² / (√z (π/2 − θ)²)`
+//! (metres; `z` the depth along the axis, `θ` the angle between the ray and
+//! the surface normal), Gaussian, seeded per image; and no return at all where
+//! `θ` exceeds `max_incidence_deg` (the projector's pattern is lost at
+//! grazing angles). Lateral noise and quantisation are not modelled.
+//!
+//! A render gives a [`DepthImage`] (what the sensor measures, all perception
+//! ever receives) and, separately, the object each pixel sees — the
+//! simulator's bookkeeping for the truth and for drawings, never handed to
+//! perception.
 
 use super::scene::{World, V3};
+use rand::rngs::StdRng;
+use rand::{RngExt, SeedableRng};
 use serde::{Deserialize, Serialize};
+
+/// The sensor's noise (see the module docs); all zeros and 90°: exact depth.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DepthNoise {
+    /// Axial σ at the reference depth, metres.
+    pub base: f32,
+    /// Growth of σ with the squared distance from the reference depth, 1/metre.
+    pub quadratic: f32,
+    /// Depth where σ is smallest, metres.
+    pub reference: f32,
+    /// Growth of σ at oblique incidence, metres x √metre.
+    pub incidence: f32,
+    /// Rays meeting a surface more obliquely than this return nothing, degrees.
+    pub max_incidence_deg: f32,
+}
+
+impl Default for DepthNoise {
+    /// Nguyen, Izadi & Lovell's fit for the Kinect.
+    fn default() -> Self {
+        DepthNoise {
+            base: 0.0012,
+            quadratic: 0.0019,
+            reference: 0.4,
+            incidence: 0.0001,
+            max_incidence_deg: 80.0,
+        }
+    }
+}
+
+impl DepthNoise {
+    /// No noise and no missing pixels.
+    pub fn none() -> DepthNoise {
+        DepthNoise { base: 0.0, quadratic: 0.0, reference: 0.0, incidence: 0.0, max_incidence_deg: 90.0 }
+    }
+
+    /// Axial σ at depth `z` (metres) and incidence `theta` (radians).
+    pub fn sigma(&self, z: f32, theta: f32) -> f32 {
+        let t = theta.min(std::f32::consts::FRAC_PI_2 - 1e-3);
+        self.base
+            + self.quadratic * (z - self.reference).powi(2)
+            + self.incidence * t * t / (z.max(1e-3).sqrt() * (std::f32::consts::FRAC_PI_2 - t).powi(2))
+    }
+
+    /// Check the settings; messages name `clutter.camera.noise.FIELD`.
+    pub fn validate(&self) -> Result<(), String> {
+        use hypodagger::check;
+        check::within("clutter.camera.noise.base", self.base, 0.0, 0.1)?;
+        check::within("clutter.camera.noise.quadratic", self.quadratic, 0.0, 1.0)?;
+        check::within("clutter.camera.noise.reference", self.reference, 0.0, 10.0)?;
+        check::within("clutter.camera.noise.incidence", self.incidence, 0.0, 0.1)?;
+        check::within("clutter.camera.noise.max_incidence_deg", self.max_incidence_deg, 1.0, 90.0)
+    }
+}
 
 /// Camera settings.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -18,6 +89,7 @@ pub struct CameraConfig {
     pub height: usize,
     /// Rays longer than this see nothing, metres.
     pub max_range: f32,
+    pub noise: DepthNoise,
 }
 
 impl Default for CameraConfig {
@@ -26,22 +98,36 @@ impl Default for CameraConfig {
             position: [0.4, 0.55, -0.30],
             look_at: [0.4, 0.0, 0.33],
             fov_deg: 70.0,
-            width: 80,
-            height: 60,
+            width: 128,
+            height: 96,
             max_range: 3.0,
+            noise: DepthNoise::default(),
         }
     }
 }
 
-/// A depth image: per pixel the distance along the ray (`INFINITY` where
-/// nothing was hit within range), and the object hit (for ground truth only:
-/// rendering and the clairvoyant oracle; perception never reads it).
+/// A depth image, as the sensor gives it: per pixel the measured distance
+/// along the ray (`INFINITY` where nothing returned). It holds nothing else,
+/// so nothing that takes one can learn what the pixels belong to:
+///
+/// ```compile_fail
+/// # use hypodagger_envs::clutter::camera::DepthImage;
+/// fn leak(img: &DepthImage) -> &Vec<i32> { &img.hit } // no such field
+/// ```
 #[derive(Clone, Debug, PartialEq)]
 pub struct DepthImage {
     pub width: usize,
     pub height: usize,
     pub depth: Vec<f32>,
-    /// Object index hit, or -1 for the table, floor or nothing.
+}
+
+/// One render: the sensor's image and the simulator's record of what each
+/// pixel's ray meets (object index, or -1 for the table, floor or nothing;
+/// also where the sensor returned nothing), which goes to the truth and to
+/// drawings only.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Render {
+    pub image: DepthImage,
     pub hit: Vec<i32>,
 }
 
@@ -110,20 +196,33 @@ impl Camera {
         Some((v as usize * self.cfg.width + u as usize, d.length()))
     }
 
-    /// Render the world.
-    pub fn render(&self, world: &World) -> DepthImage {
+    /// Render the world with the configured noise, drawn from `seed`.
+    pub fn render(&self, world: &World, seed: u64) -> Render {
         let n = self.rays.len();
         let mut depth = vec![f32::INFINITY; n];
         let mut hit = vec![-1; n];
         let q = world.physics.query_pipeline();
+        let noise = &self.cfg.noise;
+        let max_theta = noise.max_incidence_deg.to_radians();
+        let mut rng = StdRng::seed_from_u64(seed);
         for (i, dir) in self.rays.iter().enumerate() {
             let ray = parry3d::query::Ray::new(self.origin, *dir);
-            if let Some((h, toi)) = q.cast_ray(&ray, self.cfg.max_range, true) {
-                depth[i] = toi;
-                let ud = world.physics.colliders[h].user_data;
-                hit[i] = if ud == 0 { -1 } else { (ud - 1) as i32 };
+            let Some((h, x)) = q.cast_ray_and_get_normal(&ray, self.cfg.max_range, true) else { continue };
+            let ud = world.physics.colliders[h].user_data;
+            hit[i] = if ud == 0 { -1 } else { (ud - 1) as i32 };
+            // Two uniforms per pixel whatever happens, so one pixel's fate
+            // does not shift every later pixel's noise.
+            let (u1, u2): (f32, f32) = (rng.random(), rng.random());
+            let theta = x.normal.normalize_or_zero().dot(-*dir).clamp(-1.0, 1.0).acos();
+            if theta > max_theta {
+                continue;
             }
+            let cos_axis = dir.dot(self.axes[2]);
+            let z = x.time_of_impact * cos_axis;
+            // Box–Muller: a standard normal from the two uniforms.
+            let g = (-2.0 * (1.0 - u1).ln()).sqrt() * (std::f32::consts::TAU * u2).cos();
+            depth[i] = x.time_of_impact + g * noise.sigma(z, theta) / cos_axis;
         }
-        DepthImage { width: self.cfg.width, height: self.cfg.height, depth, hit }
+        Render { image: DepthImage { width: self.cfg.width, height: self.cfg.height, depth }, hit }
     }
 }

@@ -1,16 +1,18 @@
 //! The clutter search environment.
 
 use super::belief::{BeliefConfig, ClutterHypotheses, ClutterObservation, PoseGrid, TargetPose};
-use super::camera::{Camera, CameraConfig, DepthImage};
+use super::camera::{Camera, CameraConfig, Render};
 use super::objects::{Geometry, ObjectDb};
-use super::perception::{perceive, Detection, Percept, PerceptionConfig};
+use super::perception::{perceive, Classify, Detection, Percept, PerceptionConfig, ShapeMatch};
 use super::robot::{self, Executed, Primitive, RobotConfig};
 use super::scene::{draw_layout, PhysicsConfig, SceneConfig, Snapshot, World, V3};
+use super::vision::{CacheEvent, VisionConfig, Vpt};
 use hypodagger::seed::derive;
 use hypodagger::{Env, EnvError, FailureReason, HypothesisSet, Observe, Outcome, Step};
 use rand::rngs::StdRng;
 use rand::SeedableRng;
 use serde::{Deserialize, Serialize};
+use std::sync::Arc;
 
 /// Everything about the clutter env (the `[clutter]` table of a config).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -19,6 +21,7 @@ pub struct ClutterConfig {
     pub scene: SceneConfig,
     pub camera: CameraConfig,
     pub perception: PerceptionConfig,
+    pub vision: VisionConfig,
     pub belief: BeliefConfig,
     pub robot: RobotConfig,
     pub physics: PhysicsConfig,
@@ -35,6 +38,7 @@ impl Default for ClutterConfig {
             scene: SceneConfig::default(),
             camera: CameraConfig::default(),
             perception: PerceptionConfig::default(),
+            vision: VisionConfig::default(),
             belief: BeliefConfig::default(),
             robot: RobotConfig::default(),
             physics: PhysicsConfig::default(),
@@ -135,8 +139,13 @@ impl ClutterConfig {
         check::within("clutter.perception.cluster_radius", p.cluster_radius, 1e-4, 1.0)?;
         check::count("clutter.perception.min_cluster_points", p.min_cluster_points, 1, limits::PIXELS)?;
         check::count("clutter.perception.min_target_points", p.min_target_points, 1, limits::PIXELS)?;
-        check::within("clutter.perception.noise_xy", p.noise_xy, 0.0, 1.0)?;
-        check::within("clutter.perception.noise_yaw_deg", p.noise_yaw_deg, 0.0, 180.0)?;
+        check::within("clutter.perception.declare_tolerance", p.declare_tolerance, 1e-3, 1.0)?;
+        check::within("clutter.perception.size_margin", p.size_margin, 0.0, 1.0)?;
+        if !["vpt", "shape"].contains(&p.classifier.as_str()) {
+            return Err(format!("clutter.perception.classifier = {:?}: known: vpt, shape", p.classifier));
+        }
+        self.camera.noise.validate()?;
+        self.vision.validate()?;
         let b = &self.belief;
         check::within("clutter.belief.cell", b.cell, 1e-3, side.into())?;
         check::count("clutter.belief.yaw_bins", b.yaw_bins, 1, 360)?;
@@ -207,6 +216,8 @@ pub struct Clutter {
     pub db: ObjectDb,
     pub camera: Camera,
     pub target_model: usize,
+    /// Names the clusters perception finds.
+    pub classifier: Arc<dyn Classify>,
     clutter_models: Vec<usize>,
     grid: PoseGrid,
     state: ClutterState,
@@ -231,6 +242,7 @@ impl Clutter {
         };
         let clutter_models = cfg.clutter_models(&db).expect("validated clutter models");
         let camera = Camera::new(cfg.camera.clone()).map_err(|e| bad(format!("clutter.{e}")))?;
+        let classifier = classifier(&cfg, &db);
         let grid =
             PoseGrid::new(cfg.belief.clone(), s.table, size).map_err(|e| bad(format!("clutter.{e}")))?;
         let empty = Snapshot { objects: Vec::new(), target: 0 };
@@ -255,6 +267,7 @@ impl Clutter {
             db,
             camera,
             target_model,
+            classifier,
             clutter_models,
             grid,
             episode_seed: 0,
@@ -293,7 +306,7 @@ impl Clutter {
             let mut w = World::build(&self.db, &snap, s.table, &self.cfg.physics);
             w.settle(self.cfg.physics.settle_steps);
             let snap = w.snapshot(&snap);
-            let img = self.camera.render(&w);
+            let img = self.camera.render(&w, derive(seed, "depth", 0));
             let tp = img.hit.iter().filter(|&&h| h == snap.target as i32).count();
             if s.require_hidden && tp > 0 {
                 continue;
@@ -305,8 +318,8 @@ impl Clutter {
             self.state.last = None;
             self.observe(snap, img);
             if self.state.hypotheses.recognised {
-                // Only without `require_hidden`: the target is in sight from the start.
-                self.outcome = Some(Outcome::Success);
+                // Only without `require_hidden`: the target may be in sight from the start.
+                self.outcome = Some(self.declaration());
             }
             return Ok(());
         }
@@ -318,10 +331,36 @@ impl Clutter {
         )))
     }
 
-    fn observe(&mut self, snap: Snapshot, img: DepthImage) {
+    /// The outcome of declaring the recognised detection the target: a
+    /// success only within `perception.declare_tolerance` of the true target.
+    fn declaration(&self) -> Outcome {
+        let t = self.truth.snapshot.objects[self.truth.snapshot.target].translation;
+        let p = &self.state.percept;
+        match p.target.map(|i| &p.detections[i]) {
+            Some(d) if (d.x - t[0]).hypot(d.z - t[2]) <= self.cfg.perception.declare_tolerance => {
+                Outcome::Success
+            }
+            _ => Outcome::Failure(FailureReason::WrongTarget),
+        }
+    }
+
+    /// Perception on a depth image of this env's camera (seeded RANSAC).
+    pub fn perceive(&self, img: &super::camera::DepthImage, seed: u64) -> Percept {
+        perceive(
+            img,
+            &self.camera,
+            &self.db,
+            self.classifier.as_ref(),
+            self.target_model,
+            &self.cfg.perception,
+            seed,
+        )
+    }
+
+    fn observe(&mut self, snap: Snapshot, r: Render) {
         let step_seed = derive(self.episode_seed, "perceive", self.actions as u64);
-        let percept =
-            perceive_scene(&self.cfg, &self.camera, &self.db, self.target_model, &snap, &img, step_seed);
+        let Render { image: img, hit } = r;
+        let percept = self.perceive(&img, step_seed);
         let obs = ClutterObservation { image: &img, camera: &self.camera, percept: &percept };
         self.state.hypotheses.observe(&obs);
         let fallen = snap
@@ -331,8 +370,8 @@ impl Clutter {
             .filter(|(_, o)| !o.discarded && !self.on_table(o.translation))
             .map(|(i, _)| i)
             .collect();
-        self.truth.target_pixels = img.hit.iter().filter(|&&h| h == snap.target as i32).count();
-        self.truth.hit = img.hit;
+        self.truth.target_pixels = hit.iter().filter(|&&h| h == snap.target as i32).count();
+        self.truth.hit = hit;
         self.truth.fallen = fallen;
         self.truth.snapshot = snap;
         self.state.depth = img.depth;
@@ -467,14 +506,14 @@ impl Env for Clutter {
         let (snap, w, exec) = self.simulate(&a);
         self.actions += 1;
         self.last_exec = Some(exec);
-        let img = self.camera.render(&w);
+        let img = self.camera.render(&w, derive(self.episode_seed, "depth", self.actions as u64));
         self.observe(snap, img);
         self.state.last = Some(at);
         let target = self.truth.snapshot.objects[self.truth.snapshot.target];
         self.outcome = if target.discarded || !self.on_table(target.translation) {
             Some(Outcome::Failure(FailureReason::TargetLost))
         } else if self.state.hypotheses.recognised && self.state.hypotheses.len() == 1 {
-            Some(Outcome::Success)
+            Some(self.declaration())
         } else if self.actions >= self.cfg.max_actions {
             Some(Outcome::Failure(FailureReason::Budget))
         } else {
@@ -534,17 +573,20 @@ pub fn simulate(
     (snap, w, exec)
 }
 
-/// Perception on the depth image of scene `snap`, with the simulated
-/// classifier told which model each object is (see [`perceive`]).
-pub fn perceive_scene(
-    cfg: &ClutterConfig,
-    camera: &Camera,
-    db: &ObjectDb,
-    target_model: usize,
-    snap: &Snapshot,
-    img: &DepthImage,
-    seed: u64,
-) -> Percept {
-    let models: Vec<usize> = snap.objects.iter().map(|o| o.model).collect();
-    perceive(img, camera, db, Some(&models), target_model, &cfg.perception, seed)
+/// The classifier `cfg` names: the Viewpoint Pose Tree (from the cache in
+/// [`super::vision::cache_dir`], built on a miss; a corrupt file is rebuilt
+/// with a warning) or the shape matcher.
+pub fn classifier(cfg: &ClutterConfig, db: &ObjectDb) -> Arc<dyn Classify> {
+    match cfg.perception.classifier.as_str() {
+        "shape" => Arc::new(ShapeMatch(db.clone())),
+        _ => {
+            let min_height = cfg.perception.plane_threshold * 1.5;
+            let dir = super::vision::cache_dir();
+            let (vpt, event) = Vpt::cached(&dir, db, &cfg.camera, &cfg.vision, min_height);
+            if let CacheEvent::Rebuilt(path, why) = event {
+                eprintln!("warning: classifier cache {}: {why}; rebuilt it", path.display());
+            }
+            vpt
+        }
+    }
 }

@@ -10,5 +10,6 @@ pub mod robot;
 pub mod scene;
 #[cfg(test)]
 mod tests;
+pub mod vision;
 pub use env::{Clutter, ClutterAction, ClutterConfig, ClutterState, ClutterTruth};
 pub mod actions;

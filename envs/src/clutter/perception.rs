@@ -1,8 +1,14 @@
 //! Perception on the depth image alone, as on the robot: back-projection to a
 //! point cloud, a RANSAC fit of the table plane, Euclidean clustering of the
-//! points above it, and a simulated object classifier that matches each
-//! cluster against the model database and returns a class and a pose
-//! (centroid and yaw), with noise.
+//! points above it, and an object classifier ([`Classify`]) that names each
+//! cluster and estimates its yaw: by default the Viewpoint Pose Tree
+//! ([`super::vision`]), or matching the cluster's extent and height against
+//! the database ([`ShapeMatch`]).
+//!
+//! [`perceive`] takes the depth image and the camera and nothing else from
+//! the scene ([`DepthImage`] holds distances only), so no ground truth can
+//! reach a detection: the target can be missed, confused with a similar
+//! object, or reported where it is not.
 
 use super::camera::{Camera, DepthImage};
 use super::objects::ObjectDb;
@@ -28,22 +34,28 @@ pub struct PerceptionConfig {
     pub min_cluster_points: usize,
     /// The target is recognised only from this many visible points.
     pub min_target_points: usize,
-    /// Classifier noise: centroid (metres) and yaw (degrees), standard deviations.
-    pub noise_xy: f32,
-    pub noise_yaw_deg: f32,
+    /// Which classifier names the clusters: `vpt` (the Viewpoint Pose
+    /// Tree) or `shape` (extent and height against the database).
+    pub classifier: String,
+    /// A declared target counts as found within this of the true one, metres.
+    pub declare_tolerance: f32,
+    /// A cluster is taken for the target only if no larger than its model
+    /// by more than this (extent and height), metres.
+    pub size_margin: f32,
 }
 
 impl Default for PerceptionConfig {
     fn default() -> Self {
         PerceptionConfig {
-            plane_threshold: 0.005,
+            plane_threshold: 0.008,
             ransac_iterations: 64,
             table_band: 0.3,
             cluster_radius: 0.035,
-            min_cluster_points: 3,
-            min_target_points: 3,
-            noise_xy: 0.003,
-            noise_yaw_deg: 5.0,
+            min_cluster_points: 10,
+            min_target_points: 8,
+            classifier: "vpt".into(),
+            declare_tolerance: 0.04,
+            size_margin: 0.02,
         }
     }
 }
@@ -72,6 +84,56 @@ pub struct Detection {
     /// Extent along the principal axes (long, short), metres.
     pub extent: (f32, f32),
     pub points: usize,
+    /// The classifier's confidence in `class`, in [0, 1].
+    pub score: f32,
+}
+
+/// What a classifier makes of one cluster.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Guess {
+    pub class: usize,
+    /// Yaw about the vertical, radians (`None`: the classifier has no estimate).
+    pub yaw: Option<f32>,
+    /// Confidence in [0, 1].
+    pub score: f32,
+}
+
+/// A cluster as the classifier sees it: its points (world frame, metres),
+/// their heights above the fitted table plane, and where the camera is.
+pub struct Cluster<'a> {
+    pub points: &'a [V3],
+    pub heights: &'a [f32],
+    pub viewpoint: V3,
+    /// Extent along the principal axes (long, short) and the highest point.
+    pub extent: (f32, f32),
+    pub top: f32,
+}
+
+/// Names a cluster: an object class of the database and a yaw.
+pub trait Classify: Send + Sync {
+    fn classify(&self, c: &Cluster) -> Guess;
+}
+
+/// The baseline classifier: the model whose extent and height best match
+/// the cluster's (what is seen is at most the model, so seeing more than it
+/// has costs more than seeing less); the yaw is the cluster's principal axis.
+pub struct ShapeMatch(pub ObjectDb);
+
+impl Classify for ShapeMatch {
+    fn classify(&self, c: &Cluster) -> Guess {
+        let score = |m: usize| {
+            let model = &self.0.models[m];
+            let (l, s) = model.footprint();
+            (c.top - model.height()).abs() * 2.0
+                + (c.extent.0 - l).max(0.0)
+                + (c.extent.1 - s).max(0.0)
+                + 0.3 * ((l - c.extent.0).abs() + (s - c.extent.1).abs())
+        };
+        let class = (0..self.0.models.len())
+            .min_by(|&a, &b| score(a).total_cmp(&score(b)))
+            .expect("the database is not empty");
+        Guess { class, yaw: None, score: (1.0 - score(class) * 5.0).clamp(0.0, 1.0) }
+    }
 }
 
 /// What perception makes of one depth image.
@@ -83,7 +145,7 @@ pub struct Percept {
     /// Cluster of each point (`usize::MAX`: in no kept cluster).
     pub cluster_of: Vec<usize>,
     pub detections: Vec<Detection>,
-    /// Index of the detection recognised as the target.
+    /// Index of the detection recognised as the target (see [`perceive`]).
     pub target: Option<usize>,
 }
 
@@ -115,19 +177,16 @@ fn height(plane: &[f32; 3], p: V3) -> f32 {
     (p.y - (a * p.x + b * p.z + c)) / (a * a + b * b + 1.0).sqrt()
 }
 
-/// Run perception on `img` (seeded: RANSAC samples and classifier noise).
-///
-/// The classifier is simulated: given `models` (the model of each object in
-/// the scene) it names a cluster by the object most of its pixels belong to,
-/// as a trained detector would, and estimates the pose from the points with
-/// noise; the target counts as recognised only from `min_target_points`
-/// visible points. Without `models` it matches the cluster's extent and
-/// height against the database.
+/// Run perception on `img` seen by `cam` (seeded: RANSAC's samples); the
+/// target (model `target_model`, which the robot is told to look for) counts
+/// as recognised when a cluster of at least `min_target_points` points, no
+/// larger than the target's model by more than `size_margin`, is classified
+/// as it; of several, the one with the highest score.
 pub fn perceive(
     img: &DepthImage,
     cam: &Camera,
     db: &ObjectDb,
-    models: Option<&[usize]>,
+    classifier: &dyn Classify,
     target_model: usize,
     cfg: &PerceptionConfig,
     seed: u64,
@@ -150,7 +209,9 @@ pub fn perceive(
             if pl[0].abs() > 0.2 || pl[1].abs() > 0.2 {
                 continue;
             }
-            let inliers = cloud.iter().filter(|(p, _)| height(&pl, *p).abs() < cfg.plane_threshold).count();
+            // Inliers counted on every 4th point (the refit below uses all).
+            let inliers =
+                cloud.iter().step_by(4).filter(|(p, _)| height(&pl, *p).abs() < cfg.plane_threshold).count();
             if best.is_none_or(|(_, n)| inliers > n) {
                 best = Some((pl, inliers));
             }
@@ -214,7 +275,7 @@ pub fn perceive(
         clusters.into_iter().filter(|c| c.len() >= cfg.min_cluster_points).collect();
     kept.sort_by_key(|c| c.iter().map(|&i| points[i].pixel).min());
     let mut cluster_of = vec![usize::MAX; points.len()];
-    let mut detections = Vec::new();
+    let mut detections: Vec<Detection> = Vec::new();
     let mut target = None;
     for (ci, c) in kept.iter().enumerate() {
         for &i in c {
@@ -246,44 +307,39 @@ pub fn perceive(
         let (e1, e2) = (hi1 - lo1, hi2 - lo2);
         let extent = (e1.max(e2), e1.min(e2));
         let top = c.iter().map(|&i| points[i].height).fold(0.0, f32::max);
-        let majority = models.and_then(|ms| {
-            let mut votes: HashMap<usize, usize> = HashMap::new();
-            for &i in c {
-                let h = img.hit[points[i].pixel];
-                if h >= 0 {
-                    *votes.entry(ms[h as usize]).or_insert(0) += 1;
-                }
-            }
-            votes.into_iter().max_by_key(|&(m, n)| (n, std::cmp::Reverse(m))).map(|(m, _)| m)
+        let pts: Vec<V3> = c.iter().map(|&i| points[i].p).collect();
+        let heights: Vec<f32> = c.iter().map(|&i| points[i].height).collect();
+        let g = classifier.classify(&Cluster {
+            points: &pts,
+            heights: &heights,
+            viewpoint: cam.origin,
+            extent,
+            top,
         });
-        let class = majority.unwrap_or_else(|| {
-            (0..db.models.len())
-                .min_by(|&a, &b| {
-                    let score = |m: usize| {
-                        let model = &db.models[m];
-                        let (l, s) = model.footprint();
-                        // What is seen is at most the model: penalise seeing more than it has.
-                        (top - model.height()).abs() * 2.0
-                            + (extent.0 - l).max(0.0)
-                            + (extent.1 - s).max(0.0)
-                            + 0.3 * ((l - extent.0).abs() + (s - extent.1).abs())
-                    };
-                    score(a).total_cmp(&score(b))
-                })
-                .expect("the database is not empty")
-        });
-        let yaw = angle + rng.random_range(-1.0f32..1.0) * cfg.noise_yaw_deg.to_radians();
+        let class = g.class;
         let d = Detection {
             class,
             class_name: db.models[class].name.clone(),
-            x: mx + rng.random_range(-1.0f32..1.0) * cfg.noise_xy,
-            z: mz + rng.random_range(-1.0f32..1.0) * cfg.noise_xy,
-            yaw,
+            x: mx,
+            z: mz,
+            yaw: g.yaw.unwrap_or(angle),
             top,
             extent,
             points: c.len(),
+            score: g.score,
         };
-        if class == target_model && c.len() >= cfg.min_target_points && target.is_none() {
+        // The target: named so, seen by enough points, no larger than its
+        // model allows, and of all such clusters the one the classifier is
+        // surest of.
+        let (long, short) = db.models[target_model].footprint();
+        let fits = extent.0 <= long + cfg.size_margin
+            && extent.1 <= short + cfg.size_margin
+            && top <= db.models[target_model].height() + cfg.size_margin;
+        if class == target_model
+            && c.len() >= cfg.min_target_points
+            && fits
+            && target.is_none_or(|t: usize| detections[t].score < d.score)
+        {
             target = Some(detections.len());
         }
         detections.push(d);

@@ -25,10 +25,10 @@ fn layouts_settle_on_the_table_and_hide_the_target() {
         w.settle(480);
         let s = w.snapshot(&snap);
         assert!(s.objects.iter().all(|o| o.translation[1] > 0.0), "{s:?}");
-        let img = cam.render(&w);
-        hidden += usize::from(img.hit.iter().all(|&h| h != 0));
-        let finite = img.depth.iter().filter(|d| d.is_finite()).count();
-        assert!(finite > img.depth.len() / 2, "the camera sees the table");
+        let r = cam.render(&w, seed);
+        hidden += usize::from(r.hit.iter().all(|&h| h != 0));
+        let finite = r.image.depth.iter().filter(|d| d.is_finite()).count();
+        assert!(finite > r.image.depth.len() / 2, "the camera sees the table");
     }
     assert!(hidden >= 1, "the occluder hides the target in some layouts: {hidden}");
 }
@@ -93,7 +93,10 @@ fn bad_configs_are_named() {
 fn camera_sees_free(env: &Clutter, p: V3) -> bool {
     match env.camera.project(p) {
         None => false,
-        Some((pix, dist)) => env.truth().hit[pix] == -1 && env.state().depth[pix] > dist + 0.02,
+        Some((pix, dist)) => {
+            let d = env.state().depth[pix];
+            env.truth().hit[pix] == -1 && d.is_finite() && d > dist + 0.02
+        }
     }
 }
 

@@ -1,0 +1,253 @@
+//! `hypodagger vision`: the clutter scene's classifier (the Viewpoint Pose
+//! Tree): build it or load it from its cache, and with `--confusion`
+//! measure it on held-out scenes — its confusion matrix and its recognition
+//! rate against the visible fraction of each object.
+//!
+//! Held-out scenes come from their own seed streams (`vision-placement`,
+//! `vision-layout`), with the target allowed in view. Each object with a
+//! visible pixel is scored once per scene: the cluster most of whose pixels
+//! it owns (by the simulator's segmentation, which only this evaluation
+//! reads) gives the predicted class; an object no cluster is mostly made of
+//! is `missed`. Its visible fraction is its pixels in the scene over its
+//! pixels when rendered alone at the same pose.
+
+use crate::canvas::{viridis, Canvas};
+use crate::clutter::ClutterRunConfig;
+use crate::plot::{self, palette, text, Figure, Panel, Series};
+use hypodagger::seed::derive;
+use hypodagger::Env;
+use hypodagger_envs::clutter::scene::World;
+use hypodagger_envs::clutter::vision::{cache_dir, Vpt};
+use hypodagger_envs::clutter::Clutter;
+use serde::Serialize;
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::path::Path;
+use std::time::Instant;
+
+/// Visible-fraction bins of the recognition curve.
+pub const BINS: usize = 5;
+
+/// What `--confusion` measured.
+#[derive(Clone, Debug, Serialize)]
+pub struct Confusion {
+    pub scenes: usize,
+    /// Class names; the columns add `missed`.
+    pub classes: Vec<String>,
+    /// `counts[true][predicted]`, predicted `classes.len()` = missed.
+    pub counts: Vec<Vec<usize>>,
+    /// Per visible-fraction bin: objects, recognised.
+    pub by_visible: Vec<(f64, f64, usize, usize)>,
+    /// Clusters most of whose pixels are the table (spurious detections).
+    pub spurious: usize,
+}
+
+impl Confusion {
+    pub fn recognised(&self) -> (usize, usize) {
+        let ok = (0..self.classes.len()).map(|i| self.counts[i][i]).sum();
+        (ok, self.counts.iter().flatten().sum())
+    }
+}
+
+/// Measure the env's classifier on `scenes` held-out scenes.
+pub fn confusion(
+    cfg: &ClutterRunConfig,
+    scenes: usize,
+    mut progress: impl FnMut(usize),
+) -> anyhow::Result<Confusion> {
+    let mut c = cfg.clutter.clone();
+    c.scene.require_hidden = false;
+    let mut env = Clutter::new(c)?;
+    let n = env.db.models.len();
+    let mut counts = vec![vec![0usize; n + 1]; n];
+    let mut by_visible = [(0usize, 0usize); BINS];
+    let mut spurious = 0;
+    for i in 0..scenes {
+        env.try_reset_with(
+            derive(cfg.seed, "vision-placement", i as u64),
+            derive(cfg.seed, "vision-layout", i as u64),
+        )?;
+        let (s, t) = (env.state(), env.truth());
+        let objects = &t.snapshot.objects;
+        // Each cluster's majority owner (-1: the table).
+        let mut votes: Vec<BTreeMap<i32, usize>> = vec![BTreeMap::new(); s.percept.detections.len()];
+        for (p, &cl) in s.percept.points.iter().zip(&s.percept.cluster_of) {
+            if cl != usize::MAX {
+                *votes[cl].entry(t.hit[p.pixel]).or_insert(0) += 1;
+            }
+        }
+        let mut owner_of: BTreeMap<usize, usize> = BTreeMap::new();
+        for (cl, v) in votes.iter().enumerate() {
+            let (&o, _) =
+                v.iter().max_by_key(|&(o, n)| (*n, std::cmp::Reverse(*o))).expect("a cluster has points");
+            if o < 0 {
+                spurious += 1;
+            } else {
+                // Of two clusters of one object, the larger speaks for it.
+                let size = |cl: usize| votes[cl].values().sum::<usize>();
+                let e = owner_of.entry(o as usize).or_insert(cl);
+                if size(cl) > size(*e) {
+                    *e = cl;
+                }
+            }
+        }
+        for (o, obj) in objects.iter().enumerate().filter(|(_, o)| !o.discarded) {
+            let seen = t.hit.iter().filter(|&&h| h == o as i32).count();
+            if seen == 0 {
+                continue;
+            }
+            let mut alone = t.snapshot.clone();
+            for (j, x) in alone.objects.iter_mut().enumerate() {
+                x.discarded |= j != o;
+            }
+            let w = World::build(&env.db, &alone, cfg.clutter.scene.table, &cfg.clutter.physics);
+            let full = env.camera.render(&w, 0).hit.iter().filter(|&&h| h == o as i32).count().max(seen);
+            let predicted = owner_of.get(&o).map_or(n, |&cl| s.percept.detections[cl].class);
+            counts[obj.model][predicted] += 1;
+            let bin = ((seen as f64 / full as f64) * BINS as f64).min(BINS as f64 - 1.0) as usize;
+            by_visible[bin].0 += 1;
+            by_visible[bin].1 += usize::from(predicted == obj.model);
+        }
+        progress(i + 1);
+    }
+    Ok(Confusion {
+        scenes,
+        classes: env.db.models.iter().map(|m| m.name.clone()).collect(),
+        counts,
+        by_visible: by_visible
+            .iter()
+            .enumerate()
+            .map(|(b, &(k, r))| (b as f64 / BINS as f64, (b + 1) as f64 / BINS as f64, k, r))
+            .collect(),
+        spurious,
+    })
+}
+
+/// `confusion.csv`: true class, predicted class, count.
+pub fn confusion_csv(c: &Confusion) -> String {
+    let mut s = String::from("true,predicted,count\n");
+    for (i, row) in c.counts.iter().enumerate() {
+        for (j, &k) in row.iter().enumerate() {
+            let p = c.classes.get(j).map_or("missed", String::as_str);
+            let _ = writeln!(s, "{},{p},{k}", c.classes[i]);
+        }
+    }
+    s
+}
+
+/// `recognition.csv`: visible-fraction bin, objects, recognised, rate.
+pub fn recognition_csv(c: &Confusion) -> String {
+    let mut s = String::from("visible_from,visible_to,objects,recognised,rate\n");
+    for &(lo, hi, n, r) in &c.by_visible {
+        let rate = if n > 0 { format!("{:.4}", r as f64 / n as f64) } else { String::new() };
+        let _ = writeln!(s, "{lo:.1},{hi:.1},{n},{r},{rate}");
+    }
+    s
+}
+
+/// The confusion matrix as a heat map, rows normalised (true class), counts written in.
+pub fn confusion_png(c: &Confusion) -> Canvas {
+    let (cell, left, top) = (54usize, 110usize, 120usize);
+    let cols = c.classes.len() + 1;
+    let mut cv = Canvas::new(left + cols * cell + 20, top + c.classes.len() * cell + 40, [255, 255, 255]);
+    text(&mut cv, "classifier confusion (rows: true class, share of row)", 10.0, 22.0, 16.0, 0.0, [0, 0, 0]);
+    for j in 0..cols {
+        let name = c.classes.get(j).map_or("missed", String::as_str);
+        text(&mut cv, name, (left + j * cell + cell / 2) as f64, (top - 10) as f64, 11.0, 0.5, [0, 0, 0]);
+    }
+    text(&mut cv, "predicted", (left + cols * cell / 2) as f64, 60.0, 13.0, 0.5, [0, 0, 0]);
+    for (i, row) in c.counts.iter().enumerate() {
+        let y = top + i * cell;
+        text(&mut cv, &c.classes[i], (left - 8) as f64, (y + cell / 2 + 4) as f64, 11.0, 1.0, [0, 0, 0]);
+        let total: usize = row.iter().sum();
+        for (j, &k) in row.iter().enumerate() {
+            let share = if total > 0 { k as f64 / total as f64 } else { 0.0 };
+            let x = left + j * cell;
+            cv.rect(x, y, cell - 2, cell - 2, viridis(share));
+            let ink = if share > 0.6 { [0, 0, 0] } else { [255, 255, 255] };
+            text(&mut cv, &k.to_string(), (x + cell / 2) as f64, (y + cell / 2 + 5) as f64, 12.0, 0.5, ink);
+        }
+    }
+    cv
+}
+
+/// Recognition rate against the visible fraction.
+pub fn recognition_figure(c: &Confusion) -> Figure {
+    let points = c
+        .by_visible
+        .iter()
+        .filter(|b| b.2 > 0)
+        .map(|&(lo, hi, n, r)| {
+            // Wilson 95% interval over the objects of the bin.
+            let (l, h) = hypodagger::stats::wilson(r, n);
+            ((lo + hi) / 2.0, r as f64 / n as f64, l, h)
+        })
+        .collect();
+    Figure {
+        title: format!("recognition against visible fraction ({} held-out scenes)", c.scenes),
+        columns: 1,
+        panels: vec![Panel {
+            title: "share of objects named correctly (95% Wilson band)".into(),
+            x_label: "visible fraction of the object".into(),
+            y_label: "recognised".into(),
+            series: vec![Series { name: "VPT".into(), color: palette(0), dashed: false, points }],
+        }],
+    }
+}
+
+/// `hypodagger vision [--confusion]`.
+pub fn run(
+    cfg: &ClutterRunConfig,
+    confusion_scenes: Option<usize>,
+    out: &Path,
+    progress: &crate::progress::Progress,
+) -> anyhow::Result<()> {
+    let c = &cfg.clutter;
+    let db = c.object_db().map_err(crate::UsageError)?;
+    let t = Instant::now();
+    let min_height = c.perception.plane_threshold * 1.5;
+    let (vpt, event) = Vpt::cached(&cache_dir(), &db, &c.camera, &c.vision, min_height);
+    let views = vpt.views.len();
+    println!(
+        "classifier: {} models x {} views, {} descriptors, {} tree nodes; {event:?} in {:.2}s",
+        vpt.n_models,
+        views / vpt.n_models.max(1),
+        vpt.descriptors.iter().sum::<u32>(),
+        vpt.tree.nodes.len(),
+        t.elapsed().as_secs_f64()
+    );
+    let Some(scenes) = confusion_scenes else { return Ok(()) };
+    crate::outdir::check_replaceable(out)?;
+    let bar = progress.bar(scenes as u64, "held-out scenes");
+    let m = confusion(cfg, scenes, |i| bar.set(i as u64))?;
+    bar.finish();
+    let fig = recognition_figure(&m);
+    crate::outdir::write_run(out, "vision", |d| {
+        hypodagger::io::write_atomic(&d.join("confusion.csv"), confusion_csv(&m).as_bytes())?;
+        hypodagger::io::write_atomic(&d.join("recognition.csv"), recognition_csv(&m).as_bytes())?;
+        hypodagger::io::write_atomic(
+            &d.join("confusion.json"),
+            serde_json::to_string_pretty(&m)?.as_bytes(),
+        )?;
+        confusion_png(&m).save_png(&d.join("confusion.png"))?;
+        hypodagger::io::write_atomic(&d.join("recognition.svg"), plot::svg(&fig).as_bytes())?;
+        plot::png(&fig).save_png(&d.join("recognition.png"))?;
+        Ok(())
+    })?;
+    let (ok, n) = m.recognised();
+    println!(
+        "{ok} of {n} visible objects named correctly ({:.1}%), {} spurious clusters, over {scenes} scenes",
+        100.0 * ok as f64 / n.max(1) as f64,
+        m.spurious
+    );
+    for &(lo, hi, k, r) in &m.by_visible {
+        if k > 0 {
+            println!("  visible {lo:.1}-{hi:.1}: {r} of {k} ({:.0}%)", 100.0 * r as f64 / k as f64);
+        }
+    }
+    println!(
+        "wrote {}/confusion.csv, confusion.json, confusion.png, recognition.csv, recognition.svg, recognition.png",
+        out.display()
+    );
+    Ok(())
+}
