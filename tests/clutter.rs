@@ -110,3 +110,55 @@ fn dagger_on_clutter_runs_matched_against_bc() {
     }
     std::fs::remove_dir_all(dir).unwrap();
 }
+
+/// Over 200 random scenes, each with the target fully hidden (the env keeps
+/// only such layouts): the true pose, snapped to the grid, is among the
+/// hypotheses perception leaves, and no target is declared.
+#[test]
+fn the_true_pose_survives_every_fully_hidden_start() {
+    use hypodagger::{Env, HypothesisSet};
+    use hypodagger_envs::clutter::{Clutter, ClutterConfig};
+    let mut env = Clutter::new(ClutterConfig::default()).unwrap();
+    for seed in 0..200u64 {
+        env.reset(seed);
+        assert_eq!(env.truth().target_pixels, 0, "seed {seed}: the target is hidden");
+        let p = env.true_pose().expect("the target is on the table");
+        let s = env.state();
+        assert!(s.hypotheses.contains(p), "seed {seed}: true pose {p:?} dropped");
+        assert!(!s.hypotheses.recognised && s.hypotheses.len() > 1, "seed {seed}: declared a hidden target");
+    }
+}
+
+/// With the target in plain view (no scripted blocker, no hiding), the oracle
+/// ends the episode in success within one action.
+#[test]
+fn a_target_in_plain_view_is_found_within_one_step() {
+    use hypodagger::Env;
+    use hypodagger_envs::clutter::{Clutter, ClutterConfig};
+    let mut cfg = ClutterConfig::default();
+    cfg.scene.require_hidden = false;
+    cfg.scene.occluder = false;
+    cfg.scene.objects = 4;
+    let mut env = Clutter::new(cfg).unwrap();
+    let mut oracle = hypodagger_experts::clutter::by_name("oracle", &env).unwrap();
+    let mut tried = 0;
+    for seed in 0..60u64 {
+        env.reset(seed);
+        // In plain view: at least 20 of the keys' pixels show (of about 60
+        // unoccluded at these distances).
+        if env.truth().target_pixels < 20 {
+            continue;
+        }
+        tried += 1;
+        let mut steps = 0;
+        while env.outcome().is_none() && steps < 1 {
+            let hypodagger::Decision::Act(a) = hypodagger::policy::query(oracle.as_mut(), &env) else {
+                break;
+            };
+            env.step(a).unwrap();
+            steps += 1;
+        }
+        assert_eq!(env.outcome(), Some(hypodagger::Outcome::Success), "seed {seed}: {steps} steps");
+    }
+    assert!(tried >= 10, "only {tried} scenes had the target in plain view");
+}

@@ -238,9 +238,11 @@ enum Cmd {
         #[arg(long)]
         config: Option<PathBuf>,
     },
-    /// The clutter scene's object classifier (the Viewpoint Pose Tree):
-    /// build it, or load it from its cache ($HYPODAGGER_CACHE, else the
-    /// system's temporary folder), and say what it holds. With --confusion,
+    /// Build or load the clutter classifier; --confusion measures it on held-out scenes.
+    ///
+    /// The classifier is the Viewpoint Pose Tree; it is cached on disk
+    /// ($HYPODAGGER_CACHE, else the system's temporary folder), keyed by the
+    /// models, camera and settings. With --confusion,
     /// measure it on held-out scenes: DIR/confusion.csv/json/png (true x
     /// predicted class, `missed` when no cluster is mostly the object) and
     /// recognition.csv/svg/png (rate against the object's visible fraction).

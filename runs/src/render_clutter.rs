@@ -46,7 +46,7 @@ pub fn frame(env: &Clutter, step: usize) -> Canvas {
     let titles = [
         format!("scene from above, step {step}"),
         "depth image".to_string(),
-        format!("clusters ({} detections)", s.percept.detections.len()),
+        format!("classifier: {} clusters (framed, ?: wrong)", s.percept.detections.len()),
         format!("hypotheses |H| = {}", s.hypotheses.len()),
         "occupancy grid".to_string(),
         "inverse distance transform".to_string(),
@@ -114,10 +114,55 @@ pub fn frame(env: &Clutter, step: usize) -> Canvas {
                 let d = s.depth[i];
                 let g =
                     if d.is_finite() { (255.0 * (1.0 - (d - lo) / (hi - lo).max(1e-6))) as u8 } else { 0 };
-                let c = if panel && cluster_px[i] != usize::MAX { palette(cluster_px[i]) } else { [g, g, g] };
+                let c = match cluster_px[i] {
+                    k if panel && k != usize::MAX => {
+                        let class = s.percept.detections[k].class;
+                        if class == env.target_model {
+                            [220, 30, 30]
+                        } else {
+                            palette(class)
+                        }
+                    }
+                    _ => [g, g, g],
+                };
                 cv.rect(ox + px, oy + py, 1, 1, c);
             }
         }
+    }
+    // Each cluster's answer at its centre; a wrong one (by the simulator's
+    // segmentation, which only this drawing reads) framed in yellow.
+    let (ox, oy) = panel_origin(2);
+    for (k, d) in s.percept.detections.iter().enumerate() {
+        let pix: Vec<usize> = s
+            .percept
+            .points
+            .iter()
+            .zip(&s.percept.cluster_of)
+            .filter(|(_, &c)| c == k)
+            .map(|(q, _)| q.pixel)
+            .collect();
+        let mut votes = std::collections::BTreeMap::new();
+        for &p in &pix {
+            *votes.entry(t.hit[p]).or_insert(0usize) += 1;
+        }
+        let owner = votes.iter().max_by_key(|(o, n)| (**n, std::cmp::Reverse(**o))).map(|(o, _)| *o);
+        let truth = owner.filter(|&o| o >= 0).map(|o| t.snapshot.objects[o as usize].model);
+        let wrong = truth != Some(d.class);
+        let (mut x0, mut y0, mut x1, mut y1) = (usize::MAX, usize::MAX, 0, 0);
+        for &p in &pix {
+            let (u, v) = ((p % w) * PW / w, (p / w) * PH / h);
+            (x0, y0, x1, y1) = (x0.min(u), y0.min(v), x1.max(u), y1.max(v));
+        }
+        if pix.is_empty() {
+            continue;
+        }
+        if wrong {
+            cv.frame(ox + x0, oy + y0, (x1 - x0).max(2) + 1, (y1 - y0).max(2) + 1, 2, [255, 190, 0]);
+        }
+        let label = if wrong { format!("{}?", d.class_name) } else { d.class_name.clone() };
+        let (cx, cy) = ((ox + (x0 + x1) / 2) as f64, (oy + (y0 + y1) / 2) as f64);
+        text(&mut cv, &label, cx + 1.0, cy + 1.0, 11.0, 0.5, [255, 255, 255]);
+        text(&mut cv, &label, cx, cy, 11.0, 0.5, if wrong { [200, 0, 0] } else { [0, 0, 0] });
     }
     // (d) hypotheses, (e) occupancy, (f) inverse distance, on the table grid.
     let cov = s.hypotheses.coverage();

@@ -179,6 +179,9 @@ pub struct Sweep {
     pub configs: Vec<JobConfig>,
     pub seeds: Vec<u64>,
     pub tasks: usize,
+    /// The env the jobs run on (a dagger sweep's from its configs; `a+b`
+    /// when a grid changes it).
+    pub env: String,
 }
 
 fn fnv(bytes: &[u8]) -> u64 {
@@ -344,7 +347,18 @@ impl Sweep {
                 configs.push(cfg);
             }
         }
-        Ok(Sweep { spec, spec_text: text.to_string(), jobs, configs, seeds, tasks: points.len() })
+        let mut envs: Vec<&str> = Vec::new();
+        for c in &configs {
+            let e = match c {
+                JobConfig::Dagger(d) => d.env.as_str(),
+                JobConfig::Table(_) => env,
+            };
+            if !envs.contains(&e) {
+                envs.push(e);
+            }
+        }
+        let env = envs.join("+");
+        Ok(Sweep { spec, spec_text: text.to_string(), jobs, configs, seeds, tasks: points.len(), env })
     }
 
     /// `jobs.json`: what the folder's jobs are.
@@ -352,7 +366,7 @@ impl Sweep {
         serde_json::to_string_pretty(&serde_json::json!({
             "name": self.spec.name,
             "command": self.spec.command,
-            "env": self.spec.env.as_deref().unwrap_or("minesweeper"),
+            "env": self.env,
             "seeds": self.seeds,
             "tasks": self.tasks,
             "report": self.spec.report,
@@ -534,6 +548,11 @@ mod tests {
             JobConfig::Dagger(c) => assert_eq!((c.seed, c.seeds.clone()), (7, vec![1])),
             _ => panic!("a dagger job"),
         }
+        assert_eq!(s.env, "minesweeper");
+        // A dagger sweep's env is its base config's.
+        let configs = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs");
+        let c = "name = \"d\"\ncommand = \"dagger\"\nconfig = \"dagger-clutter.toml\"\nseeds = [1]";
+        assert_eq!(Sweep::parse(c, "spec", &configs).unwrap().env, "clutter");
     }
 
     #[test]

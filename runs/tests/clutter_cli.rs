@@ -220,3 +220,30 @@ model = { type = "svm", gamma = 0.5, class_weight = "balanced" }
     assert!(String::from_utf8_lossy(&o.stderr).contains("the cnn reads minesweeper windows"));
     std::fs::remove_dir_all(d).unwrap();
 }
+
+#[test]
+fn vision_measures_the_classifier_and_refuses_zero_scenes() {
+    let d = tmp("vision");
+    let o =
+        bin().args(["vision", "--quiet", "--confusion", "12", "--out"]).arg(d.join("v")).output().unwrap();
+    assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
+    let said = String::from_utf8_lossy(&o.stdout);
+    assert!(said.contains("classifier: 8 models x 64 views") && said.contains("named correctly"), "{said}");
+    for f in [
+        "confusion.csv",
+        "confusion.json",
+        "confusion.png",
+        "recognition.csv",
+        "recognition.svg",
+        "recognition.png",
+    ] {
+        assert!(d.join("v").join(f).is_file(), "{f}");
+    }
+    let csv = std::fs::read_to_string(d.join("v/confusion.csv")).unwrap();
+    // 8 true classes x 9 columns (8 classes and `missed`), after the header.
+    assert_eq!(csv.lines().count(), 1 + 8 * 9);
+    let o = bin().args(["vision", "--confusion", "0", "--out"]).arg(d.join("w")).output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--confusion 0"));
+    assert!(!d.join("w").exists());
+}

@@ -298,9 +298,15 @@ impl Clutter {
             let mut trng = StdRng::seed_from_u64(derive(placement, "target", t_attempt));
             let mut rng = StdRng::seed_from_u64(derive(layout, "layout", attempt as u64));
             let clutter = &self.clutter_models;
-            let Some(snap) =
-                draw_layout(&self.db, &s, self.target_model, clutter, Some(cam_xz), &mut trng, &mut rng)
-            else {
+            let Some(snap) = draw_layout(
+                &self.db,
+                &s,
+                self.target_model,
+                clutter,
+                s.occluder.then_some(cam_xz),
+                &mut trng,
+                &mut rng,
+            ) else {
                 continue;
             };
             let mut w = World::build(&self.db, &snap, s.table, &self.cfg.physics);

@@ -181,6 +181,9 @@ pub struct SceneConfig {
     pub placement_tries: usize,
     /// Free margin kept between placed objects and to the table edge, metres.
     pub margin: f32,
+    /// Place one tall object between the target and the camera (a scripted
+    /// blocker, the layouts' simplification until scenes are settled heaps).
+    pub occluder: bool,
 }
 
 impl Default for SceneConfig {
@@ -193,6 +196,7 @@ impl Default for SceneConfig {
             require_hidden: true,
             placement_tries: 200,
             margin: 0.01,
+            occluder: true,
         }
     }
 }
