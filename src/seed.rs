@@ -14,12 +14,7 @@ pub fn splitmix64(mut z: u64) -> u64 {
 
 /// FNV-1a hash of a stream name.
 fn fnv1a(s: &str) -> u64 {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for b in s.bytes() {
-        h ^= u64::from(b);
-        h = h.wrapping_mul(0x0100_0000_01b3);
-    }
-    h
+    crate::io::fnv1a(s.as_bytes())
 }
 
 /// The seed of element `index` of stream `stream` under `base`.

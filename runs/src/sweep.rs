@@ -184,10 +184,6 @@ pub struct Sweep {
     pub env: String,
 }
 
-fn fnv(bytes: &[u8]) -> u64 {
-    bytes.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, &b| (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3))
-}
-
 /// Set the value at dotted `path` of `doc` (creating tables on the way;
 /// a numeric component indexes an array).
 fn set_path(doc: &mut toml::Value, path: &str, value: toml::Value) -> Result<(), String> {
@@ -342,7 +338,7 @@ impl Sweep {
                     seed,
                     overrides: point.clone(),
                     dir: format!("jobs/t{t:03}-s{seed}"),
-                    config_digest: format!("{:016x}", fnv(resolved.as_bytes())),
+                    config_digest: format!("{:016x}", hypodagger::io::fnv1a(resolved.as_bytes())),
                 });
                 configs.push(cfg);
             }

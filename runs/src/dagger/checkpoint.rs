@@ -31,14 +31,7 @@ struct CkptHeader {
     checksum: u64,
 }
 
-pub(super) fn fnv(bytes: &[u8]) -> u64 {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for &b in bytes {
-        h ^= u64::from(b);
-        h = h.wrapping_mul(0x0100_0000_01b3);
-    }
-    h
-}
+pub(super) use hypodagger::io::fnv1a as fnv;
 
 pub(super) fn ckpt_path(dir: &Path, learner: &str, seed: u64, method: Method) -> PathBuf {
     dir.join("checkpoints").join(learner).join(format!("seed{seed}-{}.ckpt", method.as_str()))
