@@ -176,7 +176,18 @@ pub fn build<K: TableTask>(
             let mut decs = task.decoders();
             let at = decs.iter().position(|(n, _)| *n == decoder).expect("a task's players use its decoders");
             let decode = decs.swap_remove(at).1;
-            let data = demos.and_then(|d| d.get(&decoder)).expect("demonstrations label every decoder");
+            let d = demos.expect("learned agents are built with demonstrations");
+            let data = d.get(&decoder).expect("demonstrations label every decoder");
+            if data.is_empty() {
+                // A config whose demonstrator never acts (perception finds
+                // nothing to act on, say) is bad input, not a crash.
+                return Err(UsageError(format!(
+                    "{name}: no demonstration samples: the {} demonstrator acted in {} states over {} episodes; \
+                     check the settings that decide what it can act on",
+                    d.expert, d.states, d.episodes
+                ))
+                .into());
+            }
             let t = Instant::now();
             let model = learner.fit(data, fit_seed)?;
             fits.push(FitInfo::new(name, model.as_ref(), data.len(), t.elapsed().as_secs_f64()));

@@ -252,6 +252,14 @@ fn clutter_fields_are_checked_at_load() {
     refused(&t, &clutter, "[clutter.perception]\nclassifier = \"oracle\"\n", &["classifier = \"oracle\""]);
     refused(&t, &clutter, "[clutter.camera.noise]\nbase = -1.0\n", &["clutter.camera.noise.base = -1"]);
     refused(&t, &clutter, "[clutter.vision]\nazimuths = 0\n", &["clutter.vision.azimuths = 0"]);
+    // Valid fields whose combination leaves the demonstrator nothing to act
+    // on (no cluster is big enough): refused when the demonstrations are in.
+    refused(
+        &t,
+        &clutter,
+        "[clutter.perception]\nmin_cluster_points = 10000\n[demos]\nepisodes = 2\n",
+        &["BE: no demonstration samples: the oracle demonstrator acted in 0 states over 2 episodes"],
+    );
     refused(&t, &clutter, "[clutter.robot]\npush_speed = 0.0\n", &["clutter.robot.push_speed = 0"]);
     refused(&t, &clutter, "[clutter.physics]\ndt = 0.0\n", &["clutter.physics.dt = 0"]);
     refused(&t, &clutter, "[clutter.belief]\ncell = 0.0001\n", &["clutter.belief.cell = 0.0001"]);

@@ -316,3 +316,34 @@ model = { type = "mlp", hidden = [8], epochs = 3 }
         std::fs::remove_dir_all(d).unwrap();
     }
 }
+
+/// A clutter config whose perception keeps no cluster leaves the oracle
+/// nothing to act on: one clear message, exit 2, and no run folder.
+#[test]
+fn an_expert_that_never_acts_is_bad_input() {
+    let d = tmp("never-acts");
+    let cfg = d.join("cfg.toml");
+    std::fs::write(
+        &cfg,
+        "name = \"n\"\nenv = \"clutter\"\nseeds = [1]\nexpert = \"oracle\"\nheldout_episodes = 1\n\
+         [dagger]\nrounds = 2\nepisodes_per_round = 1\n[protocol]\nposes = 1\nstarts = 1\n\
+         [validation]\nposes = 1\nstarts = 1\n[clutter.env.perception]\nmin_cluster_points = 10000\n\
+         [[learners]]\nname = \"BE-SVM\"\ndecoder = \"BE\"\nmodel = { type = \"svm\" }\n",
+    )
+    .unwrap();
+    let o = bin()
+        .args(["dagger", "--quiet", "--config"])
+        .arg(&cfg)
+        .arg("--out")
+        .arg(d.join("run"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("BE-SVM seed 1: no expert labels in round 0: the oracle expert acted in no state"),
+        "{err}"
+    );
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(!d.join("run").exists());
+}

@@ -176,7 +176,18 @@ fn run_job<K: Task>(
             if let Some(k) = ctx.halt.fail_after.filter(|&k| state.next_round > k) {
                 anyhow::bail!("{} seed {seed}: simulated failure after round {k} (--fail-after)", entry.name);
             }
-            let m = dagger.round(&mut state)?;
+            let m = dagger.round(&mut state).map_err(|e| match e {
+                // Round 0 with no labels: the expert never acted, which a
+                // config can cause (perception finding nothing to act on).
+                hypodagger::dagger::DaggerError::Fit { round: 0, source: hypodagger::LearnError::Empty } => {
+                    anyhow::Error::new(UsageError(format!(
+                        "{} seed {seed}: no expert labels in round 0: the {} expert acted in no state; \
+                         check the settings that decide what it can act on",
+                        entry.name, ctx.cfg.expert
+                    )))
+                }
+                e => e.into(),
+            })?;
             fits.push(m.fit_seconds);
             for u in &m.unconverged {
                 warn(&format!(
