@@ -11,7 +11,7 @@ use hypodagger::{EnvError, Expert};
 use hypodagger_envs::clutter::actions::ClutterActions;
 use hypodagger_envs::clutter::Clutter;
 use hypodagger_experts::clutter as experts;
-use hypodagger_policies::{Decoder, DecoderKind, Decoding, SvmLearner};
+use hypodagger_policies::{DecoderKind, Decoding};
 
 /// A clutter scene: (placement seed, layout seed).
 pub type Scene = (u64, u64);
@@ -105,25 +105,19 @@ impl TableTask for ClutterTable<'_> {
         Ok(seed)
     }
     fn decoders(&self) -> Vec<(String, DynDecode<Clutter>)> {
-        [DecoderKind::Be, DecoderKind::B8, DecoderKind::Mc]
-            .into_iter()
-            .map(|k| {
-                let d: DynDecode<Clutter> = Box::new(self.decoding(k));
-                (k.as_str().to_string(), d)
-            })
-            .collect()
+        super::paper_decoders::<Clutter, _>(
+            [DecoderKind::Be, DecoderKind::B8, DecoderKind::Mc],
+            || ClutterActions::new(self.0.features.clone()),
+            self.0.demos.be_negatives,
+        )
     }
     fn rows(&self) -> (Vec<String>, Vec<String>) {
         (self.0.table.agents.clone(), self.0.table.experts.clone())
     }
     fn player(&self, env: &Clutter, name: &str) -> Option<Player<Clutter>> {
         let c = self.0;
-        if let Some(k) = DecoderKind::parse(name) {
-            return Some(Player::Learned {
-                decoder: k.as_str().into(),
-                learner: Box::new(SvmLearner::new(c.svm.clone())),
-                fit_seed: derive(c.seed, "fit", k as u64),
-            });
+        if let Some(p) = super::svm_player(name, &c.svm, c.seed) {
+            return Some(p);
         }
         let expert = if name == "HP" { "heuristic" } else { name };
         experts::by_name(expert, env).map(Player::Expert)
@@ -168,14 +162,7 @@ impl TableTask for ClutterTable<'_> {
 impl ClutterTable<'_> {
     /// The decoding of a learned agent of kind `kind`.
     pub fn decoding(&self, kind: DecoderKind) -> Decoding<ClutterActions> {
-        let c = self.0;
-        Decoding {
-            space: ClutterActions::new(c.features.clone()),
-            decoder: Decoder {
-                kind,
-                extra_negatives: if kind == DecoderKind::Be { c.demos.be_negatives } else { 0 },
-            },
-        }
+        super::paper_decoding(ClutterActions::new(self.0.features.clone()), kind, self.0.demos.be_negatives)
     }
 }
 

@@ -10,7 +10,7 @@ use hypodagger::task::{DynDecode, Player, TableLayout, TableProtocol, TableTask,
 use hypodagger::{Env, EnvError, Expert};
 use hypodagger_envs::minesweeper::{MineActions, Minesweeper};
 use hypodagger_experts::minesweeper as experts;
-use hypodagger_policies::{Decoder, DecoderKind, Decoding, SvmLearner};
+use hypodagger_policies::{DecoderKind, Decoding};
 
 /// The minesweeper task of a DAgger config.
 pub struct MineTask<'a>(pub &'a DaggerConfig);
@@ -76,25 +76,19 @@ impl TableTask for MineTable<'_> {
         Ok(((pose as u64) << 32) | (start.row as u64) << 16 | start.col as u64)
     }
     fn decoders(&self) -> Vec<(String, DynDecode<Minesweeper>)> {
-        [DecoderKind::Mc, DecoderKind::Be, DecoderKind::B8]
-            .into_iter()
-            .map(|k| {
-                let d: DynDecode<Minesweeper> = Box::new(self.decoding(k));
-                (k.as_str().to_string(), d)
-            })
-            .collect()
+        super::paper_decoders::<Minesweeper, _>(
+            [DecoderKind::Mc, DecoderKind::Be, DecoderKind::B8],
+            || MineActions::new(self.0.features.clone()),
+            self.0.demos.be_negatives,
+        )
     }
     fn rows(&self) -> (Vec<String>, Vec<String>) {
         (self.0.table.agents.clone(), self.0.table.experts.clone())
     }
     fn player(&self, _env: &Minesweeper, name: &str) -> Option<Player<Minesweeper>> {
         let c = self.0;
-        if let Some(k) = DecoderKind::parse(name) {
-            return Some(Player::Learned {
-                decoder: k.as_str().into(),
-                learner: Box::new(SvmLearner::new(c.svm.clone())),
-                fit_seed: derive(c.seed, "fit", k as u64),
-            });
+        if let Some(p) = super::svm_player(name, &c.svm, c.seed) {
+            return Some(p);
         }
         let expert = if name == "HP" { "heuristic" } else { name };
         experts::by_name(expert, derive(c.seed, "heuristic", 0)).map(Player::Expert)
@@ -143,14 +137,7 @@ impl TableTask for MineTable<'_> {
 impl MineTable<'_> {
     /// The decoding of a learned agent of kind `kind`.
     pub fn decoding(&self, kind: DecoderKind) -> Decoding<MineActions> {
-        let c = self.0;
-        Decoding {
-            space: MineActions::new(c.features.clone()),
-            decoder: Decoder {
-                kind,
-                extra_negatives: if kind == DecoderKind::Be { c.demos.be_negatives } else { 0 },
-            },
-        }
+        super::paper_decoding(MineActions::new(self.0.features.clone()), kind, self.0.demos.be_negatives)
     }
 }
 

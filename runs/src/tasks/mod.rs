@@ -26,6 +26,51 @@ use crate::table::TableResult;
 use crate::UsageError;
 use std::path::Path;
 
+/// The paper's decoders (`kinds`, in the order datasets are labelled) over
+/// an env's action space, BE with `be_negatives` extra negatives.
+pub fn paper_decoders<E, Sp>(
+    kinds: [hypodagger_policies::DecoderKind; 3],
+    space: impl Fn() -> Sp,
+    be_negatives: usize,
+) -> Vec<(String, hypodagger::task::DynDecode<E>)>
+where
+    E: hypodagger::Env,
+    Sp: hypodagger::LocalActionSpace<E::State, Action = E::Action> + Send + Sync + 'static,
+{
+    kinds
+        .into_iter()
+        .map(|k| {
+            let d: hypodagger::task::DynDecode<E> = Box::new(paper_decoding(space(), k, be_negatives));
+            (k.as_str().to_string(), d)
+        })
+        .collect()
+}
+
+/// One of the paper's decoders over `space`.
+pub fn paper_decoding<Sp>(
+    space: Sp,
+    kind: hypodagger_policies::DecoderKind,
+    be_negatives: usize,
+) -> hypodagger_policies::Decoding<Sp> {
+    let extra_negatives = if kind == hypodagger_policies::DecoderKind::Be { be_negatives } else { 0 };
+    hypodagger_policies::Decoding { space, decoder: hypodagger_policies::Decoder { kind, extra_negatives } }
+}
+
+/// The learned player of a table row named after a decoder (`MC`, `BE`,
+/// `B8`): the config's SVM, fitted with the `fit` stream of `seed`.
+pub fn svm_player<E: hypodagger::Env>(
+    name: &str,
+    svm: &hypodagger_policies::SvmConfig,
+    seed: u64,
+) -> Option<hypodagger::task::Player<E>> {
+    let k = hypodagger_policies::DecoderKind::parse(name)?;
+    Some(hypodagger::task::Player::Learned {
+        decoder: k.as_str().into(),
+        learner: Box::new(hypodagger_policies::SvmLearner::new(svm.clone())),
+        fit_seed: hypodagger::seed::derive(seed, "fit", k as u64),
+    })
+}
+
 /// A table run of some env: its config, loaded and validated.
 pub trait TableRun: Send + Sync {
     /// The config's name (the default output folder).
