@@ -98,11 +98,10 @@ pub struct Guess {
     pub score: f32,
 }
 
-/// A cluster as the classifier sees it: its points (world frame, metres),
-/// their heights above the fitted table plane, and where the camera is.
+/// A cluster as the classifier sees it: its points (world frame, metres)
+/// and where the camera is.
 pub struct Cluster<'a> {
     pub points: &'a [V3],
-    pub heights: &'a [f32],
     pub viewpoint: V3,
     /// Extent along the principal axes (long, short) and the highest point.
     pub extent: (f32, f32),
@@ -308,14 +307,7 @@ pub fn perceive(
         let extent = (e1.max(e2), e1.min(e2));
         let top = c.iter().map(|&i| points[i].height).fold(0.0, f32::max);
         let pts: Vec<V3> = c.iter().map(|&i| points[i].p).collect();
-        let heights: Vec<f32> = c.iter().map(|&i| points[i].height).collect();
-        let g = classifier.classify(&Cluster {
-            points: &pts,
-            heights: &heights,
-            viewpoint: cam.origin,
-            extent,
-            top,
-        });
+        let g = classifier.classify(&Cluster { points: &pts, viewpoint: cam.origin, extent, top });
         let class = g.class;
         let d = Detection {
             class,
