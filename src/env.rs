@@ -103,4 +103,9 @@ pub trait Env {
     fn actions_taken(&self) -> usize;
     /// The outcome, once the episode is over.
     fn outcome(&self) -> Option<Outcome>;
+    /// Counts of notable events in this episode so far that do not end it
+    /// (the clutter env's failed grasps, say); tables report their sums.
+    fn events(&self) -> Vec<(&'static str, usize)> {
+        Vec::new()
+    }
 }

@@ -1,6 +1,7 @@
 //! Experts for object search in clutter.
 
 use hypodagger::{Decision, Expert, HypothesisSet};
+use hypodagger_envs::clutter::calibration::Calibration;
 use hypodagger_envs::clutter::camera::Camera;
 use hypodagger_envs::clutter::env::{
     simulate, Clutter, ClutterAction, ClutterConfig, ClutterState, ClutterTruth,
@@ -69,6 +70,7 @@ pub struct Oracle {
     target_size: [f32; 3],
     target_model: usize,
     classifier: Arc<dyn Classify>,
+    calibration: Arc<Calibration>,
 }
 
 impl Oracle {
@@ -80,6 +82,7 @@ impl Oracle {
             target_size: env.grid().size,
             target_model: env.target_model,
             classifier: env.classifier.clone(),
+            calibration: env.calibration.clone(),
         }
     }
 
@@ -130,21 +133,24 @@ impl Oracle {
             }
             let r = self.camera.render(&w, 0);
             let seen = r.hit.iter().filter(|&&hh| hh == snap.target as i32).count();
-            let p = perceive(
-                &r.image,
-                &self.camera,
-                &self.db,
-                self.classifier.as_ref(),
-                self.target_model,
-                &self.cfg.perception,
-                0,
-            );
-            // Recognised where it is: what the env will count as found.
-            let tol = self.cfg.perception.declare_tolerance;
-            let found = p
-                .target
-                .map(|i| &p.detections[i])
-                .is_some_and(|d| (d.x - tt.translation[0]).hypot(d.z - tt.translation[2]) <= tol);
+            // Still hidden: nothing to recognise, no perception to run.
+            let found = seen > 0 && {
+                let p = perceive(
+                    &r.image,
+                    &self.camera,
+                    &self.db,
+                    self.classifier.as_ref(),
+                    self.target_model,
+                    &self.cfg.perception,
+                    0,
+                );
+                // Recognised where it is: what the env will count as found.
+                let tol = self.cfg.perception.declare_tolerance;
+                self.calibration
+                    .declared(&p, self.cfg.belief.confidence)
+                    .map(|i| &p.detections[i])
+                    .is_some_and(|d| (d.x - tt.translation[0]).hypot(d.z - tt.translation[2]) <= tol)
+            };
             let px = seen + if found { 1_000_000 } else { 0 };
             let cost = a.primitive.cost();
             let better = match best {

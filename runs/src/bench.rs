@@ -13,6 +13,7 @@ use crate::config::RunConfig;
 use crate::mine;
 use crate::progress::Progress;
 use hypodagger::features::{FeatureMaps, TemplateFeaturizer};
+use hypodagger::seed::derive;
 use hypodagger::Env;
 use hypodagger_envs::minesweeper::{Minesweeper, MinesweeperConfig};
 use hypodagger_policies::DecoderKind;
@@ -144,6 +145,25 @@ fn clutter_bench(quick: bool, with_table: bool) -> anyhow::Result<()> {
     );
     let t_build = t.elapsed().as_secs_f64();
     let mut env = Clutter::new(cfg)?;
+    // Scenes: layouts drawn and settled per hidden heap (rejection sampling), and the time per reset.
+    let resets = if quick { 10 } else { 40 };
+    let (mut draws, mut reset_s, mut objects) = (Vec::new(), Vec::new(), Vec::new());
+    for seed in 0..resets {
+        let clock = Instant::now();
+        env.try_reset(derive(99, "bench-scene", seed))?;
+        reset_s.push(clock.elapsed().as_secs_f64());
+        draws.push(env.truth().draws as f64);
+        objects.push(env.truth().snapshot.objects.len() as f64 - 1.0);
+    }
+    let avg = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+    println!(
+        "\nclutter scenes ({resets} resets): {:.1} layouts drawn per hidden heap (median {:.0}, max {:.0}), {:.1} clutter objects on the table, {:.0} ms per reset (median)",
+        avg(&draws),
+        median(draws.clone()),
+        draws.iter().cloned().fold(0.0, f64::max),
+        avg(&objects),
+        median(reset_s.clone()) * 1e3
+    );
     let shape = ShapeMatch(env.db.clone());
     let space = ClutterActions::new(ClutterFeatures::default());
     let n = if quick { 20 } else { 120 };
@@ -174,7 +194,8 @@ fn clutter_bench(quick: bool, with_table: bool) -> anyhow::Result<()> {
             t[3].push(clock.elapsed().as_secs_f64());
             let clock = Instant::now();
             let mut h = ClutterHypotheses::new(env.grid().clone());
-            h.observe(&ClutterObservation { image: &img, camera: &env.camera, percept: &p });
+            let declare = env.calibration.declared(&p, env.cfg.belief.confidence);
+            h.observe(&ClutterObservation { image: &img, camera: &env.camera, percept: &p, declare });
             t[4].push(clock.elapsed().as_secs_f64());
             black_box(h.alive().len());
             let clock = Instant::now();

@@ -10,7 +10,7 @@ use hypodagger::edt::DistanceTransform;
 use hypodagger::grid::Grid;
 use hypodagger::rollout::run_episode;
 use hypodagger::{Env, HypothesisSet};
-use hypodagger_envs::clutter::objects::Geometry;
+use hypodagger_envs::clutter::scene::World;
 use hypodagger_envs::clutter::Clutter;
 use std::path::Path;
 
@@ -55,44 +55,37 @@ pub fn frame(env: &Clutter, step: usize) -> Canvas {
         let (ox, oy) = panel_origin(i);
         text(&mut cv, title, ox as f64, (oy - 6) as f64, 13.0, 0.0, [30, 30, 30]);
     }
-    // (a) Scene from above: footprints, the target in red.
+    // (a) Scene from above: a vertical ray per pixel into the physics world, each object
+    // in its colour shaded by height (the target in red), the table in tan.
     let (ox, oy) = panel_origin(0);
-    cv.rect(ox, oy, PW, PH, [222, 204, 170]);
+    let world = World::build(&env.db, &t.snapshot, table, &env.cfg.physics);
+    let top = t
+        .snapshot
+        .objects
+        .iter()
+        .filter(|o| !o.discarded)
+        .fold(0.05f32, |m, o| m.max(o.translation[1] * 2.0));
+    for py in 0..PH {
+        for px in 0..PW {
+            let x = (px as f32 + 0.5) / PW as f32 * table[0];
+            let z = (1.0 - (py as f32 + 0.5) / PH as f32) * table[1];
+            let color: Rgb = match world.look_down(x, z) {
+                Some((k, y)) => {
+                    let base = if k == t.snapshot.target { [220, 30, 30] } else { palette(k) };
+                    let shade = 0.55 + 0.45 * (y / top).clamp(0.0, 1.0);
+                    base.map(|c| (f32::from(c) * shade) as u8)
+                }
+                None => [222, 204, 170],
+            };
+            cv.rect(ox + px, oy + py, 1, 1, color);
+        }
+    }
     let to_px = |x: f32, z: f32| -> (f64, f64) {
         (
             ox as f64 + f64::from(x / table[0]) * PW as f64,
             oy as f64 + (1.0 - f64::from(z / table[1])) * PH as f64,
         )
     };
-    for (k, o) in t.snapshot.objects.iter().enumerate() {
-        if o.discarded {
-            continue;
-        }
-        let m = &env.db.models[o.model];
-        let color: Rgb = if k == t.snapshot.target { [220, 30, 30] } else { palette(k) };
-        let yaw = o.yaw();
-        let (c, sn) = (yaw.cos(), yaw.sin());
-        let inside = |x: f32, z: f32| -> bool {
-            let (dx, dz) = (x - o.translation[0], z - o.translation[2]);
-            match m.geometry {
-                Geometry::Box { size, .. } => {
-                    let u = dx * c - dz * sn;
-                    let v = dx * sn + dz * c;
-                    u.abs() <= size[0] / 2.0 && v.abs() <= size[1] / 2.0
-                }
-                Geometry::Cylinder { radius, .. } => dx * dx + dz * dz <= radius * radius,
-            }
-        };
-        for py in 0..PH {
-            for px in 0..PW {
-                let x = (px as f32 + 0.5) / PW as f32 * table[0];
-                let z = (1.0 - (py as f32 + 0.5) / PH as f32) * table[1];
-                if inside(x, z) {
-                    cv.rect(ox + px, oy + py, 1, 1, color);
-                }
-            }
-        }
-    }
     for b in env.cfg.robot.bases {
         let (x, y) = to_px(b[0], b[1].max(0.0));
         cv.rect((x as usize).saturating_sub(4), (y as usize).saturating_sub(8), 8, 8, [40, 40, 40]);

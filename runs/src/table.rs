@@ -27,6 +27,9 @@ pub struct Trial {
     pub success: bool,
     pub actions: usize,
     pub failure_reason: Option<String>,
+    /// The env's event counts for the episode ([`hypodagger::Env::events`]).
+    #[serde(skip_serializing_if = "std::collections::BTreeMap::is_empty")]
+    pub events: std::collections::BTreeMap<String, usize>,
 }
 
 /// Per pose: mean actions over successes and failures.
@@ -56,6 +59,9 @@ pub struct Row {
     /// Standard deviation of the actions over the successful trials.
     pub actions_sd: Option<f64>,
     pub failures_by_reason: std::collections::BTreeMap<String, usize>,
+    /// The env's event counts summed over the agent's trials.
+    #[serde(skip_serializing_if = "std::collections::BTreeMap::is_empty")]
+    pub events: std::collections::BTreeMap<String, usize>,
 }
 
 /// Fit statistics of a learned agent.
@@ -166,6 +172,11 @@ pub fn run<K: TableTask>(task: &K, name: &str, progress: &Progress) -> anyhow::R
                     Outcome::Success => None,
                     Outcome::Failure(f) => Some(f.as_str().into()),
                 },
+                events: hypodagger::Env::events(&env)
+                    .into_iter()
+                    .filter(|e| e.1 > 0)
+                    .map(|(k, v)| (k.to_string(), v))
+                    .collect(),
             });
             bar.inc();
         }
@@ -270,9 +281,13 @@ fn row(agent: &str, role: &'static str, action_set: &'static str, trials: &[Tria
     let wins: Vec<f64> = mine.iter().filter(|t| t.success).map(|t| t.actions as f64).collect();
     let m: MeanCi = mean_ci(&wins);
     let mut reasons = std::collections::BTreeMap::new();
+    let mut events = std::collections::BTreeMap::new();
     for t in &mine {
         if let Some(r) = &t.failure_reason {
             *reasons.entry(r.clone()).or_insert(0) += 1;
+        }
+        for (k, v) in &t.events {
+            *events.entry(k.clone()).or_insert(0) += v;
         }
     }
     Row {
@@ -290,6 +305,7 @@ fn row(agent: &str, role: &'static str, action_set: &'static str, trials: &[Tria
             (wins.iter().map(|x| (x - m.mean).powi(2)).sum::<f64>() / (wins.len() - 1) as f64).sqrt()
         }),
         failures_by_reason: reasons,
+        events,
     }
 }
 
@@ -318,10 +334,16 @@ fn summary(r: &Row) -> (String, String) {
 }
 
 fn failures_text(r: &Row) -> String {
-    if r.failures_by_reason.is_empty() {
-        return "–".into();
+    let join = |m: &std::collections::BTreeMap<String, usize>| {
+        m.iter().map(|(k, v)| format!("{k} {v}")).collect::<Vec<_>>().join(", ")
+    };
+    let f = if r.failures_by_reason.is_empty() { "–".into() } else { join(&r.failures_by_reason) };
+    if r.events.is_empty() {
+        f
+    } else {
+        // Events do not end an episode: kept apart from the failures.
+        format!("{f} [{}]", join(&r.events))
     }
-    r.failures_by_reason.iter().map(|(k, v)| format!("{k} {v}")).collect::<Vec<_>>().join(", ")
 }
 
 /// The table as Markdown: best per pose in bold, failures after `;`.
@@ -340,8 +362,13 @@ pub fn markdown(t: &TableResult) -> String {
     );
     let _ = writeln!(
         s,
-        "Each cell: mean actions over the successful trials of that {0}; `;k` = k failures. **Bold**: best agent per {0} — fewest failures, then fewest actions (reference rows excluded).\n",
-        t.column_name
+        "Each cell: mean actions over the successful trials of that {0}; `;k` = k failures. **Bold**: best agent per {0} — fewest failures, then fewest actions (reference rows excluded).{1}\n",
+        t.column_name,
+        if t.rows.iter().any(|r| !r.events.is_empty()) {
+            " Failures by reason; `[...]`: events within the episodes that did not end them (totals over the trials)."
+        } else {
+            ""
+        }
     );
     let mut head = "| Agent |".to_string();
     let mut rule = "|---|".to_string();

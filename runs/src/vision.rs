@@ -4,7 +4,7 @@
 //! rate against the visible fraction of each object.
 //!
 //! Held-out scenes come from their own seed streams (`vision-placement`,
-//! `vision-layout`), laid out without the scripted blocker and with the
+//! `vision-layout`), heaps as the env draws them, with the
 //! target allowed in view. Each object with a
 //! visible pixel is scored once per scene: the cluster most of whose pixels
 //! it owns (by the simulator's segmentation, which only this evaluation
@@ -59,7 +59,6 @@ pub fn confusion(
     let mut c = cfg.clutter.clone();
     // Scenes where anything, the target included, may be in view.
     c.scene.require_hidden = false;
-    c.scene.occluder = false;
     let mut env = Clutter::new(c)?;
     let n = env.db.models.len();
     let mut counts = vec![vec![0usize; n + 1]; n];
@@ -262,15 +261,16 @@ pub fn run(
 mod tests {
     use super::*;
 
-    /// Under occlusion the classifier errs: on held-out scenes the matrix
-    /// is not diagonal, and objects mostly in view are named more often than
-    /// objects mostly hidden. (Measured on 100 scenes: 76% named correctly,
-    /// 83% of those at least 80% visible, 26% of those under 60% visible.)
+    /// Under occlusion the classifier errs: on held-out heaps the matrix is
+    /// not diagonal, and objects mostly in view are named more often than
+    /// objects mostly hidden. (Measured on 100 heaps: 42% named correctly,
+    /// 58% of those at least 80% visible, 10% of those under 60% visible; on
+    /// these 30, 139 of 307. The floor asks for well above chance, 1 in 10.)
     #[test]
     fn confusion_is_not_diagonal_under_occlusion() {
         let m = confusion(&ClutterRunConfig::default_config(), 30, |_| {}).unwrap();
         let (ok, n) = m.recognised();
-        assert!(n > 100 && ok * 100 >= n * 50, "{ok} of {n}");
+        assert!(n > 100 && ok * 100 >= n * 25, "{ok} of {n}");
         let off: usize = (0..m.classes.len())
             .map(|i| m.counts[i].iter().enumerate().filter(|(j, _)| *j != i).map(|(_, k)| k).sum::<usize>())
             .sum();

@@ -128,8 +128,8 @@ fn bad_clutter_input() {
     rejects(
         "size",
         "objects_file = \"db.toml\"",
-        &[("db.toml", db.replace("radius = 0.045", "radius = -0.045"))],
-        "(mug): size -0.045 must be positive",
+        &[("db.toml", db.replace("radius = 0.04,", "radius = -0.04,"))],
+        "(mug): size -0.04 must be positive",
     );
     rejects(
         "mass",
@@ -143,12 +143,15 @@ fn bad_clutter_input() {
         &[],
         "does not fit on the 0.05 x 0.05 m table",
     );
-    rejects("count", "[clutter.scene]\nobjects = 40", &[], "do not fit");
+    rejects("count", "[clutter.scene]\nlayout = \"spread\"\nobjects = 40", &[], "do not fit");
+    rejects("range", "[clutter.scene]\nobjects = [9, 3]", &[], "clutter.scene.objects = [9, 3]");
+    rejects("layout", "[clutter.scene]\nlayout = \"pile\"", &[], "pile");
+    // Twenty objects dropped on a 2 cm disc topple off the table: no heap keeps them all.
     rejects(
         "tries",
-        "[clutter.scene]\nobjects = 15\nplacement_tries = 2",
+        "[clutter.scene]\nobjects = 20\nheap_radius = 0.02\nplacement_tries = 3",
         &[],
-        "no layout of 15 objects hiding the target found in 2 tries",
+        "no layout of 20 objects",
     );
     rejects(
         "camera",
@@ -228,7 +231,7 @@ fn vision_measures_the_classifier_and_refuses_zero_scenes() {
         bin().args(["vision", "--quiet", "--confusion", "12", "--out"]).arg(d.join("v")).output().unwrap();
     assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
     let said = String::from_utf8_lossy(&o.stdout);
-    assert!(said.contains("classifier: 8 models x 64 views") && said.contains("named correctly"), "{said}");
+    assert!(said.contains("classifier: 10 models x ") && said.contains("named correctly"), "{said}");
     for f in [
         "confusion.csv",
         "confusion.json",
@@ -240,8 +243,9 @@ fn vision_measures_the_classifier_and_refuses_zero_scenes() {
         assert!(d.join("v").join(f).is_file(), "{f}");
     }
     let csv = std::fs::read_to_string(d.join("v/confusion.csv")).unwrap();
-    // 8 true classes x 9 columns (8 classes and `missed`), after the header.
-    assert_eq!(csv.lines().count(), 1 + 8 * 9);
+    // 10 true classes x 11 columns (10 classes and `missed`), after the header.
+    let n = hypodagger_envs::clutter::objects::ObjectDb::default_db().models.len();
+    assert_eq!((n, csv.lines().count()), (10, 1 + n * (n + 1)));
     let o = bin().args(["vision", "--confusion", "0", "--out"]).arg(d.join("w")).output().unwrap();
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("--confusion 0"));

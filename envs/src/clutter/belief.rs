@@ -1,12 +1,17 @@
 //! The hypothesis set for the target and its projection onto the table plane.
 //!
 //! Poses are `(x, z)` on a table grid (default 1 cm) times a few yaw bins.
-//! A pose is consistent with an observation if the target there would lie on
-//! the table, would not be seen by the camera — every sample point of its box
-//! is behind an observed surface (or outside the image) — and would not
-//! overlap observed occupied space (object points higher than the target
-//! standing over its footprint). Once the classifier recognises the target,
-//! the set collapses to the grid pose nearest its estimate.
+//! A pose is consistent with an observation if the target there (its centre
+//! on the table; it may overhang the edge) would not be seen by the camera: every sample point of its
+//! top face (its true footprint at the pose's yaw, see [`PoseGrid::samples`])
+//! is behind an observed surface or outside the image — on the table, or
+//! raised in 2 cm steps up to the lowest surface seen over those points
+//! (in a heap the target may rest on other objects). Seen surfaces say
+//! nothing of what is below them — the target may lie under an object — so
+//! observed height over a pose does not rule it out. Once perception is
+//! confident it sees the target (its surest candidate's measured precision
+//! reaches `confidence`, see [`super::calibration`]), the set collapses to the grid pose
+//! nearest its estimate.
 //!
 //! Objects move when the robot acts, so the set is rebuilt from the current
 //! observation each step (`H_t = φ(Z_t, O)`, as in the paper), not filtered
@@ -19,6 +24,9 @@ use hypodagger::grid::Grid;
 use hypodagger::{HypothesisSet, Observe};
 use serde::{Deserialize, Serialize};
 
+/// Elevations tried for a target resting on other objects, metres apart.
+pub const ELEVATION_STEP: f32 = 0.02;
+
 /// Hypothesis grid settings.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -29,11 +37,25 @@ pub struct BeliefConfig {
     pub yaw_bins: usize,
     /// A sample point counts as seen when the camera sees this far past it, metres.
     pub visibility_margin: f32,
+    /// Declare the target found when the surest candidate is the target with
+    /// at least this probability (its score's measured precision, see
+    /// [`super::calibration`]).
+    pub confidence: f32,
+    /// Held-out scenes the precision is measured on, and their seed.
+    pub calibration_scenes: usize,
+    pub calibration_seed: u64,
 }
 
 impl Default for BeliefConfig {
     fn default() -> Self {
-        BeliefConfig { cell: 0.01, yaw_bins: 4, visibility_margin: 0.01 }
+        BeliefConfig {
+            cell: 0.01,
+            yaw_bins: 4,
+            visibility_margin: 0.01,
+            confidence: 0.5,
+            calibration_scenes: 120,
+            calibration_seed: 11,
+        }
     }
 }
 
@@ -54,6 +76,9 @@ pub struct PoseGrid {
     pub table: [f32; 2],
     /// Target box: width (x), depth, height.
     pub size: [f32; 3],
+    /// Per yaw bin, the sample points' offsets (x, z) from a pose's centre
+    /// (see [`PoseGrid::samples`]), centre first.
+    offsets: Vec<Vec<(f32, f32)>>,
 }
 
 impl PoseGrid {
@@ -66,7 +91,9 @@ impl PoseGrid {
         }
         let cols = (table[0] / cfg.cell).round() as usize;
         let rows = (table[1] / cfg.cell).round() as usize;
-        Ok(PoseGrid { cfg, cols, rows, table, size })
+        let mut g = PoseGrid { cfg, cols, rows, table, size, offsets: Vec::new() };
+        g.offsets = (0..g.cfg.yaw_bins).map(|b| g.sample_offsets(b)).collect();
+        Ok(g)
     }
 
     pub fn len(&self) -> usize {
@@ -105,29 +132,50 @@ impl PoseGrid {
     }
 
     /// Footprint corners of the target's box at `p`, and the sample points
-    /// the visibility test uses: points on the top face along the long axis
-    /// that lie inside the real box for *every* pose this grid pose stands
-    /// for (centre within half a cell diagonal, yaw within half a bin). The
+    /// the visibility test uses: points of the top face, on a 5 mm grid over
+    /// the footprint at the pose's yaw, that lie inside the real box for
+    /// *every* pose this grid pose stands for (centre within half a cell
+    /// diagonal, yaw within half a bin: a point at distance r from the
+    /// centre moves at most 2 r sin(half bin / 2) under the yaw error). The
     /// test is then conservative: the true pose, snapped, is never dropped
-    /// because its discretised box pokes out from behind an occluder.
+    /// because its discretised box pokes out from behind an occluder. The
+    /// centre comes first (most poses fail on it).
     pub fn samples(&self, p: TargetPose) -> (Vec<(f32, f32)>, Vec<V3>) {
         let (x, z, yaw) = self.centre(p);
-        let (hw, hd, h) = (self.size[0] / 2.0, self.size[1] / 2.0, self.size[2]);
+        let (hw, hd) = (self.size[0] / 2.0, self.size[1] / 2.0);
         let (c, s) = (yaw.cos(), yaw.sin());
-        // Model x along (cos, -sin) in (x, z) (a rotation about +y), model depth along (sin, cos).
-        let at = |u: f32, v: f32, y: f32| V3::new(x + u * c + v * s, y, z - u * s + v * c);
         let corners = [(-hw, -hd), (hw, -hd), (hw, hd), (-hw, hd)]
             .iter()
-            .map(|&(u, v)| {
-                let q = at(u, v, 0.0);
-                (q.x, q.z)
-            })
+            .map(|&(u, v)| (x + u * c + v * s, z - u * s + v * c))
             .collect();
-        let half_bin = std::f32::consts::PI / self.cfg.yaw_bins as f32 / 2.0;
-        let slack = self.cfg.cell * std::f32::consts::FRAC_1_SQRT_2;
-        let reach = (hw - slack).min((hd - slack) / half_bin.sin().max(1e-6)).max(0.0);
-        let pts = [-1.0f32, 0.0, 1.0].iter().map(|&t| at(t * reach, 0.0, h)).collect();
+        let pts =
+            self.offsets[p.yaw_bin].iter().map(|&(dx, dz)| V3::new(x + dx, self.size[2], z + dz)).collect();
         (corners, pts)
+    }
+
+    /// The sample offsets of yaw bin `bin`.
+    fn sample_offsets(&self, bin: usize) -> Vec<(f32, f32)> {
+        let yaw = bin as f32 * std::f32::consts::PI / self.cfg.yaw_bins as f32;
+        let (hw, hd) = (self.size[0] / 2.0, self.size[1] / 2.0);
+        let (c, s) = (yaw.cos(), yaw.sin());
+        let half_bin = std::f32::consts::PI / self.cfg.yaw_bins as f32 / 2.0;
+        let chord = 2.0 * (half_bin / 2.0).sin();
+        let slack = self.cfg.cell * std::f32::consts::FRAC_1_SQRT_2;
+        let step = 0.005f32;
+        let (nu, nv) = ((hw / step) as i32, (hd / step) as i32);
+        let mut uv: Vec<(f32, f32)> = Vec::new();
+        for i in -nu..=nu {
+            for j in -nv..=nv {
+                let (u, v) = (i as f32 * step, j as f32 * step);
+                let m = u.hypot(v) * chord + slack;
+                if u.abs() + m <= hw && v.abs() + m <= hd {
+                    uv.push((u, v));
+                }
+            }
+        }
+        uv.sort_by(|a, b| a.0.hypot(a.1).total_cmp(&b.0.hypot(b.1)));
+        // Model x along (cos, -sin) in (x, z) (a rotation about +y), model depth along (sin, cos).
+        uv.into_iter().map(|(u, v)| (u * c + v * s, -u * s + v * c)).collect()
     }
 }
 
@@ -157,6 +205,8 @@ pub struct ClutterObservation<'a> {
     pub image: &'a DepthImage,
     pub camera: &'a Camera,
     pub percept: &'a Percept,
+    /// The detection confident enough to declare the target, if any.
+    pub declare: Option<usize>,
 }
 
 impl ClutterHypotheses {
@@ -182,35 +232,54 @@ impl ClutterHypotheses {
     pub fn consistent(&self, id: usize, obs: &ClutterObservation) -> bool {
         let g = &self.grid;
         let p = g.pose(id);
-        let (corners, pts) = g.samples(p);
-        if corners.iter().any(|&(x, z)| x < 0.0 || z < 0.0 || x > g.table[0] || z > g.table[1]) {
-            return false;
-        }
-        // Occupied: something taller than the target stands over a footprint cell.
-        let (cx, cz, _) = g.centre(p);
-        let r = 0.5 * g.size[1];
-        let c0 = ((cx - r) / g.cfg.cell).floor().max(0.0) as usize;
-        let c1 = (((cx + r) / g.cfg.cell) as usize).min(g.cols - 1);
-        let r0 = ((cz - r) / g.cfg.cell).floor().max(0.0) as usize;
-        let r1 = (((cz + r) / g.cfg.cell) as usize).min(g.rows - 1);
-        for row in r0..=r1 {
-            for col in c0..=c1 {
-                if self.maps.height.as_slice()[row * g.cols + col] > f64::from(g.size[2]) + 0.005 {
-                    return false;
-                }
-            }
-        }
+        // Every grid centre is on the table; the box may overhang its edge, as a real one can.
+        let (x, z, _) = g.centre(p);
+        let h = g.size[2];
+        let offs = &g.offsets[p.yaw_bin];
         // Seen: the camera sees past a sample point (a pixel that returned
-        // nothing says nothing).
-        for q in pts {
-            if let Some((pix, dist)) = obs.camera.project(q) {
+        // nothing says nothing). In a heap the target may rest on other
+        // objects, as high as the lowest surface seen over its sample points:
+        // the pose stands if at one such elevation (2 cm steps) no sample
+        // point is seen past.
+        let seen_past = |q: V3| {
+            obs.camera.project(q).is_some_and(|(pix, dist)| {
                 let d = obs.image.depth[pix];
-                if d.is_finite() && d > dist + g.cfg.visibility_margin {
-                    return false;
-                }
+                d.is_finite() && d > dist + g.cfg.visibility_margin
+            })
+        };
+        let mut lift = 0.0f32;
+        let mut top = f32::NAN;
+        loop {
+            if !offs.iter().any(|&(dx, dz)| seen_past(V3::new(x + dx, h + lift, z + dz))) {
+                return true;
+            }
+            if top.is_nan() {
+                top = self.surface_under(x, z, offs);
+            }
+            lift += ELEVATION_STEP;
+            if lift > top + 1e-6 {
+                return false;
             }
         }
-        true
+    }
+
+    /// The lowest observed object height under the sample points (0 where
+    /// the table shows): as high as the target could rest, metres.
+    fn surface_under(&self, x: f32, z: f32, offs: &[(f32, f32)]) -> f32 {
+        let g = &self.grid;
+        let c = g.cfg.cell;
+        offs.iter()
+            .map(|&(dx, dz)| {
+                let (qx, qz) = (x + dx, z + dz);
+                let (col, row) = ((qx / c) as usize, (qz / c) as usize);
+                if qx < 0.0 || qz < 0.0 || col >= g.cols || row >= g.rows {
+                    0.0
+                } else {
+                    self.maps.height.as_slice()[row * g.cols + col] as f32
+                }
+            })
+            .fold(f32::MAX, f32::min)
+            .min(1.0)
     }
 
     fn rebuild_coverage(&mut self) {
@@ -254,7 +323,7 @@ impl<'a> Observe<ClutterObservation<'a>> for ClutterHypotheses {
             }
         }
         self.recognised = false;
-        if let Some(d) = obs.percept.target.map(|t| &obs.percept.detections[t]) {
+        if let Some(d) = obs.declare.map(|t| &obs.percept.detections[t]) {
             if let Some(p) = g.snap(d.x, d.z, d.yaw) {
                 self.alive = vec![g.id(p) as u32];
                 self.recognised = true;

@@ -1,11 +1,12 @@
 //! The clutter search environment.
 
 use super::belief::{BeliefConfig, ClutterHypotheses, ClutterObservation, PoseGrid, TargetPose};
+use super::calibration::Calibration;
 use super::camera::{Camera, CameraConfig, Render};
-use super::objects::{Geometry, ObjectDb};
+use super::objects::ObjectDb;
 use super::perception::{perceive, Classify, Detection, Percept, PerceptionConfig, ShapeMatch};
 use super::robot::{self, Executed, Primitive, RobotConfig};
-use super::scene::{draw_layout, PhysicsConfig, SceneConfig, Snapshot, World, V3};
+use super::scene::{draw_layout, Layout, PhysicsConfig, SceneConfig, Snapshot, World, V3};
 use super::vision::{CacheEvent, VisionConfig, Vpt};
 use hypodagger::seed::derive;
 use hypodagger::{Env, EnvError, FailureReason, HypothesisSet, Observe, Outcome, Step};
@@ -84,14 +85,19 @@ impl ClutterConfig {
             check::within(&format!("clutter.scene.table[{i}]"), *v, 0.05, 10.0)
                 .map_err(|e| format!("{e} (metres)"))?;
         }
-        check::count("clutter.scene.objects", s.objects, 0, 200)?;
+        check::count("clutter.scene.objects", s.objects.hi(), 0, 200)?;
+        if s.objects.lo() > s.objects.hi() {
+            return Err(format!("clutter.scene.objects = {}: the range is empty (lo > hi)", s.objects));
+        }
+        check::within("clutter.scene.heap_radius", s.heap_radius, 0.01, 10.0)
+            .map_err(|e| format!("{e} (metres)"))?;
         check::count("clutter.scene.placement_tries", s.placement_tries, 1, 100_000)?;
         check::non_negative("clutter.scene.margin", s.margin)?;
         let target = db
             .index_of(&s.target)
             .ok_or_else(|| format!("clutter.scene.target = {:?} is not in the object database", s.target))?;
         let clutter = self.clutter_models(db)?;
-        if clutter.is_empty() && s.objects > 0 {
+        if clutter.is_empty() && s.objects.hi() > 0 {
             return Err("clutter.scene.clutter: no clutter models to draw from".into());
         }
         // Every model is placed as a circle at least `margin` from the edges.
@@ -108,7 +114,8 @@ impl ClutterConfig {
         let area: f32 =
             clutter.iter().map(|&m| std::f32::consts::PI * db.models[m].radius().powi(2)).sum::<f32>()
                 / clutter.len().max(1) as f32;
-        if area * s.objects as f32 > 0.6 * s.table[0] * s.table[1] {
+        // Spread objects stand apart; a heap may stack them (and rejects layouts that spill off).
+        if s.layout == Layout::Spread && area * s.objects.hi() as f32 > 0.6 * s.table[0] * s.table[1] {
             return Err(format!(
                 "clutter.scene.objects = {}: that many objects do not fit on a {} x {} table",
                 s.objects, s.table[0], s.table[1]
@@ -141,6 +148,16 @@ impl ClutterConfig {
         check::count("clutter.perception.min_target_points", p.min_target_points, 1, limits::PIXELS)?;
         check::within("clutter.perception.declare_tolerance", p.declare_tolerance, 1e-3, 1.0)?;
         check::within("clutter.perception.size_margin", p.size_margin, 0.0, 1.0)?;
+        if !["convex", "euclidean"].contains(&p.segmentation.as_str()) {
+            return Err(format!(
+                "clutter.perception.segmentation = {:?}: known: convex, euclidean",
+                p.segmentation
+            ));
+        }
+        check::within("clutter.perception.neighbour_gap", p.neighbour_gap, 1e-4, 1.0)?;
+        check::within("clutter.perception.smooth_angle", p.smooth_angle, 0.0, 90.0)
+            .map_err(|e| format!("{e} (degrees)"))?;
+        check::count("clutter.perception.normal_window", p.normal_window, 1, 10)?;
         if !["vpt", "shape"].contains(&p.classifier.as_str()) {
             return Err(format!("clutter.perception.classifier = {:?}: known: vpt, shape", p.classifier));
         }
@@ -150,6 +167,8 @@ impl ClutterConfig {
         check::within("clutter.belief.cell", b.cell, 1e-3, side.into())?;
         check::count("clutter.belief.yaw_bins", b.yaw_bins, 1, 360)?;
         check::within("clutter.belief.visibility_margin", b.visibility_margin, 0.0, 1.0)?;
+        check::within("clutter.belief.confidence", b.confidence, 0.0, 1.0)?;
+        check::count("clutter.belief.calibration_scenes", b.calibration_scenes, 0, 10_000)?;
         let cells = |len: f32| (len / b.cell).round() as usize;
         check::product(
             "hypothesis poses (table / clutter.belief.cell, twice, x clutter.belief.yaw_bins)",
@@ -165,6 +184,14 @@ impl ClutterConfig {
         check::within("clutter.robot.push_distance", r.push_distance, 0.001, 1.0)?;
         check::within("clutter.robot.finger_radius", r.finger_radius, 0.001, 0.1)?;
         check::within("clutter.robot.push_speed", r.push_speed, 0.01, 10.0)?;
+        check::within("clutter.robot.grip_force", r.grip_force, 0.01, 1000.0)
+            .map_err(|e| format!("{e} (newtons)"))?;
+        for (i, v) in r.finger_size.iter().enumerate() {
+            check::within(&format!("clutter.robot.finger_size[{i}]"), *v, 0.001, 0.5)?;
+        }
+        check::within("clutter.robot.finger_friction", r.finger_friction, 0.0, 10.0)?;
+        check::within("clutter.robot.grasp_depth", r.grasp_depth, 0.0, 0.5)?;
+        check::within("clutter.robot.lift_height", r.lift_height, 0.01, 1.0)?;
         let ph = &self.physics;
         check::within("clutter.physics.dt", ph.dt, 1e-4, 0.1)?;
         check::count("clutter.physics.settle_steps", ph.settle_steps, 1, 100_000)?;
@@ -208,6 +235,8 @@ pub struct ClutterTruth {
     pub target_pixels: usize,
     /// Objects (not discarded) below the table top or off it.
     pub fallen: Vec<usize>,
+    /// Layouts drawn (and settled) for this episode's scene, the kept one included.
+    pub draws: usize,
 }
 
 /// The clutter env.
@@ -218,6 +247,8 @@ pub struct Clutter {
     pub target_model: usize,
     /// Names the clusters perception finds.
     pub classifier: Arc<dyn Classify>,
+    /// How far its target answers can be trusted (the belief's observation model).
+    pub calibration: Arc<Calibration>,
     clutter_models: Vec<usize>,
     grid: PoseGrid,
     state: ClutterState,
@@ -226,23 +257,40 @@ pub struct Clutter {
     actions: usize,
     outcome: Option<Outcome>,
     last_exec: Option<Executed>,
+    /// Picks tried and failed in this episode.
+    grasps: (usize, usize),
 }
 
 impl Clutter {
-    /// Build (validating every setting, [`ClutterConfig::validate_with`]) and reset to seed 0.
+    /// Build (validating every setting, [`ClutterConfig::validate_with`]),
+    /// with the classifier and its calibration from their caches (built or
+    /// measured on a miss), and reset to seed 0.
     pub fn new(cfg: ClutterConfig) -> Result<Clutter, EnvError> {
+        let db = cfg.object_db().map_err(EnvError::Config)?;
+        cfg.validate_with(&db).map_err(EnvError::Config)?;
+        let classifier = classifier(&cfg, &db);
+        let dir = super::vision::cache_dir();
+        let (calibration, event) = Calibration::cached(&dir, &cfg, classifier.clone())?;
+        if let CacheEvent::Rebuilt(path, why) = event {
+            eprintln!("warning: calibration cache {}: {why}; measured it again", path.display());
+        }
+        Clutter::with_parts(cfg, classifier, calibration)
+    }
+
+    /// Build with a given classifier and calibration, and reset to seed 0.
+    pub fn with_parts(
+        cfg: ClutterConfig,
+        classifier: Arc<dyn Classify>,
+        calibration: Arc<Calibration>,
+    ) -> Result<Clutter, EnvError> {
         let bad = |m: String| EnvError::Config(m);
         let db = cfg.object_db().map_err(bad)?;
         cfg.validate_with(&db).map_err(bad)?;
         let s = &cfg.scene;
         let target_model = db.index_of(&s.target).expect("validated target");
-        let size = match db.models[target_model].geometry {
-            Geometry::Box { size, .. } => size,
-            Geometry::Cylinder { radius, height, .. } => [2.0 * radius, 2.0 * radius, height],
-        };
+        let size = db.models[target_model].box_size();
         let clutter_models = cfg.clutter_models(&db).expect("validated clutter models");
         let camera = Camera::new(cfg.camera.clone()).map_err(|e| bad(format!("clutter.{e}")))?;
-        let classifier = classifier(&cfg, &db);
         let grid =
             PoseGrid::new(cfg.belief.clone(), s.table, size).map_err(|e| bad(format!("clutter.{e}")))?;
         let empty = Snapshot { objects: Vec::new(), target: 0 };
@@ -257,23 +305,32 @@ impl Clutter {
                     cluster_of: Vec::new(),
                     detections: Vec::new(),
                     target: None,
+                    candidates: Vec::new(),
                 },
                 hypotheses: ClutterHypotheses::new(grid.clone()),
                 last: None,
                 feasible: Vec::new(),
             },
-            truth: ClutterTruth { snapshot: empty, hit: Vec::new(), target_pixels: 0, fallen: Vec::new() },
+            truth: ClutterTruth {
+                snapshot: empty,
+                hit: Vec::new(),
+                target_pixels: 0,
+                fallen: Vec::new(),
+                draws: 0,
+            },
             cfg,
             db,
             camera,
             target_model,
             classifier,
+            calibration,
             clutter_models,
             grid,
             episode_seed: 0,
             actions: 0,
             outcome: None,
             last_exec: None,
+            grasps: (0, 0),
         };
         env.try_reset(0)?;
         Ok(env)
@@ -285,46 +342,62 @@ impl Clutter {
     }
 
     /// Draw the target's placement from `placement` and the clutter layout
-    /// from `layout` (retrying layouts until the target is hidden, if the
-    /// config asks; after half the tries the placement is redrawn too),
-    /// settle the scene and observe it.
+    /// from `layout`, settle it and observe it. Objects the physics threw
+    /// off the table are cleared away. Whole layouts are redrawn (rejection
+    /// sampling) while the target ends off the table, fewer than the least
+    /// clutter count stays on it, or, if the config asks, the camera sees any
+    /// of the target; after half the tries the placement is redrawn too.
+    /// [`ClutterTruth::draws`] counts the layouts drawn.
     pub fn try_reset_with(&mut self, placement: u64, layout: u64) -> Result<(), EnvError> {
         let seed = derive(placement, "episode", layout);
         let s = self.cfg.scene.clone();
-        let cam_xz = (self.camera.origin.x, self.camera.origin.z);
         let tries = s.placement_tries.max(1);
         for attempt in 0..tries {
             let t_attempt = if attempt < tries / 2 { 0 } else { attempt as u64 };
             let mut trng = StdRng::seed_from_u64(derive(placement, "target", t_attempt));
             let mut rng = StdRng::seed_from_u64(derive(layout, "layout", attempt as u64));
             let clutter = &self.clutter_models;
-            let Some(snap) = draw_layout(
-                &self.db,
-                &s,
-                self.target_model,
-                clutter,
-                s.occluder.then_some(cam_xz),
-                &mut trng,
-                &mut rng,
-            ) else {
+            let Some(snap) = draw_layout(&self.db, &s, self.target_model, clutter, &mut trng, &mut rng)
+            else {
                 continue;
             };
             let mut w = World::build(&self.db, &snap, s.table, &self.cfg.physics);
             w.settle(self.cfg.physics.settle_steps);
             let snap = w.snapshot(&snap);
+            // Objects that fell off the table are cleared away; a layout whose target fell, or
+            // that kept fewer clutter objects than the config's least, is redrawn.
+            let on = snap.objects.iter().filter(|o| self.on_table(o.translation)).count();
+            if !self.on_table(snap.objects[snap.target].translation) || on < s.objects.lo() + 1 {
+                continue;
+            }
+            let (snap, w) = if snap.objects.iter().all(|o| self.on_table(o.translation)) {
+                (snap, w)
+            } else {
+                let target = snap.target;
+                let keep: Vec<usize> =
+                    (0..snap.objects.len()).filter(|&i| self.on_table(snap.objects[i].translation)).collect();
+                let kept = Snapshot {
+                    target: keep.iter().position(|&i| i == target).expect("the target is kept"),
+                    objects: keep.iter().map(|&i| snap.objects[i]).collect(),
+                };
+                let w = World::build(&self.db, &kept, s.table, &self.cfg.physics);
+                (kept, w)
+            };
             let img = self.camera.render(&w, derive(seed, "depth", 0));
             let tp = img.hit.iter().filter(|&&h| h == snap.target as i32).count();
             if s.require_hidden && tp > 0 {
                 continue;
             }
+            self.truth.draws = attempt + 1;
             self.episode_seed = seed;
             self.actions = 0;
             self.outcome = None;
             self.last_exec = None;
+            self.grasps = (0, 0);
             self.state.last = None;
             self.observe(snap, img);
             if self.state.hypotheses.recognised {
-                // Only without `require_hidden`: the target may be in sight from the start.
+                // Confident from the start: declared (with `require_hidden`, wrongly).
                 self.outcome = Some(self.declaration());
             }
             return Ok(());
@@ -342,7 +415,7 @@ impl Clutter {
     fn declaration(&self) -> Outcome {
         let t = self.truth.snapshot.objects[self.truth.snapshot.target].translation;
         let p = &self.state.percept;
-        match p.target.map(|i| &p.detections[i]) {
+        match self.calibration.declared(p, self.cfg.belief.confidence).map(|i| &p.detections[i]) {
             Some(d) if (d.x - t[0]).hypot(d.z - t[2]) <= self.cfg.perception.declare_tolerance => {
                 Outcome::Success
             }
@@ -367,7 +440,8 @@ impl Clutter {
         let step_seed = derive(self.episode_seed, "perceive", self.actions as u64);
         let Render { image: img, hit } = r;
         let percept = self.perceive(&img, step_seed);
-        let obs = ClutterObservation { image: &img, camera: &self.camera, percept: &percept };
+        let declare = self.calibration.declared(&percept, self.cfg.belief.confidence);
+        let obs = ClutterObservation { image: &img, camera: &self.camera, percept: &percept, declare };
         self.state.hypotheses.observe(&obs);
         let fallen = snap
             .objects
@@ -511,6 +585,10 @@ impl Env for Clutter {
         let at = (d.x, d.z);
         let (snap, w, exec) = self.simulate(&a);
         self.actions += 1;
+        if let Some(g) = exec.grasp {
+            self.grasps.0 += 1;
+            self.grasps.1 += usize::from(g == robot::Grasp::Failed);
+        }
         self.last_exec = Some(exec);
         let img = self.camera.render(&w, derive(self.episode_seed, "depth", self.actions as u64));
         self.observe(snap, img);
@@ -535,6 +613,10 @@ impl Env for Clutter {
     fn outcome(&self) -> Option<Outcome> {
         self.outcome
     }
+    /// Grasps tried and grasps that failed (the object stayed).
+    fn events(&self) -> Vec<(&'static str, usize)> {
+        vec![("grasps", self.grasps.0), ("grasps-failed", self.grasps.1)]
+    }
 }
 
 /// Execute `primitive` on the object seen as `d`, in a world built from
@@ -548,9 +630,8 @@ pub fn simulate(
     primitive: Primitive,
 ) -> (Snapshot, World, Executed) {
     let mut w = World::build(db, snap, cfg.scene.table, &cfg.physics);
-    let t = cfg.scene.table;
     let exec = match primitive {
-        Primitive::Pick => robot::pick(&mut w, d.x, d.z, V3::new(t[0] + 0.4, 0.0, t[1] / 2.0)),
+        Primitive::Pick => robot::pick(&mut w, d.x, d.z, d.axis, &cfg.robot),
         Primitive::Push(_) => {
             let dir = primitive.direction().expect("push");
             let back = d.extent.0 / 2.0 + 0.04;

@@ -1,52 +1,244 @@
-//! The object-model database: boxes and upright cylinders with sizes and masses.
+//! The object-model database: boxes, upright cylinders, compounds of them
+//! (a mug: a body and a handle) and convex hulls, with masses.
+//!
+//! Model frame: y up; a box's `size` is (width along x, depth along z,
+//! height along y), a cylinder stands along y. Compounds and hulls are
+//! recentred on parse so that the centre of their bounding box is the
+//! model origin, as it is for boxes and cylinders.
 
+use rapier3d::math::{Pose, Vector};
+use rapier3d::prelude::SharedShape;
 use serde::{Deserialize, Serialize};
 
 /// The embedded default database (`envs/assets/objects.toml`).
 pub const DEFAULT_OBJECTS: &str = include_str!("../../assets/objects.toml");
 
+/// Hulls are rounded by this much (metres), and their bounds grow by it.
+pub const HULL_BORDER: f32 = 0.001;
+
 /// The geometry of a model.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "shape", rename_all = "kebab-case", deny_unknown_fields)]
 pub enum Geometry {
-    /// Width (x), depth (horizontal, y in the model frame) and height, in metres.
+    /// Width (x), depth (horizontal, z in the model frame) and height (y), in metres.
     Box { name: String, size: [f32; 3], mass: f32 },
     /// An upright cylinder.
     Cylinder { name: String, radius: f32, height: f32, mass: f32 },
+    /// Parts fused into one rigid body.
+    Compound { name: String, parts: Vec<Part>, mass: f32 },
+    /// The convex hull of points (x, y up, z), metres.
+    Hull { name: String, points: Vec<[f32; 3]>, mass: f32 },
 }
 
-/// One model.
+/// One part of a compound, centred at `at` (model frame, y up).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "shape", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum Part {
+    Box { size: [f32; 3], at: [f32; 3] },
+    Cylinder { radius: f32, height: f32, at: [f32; 3] },
+}
+
+impl Part {
+    fn at(&self) -> [f32; 3] {
+        match self {
+            Part::Box { at, .. } | Part::Cylinder { at, .. } => *at,
+        }
+    }
+    fn shifted(&self, d: [f32; 3]) -> Part {
+        let a = self.at();
+        let at = [a[0] - d[0], a[1] - d[1], a[2] - d[2]];
+        match *self {
+            Part::Box { size, .. } => Part::Box { size, at },
+            Part::Cylinder { radius, height, .. } => Part::Cylinder { radius, height, at },
+        }
+    }
+    /// Axis-aligned bounds (min, max) in the model frame.
+    fn bounds(&self) -> ([f32; 3], [f32; 3]) {
+        let a = self.at();
+        let h = match *self {
+            Part::Box { size, .. } => [size[0] / 2.0, size[2] / 2.0, size[1] / 2.0],
+            Part::Cylinder { radius, height, .. } => [radius, height / 2.0, radius],
+        };
+        ([a[0] - h[0], a[1] - h[1], a[2] - h[2]], [a[0] + h[0], a[1] + h[1], a[2] + h[2]])
+    }
+    fn shape(&self) -> SharedShape {
+        match *self {
+            Part::Box { size, .. } => SharedShape::cuboid(size[0] / 2.0, size[2] / 2.0, size[1] / 2.0),
+            Part::Cylinder { radius, height, .. } => SharedShape::cylinder(height / 2.0, radius),
+        }
+    }
+    fn dims(&self) -> Vec<f32> {
+        match self {
+            Part::Box { size, .. } => size.to_vec(),
+            Part::Cylinder { radius, height, .. } => vec![*radius, *height],
+        }
+    }
+}
+
+/// One model and the bounds the scene and the classifier use.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ObjectModel {
     pub name: String,
     pub geometry: Geometry,
+    /// Extents of the model's bounding box (x, y up, z), metres.
+    pub extent: [f32; 3],
+    /// Radius of the horizontal bounding circle about the origin (standing upright).
+    pub radius: f32,
+    /// Radius of the bounding sphere about the origin.
+    pub sphere: f32,
 }
 
 impl ObjectModel {
     pub fn mass(&self) -> f32 {
         match self.geometry {
-            Geometry::Box { mass, .. } | Geometry::Cylinder { mass, .. } => mass,
+            Geometry::Box { mass, .. }
+            | Geometry::Cylinder { mass, .. }
+            | Geometry::Compound { mass, .. }
+            | Geometry::Hull { mass, .. } => mass,
         }
     }
+    /// Height standing upright.
     pub fn height(&self) -> f32 {
-        match self.geometry {
-            Geometry::Box { size, .. } => size[2],
-            Geometry::Cylinder { height, .. } => height,
-        }
+        self.extent[1]
     }
-    /// Horizontal extents (long side, short side).
+    /// Horizontal extents standing upright (long side, short side).
     pub fn footprint(&self) -> (f32, f32) {
-        match self.geometry {
-            Geometry::Box { size, .. } => (size[0].max(size[1]), size[0].min(size[1])),
-            Geometry::Cylinder { radius, .. } => (2.0 * radius, 2.0 * radius),
-        }
+        (self.extent[0].max(self.extent[2]), self.extent[0].min(self.extent[2]))
     }
     /// Radius of the horizontal bounding circle.
     pub fn radius(&self) -> f32 {
-        match self.geometry {
-            Geometry::Box { size, .. } => 0.5 * (size[0] * size[0] + size[1] * size[1]).sqrt(),
-            Geometry::Cylinder { radius, .. } => radius,
+        self.radius
+    }
+    /// The bounding box as (width x, depth z, height y), like a box's `size`.
+    pub fn box_size(&self) -> [f32; 3] {
+        [self.extent[0], self.extent[2], self.extent[1]]
+    }
+    /// The collision shape in the model frame.
+    pub fn shape(&self) -> SharedShape {
+        match &self.geometry {
+            Geometry::Box { size, .. } => SharedShape::cuboid(size[0] / 2.0, size[2] / 2.0, size[1] / 2.0),
+            Geometry::Cylinder { radius, height, .. } => SharedShape::cylinder(height / 2.0, *radius),
+            Geometry::Compound { parts, .. } => SharedShape::compound(
+                parts
+                    .iter()
+                    .map(|p| (Pose::from_translation(Vector::from_array(p.at())), p.shape()))
+                    .collect(),
+            ),
+            Geometry::Hull { points, .. } => {
+                let pts: Vec<Vector> = points.iter().map(|p| Vector::from_array(*p)).collect();
+                // Rounded by a millimetre: a sharp hull tunnels through the table now and then.
+                SharedShape::round_convex_hull(&pts, HULL_BORDER).expect("hull validated on parse")
+            }
         }
+    }
+
+    /// Check the geometry, recentre compounds and hulls and compute the bounds.
+    fn new(geometry: Geometry) -> Result<ObjectModel, String> {
+        let positive = |what: &str, d: f32| -> Result<(), String> {
+            if d > 0.0 && d.is_finite() {
+                Ok(())
+            } else {
+                Err(format!("{what} {d} must be positive"))
+            }
+        };
+        let finite = |d: f32| -> Result<(), String> {
+            if d.is_finite() {
+                Ok(())
+            } else {
+                Err(format!("coordinate {d} must be finite"))
+            }
+        };
+        let (name, mass) = match &geometry {
+            Geometry::Box { name, mass, .. }
+            | Geometry::Cylinder { name, mass, .. }
+            | Geometry::Compound { name, mass, .. }
+            | Geometry::Hull { name, mass, .. } => (name.clone(), *mass),
+        };
+        positive("mass", mass)?;
+        let (lo, hi, geometry) = match geometry {
+            Geometry::Box { size, .. } => {
+                for d in size {
+                    positive("size", d)?;
+                }
+                let h = [size[0] / 2.0, size[2] / 2.0, size[1] / 2.0];
+                ([-h[0], -h[1], -h[2]], h, geometry)
+            }
+            Geometry::Cylinder { radius, height, .. } => {
+                positive("size", radius)?;
+                positive("size", height)?;
+                ([-radius, -height / 2.0, -radius], [radius, height / 2.0, radius], geometry)
+            }
+            Geometry::Compound { name, parts, mass } => {
+                if parts.is_empty() {
+                    return Err("a compound needs at least one part".into());
+                }
+                let (mut lo, mut hi) = ([f32::MAX; 3], [f32::MIN; 3]);
+                for p in &parts {
+                    for d in p.dims() {
+                        positive("size", d)?;
+                    }
+                    p.at().iter().try_for_each(|&a| finite(a))?;
+                    let (a, b) = p.bounds();
+                    for k in 0..3 {
+                        lo[k] = lo[k].min(a[k]);
+                        hi[k] = hi[k].max(b[k]);
+                    }
+                }
+                let c = [0, 1, 2].map(|k| (lo[k] + hi[k]) / 2.0);
+                let parts = parts.iter().map(|p| p.shifted(c)).collect();
+                let h = [0, 1, 2].map(|k| (hi[k] - lo[k]) / 2.0);
+                ([-h[0], -h[1], -h[2]], h, Geometry::Compound { name, parts, mass })
+            }
+            Geometry::Hull { name, points, mass } => {
+                points.iter().flatten().try_for_each(|&a| finite(a))?;
+                let (mut lo, mut hi) = ([f32::MAX; 3], [f32::MIN; 3]);
+                for p in &points {
+                    for k in 0..3 {
+                        lo[k] = lo[k].min(p[k]);
+                        hi[k] = hi[k].max(p[k]);
+                    }
+                }
+                let c = [0, 1, 2].map(|k| (lo[k] + hi[k]) / 2.0);
+                let points: Vec<[f32; 3]> =
+                    points.iter().map(|p| [p[0] - c[0], p[1] - c[1], p[2] - c[2]]).collect();
+                let pts: Vec<Vector> = points.iter().map(|p| Vector::from_array(*p)).collect();
+                let vol = SharedShape::convex_hull(&pts).map(|s| s.mass_properties(1.0).mass());
+                if points.len() < 4 || vol.is_none_or(|v| v.is_nan() || v <= 1e-9) {
+                    return Err(format!(
+                        "the hull of its {} points has no volume (needs 4 or more points not in one plane)",
+                        points.len()
+                    ));
+                }
+                let h = [0, 1, 2].map(|k| (hi[k] - lo[k]) / 2.0 + HULL_BORDER);
+                ([-h[0], -h[1], -h[2]], h, Geometry::Hull { name, points, mass })
+            }
+        };
+        let extent = [0, 1, 2].map(|k| hi[k] - lo[k]);
+        // Bounding radii from the shape's extreme points.
+        let (radius, sphere) = match &geometry {
+            Geometry::Box { size, .. } => {
+                let r = 0.5 * size[0].hypot(size[1]);
+                (r, r.hypot(size[2] / 2.0))
+            }
+            Geometry::Cylinder { radius, height, .. } => (*radius, radius.hypot(height / 2.0)),
+            Geometry::Compound { parts, .. } => parts.iter().fold((0f32, 0f32), |(r, s), p| {
+                let a = p.at();
+                let (pr, ph) = match *p {
+                    Part::Box { size, .. } => (0.5 * size[0].hypot(size[1]), size[2] / 2.0),
+                    Part::Cylinder { radius, height, .. } => (radius, height / 2.0),
+                };
+                let rr = a[0].hypot(a[2]) + pr;
+                (r.max(rr), s.max(rr.hypot(a[1].abs() + ph)))
+            }),
+            Geometry::Hull { points, .. } => {
+                let (r, s) = points.iter().fold((0f32, 0f32), |(r, s), p| {
+                    let rr = p[0].hypot(p[2]);
+                    (r.max(rr), s.max(rr.hypot(p[1])))
+                });
+                (r + HULL_BORDER, s + HULL_BORDER)
+            }
+        };
+        Ok(ObjectModel { name, geometry, extent, radius, sphere })
     }
 }
 
@@ -63,27 +255,22 @@ pub struct ObjectDb {
 }
 
 impl ObjectDb {
-    /// Parse TOML; every size and mass must be positive and names unique.
+    /// Parse TOML; every size and mass must be positive, hulls must have a volume and names be unique.
     pub fn parse(text: &str) -> Result<ObjectDb, String> {
         let f: DbFile = toml::from_str(text).map_err(|e| format!("object database: {}", e.message()))?;
-        let mut models = Vec::new();
+        let mut models: Vec<ObjectModel> = Vec::new();
         for (i, g) in f.objects.into_iter().enumerate() {
-            let (name, dims, mass): (String, Vec<f32>, f32) = match &g {
-                Geometry::Box { name, size, mass } => (name.clone(), size.to_vec(), *mass),
-                Geometry::Cylinder { name, radius, height, mass } => {
-                    (name.clone(), vec![*radius, *height], *mass)
-                }
+            let name = match &g {
+                Geometry::Box { name, .. }
+                | Geometry::Cylinder { name, .. }
+                | Geometry::Compound { name, .. }
+                | Geometry::Hull { name, .. } => name.clone(),
             };
-            if let Some(d) = dims.iter().find(|d| !(**d > 0.0 && d.is_finite())) {
-                return Err(format!("objects[{i}] ({name}): size {d} must be positive"));
-            }
-            if !(mass > 0.0 && mass.is_finite()) {
-                return Err(format!("objects[{i}] ({name}): mass {mass} must be positive"));
-            }
-            if models.iter().any(|m: &ObjectModel| m.name == name) {
+            let m = ObjectModel::new(g).map_err(|e| format!("objects[{i}] ({name}): {e}"))?;
+            if models.iter().any(|m| m.name == name) {
                 return Err(format!("objects[{i}]: name {name:?} is used twice"));
             }
-            models.push(ObjectModel { name, geometry: g });
+            models.push(m);
         }
         if models.is_empty() {
             return Err("object database: no objects".into());
@@ -110,7 +297,61 @@ mod tests {
         assert!(db.index_of("keys").is_some() && db.models.len() >= 6);
         let bad = DEFAULT_OBJECTS.replace("mass = 0.45", "mass = -1.0");
         assert!(ObjectDb::parse(&bad).unwrap_err().contains("mass -1 must be positive"));
-        let bad = DEFAULT_OBJECTS.replace("radius = 0.045", "radius = 0.0");
+        let bad = DEFAULT_OBJECTS.replace("radius = 0.04,", "radius = 0.0,");
         assert!(ObjectDb::parse(&bad).unwrap_err().contains("(mug): size 0 must be positive"));
+        let flat = "[[objects]]\nname = \"flat\"\nshape = \"hull\"\nmass = 1.0\n\
+                    points = [[0, 0, 0], [1, 0, 0], [0, 0, 1], [1, 0, 1]]";
+        assert!(ObjectDb::parse(flat)
+            .unwrap_err()
+            .contains("(flat): the hull of its 4 points has no volume"));
+    }
+
+    #[test]
+    fn bounds_of_compounds_and_hulls() {
+        let db = ObjectDb::default_db();
+        let mug = &db.models[db.index_of("mug").unwrap()];
+        // Body 0.08 wide plus a 0.02 handle 0.01 off it: 0.10 along x, 0.08 along z, 0.10 high.
+        for (a, b) in mug.extent.iter().zip([0.10, 0.10, 0.08]) {
+            assert!((a - b).abs() < 1e-6, "{:?}", mug.extent);
+        }
+        let cheese = &db.models[db.index_of("cheese").unwrap()];
+        let b = 2.0 * HULL_BORDER;
+        assert!((cheese.height() - 0.055 - b).abs() < 1e-6);
+        assert!(
+            (cheese.footprint().0 - 0.11 - b).abs() < 1e-6 && (cheese.footprint().1 - 0.08 - b).abs() < 1e-6
+        );
+        // Every model's shape lies inside its bounds, and its bounding box is centred.
+        for m in &db.models {
+            let aabb = m.shape().compute_local_aabb();
+            for k in 0..3 {
+                let (lo, hi) = (aabb.mins.to_array()[k], aabb.maxs.to_array()[k]);
+                assert!(
+                    (hi - lo - m.extent[k]).abs() < 1e-4 && (hi + lo).abs() < 1e-4,
+                    "{}: {aabb:?}",
+                    m.name
+                );
+            }
+            // Rays from all round onto the origin: every surface point within the radii, and the
+            // farthest near them (the bounds are tight).
+            let shape = m.shape();
+            let (mut far, mut far_h) = (0f32, 0f32);
+            for i in 0..400 {
+                let y = 1.0 - 2.0 * (i as f32 + 0.5) / 400.0;
+                let (r, a) = ((1.0 - y * y).sqrt(), i as f32 * 2.399_963);
+                let d = Vector::new(r * a.cos(), y, r * a.sin());
+                let ray = rapier3d::prelude::Ray::new(d, -d);
+                let t = shape.cast_local_ray(&ray, 1.0, true).expect("a ray at the origin hits");
+                let p = d * (1.0 - t);
+                far = far.max(p.length());
+                far_h = far_h.max(p.x.hypot(p.z));
+            }
+            assert!(far <= m.sphere + 1e-4 && far >= 0.85 * m.sphere, "{}: {far} vs {}", m.name, m.sphere);
+            assert!(
+                far_h <= m.radius + 1e-4 && far_h >= 0.85 * m.radius,
+                "{}: {far_h} vs {}",
+                m.name,
+                m.radius
+            );
+        }
     }
 }

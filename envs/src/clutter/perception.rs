@@ -1,6 +1,8 @@
 //! Perception on the depth image alone, as on the robot: back-projection to a
-//! point cloud, a RANSAC fit of the table plane, Euclidean clustering of the
-//! points above it, and an object classifier ([`Classify`]) that names each
+//! point cloud, a RANSAC fit of the table plane, segmentation of the points
+//! above it into objects (by default region growing over the image that cuts
+//! concave junctions, so touching objects of a heap come apart; or plain
+//! Euclidean clustering), and an object classifier ([`Classify`]) that names each
 //! cluster and estimates its yaw: by default the Viewpoint Pose Tree
 //! ([`super::vision`]), or matching the cluster's extent and height against
 //! the database ([`ShapeMatch`]).
@@ -30,6 +32,18 @@ pub struct PerceptionConfig {
     pub table_band: f32,
     /// Points closer than this join a cluster, metres.
     pub cluster_radius: f32,
+    /// How points become objects: `convex` (neighbouring pixels join when
+    /// within `cluster_radius` and their surface is smooth or convex between
+    /// them: the local convexity criterion of Stein et al., CVPR 2014, at
+    /// pixel level) or `euclidean` (every point within `cluster_radius`).
+    pub segmentation: String,
+    /// `convex`: neighbouring pixels further apart than this do not join (a depth jump), metres.
+    pub neighbour_gap: f32,
+    /// `convex`: normals within this angle are smooth (joined even where
+    /// slightly concave), degrees.
+    pub smooth_angle: f32,
+    /// `convex`: normals from the image gradients over this many pixels (and 2 cm).
+    pub normal_window: usize,
     /// Clusters with fewer points are dropped.
     pub min_cluster_points: usize,
     /// The target is recognised only from this many visible points.
@@ -51,11 +65,15 @@ impl Default for PerceptionConfig {
             ransac_iterations: 64,
             table_band: 0.3,
             cluster_radius: 0.035,
+            segmentation: "convex".into(),
+            neighbour_gap: 0.015,
+            smooth_angle: 20.0,
+            normal_window: 2,
             min_cluster_points: 10,
             min_target_points: 8,
             classifier: "vpt".into(),
             declare_tolerance: 0.04,
-            size_margin: 0.02,
+            size_margin: 0.01,
         }
     }
 }
@@ -79,6 +97,10 @@ pub struct Detection {
     pub x: f32,
     pub z: f32,
     pub yaw: f32,
+    /// The points' principal axis on the table plane, radians from +x towards +z
+    /// (the gripper closes across it).
+    #[serde(default)]
+    pub axis: f32,
     /// Highest point above the table.
     pub top: f32,
     /// Extent along the principal axes (long, short), metres.
@@ -144,8 +166,12 @@ pub struct Percept {
     /// Cluster of each point (`usize::MAX`: in no kept cluster).
     pub cluster_of: Vec<usize>,
     pub detections: Vec<Detection>,
-    /// Index of the detection recognised as the target (see [`perceive`]).
+    /// Index of the detection recognised as the target (see [`perceive`]):
+    /// the first of `candidates`.
     pub target: Option<usize>,
+    /// Every detection that may be the target (named so, enough points, no
+    /// larger than its model allows), surest first.
+    pub candidates: Vec<usize>,
 }
 
 /// Least-squares plane `y = a x + b z + c` through `pts`.
@@ -174,6 +200,161 @@ fn height(plane: &[f32; 3], p: V3) -> f32 {
     let [a, b, c] = *plane;
     // Distance to the plane along its normal.
     (p.y - (a * p.x + b * p.z + c)) / (a * a + b * b + 1.0).sqrt()
+}
+
+/// Euclidean clustering on a hash grid of cell `r`: points closer than `r` share a cluster.
+fn euclidean(points: &[Point], r: f32) -> Vec<Vec<usize>> {
+    let key = |p: V3| ((p.x / r).floor() as i32, (p.y / r).floor() as i32, (p.z / r).floor() as i32);
+    let mut grid: HashMap<(i32, i32, i32), Vec<usize>> = HashMap::new();
+    for (i, q) in points.iter().enumerate() {
+        grid.entry(key(q.p)).or_default().push(i);
+    }
+    let mut label = vec![usize::MAX; points.len()];
+    let mut clusters: Vec<Vec<usize>> = Vec::new();
+    for s in 0..points.len() {
+        if label[s] != usize::MAX {
+            continue;
+        }
+        let id = clusters.len();
+        let mut members = vec![s];
+        label[s] = id;
+        let mut k = 0;
+        while k < members.len() {
+            let i = members[k];
+            k += 1;
+            let (a, b, c) = key(points[i].p);
+            for da in -1..=1 {
+                for db_ in -1..=1 {
+                    for dc in -1..=1 {
+                        if let Some(v) = grid.get(&(a + da, b + db_, c + dc)) {
+                            for &j in v {
+                                if label[j] == usize::MAX && (points[j].p - points[i].p).length() <= r {
+                                    label[j] = id;
+                                    members.push(j);
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        clusters.push(members);
+    }
+    clusters
+}
+
+/// Unit normals of `points` from averaged 3D gradients over the image
+/// (Holzer et al., IROS 2012): the mean of `(p(x+k) - p(x-k)) / 2k` for k up
+/// to `window` along the row (one-sided at the surface's border), the same
+/// along the column, crossed; neighbours more than 2 cm away (across a depth
+/// jump) are left out. Turned towards
+/// the camera; `None` where a direction has no valid pair.
+fn normals(
+    points: &[Point],
+    of_pixel: &[usize],
+    width: usize,
+    height: usize,
+    eye: V3,
+    window: usize,
+) -> Vec<Option<V3>> {
+    let at = |x: isize, y: isize| -> Option<V3> {
+        if x < 0 || y < 0 || x >= width as isize || y >= height as isize {
+            return None;
+        }
+        let j = of_pixel[y as usize * width + x as usize];
+        (j != usize::MAX).then(|| points[j].p)
+    };
+    points
+        .iter()
+        .map(|q| {
+            let (px, py) = ((q.pixel % width) as isize, (q.pixel / width) as isize);
+            // Central differences where both sides are on the surface, one-sided at its border.
+            let grad = |dx: isize, dy: isize| -> Option<V3> {
+                let near = |p: Option<V3>| p.filter(|p| (*p - q.p).length() < 0.02);
+                let mut sum = V3::ZERO;
+                let mut n = 0.0;
+                for k in 1..=window as isize {
+                    let (a, b) = (near(at(px + k * dx, py + k * dy)), near(at(px - k * dx, py - k * dy)));
+                    let d = match (a, b) {
+                        (Some(a), Some(b)) => (a - b) / (2 * k) as f32,
+                        (Some(a), None) => (a - q.p) / k as f32,
+                        (None, Some(b)) => (q.p - b) / k as f32,
+                        (None, None) => continue,
+                    };
+                    sum += d;
+                    n += 1.0;
+                }
+                (n > 0.0).then(|| sum / n)
+            };
+            let n = grad(1, 0)?.cross(grad(0, 1)?).normalize_or_zero();
+            if n == V3::ZERO {
+                return None;
+            }
+            Some(if n.dot(eye - q.p) < 0.0 { -n } else { n })
+        })
+        .collect()
+}
+
+/// Region growing over the image: 4-neighbour pixels join when their points
+/// are within `neighbour_gap` and the surface between them is smooth
+/// (normals within `smooth_angle`) or convex (`(n_i - n_j) . (p_i - p_j) > 0`);
+/// the concave junctions where objects touch or rest on one another cut.
+fn convex_segments(
+    points: &[Point],
+    width: usize,
+    height: usize,
+    eye: V3,
+    cfg: &PerceptionConfig,
+) -> Vec<Vec<usize>> {
+    let mut of_pixel = vec![usize::MAX; width * height];
+    for (i, q) in points.iter().enumerate() {
+        of_pixel[q.pixel] = i;
+    }
+    let n = normals(points, &of_pixel, width, height, eye, cfg.normal_window);
+    let smooth = cfg.smooth_angle.to_radians().cos();
+    let joins = |i: usize, j: usize| -> bool {
+        let d = points[i].p - points[j].p;
+        if d.length() > cfg.neighbour_gap {
+            return false;
+        }
+        match (n[i], n[j]) {
+            (Some(a), Some(b)) => a.dot(b) >= smooth || (a - b).dot(d) > 0.0,
+            // A point without a normal (a speck, a ragged edge) joins no one: such
+            // points are where one object's surface bridges to the next.
+            _ => false,
+        }
+    };
+    let mut label = vec![usize::MAX; points.len()];
+    let mut clusters: Vec<Vec<usize>> = Vec::new();
+    for s in 0..points.len() {
+        if label[s] != usize::MAX {
+            continue;
+        }
+        let id = clusters.len();
+        let mut members = vec![s];
+        label[s] = id;
+        let mut k = 0;
+        while k < members.len() {
+            let i = members[k];
+            k += 1;
+            let (px, py) = (points[i].pixel % width, points[i].pixel / width);
+            let around = [
+                (px > 0).then(|| points[i].pixel - 1),
+                (px + 1 < width).then(|| points[i].pixel + 1),
+                (py > 0).then(|| points[i].pixel - width),
+                (py + 1 < height).then(|| points[i].pixel + width),
+            ];
+            for pix in around.into_iter().flatten() {
+                let j = of_pixel[pix];
+                if j != usize::MAX && label[j] == usize::MAX && joins(i, j) {
+                    label[j] = id;
+                    members.push(j);
+                }
+            }
+        }
+        clusters.push(members);
+    }
+    clusters
 }
 
 /// Run perception on `img` seen by `cam` (seeded: RANSAC's samples); the
@@ -231,51 +412,18 @@ pub fn perceive(
         .map(|&(p, pixel)| Point { p, height: height(&plane, p), pixel })
         .filter(|q| q.height > cfg.plane_threshold * 1.5)
         .collect();
-    // Euclidean clustering on a hash grid of cell `r`.
-    let r = cfg.cluster_radius;
-    let key = |p: V3| ((p.x / r).floor() as i32, (p.y / r).floor() as i32, (p.z / r).floor() as i32);
-    let mut grid: HashMap<(i32, i32, i32), Vec<usize>> = HashMap::new();
-    for (i, q) in points.iter().enumerate() {
-        grid.entry(key(q.p)).or_default().push(i);
-    }
-    let mut label = vec![usize::MAX; points.len()];
-    let mut clusters: Vec<Vec<usize>> = Vec::new();
-    for s in 0..points.len() {
-        if label[s] != usize::MAX {
-            continue;
-        }
-        let id = clusters.len();
-        let mut members = vec![s];
-        label[s] = id;
-        let mut k = 0;
-        while k < members.len() {
-            let i = members[k];
-            k += 1;
-            let (a, b, c) = key(points[i].p);
-            for da in -1..=1 {
-                for db_ in -1..=1 {
-                    for dc in -1..=1 {
-                        if let Some(v) = grid.get(&(a + da, b + db_, c + dc)) {
-                            for &j in v {
-                                if label[j] == usize::MAX && (points[j].p - points[i].p).length() <= r {
-                                    label[j] = id;
-                                    members.push(j);
-                                }
-                            }
-                        }
-                    }
-                }
-            }
-        }
-        clusters.push(members);
-    }
+    let clusters = if cfg.segmentation == "euclidean" {
+        euclidean(&points, cfg.cluster_radius)
+    } else {
+        convex_segments(&points, img.width, img.height, cam.origin, cfg)
+    };
     // Keep clusters with enough points, in order of their first pixel.
     let mut kept: Vec<Vec<usize>> =
         clusters.into_iter().filter(|c| c.len() >= cfg.min_cluster_points).collect();
     kept.sort_by_key(|c| c.iter().map(|&i| points[i].pixel).min());
     let mut cluster_of = vec![usize::MAX; points.len()];
     let mut detections: Vec<Detection> = Vec::new();
-    let mut target = None;
+    let mut candidates: Vec<usize> = Vec::new();
     for (ci, c) in kept.iter().enumerate() {
         for &i in c {
             cluster_of[i] = ci;
@@ -315,6 +463,7 @@ pub fn perceive(
             x: mx,
             z: mz,
             yaw: g.yaw.unwrap_or(angle),
+            axis: angle,
             top,
             extent,
             points: c.len(),
@@ -327,14 +476,12 @@ pub fn perceive(
         let fits = extent.0 <= long + cfg.size_margin
             && extent.1 <= short + cfg.size_margin
             && top <= db.models[target_model].height() + cfg.size_margin;
-        if class == target_model
-            && c.len() >= cfg.min_target_points
-            && fits
-            && target.is_none_or(|t: usize| detections[t].score < d.score)
-        {
-            target = Some(detections.len());
+        if class == target_model && c.len() >= cfg.min_target_points && fits {
+            candidates.push(detections.len());
         }
         detections.push(d);
     }
-    Percept { plane, points, cluster_of, detections, target }
+    // Surest first; ties by order of the first pixel.
+    candidates.sort_by(|&a, &b| detections[b].score.total_cmp(&detections[a].score).then(a.cmp(&b)));
+    Percept { plane, points, cluster_of, detections, target: candidates.first().copied(), candidates }
 }

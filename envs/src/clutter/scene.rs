@@ -8,7 +8,7 @@
 //! physics the env will. Dynamic bodies never sleep (`can_sleep(false)`): a
 //! slow kinematic finger would pass through sleeping bodies otherwise.
 
-use super::objects::{Geometry, ObjectDb, ObjectModel};
+use super::objects::{ObjectDb, ObjectModel};
 use rapier3d::prelude::*;
 use serde::{Deserialize, Serialize};
 
@@ -73,13 +73,9 @@ pub struct World {
     pub models: Vec<usize>,
 }
 
-/// The collider of a model (box half-extents: width along x, height along y, depth along z).
+/// The collider of a model.
 pub fn collider(model: &ObjectModel, friction: f32) -> ColliderBuilder {
-    let b = match model.geometry {
-        Geometry::Box { size, .. } => ColliderBuilder::cuboid(size[0] / 2.0, size[2] / 2.0, size[1] / 2.0),
-        Geometry::Cylinder { radius, height, .. } => ColliderBuilder::cylinder(height / 2.0, radius),
-    };
-    b.mass(model.mass()).friction(friction).restitution(0.0)
+    ColliderBuilder::new(model.shape()).mass(model.mass()).friction(friction).restitution(0.0)
 }
 
 impl World {
@@ -150,6 +146,15 @@ impl World {
         max_steps
     }
 
+    /// What a vertical ray down at (x, z) meets first: the object and the
+    /// height it meets it at (`None`: the table, the floor or nothing).
+    pub fn look_down(&self, x: f32, z: f32) -> Option<(usize, f32)> {
+        let ray = Ray::new(V3::new(x, 1.0, z), V3::new(0.0, -1.0, 0.0));
+        let (h, toi) = self.physics.query_pipeline().cast_ray(&ray, 2.0, true)?;
+        let ud = self.physics.colliders[h].user_data;
+        (ud > 0).then(|| ((ud - 1) as usize, 1.0 - toi))
+    }
+
     /// The objects' states now (velocities dropped: states are taken at rest).
     pub fn snapshot(&self, prev: &Snapshot) -> Snapshot {
         let mut s = prev.clone();
@@ -164,6 +169,50 @@ impl World {
     }
 }
 
+/// How a layout is drawn.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Layout {
+    /// Objects dropped at random orientations, each just above those below it, within
+    /// `heap_radius` of a centre near the target, and settled by the physics: they lean,
+    /// lie and stack. The default.
+    Heap,
+    /// Every object upright and apart (circles that do not overlap): a simpler scene.
+    Spread,
+}
+
+/// How many clutter objects: a number, or a range `[lo, hi]` drawn uniformly per layout.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum Count {
+    Exactly(usize),
+    Range([usize; 2]),
+}
+
+impl Count {
+    pub fn lo(self) -> usize {
+        match self {
+            Count::Exactly(n) => n,
+            Count::Range([a, _]) => a,
+        }
+    }
+    pub fn hi(self) -> usize {
+        match self {
+            Count::Exactly(n) => n,
+            Count::Range([_, b]) => b,
+        }
+    }
+}
+
+impl std::fmt::Display for Count {
+    fn fmt(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+        match self {
+            Count::Exactly(n) => write!(f, "{n}"),
+            Count::Range([a, b]) => write!(f, "[{a}, {b}]"),
+        }
+    }
+}
+
 /// Placement settings.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -171,32 +220,34 @@ pub struct SceneConfig {
     /// Table width (x) and depth (z), metres.
     pub table: [f32; 2],
     /// Clutter objects besides the target.
-    pub objects: usize,
+    pub objects: Count,
     pub target: String,
     /// Clutter drawn from these models (default: every model but the target).
     pub clutter: Vec<String>,
-    /// Keep only layouts where no pixel of the target is seen by the camera.
+    /// Keep only layouts where no pixel of the target is seen by the camera
+    /// (whole layouts are redrawn until one is: rejection sampling).
     pub require_hidden: bool,
     /// Layouts tried before giving up.
     pub placement_tries: usize,
-    /// Free margin kept between placed objects and to the table edge, metres.
+    /// Free margin to the table edge (and, spread, between objects), metres.
     pub margin: f32,
-    /// Place one tall object between the target and the camera (a scripted
-    /// blocker, the layouts' simplification until scenes are settled heaps).
-    pub occluder: bool,
+    pub layout: Layout,
+    /// Heap: objects drop within this radius of the heap's centre, metres.
+    pub heap_radius: f32,
 }
 
 impl Default for SceneConfig {
     fn default() -> Self {
         SceneConfig {
             table: [0.8, 0.6],
-            objects: 8,
+            objects: Count::Range([8, 20]),
             target: "keys".into(),
             clutter: Vec::new(),
             require_hidden: true,
             placement_tries: 200,
             margin: 0.01,
-            occluder: true,
+            layout: Layout::Heap,
+            heap_radius: 0.22,
         }
     }
 }
@@ -210,15 +261,47 @@ fn fits(x: f32, z: f32, r: f32, placed: &[(f32, f32, f32)], table: [f32; 2], mar
         && placed.iter().all(|&(px, pz, pr)| ((x - px).powi(2) + (z - pz).powi(2)).sqrt() >= r + pr + margin)
 }
 
-/// Draw one layout: the target anywhere (from `target_rng`), then (if the camera is given) one
-/// tall object between it and the camera, then the rest wherever they fit.
-/// `None` if the objects did not fit.
+/// A rotation drawn uniformly (Shoemake's method).
+fn random_rotation(rng: &mut impl rand::RngExt) -> Quat {
+    let (u1, u2, u3): (f32, f32, f32) = (rng.random(), rng.random(), rng.random());
+    let tau = std::f32::consts::TAU;
+    let (a, b) = ((1.0 - u1).sqrt(), u1.sqrt());
+    Quat::from_xyzw(a * (tau * u2).sin(), a * (tau * u2).cos(), b * (tau * u3).sin(), b * (tau * u3).cos())
+        .normalize()
+}
+
+/// The number of clutter objects of one layout.
+fn count(cfg: &SceneConfig, rng: &mut impl rand::RngExt) -> usize {
+    let (lo, hi) = (cfg.objects.lo(), cfg.objects.hi());
+    if hi > lo {
+        rng.random_range(lo..=hi)
+    } else {
+        lo
+    }
+}
+
+/// Draw one layout before the physics settles it: the target's place and yaw
+/// from `target_rng`, everything else from `rng`. `None` if the objects did
+/// not fit (spread).
 pub fn draw_layout(
     db: &ObjectDb,
     cfg: &SceneConfig,
     target: usize,
     clutter: &[usize],
-    camera_xz: Option<(f32, f32)>,
+    target_rng: &mut impl rand::RngExt,
+    rng: &mut impl rand::RngExt,
+) -> Option<Snapshot> {
+    match cfg.layout {
+        Layout::Spread => draw_spread(db, cfg, target, clutter, target_rng, rng),
+        Layout::Heap => Some(draw_heap(db, cfg, target, clutter, target_rng, rng)),
+    }
+}
+
+fn draw_spread(
+    db: &ObjectDb,
+    cfg: &SceneConfig,
+    target: usize,
+    clutter: &[usize],
     target_rng: &mut impl rand::RngExt,
     rng: &mut impl rand::RngExt,
 ) -> Option<Snapshot> {
@@ -242,26 +325,9 @@ pub fn draw_layout(
     })?;
     put(target, tx, tz, target_rng.random_range(0.0..std::f32::consts::PI), &mut objects);
     placed.push((tx, tz, tr));
-    let mut models: Vec<usize> =
-        (0..cfg.objects).map(|_| clutter[rng.random_range(0..clutter.len())]).collect();
-    if let Some((cx, cz)) = camera_xz {
-        // The tallest drawn object goes in front of the target, seen from the camera.
-        let k = (0..models.len())
-            .max_by(|&a, &b| db.models[models[a]].height().total_cmp(&db.models[models[b]].height()))?;
-        let m = models.remove(k);
-        let r = db.models[m].radius();
-        let (dx, dz) = (cx - tx, cz - tz);
-        let n = (dx * dx + dz * dz).sqrt().max(1e-6);
-        let d = tr + r + cfg.margin * 1.5;
-        let (x, z) = (tx + dx / n * d, tz + dz / n * d);
-        let yaw = (-dz).atan2(dx) + std::f32::consts::FRAC_PI_2;
-        if !fits(x, z, r, &placed, cfg.table, cfg.margin / 2.0) {
-            return None;
-        }
-        put(m, x, z, yaw, &mut objects);
-        placed.push((x, z, r));
-    }
-    for m in models {
+    let n = count(cfg, rng);
+    for _ in 0..n {
+        let m = clutter[rng.random_range(0..clutter.len())];
         let r = db.models[m].radius();
         let spot = (0..200).find_map(|_| {
             let x =
@@ -274,4 +340,88 @@ pub fn draw_layout(
         placed.push((spot.0, spot.1, r));
     }
     Some(Snapshot { objects, target: 0 })
+}
+
+/// A heap: the target lies flat at its drawn place and yaw; the heap's centre
+/// is drawn within half `heap_radius` of it; clutter objects at uniform
+/// places in the heap's disc and uniform orientations, in a random order
+/// with the target among them. Each is lowered onto the table and those
+/// before it (an exact shape cast) and left 2 mm above first contact, so the
+/// physics starts from touching, not interpenetrating, objects.
+fn draw_heap(
+    db: &ObjectDb,
+    cfg: &SceneConfig,
+    target: usize,
+    clutter: &[usize],
+    target_rng: &mut impl rand::RngExt,
+    rng: &mut impl rand::RngExt,
+) -> Snapshot {
+    use rapier3d::math::Pose;
+    use rapier3d::parry::query::{cast_shapes, ShapeCastOptions};
+    let [w, d] = cfg.table;
+    let tm = &db.models[target];
+    let inset = tm.radius() + cfg.margin;
+    let tx = target_rng.random_range(inset..(w - inset).max(inset + 1e-3));
+    let tz = target_rng.random_range(inset..(d - inset).max(inset + 1e-3));
+    let tyaw = target_rng.random_range(0.0..std::f32::consts::PI);
+    let hr = cfg.heap_radius;
+    let disc = |rng: &mut dyn FnMut() -> (f32, f32), r: f32| {
+        let (u, a) = rng();
+        let rr = r * u.sqrt();
+        (rr * a.cos(), rr * a.sin())
+    };
+    let mut uni = || (rng.random::<f32>(), rng.random_range(0.0..std::f32::consts::TAU));
+    let (ox, oz) = disc(&mut uni, hr / 2.0);
+    let clamp = |v: f32, len: f32| {
+        let (lo, hi) = (hr + cfg.margin, len - hr - cfg.margin);
+        if lo < hi {
+            v.clamp(lo, hi)
+        } else {
+            len / 2.0
+        }
+    };
+    let (cx, cz) = (clamp(tx + ox, w), clamp(tz + oz, d));
+    let n = count(cfg, rng);
+    let slot = rng.random_range(0..=n);
+    let mut placed: Vec<(Pose, rapier3d::prelude::SharedShape, f32)> = Vec::with_capacity(n + 1);
+    let mut objects: Vec<ObjState> = Vec::with_capacity(n + 1);
+    let mut target_index = 0;
+    for i in 0..=n {
+        let (model, x, z, rot) = if i == slot {
+            target_index = objects.len();
+            (target, tx, tz, Quat::from_rotation_y(tyaw))
+        } else {
+            let m = clutter[rng.random_range(0..clutter.len())];
+            let mut uni = || (rng.random::<f32>(), rng.random_range(0.0..std::f32::consts::TAU));
+            let (dx, dz) = disc(&mut uni, hr);
+            (m, cx + dx, cz + dz, random_rotation(rng))
+        };
+        let s = db.models[model].sphere;
+        let shape = db.models[model].shape();
+        // Start above everything, lower straight down to first contact.
+        let y0 = placed.iter().fold(0.0f32, |t, (p, _, sj)| t.max(p.translation.y + sj)) + s + 0.01;
+        let start = Pose::from_parts(V3::new(x, y0, z), rot);
+        let fall = V3::new(0.0, -1.0, 0.0);
+        let opts = ShapeCastOptions::with_max_time_of_impact(y0 + 1.0);
+        // The table by the shape's lowest point, the objects by a cast.
+        let toi = placed
+            .iter()
+            .filter_map(|(p, sh, sj)| {
+                match cast_shapes(&start, fall, shape.as_ref(), p, V3::ZERO, sh.as_ref(), opts) {
+                    Ok(hit) => hit.map(|h| h.time_of_impact),
+                    // A pair the caster does not support: their bounding spheres instead.
+                    Err(_) => {
+                        let c = p.translation;
+                        let dh = (c.x - x).hypot(c.z - z);
+                        let reach = s + sj;
+                        (dh < reach).then(|| y0 - (c.y + (reach * reach - dh * dh).sqrt()))
+                    }
+                }
+            })
+            .fold(shape.compute_aabb(&start).mins.y, f32::min);
+        let y = y0 - toi.max(0.0) + 0.002;
+        placed.push((Pose::from_parts(V3::new(x, y, z), rot), shape, s));
+        objects.push(ObjState { model, translation: [x, y, z], rotation: rot.to_array(), discarded: false });
+    }
+    Snapshot { objects, target: target_index }
 }

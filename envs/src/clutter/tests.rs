@@ -8,29 +8,52 @@ use rand::rngs::StdRng;
 use rand::SeedableRng;
 
 #[test]
-fn layouts_settle_on_the_table_and_hide_the_target() {
+fn heaps_start_apart_and_settle_leaning_lying_and_stacked() {
     let db = ObjectDb::default_db();
     let cfg = SceneConfig::default();
     let cam = Camera::new(CameraConfig::default()).unwrap();
     let target = db.index_of("keys").unwrap();
     let clutter: Vec<usize> = (0..db.models.len()).filter(|&i| i != target).collect();
-    let mut hidden = 0;
-    for seed in 0..10 {
+    let (mut tilted, mut stacked, mut objects, mut hidden) = (0, 0, 0, 0);
+    for seed in 0..12 {
         let (mut trng, mut rng) = (StdRng::seed_from_u64(seed + 1000), StdRng::seed_from_u64(seed));
-        let Some(snap) = draw_layout(&db, &cfg, target, &clutter, Some((0.4, -0.3)), &mut trng, &mut rng)
-        else {
-            continue;
-        };
+        let snap =
+            draw_layout(&db, &cfg, target, &clutter, &mut trng, &mut rng).expect("a heap always draws");
+        let n = snap.objects.len() - 1;
+        assert!((cfg.objects.lo()..=cfg.objects.hi()).contains(&n), "{n} clutter objects");
+        assert_eq!(snap.objects[snap.target].model, target);
+        // Dropped touching, not interpenetrating: shapes apart (where parry can measure the
+        // pair) and above the table.
+        use rapier3d::math::Pose;
+        let pose = |o: &ObjState| Pose::from_parts(o.pos(), o.rot());
+        for (i, a) in snap.objects.iter().enumerate() {
+            let sa = db.models[a.model].shape();
+            assert!(sa.compute_aabb(&pose(a)).mins.y >= 0.0, "seed {seed}: object {i} starts in the table");
+            for b in &snap.objects[..i] {
+                let sb = db.models[b.model].shape();
+                if let Ok(d) = rapier3d::parry::query::distance(&pose(a), sa.as_ref(), &pose(b), sb.as_ref())
+                {
+                    assert!(d.distance > 0.0, "seed {seed}: objects interpenetrate ({})", d.distance);
+                }
+            }
+        }
         let mut w = World::build(&db, &snap, cfg.table, &PhysicsConfig::default());
         w.settle(480);
         let s = w.snapshot(&snap);
-        assert!(s.objects.iter().all(|o| o.translation[1] > 0.0), "{s:?}");
-        let r = cam.render(&w, seed);
-        hidden += usize::from(r.hit.iter().all(|&h| h != 0));
-        let finite = r.image.depth.iter().filter(|d| d.is_finite()).count();
-        assert!(finite > r.image.depth.len() / 2, "the camera sees the table");
+        for (o, h) in s.objects.iter().zip(&w.bodies) {
+            let up = o.rot() * V3::Y;
+            tilted += usize::from(up.y.abs() < 0.87); // more than 30 degrees off upright (or upside down)
+            let c = w.physics.bodies[h.unwrap()].colliders()[0];
+            let aabb = w.physics.colliders[c].compute_aabb();
+            stacked += usize::from(aabb.mins.y > 0.015); // resting on something, not on the table
+            objects += 1;
+        }
+        hidden += usize::from(cam.render(&w, seed).hit.iter().all(|&h| h != s.target as i32));
     }
-    assert!(hidden >= 1, "the occluder hides the target in some layouts: {hidden}");
+    // A heap of objects dropped at uniform orientations: many end lying or leaning, some on top of others.
+    assert!(tilted * 4 >= objects, "{tilted} of {objects} tilted");
+    assert!(stacked * 20 >= objects, "{stacked} of {objects} stacked");
+    assert!(hidden >= 1, "no heap hid the target in 12 draws");
 }
 
 #[test]
@@ -62,6 +85,63 @@ fn a_push_moves_a_box() {
     assert!((after[2] - before[2]).abs() < 0.02 && after[1] > 0.0);
 }
 
+/// A test database: the default one plus a heavy slab.
+fn db_with_slab() -> ObjectDb {
+    let text = format!(
+        "{}\n[[objects]]\nname = \"slab\"\nshape = \"box\"\nsize = [0.30, 0.20, 0.02]\nmass = 5.0\n",
+        super::objects::DEFAULT_OBJECTS
+    );
+    ObjectDb::parse(&text).unwrap()
+}
+
+/// A tea box standing alone at (0.4, 0.3), and (if `pinned`) a 5 kg slab
+/// lying across its top and a second box, covering its top from x = 0.37 on.
+fn grasp_scene(db: &ObjectDb, pinned: bool) -> (World, Snapshot) {
+    let tea = db.index_of("tea-box").unwrap();
+    let up = |model: usize, x: f32, y: f32| ObjState {
+        model,
+        translation: [x, y, 0.3],
+        rotation: Quat::IDENTITY.to_array(),
+        discarded: false,
+    };
+    let mut objects = vec![up(tea, 0.4, 0.05)];
+    if pinned {
+        objects.push(up(tea, 0.64, 0.05));
+        objects.push(up(db.index_of("slab").unwrap(), 0.52, 0.111));
+    }
+    let snap = Snapshot { objects, target: 0 };
+    let mut w = World::build(db, &snap, [0.8, 0.6], &PhysicsConfig::default());
+    w.settle(300);
+    let snap = w.snapshot(&snap);
+    (w, snap)
+}
+
+#[test]
+fn a_grasp_lifts_a_free_box_and_fails_on_a_pinned_one() {
+    use super::robot::*;
+    let db = db_with_slab();
+    let cfg = RobotConfig::default();
+    // Free: the gripper closes across the box's long (x) axis and it comes away.
+    let (mut w, _) = grasp_scene(&db, false);
+    let e = pick(&mut w, 0.35, 0.3, 0.0, &cfg);
+    assert_eq!((e.object, e.grasp), (Some(0), Some(Grasp::Held)), "{e:?}");
+    assert!(w.bodies[0].is_none(), "a held object is discarded");
+    // Pinned: the same grasp at the uncovered end, but the slab presses on the box with
+    // about half its 49 N, more than two fingers at 10 N with friction below 1 can lift.
+    let (mut w, snap) = grasp_scene(&db, true);
+    let e = pick(&mut w, 0.35, 0.3, 0.0, &cfg);
+    assert_eq!((e.object, e.grasp), (Some(0), Some(Grasp::Failed)), "{e:?}");
+    w.settle(300);
+    let after = w.snapshot(&snap);
+    assert!(w.bodies[0].is_some() && after.objects[0].translation[1] < 0.06, "the box stays on the table");
+    // A box too heavy for the grip slips out whole.
+    let mut heavy = cfg.clone();
+    heavy.grip_force = 0.3;
+    let (mut w, _) = grasp_scene(&db, false);
+    let e = pick(&mut w, 0.35, 0.3, 0.0, &heavy);
+    assert_eq!(e.grasp, Some(Grasp::Failed), "0.3 N cannot hold 0.2 kg: {e:?}");
+}
+
 #[test]
 fn bad_configs_are_named() {
     let err = |f: fn(&mut ClutterConfig)| {
@@ -76,13 +156,19 @@ fn bad_configs_are_named() {
     assert!(err(|c| c.camera.width = 5000).contains("clutter.camera.width = 5000"));
     assert!(err(|c| c.belief.yaw_bins = 0).contains("clutter.belief.yaw_bins = 0"));
     assert!(err(|c| c.physics.settle_steps = 0).contains("clutter.physics.settle_steps = 0"));
-    assert!(err(|c| c.scene.objects = 60).contains("do not fit"));
+    assert!(err(|c| {
+        c.scene.layout = Layout::Spread;
+        c.scene.objects = Count::Exactly(60);
+    })
+    .contains("do not fit"));
+    assert!(err(|c| c.scene.objects = Count::Range([9, 8])).contains("clutter.scene.objects = [9, 8]"));
+    assert!(err(|c| c.scene.heap_radius = 0.0).contains("clutter.scene.heap_radius = 0"));
     assert!(err(|c| c.camera.look_at = [0.4, 2.0, -5.0]).contains("does not see"));
     assert!(err(|c| c.objects = Some(super::objects::DEFAULT_OBJECTS.replace("mass = 0.05", "mass = 0.0")))
         .contains("mass 0 must be positive"));
     assert!(err(|c| {
         c.scene.placement_tries = 1;
-        c.scene.objects = 14;
+        c.scene.objects = Count::Exactly(14);
     })
     .contains("no layout"));
 }
@@ -131,11 +217,18 @@ proptest! {
                 prop_assert!(s.hypotheses.contains(p), "true pose {p:?} dropped");
             }
             if !s.hypotheses.recognised {
+                // A pose with nothing over it or within 2 cm of it (by the true scene from above;
+                // the margin covers depth noise scattering side points into nearby cells) and
+                // the table seen beyond its top is in plain sight, on the table and raised alike.
                 let g = &s.hypotheses.grid;
+                let w = World::build(&env.db, &t.snapshot, env.cfg.scene.table, &env.cfg.physics);
                 for &id in s.hypotheses.alive() {
                     let (x, z, _) = g.centre(g.pose(id as usize));
                     let top = V3::new(x, g.size[2], z);
-                    prop_assert!(!camera_sees_free(&env, top), "pose {:?} is in plain sight", g.pose(id as usize));
+                    let bare = (-2..=2).all(|i| {
+                        (-2..=2).all(|j| w.look_down(x + i as f32 * 0.01, z + j as f32 * 0.01).is_none())
+                    });
+                    prop_assert!(!(bare && camera_sees_free(&env, top)), "pose {:?} is in plain sight", g.pose(id as usize));
                 }
             }
             if env.outcome().is_some() || k >= picks.len() {

@@ -1,7 +1,9 @@
 //! The Viewpoint Pose Tree classifier (after Sankaran, Bohg, Ratliff &
 //! Schaal, ICRA 2013 / T-RO 2014): every object model is rendered alone on
 //! the table by the env's own depth camera (same intrinsics, same noise)
-//! from elevations x azimuths on the hemisphere; each view's points above the
+//! from elevations x azimuths on the hemisphere, standing as modelled and
+//! (`rest_poses`) lying on each other face of its bounding box, as objects
+//! end up in a heap; each view's points above the
 //! table get PCA normals and FPFH descriptors at uniformly sampled keypoints
 //! ([`fpfh`]); a vocabulary tree with TF-IDF weights indexes the views
 //! ([`vocab`]). A query cluster is described the same way and scored against
@@ -16,7 +18,7 @@ pub mod vocab;
 use super::camera::{Camera, CameraConfig};
 use super::objects::{ObjectDb, ObjectModel};
 use super::perception::{Classify, Cluster, Guess};
-use super::scene::{ObjState, PhysicsConfig, Snapshot, World, V3};
+use super::scene::{ObjState, PhysicsConfig, Quat as V3Quat, Snapshot, World, V3};
 use fpfh::{Cloud, Descriptor, DIM};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -50,6 +52,11 @@ pub struct VisionConfig {
     pub top_views: usize,
     /// Seeds the views' sensor noise and the k-means.
     pub seed: u64,
+    /// Also render each model lying on the other faces of its bounding box
+    /// (turned 90° about x, and about z), where those rest poses differ.
+    pub rest_poses: bool,
+    /// Camera azimuths per elevation for those lying poses.
+    pub rest_azimuths: usize,
 }
 
 impl Default for VisionConfig {
@@ -67,6 +74,8 @@ impl Default for VisionConfig {
             kmeans_iterations: 8,
             top_views: 3,
             seed: 7,
+            rest_poses: true,
+            rest_azimuths: 8,
         }
     }
 }
@@ -85,6 +94,7 @@ impl VisionConfig {
             check::within(&format!("clutter.vision.elevations_deg[{i}]"), *e, 1.0, 89.0)?;
         }
         check::count("clutter.vision.azimuths", self.azimuths, 1, 360)?;
+        check::count("clutter.vision.rest_azimuths", self.rest_azimuths, 1, 360)?;
         check::within("clutter.vision.distance", self.distance, 0.1, 5.0)?;
         check::within("clutter.vision.downsample", self.downsample, 1e-4, 0.1)?;
         check::within("clutter.vision.normal_radius", self.normal_radius, 1e-3, 0.5)?;
@@ -107,6 +117,8 @@ impl VisionConfig {
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct View {
     pub model: u32,
+    /// Index into [`REST_POSES`].
+    pub pose: u32,
     /// The camera's azimuth about the object, radians (0: the camera on the
     /// object's −z side, growing towards +x), and its elevation.
     pub azimuth: f32,
@@ -148,6 +160,44 @@ pub fn describe(points: &[V3], viewpoint: V3, cfg: &VisionConfig) -> Vec<Descrip
     cloud.fpfh_with(&normals, &keys, fr, known).into_iter().map(|(_, d)| d).collect()
 }
 
+/// The rest poses views are rendered in: as modelled, lying turned 90°
+/// about x, standing turned 90° about z (the model's x axis vertical: no yaw).
+pub fn rest_pose(i: u32) -> V3Quat {
+    match i {
+        0 => V3Quat::IDENTITY,
+        1 => V3Quat::from_rotation_x(std::f32::consts::FRAC_PI_2),
+        _ => V3Quat::from_rotation_z(std::f32::consts::FRAC_PI_2),
+    }
+}
+
+/// The number of rest poses.
+pub const REST_POSES: u32 = 3;
+
+/// The rest poses of model `m` to render: those whose bounding extents
+/// (height, and the horizontal pair) differ from an earlier one's by more
+/// than a millimetre.
+fn model_poses(model: &ObjectModel, rest: bool) -> Vec<u32> {
+    let dims = |i: u32| {
+        let a = model.shape().compute_aabb(&rapier3d::math::Pose::from_parts(V3::ZERO, rest_pose(i)));
+        let (x, y, z) = (a.maxs.x - a.mins.x, a.maxs.y - a.mins.y, a.maxs.z - a.mins.z);
+        (y, x.max(z), x.min(z))
+    };
+    let mut kept: Vec<u32> = vec![0];
+    if rest {
+        for i in 1..REST_POSES {
+            let d = dims(i);
+            let same = |k: &u32| {
+                let e = dims(*k);
+                (d.0 - e.0).abs() < 1e-3 && (d.1 - e.1).abs() < 1e-3 && (d.2 - e.2).abs() < 1e-3
+            };
+            if !kept.iter().any(same) {
+                kept.push(i);
+            }
+        }
+    }
+    kept
+}
+
 /// The bearing from `object` to `camera` about the vertical, in the views'
 /// azimuth convention.
 fn bearing(object: V3, camera: V3) -> f32 {
@@ -166,37 +216,46 @@ pub fn render_views(
     phase: f32,
 ) -> Vec<(View, Vec<V3>, V3)> {
     let model: &ObjectModel = &db.models[m];
-    let centre = V3::new(0.6, model.height() / 2.0, 0.6);
-    let snap = Snapshot {
-        objects: vec![ObjState {
-            model: m,
-            translation: centre.to_array(),
-            rotation: [0.0, 0.0, 0.0, 1.0],
-            discarded: false,
-        }],
-        target: 0,
-    };
-    let world = World::build(db, &snap, [1.2, 1.2], &PhysicsConfig::default());
     let mut out = Vec::new();
-    for (ei, &e) in cfg.elevations_deg.iter().enumerate() {
-        for ai in 0..cfg.azimuths {
-            let (el, az) =
-                (e.to_radians(), (ai as f32 + phase) / cfg.azimuths as f32 * std::f32::consts::TAU);
-            let pos = centre + V3::new(el.cos() * az.sin(), el.sin(), -el.cos() * az.cos()) * cfg.distance;
-            let cam = Camera::new(CameraConfig {
-                position: pos.to_array(),
-                look_at: centre.to_array(),
-                ..camera.clone()
-            })
-            .expect("a training viewpoint looks at the table from above");
-            let seed = hypodagger::seed::derive(cfg.seed, "view", (m * 10_000 + ei * 1000 + ai) as u64);
-            let img = cam.render(&world, seed).image;
-            let pts: Vec<V3> = (0..img.depth.len())
-                .filter(|&i| img.depth[i].is_finite())
-                .map(|i| cam.origin + cam.ray(i) * img.depth[i])
-                .filter(|p| p.y > min_height)
-                .collect();
-            out.push((View { model: m as u32, azimuth: az, elevation: el }, pts, cam.origin));
+    for pose in model_poses(model, cfg.rest_poses) {
+        let rot = rest_pose(pose);
+        let low = model.shape().compute_aabb(&rapier3d::math::Pose::from_parts(V3::ZERO, rot)).mins.y;
+        let centre = V3::new(0.6, -low + 0.001, 0.6);
+        let snap = Snapshot {
+            objects: vec![ObjState {
+                model: m,
+                translation: centre.to_array(),
+                rotation: rot.to_array(),
+                discarded: false,
+            }],
+            target: 0,
+        };
+        let world = World::build(db, &snap, [1.2, 1.2], &PhysicsConfig::default());
+        let azimuths = if pose == 0 { cfg.azimuths } else { cfg.rest_azimuths };
+        for (ei, &e) in cfg.elevations_deg.iter().enumerate() {
+            for ai in 0..azimuths {
+                let (el, az) =
+                    (e.to_radians(), (ai as f32 + phase) / azimuths as f32 * std::f32::consts::TAU);
+                let pos =
+                    centre + V3::new(el.cos() * az.sin(), el.sin(), -el.cos() * az.cos()) * cfg.distance;
+                let cam = Camera::new(CameraConfig {
+                    position: pos.to_array(),
+                    look_at: centre.to_array(),
+                    ..camera.clone()
+                })
+                .expect("a training viewpoint looks at the table from above");
+                let id = ((pose as usize * 100 + m) * 10_000 + ei * 1000 + ai) as u64;
+                // The upright views keep the seeds they had before rest poses came.
+                let id = if pose == 0 { (m * 10_000 + ei * 1000 + ai) as u64 } else { id };
+                let seed = hypodagger::seed::derive(cfg.seed, "view", id);
+                let img = cam.render(&world, seed).image;
+                let pts: Vec<V3> = (0..img.depth.len())
+                    .filter(|&i| img.depth[i].is_finite())
+                    .map(|i| cam.origin + cam.ray(i) * img.depth[i])
+                    .filter(|p| p.y > min_height)
+                    .collect();
+                out.push((View { model: m as u32, pose, azimuth: az, elevation: el }, pts, cam.origin));
+            }
         }
     }
     out
@@ -250,8 +309,10 @@ impl Vpt {
         let &(best, d) = ranked.iter().find(|(v, _)| self.views[*v].model as usize == class)?;
         let n = points.len() as f32;
         let c = points.iter().fold(V3::ZERO, |a, p| a + *p) / n;
-        let yaw = self.views[best].azimuth - bearing(c, viewpoint);
-        Some(Guess { class, yaw: Some(wrap(yaw)), score: (1.0 - d / 2.0).clamp(0.0, 1.0) })
+        let v = &self.views[best];
+        // Standing on its x axis the model has no yaw (the x axis is vertical).
+        let yaw = (v.pose != 2).then(|| wrap(v.azimuth - bearing(c, viewpoint)));
+        Some(Guess { class, yaw, score: (1.0 - d / 2.0).clamp(0.0, 1.0) })
     }
 }
 
@@ -274,7 +335,7 @@ impl Classify for Vpt {
 
 // ---- the cache --------------------------------------------------------------
 
-const MAGIC: &[u8; 8] = b"HDVPT\x00\x00\x01";
+const MAGIC: &[u8; 8] = b"HDVPT\x00\x00\x02";
 
 /// What [`Vpt::cached`] did.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -361,6 +422,7 @@ impl Vpt {
         u(&mut b, self.views.len() as u32);
         for (v, &n) in self.views.iter().zip(&self.descriptors) {
             u(&mut b, v.model);
+            u(&mut b, v.pose);
             f(&mut b, v.azimuth);
             f(&mut b, v.elevation);
             u(&mut b, n);
@@ -400,14 +462,18 @@ impl Vpt {
         }
         let min_height = r.f32()?;
         let n_models = r.u32()? as usize;
-        let n_views = r.len(16)?;
+        let n_views = r.len(20)?;
         let (mut views, mut descriptors) = (Vec::with_capacity(n_views), Vec::with_capacity(n_views));
         for _ in 0..n_views {
             let model = r.u32()?;
             if model as usize >= n_models {
                 return Err(format!("view of model {model}, but {n_models} models"));
             }
-            views.push(View { model, azimuth: r.f32()?, elevation: r.f32()? });
+            let pose = r.u32()?;
+            if pose >= REST_POSES {
+                return Err(format!("view in rest pose {pose}, but {REST_POSES} poses"));
+            }
+            views.push(View { model, pose, azimuth: r.f32()?, elevation: r.f32()? });
             descriptors.push(r.u32()?);
         }
         let documents = r.u32()? as usize;
@@ -514,10 +580,10 @@ mod tests {
             }
         }
         let (ok, n) = per.iter().fold((0, 0), |a, p| (a.0 + p.0, a.1 + p.1));
-        // Measured: 346 of 384 (90%) at the defaults (128 x 96 camera), every
-        // model 35/48 or better; the juice box and the tea box, two boxes of
-        // similar proportions, are the ones confused. The bounds leave a wide
-        // margin.
+        // Measured: 779 of 888 (88%) at the defaults (128 x 96 camera, the
+        // lying poses included), every model 62/96 (the juice box) or better;
+        // the juice box and the tea box, two boxes of similar proportions, are
+        // the ones confused. The bounds leave a wide margin.
         assert!(ok * 100 >= n * 65, "recognised {ok} of {n}: {per:?}");
         assert!(per.iter().all(|p| p.0 * 100 >= p.1 * 30), "{per:?}");
     }
@@ -554,18 +620,20 @@ mod tests {
             if g.class != m {
                 continue;
             }
-            // A box looks the same turned by half a turn.
-            let err = wrap(2.0 * (g.yaw.unwrap() - yaw)).abs() / 2.0;
+            // A box looks the same turned by half a turn. A view of the box
+            // standing on its side gives no yaw: counted as wrong.
+            let err = g.yaw.map_or(f32::INFINITY, |y| wrap(2.0 * (y - yaw)).abs() / 2.0);
             good += usize::from(err < 0.35);
             named += 1;
         }
-        // Measured: 10 of 12 named the cereal box (the two seen edge-on are
-        // not), and 8 of those 10 within 20° of the yaw (mod 180°), where
-        // chance would give 40/180 of them. Retrieval alone confuses a box's
+        // Measured (with the lying views in the database): 12 of 12 named the
+        // cereal box, 6 of them within 20° of the yaw (mod 180°) and 4 matched
+        // to a view of it lying on its side (no yaw), where chance would put
+        // 40/180 of the 12 (2.7) within 20°. Retrieval alone confuses a box's
         // mirror-image views; the paper refines the pose afterwards, which is
-        // not done here.
+        // not done here. The bound asks for more than chance.
         assert!(named >= 8, "{named} of {} named the cereal box", yaws.len());
-        assert!(good >= 5, "{good} of {named} yaws within 20°");
+        assert!(good >= 4, "{good} of {named} yaws within 20°");
     }
 
     #[test]

@@ -1,0 +1,173 @@
+//! How far the target detector can be trusted, measured offline.
+//!
+//! The classifier names clusters; some it names the target are something
+//! else (a flat fragment of a box, the soap). On held-out scenes from their
+//! own seed stream (`belief.calibration_seed`, the target allowed in view)
+//! every target candidate perception reports ([`Percept::candidates`]) is
+//! checked against the simulator's segmentation, which only this
+//! measurement reads: was most of the cluster the target? Binned by the
+//! classifier's score, this gives `P(the candidate is the target | score)`,
+//! the observation model the env's belief uses to decide when it is
+//! confident enough to declare ([`BeliefConfig::confidence`]).
+//!
+//! Measured once per config and cached beside the classifier
+//! ([`super::vision::cache_dir`], `calibration-KEY.json`, written
+//! atomically; an unreadable file is remeasured with a warning).
+//!
+//! [`Percept::candidates`]: super::perception::Percept::candidates
+//! [`BeliefConfig::confidence`]: super::belief::BeliefConfig::confidence
+
+use super::env::{Clutter, ClutterConfig};
+use super::perception::{Classify, Percept};
+use super::vision::CacheEvent;
+use hypodagger::seed::derive;
+use hypodagger::{Env, EnvError};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::path::Path;
+use std::sync::{Arc, Mutex};
+
+/// Score bins of the calibration.
+pub const BINS: usize = 5;
+
+/// One score bin `[lo, hi)`: target candidates seen, and how many were the target.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ScoreBin {
+    pub lo: f32,
+    pub hi: f32,
+    pub answers: usize,
+    pub correct: usize,
+}
+
+/// The measured precision of target candidates by score.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Calibration {
+    pub scenes: usize,
+    pub bins: Vec<ScoreBin>,
+}
+
+fn bin_of(score: f32) -> usize {
+    ((score.clamp(0.0, 1.0) * BINS as f32) as usize).min(BINS - 1)
+}
+
+impl Calibration {
+    /// No data: every candidate is the target with probability 1/2.
+    pub fn uninformed() -> Calibration {
+        Calibration {
+            scenes: 0,
+            bins: (0..BINS)
+                .map(|b| ScoreBin {
+                    lo: b as f32 / BINS as f32,
+                    hi: (b + 1) as f32 / BINS as f32,
+                    answers: 0,
+                    correct: 0,
+                })
+                .collect(),
+        }
+    }
+
+    /// `P(target | a candidate with this score)`: its bin's `(correct + 1) /
+    /// (answers + 2)` (Laplace's rule of succession: 1/2 without data).
+    pub fn precision(&self, score: f32) -> f32 {
+        let b = &self.bins[bin_of(score)];
+        (b.correct as f32 + 1.0) / (b.answers as f32 + 2.0)
+    }
+
+    /// The candidate perception is confident enough to declare: the surest
+    /// one, if its precision reaches `threshold`.
+    pub fn declared(&self, p: &Percept, threshold: f32) -> Option<usize> {
+        let t = p.target?;
+        (self.precision(p.detections[t].score) >= threshold).then_some(t)
+    }
+
+    /// Measure on `scenes` scenes of `env` (its config should let the target
+    /// show: `scene.require_hidden = false`), drawn from `seed`.
+    pub fn measure(env: &mut Clutter, scenes: usize, seed: u64) -> Result<Calibration, EnvError> {
+        let mut c = Calibration::uninformed();
+        c.scenes = scenes;
+        for i in 0..scenes as u64 {
+            env.try_reset_with(
+                derive(seed, "calibration-placement", i),
+                derive(seed, "calibration-layout", i),
+            )?;
+            let (s, t) = (env.state(), env.truth());
+            let mut votes: Vec<BTreeMap<i32, usize>> = vec![BTreeMap::new(); s.percept.detections.len()];
+            for (p, &cl) in s.percept.points.iter().zip(&s.percept.cluster_of) {
+                if cl != usize::MAX {
+                    *votes[cl].entry(t.hit[p.pixel]).or_insert(0) += 1;
+                }
+            }
+            for &d in &s.percept.candidates {
+                let owner =
+                    votes[d].iter().max_by_key(|&(o, n)| (*n, std::cmp::Reverse(*o))).map(|(o, _)| *o);
+                let b = &mut c.bins[bin_of(s.percept.detections[d].score)];
+                b.answers += 1;
+                b.correct += usize::from(owner == Some(t.snapshot.target as i32));
+            }
+        }
+        Ok(c)
+    }
+
+    /// The calibration of `cfg` with `classifier`: from this process's
+    /// memory, else from `dir`, else measured (on an env of `cfg` whose
+    /// target may show) and written there atomically.
+    pub fn cached(
+        dir: &Path,
+        cfg: &ClutterConfig,
+        classifier: Arc<dyn Classify>,
+    ) -> Result<(Arc<Calibration>, CacheEvent), EnvError> {
+        static MEMORY: Mutex<Vec<(u64, Arc<Calibration>)>> = Mutex::new(Vec::new());
+        let mut c = cfg.clone();
+        c.scene.require_hidden = false;
+        // What does not change the scenes or perception does not change the key.
+        c.belief.confidence = 0.0;
+        c.max_actions = 1;
+        c.robot = Default::default();
+        let key = hypodagger::io::fnv1a(format!("calibration v1 {c:?}").as_bytes());
+        let mut mem = MEMORY.lock().unwrap_or_else(|p| p.into_inner());
+        if let Some((_, v)) = mem.iter().find(|(k, _)| *k == key) {
+            return Ok((v.clone(), CacheEvent::Memory));
+        }
+        let path = dir.join(format!("calibration-{key:016x}.json"));
+        let read = std::fs::read(&path);
+        let (calib, event) = match read.as_ref().map(|b| serde_json::from_slice::<Calibration>(b)) {
+            Ok(Ok(v)) if v.bins.len() == BINS => (v, CacheEvent::Loaded(path)),
+            other => {
+                let mut env =
+                    Clutter::with_parts(c.clone(), classifier, Arc::new(Calibration::uninformed()))?;
+                let v =
+                    Calibration::measure(&mut env, c.belief.calibration_scenes, c.belief.calibration_seed)?;
+                let _ = std::fs::create_dir_all(dir);
+                let text = serde_json::to_vec_pretty(&v).expect("a calibration serialises");
+                let event = match other {
+                    Err(_) => CacheEvent::Built(path.clone()),
+                    Ok(_) => CacheEvent::Rebuilt(path.clone(), "unreadable calibration".into()),
+                };
+                if let Err(e) = hypodagger::io::write_atomic(&path, &text) {
+                    eprintln!("warning: could not write the calibration cache {}: {e}", path.display());
+                }
+                (v, event)
+            }
+        };
+        let calib = Arc::new(calib);
+        mem.push((key, calib.clone()));
+        Ok((calib, event))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn precision_follows_the_counts_with_laplace_smoothing() {
+        let mut c = Calibration::uninformed();
+        assert_eq!(c.precision(0.3), 0.5);
+        c.bins[bin_of(0.9)].answers = 8;
+        c.bins[bin_of(0.9)].correct = 8;
+        assert!((c.precision(0.95) - 0.9).abs() < 1e-6);
+        assert_eq!(c.precision(0.1), 0.5, "other bins keep no data");
+        assert_eq!(bin_of(1.0), BINS - 1);
+        assert_eq!(bin_of(-1.0), 0);
+    }
+}
