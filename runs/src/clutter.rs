@@ -229,7 +229,8 @@ pub fn trace(cfg: &ClutterRunConfig, name: &str, seed: u64) -> anyhow::Result<St
         },
         |e, _, _| {
             let t = e.truth();
-            after.push(json!({ "moved_object": e.last_executed().and_then(|x| x.object), "hypotheses": e.state().hypotheses.len(),
+            after.push(json!({ "moved_object": e.last_executed().and_then(|x| x.object),
+                               "grasp": e.last_executed().and_then(|x| x.grasp), "hypotheses": e.state().hypotheses.len(),
                                "target_visible_points": t.target_pixels, "recognised": e.state().hypotheses.recognised,
                                "fell": t.fallen }));
         },

@@ -268,20 +268,25 @@ fn table_report(dir: &Path, jobs: &JobsFile) -> Result<Report, UsageError> {
         } else {
             None
         };
-        let mut failures: BTreeMap<String, u64> = BTreeMap::new();
+        let (mut failures, mut events): (BTreeMap<String, u64>, BTreeMap<String, u64>) = Default::default();
         for row in &rs {
-            if let Some(m) = row["failures_by_reason"].as_object() {
-                for (why, n) in m {
-                    *failures.entry(why.clone()).or_insert(0) += n.as_u64().unwrap_or(0);
+            for (key, sum) in [("failures_by_reason", &mut failures), ("events", &mut events)] {
+                if let Some(m) = row[key].as_object() {
+                    for (why, n) in m {
+                        *sum.entry(why.clone()).or_insert(0) += n.as_u64().unwrap_or(0);
+                    }
                 }
             }
         }
         let trials: u64 = rs.iter().map(|row| row["trials"].as_u64().unwrap_or(0)).sum();
-        let fails = if failures.is_empty() {
-            "–".to_string()
-        } else {
-            failures.iter().map(|(k, v)| format!("{k} {v}")).collect::<Vec<_>>().join(", ")
+        let join = |m: &BTreeMap<String, u64>| {
+            m.iter().map(|(k, v)| format!("{k} {v}")).collect::<Vec<_>>().join(", ")
         };
+        let mut fails = if failures.is_empty() { "–".to_string() } else { join(&failures) };
+        if !events.is_empty() {
+            // Events within episodes that did not end them (the clutter env's grasps).
+            fails = format!("{fails} [{}]", join(&events));
+        }
         let name = if role == "expert" { format!("*{a}* (expert)") } else { a.clone() };
         let _ = writeln!(
             md,
@@ -292,7 +297,7 @@ fn table_report(dir: &Path, jobs: &JobsFile) -> Result<Report, UsageError> {
         );
         out.push(json!({
             "agent": a, "role": role, "success": agg, "mean_actions": actions,
-            "trials": trials, "failures": failures,
+            "trials": trials, "failures": failures, "events": events,
             "per_run_success": s,
         }));
         if role == "agent" {
