@@ -209,9 +209,28 @@ fn euclidean(points: &[Point], r: f32) -> Vec<Vec<usize>> {
     for (i, q) in points.iter().enumerate() {
         grid.entry(key(q.p)).or_default().push(i);
     }
-    let mut label = vec![usize::MAX; points.len()];
+    flood(points.len(), |i, out| {
+        let (a, b, c) = key(points[i].p);
+        for da in -1..=1 {
+            for db_ in -1..=1 {
+                for dc in -1..=1 {
+                    if let Some(v) = grid.get(&(a + da, b + db_, c + dc)) {
+                        out.extend(v.iter().filter(|&&j| (points[j].p - points[i].p).length() <= r));
+                    }
+                }
+            }
+        }
+    })
+}
+
+/// Connected components by breadth-first search: `neighbours(i, out)` puts
+/// the points joined to `i` in `out`; components in order of their first
+/// point, members in the order they are reached.
+fn flood(n: usize, mut neighbours: impl FnMut(usize, &mut Vec<usize>)) -> Vec<Vec<usize>> {
+    let mut label = vec![usize::MAX; n];
     let mut clusters: Vec<Vec<usize>> = Vec::new();
-    for s in 0..points.len() {
+    let mut around = Vec::new();
+    for s in 0..n {
         if label[s] != usize::MAX {
             continue;
         }
@@ -222,19 +241,12 @@ fn euclidean(points: &[Point], r: f32) -> Vec<Vec<usize>> {
         while k < members.len() {
             let i = members[k];
             k += 1;
-            let (a, b, c) = key(points[i].p);
-            for da in -1..=1 {
-                for db_ in -1..=1 {
-                    for dc in -1..=1 {
-                        if let Some(v) = grid.get(&(a + da, b + db_, c + dc)) {
-                            for &j in v {
-                                if label[j] == usize::MAX && (points[j].p - points[i].p).length() <= r {
-                                    label[j] = id;
-                                    members.push(j);
-                                }
-                            }
-                        }
-                    }
+            around.clear();
+            neighbours(i, &mut around);
+            for &j in &around {
+                if label[j] == usize::MAX {
+                    label[j] = id;
+                    members.push(j);
                 }
             }
         }
@@ -324,37 +336,21 @@ fn convex_segments(
             _ => false,
         }
     };
-    let mut label = vec![usize::MAX; points.len()];
-    let mut clusters: Vec<Vec<usize>> = Vec::new();
-    for s in 0..points.len() {
-        if label[s] != usize::MAX {
-            continue;
-        }
-        let id = clusters.len();
-        let mut members = vec![s];
-        label[s] = id;
-        let mut k = 0;
-        while k < members.len() {
-            let i = members[k];
-            k += 1;
-            let (px, py) = (points[i].pixel % width, points[i].pixel / width);
-            let around = [
-                (px > 0).then(|| points[i].pixel - 1),
-                (px + 1 < width).then(|| points[i].pixel + 1),
-                (py > 0).then(|| points[i].pixel - width),
-                (py + 1 < height).then(|| points[i].pixel + width),
-            ];
-            for pix in around.into_iter().flatten() {
-                let j = of_pixel[pix];
-                if j != usize::MAX && label[j] == usize::MAX && joins(i, j) {
-                    label[j] = id;
-                    members.push(j);
-                }
+    flood(points.len(), |i, out| {
+        let (px, py) = (points[i].pixel % width, points[i].pixel / width);
+        let around = [
+            (px > 0).then(|| points[i].pixel - 1),
+            (px + 1 < width).then(|| points[i].pixel + 1),
+            (py > 0).then(|| points[i].pixel - width),
+            (py + 1 < height).then(|| points[i].pixel + width),
+        ];
+        for pix in around.into_iter().flatten() {
+            let j = of_pixel[pix];
+            if j != usize::MAX && joins(i, j) {
+                out.push(j);
             }
         }
-        clusters.push(members);
-    }
-    clusters
+    })
 }
 
 /// Run perception on `img` seen by `cam` (seeded: RANSAC's samples); the

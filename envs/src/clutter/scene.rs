@@ -65,6 +65,21 @@ pub struct Snapshot {
     pub target: usize,
 }
 
+impl Snapshot {
+    /// One object of model `model` at `translation` turned by `rotation`, the target.
+    pub fn single(model: usize, translation: V3, rotation: Quat) -> Snapshot {
+        Snapshot {
+            objects: vec![ObjState {
+                model,
+                translation: translation.to_array(),
+                rotation: rotation.to_array(),
+                discarded: false,
+            }],
+            target: 0,
+        }
+    }
+}
+
 /// A built physics world and the handles of its objects.
 pub struct World {
     pub physics: PhysicsWorld,
