@@ -128,7 +128,7 @@ class_weight = "balanced""#;
 }
 
 /// The cost of one clutter action, by stage, and of the clutter table.
-fn clutter_bench(quick: bool, with_table: bool) -> anyhow::Result<()> {
+pub fn clutter_bench(quick: bool, with_table: bool) -> anyhow::Result<()> {
     use hypodagger::{LocalActionSpace, Observe, Scope};
     use hypodagger_envs::clutter::actions::{ClutterActions, ClutterFeatures};
     use hypodagger_envs::clutter::belief::{ClutterHypotheses, ClutterObservation};
@@ -175,7 +175,7 @@ fn clutter_bench(quick: bool, with_table: bool) -> anyhow::Result<()> {
     while done < n {
         env.try_reset(seed)?;
         seed += 1;
-        while env.outcome().is_none() && done < n {
+        while env.outcome().is_none() && done < n && !env.state().feasible.is_empty() {
             let s = env.state();
             let a = s.feasible[rng.random_range(0..s.feasible.len())];
             // The stages of a step, timed one by one on the same action.
@@ -195,7 +195,14 @@ fn clutter_bench(quick: bool, with_table: bool) -> anyhow::Result<()> {
             let clock = Instant::now();
             let mut h = ClutterHypotheses::new(env.grid().clone());
             let declare = env.calibration.declared(&p, env.cfg.belief.confidence);
-            h.observe(&ClutterObservation { image: &img, camera: &env.camera, percept: &p, declare });
+            let candidates = env.calibration.weighted(&p);
+            h.observe(&ClutterObservation {
+                image: &img,
+                camera: &env.camera,
+                percept: &p,
+                declare,
+                candidates,
+            });
             t[4].push(clock.elapsed().as_secs_f64());
             black_box(h.alive().len());
             let clock = Instant::now();

@@ -270,6 +270,9 @@ enum Cmd {
         /// Skip the DAgger rounds and the default DAgger comparison.
         #[arg(long)]
         no_dagger: bool,
+        /// Only the clutter figures (scenes, the per-stage action cost, the clutter table).
+        #[arg(long)]
+        clutter_only: bool,
     },
 }
 
@@ -398,7 +401,13 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
             let cfg = load_clutter(&config)?;
             vision::run(&cfg, confusion, &out, &progress)
         }
-        Some(Cmd::Bench { quick, no_table, no_dagger }) => bench::run(quick, !no_table, !no_dagger, progress),
+        Some(Cmd::Bench { quick, no_table, no_dagger, clutter_only }) => {
+            if clutter_only {
+                bench::clutter_bench(quick, !no_table)
+            } else {
+                bench::run(quick, !no_table, !no_dagger, progress)
+            }
+        }
     }
 }
 

@@ -47,7 +47,11 @@ pub fn frame(env: &Clutter, step: usize) -> Canvas {
         format!("scene from above, step {step}"),
         "depth image".to_string(),
         format!("classifier: {} clusters (framed, ?: wrong)", s.percept.detections.len()),
-        format!("hypotheses |H| = {}", s.hypotheses.len()),
+        format!(
+            "hypothesis mass, |H| = {}, {} candidates",
+            s.hypotheses.len(),
+            s.hypotheses.candidates.len()
+        ),
         "occupancy grid".to_string(),
         "inverse distance transform".to_string(),
     ];
@@ -159,10 +163,9 @@ pub fn frame(env: &Clutter, step: usize) -> Canvas {
     }
     // (d) hypotheses, (e) occupancy, (f) inverse distance, on the table grid.
     let cov = s.hypotheses.coverage();
-    let covf = Grid::from_vec(cov.rows(), cov.cols(), cov.as_slice().iter().map(|&v| f64::from(v)).collect())
-        .expect("shape");
-    let maxc = covf.as_slice().iter().copied().fold(0.0, f64::max);
-    draw_map(&mut cv, 3, &covf, maxc);
+    let mass = s.hypotheses.mass();
+    let maxm = mass.as_slice().iter().copied().fold(0.0, f64::max);
+    draw_map(&mut cv, 3, mass, maxm);
     draw_map(&mut cv, 4, &s.hypotheses.maps.occupancy, 1.0);
     let mut support = Grid::filled(cov.rows(), cov.cols(), false);
     s.hypotheses.support(&mut support);

@@ -1,7 +1,8 @@
 //! The clutter env's actions and local features for the paper's decoders.
 //!
 //! Features are read from coarse table-plane maps (default 5 cm cells): the
-//! hypothesis count, its inverse distance transform, occupancy and height, as
+//! hypotheses' probability mass (scaled to a peak of 1; see
+//! [`super::belief`]), the inverse distance transform of its support, occupancy and height, as
 //! a 3 x 3 template around the object an action acts on, followed by the
 //! primitive (one-hot) and the arm. BE scores every feasible action; the B8
 //! analogue only those on objects near the last manipulated location; MC
@@ -13,7 +14,7 @@ use super::robot::Primitive;
 use hypodagger::edt::DistanceTransform;
 use hypodagger::features::read_patch;
 use hypodagger::grid::{Cell, Grid};
-use hypodagger::{HypothesisSet, LocalActionSpace, Scope};
+use hypodagger::{LocalActionSpace, Scope};
 use serde::{Deserialize, Serialize};
 
 /// Feature settings.
@@ -66,18 +67,19 @@ pub fn coarse_maps(s: &ClutterState, f: &ClutterFeatures) -> CoarseMaps {
     let mut hyp = Grid::filled(rows, cols, 0.0);
     let mut occ = Grid::filled(rows, cols, 0.0);
     let mut hgt = Grid::filled(rows, cols, 0.0f64);
-    let cov = s.hypotheses.coverage();
+    let mass = s.hypotheses.mass();
     let PlaneMaps { occupancy, height } = &s.hypotheses.maps;
     for r in 0..g.rows {
         for c in 0..g.cols {
             let cc = Cell::new(r / k, c / k);
             let fine = Cell::new(r, c);
-            hyp[cc] += f64::from(cov[fine]);
+            hyp[cc] += mass[fine];
             occ[cc] += occupancy[fine] / (k * k) as f64;
             hgt[cc] = hgt[cc].max(height[fine]);
         }
     }
-    let max = hyp.as_slice().iter().copied().fold(0.0, f64::max).max(1.0);
+    let max = hyp.as_slice().iter().copied().fold(0.0, f64::max);
+    let max = if max > 0.0 { max } else { 1.0 };
     hyp.as_mut_slice().iter_mut().for_each(|v| *v /= max);
     hgt.as_mut_slice().iter_mut().for_each(|v| *v = (*v / 0.3).min(1.0));
     let support =

@@ -8,9 +8,18 @@
 //! raised in 2 cm steps up to the lowest surface seen over those points
 //! (in a heap the target may rest on other objects). Seen surfaces say
 //! nothing of what is below them — the target may lie under an object — so
-//! observed height over a pose does not rule it out. Once perception is
-//! confident it sees the target (its surest candidate's measured precision
-//! reaches `confidence`, see [`super::calibration`]), the set collapses to the grid pose
+//! observed height over a pose does not rule it out.
+//!
+//! Perception's target candidates join the set, weighted by how often a
+//! candidate of that score was the target on held-out scenes (its precision
+//! `p`, see [`super::calibration`]): the target is either one of the
+//! candidates or hidden, each candidate claims it independently, so
+//! candidate `i` holds mass `o_i / (1 + Σ o_j)` with odds `o_i = p_i / (1 -
+//! p_i)` and the hidden poses share the rest equally (all of it goes to the
+//! candidates when no pose is hidden). [`ClutterHypotheses::mass`] is this
+//! distribution over the table grid; the agents' hypothesis channel reads it.
+//! Once perception is confident it sees the target (its surest candidate's
+//! precision reaches `confidence`), the set collapses to the grid pose
 //! nearest its estimate.
 //!
 //! Objects move when the robot acts, so the set is rebuilt from the current
@@ -195,6 +204,10 @@ pub struct ClutterHypotheses {
     alive: Vec<u32>,
     /// Consistent poses per cell (over yaw bins).
     coverage: Grid<u32>,
+    /// Probability that the target's centre lies in each cell (sums to 1).
+    mass: Grid<f64>,
+    /// The candidates' poses and the mass each holds.
+    pub candidates: Vec<(u32, f64)>,
     pub maps: PlaneMaps,
     /// The target was recognised (the set is its estimate).
     pub recognised: bool,
@@ -207,6 +220,8 @@ pub struct ClutterObservation<'a> {
     pub percept: &'a Percept,
     /// The detection confident enough to declare the target, if any.
     pub declare: Option<usize>,
+    /// Target candidates: detection and its measured precision (in `[0, 1]`).
+    pub candidates: Vec<(usize, f32)>,
 }
 
 impl ClutterHypotheses {
@@ -215,6 +230,8 @@ impl ClutterHypotheses {
         ClutterHypotheses {
             alive: (0..grid.len() as u32).collect(),
             coverage: Grid::filled(r, c, grid.cfg.yaw_bins as u32),
+            mass: Grid::filled(r, c, 1.0 / (r * c).max(1) as f64),
+            candidates: Vec::new(),
             maps: PlaneMaps { occupancy: Grid::filled(r, c, 0.0), height: Grid::filled(r, c, 0.0) },
             recognised: false,
             grid,
@@ -223,6 +240,10 @@ impl ClutterHypotheses {
 
     pub fn alive(&self) -> &[u32] {
         &self.alive
+    }
+    /// Per cell, the probability that the target's centre lies there (see the module docs).
+    pub fn mass(&self) -> &Grid<f64> {
+        &self.mass
     }
     pub fn contains(&self, p: TargetPose) -> bool {
         self.alive.binary_search(&(self.grid.id(p) as u32)).is_ok()
@@ -282,12 +303,39 @@ impl ClutterHypotheses {
             .min(1.0)
     }
 
-    fn rebuild_coverage(&mut self) {
+    /// Coverage from `alive`; the mass from `hidden` (the poses consistent
+    /// as unseen) and the candidates.
+    fn rebuild_coverage(&mut self, hidden: &[u32]) {
         self.coverage.fill(0);
+        self.mass.fill(0.0);
         let k = self.grid.cfg.yaw_bins;
         for &id in &self.alive {
             self.coverage.as_mut_slice()[id as usize / k] += 1;
         }
+        let in_candidates: f64 = self.candidates.iter().map(|c| c.1).sum();
+        let each = (1.0 - in_candidates) / hidden.len().max(1) as f64;
+        for &id in hidden {
+            self.mass.as_mut_slice()[id as usize / k] += each;
+        }
+        for &(id, m) in &self.candidates {
+            self.mass.as_mut_slice()[id as usize / k] += m;
+        }
+    }
+
+    /// The candidates' poses and masses (see the module docs); poses off the grid are dropped.
+    fn weigh(&self, obs: &ClutterObservation, any_hidden: bool) -> Vec<(u32, f64)> {
+        let g = &self.grid;
+        let odds: Vec<(u32, f64)> = obs
+            .candidates
+            .iter()
+            .filter_map(|&(d, p)| {
+                let d = &obs.percept.detections[d];
+                let p = f64::from(p).clamp(1e-6, 1.0 - 1e-6);
+                g.snap(d.x, d.z, d.yaw).map(|pose| (g.id(pose) as u32, p / (1.0 - p)))
+            })
+            .collect();
+        let total = odds.iter().map(|o| o.1).sum::<f64>() + f64::from(u8::from(any_hidden));
+        odds.into_iter().map(|(id, o)| (id, o / total)).collect()
     }
 }
 
@@ -325,15 +373,90 @@ impl<'a> Observe<ClutterObservation<'a>> for ClutterHypotheses {
         self.recognised = false;
         if let Some(d) = obs.declare.map(|t| &obs.percept.detections[t]) {
             if let Some(p) = g.snap(d.x, d.z, d.yaw) {
-                self.alive = vec![g.id(p) as u32];
+                let id = g.id(p) as u32;
+                self.alive = vec![id];
+                self.candidates = vec![(id, 1.0)];
                 self.recognised = true;
-                self.rebuild_coverage();
+                self.rebuild_coverage(&[]);
                 return g.len() - 1;
             }
         }
-        let alive: Vec<u32> = (0..g.len() as u32).filter(|&id| self.consistent(id as usize, obs)).collect();
+        let hidden: Vec<u32> = (0..g.len() as u32).filter(|&id| self.consistent(id as usize, obs)).collect();
+        self.candidates = self.weigh(obs, !hidden.is_empty());
+        let mut alive = hidden.clone();
+        alive.extend(self.candidates.iter().map(|c| c.0));
+        alive.sort_unstable();
+        alive.dedup();
         self.alive = alive;
-        self.rebuild_coverage();
+        self.rebuild_coverage(&hidden);
         self.grid.len() - self.alive.len()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::clutter::camera::CameraConfig;
+    use crate::clutter::perception::Detection;
+
+    fn detection(x: f32, z: f32) -> Detection {
+        Detection {
+            class: 0,
+            class_name: "keys".into(),
+            x,
+            z,
+            yaw: 0.0,
+            axis: 0.0,
+            top: 0.02,
+            extent: (0.08, 0.04),
+            points: 50,
+            score: 0.5,
+        }
+    }
+
+    /// Candidates hold their odds' share and the hidden poses the rest; with
+    /// no hidden pose the candidates share everything; a declaration holds it all.
+    #[test]
+    fn candidate_mass_follows_the_odds() {
+        let grid = PoseGrid::new(BeliefConfig::default(), [0.8, 0.6], [0.08, 0.05, 0.02]).unwrap();
+        let camera = Camera::new(CameraConfig::default()).unwrap();
+        let (w, h) = (camera.cfg.width, camera.cfg.height);
+        let percept = Percept {
+            plane: [0.0; 3],
+            points: Vec::new(),
+            cluster_of: Vec::new(),
+            detections: vec![detection(0.2, 0.3), detection(0.6, 0.3)],
+            target: Some(1),
+            candidates: vec![1, 0],
+        };
+        let mass_at = |h: &ClutterHypotheses, x: f32, z: f32| {
+            let p = h.grid.snap(x, z, 0.0).unwrap();
+            h.mass().as_slice()[h.grid.id(p) / h.grid.cfg.yaw_bins]
+        };
+        // Nothing returned: every pose may be hidden. Odds 1 and 3: masses 1/5 and 3/5.
+        let blank = DepthImage { width: w, height: h, depth: vec![f32::NAN; w * h] };
+        let obs = |image, declare| ClutterObservation {
+            image,
+            camera: &camera,
+            percept: &percept,
+            declare,
+            candidates: vec![(1, 0.75), (0, 0.5)],
+        };
+        let mut hs = ClutterHypotheses::new(grid.clone());
+        hs.observe(&obs(&blank, None));
+        assert_eq!(hs.len(), grid.len());
+        let hidden_share = 0.2 / grid.len() as f64 * grid.cfg.yaw_bins as f64;
+        assert!((mass_at(&hs, 0.6, 0.3) - (0.6 + hidden_share)).abs() < 1e-9);
+        assert!((mass_at(&hs, 0.2, 0.3) - (0.2 + hidden_share)).abs() < 1e-9);
+        assert!((hs.mass().as_slice().iter().sum::<f64>() - 1.0).abs() < 1e-9);
+        // Everything seen a metre past every pose: no pose hidden; the candidates share it all.
+        let seen = DepthImage { width: w, height: h, depth: vec![100.0; w * h] };
+        hs.observe(&obs(&seen, None));
+        assert_eq!(hs.len(), 2, "only the candidates are left");
+        assert!((mass_at(&hs, 0.6, 0.3) - 0.75).abs() < 1e-9);
+        assert!((mass_at(&hs, 0.2, 0.3) - 0.25).abs() < 1e-9);
+        hs.observe(&obs(&seen, Some(1)));
+        assert!(hs.recognised && hs.len() == 1);
+        assert!((mass_at(&hs, 0.6, 0.3) - 1.0).abs() < 1e-9);
     }
 }

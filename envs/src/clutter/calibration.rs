@@ -73,6 +73,11 @@ impl Calibration {
         (b.correct as f32 + 1.0) / (b.answers as f32 + 2.0)
     }
 
+    /// Every target candidate of `p` with its precision, surest first.
+    pub fn weighted(&self, p: &Percept) -> Vec<(usize, f32)> {
+        p.candidates.iter().map(|&d| (d, self.precision(p.detections[d].score))).collect()
+    }
+
     /// The candidate perception is confident enough to declare: the surest
     /// one, if its precision reaches `threshold`.
     pub fn declared(&self, p: &Percept, threshold: f32) -> Option<usize> {
@@ -123,7 +128,8 @@ impl Calibration {
         c.belief.confidence = 0.0;
         c.max_actions = 1;
         c.robot = Default::default();
-        let key = hypodagger::io::fnv1a(format!("calibration v1 {c:?}").as_bytes());
+        let key =
+            hypodagger::io::fnv1a(format!("calibration v1 {} {c:?}", super::objects::SHAPES).as_bytes());
         let mut mem = MEMORY.lock().unwrap_or_else(|p| p.into_inner());
         if let Some((_, v)) = mem.iter().find(|(k, _)| *k == key) {
             return Ok((v.clone(), CacheEvent::Memory));

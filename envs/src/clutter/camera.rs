@@ -201,7 +201,7 @@ impl Camera {
         let n = self.rays.len();
         let mut depth = vec![f32::INFINITY; n];
         let mut hit = vec![-1; n];
-        let q = world.physics.query_pipeline();
+        let q = world.sensing();
         let noise = &self.cfg.noise;
         let max_theta = noise.max_incidence_deg.to_radians();
         let mut rng = StdRng::seed_from_u64(seed);

@@ -441,7 +441,9 @@ impl Clutter {
         let Render { image: img, hit } = r;
         let percept = self.perceive(&img, step_seed);
         let declare = self.calibration.declared(&percept, self.cfg.belief.confidence);
-        let obs = ClutterObservation { image: &img, camera: &self.camera, percept: &percept, declare };
+        let candidates = self.calibration.weighted(&percept);
+        let obs =
+            ClutterObservation { image: &img, camera: &self.camera, percept: &percept, declare, candidates };
         self.state.hypotheses.observe(&obs);
         let fallen = snap
             .objects

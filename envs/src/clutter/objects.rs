@@ -16,6 +16,37 @@ pub const DEFAULT_OBJECTS: &str = include_str!("../../assets/objects.toml");
 /// Hulls are rounded by this much (metres), and their bounds grow by it.
 pub const HULL_BORDER: f32 = 0.001;
 
+/// Sides of the prism a cylinder is simulated as.
+pub const CYLINDER_SIDES: usize = 24;
+
+/// How shapes are built from the geometry, named in every cache key that
+/// depends on them (the classifier's views, the calibration): change it when
+/// [`ObjectModel::shape`] changes.
+pub const SHAPES: &str = "cylinders seen exact, in contact rounded 24-sided prisms; hulls rounded by 1 mm";
+
+/// The contact shape of a cylinder standing along y: a prism of
+/// [`CYLINDER_SIDES`] sides within `radius`, rounded by [`HULL_BORDER`].
+/// Rapier's exact cylinder self-propels when it rolls: a can rolling at
+/// 9 cm/s on a flat table sped up to 12 cm/s over 3 s (angular damping only
+/// sets the speed it keeps), so a heap with a can lying in it never settled.
+/// A prism stops, as a real can does by rolling resistance; its facets lie
+/// at most `radius (1 - cos(π/24))` = 0.3 mm inside the circle. Sensing
+/// (the camera, the arm's look down) still sees the exact cylinder
+/// ([`ObjectModel::shape`]): parry casts rays onto rounded polyhedra by GJK,
+/// and on this prism 1.9% of rays from all round landed over 2 mm off its
+/// surface (up to 26 mm), against 0.1% (up to 3.5 mm) on the cylinder.
+pub fn cylinder_shape(radius: f32, height: f32) -> SharedShape {
+    let b = HULL_BORDER;
+    let pts: Vec<Vector> = (0..CYLINDER_SIDES)
+        .flat_map(|i| {
+            let a = i as f32 * std::f32::consts::TAU / CYLINDER_SIDES as f32;
+            let (x, z) = ((radius - b) * a.cos(), (radius - b) * a.sin());
+            [Vector::new(x, -height / 2.0 + b, z), Vector::new(x, height / 2.0 - b, z)]
+        })
+        .collect();
+    SharedShape::round_convex_hull(&pts, b).expect("a prism has a volume")
+}
+
 /// The geometry of a model.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "shape", rename_all = "kebab-case", deny_unknown_fields)]
@@ -113,7 +144,38 @@ impl ObjectModel {
     pub fn box_size(&self) -> [f32; 3] {
         [self.extent[0], self.extent[2], self.extent[1]]
     }
-    /// The collision shape in the model frame.
+    /// Whether the physics simulates another shape than [`ObjectModel::shape`]
+    /// (cylinders are prisms in contact: see [`cylinder_shape`]).
+    pub fn has_contact_shape(&self) -> bool {
+        match &self.geometry {
+            Geometry::Cylinder { .. } => true,
+            Geometry::Compound { parts, .. } => parts.iter().any(|p| matches!(p, Part::Cylinder { .. })),
+            Geometry::Box { .. } | Geometry::Hull { .. } => false,
+        }
+    }
+
+    /// The shape the physics simulates contacts with: [`ObjectModel::shape`]
+    /// with cylinders as prisms ([`cylinder_shape`]).
+    pub fn contact_shape(&self) -> SharedShape {
+        match &self.geometry {
+            Geometry::Cylinder { radius, height, .. } => cylinder_shape(*radius, *height),
+            Geometry::Compound { parts, .. } => SharedShape::compound(
+                parts
+                    .iter()
+                    .map(|p| {
+                        let s = match *p {
+                            Part::Cylinder { radius, height, .. } => cylinder_shape(radius, height),
+                            _ => p.shape(),
+                        };
+                        (Pose::from_translation(Vector::from_array(p.at())), s)
+                    })
+                    .collect(),
+            ),
+            _ => self.shape(),
+        }
+    }
+
+    /// The shape in the model frame, as sensors see it.
     pub fn shape(&self) -> SharedShape {
         match &self.geometry {
             Geometry::Box { size, .. } => SharedShape::cuboid(size[0] / 2.0, size[2] / 2.0, size[1] / 2.0),
@@ -290,7 +352,6 @@ impl ObjectDb {
 #[cfg(test)]
 mod tests {
     use super::*;
-
     #[test]
     fn default_db_and_bad_input() {
         let db = ObjectDb::default_db();

@@ -246,7 +246,7 @@ pub fn push(w: &mut World, s: Stroke, cfg: &RobotConfig) -> Executed {
     let end = start + d * length;
     let first = {
         let ray = Ray::new(start, d);
-        w.physics.query_pipeline().cast_ray(&ray, length, true).and_then(|(h, _)| {
+        w.sensing().cast_ray(&ray, length, true).and_then(|(h, _)| {
             let ud = w.physics.colliders[h].user_data;
             (ud > 0).then(|| (ud - 1) as usize)
         })

@@ -90,8 +90,22 @@ pub struct World {
 
 /// The collider of a model.
 pub fn collider(model: &ObjectModel, friction: f32) -> ColliderBuilder {
-    ColliderBuilder::new(model.shape()).mass(model.mass()).friction(friction).restitution(0.0)
+    ColliderBuilder::new(model.contact_shape()).mass(model.mass()).friction(friction).restitution(0.0)
 }
+
+/// Set in the `user_data` of a collider that only takes part in contacts
+/// (a model's contact shape where it differs from the one sensors see).
+pub const CONTACT_ONLY: u128 = 1 << 64;
+
+/// Whether sensing queries (the camera, looking down, the push's first
+/// contact) see collider `c`: everything but contact-only shapes.
+pub fn sensed(_: ColliderHandle, c: &Collider) -> bool {
+    c.user_data & CONTACT_ONLY == 0
+}
+
+/// Bodies whose centre is below this height (metres; the table top is at 0)
+/// have fallen off the table.
+pub const OFF_TABLE: f32 = -0.05;
 
 impl World {
     /// Build the world of `snap` on a `width x depth` table.
@@ -130,10 +144,22 @@ impl World {
             let pose = rapier3d::math::Pose::from_parts(o.pos(), o.rot());
             let body =
                 w.insert_body(RigidBodyBuilder::dynamic().pose(pose).can_sleep(false).ccd_enabled(true));
-            w.insert_collider(
-                collider(&db.models[o.model], phys.friction).user_data(i as u128 + 1),
-                Some(body),
-            );
+            let m = &db.models[o.model];
+            let ud = i as u128 + 1;
+            if m.has_contact_shape() {
+                // The contact shape, and the exact one for sensors: massless, in no collision pair.
+                w.insert_collider(collider(m, phys.friction).user_data(ud | CONTACT_ONLY), Some(body));
+                w.insert_collider(
+                    ColliderBuilder::new(m.shape())
+                        .density(0.0)
+                        .sensor(true)
+                        .collision_groups(InteractionGroups::none())
+                        .user_data(ud),
+                    Some(body),
+                );
+            } else {
+                w.insert_collider(collider(m, phys.friction).user_data(ud), Some(body));
+            }
             bodies.push(Some(body));
         }
         // One step fills the broad phase, so ray casts see the new colliders
@@ -143,7 +169,10 @@ impl World {
         World { physics: w, bodies, models: snap.objects.iter().map(|o| o.model).collect() }
     }
 
-    /// Step until every dynamic body is (nearly) at rest, or `max_steps`.
+    /// Step until every dynamic body on the table (its centre above
+    /// [`OFF_TABLE`]) is (nearly) at rest, or `max_steps`. Objects that fell
+    /// to the floor are out of play (the env clears or reports them) and
+    /// may roll there for seconds: they do not hold the settling up.
     /// Returns the steps taken.
     pub fn settle(&mut self, max_steps: usize) -> usize {
         let mut calm = 0;
@@ -151,7 +180,9 @@ impl World {
             self.physics.step();
             let moving = self.bodies.iter().flatten().any(|&h| {
                 let b = &self.physics.bodies[h];
-                b.is_dynamic() && (b.linvel().length() > 0.003 || b.angvel().length() > 0.03)
+                b.is_dynamic()
+                    && b.translation().y > OFF_TABLE
+                    && (b.linvel().length() > 0.003 || b.angvel().length() > 0.03)
             });
             calm = if moving { 0 } else { calm + 1 };
             if calm >= 10 {
@@ -161,11 +192,16 @@ impl World {
         max_steps
     }
 
+    /// Queries as sensors see the world (see [`sensed`]).
+    pub fn sensing(&self) -> QueryPipeline<'_> {
+        self.physics.query_pipeline_with_filter(QueryFilter::new().predicate(&sensed))
+    }
+
     /// What a vertical ray down at (x, z) meets first: the object and the
     /// height it meets it at (`None`: the table, the floor or nothing).
     pub fn look_down(&self, x: f32, z: f32) -> Option<(usize, f32)> {
         let ray = Ray::new(V3::new(x, 1.0, z), V3::new(0.0, -1.0, 0.0));
-        let (h, toi) = self.physics.query_pipeline().cast_ray(&ray, 2.0, true)?;
+        let (h, toi) = self.sensing().cast_ray(&ray, 2.0, true)?;
         let ud = self.physics.colliders[h].user_data;
         (ud > 0).then(|| ((ud - 1) as usize, 1.0 - toi))
     }
@@ -413,7 +449,8 @@ fn draw_heap(
         };
         let s = db.models[model].sphere;
         let shape = db.models[model].shape();
-        // Start above everything, lower straight down to first contact.
+        // Start above everything, lower straight down to first contact (of the sensed shapes,
+        // which contain the contact shapes: apart, these are apart too).
         let y0 = placed.iter().fold(0.0f32, |t, (p, _, sj)| t.max(p.translation.y + sj)) + s + 0.01;
         let start = Pose::from_parts(V3::new(x, y0, z), rot);
         let fall = V3::new(0.0, -1.0, 0.0);

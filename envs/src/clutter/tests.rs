@@ -193,7 +193,8 @@ proptest! {
     /// (snapped to the grid) is in the set until an action moves the target;
     /// no pose the camera sees as free is in the set (its pixel shows the
     /// table beyond it, by the ground-truth segmentation); every object is
-    /// on the table, discarded, or reported as fallen; nothing is NaN.
+    /// on the table, discarded, or reported as fallen; nothing is NaN; the
+    /// hypothesis mass is a distribution over the covered cells.
     #[test]
     fn belief_and_physics_invariants(seed in 0u64..1000, picks in proptest::collection::vec(any::<u16>(), 1..5)) {
         let mut env = Clutter::new(ClutterConfig::default()).unwrap();
@@ -216,13 +217,20 @@ proptest! {
                 let p = env.true_pose().expect("the target is on the table");
                 prop_assert!(s.hypotheses.contains(p), "true pose {p:?} dropped");
             }
+            // The mass is a distribution over the covered cells.
+            let mass = s.hypotheses.mass().as_slice();
+            let cov = s.hypotheses.coverage().as_slice();
+            prop_assert!(mass.iter().zip(cov).all(|(&m, &c)| m >= 0.0 && (m == 0.0 || c > 0)));
+            let total: f64 = mass.iter().sum();
+            prop_assert!(s.hypotheses.is_empty() || (total - 1.0).abs() < 1e-6, "mass sums to {total}");
             if !s.hypotheses.recognised {
                 // A pose with nothing over it or within 2 cm of it (by the true scene from above;
                 // the margin covers depth noise scattering side points into nearby cells) and
                 // the table seen beyond its top is in plain sight, on the table and raised alike.
                 let g = &s.hypotheses.grid;
                 let w = World::build(&env.db, &t.snapshot, env.cfg.scene.table, &env.cfg.physics);
-                for &id in s.hypotheses.alive() {
+                let candidate = |id: u32| s.hypotheses.candidates.iter().any(|c| c.0 == id);
+                for &id in s.hypotheses.alive().iter().filter(|&&id| !candidate(id)) {
                     let (x, z, _) = g.centre(g.pose(id as usize));
                     let top = V3::new(x, g.size[2], z);
                     let bare = (-2..=2).all(|i| {
@@ -262,4 +270,35 @@ fn same_seed_same_episode() {
         log
     };
     assert_eq!(run(), run());
+}
+
+/// A can lying on its side, set rolling at 10 cm/s on the bare table, slows
+/// down and comes to rest (by the settle criterion) within two seconds, as a
+/// real one does by rolling resistance. Rapier's exact cylinder fails this:
+/// it speeds up (see `objects::cylinder_shape`).
+#[test]
+fn a_rolling_can_comes_to_rest() {
+    let db = ObjectDb::default_db();
+    let m = db.index_of("can").expect("the default db has a can");
+    let r = db.models[m].radius();
+    let lying = Quat::from_rotation_z(std::f32::consts::FRAC_PI_2);
+    let snap = Snapshot::single(m, V3::new(0.4, r + 0.001, 0.2), lying);
+    let mut w = World::build(&db, &snap, [0.8, 0.6], &PhysicsConfig::default());
+    let h = w.bodies[0].expect("the can is in the world");
+    w.physics.bodies[h].set_linvel(V3::new(0.0, 0.0, 0.1), true);
+    let mut fastest_late = 0.0f32;
+    for k in 0..240 {
+        w.physics.step();
+        if k >= 30 {
+            fastest_late = fastest_late.max(w.physics.bodies[h].linvel().length());
+        }
+    }
+    assert!(fastest_late < 0.1, "the can sped up: {fastest_late} m/s");
+    let b = &w.physics.bodies[h];
+    assert!(
+        b.linvel().length() < 0.003 && b.angvel().length() < 0.03,
+        "still rolling at {}",
+        b.linvel().length()
+    );
+    assert!(w.settle(20) < 20, "settle waits for a can at rest");
 }

@@ -354,8 +354,15 @@ pub fn cache_dir() -> PathBuf {
 /// and noise, the settings and the height threshold.
 pub fn cache_key(db: &ObjectDb, camera: &CameraConfig, cfg: &VisionConfig, min_height: f32) -> u64 {
     let text = format!(
-        "{:?}|{} {} {} {:?}|{:?}|{}",
-        db.models, camera.fov_deg, camera.width, camera.height, camera.noise, cfg, min_height
+        "{:?}|{}|{} {} {} {:?}|{:?}|{}",
+        db.models,
+        super::objects::SHAPES,
+        camera.fov_deg,
+        camera.width,
+        camera.height,
+        camera.noise,
+        cfg,
+        min_height
     );
     hypodagger::io::fnv1a(text.as_bytes())
 }
