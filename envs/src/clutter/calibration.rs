@@ -66,11 +66,20 @@ impl Calibration {
         }
     }
 
-    /// `P(target | a candidate with this score)`: its bin's `(correct + 1) /
-    /// (answers + 2)` (Laplace's rule of succession: 1/2 without data).
+    /// The precision of all candidates together, `(correct + 1) / (answers +
+    /// 2)` over every bin (1/2 without data).
+    pub fn pooled(&self) -> f32 {
+        let (c, n) = self.bins.iter().fold((0, 0), |(c, n), b| (c + b.correct, n + b.answers));
+        (c as f32 + 1.0) / (n as f32 + 2.0)
+    }
+
+    /// `P(target | a candidate with this score)`: its bin's `(correct + 2 p) /
+    /// (answers + 2)`, shrunk towards the pooled precision `p` by two
+    /// pseudo-candidates (a Beta prior centred on `p`): a bin with no data
+    /// says `p`, not 1/2, so a rare score is not declared on no evidence.
     pub fn precision(&self, score: f32) -> f32 {
         let b = &self.bins[bin_of(score)];
-        (b.correct as f32 + 1.0) / (b.answers as f32 + 2.0)
+        (b.correct as f32 + 2.0 * self.pooled()) / (b.answers as f32 + 2.0)
     }
 
     /// Every target candidate of `p` with its precision, surest first.
@@ -166,13 +175,18 @@ mod tests {
     use super::*;
 
     #[test]
-    fn precision_follows_the_counts_with_laplace_smoothing() {
+    fn precision_follows_the_counts_shrunk_to_the_pooled_rate() {
         let mut c = Calibration::uninformed();
         assert_eq!(c.precision(0.3), 0.5);
         c.bins[bin_of(0.9)].answers = 8;
         c.bins[bin_of(0.9)].correct = 8;
-        assert!((c.precision(0.95) - 0.9).abs() < 1e-6);
-        assert_eq!(c.precision(0.1), 0.5, "other bins keep no data");
+        c.bins[bin_of(0.5)].answers = 10;
+        c.bins[bin_of(0.5)].correct = 0;
+        // Pooled: (8 + 1) / (18 + 2) = 0.45.
+        assert!((c.pooled() - 0.45).abs() < 1e-6);
+        assert!((c.precision(0.95) - (8.0 + 0.9) / 10.0).abs() < 1e-6);
+        assert!((c.precision(0.5) - 0.9 / 12.0).abs() < 1e-6);
+        assert!((c.precision(0.1) - 0.45).abs() < 1e-6, "a bin without data says the pooled rate");
         assert_eq!(bin_of(1.0), BINS - 1);
         assert_eq!(bin_of(-1.0), 0);
     }
