@@ -9,6 +9,9 @@
 //! * [`minesweeper::Oracle`] (clairvoyant): never opens a mine; opens the
 //!   neighbour whose true number eliminates the most hypotheses.
 //! * [`minesweeper::Heuristic`]: the paper's heuristic player HP.
+//! * [`optimal::Optimal`] (belief only): the exact optimum of
+//!   `E[actions] + F · P(mine)` with local moves, by memoised search.
 
 pub mod clutter;
 pub mod minesweeper;
+pub mod optimal;

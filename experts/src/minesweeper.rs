@@ -9,14 +9,25 @@ use rand::{RngExt, SeedableRng};
 use std::collections::VecDeque;
 
 /// The expert names a config may use.
-pub const EXPERT_NAMES: [&str; 3] = ["info-gain", "oracle", "heuristic"];
+pub const EXPERT_NAMES: [&str; 4] = ["info-gain", "oracle", "heuristic", "optimal"];
 
-/// Build an expert by name; `seed` drives the heuristic player's tie-breaks.
+/// Build an expert by name; `seed` drives the heuristic player's tie-breaks
+/// (`optimal` with the default settings: see [`by_name_with`]).
 pub fn by_name(name: &str, seed: u64) -> Option<Box<dyn Expert<Minesweeper> + Send>> {
+    by_name_with(name, seed, &Default::default())
+}
+
+/// [`by_name`] with the `optimal` expert's settings.
+pub fn by_name_with(
+    name: &str,
+    seed: u64,
+    optimal: &crate::optimal::OptimalConfig,
+) -> Option<Box<dyn Expert<Minesweeper> + Send>> {
     match name {
         "info-gain" => Some(Box::new(InfoGain::default())),
         "oracle" => Some(Box::new(Oracle::default())),
         "heuristic" => Some(Box::new(Heuristic::new(seed))),
+        "optimal" => Some(Box::new(crate::optimal::Optimal::new(optimal.clone()))),
         _ => None,
     }
 }

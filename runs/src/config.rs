@@ -47,6 +47,8 @@ pub struct RunConfig {
     pub svm: SvmConfig,
     pub protocol: ProtocolConfig,
     pub table: TableConfig,
+    /// The `optimal` expert's settings (F, the state bound).
+    pub optimal: hypodagger_experts::optimal::OptimalConfig,
 }
 
 impl Default for DemosConfig {
@@ -82,6 +84,7 @@ impl Default for RunConfig {
             svm: SvmConfig::default(),
             protocol: ProtocolConfig::default(),
             table: TableConfig::default(),
+            optimal: Default::default(),
         }
     }
 }
@@ -143,6 +146,7 @@ impl RunConfig {
         self.board.validate()?;
         self.features.validate()?;
         self.svm.validate().map_err(|e| e.to_string())?;
+        self.optimal.validate()?;
         check::count("demos.episodes", self.demos.episodes, 1, limits::EPISODES)?;
         check::count("demos.be_negatives", self.demos.be_negatives, 0, limits::CELLS)?;
         check::product(

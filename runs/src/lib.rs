@@ -25,6 +25,7 @@ pub mod dagger;
 pub mod demos;
 pub mod episode;
 pub mod mine;
+pub mod optimal;
 pub mod outdir;
 pub mod plot;
 pub mod progress;
@@ -257,6 +258,21 @@ enum Cmd {
         #[arg(long, default_value = "runs/out/vision")]
         out: PathBuf,
     },
+    /// The exact optimum of a minesweeper board: the policy minimising
+    /// E[actions] + F x P(opening a mine) with local moves, solved by
+    /// memoised search over (cell, consistent poses), averaged over every
+    /// (pose, safe start) pair. Prints and writes DIR/optimal.json (expected
+    /// cost, P(failure), E[actions], states solved, seconds). F and the state
+    /// bound are `[optimal] mine_cost` and `max_states` in the config; a board
+    /// past the bound is refused.
+    Optimal {
+        /// Run config (TOML; its [board] and [optimal]); default: the embedded one.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Output folder, replaced as a whole when done.
+        #[arg(long, default_value = "runs/out/optimal")]
+        out: PathBuf,
+    },
     /// Measure speed: env steps per second, per-step cost on 10..160 boards,
     /// SVM fit times, the wall time of the default table, one DAgger round
     /// per learner and the default DAgger comparison.
@@ -400,6 +416,10 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
             }
             let cfg = load_clutter(&config)?;
             vision::run(&cfg, confusion, &out, &progress)
+        }
+        Some(Cmd::Optimal { config, out }) => {
+            let cfg = load(&config)?;
+            optimal::run(&cfg, &out, &progress).map(|_| ())
         }
         Some(Cmd::Bench { quick, no_table, no_dagger, clutter_only }) => {
             if clutter_only {

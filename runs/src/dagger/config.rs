@@ -86,6 +86,8 @@ pub struct DaggerConfig {
     /// protocols then read `poses` as target placements and `starts` as
     /// clutter layouts).
     pub clutter: ClutterSection,
+    /// The `optimal` expert's settings (minesweeper).
+    pub optimal: hypodagger_experts::optimal::OptimalConfig,
     pub learners: Vec<LearnerEntry>,
 }
 
@@ -127,6 +129,7 @@ impl Default for DaggerConfig {
             protocol: ProtocolConfig { poses: 10, starts: 10 },
             validation: ProtocolConfig { poses: 20, starts: 10 },
             clutter: ClutterSection::default(),
+            optimal: Default::default(),
             learners: vec![
                 entry("MC-SVM", "MC", svm()),
                 entry("B8-SVM", "B8", svm()),
@@ -249,6 +252,7 @@ impl DaggerConfig {
             return Err("learners is empty: add at least one [[learners]] entry".into());
         }
         check::count("learners: number of entries", self.learners.len(), 1, 100)?;
+        self.optimal.validate()?;
         for (i, l) in self.learners.iter().enumerate() {
             check::file_name(&format!("learners[{i}].name"), &l.name)?;
             if self.learners[..i].iter().any(|o| o.name == l.name) {

@@ -12,6 +12,17 @@ use hypodagger_envs::minesweeper::{MineActions, Minesweeper};
 use hypodagger_experts::minesweeper as experts;
 use hypodagger_policies::{DecoderKind, Decoding};
 
+/// Refuse a board the `optimal` expert cannot solve within its state bound.
+fn optimal_preflight(
+    env: &Minesweeper,
+    cfg: &hypodagger_experts::optimal::OptimalConfig,
+) -> Result<(), EnvError> {
+    hypodagger_experts::optimal::preflight(env, cfg).map(|_| ()).map_err(|e| {
+        let b = env.config();
+        EnvError::Config(format!("expert \"optimal\" on the {} x {} board: {e}", b.rows, b.cols))
+    })
+}
+
 /// The minesweeper task of a DAgger config.
 pub struct MineTask<'a>(pub &'a DaggerConfig);
 
@@ -22,12 +33,15 @@ impl Task for MineTask<'_> {
     /// roll-in and held-out episode is disjoint from them.
     fn make_env(&self) -> Result<Minesweeper, EnvError> {
         let mut env = Minesweeper::new(self.0.board.clone())?;
+        if self.0.expert == "optimal" {
+            optimal_preflight(&env, &self.0.optimal)?;
+        }
         let (test, validation) = self.trials(&env);
         env.reserve(test.iter().chain(&validation).map(|t| (t.pose_id, t.start)))?;
         Ok(env)
     }
     fn make_expert(&self, _env: &Minesweeper, seed: u64) -> Box<dyn Expert<Minesweeper> + Send> {
-        experts::by_name(&self.0.expert, seed).expect("validated expert")
+        experts::by_name_with(&self.0.expert, seed, &self.0.optimal).expect("validated expert")
     }
     fn protocols(&self, env: &mut Minesweeper) -> Result<Protocols<Minesweeper>, EnvError> {
         let (test, validation) = self.trials(env);
@@ -58,12 +72,17 @@ impl TableTask for MineTable<'_> {
     }
     /// The env with the test protocol's (pose, start) pairs reserved.
     fn make_env(&self) -> Result<Minesweeper, EnvError> {
-        mine::env(self.0)
+        let env = mine::env(self.0)?;
+        let c = self.0;
+        if c.demos.expert == "optimal" || c.table.experts.iter().any(|e| e == "optimal") {
+            optimal_preflight(&env, &c.optimal)?;
+        }
+        Ok(env)
     }
     fn demonstrator(&self, _env: &Minesweeper) -> (String, Box<dyn Expert<Minesweeper> + Send>) {
         let c = self.0;
-        let e =
-            experts::by_name(&c.demos.expert, derive(c.seed, "demo-expert", 0)).expect("validated expert");
+        let e = experts::by_name_with(&c.demos.expert, derive(c.seed, "demo-expert", 0), &c.optimal)
+            .expect("validated expert");
         (c.demos.expert.clone(), e)
     }
     fn demo_episodes(&self) -> usize {
@@ -91,7 +110,7 @@ impl TableTask for MineTable<'_> {
             return Some(p);
         }
         let expert = if name == "HP" { "heuristic" } else { name };
-        experts::by_name(expert, derive(c.seed, "heuristic", 0)).map(Player::Expert)
+        experts::by_name_with(expert, derive(c.seed, "heuristic", 0), &c.optimal).map(Player::Expert)
     }
     fn agent_names(&self) -> Vec<String> {
         mine::ALL_AGENT_NAMES.iter().map(|s| s.to_string()).collect()

@@ -1,0 +1,706 @@
+//! The exact optimum of the modified minesweeper with local moves.
+//!
+//! The policy that minimises `E[actions] + F · P(opening a mine)` over the
+//! state (the agent's cell, the set `S` of poses consistent so far), with
+//! every pose in `S` equally likely (the env draws the pose uniformly and the
+//! start uniformly among the safe cells; every footprint has as many cells,
+//! so a safe start leaves the consistent poses equally likely).
+//!
+//! A cell is *determined* under `S` when every pose in `S` gives it the same
+//! number: opening it tells nothing, so the agent may walk through it (the
+//! opened cells are such cells). From `(c, S)` the agent walks a shortest
+//! path over determined cells (one action per step) and opens an adjacent
+//! undetermined cell `t`: with probability `|S_mine| / |S|` it is a mine
+//! (cost `F`, the episode ends); else it reveals `k` and the state becomes
+//! `(t, S_k)`. The episode ends when one pose is left. So
+//!
+//! `V(c, S) = 0` if `|S| = 1`, else
+//! `min_t [ d(c, t) + Σ_k |S_k|/|S| · V(t, S_k) + |S_mine|/|S| · F ]`,
+//!
+//! with `d(c, t)` the actions to reach and open `t`. Sets are bitsets over
+//! the pose table; values are memoised by `(cell, S)`. The action budget is
+//! ignored (the optimum's episodes are far shorter than `max_actions`).
+//!
+//! In the env's own terms (a local action enters a neighbour), the value is
+//! the minimum over the neighbours `n` of `Q*(s, n)`: `1 + V(n, S)` for a
+//! determined `n`, `1 + F` for a known mine, and `1 + Σ_k |S_k|/|S| · V(n,
+//! S_k) + |S_mine|/|S| · F` otherwise ([`Solver::q_values`]).
+
+use hypodagger::grid::Cell;
+use hypodagger::{Decision, Expert};
+use hypodagger_envs::minesweeper::{MineState, MineTruth, Minesweeper, PoseTable, MINE_OUTCOME};
+use serde::{Deserialize, Serialize};
+use std::collections::{HashMap, VecDeque};
+use std::hash::{BuildHasherDefault, Hasher};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex};
+
+/// Settings of the optimal expert (`[optimal]` in a run config).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct OptimalConfig {
+    /// `F`: what opening a mine costs, in actions.
+    pub mine_cost: f64,
+    /// Refuse to go on past this many solved states (about 100 bytes each on
+    /// a 10 x 10 board).
+    pub max_states: usize,
+}
+
+impl Default for OptimalConfig {
+    fn default() -> Self {
+        OptimalConfig { mine_cost: 100.0, max_states: 20_000_000 }
+    }
+}
+
+impl OptimalConfig {
+    /// Check the settings; the message names the field and its value.
+    pub fn validate(&self) -> Result<(), String> {
+        if !self.mine_cost.is_finite() || self.mine_cost < 0.0 {
+            return Err(format!("optimal.mine_cost = {}: must be finite and at least 0", self.mine_cost));
+        }
+        if self.max_states == 0 {
+            return Err("optimal.max_states = 0: must be at least 1".into());
+        }
+        Ok(())
+    }
+}
+
+/// The optimal policy's value of a state, split into its parts.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Value {
+    /// `actions + F · p_mine`.
+    pub cost: f64,
+    /// Probability of opening a mine before one pose is left.
+    pub p_mine: f64,
+    /// Expected actions (the one that opens a mine included).
+    pub actions: f64,
+}
+
+/// The solver ran past [`OptimalConfig::max_states`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct TooManyStates {
+    pub limit: usize,
+}
+
+impl std::fmt::Display for TooManyStates {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "the exact solution needs more than optimal.max_states = {} states; use a smaller board or raise the bound (about 100 bytes per state)",
+            self.limit
+        )
+    }
+}
+
+impl std::error::Error for TooManyStates {}
+
+/// A fast hash for the memo's bitset keys (FxHash's multiply-rotate).
+#[derive(Default, Clone, Copy)]
+struct Fx(u64);
+
+impl Fx {
+    fn add(&mut self, x: u64) {
+        self.0 = (self.0.rotate_left(5) ^ x).wrapping_mul(0x517c_c1b7_2722_0a95);
+    }
+}
+
+impl Hasher for Fx {
+    fn write(&mut self, bytes: &[u8]) {
+        for c in bytes.chunks(8) {
+            let mut b = [0u8; 8];
+            b[..c.len()].copy_from_slice(c);
+            self.add(u64::from_le_bytes(b));
+        }
+    }
+    fn write_u64(&mut self, x: u64) {
+        self.add(x);
+    }
+    fn write_usize(&mut self, x: usize) {
+        self.add(x as u64);
+    }
+    fn finish(&self) -> u64 {
+        self.0
+    }
+}
+
+fn count(s: &[u64]) -> u32 {
+    s.iter().map(|w| w.count_ones()).sum()
+}
+
+/// The memo, in shards so that threads rarely wait on each other.
+const SHARDS: usize = 64;
+
+type Memo = HashMap<Box<[u64]>, Value, BuildHasherDefault<Fx>>;
+
+/// The exact solver for one board (a pose table), memoising what it solved.
+/// It may be shared by threads (`&self` methods; the memo is sharded behind
+/// locks): every state's value is computed the same way whoever computes it,
+/// so results do not depend on the thread count.
+pub struct Solver {
+    table: Arc<PoseTable>,
+    cfg: OptimalConfig,
+    words: usize,
+    /// `bits[(cell * 10 + outcome) * words..][..words]`: the poses that give
+    /// `outcome` (a number, or [`MINE_OUTCOME`]) at `cell`.
+    bits: Vec<u64>,
+    /// `outcome[cell * poses + pose]`.
+    outcome: Vec<u8>,
+    /// 8-neighbours of every cell.
+    neighbours: Vec<Vec<u32>>,
+    /// Key: the cell, then the bitset.
+    memo: Vec<Mutex<Memo>>,
+    states: AtomicUsize,
+    /// Whether the state bound applies now (during [`Solver::solve_all`];
+    /// queries in states a learner visits may grow the memo past it).
+    bounded: AtomicBool,
+}
+
+/// How a cell stands under a set, found lazily.
+const UNKNOWN: u8 = 0;
+const DETERMINED: u8 = 1;
+const OPEN: u8 = 2;
+
+fn shard_of(key: &[u64]) -> usize {
+    let mut h = Fx::default();
+    for &w in key {
+        h.add(w);
+    }
+    (h.0 >> 58) as usize % SHARDS
+}
+
+impl Solver {
+    pub fn new(table: Arc<PoseTable>, cfg: OptimalConfig) -> Solver {
+        let (rows, cols) = (table.rows(), table.cols());
+        let n = rows * cols;
+        let words = table.len().div_ceil(64).max(1);
+        let mut bits = vec![0u64; n * 10 * words];
+        let mut outcome = vec![0u8; n * table.len()];
+        for i in 0..n {
+            let c = Cell::new(i / cols, i % cols);
+            for p in 0..table.len() {
+                let o = table.outcome(p, c);
+                bits[(i * 10 + o) * words + p / 64] |= 1 << (p % 64);
+                outcome[i * table.len() + p] = o as u8;
+            }
+        }
+        let neighbours = (0..n)
+            .map(|i| {
+                let (r, c) = ((i / cols) as i64, (i % cols) as i64);
+                let mut v = Vec::new();
+                for dr in -1..=1 {
+                    for dc in -1..=1 {
+                        let (rr, cc) = (r + dr, c + dc);
+                        if (dr, dc) != (0, 0) && rr >= 0 && cc >= 0 && rr < rows as i64 && cc < cols as i64 {
+                            v.push((rr * cols as i64 + cc) as u32);
+                        }
+                    }
+                }
+                v
+            })
+            .collect();
+        Solver {
+            table,
+            cfg,
+            words,
+            bits,
+            outcome,
+            neighbours,
+            memo: (0..SHARDS).map(|_| Mutex::new(Memo::default())).collect(),
+            states: AtomicUsize::new(0),
+            bounded: AtomicBool::new(false),
+        }
+    }
+
+    pub fn table(&self) -> &Arc<PoseTable> {
+        &self.table
+    }
+    pub fn config(&self) -> &OptimalConfig {
+        &self.cfg
+    }
+    /// States solved so far.
+    pub fn states(&self) -> usize {
+        self.states.load(Ordering::Relaxed)
+    }
+
+    fn outcome_set(&self, cell: usize, outcome: usize) -> &[u64] {
+        let at = (cell * 10 + outcome) * self.words;
+        &self.bits[at..at + self.words]
+    }
+
+    /// The bitset of a list of pose ids.
+    pub fn set_of(&self, ids: impl IntoIterator<Item = u32>) -> Vec<u64> {
+        let mut s = vec![0u64; self.words];
+        for id in ids {
+            s[id as usize / 64] |= 1 << (id % 64);
+        }
+        s
+    }
+
+    /// Whether every pose of `s` (`first` one of them) gives cell `t` the same number.
+    fn determined(&self, t: usize, s: &[u64], first: usize) -> bool {
+        let k = self.outcome[t * self.table.len() + first] as usize;
+        k != MINE_OUTCOME && s.iter().zip(self.outcome_set(t, k)).all(|(a, b)| a & !b == 0)
+    }
+
+    /// How many poses of `s` give each outcome at `t`.
+    fn counts(&self, t: usize, s: &[u64]) -> [u32; 10] {
+        let mut h = [0u32; 10];
+        for (k, slot) in h.iter_mut().enumerate() {
+            *slot = self.outcome_set(t, k).iter().zip(s).map(|(a, b)| (a & b).count_ones()).sum();
+        }
+        h
+    }
+
+    /// The value of opening `t` in set `s` (the opening action not counted).
+    fn open(&self, t: usize, s: &[u64]) -> Result<Value, TooManyStates> {
+        let h = self.counts(t, s);
+        let size = f64::from(h.iter().sum::<u32>());
+        let p9 = f64::from(h[MINE_OUTCOME]) / size;
+        let mut v = Value { cost: p9 * self.cfg.mine_cost, p_mine: p9, actions: 0.0 };
+        let mut child = vec![0u64; self.words];
+        for k in (0..MINE_OUTCOME).filter(|&k| h[k] > 0) {
+            for (w, (a, b)) in child.iter_mut().zip(self.outcome_set(t, k).iter().zip(s)) {
+                *w = a & b;
+            }
+            let p = f64::from(h[k]) / size;
+            let c = self.value(t, &child)?;
+            v.cost += p * c.cost;
+            v.p_mine += p * c.p_mine;
+            v.actions += p * c.actions;
+        }
+        Ok(v)
+    }
+
+    /// `V(c, S)`: the optimal value of standing on `c` with poses `s` left.
+    pub fn value(&self, c: usize, s: &[u64]) -> Result<Value, TooManyStates> {
+        if count(s) <= 1 {
+            return Ok(Value::default());
+        }
+        let mut key = Vec::with_capacity(self.words + 1);
+        key.push(c as u64);
+        key.extend_from_slice(s);
+        let shard = shard_of(&key);
+        if let Some(v) = self.memo[shard].lock().unwrap_or_else(|e| e.into_inner()).get(key.as_slice()) {
+            return Ok(*v);
+        }
+        let first = s
+            .iter()
+            .enumerate()
+            .find(|(_, w)| **w != 0)
+            .map(|(i, w)| i * 64 + w.trailing_zeros() as usize)
+            .expect("two or more poses");
+        // Shortest walks over determined cells; the cells next to them are the targets.
+        let n = self.neighbours.len();
+        let mut kind = vec![UNKNOWN; n];
+        let mut dist = vec![u32::MAX; n];
+        kind[c] = DETERMINED;
+        dist[c] = 0;
+        let mut queue = VecDeque::from([c]);
+        let mut targets: Vec<(u32, usize)> = Vec::new();
+        while let Some(i) = queue.pop_front() {
+            for &j in &self.neighbours[i] {
+                let j = j as usize;
+                if kind[j] == UNKNOWN {
+                    kind[j] = if self.determined(j, s, first) { DETERMINED } else { OPEN };
+                    if kind[j] == DETERMINED {
+                        dist[j] = dist[i] + 1;
+                        queue.push_back(j);
+                    } else {
+                        // Breadth first: the first visit is the nearest.
+                        targets.push((dist[i] + 1, j));
+                    }
+                }
+            }
+        }
+        // Nearest first (then the lowest cell), so the bound prunes more.
+        targets.sort_unstable();
+        let size = f64::from(count(s));
+        let mut best: Option<Value> = None;
+        for (d, t) in targets {
+            let d = f64::from(d);
+            let mines: u32 =
+                self.outcome_set(t, MINE_OUTCOME).iter().zip(s).map(|(a, b)| (a & b).count_ones()).sum();
+            let p9 = f64::from(mines) / size;
+            // Every later action costs at least 0: d + p9 F bounds this choice from below.
+            if best.is_some_and(|b| d + p9 * self.cfg.mine_cost >= b.cost) {
+                continue;
+            }
+            let o = self.open(t, s)?;
+            let v = Value { cost: d + o.cost, p_mine: o.p_mine, actions: d + o.actions };
+            if best.is_none_or(|b| v.cost < b.cost - 1e-12) {
+                best = Some(v);
+            }
+        }
+        let v = best.expect("a cell with two poses left has an undetermined cell somewhere reachable");
+        if self.bounded.load(Ordering::Relaxed) && self.states() >= self.cfg.max_states {
+            return Err(TooManyStates { limit: self.cfg.max_states });
+        }
+        if self.memo[shard]
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .insert(key.into_boxed_slice(), v)
+            .is_none()
+        {
+            self.states.fetch_add(1, Ordering::Relaxed);
+        }
+        Ok(v)
+    }
+
+    /// `Q*(s, a)` of every local action of the state `(c, s)`: each
+    /// neighbour of `c` and the value of entering it (see the module docs).
+    pub fn q_values(&self, c: usize, s: &[u64]) -> Result<Vec<(usize, Value)>, TooManyStates> {
+        let first =
+            s.iter().enumerate().find(|(_, w)| **w != 0).map(|(i, w)| i * 64 + w.trailing_zeros() as usize);
+        let mut out = Vec::with_capacity(self.neighbours[c].len());
+        for &n in &self.neighbours[c] {
+            let n = n as usize;
+            let v = match first {
+                None => Value::default(),
+                Some(f) if self.determined(n, s, f) => self.value(n, s)?,
+                Some(_) => self.open(n, s)?,
+            };
+            out.push((n, Value { cost: 1.0 + v.cost, p_mine: v.p_mine, actions: 1.0 + v.actions }));
+        }
+        Ok(out)
+    }
+
+    /// The exact average over every (pose, safe start) pair of the optimal
+    /// value after the free opening of the start, on `threads` threads.
+    pub fn solve_all(&self, threads: usize) -> Result<Value, TooManyStates> {
+        let n = self.neighbours.len();
+        let all = self.set_of(0..self.table.len() as u32);
+        let tasks: Vec<(usize, Vec<u64>)> = (0..n)
+            .flat_map(|c| (0..MINE_OUTCOME).map(move |k| (c, k)))
+            .map(|(c, k)| {
+                (c, self.outcome_set(c, k).iter().zip(&all).map(|(a, b)| a & b).collect::<Vec<u64>>())
+            })
+            .filter(|(_, s)| count(s) > 0)
+            .collect();
+        // Threads take tasks in turn; the sums are taken in task order afterwards.
+        self.bounded.store(true, Ordering::Relaxed);
+        let next = AtomicUsize::new(0);
+        let values: Vec<Mutex<Option<Result<Value, TooManyStates>>>> =
+            (0..tasks.len()).map(|_| Mutex::new(None)).collect();
+        std::thread::scope(|scope| {
+            for _ in 0..threads.max(1) {
+                scope.spawn(|| loop {
+                    let i = next.fetch_add(1, Ordering::Relaxed);
+                    let Some((c, s)) = tasks.get(i) else { break };
+                    let r = self.value(*c, s);
+                    let stop = r.is_err();
+                    *values[i].lock().unwrap_or_else(|e| e.into_inner()) = Some(r);
+                    if stop {
+                        next.store(tasks.len(), Ordering::Relaxed);
+                    }
+                });
+            }
+        });
+        self.bounded.store(false, Ordering::Relaxed);
+        let (mut total, mut pairs) = (Value::default(), 0u64);
+        for ((_, s), v) in tasks.iter().zip(values) {
+            let Some(v) = v.into_inner().unwrap_or_else(|e| e.into_inner()) else {
+                return Err(TooManyStates { limit: self.cfg.max_states });
+            };
+            let v = v?;
+            let w = f64::from(count(s));
+            total.cost += w * v.cost;
+            total.p_mine += w * v.p_mine;
+            total.actions += w * v.actions;
+            pairs += u64::from(count(s));
+        }
+        let p = pairs.max(1) as f64;
+        Ok(Value { cost: total.cost / p, p_mine: total.p_mine / p, actions: total.actions / p })
+    }
+}
+
+impl Solver {
+    /// The solver of `table` and `cfg` shared by this process: every
+    /// [`Optimal`] expert of the same board and settings reads one memo.
+    pub fn shared(table: &Arc<PoseTable>, cfg: &OptimalConfig) -> Arc<Solver> {
+        static SOLVERS: Mutex<Vec<(u64, Arc<Solver>)>> = Mutex::new(Vec::new());
+        let mut text =
+            format!("{} {} {:?} {} |", table.rows(), table.cols(), cfg.mine_cost.to_bits(), cfg.max_states);
+        for p in 0..table.len() {
+            text.push_str(&format!("{:?}", table.footprint(p)));
+        }
+        let key = hypodagger::io::fnv1a(text.as_bytes());
+        let mut all = SOLVERS.lock().unwrap_or_else(|e| e.into_inner());
+        if let Some((_, s)) = all.iter().find(|(k, _)| *k == key) {
+            return s.clone();
+        }
+        let s = Arc::new(Solver::new(table.clone(), cfg.clone()));
+        // A few boards at a time: the oldest goes first.
+        if all.len() >= 4 {
+            all.remove(0);
+        }
+        all.push((key, s.clone()));
+        s
+    }
+}
+
+/// Check that the board of `env` can be solved within `cfg.max_states`
+/// (solving it, into the shared memo): a config naming the `optimal` expert
+/// is refused before any run starts if not.
+pub fn preflight(env: &Minesweeper, cfg: &OptimalConfig) -> Result<Value, TooManyStates> {
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    Solver::shared(env.table(), cfg).solve_all(threads)
+}
+
+/// The optimal expert: in any state, the local action of least `Q*`
+/// (the lowest cell index among equals). Belief only: it reads the
+/// hypothesis set and the current cell.
+pub struct Optimal {
+    cfg: OptimalConfig,
+    solver: Option<Arc<Solver>>,
+}
+
+impl Optimal {
+    pub fn new(cfg: OptimalConfig) -> Optimal {
+        Optimal { cfg, solver: None }
+    }
+
+    /// The solver for the state's board (built on first use, kept while the board stays).
+    pub fn solver(&mut self, s: &MineState) -> &Solver {
+        let table = s.hypotheses().table();
+        if !self.solver.as_ref().is_some_and(|x| Arc::ptr_eq(x.table(), table)) {
+            self.solver = Some(Solver::shared(table, &self.cfg));
+        }
+        self.solver.as_ref().expect("just built")
+    }
+
+    /// `Q*` of every local action in `s`, by cell.
+    pub fn q_values(&mut self, s: &MineState) -> Result<Vec<(Cell, Value)>, TooManyStates> {
+        let cols = s.cols();
+        let c = s.current().row * cols + s.current().col;
+        let solver = self.solver(s);
+        let set = solver.set_of(s.hypotheses().alive().iter().copied());
+        Ok(solver.q_values(c, &set)?.into_iter().map(|(i, v)| (Cell::new(i / cols, i % cols), v)).collect())
+    }
+
+    /// The optimal action in `s`.
+    pub fn choose(&mut self, s: &MineState) -> Result<Cell, TooManyStates> {
+        let q = self.q_values(s)?;
+        let cols = s.cols();
+        let best = q
+            .iter()
+            .min_by(|a, b| {
+                a.1.cost
+                    .total_cmp(&b.1.cost)
+                    .then((a.0.row * cols + a.0.col).cmp(&(b.0.row * cols + b.0.col)))
+            })
+            .expect("every cell of a board of two or more cells has a neighbour");
+        Ok(best.0)
+    }
+}
+
+impl Expert<Minesweeper> for Optimal {
+    fn name(&self) -> String {
+        "optimal".into()
+    }
+    fn reads_truth(&self) -> bool {
+        false
+    }
+    /// Queries are unbounded (only [`Solver::solve_all`] applies the state
+    /// bound; runs naming this expert check it first, see [`preflight`]).
+    fn label(&mut self, s: &MineState, _truth: Option<&MineTruth>) -> Decision<Cell> {
+        Decision::Act(self.choose(s).expect("queries are not bounded"))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use hypodagger::Env;
+    use hypodagger_envs::minesweeper::{MinesweeperConfig, Shape};
+    use std::collections::HashMap;
+
+    fn table(rows: usize, cols: usize, shape: &[&str], rotations: &[u32]) -> Arc<PoseTable> {
+        let s = Shape::parse(&shape.iter().map(|r| r.to_string()).collect::<Vec<_>>()).unwrap();
+        Arc::new(PoseTable::new(rows, cols, &s, rotations))
+    }
+
+    /// An independent recursion in the env's own terms: from (cell, opened
+    /// cells, poses) enter any neighbour (an opened one costs an action and
+    /// tells nothing; an unopened one is opened), up to `depth` actions; no
+    /// notion of determined cells or walks. Boards of at most 64 cells and
+    /// 64 poses.
+    struct Brute {
+        t: Arc<PoseTable>,
+        f: f64,
+        memo: HashMap<(usize, u64, u64, usize), f64>,
+    }
+
+    impl Brute {
+        fn v(&mut self, c: usize, opened: u64, s: u64, depth: usize) -> f64 {
+            if s.count_ones() <= 1 {
+                return 0.0;
+            }
+            if depth == 0 {
+                return f64::INFINITY;
+            }
+            if let Some(&v) = self.memo.get(&(c, opened, s, depth)) {
+                return v;
+            }
+            let cols = self.t.cols();
+            let (r, cc) = ((c / cols) as i64, (c % cols) as i64);
+            let mut best = f64::INFINITY;
+            for dr in -1..=1i64 {
+                for dc in -1..=1i64 {
+                    let (rr, c2) = (r + dr, cc + dc);
+                    if (dr, dc) == (0, 0)
+                        || rr < 0
+                        || c2 < 0
+                        || rr >= self.t.rows() as i64
+                        || c2 >= cols as i64
+                    {
+                        continue;
+                    }
+                    let n = (rr as usize) * cols + c2 as usize;
+                    let q = if opened >> n & 1 == 1 {
+                        1.0 + self.v(n, opened, s, depth - 1)
+                    } else {
+                        let mut by: HashMap<usize, u64> = HashMap::new();
+                        for p in (0..64).filter(|p| s >> p & 1 == 1) {
+                            *by.entry(self.t.outcome(p, Cell::new(rr as usize, c2 as usize))).or_insert(0) |=
+                                1 << p;
+                        }
+                        let size = f64::from(s.count_ones());
+                        let mut q = 1.0;
+                        for (o, sub) in by {
+                            let p = f64::from(sub.count_ones()) / size;
+                            q += p * if o == MINE_OUTCOME {
+                                self.f
+                            } else {
+                                self.v(n, opened | 1 << n, sub, depth - 1)
+                            };
+                        }
+                        q
+                    };
+                    best = best.min(q);
+                }
+            }
+            self.memo.insert((c, opened, s, depth), best);
+            best
+        }
+    }
+
+    fn check_against_brute(t: Arc<PoseTable>, f: f64, depth: usize) {
+        let solver = Solver::new(t.clone(), OptimalConfig { mine_cost: f, ..Default::default() });
+        let mut brute = Brute { t: t.clone(), f, memo: HashMap::new() };
+        let n = t.rows() * t.cols();
+        let all: u64 = if t.len() == 64 { u64::MAX } else { (1 << t.len()) - 1 };
+        for c in 0..n {
+            let cell = Cell::new(c / t.cols(), c % t.cols());
+            for k in 0..MINE_OUTCOME {
+                let s: u64 = (0..t.len()).filter(|&p| t.outcome(p, cell) == k).fold(0, |m, p| m | 1 << p);
+                if s == 0 {
+                    continue;
+                }
+                let v = solver.value(c, &[s & all]).unwrap();
+                let b = brute.v(c, 1 << c, s & all, depth);
+                assert!(
+                    (v.cost - b).abs() < 1e-9,
+                    "start {c}, number {k}: solver {} vs brute force {b}",
+                    v.cost
+                );
+                assert!((v.cost - (v.actions + f * v.p_mine)).abs() < 1e-9);
+            }
+        }
+    }
+
+    #[test]
+    fn matches_an_independent_brute_force_recursion() {
+        check_against_brute(table(3, 4, &["##"], &[0, 90]), 100.0, 14);
+        check_against_brute(table(3, 4, &["##"], &[0, 90]), 2.0, 14);
+        check_against_brute(table(4, 4, &["#.", "##"], &[0, 90, 180, 270]), 10.0, 12);
+        // A long strip with one mine: walks of several steps matter.
+        check_against_brute(table(1, 9, &["#"], &[0]), 100.0, 20);
+        check_against_brute(table(2, 7, &["#"], &[0]), 20.0, 20);
+    }
+
+    /// `Q*` of the best local action is the state's value, in every state the
+    /// expert visits on a 6 x 6 board with the paper's H.
+    #[test]
+    fn q_of_the_chosen_action_is_the_value() {
+        let cfg = MinesweeperConfig { rows: 6, cols: 6, ..Default::default() };
+        let mut env = Minesweeper::new(cfg).unwrap();
+        let mut x = Optimal::new(OptimalConfig::default());
+        for seed in 0..20 {
+            env.reset(seed);
+            while env.outcome().is_none() {
+                let s = env.state();
+                let q = x.q_values(s).unwrap();
+                let a = x.choose(s).unwrap();
+                let c = s.current().row * s.cols() + s.current().col;
+                let solver = x.solver(s);
+                let set = solver.set_of(s.hypotheses().alive().iter().copied());
+                let v = solver.value(c, &set).unwrap();
+                let qa = q.iter().find(|(n, _)| *n == a).unwrap().1;
+                assert!((qa.cost - v.cost).abs() < 1e-9, "Q*(s, a) = {} but V(s) = {}", qa.cost, v.cost);
+                assert!(q.iter().all(|(_, w)| w.cost >= v.cost - 1e-9));
+                env.step(a).unwrap();
+            }
+        }
+    }
+
+    /// Every (pose, safe start) pair played out in the env: mean of
+    /// `actions + F · [mine]`, and how many episodes ran out of budget.
+    fn exact_cost(env: &mut Minesweeper, x: &mut dyn Expert<Minesweeper>, f: f64) -> (f64, usize) {
+        let t = env.table().clone();
+        let (rows, cols) = (env.config().rows, env.config().cols);
+        let (mut total, mut pairs, mut budget) = (0.0, 0usize, 0);
+        for p in 0..t.len() {
+            for i in (0..rows * cols).filter(|&i| !t.covers(p, i as u32)) {
+                env.reset_to(p, Cell::new(i / cols, i % cols)).unwrap();
+                x.reset((p * 1000 + i) as u64);
+                while env.outcome().is_none() {
+                    let Decision::Act(a) = hypodagger::policy::query(x, env) else { panic!("no action") };
+                    env.step(a).unwrap();
+                }
+                let mine =
+                    env.outcome() == Some(hypodagger::Outcome::Failure(hypodagger::FailureReason::Mine));
+                budget += usize::from(
+                    env.outcome() == Some(hypodagger::Outcome::Failure(hypodagger::FailureReason::Budget)),
+                );
+                total += env.actions_taken() as f64 + if mine { f } else { 0.0 };
+                pairs += 1;
+            }
+        }
+        (total / pairs as f64, budget)
+    }
+
+    /// Played out in the env over every pair, the optimal expert's mean cost
+    /// is the solver's value (the solver models the env exactly), and no
+    /// belief-only expert does better (the oracle reads the truth: no bound).
+    #[test]
+    fn the_env_confirms_the_value_and_no_expert_beats_it() {
+        for (rows, f) in [(6, 100.0), (6, 5.0), (7, 100.0)] {
+            let cfg = MinesweeperConfig { rows, cols: 6, ..Default::default() };
+            let mut env = Minesweeper::new(cfg).unwrap();
+            let ocfg = OptimalConfig { mine_cost: f, ..Default::default() };
+            let v = Solver::new(env.table().clone(), ocfg.clone()).solve_all(2).unwrap();
+            let (played, budget) = exact_cost(&mut env, &mut Optimal::new(ocfg), f);
+            assert_eq!(budget, 0);
+            assert!(
+                (played - v.cost).abs() < 1e-9,
+                "{rows} x 6, F = {f}: played {played} vs solved {}",
+                v.cost
+            );
+            for name in ["info-gain", "heuristic"] {
+                let mut x = crate::minesweeper::by_name(name, 7).unwrap();
+                let (c, _) = exact_cost(&mut env, x.as_mut(), f);
+                assert!(c >= v.cost - 1e-9, "{name} on {rows} x 6, F = {f}: {c} < the optimum {}", v.cost);
+            }
+        }
+    }
+
+    #[test]
+    fn refuses_past_the_state_bound() {
+        let solver = Solver::new(
+            table(6, 6, &["#.#", "###", "#.#"], &[0, 90]),
+            OptimalConfig { max_states: 5, ..Default::default() },
+        );
+        let e = solver.solve_all(2).unwrap_err();
+        assert!(e.to_string().contains("optimal.max_states = 5"), "{e}");
+    }
+}

@@ -1,0 +1,86 @@
+//! `hypodagger optimal` and the `optimal` expert from the command line.
+
+use std::path::PathBuf;
+use std::process::Command;
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_hypodagger"))
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("hd-optimal-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+const DEFAULT: &str = include_str!("../configs/default.toml");
+
+/// The default config on a `rows x cols` board, with `edits` (from, to) made.
+fn config(d: &std::path::Path, rows: usize, cols: usize, edits: &[(&str, &str)]) -> PathBuf {
+    let mut text = DEFAULT.replace("rows = 10\ncols = 10", &format!("rows = {rows}\ncols = {cols}"));
+    for (from, to) in edits {
+        assert!(text.contains(from), "the default config lacks {from:?}");
+        text = text.replace(from, to);
+    }
+    let p = d.join("cfg.toml");
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+#[test]
+fn solves_a_small_board_and_writes_its_report() {
+    let d = tmp("solve");
+    let cfg = config(&d, 6, 6, &[("mine_cost = 100.0", "mine_cost = 50.0")]);
+    let out = d.join("out");
+    let o = bin().args(["optimal", "--quiet", "--config"]).arg(&cfg).arg("--out").arg(&out).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let r: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("optimal.json")).unwrap()).unwrap();
+    // 6 x 6 with the H at 0 and 90 degrees: 2 x 16 poses, 29 safe starts each.
+    assert_eq!(r["poses"], 32);
+    assert_eq!(r["pairs"], 32 * 29);
+    let (c, p, a) = (
+        r["expected_cost"].as_f64().unwrap(),
+        r["p_failure"].as_f64().unwrap(),
+        r["expected_actions"].as_f64().unwrap(),
+    );
+    assert!((0.0..=1.0).contains(&p) && a >= 0.0);
+    assert!((c - (a + 50.0 * p)).abs() < 1e-9, "cost {c} = actions {a} + 50 x {p}");
+    assert!(r["states"].as_u64().unwrap() > 0);
+    std::fs::remove_dir_all(d).unwrap();
+}
+
+#[test]
+fn refuses_a_board_past_the_state_bound() {
+    let d = tmp("bound");
+    let bound = ("max_states = 20000000", "max_states = 100");
+    let cfg = config(&d, 8, 8, &[bound]);
+    let out = d.join("out");
+    let o = bin().args(["optimal", "--quiet", "--config"]).arg(&cfg).arg("--out").arg(&out).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("8 x 8 board") && err.contains("optimal.max_states = 100"), "{err}");
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    assert!(!out.exists(), "nothing written");
+    // A table naming the expert is refused before it starts, the same way.
+    let cfg =
+        config(&d, 8, 8, &[bound, ("experts = [\"info-gain\", \"oracle\"]", "experts = [\"optimal\"]")]);
+    let o = bin().args(["table", "--quiet", "--config"]).arg(&cfg).arg("--out").arg(&out).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("expert \"optimal\"") && err.contains("optimal.max_states = 100"), "{err}");
+    assert!(!out.exists(), "nothing written");
+    std::fs::remove_dir_all(d).unwrap();
+}
+
+#[test]
+fn bad_settings_are_named() {
+    let d = tmp("bad");
+    let cfg = config(&d, 6, 6, &[("mine_cost = 100.0", "mine_cost = -1.0")]);
+    let o = bin().args(["optimal", "--quiet", "--config"]).arg(&cfg).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("optimal.mine_cost = -1"), "{err}");
+    std::fs::remove_dir_all(d).unwrap();
+}
