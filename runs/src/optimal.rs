@@ -1,11 +1,17 @@
 //! `hypodagger optimal`: the exact optimum of a minesweeper config, averaged
-//! over every (pose, safe start) pair (see [`hypodagger_experts::optimal`]).
+//! over every (pose, safe start) pair (see [`hypodagger_experts::optimal`]),
+//! beside the experts played out over the same pairs.
 
 use crate::config::RunConfig;
 use crate::outdir;
 use crate::progress::Progress;
 use crate::UsageError;
-use hypodagger_envs::minesweeper::{PoseTable, Shape};
+use hypodagger::grid::Cell;
+use hypodagger::policy::query;
+use hypodagger::seed::derive;
+use hypodagger::{Decision, Env, Expert, FailureReason, Outcome};
+use hypodagger_envs::minesweeper::{Minesweeper, PoseTable, Shape};
+use hypodagger_experts::minesweeper as experts;
 use hypodagger_experts::optimal::{Solver, Value};
 use serde::Serialize;
 use std::path::Path;
@@ -29,6 +35,61 @@ pub struct OptimalReport {
     pub expected_actions: f64,
     pub states: usize,
     pub seconds: f64,
+    /// The experts played over the same pairs, exactly (no sampling).
+    pub experts: Vec<Played>,
+}
+
+/// A policy played out over every (pose, safe start) pair.
+#[derive(Clone, Debug, Serialize)]
+pub struct Played {
+    pub name: String,
+    /// Whether it reads the hidden truth (then the optimum does not bound it).
+    pub reads_truth: bool,
+    pub expected_cost: f64,
+    pub p_failure: f64,
+    pub expected_actions: f64,
+    /// Episodes cut off by `board.max_actions` (their actions count as taken).
+    pub budget: u64,
+}
+
+/// Play `x` from every (pose, safe start) pair of `env`'s board, reseeding
+/// it per pair from `seed`: the exact mean of `actions + F [mine]`.
+pub fn play_all(env: &mut Minesweeper, x: &mut dyn Expert<Minesweeper>, f: f64, seed: u64) -> Played {
+    let t = env.table().clone();
+    let (rows, cols) = (t.rows(), t.cols());
+    let (mut actions, mut mines, mut budget, mut pairs) = (0u64, 0u64, 0u64, 0u64);
+    for p in 0..t.len() {
+        for i in (0..rows * cols).filter(|&i| !t.covers(p, i as u32)) {
+            env.reset_to(p, Cell::new(i / cols, i % cols)).expect("a safe start");
+            x.reset(derive(seed, "pair", pairs));
+            while env.outcome().is_none() {
+                let a = match query(x, env) {
+                    Decision::Act(a) => a,
+                    Decision::NoAction => break,
+                };
+                if env.step(a).is_err() {
+                    break;
+                }
+            }
+            actions += env.actions_taken() as u64;
+            match env.outcome() {
+                Some(Outcome::Failure(FailureReason::Mine)) => mines += 1,
+                Some(Outcome::Failure(FailureReason::Budget)) => budget += 1,
+                _ => {}
+            }
+            pairs += 1;
+        }
+    }
+    let n = pairs.max(1) as f64;
+    let (a, m) = (actions as f64 / n, mines as f64 / n);
+    Played {
+        name: x.name(),
+        reads_truth: x.reads_truth(),
+        expected_cost: a + f * m,
+        p_failure: m,
+        expected_actions: a,
+        budget,
+    }
 }
 
 /// Solve `cfg`'s board exactly.
@@ -55,6 +116,7 @@ pub fn solve(cfg: &RunConfig) -> anyhow::Result<OptimalReport> {
         expected_actions: v.actions,
         states: solver.states(),
         seconds: clock.elapsed().as_secs_f64(),
+        experts: Vec::new(),
     })
 }
 
@@ -64,7 +126,13 @@ pub fn run(cfg: &RunConfig, out: &Path, progress: &Progress) -> anyhow::Result<O
         "solving {} x {} exactly (F = {})",
         cfg.board.rows, cfg.board.cols, cfg.optimal.mine_cost
     ));
-    let r = solve(cfg)?;
+    let mut r = solve(cfg)?;
+    let mut env = Minesweeper::new(cfg.board.clone())?;
+    for name in ["info-gain", "heuristic", "oracle"] {
+        let mut x = experts::by_name_with(name, derive(cfg.seed, "heuristic", 0), &cfg.optimal)
+            .expect("a known expert");
+        r.experts.push(play_all(&mut env, x.as_mut(), cfg.optimal.mine_cost, cfg.seed));
+    }
     println!(
         "optimal on {} x {} ({} poses, {} (pose, start) pairs, F = {}): expected cost {:.4}, P(failure) {:.4}, E[actions] {:.4}; {} states solved in {:.2} s",
         r.rows,
@@ -78,6 +146,15 @@ pub fn run(cfg: &RunConfig, out: &Path, progress: &Progress) -> anyhow::Result<O
         r.states,
         r.seconds
     );
+    println!("\n| policy, every pair | expected cost | P(failure) | E[actions] | budget cut-offs |\n|---|---|---|---|---|");
+    println!("| optimal | {:.4} | {:.4} | {:.4} | 0 |", r.expected_cost, r.p_failure, r.expected_actions);
+    for p in &r.experts {
+        let name = if p.reads_truth { format!("*{}* (reads the truth)", p.name) } else { p.name.clone() };
+        println!(
+            "| {name} | {:.4} | {:.4} | {:.4} | {} |",
+            p.expected_cost, p.p_failure, p.expected_actions, p.budget
+        );
+    }
     let text = serde_json::to_vec_pretty(&r)?;
     outdir::write_run(out, "optimal", |dir| {
         hypodagger::io::write_atomic(&dir.join("optimal.json"), &text)?;

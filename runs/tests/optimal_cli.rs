@@ -48,6 +48,13 @@ fn solves_a_small_board_and_writes_its_report() {
     assert!((0.0..=1.0).contains(&p) && a >= 0.0);
     assert!((c - (a + 50.0 * p)).abs() < 1e-9, "cost {c} = actions {a} + 50 x {p}");
     assert!(r["states"].as_u64().unwrap() > 0);
+    // The belief-only experts, played over the same pairs, do no better.
+    let played = r["experts"].as_array().unwrap();
+    assert_eq!(played.len(), 3);
+    for x in played.iter().filter(|x| x["reads_truth"] == false) {
+        let xc = x["expected_cost"].as_f64().unwrap();
+        assert!(xc >= c - 1e-9, "{} costs {xc} < the optimum {c}", x["name"]);
+    }
     std::fs::remove_dir_all(d).unwrap();
 }
 
