@@ -127,6 +127,23 @@ class_weight = "balanced""#;
     Ok(())
 }
 
+/// The exact optimum's solve time per board, on every core.
+pub fn optimal_bench(quick: bool) -> anyhow::Result<()> {
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    println!(
+        "\n| exact optimum (`hypodagger optimal`, F = 100, {threads} threads) | poses | states | seconds |\n|---|---|---|---|"
+    );
+    let sizes: &[usize] = if quick { &[6, 8] } else { &[6, 8, 10] };
+    for &n in sizes {
+        let mut cfg = RunConfig::default_config();
+        cfg.board.rows = n;
+        cfg.board.cols = n;
+        let r = crate::optimal::solve(&cfg)?;
+        println!("| {n} x {n}, the H at 0 and 90 degrees | {} | {} | {:.2} |", r.poses, r.states, r.seconds);
+    }
+    Ok(())
+}
+
 /// The cost of one clutter action, by stage, and of the clutter table.
 pub fn clutter_bench(quick: bool, with_table: bool) -> anyhow::Result<()> {
     use hypodagger::{LocalActionSpace, Observe, Scope};
@@ -328,6 +345,7 @@ pub fn run(quick: bool, with_table: bool, with_dagger: bool, progress: Progress)
             median(times)
         );
     }
+    optimal_bench(quick)?;
     clutter_bench(quick, with_table)?;
     if with_dagger {
         dagger_rounds(quick)?;

@@ -286,9 +286,10 @@ enum Cmd {
         /// Skip the DAgger rounds and the default DAgger comparison.
         #[arg(long)]
         no_dagger: bool,
-        /// Only the clutter figures (scenes, the per-stage action cost, the clutter table).
-        #[arg(long)]
-        clutter_only: bool,
+        /// Only one part: `clutter` (scenes, the per-stage action cost, the
+        /// clutter table) or `optimal` (the exact optimum's solve times).
+        #[arg(long, value_parser = ["clutter", "optimal"])]
+        only: Option<String>,
     },
 }
 
@@ -421,13 +422,11 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
             let cfg = load(&config)?;
             optimal::run(&cfg, &out, &progress).map(|_| ())
         }
-        Some(Cmd::Bench { quick, no_table, no_dagger, clutter_only }) => {
-            if clutter_only {
-                bench::clutter_bench(quick, !no_table)
-            } else {
-                bench::run(quick, !no_table, !no_dagger, progress)
-            }
-        }
+        Some(Cmd::Bench { quick, no_table, no_dagger, only }) => match only.as_deref() {
+            Some("clutter") => bench::clutter_bench(quick, !no_table),
+            Some(_) => bench::optimal_bench(quick),
+            None => bench::run(quick, !no_table, !no_dagger, progress),
+        },
     }
 }
 

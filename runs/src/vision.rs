@@ -221,6 +221,26 @@ pub fn run(
         t.elapsed().as_secs_f64(),
         cache_dir().join(format!("vpt-{key:016x}.bin")).display()
     );
+    // The calibration of the target detector (measured on a miss, then cached).
+    let (calib, _) =
+        hypodagger_envs::clutter::calibration::Calibration::cached(&cache_dir(), c, vpt.clone())?;
+    println!(
+        "target calibration on {} held-out heaps: {} candidates, {} the target; pooled precision {:.2}",
+        calib.scenes,
+        calib.bins.iter().map(|b| b.answers).sum::<usize>(),
+        calib.bins.iter().map(|b| b.correct).sum::<usize>(),
+        calib.pooled()
+    );
+    for b in &calib.bins {
+        println!(
+            "  score {:.1}-{:.1}: {} of {} the target, precision {:.2}",
+            b.lo,
+            b.hi,
+            b.correct,
+            b.answers,
+            calib.precision((b.lo + b.hi) / 2.0)
+        );
+    }
     let Some(scenes) = confusion_scenes else { return Ok(()) };
     crate::outdir::check_replaceable(out)?;
     let bar = progress.bar(scenes as u64, "held-out scenes");
