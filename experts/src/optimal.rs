@@ -32,7 +32,7 @@ use hypodagger_envs::minesweeper::{MineState, MineTruth, Minesweeper, PoseTable,
 use serde::{Deserialize, Serialize};
 use std::collections::{HashMap, VecDeque};
 use std::hash::{BuildHasherDefault, Hasher};
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 
 /// Settings of the optimal expert (`[optimal]` in a run config).
@@ -150,9 +150,6 @@ pub struct Solver {
     /// Key: the cell, then the bitset.
     memo: Vec<Mutex<Memo>>,
     states: AtomicUsize,
-    /// Whether the state bound applies now (during [`Solver::solve_all`];
-    /// queries in states a learner visits may grow the memo past it).
-    bounded: AtomicBool,
 }
 
 /// How a cell stands under a set, found lazily.
@@ -207,7 +204,6 @@ impl Solver {
             neighbours,
             memo: (0..SHARDS).map(|_| Mutex::new(Memo::default())).collect(),
             states: AtomicUsize::new(0),
-            bounded: AtomicBool::new(false),
         }
     }
 
@@ -251,8 +247,9 @@ impl Solver {
         h
     }
 
-    /// The value of opening `t` in set `s` (the opening action not counted).
-    fn open(&self, t: usize, s: &[u64]) -> Result<Value, TooManyStates> {
+    /// The value of opening `t` in set `s` (the opening action not counted),
+    /// solving at most up to `bound` states.
+    fn open(&self, t: usize, s: &[u64], bound: usize) -> Result<Value, TooManyStates> {
         let h = self.counts(t, s);
         let size = f64::from(h.iter().sum::<u32>());
         let p9 = f64::from(h[MINE_OUTCOME]) / size;
@@ -263,7 +260,7 @@ impl Solver {
                 *w = a & b;
             }
             let p = f64::from(h[k]) / size;
-            let c = self.value(t, &child)?;
+            let c = self.value_within(t, &child, bound)?;
             v.cost += p * c.cost;
             v.p_mine += p * c.p_mine;
             v.actions += p * c.actions;
@@ -271,8 +268,15 @@ impl Solver {
         Ok(v)
     }
 
-    /// `V(c, S)`: the optimal value of standing on `c` with poses `s` left.
-    pub fn value(&self, c: usize, s: &[u64]) -> Result<Value, TooManyStates> {
+    /// `V(c, S)`: the optimal value of standing on `c` with poses `s` left
+    /// (no state bound: queries in states a learner visits may grow the memo
+    /// past `max_states`, which only [`Solver::solve_all`] applies).
+    pub fn value(&self, c: usize, s: &[u64]) -> Value {
+        self.value_within(c, s, usize::MAX).expect("no bound")
+    }
+
+    /// [`Solver::value`], failing once the memo holds `bound` states.
+    fn value_within(&self, c: usize, s: &[u64], bound: usize) -> Result<Value, TooManyStates> {
         if count(s) <= 1 {
             return Ok(Value::default());
         }
@@ -325,14 +329,14 @@ impl Solver {
             if best.is_some_and(|b| d + p9 * self.cfg.mine_cost >= b.cost) {
                 continue;
             }
-            let o = self.open(t, s)?;
+            let o = self.open(t, s, bound)?;
             let v = Value { cost: d + o.cost, p_mine: o.p_mine, actions: d + o.actions };
             if best.is_none_or(|b| v.cost < b.cost - 1e-12) {
                 best = Some(v);
             }
         }
         let v = best.expect("a cell with two poses left has an undetermined cell somewhere reachable");
-        if self.bounded.load(Ordering::Relaxed) && self.states() >= self.cfg.max_states {
+        if self.states() >= bound {
             return Err(TooManyStates { limit: self.cfg.max_states });
         }
         if self.memo[shard]
@@ -348,7 +352,7 @@ impl Solver {
 
     /// `Q*(s, a)` of every local action of the state `(c, s)`: each
     /// neighbour of `c` and the value of entering it (see the module docs).
-    pub fn q_values(&self, c: usize, s: &[u64]) -> Result<Vec<(usize, Value)>, TooManyStates> {
+    pub fn q_values(&self, c: usize, s: &[u64]) -> Vec<(usize, Value)> {
         let first =
             s.iter().enumerate().find(|(_, w)| **w != 0).map(|(i, w)| i * 64 + w.trailing_zeros() as usize);
         let mut out = Vec::with_capacity(self.neighbours[c].len());
@@ -356,12 +360,12 @@ impl Solver {
             let n = n as usize;
             let v = match first {
                 None => Value::default(),
-                Some(f) if self.determined(n, s, f) => self.value(n, s)?,
-                Some(_) => self.open(n, s)?,
+                Some(f) if self.determined(n, s, f) => self.value(n, s),
+                Some(_) => self.open(n, s, usize::MAX).expect("no bound"),
             };
             out.push((n, Value { cost: 1.0 + v.cost, p_mine: v.p_mine, actions: 1.0 + v.actions }));
         }
-        Ok(out)
+        out
     }
 
     /// The exact average over every (pose, safe start) pair of the optimal
@@ -377,7 +381,6 @@ impl Solver {
             .filter(|(_, s)| count(s) > 0)
             .collect();
         // Threads take tasks in turn; the sums are taken in task order afterwards.
-        self.bounded.store(true, Ordering::Relaxed);
         let next = AtomicUsize::new(0);
         let values: Vec<Mutex<Option<Result<Value, TooManyStates>>>> =
             (0..tasks.len()).map(|_| Mutex::new(None)).collect();
@@ -386,7 +389,7 @@ impl Solver {
                 scope.spawn(|| loop {
                     let i = next.fetch_add(1, Ordering::Relaxed);
                     let Some((c, s)) = tasks.get(i) else { break };
-                    let r = self.value(*c, s);
+                    let r = self.value_within(*c, s, self.cfg.max_states);
                     let stop = r.is_err();
                     *values[i].lock().unwrap_or_else(|e| e.into_inner()) = Some(r);
                     if stop {
@@ -395,7 +398,6 @@ impl Solver {
                 });
             }
         });
-        self.bounded.store(false, Ordering::Relaxed);
         let (mut total, mut pairs) = (Value::default(), 0u64);
         for ((_, s), v) in tasks.iter().zip(values) {
             let Some(v) = v.into_inner().unwrap_or_else(|e| e.into_inner()) else {
@@ -469,17 +471,17 @@ impl Optimal {
     }
 
     /// `Q*` of every local action in `s`, by cell.
-    pub fn q_values(&mut self, s: &MineState) -> Result<Vec<(Cell, Value)>, TooManyStates> {
+    pub fn q_values(&mut self, s: &MineState) -> Vec<(Cell, Value)> {
         let cols = s.cols();
         let c = s.current().row * cols + s.current().col;
         let solver = self.solver(s);
         let set = solver.set_of(s.hypotheses().alive().iter().copied());
-        Ok(solver.q_values(c, &set)?.into_iter().map(|(i, v)| (Cell::new(i / cols, i % cols), v)).collect())
+        solver.q_values(c, &set).into_iter().map(|(i, v)| (Cell::new(i / cols, i % cols), v)).collect()
     }
 
     /// The optimal action in `s`.
-    pub fn choose(&mut self, s: &MineState) -> Result<Cell, TooManyStates> {
-        let q = self.q_values(s)?;
+    pub fn choose(&mut self, s: &MineState) -> Cell {
+        let q = self.q_values(s);
         let cols = s.cols();
         let best = q
             .iter()
@@ -489,7 +491,7 @@ impl Optimal {
                     .then((a.0.row * cols + a.0.col).cmp(&(b.0.row * cols + b.0.col)))
             })
             .expect("every cell of a board of two or more cells has a neighbour");
-        Ok(best.0)
+        best.0
     }
 }
 
@@ -503,7 +505,7 @@ impl Expert<Minesweeper> for Optimal {
     /// Queries are unbounded (only [`Solver::solve_all`] applies the state
     /// bound; runs naming this expert check it first, see [`preflight`]).
     fn label(&mut self, s: &MineState, _truth: Option<&MineTruth>) -> Decision<Cell> {
-        Decision::Act(self.choose(s).expect("queries are not bounded"))
+        Decision::Act(self.choose(s))
     }
 }
 
@@ -596,7 +598,7 @@ mod tests {
                 if s == 0 {
                     continue;
                 }
-                let v = solver.value(c, &[s & all]).unwrap();
+                let v = solver.value(c, &[s & all]);
                 let b = brute.v(c, 1 << c, s & all, depth);
                 assert!(
                     (v.cost - b).abs() < 1e-9,
@@ -629,12 +631,12 @@ mod tests {
             env.reset(seed);
             while env.outcome().is_none() {
                 let s = env.state();
-                let q = x.q_values(s).unwrap();
-                let a = x.choose(s).unwrap();
+                let q = x.q_values(s);
+                let a = x.choose(s);
                 let c = s.current().row * s.cols() + s.current().col;
                 let solver = x.solver(s);
                 let set = solver.set_of(s.hypotheses().alive().iter().copied());
-                let v = solver.value(c, &set).unwrap();
+                let v = solver.value(c, &set);
                 let qa = q.iter().find(|(n, _)| *n == a).unwrap().1;
                 assert!((qa.cost - v.cost).abs() < 1e-9, "Q*(s, a) = {} but V(s) = {}", qa.cost, v.cost);
                 assert!(q.iter().all(|(_, w)| w.cost >= v.cost - 1e-9));
