@@ -27,7 +27,9 @@
 //! S_k) + |S_mine|/|S| · F` otherwise ([`Solver::q_values`]).
 
 use hypodagger::grid::Cell;
-use hypodagger::{Decision, Expert};
+use hypodagger::policy::query;
+use hypodagger::seed::derive;
+use hypodagger::{Decision, Env, Expert, FailureReason, Outcome};
 use hypodagger_envs::minesweeper::{MineState, MineTruth, Minesweeper, PoseTable, MINE_OUTCOME};
 use serde::{Deserialize, Serialize};
 use std::collections::{HashMap, VecDeque};
@@ -509,10 +511,62 @@ impl Expert<Minesweeper> for Optimal {
     }
 }
 
+/// A policy played out over every (pose, safe start) pair.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Played {
+    pub name: String,
+    /// Whether it reads the hidden truth (then the optimum does not bound it).
+    pub reads_truth: bool,
+    pub expected_cost: f64,
+    pub p_failure: f64,
+    pub expected_actions: f64,
+    /// Episodes cut off by `board.max_actions` (their actions count as taken).
+    pub budget: u64,
+}
+
+/// Play `x` from every (pose, safe start) pair of `env`'s board, reseeding
+/// it per pair from `seed`: the exact mean of `actions + F [mine]`.
+pub fn play_all(env: &mut Minesweeper, x: &mut dyn Expert<Minesweeper>, f: f64, seed: u64) -> Played {
+    let t = env.table().clone();
+    let (rows, cols) = (t.rows(), t.cols());
+    let (mut actions, mut mines, mut budget, mut pairs) = (0u64, 0u64, 0u64, 0u64);
+    for p in 0..t.len() {
+        for i in (0..rows * cols).filter(|&i| !t.covers(p, i as u32)) {
+            env.reset_to(p, Cell::new(i / cols, i % cols)).expect("a safe start");
+            x.reset(derive(seed, "pair", pairs));
+            while env.outcome().is_none() {
+                let a = match query(x, env) {
+                    Decision::Act(a) => a,
+                    Decision::NoAction => break,
+                };
+                if env.step(a).is_err() {
+                    break;
+                }
+            }
+            actions += env.actions_taken() as u64;
+            match env.outcome() {
+                Some(Outcome::Failure(FailureReason::Mine)) => mines += 1,
+                Some(Outcome::Failure(FailureReason::Budget)) => budget += 1,
+                _ => {}
+            }
+            pairs += 1;
+        }
+    }
+    let n = pairs.max(1) as f64;
+    let (a, m) = (actions as f64 / n, mines as f64 / n);
+    Played {
+        name: x.name(),
+        reads_truth: x.reads_truth(),
+        expected_cost: a + f * m,
+        p_failure: m,
+        expected_actions: a,
+        budget,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
-    use hypodagger::Env;
     use hypodagger_envs::minesweeper::{MinesweeperConfig, Shape};
     use std::collections::HashMap;
 
@@ -645,32 +699,6 @@ mod tests {
         }
     }
 
-    /// Every (pose, safe start) pair played out in the env: mean of
-    /// `actions + F · [mine]`, and how many episodes ran out of budget.
-    fn exact_cost(env: &mut Minesweeper, x: &mut dyn Expert<Minesweeper>, f: f64) -> (f64, usize) {
-        let t = env.table().clone();
-        let (rows, cols) = (env.config().rows, env.config().cols);
-        let (mut total, mut pairs, mut budget) = (0.0, 0usize, 0);
-        for p in 0..t.len() {
-            for i in (0..rows * cols).filter(|&i| !t.covers(p, i as u32)) {
-                env.reset_to(p, Cell::new(i / cols, i % cols)).unwrap();
-                x.reset((p * 1000 + i) as u64);
-                while env.outcome().is_none() {
-                    let Decision::Act(a) = hypodagger::policy::query(x, env) else { panic!("no action") };
-                    env.step(a).unwrap();
-                }
-                let mine =
-                    env.outcome() == Some(hypodagger::Outcome::Failure(hypodagger::FailureReason::Mine));
-                budget += usize::from(
-                    env.outcome() == Some(hypodagger::Outcome::Failure(hypodagger::FailureReason::Budget)),
-                );
-                total += env.actions_taken() as f64 + if mine { f } else { 0.0 };
-                pairs += 1;
-            }
-        }
-        (total / pairs as f64, budget)
-    }
-
     /// Played out in the env over every pair, the optimal expert's mean cost
     /// is the solver's value (the solver models the env exactly), and no
     /// belief-only expert does better (the oracle reads the truth: no bound).
@@ -681,16 +709,13 @@ mod tests {
             let mut env = Minesweeper::new(cfg).unwrap();
             let ocfg = OptimalConfig { mine_cost: f, ..Default::default() };
             let v = Solver::new(env.table().clone(), ocfg.clone()).solve_all(2).unwrap();
-            let (played, budget) = exact_cost(&mut env, &mut Optimal::new(ocfg), f);
-            assert_eq!(budget, 0);
-            assert!(
-                (played - v.cost).abs() < 1e-9,
-                "{rows} x 6, F = {f}: played {played} vs solved {}",
-                v.cost
-            );
+            let played = play_all(&mut env, &mut Optimal::new(ocfg), f, 1);
+            assert_eq!(played.budget, 0);
+            let p = played.expected_cost;
+            assert!((p - v.cost).abs() < 1e-9, "{rows} x 6, F = {f}: played {p} vs solved {}", v.cost);
             for name in ["info-gain", "heuristic"] {
                 let mut x = crate::minesweeper::by_name(name, 7).unwrap();
-                let (c, _) = exact_cost(&mut env, x.as_mut(), f);
+                let c = play_all(&mut env, x.as_mut(), f, 1).expected_cost;
                 assert!(c >= v.cost - 1e-9, "{name} on {rows} x 6, F = {f}: {c} < the optimum {}", v.cost);
             }
         }

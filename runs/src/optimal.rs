@@ -6,13 +6,10 @@ use crate::config::RunConfig;
 use crate::outdir;
 use crate::progress::Progress;
 use crate::UsageError;
-use hypodagger::grid::Cell;
-use hypodagger::policy::query;
 use hypodagger::seed::derive;
-use hypodagger::{Decision, Env, Expert, FailureReason, Outcome};
 use hypodagger_envs::minesweeper::{Minesweeper, PoseTable, Shape};
 use hypodagger_experts::minesweeper as experts;
-use hypodagger_experts::optimal::{Solver, Value};
+use hypodagger_experts::optimal::{play_all, Played, Solver, Value};
 use serde::Serialize;
 use std::path::Path;
 use std::sync::Arc;
@@ -37,59 +34,6 @@ pub struct OptimalReport {
     pub seconds: f64,
     /// The experts played over the same pairs, exactly (no sampling).
     pub experts: Vec<Played>,
-}
-
-/// A policy played out over every (pose, safe start) pair.
-#[derive(Clone, Debug, Serialize)]
-pub struct Played {
-    pub name: String,
-    /// Whether it reads the hidden truth (then the optimum does not bound it).
-    pub reads_truth: bool,
-    pub expected_cost: f64,
-    pub p_failure: f64,
-    pub expected_actions: f64,
-    /// Episodes cut off by `board.max_actions` (their actions count as taken).
-    pub budget: u64,
-}
-
-/// Play `x` from every (pose, safe start) pair of `env`'s board, reseeding
-/// it per pair from `seed`: the exact mean of `actions + F [mine]`.
-pub fn play_all(env: &mut Minesweeper, x: &mut dyn Expert<Minesweeper>, f: f64, seed: u64) -> Played {
-    let t = env.table().clone();
-    let (rows, cols) = (t.rows(), t.cols());
-    let (mut actions, mut mines, mut budget, mut pairs) = (0u64, 0u64, 0u64, 0u64);
-    for p in 0..t.len() {
-        for i in (0..rows * cols).filter(|&i| !t.covers(p, i as u32)) {
-            env.reset_to(p, Cell::new(i / cols, i % cols)).expect("a safe start");
-            x.reset(derive(seed, "pair", pairs));
-            while env.outcome().is_none() {
-                let a = match query(x, env) {
-                    Decision::Act(a) => a,
-                    Decision::NoAction => break,
-                };
-                if env.step(a).is_err() {
-                    break;
-                }
-            }
-            actions += env.actions_taken() as u64;
-            match env.outcome() {
-                Some(Outcome::Failure(FailureReason::Mine)) => mines += 1,
-                Some(Outcome::Failure(FailureReason::Budget)) => budget += 1,
-                _ => {}
-            }
-            pairs += 1;
-        }
-    }
-    let n = pairs.max(1) as f64;
-    let (a, m) = (actions as f64 / n, mines as f64 / n);
-    Played {
-        name: x.name(),
-        reads_truth: x.reads_truth(),
-        expected_cost: a + f * m,
-        p_failure: m,
-        expected_actions: a,
-        budget,
-    }
 }
 
 /// Solve `cfg`'s board exactly.
