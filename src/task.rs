@@ -106,6 +106,11 @@ pub trait TableTask {
     fn agent_names(&self) -> Vec<String>;
     /// `local` (a neighbour of the agent) or `global`: where agent `name` acts.
     fn action_set(&self, name: &str) -> &'static str;
+    /// What a failed trial costs in the table's `expected_cost` column
+    /// (E[actions] + F · P(failure)); `None` (the default): no such column.
+    fn failure_cost(&self) -> Option<f64> {
+        None
+    }
     /// The test protocol, each trial's place in the table, and the table's names.
     fn test_protocol(&self, env: &mut Self::E) -> Result<TableProtocol<Self::E>, EnvError>;
 }

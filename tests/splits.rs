@@ -25,6 +25,40 @@ fn table_demonstrations_never_start_on_a_test_trial() {
 }
 
 #[test]
+fn the_exhaustive_protocol_is_half_the_pairs_and_demonstrations_start_in_the_other() {
+    let mut cfg = RunConfig::default_config();
+    cfg.board.rows = 7;
+    cfg.board.cols = 7;
+    cfg.protocol.exhaustive = true;
+    let env = hypodagger_runs::mine::env(&cfg).unwrap();
+    let specs = hypodagger_runs::mine::protocol(&cfg, &env);
+    let t = env.table();
+    let total: usize = (0..t.len()).map(|p| 49 - t.footprint(p).len()).sum();
+    let test: HashSet<_> = specs.iter().map(|x| (x.pose_id, x.start)).collect();
+    assert_eq!((specs.len(), test.len()), (total / 2, total / 2), "half the pairs, distinct");
+    assert_eq!(env.reserved(), &test);
+    for x in &specs {
+        assert!(!t.covers(x.pose_id, (x.start.row * 7 + x.start.col) as u32), "a safe start");
+    }
+    // Columns number the poses in order; rows the starts within a pose.
+    for w in specs.windows(2) {
+        let same = w[0].pose_id == w[1].pose_id;
+        assert!(w[0].pose_id <= w[1].pose_id);
+        assert_eq!(w[1].pose_index, w[0].pose_index + usize::from(!same));
+        assert_eq!(w[1].start_index, if same { w[0].start_index + 1 } else { 0 });
+    }
+    for i in 0..5000 {
+        let pair = env.draw(hypodagger::seed::derive(cfg.seed, "train", i));
+        assert!(!test.contains(&pair), "training seed {i} drew test pair {pair:?}");
+    }
+    // Another base seed splits differently.
+    cfg.seed += 1;
+    let other: HashSet<_> =
+        hypodagger_runs::mine::protocol(&cfg, &env).iter().map(|x| (x.pose_id, x.start)).collect();
+    assert_ne!(other, test);
+}
+
+#[test]
 fn dagger_roll_ins_validation_and_test_are_disjoint() {
     let mut cfg = DaggerConfig::default_config();
     cfg.validation.poses = 20;

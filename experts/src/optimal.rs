@@ -518,18 +518,24 @@ pub struct Played {
     /// Whether it reads the hidden truth (then the optimum does not bound it).
     pub reads_truth: bool,
     pub expected_cost: f64,
+    /// Share of pairs that failed, for any reason (a mine, the budget, no action).
     pub p_failure: f64,
     pub expected_actions: f64,
-    /// Episodes cut off by `board.max_actions` (their actions count as taken).
+    /// Episodes cut off by `board.max_actions` (their actions count as
+    /// taken, and they count as failures).
     pub budget: u64,
 }
 
 /// Play `x` from every (pose, safe start) pair of `env`'s board, reseeding
-/// it per pair from `seed`: the exact mean of `actions + F [mine]`.
+/// it per pair from `seed`: the exact mean of `actions + F [failure]`. A
+/// failure is any episode that did not end with the pose known (a mine, the
+/// budget, the policy declining to act), priced as a mine: the optimum, which
+/// never runs out of budget or declines, is then a lower bound for every
+/// belief-only policy.
 pub fn play_all(env: &mut Minesweeper, x: &mut dyn Expert<Minesweeper>, f: f64, seed: u64) -> Played {
     let t = env.table().clone();
     let (rows, cols) = (t.rows(), t.cols());
-    let (mut actions, mut mines, mut budget, mut pairs) = (0u64, 0u64, 0u64, 0u64);
+    let (mut actions, mut failed, mut budget, mut pairs) = (0u64, 0u64, 0u64, 0u64);
     for p in 0..t.len() {
         for i in (0..rows * cols).filter(|&i| !t.covers(p, i as u32)) {
             env.reset_to(p, Cell::new(i / cols, i % cols)).expect("a safe start");
@@ -544,16 +550,17 @@ pub fn play_all(env: &mut Minesweeper, x: &mut dyn Expert<Minesweeper>, f: f64, 
                 }
             }
             actions += env.actions_taken() as u64;
-            match env.outcome() {
-                Some(Outcome::Failure(FailureReason::Mine)) => mines += 1,
-                Some(Outcome::Failure(FailureReason::Budget)) => budget += 1,
-                _ => {}
+            if env.outcome() != Some(Outcome::Success) {
+                failed += 1;
+            }
+            if env.outcome() == Some(Outcome::Failure(FailureReason::Budget)) {
+                budget += 1;
             }
             pairs += 1;
         }
     }
     let n = pairs.max(1) as f64;
-    let (a, m) = (actions as f64 / n, mines as f64 / n);
+    let (a, m) = (actions as f64 / n, failed as f64 / n);
     Played {
         name: x.name(),
         reads_truth: x.reads_truth(),

@@ -20,6 +20,7 @@ use hypodagger_policies::DecoderKind;
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
 use std::hint::black_box;
+use std::path::Path;
 use std::time::Instant;
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -127,21 +128,81 @@ class_weight = "balanced""#;
     Ok(())
 }
 
-/// The exact optimum's solve time per board, on every core.
+/// The exact optimum's solve time per board, on every core and on one, beside
+/// the brute-force Python recursion of `examples/optimal_brute.py` (the same
+/// definition, plain memoised search over frozensets) where `python3` runs:
+/// both values must agree.
 pub fn optimal_bench(quick: bool) -> anyhow::Result<()> {
+    use hypodagger_envs::minesweeper::{PoseTable, Shape};
+    use hypodagger_experts::optimal::Solver;
+    use std::sync::Arc;
     let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/optimal_brute.py");
     println!(
-        "\n| exact optimum (`hypodagger optimal`, F = 100, {threads} threads) | poses | states | seconds |\n|---|---|---|---|"
+        "\n| exact optimum, F = 100, the H at 0 and 90 degrees | poses | states | Rust, {threads} threads (s) | Rust, 1 thread (s) | Python brute force (s) | Python / Rust ({threads} threads) |\n|---|---|---|---|---|---|---|"
     );
-    let sizes: &[usize] = if quick { &[6, 8] } else { &[6, 8, 10] };
+    let sizes: &[usize] = if quick { &[6, 8] } else { &[6, 7, 8, 9, 10] };
+    let python_max = if quick { 8 } else { 9 };
     for &n in sizes {
-        let mut cfg = RunConfig::default_config();
-        cfg.board.rows = n;
-        cfg.board.cols = n;
-        let r = crate::optimal::solve(&cfg)?;
-        println!("| {n} x {n}, the H at 0 and 90 degrees | {} | {} | {:.2} |", r.poses, r.states, r.seconds);
+        let cfg = RunConfig::default_config();
+        let table = Arc::new(PoseTable::new(
+            n,
+            n,
+            &Shape::parse(&cfg.board.shape).map_err(anyhow::Error::msg)?,
+            &cfg.board.rotations,
+        ));
+        let mut timed = Vec::new();
+        for t in [threads, 1] {
+            let solver = Solver::new(table.clone(), cfg.optimal.clone());
+            let clock = Instant::now();
+            let v = solver.solve_all(t).map_err(|e| anyhow::anyhow!("{n} x {n}: {e}"))?;
+            timed.push((clock.elapsed().as_secs_f64(), v, solver.states()));
+        }
+        let (secs, v, states) = timed[0];
+        let python = if n <= python_max {
+            python_brute(&script, n)
+        } else {
+            Err("not run (about 12 min at 10 x 10)".into())
+        };
+        let (py, ratio) = match python {
+            Ok((py_secs, py_cost)) => {
+                anyhow::ensure!(
+                    (py_cost - v.cost).abs() < 1e-9,
+                    "{n} x {n}: the Python recursion gives {py_cost}, the solver {}",
+                    v.cost
+                );
+                (format!("{py_secs:.2} (same value)"), format!("{:.0}x", py_secs / secs.max(1e-9)))
+            }
+            Err(why) => (why, "–".into()),
+        };
+        println!(
+            "| {n} x {n} | {} | {states} | {secs:.3} | {:.3} | {py} | {ratio} |",
+            table.len(),
+            timed[1].0
+        );
     }
     Ok(())
+}
+
+/// Run the Python brute force on an `n x n` board: its seconds and cost.
+fn python_brute(script: &Path, n: usize) -> Result<(f64, f64), String> {
+    if !script.is_file() {
+        return Err(format!("skipped ({} not found)", script.display()));
+    }
+    let o = std::process::Command::new("python3")
+        .arg(script)
+        .args(["--rows", &n.to_string(), "--cols", &n.to_string()])
+        .output()
+        .map_err(|e| format!("skipped (python3: {e})"))?;
+    if !o.status.success() {
+        return Err(format!("failed: {}", String::from_utf8_lossy(&o.stderr).trim()));
+    }
+    let v: serde_json::Value =
+        serde_json::from_slice(&o.stdout).map_err(|e| format!("unreadable output: {e}"))?;
+    match (v["seconds"].as_f64(), v["cost"].as_f64()) {
+        (Some(s), Some(c)) => Ok((s, c)),
+        _ => Err("output without seconds and cost".into()),
+    }
 }
 
 /// The cost of one clutter action, by stage, and of the clutter table.

@@ -25,6 +25,11 @@ pub struct DemosConfig {
 pub struct ProtocolConfig {
     pub poses: usize,
     pub starts: usize,
+    /// Play every (pose, safe start) pair of a seeded half of them instead of
+    /// `poses` x `starts` random ones; demonstrations start only in the
+    /// other half (tables only; see [`crate::mine::protocol`]).
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub exhaustive: bool,
 }
 
 /// Which rows the table has.
@@ -59,7 +64,7 @@ impl Default for DemosConfig {
 
 impl Default for ProtocolConfig {
     fn default() -> Self {
-        ProtocolConfig { poses: 10, starts: 10 }
+        ProtocolConfig { poses: 10, starts: 10, exhaustive: false }
     }
 }
 

@@ -65,9 +65,42 @@ pub struct TrialSpec {
 
 /// The protocol's trials: `poses` distinct random poses, each with `starts`
 /// distinct random safe start cells (fewer if the board has fewer), all drawn
-/// from the `eval` streams of the base seed.
+/// from the `eval` streams of the base seed; with `protocol.exhaustive`,
+/// every pair of [`exhaustive_half`].
 pub fn protocol(cfg: &RunConfig, env: &Minesweeper) -> Vec<TrialSpec> {
+    if cfg.protocol.exhaustive {
+        return exhaustive_half(env, cfg.seed);
+    }
     trials(env, cfg.seed, cfg.protocol.poses, cfg.protocol.starts, "eval", &Default::default())
+}
+
+/// Half of every (pose, safe start) pair of the board (the floor of half),
+/// chosen by a shuffle from the `eval-half` stream of `seed`, in pose and
+/// then start-cell order. The other half is what demonstrations start from
+/// (the env reserves this one), so an agent is scored on every pair it was
+/// not trained on, and the optimum over the same pairs is exact. Columns are
+/// the poses that have a test pair, in pose order.
+pub fn exhaustive_half(env: &Minesweeper, seed: u64) -> Vec<TrialSpec> {
+    let t = env.table();
+    let cols = t.cols();
+    let mut all: Vec<(usize, u32)> = (0..t.len())
+        .flat_map(|p| (0..(t.rows() * cols) as u32).filter(move |&i| !t.covers(p, i)).map(move |i| (p, i)))
+        .collect();
+    let mut rng = StdRng::seed_from_u64(derive(seed, "eval-half", 0));
+    rand::seq::SliceRandom::shuffle(all.as_mut_slice(), &mut rng);
+    all.truncate(all.len() / 2);
+    all.sort_unstable();
+    let mut out: Vec<TrialSpec> = Vec::with_capacity(all.len());
+    for (pose_id, i) in all {
+        let (pose_index, start_index) = match out.last() {
+            Some(l) if l.pose_id == pose_id => (l.pose_index, l.start_index + 1),
+            Some(l) => (l.pose_index + 1, 0),
+            None => (0, 0),
+        };
+        let start = Cell::new(i as usize / cols, i as usize % cols);
+        out.push(TrialSpec { pose_index, start_index, pose_id, start });
+    }
+    out
 }
 
 /// `poses` distinct random poses x `starts` distinct safe starts, from the

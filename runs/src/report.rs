@@ -228,6 +228,8 @@ fn table_report(dir: &Path, jobs: &JobsFile) -> Result<Report, UsageError> {
     };
     let mut out = Vec::new();
     let mut success: BTreeMap<String, RunScores> = BTreeMap::new();
+    // Per agent: [task][seed] expected cost, P(failure), E[actions] (tables with a cost column).
+    let mut costs: Vec<(String, bool, [RunScores; 3])> = Vec::new();
     let r = &jobs.report;
     let mut md = header(jobs);
     let splits = splits(
@@ -303,7 +305,17 @@ fn table_report(dir: &Path, jobs: &JobsFile) -> Result<Report, UsageError> {
         if role == "agent" {
             success.insert(a.clone(), s);
         }
+        if rs.iter().all(|row| row["expected_cost"].is_f64()) {
+            let col = |k: &str| by_task(jobs, rs.iter().map(|row| row[k].as_f64().unwrap_or(f64::NAN)));
+            let global = rs[0]["action_set"] == "global";
+            costs.push((
+                a.clone(),
+                global,
+                [col("expected_cost"), col("failure_rate"), col("expected_actions")],
+            ));
+        }
     }
+    let cost_json = cost_section(&mut md, jobs, &costs, tables[0]["failure_cost"].as_f64());
     let mut poi = Vec::new();
     let names: Vec<&String> = agents.iter().filter(|(_, r)| r == "agent").map(|(a, _)| a).collect();
     if names.len() > 1 {
@@ -370,8 +382,77 @@ fn table_report(dir: &Path, jobs: &JobsFile) -> Result<Report, UsageError> {
         "name": jobs.name, "command": jobs.command, "env": jobs.env, "seeds": jobs.seeds,
         "tasks": jobs.tasks, "jobs": jobs.jobs.len(), "reps": r.reps, "confidence": r.confidence,
         "splits": splits.0, "agents": out, "probability_of_improvement": poi,
+        "expected_cost": cost_json,
     });
     Ok((json, md, fig))
+}
+
+/// Tables with a cost column (`E[actions] + F · P(failure)`): per task, each
+/// agent's expected cost, P(failure) and E[actions] (means over seeds with
+/// bootstrap intervals) and, with an `optimal` row, its distance to the
+/// optimum on the same trials, paired per job.
+/// An agent that opens any cell (`global`) is not bounded by the optimum
+/// with local moves: its gap can be negative, and is marked.
+fn cost_section(
+    md: &mut String,
+    jobs: &JobsFile,
+    costs: &[(String, bool, [RunScores; 3])],
+    f: Option<f64>,
+) -> Value {
+    if costs.is_empty() {
+        return Value::Null;
+    }
+    let r = &jobs.report;
+    let optimal = costs.iter().find(|(a, _, _)| a == "optimal").map(|(_, _, c)| &c[0]);
+    let ci = |runs: &[f64], name: &str, t: usize, what: &str| {
+        stats::stratified_bootstrap(
+            &[runs.to_vec()],
+            stats::mean,
+            r.reps,
+            r.confidence,
+            derive(derive(0xc057, name, t as u64), what, 0),
+        )
+    };
+    let _ = writeln!(
+        md,
+        "\nExpected cost E[actions] + F x P(failure) (F = {}; every failure counts, whatever its reason), per task: mean over seeds ({:.0}% interval){}.\n",
+        f.map_or("?".into(), |f| f.to_string()),
+        r.confidence * 100.0,
+        if optimal.is_some() {
+            "; *gap*: the agent's cost minus the `optimal` expert's on the same trials, paired per seed (the optimum moves locally, so it bounds only agents that do, and it reads no truth, so it does not bound `oracle`)"
+        } else {
+            ""
+        }
+    );
+    md.push_str(
+        "| agent | task | E[cost] | gap to optimal | P(failure) | E[actions] |\n|---|---|---|---|---|---|\n",
+    );
+    let mut out = Vec::new();
+    for (a, global, [cost, pfail, acts]) in costs {
+        let name = if *global { format!("{a} (opens any cell)") } else { a.clone() };
+        for t in 0..jobs.tasks {
+            let c = ci(&cost[t], a, t, "cost");
+            let p = ci(&pfail[t], a, t, "p-failure");
+            let e = ci(&acts[t], a, t, "actions");
+            let gap = optimal.filter(|_| a != "optimal").map(|o| {
+                let d: Vec<f64> = cost[t].iter().zip(&o[t]).map(|(x, y)| x - y).collect();
+                ci(&d, a, t, "gap")
+            });
+            let _ = writeln!(
+                md,
+                "| {name} | {t} | {} | {} | {} | {} |",
+                fmt_i(&c),
+                gap.as_ref().map_or("–".into(), fmt_i),
+                fmt_i(&p),
+                fmt_i(&e)
+            );
+            out.push(json!({
+                "agent": a, "global_moves": global, "task": t, "expected_cost": c, "gap_to_optimal": gap,
+                "p_failure": p, "expected_actions": e,
+            }));
+        }
+    }
+    Value::Array(out)
 }
 
 // ---- dagger sweeps --------------------------------------------------------

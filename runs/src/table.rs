@@ -59,6 +59,15 @@ pub struct Row {
     /// Standard deviation of the actions over the successful trials.
     pub actions_sd: Option<f64>,
     pub failures_by_reason: std::collections::BTreeMap<String, usize>,
+    /// Share of trials that did not succeed (any reason).
+    pub failure_rate: f64,
+    /// Mean actions over every trial, failed ones included.
+    pub expected_actions: f64,
+    /// `expected_actions + F · failure_rate`, where the task prices a
+    /// failure at `F` ([`TableTask::failure_cost`]): the `optimal` expert's
+    /// objective, so on the same trials no policy's cost is below its.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub expected_cost: Option<f64>,
     /// The env's event counts summed over the agent's trials.
     #[serde(skip_serializing_if = "std::collections::BTreeMap::is_empty")]
     pub events: std::collections::BTreeMap<String, usize>,
@@ -112,6 +121,9 @@ pub struct TableResult {
     pub column_name: String,
     pub row_name: String,
     pub columns: Vec<String>,
+    /// What a failed trial costs in `expected_cost` (`None`: no cost column).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub failure_cost: Option<f64>,
     pub demonstrations: serde_json::Value,
     pub fits: Vec<FitInfo>,
     pub rows: Vec<Row>,
@@ -199,6 +211,7 @@ pub fn run<K: TableTask>(task: &K, name: &str, progress: &Progress) -> anyhow::R
             column_name: layout.column_name,
             row_name: layout.row_name,
             columns: layout.columns,
+            failure_cost: task.failure_cost(),
         },
         demo_info,
         fits,
@@ -216,6 +229,7 @@ pub struct Header {
     pub column_name: String,
     pub row_name: String,
     pub columns: Vec<String>,
+    pub failure_cost: Option<f64>,
 }
 
 /// Rows (per agent: per-column means and failures, success rate, mean
@@ -229,8 +243,10 @@ pub fn assemble(
     models: Vec<(String, Box<dyn Model>)>,
 ) -> TableResult {
     let n_poses = h.columns.len();
-    let mut rows: Vec<Row> =
-        agents.iter().map(|(name, role, set)| row(name, role, set, &trials, n_poses)).collect();
+    let mut rows: Vec<Row> = agents
+        .iter()
+        .map(|(name, role, set)| row(name, role, set, &trials, n_poses, h.failure_cost))
+        .collect();
     // Best per column among the agents (not the reference rows): fewest
     // failures first, then the lowest mean actions of the successes.
     for p in 0..n_poses {
@@ -255,6 +271,7 @@ pub fn assemble(
         column_name: h.column_name,
         row_name: h.row_name,
         columns: h.columns,
+        failure_cost: h.failure_cost,
         demonstrations,
         fits,
         rows,
@@ -263,7 +280,14 @@ pub fn assemble(
     }
 }
 
-fn row(agent: &str, role: &'static str, action_set: &'static str, trials: &[Trial], n_poses: usize) -> Row {
+fn row(
+    agent: &str,
+    role: &'static str,
+    action_set: &'static str,
+    trials: &[Trial],
+    n_poses: usize,
+    failure_cost: Option<f64>,
+) -> Row {
     let mine: Vec<&Trial> = trials.iter().filter(|t| t.agent == agent).collect();
     let per_pose = (0..n_poses)
         .map(|p| {
@@ -290,6 +314,9 @@ fn row(agent: &str, role: &'static str, action_set: &'static str, trials: &[Tria
             *events.entry(k.clone()).or_insert(0) += v;
         }
     }
+    let n = mine.len().max(1) as f64;
+    let failure_rate = (mine.len() - wins.len()) as f64 / n;
+    let expected_actions = mine.iter().map(|t| t.actions as f64).sum::<f64>() / n;
     Row {
         agent: agent.into(),
         role,
@@ -305,6 +332,9 @@ fn row(agent: &str, role: &'static str, action_set: &'static str, trials: &[Tria
             (wins.iter().map(|x| (x - m.mean).powi(2)).sum::<f64>() / (wins.len() - 1) as f64).sqrt()
         }),
         failures_by_reason: reasons,
+        failure_rate,
+        expected_actions,
+        expected_cost: failure_cost.map(|f| expected_actions + f * failure_rate),
         events,
     }
 }
@@ -346,6 +376,15 @@ fn failures_text(r: &Row) -> String {
     }
 }
 
+/// Whether the table is narrow enough for one column per pose (an
+/// exhaustive protocol has one per pose of the board).
+fn per_column(t: &TableResult) -> bool {
+    t.columns.len() <= MAX_COLUMNS
+}
+
+/// The most per-pose columns the Markdown and terminal tables draw.
+pub const MAX_COLUMNS: usize = 16;
+
 /// The table as Markdown: best per pose in bold, failures after `;`.
 pub fn markdown(t: &TableResult) -> String {
     let n = t.columns.len();
@@ -370,25 +409,44 @@ pub fn markdown(t: &TableResult) -> String {
             ""
         }
     );
+    let wide = per_column(t);
+    if !wide {
+        let _ = writeln!(
+            s,
+            "{n} {}s: too many for columns here; table.csv has one line per agent and {}.\n",
+            t.column_name, t.column_name
+        );
+    }
     let mut head = "| Agent |".to_string();
     let mut rule = "|---|".to_string();
-    for c in &t.columns {
+    for c in t.columns.iter().filter(|_| wide) {
         let _ = write!(head, " {c} |");
         rule.push_str("---|");
     }
     head.push_str(" Success (95% CI) | Mean actions (95% CI) | Failures |");
     rule.push_str("---|---|---|");
+    if let Some(f) = t.failure_cost {
+        let _ = write!(head, " E[actions] (all trials) | E[cost] (F = {f}) |");
+        rule.push_str("---|---|");
+    }
     let _ = writeln!(s, "{head}\n{rule}");
     for r in &t.rows {
         let name =
             if r.role == "expert" { format!("*{}* (expert)", r.agent) } else { format!("**{}**", r.agent) };
         let _ = write!(s, "| {name} |");
-        for c in &r.per_pose {
+        for c in r.per_pose.iter().filter(|_| wide) {
             let txt = cell_text(c);
             let _ = write!(s, " {} |", if c.best { format!("**{txt}**") } else { txt });
         }
         let (sr, ma) = summary(r);
-        let _ = writeln!(s, " {sr} | {ma} | {} |", failures_text(r));
+        let _ = write!(s, " {sr} | {ma} | {} |", failures_text(r));
+        if let Some(c) = r.expected_cost {
+            let _ = write!(s, " {:.3} | {c:.3} |", r.expected_actions);
+        }
+        s.push('\n');
+    }
+    if t.failure_cost.is_some() {
+        s.push_str("\nE[cost] = mean actions over every trial + F x the share of trials that failed (any reason): the `optimal` expert's objective.\n");
     }
     if !t.fits.is_empty() {
         let _ = writeln!(s, "\n| Agent | Model | Samples | Support vectors |\n|---|---|---|---|");
@@ -403,15 +461,22 @@ pub fn markdown(t: &TableResult) -> String {
 /// (or marked `*` when `color` is off).
 pub fn terminal(t: &TableResult, color: bool) -> String {
     let mut s = String::new();
+    let wide = per_column(t);
     let _ = write!(s, "{:<12}", "agent");
-    for i in 0..t.columns.len() {
+    if t.failure_cost.is_some() {
+        let _ = write!(s, " {:>10}", "E[cost]");
+    }
+    for i in (0..t.columns.len()).filter(|_| wide) {
         let _ = write!(s, "{:>9}", format!("{}{}", &t.column_name[..t.column_name.len().min(4)], i + 1));
     }
     let _ = writeln!(s, "  {:<20} {:<16} failures", "success (95% CI)", "mean actions");
     for r in &t.rows {
         let name = if r.role == "expert" { format!("({})", r.agent) } else { r.agent.clone() };
         let _ = write!(s, "{name:<12}");
-        for c in &r.per_pose {
+        if let Some(c) = r.expected_cost {
+            let _ = write!(s, " {c:>10.3}");
+        }
+        for c in r.per_pose.iter().filter(|_| wide) {
             let txt = cell_text(c);
             if c.best && color {
                 let _ = write!(
@@ -433,13 +498,13 @@ pub fn terminal(t: &TableResult, color: bool) -> String {
 
 /// One CSV row per agent and pose, plus an `all` row per agent.
 pub fn csv(t: &TableResult) -> String {
-    let mut s = String::from("agent,role,action_set,pose,successes,failures,mean_actions,best,success_rate,success_ci_low,success_ci_high,mean_actions_ci95\n");
+    let mut s = String::from("agent,role,action_set,pose,successes,failures,mean_actions,best,success_rate,success_ci_low,success_ci_high,mean_actions_ci95,expected_actions,expected_cost\n");
     let f = |x: Option<f64>| x.map_or(String::new(), |v| format!("{v:.4}"));
     for r in &t.rows {
         for c in &r.per_pose {
             let _ = writeln!(
                 s,
-                "{},{},{},{},{},{},{},{},,,,",
+                "{},{},{},{},{},{},{},{},,,,,,",
                 r.agent,
                 r.role,
                 r.action_set,
@@ -452,7 +517,7 @@ pub fn csv(t: &TableResult) -> String {
         }
         let _ = writeln!(
             s,
-            "{},{},{},all,{},{},{},,{:.4},{:.4},{:.4},{}",
+            "{},{},{},all,{},{},{},,{:.4},{:.4},{:.4},{},{:.4},{}",
             r.agent,
             r.role,
             r.action_set,
@@ -462,7 +527,9 @@ pub fn csv(t: &TableResult) -> String {
             r.success_rate,
             r.success_ci95.0,
             r.success_ci95.1,
-            f(r.mean_actions_ci95)
+            f(r.mean_actions_ci95),
+            r.expected_actions,
+            f(r.expected_cost)
         );
     }
     s

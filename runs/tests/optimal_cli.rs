@@ -91,3 +91,71 @@ fn bad_settings_are_named() {
     assert!(err.contains("optimal.mine_cost = -1"), "{err}");
     std::fs::remove_dir_all(d).unwrap();
 }
+
+/// The exhaustive protocol on a 6 x 6 board: every learned agent that moves
+/// locally, the heuristic player and the belief-only experts, played over the
+/// same half of the (pose, start) pairs as the `optimal` expert, cost no less
+/// than it (E[actions] + F x P(failure) with local moves is what it
+/// minimises, exactly, pair by pair). BE opens any cell in one action, so the
+/// local optimum does not bound it.
+#[test]
+fn no_agent_beats_the_optimum_on_the_exhaustive_protocol() {
+    let d = tmp("exhaustive");
+    let cfg = config(
+        &d,
+        6,
+        6,
+        &[
+            ("max_actions = 100", "max_actions = 36"),
+            ("episodes = 200", "episodes = 60"),
+            ("starts = 10", "starts = 10\nexhaustive = true"),
+            (
+                "experts = [\"info-gain\", \"oracle\"]",
+                "experts = [\"optimal\", \"info-gain\", \"heuristic\", \"oracle\"]",
+            ),
+        ],
+    );
+    let out = d.join("out");
+    let o = bin().args(["table", "--quiet", "--config"]).arg(&cfg).arg("--out").arg(&out).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let t: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("table.json")).unwrap()).unwrap();
+    assert_eq!(t["failure_cost"], 100.0);
+    let rows = t["rows"].as_array().unwrap();
+    // Half (rounded down) of the 32 x 29 pairs, every agent on the same ones.
+    for r in rows {
+        assert_eq!(r["trials"], 32 * 29 / 2, "{}", r["agent"]);
+        let (c, a, p) = (
+            r["expected_cost"].as_f64().unwrap(),
+            r["expected_actions"].as_f64().unwrap(),
+            r["failure_rate"].as_f64().unwrap(),
+        );
+        assert!((c - (a + 100.0 * p)).abs() < 1e-9, "{}: cost {c} = {a} + 100 x {p}", r["agent"]);
+    }
+    let cost = |name: &str| {
+        rows.iter().find(|r| r["agent"] == name).unwrap_or_else(|| panic!("no row {name}"))["expected_cost"]
+            .as_f64()
+            .unwrap()
+    };
+    let best = cost("optimal");
+    let local: Vec<&str> = rows
+        .iter()
+        .filter(|r| r["action_set"] == "local" && r["agent"] != "oracle")
+        .map(|r| r["agent"].as_str().unwrap())
+        .collect();
+    assert_eq!(local, ["MC", "B8", "HP", "optimal", "info-gain", "heuristic"]);
+    for name in local {
+        assert!(cost(name) >= best - 1e-9, "{name} costs {} < the optimum {best}", cost(name));
+    }
+    // The same trials: the trial lists of two agents name the same pairs.
+    let trials = t["trials"].as_array().unwrap();
+    let pairs = |name: &str| -> Vec<String> {
+        trials.iter().filter(|x| x["agent"] == name).map(|x| format!("{}{}", x["pose"], x["start"])).collect()
+    };
+    assert_eq!(pairs("MC"), pairs("optimal"));
+    let mut distinct = pairs("optimal");
+    distinct.sort();
+    distinct.dedup();
+    assert_eq!(distinct.len(), 32 * 29 / 2, "test pairs are distinct");
+    std::fs::remove_dir_all(d).unwrap();
+}

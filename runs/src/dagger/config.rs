@@ -126,8 +126,8 @@ impl Default for DaggerConfig {
             board: MinesweeperConfig::default(),
             features: TemplateFeaturizer::default(),
             dagger: LoopConfig::default(),
-            protocol: ProtocolConfig { poses: 10, starts: 10 },
-            validation: ProtocolConfig { poses: 20, starts: 10 },
+            protocol: ProtocolConfig { poses: 10, starts: 10, exhaustive: false },
+            validation: ProtocolConfig { poses: 20, starts: 10, exhaustive: false },
             clutter: ClutterSection::default(),
             optimal: Default::default(),
             learners: vec![
@@ -239,6 +239,11 @@ impl DaggerConfig {
         check::count("dagger.be_negatives", d.be_negatives, 0, 10_000)?;
         d.schedule.validate().map_err(|e| format!("dagger.{e}"))?;
         for (what, p) in [("protocol", &self.protocol), ("validation", &self.validation)] {
+            if p.exhaustive {
+                return Err(format!(
+                    "{what}.exhaustive = true: the exhaustive protocol is for `table` configs; a DAgger run evaluates every round on sampled trials"
+                ));
+            }
             if p.poses == 0 || p.starts == 0 {
                 return Err(format!(
                     "{what}.poses x {what}.starts = {} x {}: needs at least one trial",

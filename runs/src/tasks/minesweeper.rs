@@ -122,6 +122,10 @@ impl TableTask for MineTable<'_> {
             "local"
         }
     }
+    /// The `optimal` expert's price of opening a mine, for every failure.
+    fn failure_cost(&self) -> Option<f64> {
+        Some(self.0.optimal.mine_cost)
+    }
     fn test_protocol(&self, env: &mut Minesweeper) -> Result<TableProtocol<Minesweeper>, EnvError> {
         let specs = mine::protocol(self.0, env);
         let keys = specs
@@ -191,7 +195,12 @@ impl super::TableRun for RunConfig {
         &self.name
     }
     fn size(&self) -> (usize, usize) {
-        (self.table.agents.len() + self.table.experts.len(), self.protocol.poses * self.protocol.starts)
+        let trials = if self.protocol.exhaustive {
+            Minesweeper::new(self.board.clone()).map_or(0, |e| mine::exhaustive_half(&e, self.seed).len())
+        } else {
+            self.protocol.poses * self.protocol.starts
+        };
+        (self.table.agents.len() + self.table.experts.len(), trials)
     }
     fn to_toml(&self) -> String {
         RunConfig::to_toml(self)
