@@ -8,6 +8,11 @@
 //! current learned policy. Every visited state is labelled by the expert,
 //! whichever acted; the new samples join all earlier rounds' and the learner
 //! is refit (from scratch, or warm-started where the learner supports it).
+//! With a cost-sensitive learner ([`Learner::wants_costs`]) the loop is
+//! AggreVaTe (Ross & Bagnell 2014): the same roll-ins, but every visited
+//! state is labelled with the expert's cost-to-go of every action
+//! ([`Expert::cost_to_go`]), one expert query per state as in DAgger.
+//!
 //! Each round's policy is evaluated on a fixed protocol and on a separate
 //! validation protocol; the returned policy is the best round on validation,
 //! or the last.
@@ -19,7 +24,7 @@
 
 use crate::env::{Env, FailureReason, Outcome};
 use crate::learn::{Dataset, LearnError, Learner, Model};
-use crate::policy::{query, Decision, Expert};
+use crate::policy::{query, query_costs, Decision, Expert};
 use crate::rollout::run_episode;
 use crate::seed::derive;
 use rand::rngs::StdRng;
@@ -89,6 +94,12 @@ pub trait Decode<S, A> {
     fn empty_dataset(&self) -> Dataset;
     /// Add the samples of state `s` where the expert chose `expert`.
     fn add_samples(&self, s: &S, expert: A, rng: &mut StdRng, data: &mut Dataset) -> usize;
+    /// Add the cost-sensitive samples of state `s`, where the expert priced
+    /// each action (AggreVaTe); `None`: this decoder has no cost-sensitive form.
+    fn add_cost_samples(&self, s: &S, costs: &[(A, f64)], data: &mut Dataset) -> Option<usize> {
+        let _ = (s, costs, data);
+        None
+    }
     /// The action of `model` in `s`.
     fn decide(&self, model: &dyn Model, s: &S) -> Decision<A>;
 }
@@ -210,6 +221,9 @@ pub enum DaggerError {
     Fit { round: usize, source: LearnError },
     #[error("environment error in round {round}: {source}")]
     Env { round: usize, source: crate::env::EnvError },
+    /// A cost-sensitive learner met an expert or decoder without costs.
+    #[error("{0}")]
+    Costs(String),
 }
 
 /// One DAgger run: the pieces, borrowed.
@@ -281,7 +295,21 @@ where
                 };
                 labels += 1;
                 state.labels_total += 1;
-                self.decode.add_samples(self.env.state(), label, &mut sample_rng, &mut state.data);
+                if self.learner.wants_costs() {
+                    // AggreVaTe: the same query, answered with the cost-to-go of every action.
+                    let costs = query_costs(self.expert, self.env).ok_or_else(|| {
+                        DaggerError::Costs(format!(
+                            "learner {} is cost-sensitive, but expert {} gives no cost-to-go",
+                            self.learner.describe(),
+                            self.expert.name()
+                        ))
+                    })?;
+                    self.decode.add_cost_samples(self.env.state(), &costs, &mut state.data).ok_or_else(
+                        || DaggerError::Costs("this decoder has no cost-sensitive form (use MC)".into()),
+                    )?;
+                } else {
+                    self.decode.add_samples(self.env.state(), label, &mut sample_rng, &mut state.data);
+                }
                 let expert_acts = mix.random::<f64>() < beta;
                 let action = match (&state.model, expert_acts) {
                     (Some(m), false) => match self.decode.decide(m.as_ref(), self.env.state()) {

@@ -4,34 +4,73 @@
 
 use serde::{Deserialize, Serialize};
 
-/// Dense classification data: `n` rows of `dim` features and a class label each.
+/// Dense classification data: `n` rows of `dim` features and a class label
+/// each, and, for cost-sensitive learners (AggreVaTe), optionally a cost per
+/// class and row (`NaN` where the class was not an action of that state).
+/// A dataset holds costs for every row or for none.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Dataset {
     dim: usize,
     n_classes: usize,
     x: Vec<f64>,
     y: Vec<u32>,
+    /// `n_classes` per row, or empty.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    costs: Vec<f64>,
 }
 
 impl Dataset {
     /// An empty dataset of `dim` features and `n_classes` classes.
     pub fn new(dim: usize, n_classes: usize) -> Self {
-        Dataset { dim, n_classes, x: Vec::new(), y: Vec::new() }
+        Dataset { dim, n_classes, x: Vec::new(), y: Vec::new(), costs: Vec::new() }
     }
 
-    /// Add one sample. Panics only on a programming error (wrong length or class).
+    /// Add one sample. Panics only on a programming error (wrong length or
+    /// class, or a dataset that holds costs).
     pub fn push(&mut self, features: &[f64], label: usize) {
         assert_eq!(features.len(), self.dim, "feature length");
         assert!(label < self.n_classes, "label {label} >= {} classes", self.n_classes);
+        assert!(self.costs.is_empty(), "a cost-sensitive dataset takes push_costs");
         self.x.extend_from_slice(features);
         self.y.push(label as u32);
     }
 
-    /// Append every sample of `other` (same shape).
+    /// Add one cost-sensitive sample: the cost of every class (`NaN` for a
+    /// class that was no action there, at least one finite); its label is the
+    /// cheapest class (the first on ties). Panics only on a programming error.
+    pub fn push_costs(&mut self, features: &[f64], costs: &[f64]) {
+        assert_eq!(features.len(), self.dim, "feature length");
+        assert_eq!(costs.len(), self.n_classes, "one cost per class");
+        assert!(self.costs.len() == self.y.len() * self.n_classes, "a plain dataset takes push");
+        let best = (0..costs.len())
+            .filter(|&k| costs[k].is_finite())
+            .min_by(|&a, &b| costs[a].total_cmp(&costs[b]))
+            .expect("at least one finite cost");
+        self.x.extend_from_slice(features);
+        self.y.push(best as u32);
+        self.costs.extend_from_slice(costs);
+    }
+
+    /// Whether the rows carry costs ([`Dataset::push_costs`]).
+    pub fn has_costs(&self) -> bool {
+        !self.costs.is_empty()
+    }
+
+    /// The class costs of row `i` (`None` for a plain dataset).
+    pub fn costs(&self, i: usize) -> Option<&[f64]> {
+        self.has_costs().then(|| &self.costs[i * self.n_classes..(i + 1) * self.n_classes])
+    }
+
+    /// Append every sample of `other` (same shape, and both with costs or neither).
     pub fn extend(&mut self, other: &Dataset) {
         assert_eq!((self.dim, self.n_classes), (other.dim, other.n_classes));
+        assert!(
+            self.is_empty() || other.is_empty() || self.has_costs() == other.has_costs(),
+            "cost-sensitive and plain samples do not mix"
+        );
         self.x.extend_from_slice(&other.x);
         self.y.extend_from_slice(&other.y);
+        self.costs.extend_from_slice(&other.costs);
     }
 
     pub fn dim(&self) -> usize {
@@ -57,7 +96,8 @@ impl Dataset {
         self.y.iter().map(|&v| v as usize)
     }
     /// The dataset as bytes: `dim`, `n_classes`, `len` (u64 LE), the features
-    /// (f64 LE, row-major) and the labels (u32 LE). Exact, for checkpoints.
+    /// (f64 LE, row-major), the labels (u32 LE) and, for a cost-sensitive
+    /// dataset, the costs (f64 LE, `n_classes` per row). Exact, for checkpoints.
     pub fn to_bytes(&self) -> Vec<u8> {
         let mut b = Vec::with_capacity(24 + self.x.len() * 8 + self.y.len() * 4);
         for v in [self.dim, self.n_classes, self.y.len()] {
@@ -67,6 +107,9 @@ impl Dataset {
             b.extend_from_slice(&v.to_le_bytes());
         }
         for v in &self.y {
+            b.extend_from_slice(&v.to_le_bytes());
+        }
+        for v in &self.costs {
             b.extend_from_slice(&v.to_le_bytes());
         }
         b
@@ -80,9 +123,15 @@ impl Dataset {
         };
         let (dim, n_classes, len) = (word(0)?, word(1)?, word(2)?);
         let nx = len.checked_mul(dim)?;
-        if b.len() != 24 + nx.checked_mul(8)? + len.checked_mul(4)? {
+        let plain = 24 + nx.checked_mul(8)? + len.checked_mul(4)?;
+        let nc = len.checked_mul(n_classes)?;
+        let with_costs = if b.len() == plain {
+            false
+        } else if nc > 0 && b.len() == plain + nc.checked_mul(8)? {
+            true
+        } else {
             return None;
-        }
+        };
         let x: Vec<f64> = (0..nx)
             .map(|i| f64::from_le_bytes(b[24 + 8 * i..32 + 8 * i].try_into().expect("8 bytes")))
             .collect();
@@ -93,7 +142,14 @@ impl Dataset {
         if y.iter().any(|&v| v as usize >= n_classes) {
             return None;
         }
-        Some(Dataset { dim, n_classes, x, y })
+        let costs: Vec<f64> = if with_costs {
+            (0..nc)
+                .map(|i| f64::from_le_bytes(b[plain + 8 * i..plain + 8 * i + 8].try_into().expect("8 bytes")))
+                .collect()
+        } else {
+            Vec::new()
+        };
+        Some(Dataset { dim, n_classes, x, y, costs })
     }
 
     /// Samples per class.
@@ -196,6 +252,13 @@ pub trait Learner: Send + Sync {
     fn supports_warm_start(&self) -> bool {
         false
     }
+    /// Whether the learner is cost-sensitive: it fits datasets with a cost
+    /// per class ([`Dataset::push_costs`]), and the DAgger loop then labels
+    /// each visited state with the expert's cost-to-go of every action
+    /// (AggreVaTe) instead of one action.
+    fn wants_costs(&self) -> bool {
+        false
+    }
 }
 
 /// Index of the largest value (the first on ties); 0 for an empty slice.
@@ -224,5 +287,14 @@ mod tests {
         let b = d.to_bytes();
         assert_eq!(Dataset::from_bytes(&b).unwrap(), d);
         assert!(Dataset::from_bytes(&b[..b.len() - 1]).is_none());
+        let mut c = Dataset::new(2, 3);
+        c.push_costs(&[1.0, 2.0], &[3.0, f64::NAN, 1.5]);
+        c.push_costs(&[0.0, 1.0], &[0.5, 0.5, 2.0]);
+        assert_eq!(c.labels().collect::<Vec<_>>(), [2, 0], "the cheapest class, the first on ties");
+        assert_eq!(c.costs(1), Some(&[0.5, 0.5, 2.0][..]));
+        let back = Dataset::from_bytes(&c.to_bytes()).unwrap();
+        assert_eq!(back.costs(0).unwrap()[2], 1.5);
+        assert!(back.costs(0).unwrap()[1].is_nan() && back.len() == 2);
+        assert!(d.costs(0).is_none());
     }
 }

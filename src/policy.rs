@@ -35,6 +35,13 @@ pub trait Expert<E: Env> {
     /// The expert's action in `state`. `truth` is `Some` exactly when
     /// [`Expert::reads_truth`] is true.
     fn label(&mut self, state: &E::State, truth: Option<&E::Truth>) -> Decision<E::Action>;
+    /// The cost-to-go `Q(s, a)` of every action the expert can price in
+    /// `state` (acting by it and following the expert afterwards), for
+    /// AggreVaTe; `None` (the default) for an expert that prices nothing.
+    fn cost_to_go(&mut self, state: &E::State, truth: Option<&E::Truth>) -> Option<Vec<(E::Action, f64)>> {
+        let _ = (state, truth);
+        None
+    }
 }
 
 /// Ask `expert` for its action in the env's current state, handing it the
@@ -42,4 +49,11 @@ pub trait Expert<E: Env> {
 pub fn query<E: Env, X: Expert<E> + ?Sized>(expert: &mut X, env: &E) -> Decision<E::Action> {
     let truth = expert.reads_truth().then(|| env.truth());
     expert.label(env.state(), truth)
+}
+
+/// Ask `expert` for the cost-to-go of every action in the env's current
+/// state ([`Expert::cost_to_go`]), on the same terms as [`query`].
+pub fn query_costs<E: Env, X: Expert<E> + ?Sized>(expert: &mut X, env: &E) -> Option<Vec<(E::Action, f64)>> {
+    let truth = expert.reads_truth().then(|| env.truth());
+    expert.cost_to_go(env.state(), truth)
 }

@@ -11,6 +11,10 @@ use std::collections::VecDeque;
 /// The expert names a config may use.
 pub const EXPERT_NAMES: [&str; 4] = ["info-gain", "oracle", "heuristic", "optimal"];
 
+/// The experts that price every action ([`hypodagger::Expert::cost_to_go`]),
+/// which cost-sensitive learners (AggreVaTe) need.
+pub const COST_EXPERTS: [&str; 1] = ["optimal"];
+
 /// Build an expert by name; `seed` drives the heuristic player's tie-breaks
 /// (`optimal` with the default settings: see [`by_name_with`]).
 pub fn by_name(name: &str, seed: u64) -> Option<Box<dyn Expert<Minesweeper> + Send>> {

@@ -509,6 +509,11 @@ impl Expert<Minesweeper> for Optimal {
     fn label(&mut self, s: &MineState, _truth: Option<&MineTruth>) -> Decision<Cell> {
         Decision::Act(self.choose(s))
     }
+    /// The exact `Q*(s, a)` of every local action (its expected cost,
+    /// E[actions] + F · P(mine), acting optimally afterwards).
+    fn cost_to_go(&mut self, s: &MineState, _truth: Option<&MineTruth>) -> Option<Vec<(Cell, f64)>> {
+        Some(self.q_values(s).into_iter().map(|(c, v)| (c, v.cost)).collect())
+    }
 }
 
 /// A policy played out over every (pose, safe start) pair.

@@ -135,6 +135,35 @@ impl Decoder {
         data.len() - before
     }
 
+    /// MC only: the state's features with the cost of every class (the
+    /// expert's price of its action, `NaN` for a class the expert did not
+    /// price or that is no action here); `None` for BE and B8, whose samples
+    /// are candidates rather than states. Returns how many samples were added.
+    pub fn cost_samples<S, Sp: LocalActionSpace<S>>(
+        &self,
+        space: &Sp,
+        s: &S,
+        costs: &[(Sp::Action, f64)],
+        data: &mut Dataset,
+    ) -> Option<usize> {
+        if self.kind != DecoderKind::Mc {
+            return None;
+        }
+        let mut c = vec![f64::NAN; space.n_classes()];
+        for &(a, q) in costs {
+            if let Some(k) = space.action_class(s, a) {
+                c[k] = q;
+            }
+        }
+        if c.iter().all(|q| !q.is_finite()) {
+            return Some(0);
+        }
+        let mut f = Vec::with_capacity(space.state_dim());
+        space.state_features(s, &mut f);
+        data.push_costs(&f, &c);
+        Some(1)
+    }
+
     /// The decoder's action in `s` under `model`.
     pub fn decide<S, Sp: LocalActionSpace<S>>(
         &self,
@@ -196,6 +225,9 @@ impl<S, Sp: LocalActionSpace<S>> Decode<S, Sp::Action> for Decoding<Sp> {
     }
     fn add_samples(&self, s: &S, expert: Sp::Action, rng: &mut StdRng, data: &mut Dataset) -> usize {
         self.decoder.samples(&self.space, s, expert, rng, data)
+    }
+    fn add_cost_samples(&self, s: &S, costs: &[(Sp::Action, f64)], data: &mut Dataset) -> Option<usize> {
+        self.decoder.cost_samples(&self.space, s, costs, data)
     }
     fn decide(&self, model: &dyn Model, s: &S) -> Decision<Sp::Action> {
         self.decoder.decide(&self.space, model, s)

@@ -12,6 +12,7 @@ pub mod svm;
 
 pub use decoders::{Decoder, DecoderKind, Decoding, LearnedPolicy};
 pub use svm::{SvmConfig, SvmLearner, SvmModel};
+pub mod csoaa;
 pub mod linear;
 pub mod nn;
 pub mod registry;

@@ -304,19 +304,7 @@ impl NetLearner {
         let arch = self.arch_for(data)?;
         let dev = Device::Cpu;
         let mut rng = StdRng::seed_from_u64(seed);
-        let vars: Vec<Var> = match init.filter(|m| m.arch == arch) {
-            Some(m) => m.params.iter().map(|p| Var::from_tensor(p).map_err(ce)).collect::<Result<_, _>>()?,
-            None => arch
-                .shapes()
-                .into_iter()
-                .map(|(_, shape, fan)| {
-                    let bound = 1.0 / (fan as f64).sqrt();
-                    let n: usize = shape.iter().product();
-                    let v: Vec<f32> = (0..n).map(|_| rng.random_range(-bound..bound) as f32).collect();
-                    Var::from_tensor(&Tensor::from_vec(v, shape, &dev).map_err(ce)?).map_err(ce)
-                })
-                .collect::<Result<_, _>>()?,
-        };
+        let vars = init_vars(&arch, init, &mut rng)?;
         let c =
             Compressed::new(data.dim(), (0..data.len()).map(|i| (data.row(i), data.label(i) as f64, 1.0)));
         let d = data.dim();
@@ -357,6 +345,103 @@ impl NetLearner {
         let describe = arch.describe();
         Ok(NetModel { arch, params, describe })
     }
+}
+
+/// The net's variables: `init`'s weights when it has this architecture,
+/// else uniform in ±1/√fan-in from `rng`.
+fn init_vars(arch: &Arch, init: Option<&NetModel>, rng: &mut StdRng) -> Result<Vec<Var>, LearnError> {
+    let dev = Device::Cpu;
+    match init.filter(|m| &m.arch == arch) {
+        Some(m) => m.params.iter().map(|p| Var::from_tensor(p).map_err(ce)).collect(),
+        None => arch
+            .shapes()
+            .into_iter()
+            .map(|(_, shape, fan)| {
+                let bound = 1.0 / (fan as f64).sqrt();
+                let n: usize = shape.iter().product();
+                let v: Vec<f32> = (0..n).map(|_| rng.random_range(-bound..bound) as f32).collect();
+                Var::from_tensor(&Tensor::from_vec(v, shape, &dev).map_err(ce)?).map_err(ce)
+            })
+            .collect(),
+    }
+}
+
+impl NetLearner {
+    /// Fit the net's outputs as regressions on a cost-sensitive dataset
+    /// ([`Dataset::push_costs`]): output `k` predicts `-(cost_k - μ) / σ`
+    /// (μ, σ over every finite cost, the same for all classes, so the
+    /// highest output is the cheapest predicted class), by masked squared
+    /// error over the classes each row prices. The CSOAA reduction's MLP.
+    pub fn fit_regression(
+        &self,
+        data: &Dataset,
+        seed: u64,
+        init: Option<&NetModel>,
+    ) -> Result<NetModel, LearnError> {
+        self.check()?;
+        let t = &self.train;
+        if data.is_empty() {
+            return Err(LearnError::Empty);
+        }
+        if !data.has_costs() {
+            return Err(LearnError::HyperParameter(
+                "a cost-sensitive net needs costs per class (label states with the expert's cost-to-go)"
+                    .into(),
+            ));
+        }
+        let arch = self.arch_for(data)?;
+        let dev = Device::Cpu;
+        let mut rng = StdRng::seed_from_u64(seed);
+        let vars = init_vars(&arch, init, &mut rng)?;
+        let (d, k) = (data.dim(), data.n_classes());
+        let (mu, sigma) = cost_scale(data);
+        let mut opt = AdamW::new(
+            vars.clone(),
+            ParamsAdamW { lr: t.learning_rate, weight_decay: t.weight_decay, ..Default::default() },
+        )
+        .map_err(ce)?;
+        let mut order: Vec<usize> = (0..data.len()).collect();
+        for _ in 0..t.epochs {
+            order.shuffle(&mut rng);
+            for batch in order.chunks(t.batch_size) {
+                let n = batch.len();
+                let mut xb = Vec::with_capacity(n * d);
+                let (mut yb, mut mb) = (Vec::with_capacity(n * k), Vec::with_capacity(n * k));
+                for &i in batch {
+                    xb.extend(data.row(i).iter().map(|&v| v as f32));
+                    for &c in data.costs(i).expect("costs checked") {
+                        let known = c.is_finite();
+                        yb.push(if known { (-(c - mu) / sigma) as f32 } else { 0.0 });
+                        mb.push(f32::from(u8::from(known)));
+                    }
+                }
+                let count: f32 = mb.iter().sum();
+                let x = Tensor::from_vec(xb, (n, d), &dev).map_err(ce)?;
+                let y = Tensor::from_vec(yb, (n, k), &dev).map_err(ce)?;
+                let m = Tensor::from_vec(mb, (n, k), &dev).map_err(ce)?;
+                let params: Vec<Tensor> = vars.iter().map(|v| v.as_tensor().clone()).collect();
+                let out = arch.forward(&params, &x).map_err(ce)?;
+                let err = ((out - y).map_err(ce)? * m).map_err(ce)?;
+                let loss = (err.sqr().map_err(ce)?.sum_all().map_err(ce)? / f64::from(count.max(1.0)))
+                    .map_err(ce)?;
+                opt.backward_step(&loss).map_err(ce)?;
+            }
+        }
+        let params: Vec<Tensor> =
+            vars.iter().map(|v| v.as_tensor().to_dtype(DType::F32)).collect::<Result<_, _>>().map_err(ce)?;
+        let describe = format!("csoaa-{}", arch.describe());
+        Ok(NetModel { arch, params, describe })
+    }
+}
+
+/// The mean and standard deviation (1 if zero) of every finite cost of `data`.
+pub fn cost_scale(data: &Dataset) -> (f64, f64) {
+    let all: Vec<f64> =
+        (0..data.len()).flat_map(|i| data.costs(i).unwrap_or(&[]).iter().copied()).filter(|c| c.is_finite()).collect();
+    let n = all.len().max(1) as f64;
+    let mu = all.iter().sum::<f64>() / n;
+    let sd = (all.iter().map(|c| (c - mu).powi(2)).sum::<f64>() / n).sqrt();
+    (mu, if sd > 0.0 { sd } else { 1.0 })
 }
 
 impl Learner for NetLearner {

@@ -1,6 +1,7 @@
 //! Learners by name, for configs: `model = { type = "svm", c = 1.0 }`, and
 //! loading any saved model back.
 
+use crate::csoaa::{CsoaaConfig, CsoaaLearner, KernelRidgeModel};
 use crate::linear::{
     CrammerSingerConfig, CrammerSingerLearner, LinearModel, LogisticConfig, LogisticLearner,
 };
@@ -11,7 +12,7 @@ use hypodagger::{LearnError, Learner, Model};
 use serde::{Deserialize, Serialize};
 
 /// The learner type names a config may use.
-pub const LEARNER_TYPES: [&str; 5] = ["svm", "crammer-singer", "logistic", "mlp", "cnn"];
+pub const LEARNER_TYPES: [&str; 6] = ["svm", "crammer-singer", "logistic", "mlp", "cnn", "csoaa"];
 
 /// An MLP over the template.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -76,6 +77,8 @@ pub enum LearnerSpec {
     Logistic(LogisticConfig),
     Mlp(MlpSpec),
     Cnn(CnnSpec),
+    /// Cost-sensitive one-against-all regressors (AggreVaTe's learner).
+    Csoaa(CsoaaConfig),
 }
 
 impl LearnerSpec {
@@ -86,6 +89,7 @@ impl LearnerSpec {
             LearnerSpec::Logistic(_) => "logistic",
             LearnerSpec::Mlp(_) => "mlp",
             LearnerSpec::Cnn(_) => "cnn",
+            LearnerSpec::Csoaa(_) => "csoaa",
         }
     }
 
@@ -111,6 +115,7 @@ impl LearnerSpec {
                     weight_decay: m.weight_decay,
                 },
             }),
+            LearnerSpec::Csoaa(c) => Box::new(CsoaaLearner { config: c.clone() }),
             LearnerSpec::Cnn(c) => Box::new(NetLearner {
                 arch: Arch::Cnn {
                     channels: featurizer.channels(),
@@ -139,6 +144,8 @@ pub fn load_model(bytes: &[u8]) -> Result<Box<dyn Model>, LearnError> {
             serde_json::from_str(text).map_err(|e| LearnError::Format(e.to_string()))?;
         if v.get("machines").is_some() {
             Ok(Box::new(SvmModel::from_json(text)?))
+        } else if v.get("alpha").is_some() {
+            Ok(Box::new(KernelRidgeModel::from_json(text)?))
         } else {
             Ok(Box::new(LinearModel::from_json(text)?))
         }

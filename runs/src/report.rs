@@ -645,6 +645,39 @@ fn dagger_report(dir: &Path, jobs: &JobsFile) -> Result<Report, UsageError> {
              is better more often than not.\n",
         );
     }
+    // Learners against each other at the same label budget (their DAgger runs;
+    // a cost-sensitive learner's DAgger run is AggreVaTe).
+    let dagger_finals: Vec<(&str, &RunScores)> = finals
+        .iter()
+        .filter_map(|(n, s)| n.strip_suffix(" dagger").map(|l| (l, s)))
+        .collect();
+    let mut between = Vec::new();
+    if dagger_finals.len() > 1 {
+        md.push_str(
+            "\nLearners against each other, final-round success of their DAgger runs (AggreVaTe for a \
+             cost-sensitive learner), at the same label budget: P(row > column) with its interval.\n\n| |",
+        );
+        for (n, _) in &dagger_finals {
+            let _ = write!(md, " {n} |");
+        }
+        md.push_str("
+|---|");
+        md.push_str(&"---|".repeat(dagger_finals.len()));
+        md.push('\n');
+        for (xi, (x, xs)) in dagger_finals.iter().enumerate() {
+            let _ = write!(md, "| {x} |");
+            for (yi, (y, ys)) in dagger_finals.iter().enumerate() {
+                if xi == yi {
+                    md.push_str(" – |");
+                    continue;
+                }
+                let p = stats::poi_interval(xs, ys, r.reps, r.confidence, derive(0xbe7, x, yi as u64));
+                let _ = write!(md, " {} |", fmt_i(&p));
+                between.push(json!({ "x": x, "y": y, "p": p }));
+            }
+            md.push('\n');
+        }
+    }
     let fig = Figure {
         title: format!(
             "{}: IQM success over {} seeds ({:.0}% CI)",
@@ -671,7 +704,7 @@ fn dagger_report(dir: &Path, jobs: &JobsFile) -> Result<Report, UsageError> {
     let json = json!({
         "name": jobs.name, "command": jobs.command, "env": jobs.env, "seeds": jobs.seeds,
         "tasks": jobs.tasks, "jobs": n_jobs, "reps": r.reps, "confidence": r.confidence,
-        "splits": splits.0, "learners": entries,
+        "splits": splits.0, "learners": entries, "between_learners": between,
     });
     Ok((json, md, Some(fig)))
 }

@@ -272,7 +272,28 @@ impl DaggerConfig {
             if let Some(f) = &l.features {
                 f.validate().map_err(|e| format!("learners[{i}].{e}"))?;
             }
-            l.model.build(self.featurizer(l)).map_err(|e| format!("learners[{i}].model: {e}"))?;
+            let learner =
+                l.model.build(self.featurizer(l)).map_err(|e| format!("learners[{i}].model: {e}"))?;
+            if learner.wants_costs() {
+                // AggreVaTe: states are labelled with the expert's cost-to-go of every action.
+                if l.decoder != "MC" {
+                    return Err(format!(
+                        "learners[{i}] ({:?}): a cost-sensitive model (type = {:?}) needs decoder = \"MC\", not {:?}",
+                        l.name,
+                        l.model.type_name(),
+                        l.decoder
+                    ));
+                }
+                if self.env != "minesweeper" || !hypodagger_experts::minesweeper::COST_EXPERTS.contains(&self.expert.as_str()) {
+                    return Err(format!(
+                        "learners[{i}] ({:?}): a cost-sensitive model needs an expert with a cost-to-go of every action ({} on minesweeper); expert = {:?} on {} gives none",
+                        l.name,
+                        hypodagger_experts::minesweeper::COST_EXPERTS.join(", "),
+                        self.expert,
+                        self.env
+                    ));
+                }
+            }
         }
         if self.env == "clutter" {
             // Last: builds the env and draws its first scene.
