@@ -41,6 +41,11 @@ pub struct CsoaaConfig {
     /// Kernel: the most rows one fit may take (exact kernel ridge costs
     /// O(n³)); a larger dataset is refused, not subsampled.
     pub max_rows: usize,
+    /// Regress each row's costs relative to its cheapest action
+    /// (`Q(s, a) - min_a' Q(s, a')`, the advantage) instead of the costs
+    /// themselves: the same cheapest action, without the spread of `V(s)`
+    /// across states in the targets. Off: plain CSOAA, as Vowpal Wabbit's.
+    pub relative: bool,
     /// MLP settings.
     pub hidden: Vec<usize>,
     pub epochs: usize,
@@ -57,6 +62,7 @@ impl Default for CsoaaConfig {
             lambda: 0.1,
             gamma: 2.0,
             max_rows: 6000,
+            relative: false,
             hidden: vec![64, 64],
             epochs: t.epochs,
             batch_size: t.batch_size,
@@ -90,10 +96,11 @@ impl CsoaaLearner {
 impl Learner for CsoaaLearner {
     fn describe(&self) -> String {
         let c = &self.config;
+        let rel = if c.relative { ", relative" } else { "" };
         match c.regressor {
-            Regressor::Kernel => format!("csoaa(kernel ridge rbf, λ={}, γ={})", c.lambda, c.gamma),
-            Regressor::Linear => format!("csoaa(ridge, λ={})", c.lambda),
-            Regressor::Mlp => format!("csoaa(mlp {:?})", c.hidden),
+            Regressor::Kernel => format!("csoaa(kernel ridge rbf, λ={}, γ={}{rel})", c.lambda, c.gamma),
+            Regressor::Linear => format!("csoaa(ridge, λ={}{rel})", c.lambda),
+            Regressor::Mlp => format!("csoaa(mlp {:?}{rel})", c.hidden),
         }
     }
     fn validate(&self) -> Result<(), LearnError> {
@@ -107,7 +114,9 @@ impl Learner for CsoaaLearner {
             ));
         }
         if c.regressor == Regressor::Mlp {
-            self.net().check().map_err(|e| LearnError::HyperParameter(e.to_string().replace("mlp", "csoaa")))?;
+            self.net()
+                .check()
+                .map_err(|e| LearnError::HyperParameter(e.to_string().replace("mlp", "csoaa")))?;
         }
         Ok(())
     }
@@ -130,6 +139,13 @@ impl Learner for CsoaaLearner {
             ));
         }
         let c = &self.config;
+        let relative;
+        let data = if c.relative {
+            relative = relative_costs(data);
+            &relative
+        } else {
+            data
+        };
         Ok(match c.regressor {
             Regressor::Mlp => {
                 let init = previous.and_then(|m| m.as_any().downcast_ref::<NetModel>());
@@ -154,6 +170,18 @@ impl Learner for CsoaaLearner {
     fn wants_costs(&self) -> bool {
         true
     }
+}
+
+/// `data` with each row's costs less the row's cheapest (finite) cost.
+fn relative_costs(data: &Dataset) -> Dataset {
+    let mut out = Dataset::new(data.dim(), data.n_classes());
+    for i in 0..data.len() {
+        let c = data.costs(i).expect("costs checked");
+        let min = c.iter().copied().filter(|v| v.is_finite()).fold(f64::INFINITY, f64::min);
+        let rel: Vec<f64> = c.iter().map(|v| v - min).collect();
+        out.push_costs(data.row(i), &rel);
+    }
+    out
 }
 
 /// Rows of `data` that price class `k`, with the negated cost.
@@ -266,11 +294,17 @@ pub struct KernelRidgeModel {
 }
 
 impl KernelRidgeModel {
-    fn fit(data: &Dataset, lambda: f64, gamma: f64, describe: String) -> Result<KernelRidgeModel, LearnError> {
+    fn fit(
+        data: &Dataset,
+        lambda: f64,
+        gamma: f64,
+        describe: String,
+    ) -> Result<KernelRidgeModel, LearnError> {
         let (d, kc, n) = (data.dim(), data.n_classes(), data.len());
         let x: Vec<f64> = (0..n).flat_map(|i| data.row(i).iter().copied()).collect();
         let rbf = |i: usize, j: usize| {
-            let s: f64 = x[i * d..(i + 1) * d].iter().zip(&x[j * d..(j + 1) * d]).map(|(a, b)| (a - b).powi(2)).sum();
+            let s: f64 =
+                x[i * d..(i + 1) * d].iter().zip(&x[j * d..(j + 1) * d]).map(|(a, b)| (a - b).powi(2)).sum();
             (-gamma * s).exp()
         };
         let mut gram = vec![0.0; n * n];
@@ -315,8 +349,12 @@ impl KernelRidgeModel {
     /// Read a model saved by [`Model::to_bytes`].
     pub fn from_json(s: &str) -> Result<KernelRidgeModel, LearnError> {
         let m: KernelRidgeModel = serde_json::from_str(s).map_err(|e| LearnError::Format(e.to_string()))?;
-        let n = if m.dim == 0 { 0 } else { m.x.len() / m.dim };
-        if m.dim == 0 || m.x.len() != n * m.dim || m.alpha.len() != m.n_classes * n || m.bias.len() != m.n_classes {
+        let n = m.x.len().checked_div(m.dim).unwrap_or(0);
+        if m.dim == 0
+            || m.x.len() != n * m.dim
+            || m.alpha.len() != m.n_classes * n
+            || m.bias.len() != m.n_classes
+        {
             return Err(LearnError::Format("kernel ridge model: inconsistent sizes".into()));
         }
         Ok(m)
@@ -349,10 +387,13 @@ impl Model for KernelRidgeModel {
     fn probabilities(&self, x: &[f64], out: &mut [f64]) {
         self.scores(x, out);
         let m = out.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-        let z: f64 = out.iter_mut().map(|v| {
-            *v = (*v - m).exp();
-            *v
-        }).sum();
+        let z: f64 = out
+            .iter_mut()
+            .map(|v| {
+                *v = (*v - m).exp();
+                *v
+            })
+            .sum();
         out.iter_mut().for_each(|v| *v /= z);
     }
     fn to_bytes(&self) -> Result<Vec<u8>, LearnError> {
@@ -386,9 +427,18 @@ mod tests {
     #[test]
     fn every_regressor_recovers_the_cheapest_class() {
         let d = priced();
-        for r in [Regressor::Linear, Regressor::Kernel, Regressor::Mlp] {
+        for (r, relative) in [Regressor::Linear, Regressor::Kernel, Regressor::Mlp]
+            .into_iter()
+            .flat_map(|r| [(r, false), (r, true)])
+        {
             let l = CsoaaLearner {
-                config: CsoaaConfig { regressor: r, epochs: 400, hidden: vec![16], ..Default::default() },
+                config: CsoaaConfig {
+                    regressor: r,
+                    relative,
+                    epochs: 400,
+                    hidden: vec![16],
+                    ..Default::default()
+                },
             };
             assert!(l.wants_costs());
             let m = l.fit(&d, 3).unwrap();
@@ -414,10 +464,10 @@ mod tests {
         let m = KernelRidgeModel::fit(&d, 0.5, 1.0, "t".into()).unwrap();
         let y = [-1.0, -2.0, -4.0];
         let ym = y.iter().sum::<f64>() / 3.0;
-        for i in 0..3 {
+        for (i, yi) in y.iter().enumerate() {
             let xi = d.row(i)[0];
             let ka: f64 = (0..3).map(|j| (-(xi - d.row(j)[0]).powi(2)).exp() * m.alpha[j]).sum();
-            assert!((ka + 0.5 * m.alpha[i] - (y[i] - ym)).abs() < 1e-12);
+            assert!((ka + 0.5 * m.alpha[i] - (yi - ym)).abs() < 1e-12);
         }
         assert!((m.bias[0] - ym).abs() < 1e-12);
     }

@@ -436,8 +436,10 @@ impl NetLearner {
 
 /// The mean and standard deviation (1 if zero) of every finite cost of `data`.
 pub fn cost_scale(data: &Dataset) -> (f64, f64) {
-    let all: Vec<f64> =
-        (0..data.len()).flat_map(|i| data.costs(i).unwrap_or(&[]).iter().copied()).filter(|c| c.is_finite()).collect();
+    let all: Vec<f64> = (0..data.len())
+        .flat_map(|i| data.costs(i).unwrap_or(&[]).iter().copied())
+        .filter(|c| c.is_finite())
+        .collect();
     let n = all.len().max(1) as f64;
     let mu = all.iter().sum::<f64>() / n;
     let sd = (all.iter().map(|c| (c - mu).powi(2)).sum::<f64>() / n).sqrt();

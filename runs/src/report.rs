@@ -647,10 +647,8 @@ fn dagger_report(dir: &Path, jobs: &JobsFile) -> Result<Report, UsageError> {
     }
     // Learners against each other at the same label budget (their DAgger runs;
     // a cost-sensitive learner's DAgger run is AggreVaTe).
-    let dagger_finals: Vec<(&str, &RunScores)> = finals
-        .iter()
-        .filter_map(|(n, s)| n.strip_suffix(" dagger").map(|l| (l, s)))
-        .collect();
+    let dagger_finals: Vec<(&str, &RunScores)> =
+        finals.iter().filter_map(|(n, s)| n.strip_suffix(" dagger").map(|l| (l, s))).collect();
     let mut between = Vec::new();
     if dagger_finals.len() > 1 {
         md.push_str(
@@ -660,8 +658,10 @@ fn dagger_report(dir: &Path, jobs: &JobsFile) -> Result<Report, UsageError> {
         for (n, _) in &dagger_finals {
             let _ = write!(md, " {n} |");
         }
-        md.push_str("
-|---|");
+        md.push_str(
+            "
+|---|",
+        );
         md.push_str(&"---|".repeat(dagger_finals.len()));
         md.push('\n');
         for (xi, (x, xs)) in dagger_finals.iter().enumerate() {

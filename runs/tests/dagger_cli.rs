@@ -347,3 +347,97 @@ fn an_expert_that_never_acts_is_bad_input() {
     assert_eq!(err.lines().count(), 1, "{err}");
     assert!(!d.join("run").exists());
 }
+
+/// AggreVaTe: the same loop with a cost-sensitive learner and the exact
+/// optimum as the expert, on a 6 x 6 board.
+const AGGREVATE: &str = r#"
+name = "aggrevate"
+env = "minesweeper"
+seed = 7
+seeds = [1]
+expert = "optimal"
+heldout_episodes = 5
+[board]
+rows = 6
+cols = 6
+max_actions = 36
+[dagger]
+rounds = 10
+episodes_per_round = 4
+label_budget = 40
+[protocol]
+poses = 4
+starts = 3
+[validation]
+poses = 3
+starts = 2
+[[learners]]
+name = "MC-SVM"
+decoder = "MC"
+model = { type = "svm", class_weight = "balanced" }
+[[learners]]
+name = "MC-CSOAA"
+decoder = "MC"
+model = { type = "csoaa", regressor = "kernel" }
+[[learners]]
+name = "MC-CSOAA-lin"
+decoder = "MC"
+model = { type = "csoaa", regressor = "linear", relative = true }
+"#;
+
+#[test]
+fn aggrevate_runs_at_equal_labels_resumes_and_refuses_experts_without_costs() {
+    let d = tmp("aggrevate");
+    ok(&run(&d, AGGREVATE, &[]));
+    let curve: serde_json::Value = serde_json::from_slice(&read(&d.join("run/curve.json"))).unwrap();
+    let runs = curve["runs"].as_array().unwrap();
+    let last = |learner: &str, method: &str| {
+        let r = runs.iter().find(|r| r["learner"] == learner && r["method"] == method).unwrap();
+        r["curve"].as_array().unwrap().last().unwrap().clone()
+    };
+    for learner in ["MC-SVM", "MC-CSOAA", "MC-CSOAA-lin"] {
+        let m = last(learner, "dagger");
+        // The budget binds for every learner: the same expert queries.
+        assert_eq!(m["labels_total"], 40, "{learner}");
+        // MC adds one sample per labelled state, priced or not.
+        eprintln!("{learner} {m}");
+        assert_eq!(m["dataset_size"], 40, "{learner}: {m}");
+        let s = m["eval"]["success_rate"].as_f64().unwrap();
+        assert!((0.0..=1.0).contains(&s));
+    }
+    // A cost-sensitive model file reloads (kernel ridge as JSON).
+    let model = read(&d.join("run/models/MC-CSOAA-seed1.json"));
+    assert!(hypodagger_policies::load_model(&model).is_ok());
+    // Stopped and resumed: the cost labels survive the checkpoint.
+    let part = tmp("aggrevate-part");
+    ok(&run(&part, AGGREVATE, &["--stop-after", "0"]));
+    ok(&run(&part, AGGREVATE, &["--resume"]));
+    assert_eq!(read(&d.join("run/curve.csv")), read(&part.join("run/curve.csv")));
+    // Refused before any work: an expert that prices nothing, a decoder without a cost-sensitive form.
+    let other = tmp("aggrevate-bad");
+    let swap = |a: &str, b: &str| {
+        assert!(AGGREVATE.contains(a), "{a}");
+        AGGREVATE.replace(a, b)
+    };
+    rejects(
+        &other,
+        &swap(r#"expert = "optimal""#, r#"expert = "info-gain""#),
+        &[],
+        "a cost-sensitive model needs an expert with a cost-to-go of every action (optimal on minesweeper); expert = \"info-gain\"",
+    );
+    rejects(
+        &other,
+        &swap("name = \"MC-CSOAA\"\ndecoder = \"MC\"", "name = \"MC-CSOAA\"\ndecoder = \"B8\""),
+        &[],
+        "needs decoder = \"MC\", not \"B8\"",
+    );
+    rejects(
+        &other,
+        &swap(r#"regressor = "kernel""#, r#"regressor = "kernel", gamma = 0.0"#),
+        &[],
+        "csoaa.gamma = 0",
+    );
+    for x in [d, part, other] {
+        std::fs::remove_dir_all(x).unwrap();
+    }
+}

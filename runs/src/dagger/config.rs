@@ -284,7 +284,9 @@ impl DaggerConfig {
                         l.decoder
                     ));
                 }
-                if self.env != "minesweeper" || !hypodagger_experts::minesweeper::COST_EXPERTS.contains(&self.expert.as_str()) {
+                if self.env != "minesweeper"
+                    || !hypodagger_experts::minesweeper::COST_EXPERTS.contains(&self.expert.as_str())
+                {
                     return Err(format!(
                         "learners[{i}] ({:?}): a cost-sensitive model needs an expert with a cost-to-go of every action ({} on minesweeper); expert = {:?} on {} gives none",
                         l.name,
