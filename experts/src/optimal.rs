@@ -32,7 +32,7 @@ use hypodagger::seed::derive;
 use hypodagger::{Decision, Env, Expert, FailureReason, Outcome};
 use hypodagger_envs::minesweeper::{MineState, MineTruth, Minesweeper, PoseTable, MINE_OUTCOME};
 use serde::{Deserialize, Serialize};
-use std::collections::{HashMap, VecDeque};
+use std::collections::HashMap;
 use std::hash::{BuildHasherDefault, Hasher};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
@@ -120,9 +120,41 @@ impl Hasher for Fx {
     fn write_usize(&mut self, x: usize) {
         self.add(x as u64);
     }
+    /// With murmur3's finaliser: the multiply chain leaves the low bits
+    /// (hashbrown's bucket index) poorly mixed.
     fn finish(&self) -> u64 {
-        self.0
+        let mut h = self.0;
+        h ^= h >> 33;
+        h = h.wrapping_mul(0xff51_afd7_ed55_8ccd);
+        h ^= h >> 33;
+        h = h.wrapping_mul(0xc4ce_b9fe_1a85_ec53);
+        h ^ (h >> 33)
     }
+}
+
+/// Keys of up to this many words (the cell and a bitset of up to 448 poses)
+/// are built on the stack.
+const INLINE: usize = 8;
+
+/// A thread's scratch for the walk over determined cells in
+/// [`Solver::value_within`]: a cell's entry is valid when its stamp is the
+/// current epoch, so nothing is cleared between states. The walk ends before
+/// the recursion starts, so one per thread suffices.
+#[derive(Default)]
+struct Walk {
+    stamp: Vec<u32>,
+    epoch: u32,
+    dist: Vec<u32>,
+    queue: Vec<u32>,
+}
+
+thread_local! {
+    static WALK: std::cell::RefCell<Walk> = std::cell::RefCell::new(Walk::default());
+}
+
+/// The lowest pose id in the bitset `s` (`None` when empty).
+fn first_pose(s: &[u64]) -> Option<usize> {
+    s.iter().enumerate().find(|(_, w)| **w != 0).map(|(i, w)| i * 64 + w.trailing_zeros() as usize)
 }
 
 fn count(s: &[u64]) -> u32 {
@@ -154,17 +186,14 @@ pub struct Solver {
     states: AtomicUsize,
 }
 
-/// How a cell stands under a set, found lazily.
-const UNKNOWN: u8 = 0;
-const DETERMINED: u8 = 1;
-const OPEN: u8 = 2;
-
+/// The memo shard of a key: bits of its own finalised hash that neither
+/// hashbrown's bucket index (low bits) nor its tag (top 7 bits) uses.
 fn shard_of(key: &[u64]) -> usize {
     let mut h = Fx::default();
     for &w in key {
         h.add(w);
     }
-    (h.0 >> 58) as usize % SHARDS
+    (h.finish() >> 40) as usize % SHARDS
 }
 
 impl Solver {
@@ -256,13 +285,20 @@ impl Solver {
         let size = f64::from(h.iter().sum::<u32>());
         let p9 = f64::from(h[MINE_OUTCOME]) / size;
         let mut v = Value { cost: p9 * self.cfg.mine_cost, p_mine: p9, actions: 0.0 };
-        let mut child = vec![0u64; self.words];
+        let (mut inline, mut heap);
+        let child: &mut [u64] = if self.words <= INLINE {
+            inline = [0u64; INLINE];
+            &mut inline[..self.words]
+        } else {
+            heap = vec![0u64; self.words];
+            &mut heap
+        };
         for k in (0..MINE_OUTCOME).filter(|&k| h[k] > 0) {
             for (w, (a, b)) in child.iter_mut().zip(self.outcome_set(t, k).iter().zip(s)) {
                 *w = a & b;
             }
             let p = f64::from(h[k]) / size;
-            let c = self.value_within(t, &child, bound)?;
+            let c = self.value_within(t, child, bound)?;
             v.cost += p * c.cost;
             v.p_mine += p * c.p_mine;
             v.actions += p * c.actions;
@@ -277,47 +313,67 @@ impl Solver {
         self.value_within(c, s, usize::MAX).expect("no bound")
     }
 
+    /// Shortest walks from `c` over cells determined under `s` (`first`
+    /// one of its poses); the undetermined cells next to them are the
+    /// targets, each with the actions to reach and open it.
+    fn walk(&self, w: &mut Walk, c: usize, s: &[u64], first: usize) -> Vec<(u32, usize)> {
+        let n = self.neighbours.len();
+        if w.stamp.len() != n {
+            *w = Walk { stamp: vec![0; n], epoch: 0, dist: vec![0; n], queue: Vec::new() };
+        }
+        w.epoch = w.epoch.wrapping_add(1);
+        if w.epoch == 0 {
+            w.stamp.fill(0);
+            w.epoch = 1;
+        }
+        let e = w.epoch;
+        w.stamp[c] = e;
+        w.dist[c] = 0;
+        w.queue.clear();
+        w.queue.push(c as u32);
+        let mut targets = Vec::new();
+        let mut head = 0;
+        while let Some(&i) = w.queue.get(head) {
+            head += 1;
+            let i = i as usize;
+            for &j in &self.neighbours[i] {
+                let j = j as usize;
+                if w.stamp[j] != e {
+                    w.stamp[j] = e;
+                    if self.determined(j, s, first) {
+                        w.dist[j] = w.dist[i] + 1;
+                        w.queue.push(j as u32);
+                    } else {
+                        // Breadth first: the first visit is the nearest.
+                        targets.push((w.dist[i] + 1, j));
+                    }
+                }
+            }
+        }
+        targets
+    }
+
     /// [`Solver::value`], failing once the memo holds `bound` states.
     fn value_within(&self, c: usize, s: &[u64], bound: usize) -> Result<Value, TooManyStates> {
         if count(s) <= 1 {
             return Ok(Value::default());
         }
-        let mut key = Vec::with_capacity(self.words + 1);
-        key.push(c as u64);
-        key.extend_from_slice(s);
-        let shard = shard_of(&key);
-        if let Some(v) = self.memo[shard].lock().unwrap_or_else(|e| e.into_inner()).get(key.as_slice()) {
+        let (mut inline, heap);
+        let key: &[u64] = if self.words < INLINE {
+            inline = [0u64; INLINE];
+            inline[0] = c as u64;
+            inline[1..=self.words].copy_from_slice(s);
+            &inline[..=self.words]
+        } else {
+            heap = [&[c as u64], s].concat();
+            &heap
+        };
+        let shard = shard_of(key);
+        if let Some(v) = self.memo[shard].lock().unwrap_or_else(|e| e.into_inner()).get(key) {
             return Ok(*v);
         }
-        let first = s
-            .iter()
-            .enumerate()
-            .find(|(_, w)| **w != 0)
-            .map(|(i, w)| i * 64 + w.trailing_zeros() as usize)
-            .expect("two or more poses");
-        // Shortest walks over determined cells; the cells next to them are the targets.
-        let n = self.neighbours.len();
-        let mut kind = vec![UNKNOWN; n];
-        let mut dist = vec![u32::MAX; n];
-        kind[c] = DETERMINED;
-        dist[c] = 0;
-        let mut queue = VecDeque::from([c]);
-        let mut targets: Vec<(u32, usize)> = Vec::new();
-        while let Some(i) = queue.pop_front() {
-            for &j in &self.neighbours[i] {
-                let j = j as usize;
-                if kind[j] == UNKNOWN {
-                    kind[j] = if self.determined(j, s, first) { DETERMINED } else { OPEN };
-                    if kind[j] == DETERMINED {
-                        dist[j] = dist[i] + 1;
-                        queue.push_back(j);
-                    } else {
-                        // Breadth first: the first visit is the nearest.
-                        targets.push((dist[i] + 1, j));
-                    }
-                }
-            }
-        }
+        let first = first_pose(s).expect("two or more poses");
+        let mut targets = WALK.with(|w| self.walk(&mut w.borrow_mut(), c, s, first));
         // Nearest first (then the lowest cell), so the bound prunes more.
         targets.sort_unstable();
         let size = f64::from(count(s));
@@ -341,12 +397,7 @@ impl Solver {
         if self.states() >= bound {
             return Err(TooManyStates { limit: self.cfg.max_states });
         }
-        if self.memo[shard]
-            .lock()
-            .unwrap_or_else(|e| e.into_inner())
-            .insert(key.into_boxed_slice(), v)
-            .is_none()
-        {
+        if self.memo[shard].lock().unwrap_or_else(|e| e.into_inner()).insert(Box::from(key), v).is_none() {
             self.states.fetch_add(1, Ordering::Relaxed);
         }
         Ok(v)
@@ -355,8 +406,7 @@ impl Solver {
     /// `Q*(s, a)` of every local action of the state `(c, s)`: each
     /// neighbour of `c` and the value of entering it (see the module docs).
     pub fn q_values(&self, c: usize, s: &[u64]) -> Vec<(usize, Value)> {
-        let first =
-            s.iter().enumerate().find(|(_, w)| **w != 0).map(|(i, w)| i * 64 + w.trailing_zeros() as usize);
+        let first = first_pose(s);
         let mut out = Vec::with_capacity(self.neighbours[c].len());
         for &n in &self.neighbours[c] {
             let n = n as usize;
@@ -382,20 +432,35 @@ impl Solver {
             })
             .filter(|(_, s)| count(s) > 0)
             .collect();
-        // Threads take tasks in turn; the sums are taken in task order afterwards.
-        let next = AtomicUsize::new(0);
+        // Thread `t` of `k` starts at the `t`-th of `k` equal blocks of the
+        // tasks (ordered by cell) and goes round from there, claiming each
+        // task once: threads start far apart on the board, where their
+        // subproblems overlap least, instead of solving the same states side
+        // by side. The sums are taken in task order afterwards.
+        let threads = threads.clamp(1, tasks.len().max(1));
+        let claimed: Vec<std::sync::atomic::AtomicBool> =
+            (0..tasks.len()).map(|_| std::sync::atomic::AtomicBool::new(false)).collect();
+        let failed = std::sync::atomic::AtomicBool::new(false);
         let values: Vec<Mutex<Option<Result<Value, TooManyStates>>>> =
             (0..tasks.len()).map(|_| Mutex::new(None)).collect();
         std::thread::scope(|scope| {
-            for _ in 0..threads.max(1) {
-                scope.spawn(|| loop {
-                    let i = next.fetch_add(1, Ordering::Relaxed);
-                    let Some((c, s)) = tasks.get(i) else { break };
-                    let r = self.value_within(*c, s, self.cfg.max_states);
-                    let stop = r.is_err();
-                    *values[i].lock().unwrap_or_else(|e| e.into_inner()) = Some(r);
-                    if stop {
-                        next.store(tasks.len(), Ordering::Relaxed);
+            for t in 0..threads {
+                let (claimed, failed, values, tasks) = (&claimed, &failed, &values, &tasks);
+                scope.spawn(move || {
+                    let start = t * tasks.len() / threads;
+                    for i in (start..tasks.len()).chain(0..start) {
+                        if failed.load(Ordering::Relaxed) {
+                            break;
+                        }
+                        if claimed[i].swap(true, Ordering::Relaxed) {
+                            continue;
+                        }
+                        let (c, s) = &tasks[i];
+                        let r = self.value_within(*c, s, self.cfg.max_states);
+                        if r.is_err() {
+                            failed.store(true, Ordering::Relaxed);
+                        }
+                        *values[i].lock().unwrap_or_else(|e| e.into_inner()) = Some(r);
                     }
                 });
             }
@@ -731,6 +796,19 @@ mod tests {
                 assert!(c >= v.cost - 1e-9, "{name} on {rows} x 6, F = {f}: {c} < the optimum {}", v.cost);
             }
         }
+    }
+
+    #[test]
+    fn threads_change_neither_the_value_nor_the_states() {
+        let t = table(7, 7, &["#.#", "###", "#.."], &[0, 90, 180, 270]);
+        let solve = |threads| {
+            let s = Solver::new(t.clone(), OptimalConfig::default());
+            let v = s.solve_all(threads).unwrap();
+            (v.cost.to_bits(), v.p_mine.to_bits(), v.actions.to_bits(), s.states())
+        };
+        let one = solve(1);
+        assert_eq!(solve(2), one);
+        assert_eq!(solve(5), one);
     }
 
     #[test]

@@ -78,7 +78,9 @@ fn env_arg() -> clap::builder::PossibleValuesParser {
 #[derive(Subcommand, Debug)]
 enum Cmd {
     /// Train the paper's agents and print its Table 1 on the protocol
-    /// (poses x starts). Writes DIR/table.md, table.csv, table.json and DIR/models/*.json.
+    /// (poses x starts; with `[protocol] exhaustive = true`, every pair of a
+    /// seeded half of the (pose, start) pairs, and an E[cost] column).
+    /// Writes DIR/table.md, table.csv, table.json and DIR/models/*.json.
     Table {
         /// The environment; clutter runs 10 target placements x 10 layouts.
         #[arg(long, value_parser = env_arg(), default_value = "minesweeper")]
@@ -287,7 +289,8 @@ enum Cmd {
         #[arg(long)]
         no_dagger: bool,
         /// Only one part: `clutter` (scenes, the per-stage action cost, the
-        /// clutter table) or `optimal` (the exact optimum's solve times).
+        /// clutter table) or `optimal` (the exact optimum's solve times, beside
+        /// the Python brute force of examples/optimal_brute.py where python3 runs).
         #[arg(long, value_parser = ["clutter", "optimal"])]
         only: Option<String>,
     },

@@ -77,6 +77,12 @@ pub fn run(cfg: &RunConfig, out: &Path, progress: &Progress) -> anyhow::Result<O
             .expect("a known expert");
         r.experts.push(play_all(&mut env, x.as_mut(), cfg.optimal.mine_cost, cfg.seed));
     }
+    // The file first: the printout may go to a reader that stops early.
+    let text = serde_json::to_vec_pretty(&r)?;
+    outdir::write_run(out, "optimal", |dir| {
+        hypodagger::io::write_atomic(&dir.join("optimal.json"), &text)?;
+        Ok(())
+    })?;
     println!(
         "optimal on {} x {} ({} poses, {} (pose, start) pairs, F = {}): expected cost {:.4}, P(failure) {:.4}, E[actions] {:.4}; {} states solved in {:.2} s",
         r.rows,
@@ -99,11 +105,6 @@ pub fn run(cfg: &RunConfig, out: &Path, progress: &Progress) -> anyhow::Result<O
             p.expected_cost, p.p_failure, p.expected_actions, p.budget
         );
     }
-    let text = serde_json::to_vec_pretty(&r)?;
-    outdir::write_run(out, "optimal", |dir| {
-        hypodagger::io::write_atomic(&dir.join("optimal.json"), &text)?;
-        Ok(())
-    })?;
     println!("wrote {}", out.join("optimal.json").display());
     Ok(r)
 }

@@ -159,3 +159,61 @@ fn no_agent_beats_the_optimum_on_the_exhaustive_protocol() {
     assert_eq!(distinct.len(), 32 * 29 / 2, "test pairs are distinct");
     std::fs::remove_dir_all(d).unwrap();
 }
+
+/// The distance report through the sweep engine: per task, the gap of each
+/// agent that moves locally is its cost minus the optimum's on the same
+/// trials, paired per seed, so it is never negative, and its point is the
+/// difference of the two mean costs.
+#[test]
+fn the_sweep_report_gives_each_agents_gap_to_the_optimum() {
+    let d = tmp("distance-sweep");
+    let cfg = config(
+        &d,
+        6,
+        6,
+        &[
+            ("max_actions = 100", "max_actions = 36"),
+            ("episodes = 200", "episodes = 40"),
+            ("starts = 10", "starts = 10\nexhaustive = true"),
+            ("experts = [\"info-gain\", \"oracle\"]", "experts = [\"optimal\", \"oracle\"]"),
+        ],
+    );
+    let spec = d.join("spec.toml");
+    std::fs::write(
+        &spec,
+        format!(
+            "name = \"d\"\ncommand = \"table\"\nconfig = {:?}\nseeds = \"1..3\"\n[grid]\n\"optimal.mine_cost\" = [50.0, 100.0]\n[report]\nreps = 500\n",
+            cfg.display().to_string()
+        ),
+    )
+    .unwrap();
+    let out = d.join("sweep");
+    let o = bin().args(["sweep", "--quiet", "--out"]).arg(&out).arg(&spec).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let o = bin().args(["report"]).arg(&out).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let r: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("report.json")).unwrap()).unwrap();
+    let rows = r["expected_cost"].as_array().unwrap();
+    // 6 rows (MC, BE, B8, HP, optimal, oracle) x 2 tasks.
+    assert_eq!(rows.len(), 12);
+    let get = |a: &str, t: u64| rows.iter().find(|x| x["agent"] == a && x["task"] == t).unwrap().clone();
+    for t in 0..2 {
+        let best = get("optimal", t)["expected_cost"]["point"].as_f64().unwrap();
+        assert!(get("optimal", t)["gap_to_optimal"].is_null());
+        for a in ["MC", "B8", "HP"] {
+            let x = get(a, t);
+            let gap = &x["gap_to_optimal"];
+            let cost = x["expected_cost"]["point"].as_f64().unwrap();
+            assert!(gap["low"].as_f64().unwrap() >= -1e-9, "{a} task {t}: {gap}");
+            assert!((gap["point"].as_f64().unwrap() - (cost - best)).abs() < 1e-9, "{a} task {t}");
+        }
+        assert_eq!(get("BE", t)["global_moves"], true);
+    }
+    // A dearer mine makes the optimum dearer.
+    let c = |t| get("optimal", t)["expected_cost"]["point"].as_f64().unwrap();
+    assert!(c(1) > c(0));
+    let md = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(md.contains("gap to optimal") && md.contains("BE (opens any cell)"), "{md}");
+    std::fs::remove_dir_all(d).unwrap();
+}
