@@ -386,15 +386,7 @@ impl Model for KernelRidgeModel {
     /// calibrated probabilities.
     fn probabilities(&self, x: &[f64], out: &mut [f64]) {
         self.scores(x, out);
-        let m = out.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-        let z: f64 = out
-            .iter_mut()
-            .map(|v| {
-                *v = (*v - m).exp();
-                *v
-            })
-            .sum();
-        out.iter_mut().for_each(|v| *v /= z);
+        crate::linear::softmax(out);
     }
     fn to_bytes(&self) -> Result<Vec<u8>, LearnError> {
         serde_json::to_vec(self).map_err(|e| LearnError::Format(e.to_string()))

@@ -297,7 +297,6 @@ impl NetLearner {
         init: Option<&NetModel>,
     ) -> Result<NetModel, LearnError> {
         self.check()?;
-        let t = &self.train;
         if data.is_empty() {
             return Err(LearnError::Empty);
         }
@@ -308,43 +307,67 @@ impl NetLearner {
         let c =
             Compressed::new(data.dim(), (0..data.len()).map(|i| (data.row(i), data.label(i) as f64, 1.0)));
         let d = data.dim();
+        let total: f64 = c.weight.iter().sum();
+        let scale = c.len() as f64 / total;
+        self.train(&vars, c.len(), &mut rng, |params, batch| {
+            let mut xb = Vec::with_capacity(batch.len() * d);
+            let mut yb = Vec::with_capacity(batch.len());
+            let mut wb = Vec::with_capacity(batch.len());
+            for &i in batch {
+                xb.extend(c.x[i * d..(i + 1) * d].iter().map(|&v| v as f32));
+                yb.push(c.y[i] as u32);
+                // Mean weight 1 over the dataset, so the learning rate means the same at any size.
+                wb.push((c.weight[i] * scale) as f32);
+            }
+            let n = batch.len();
+            let x = Tensor::from_vec(xb, (n, d), &dev)?;
+            let y = Tensor::from_vec(yb, (n, 1), &dev)?;
+            let w = Tensor::from_vec(wb, n, &dev)?;
+            let logits = arch.forward(params, &x)?;
+            let logp = candle_nn::ops::log_softmax(&logits, D::Minus1)?;
+            let nll = logp.gather(&y, 1)?.squeeze(1)?.neg()?;
+            (nll * w)?.mean_all()
+        })?;
+        finish(arch, &vars, None)
+    }
+
+    /// AdamW over `rows` samples in shuffled batches for the configured
+    /// epochs; `loss` gives a batch's loss from the current parameters.
+    fn train(
+        &self,
+        vars: &[Var],
+        rows: usize,
+        rng: &mut StdRng,
+        mut loss: impl FnMut(&[Tensor], &[usize]) -> candle_core::Result<Tensor>,
+    ) -> Result<(), LearnError> {
+        let t = &self.train;
         let mut opt = AdamW::new(
-            vars.clone(),
+            vars.to_vec(),
             ParamsAdamW { lr: t.learning_rate, weight_decay: t.weight_decay, ..Default::default() },
         )
         .map_err(ce)?;
-        let mut order: Vec<usize> = (0..c.len()).collect();
-        let total: f64 = c.weight.iter().sum();
-        let scale = c.len() as f64 / total;
+        let mut order: Vec<usize> = (0..rows).collect();
         for _ in 0..t.epochs {
-            order.shuffle(&mut rng);
+            order.shuffle(rng);
             for batch in order.chunks(t.batch_size) {
-                let mut xb = Vec::with_capacity(batch.len() * d);
-                let mut yb = Vec::with_capacity(batch.len());
-                let mut wb = Vec::with_capacity(batch.len());
-                for &i in batch {
-                    xb.extend(c.x[i * d..(i + 1) * d].iter().map(|&v| v as f32));
-                    yb.push(c.y[i] as u32);
-                    // Mean weight 1 over the dataset, so the learning rate means the same at any size.
-                    wb.push((c.weight[i] * scale) as f32);
-                }
-                let n = batch.len();
-                let x = Tensor::from_vec(xb, (n, d), &dev).map_err(ce)?;
-                let y = Tensor::from_vec(yb, (n, 1), &dev).map_err(ce)?;
-                let w = Tensor::from_vec(wb, n, &dev).map_err(ce)?;
                 let params: Vec<Tensor> = vars.iter().map(|v| v.as_tensor().clone()).collect();
-                let logits = arch.forward(&params, &x).map_err(ce)?;
-                let logp = candle_nn::ops::log_softmax(&logits, D::Minus1).map_err(ce)?;
-                let nll = logp.gather(&y, 1).map_err(ce)?.squeeze(1).map_err(ce)?.neg().map_err(ce)?;
-                let loss = (nll * w).map_err(ce)?.mean_all().map_err(ce)?;
-                opt.backward_step(&loss).map_err(ce)?;
+                let l = loss(&params, batch).map_err(ce)?;
+                opt.backward_step(&l).map_err(ce)?;
             }
         }
-        let params: Vec<Tensor> =
-            vars.iter().map(|v| v.as_tensor().to_dtype(DType::F32)).collect::<Result<_, _>>().map_err(ce)?;
-        let describe = arch.describe();
-        Ok(NetModel { arch, params, describe })
+        Ok(())
     }
+}
+
+/// The trained variables as a model (`prefix` before the architecture in its description).
+fn finish(arch: Arch, vars: &[Var], prefix: Option<&str>) -> Result<NetModel, LearnError> {
+    let params: Vec<Tensor> =
+        vars.iter().map(|v| v.as_tensor().to_dtype(DType::F32)).collect::<Result<_, _>>().map_err(ce)?;
+    let describe = match prefix {
+        Some(p) => format!("{p}-{}", arch.describe()),
+        None => arch.describe(),
+    };
+    Ok(NetModel { arch, params, describe })
 }
 
 /// The net's variables: `init`'s weights when it has this architecture,
@@ -379,7 +402,6 @@ impl NetLearner {
         init: Option<&NetModel>,
     ) -> Result<NetModel, LearnError> {
         self.check()?;
-        let t = &self.train;
         if data.is_empty() {
             return Err(LearnError::Empty);
         }
@@ -395,42 +417,26 @@ impl NetLearner {
         let vars = init_vars(&arch, init, &mut rng)?;
         let (d, k) = (data.dim(), data.n_classes());
         let (mu, sigma) = cost_scale(data);
-        let mut opt = AdamW::new(
-            vars.clone(),
-            ParamsAdamW { lr: t.learning_rate, weight_decay: t.weight_decay, ..Default::default() },
-        )
-        .map_err(ce)?;
-        let mut order: Vec<usize> = (0..data.len()).collect();
-        for _ in 0..t.epochs {
-            order.shuffle(&mut rng);
-            for batch in order.chunks(t.batch_size) {
-                let n = batch.len();
-                let mut xb = Vec::with_capacity(n * d);
-                let (mut yb, mut mb) = (Vec::with_capacity(n * k), Vec::with_capacity(n * k));
-                for &i in batch {
-                    xb.extend(data.row(i).iter().map(|&v| v as f32));
-                    for &c in data.costs(i).expect("costs checked") {
-                        let known = c.is_finite();
-                        yb.push(if known { (-(c - mu) / sigma) as f32 } else { 0.0 });
-                        mb.push(f32::from(u8::from(known)));
-                    }
+        self.train(&vars, data.len(), &mut rng, |params, batch| {
+            let n = batch.len();
+            let mut xb = Vec::with_capacity(n * d);
+            let (mut yb, mut mb) = (Vec::with_capacity(n * k), Vec::with_capacity(n * k));
+            for &i in batch {
+                xb.extend(data.row(i).iter().map(|&v| v as f32));
+                for &c in data.costs(i).expect("costs checked") {
+                    let known = c.is_finite();
+                    yb.push(if known { (-(c - mu) / sigma) as f32 } else { 0.0 });
+                    mb.push(f32::from(u8::from(known)));
                 }
-                let count: f32 = mb.iter().sum();
-                let x = Tensor::from_vec(xb, (n, d), &dev).map_err(ce)?;
-                let y = Tensor::from_vec(yb, (n, k), &dev).map_err(ce)?;
-                let m = Tensor::from_vec(mb, (n, k), &dev).map_err(ce)?;
-                let params: Vec<Tensor> = vars.iter().map(|v| v.as_tensor().clone()).collect();
-                let out = arch.forward(&params, &x).map_err(ce)?;
-                let err = ((out - y).map_err(ce)? * m).map_err(ce)?;
-                let loss = (err.sqr().map_err(ce)?.sum_all().map_err(ce)? / f64::from(count.max(1.0)))
-                    .map_err(ce)?;
-                opt.backward_step(&loss).map_err(ce)?;
             }
-        }
-        let params: Vec<Tensor> =
-            vars.iter().map(|v| v.as_tensor().to_dtype(DType::F32)).collect::<Result<_, _>>().map_err(ce)?;
-        let describe = format!("csoaa-{}", arch.describe());
-        Ok(NetModel { arch, params, describe })
+            let count: f32 = mb.iter().sum();
+            let x = Tensor::from_vec(xb, (n, d), &dev)?;
+            let y = Tensor::from_vec(yb, (n, k), &dev)?;
+            let m = Tensor::from_vec(mb, (n, k), &dev)?;
+            let err = ((arch.forward(params, &x)? - y)? * m)?;
+            err.sqr()?.sum_all()? / f64::from(count.max(1.0))
+        })?;
+        finish(arch, &vars, Some("csoaa"))
     }
 }
 
