@@ -42,3 +42,33 @@ proptest! {
         }
     }
 }
+
+/// The table's learned agents score through a memo (`policies/src/memo.rs`);
+/// playing them with the bare model, reloaded from its saved bytes, takes
+/// exactly the same actions.
+#[test]
+fn memoised_agents_act_as_their_bare_models() {
+    use hypodagger::{Decision, Model};
+    let cfg = RunConfig::default_config();
+    let task = hypodagger_runs::tasks::MineTable(&cfg);
+    let mut env = mine::env(&cfg).unwrap();
+    let mut agents = agents().lock().unwrap();
+    for agent in agents.iter_mut().filter(|a| a.model().is_some()) {
+        let bare: Box<dyn Model> =
+            hypodagger_policies::load_model(&agent.model().unwrap().to_bytes().unwrap()).unwrap();
+        let kind = hypodagger_policies::DecoderKind::parse(&agent.name()).unwrap();
+        let decoding = task.decoding(kind);
+        for seed in 0..30u64 {
+            let (pose_id, start) = env.draw(seed);
+            env.reset_to(pose_id, start).unwrap();
+            agent.reset(seed);
+            while env.outcome().is_none() {
+                let mine = agent.act(&env);
+                let theirs = decoding.decoder.decide(&decoding.space, bare.as_ref(), env.state());
+                assert_eq!(mine, theirs, "{} seed {seed}", agent.name());
+                let Decision::Act(a) = mine else { break };
+                env.step(a).unwrap();
+            }
+        }
+    }
+}

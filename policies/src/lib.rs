@@ -14,6 +14,7 @@ pub use decoders::{Decoder, DecoderKind, Decoding, LearnedPolicy};
 pub use svm::{SvmConfig, SvmLearner, SvmModel};
 pub mod csoaa;
 pub mod linear;
+pub mod memo;
 pub mod nn;
 pub mod registry;
 

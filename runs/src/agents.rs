@@ -191,6 +191,8 @@ pub fn build<K: TableTask>(
             let t = Instant::now();
             let model = learner.fit(data, fit_seed)?;
             fits.push(FitInfo::new(name, model.as_ref(), data.len(), t.elapsed().as_secs_f64()));
+            // Scores memoised by row (exact for the SVMs): BE re-scores the same templates every step.
+            let model = hypodagger_policies::memo::Memoised::wrap(model);
             Ok(Agent::Learned { name: name.into(), action_set, decode, model })
         }
     }

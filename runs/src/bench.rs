@@ -5,7 +5,8 @@
 //! * per-step cost on square boards of 10 to 160 cells: the env step with its
 //!   hypothesis update, and the features (exact EDT + a 3 x 3 template);
 //! * the SVM fit time of each agent on the default demonstration set;
-//! * the wall time of the whole default `table` run.
+//! * the wall time of the whole default `table` run, and of the same table
+//!   on 20 x 20 and 40 x 40 boards.
 //!
 //! Figures are medians over repetitions, on one thread.
 
@@ -405,6 +406,22 @@ pub fn run(quick: bool, with_table: bool, with_dagger: bool, progress: Progress)
             "\nwhole default table (demonstrations, 3 fits, 6 rows x 100 trials): {:.3} s",
             median(times)
         );
+        // The same table trained and played on larger boards, the budget
+        // the board's side x 10 (once each: they take seconds to a minute).
+        let sides: &[usize] = if quick { &[20] } else { &[20, 40] };
+        for &n in sides {
+            let mut big = cfg.clone();
+            big.board.rows = n;
+            big.board.cols = n;
+            big.board.max_actions = 10 * n;
+            let t = Instant::now();
+            crate::tasks::TableRun::run(&big, &quiet)?;
+            println!(
+                "the same table on {n} x {n} (trained there, {}-action budget): {:.2} s",
+                10 * n,
+                t.elapsed().as_secs_f64()
+            );
+        }
     }
     optimal_bench(quick)?;
     clutter_bench(quick, with_table)?;
