@@ -437,6 +437,12 @@ fn aggrevate_runs_at_equal_labels_resumes_and_refuses_experts_without_costs() {
         &[],
         "csoaa.gamma = 0",
     );
+    rejects(
+        &other,
+        &swap(r#"regressor = "kernel""#, r#"regressor = "kernel", max_rows = 30"#),
+        &[],
+        "max_rows = 30 but the run may collect 40 labels",
+    );
     for x in [d, part, other] {
         std::fs::remove_dir_all(x).unwrap();
     }

@@ -284,6 +284,20 @@ impl DaggerConfig {
                         l.decoder
                     ));
                 }
+                // Exact kernel ridge is refused past `max_rows` at fit time: refuse the run now
+                // when the labels it may collect (one row each for MC) could exceed it.
+                if let hypodagger_policies::LearnerSpec::Csoaa(c) = &l.model {
+                    let d = &self.dagger;
+                    let rows = d.label_budget.unwrap_or(
+                        d.rounds.saturating_mul(d.episodes_per_round).saturating_mul(self.board.max_actions),
+                    );
+                    if c.regressor == hypodagger_policies::csoaa::Regressor::Kernel && rows > c.max_rows {
+                        return Err(format!(
+                            "learners[{i}] ({:?}): max_rows = {} but the run may collect {rows} labels (dagger.label_budget, or rounds x episodes_per_round x board.max_actions); raise max_rows or set a label budget",
+                            l.name, c.max_rows
+                        ));
+                    }
+                }
                 if self.env != "minesweeper"
                     || !hypodagger_experts::minesweeper::COST_EXPERTS.contains(&self.expert.as_str())
                 {
