@@ -146,6 +146,37 @@ impl Model for Memoised {
     }
 }
 
+/// A learner whose fitted models are [`Memoised`] where that is exact: what
+/// the DAgger loop fits through, so its evaluations score each distinct row
+/// once per round's model. Warm starts see the bare model (`as_any`).
+pub struct MemoLearner(pub Box<dyn hypodagger::Learner>);
+
+impl hypodagger::Learner for MemoLearner {
+    fn describe(&self) -> String {
+        self.0.describe()
+    }
+    fn validate(&self) -> Result<(), hypodagger::LearnError> {
+        self.0.validate()
+    }
+    fn fit(&self, data: &hypodagger::Dataset, seed: u64) -> Result<Box<dyn Model>, hypodagger::LearnError> {
+        self.0.fit(data, seed).map(Memoised::wrap)
+    }
+    fn fit_from(
+        &self,
+        data: &hypodagger::Dataset,
+        seed: u64,
+        previous: Option<&dyn Model>,
+    ) -> Result<Box<dyn Model>, hypodagger::LearnError> {
+        self.0.fit_from(data, seed, previous).map(Memoised::wrap)
+    }
+    fn supports_warm_start(&self) -> bool {
+        self.0.supports_warm_start()
+    }
+    fn wants_costs(&self) -> bool {
+        self.0.wants_costs()
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -104,7 +104,9 @@ pub(super) fn load_ckpt(path: &Path, digest: u64) -> Result<Option<(DaggerState,
         if b.is_empty() {
             Ok(None)
         } else {
-            load_model(b).map(Some).map_err(|e| bad(&format!("model: {e}")))
+            load_model(b)
+                .map(|m| Some(hypodagger_policies::memo::Memoised::wrap(m)))
+                .map_err(|e| bad(&format!("model: {e}")))
         }
     };
     let model = load(&body[h.data_len..h.data_len + h.model_len])?;

@@ -184,7 +184,7 @@ impl Plugged<MineActions> {
             name: l.name.clone(),
             decoder: l.decoder_kind()?,
             model_type: l.model.type_name().into(),
-            learner: l.model.build(&features)?,
+            learner: Box::new(hypodagger_policies::memo::MemoLearner(l.model.build(&features)?)),
             space: MineActions::new(features),
         })
     }
