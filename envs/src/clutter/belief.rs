@@ -162,22 +162,31 @@ impl PoseGrid {
         (corners, pts)
     }
 
+    /// Whether the point at model coordinates `(u, v)` of a grid pose (along
+    /// its box's width and depth, from its centre) lies inside the real box
+    /// for every pose the grid pose stands for: the centre error is at most
+    /// half a cell diagonal, and the yaw error half a bin moves a point at
+    /// radius r by at most 2 r sin(half bin / 2).
+    fn surely_inside(&self, u: f32, v: f32) -> bool {
+        let (hw, hd) = (self.size[0] / 2.0, self.size[1] / 2.0);
+        let half_bin = std::f32::consts::PI / self.cfg.yaw_bins as f32 / 2.0;
+        let chord = 2.0 * (half_bin / 2.0).sin();
+        let m = u.hypot(v) * chord + self.cfg.cell * std::f32::consts::FRAC_1_SQRT_2;
+        u.abs() + m <= hw && v.abs() + m <= hd
+    }
+
     /// The sample offsets of yaw bin `bin`.
     fn sample_offsets(&self, bin: usize) -> Vec<(f32, f32)> {
         let yaw = bin as f32 * std::f32::consts::PI / self.cfg.yaw_bins as f32;
         let (hw, hd) = (self.size[0] / 2.0, self.size[1] / 2.0);
         let (c, s) = (yaw.cos(), yaw.sin());
-        let half_bin = std::f32::consts::PI / self.cfg.yaw_bins as f32 / 2.0;
-        let chord = 2.0 * (half_bin / 2.0).sin();
-        let slack = self.cfg.cell * std::f32::consts::FRAC_1_SQRT_2;
         let step = 0.005f32;
         let (nu, nv) = ((hw / step) as i32, (hd / step) as i32);
         let mut uv: Vec<(f32, f32)> = Vec::new();
         for i in -nu..=nu {
             for j in -nv..=nv {
                 let (u, v) = (i as f32 * step, j as f32 * step);
-                let m = u.hypot(v) * chord + slack;
-                if u.abs() + m <= hw && v.abs() + m <= hd {
+                if self.surely_inside(u, v) {
                     uv.push((u, v));
                 }
             }
@@ -262,10 +271,16 @@ impl ClutterHypotheses {
         // objects, as high as the lowest surface seen over its sample points:
         // the pose stands if at one such elevation (2 cm steps) no sample
         // point is seen past.
+        // The distance compared is along the pixel's own ray to the plane of
+        // the point, not to the point: a pixel (about 1 cm at the table) need
+        // not pass through the point that projects into it, and on a tilted
+        // view that alone differs by millimetres, which with depth noise
+        // exceeded the margin on a target in plain view.
         let seen_past = |q: V3| {
-            obs.camera.project(q).is_some_and(|(pix, dist)| {
+            obs.camera.project(q).is_some_and(|(pix, _)| {
                 let d = obs.image.depth[pix];
-                d.is_finite() && d > dist + g.cfg.visibility_margin
+                let r = obs.camera.ray(pix);
+                d.is_finite() && r.y < 0.0 && d > (q.y - obs.camera.origin.y) / r.y + g.cfg.visibility_margin
             })
         };
         let mut lift = 0.0f32;

@@ -186,11 +186,62 @@ fn camera_sees_free(env: &Clutter, p: V3) -> bool {
     }
 }
 
+/// Whether the snapped true pose `p` was dropped only because a pixel is
+/// coarser than the sample points: every sample point the camera sees past
+/// (the belief's own test) projects to a pixel whose ray crosses the box's
+/// top plane outside the real target (so it rightly saw past the target). The sample points lie inside the real
+/// box for any pose `p` stands for (`PoseGrid::samples`), but a pixel (about
+/// 1 cm at the table) need not pass through the point that projects into it,
+/// so at a partly exposed edge it can see the table beside the target. Any
+/// other drop — a seen-past ray that crosses the real box — is a bug.
+/// Whether a body with rotation `q` (x, y, z, w) has its model's up axis
+/// within 5 degrees of vertical. The hypotheses model the target lying flat
+/// at some elevation and yaw; one standing on its side or leaning has no
+/// pose in the grid (and its yaw is ill-defined), so the test does not ask
+/// for it.
+fn lies_flat(q: [f32; 4]) -> bool {
+    1.0 - 2.0 * (q[0] * q[0] + q[2] * q[2]) > 5f32.to_radians().cos()
+}
+
+fn dropped_by_a_pixel(env: &Clutter, p: super::belief::TargetPose) -> bool {
+    let g = &env.state().hypotheses.grid;
+    let o = &env.truth().snapshot.objects[env.truth().snapshot.target];
+    let on_table = (o.translation[1] - g.size[2] / 2.0).abs() < 0.005;
+    let (cx, cz, yaw) = (o.translation[0], o.translation[2], o.yaw());
+    let (c, s) = (yaw.cos(), yaw.sin());
+    let (hw, hd) = (g.size[0] / 2.0, g.size[1] / 2.0);
+    let mut seen = 0;
+    for q in g.samples(p).1 {
+        let Some((pix, _)) = env.camera.project(q) else { continue };
+        let d = env.state().depth[pix];
+        let r = env.camera.ray(pix);
+        let t = (q.y - env.camera.origin.y) / r.y;
+        // The belief's own test (`ClutterHypotheses::consistent`).
+        if !(d.is_finite() && r.y < 0.0 && d > t + g.cfg.visibility_margin) {
+            continue;
+        }
+        seen += 1;
+        let at = env.camera.origin + r * t;
+        let (dx, dz) = (at.x - cx, at.z - cz);
+        // World to the target's model frame: the inverse of `PoseGrid::samples`' map.
+        let (u, v) = (dx * c - dz * s, dx * s + dz * c);
+        // Within 3 mm of the real edge counts as the edge: the target may
+        // rest tilted by a few degrees, which lowers its top's edge.
+        if u.abs() <= hw - 0.003 && v.abs() <= hd - 0.003 {
+            return false;
+        }
+    }
+    // Only for a target on the table (the test's points are at its top).
+    on_table && seen > 0
+}
+
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(10))]
 
     /// Over random scenes and random feasible actions: the true target pose
-    /// (snapped to the grid) is in the set until an action moves the target;
+    /// (snapped to the grid) of a target lying flat ([`lies_flat`]) is in the
+    /// set until an action moves the target (or a pixel coarser than the
+    /// sample points saw past its real edge, [`dropped_by_a_pixel`]);
     /// no pose the camera sees as free is in the set (its pixel shows the
     /// table beyond it, by the ground-truth segmentation); every object is
     /// on the table, discarded, or reported as fallen; nothing is NaN; the
@@ -213,9 +264,10 @@ proptest! {
                     && o.translation[0] <= 0.8 && o.translation[2] <= 0.6;
                 prop_assert!(on || o.discarded || t.fallen.contains(&i), "object {i} left the table unreported");
             }
-            if !target_moved && !s.hypotheses.recognised {
+            let target = &t.snapshot.objects[t.snapshot.target];
+            if !target_moved && !s.hypotheses.recognised && lies_flat(target.rotation) {
                 let p = env.true_pose().expect("the target is on the table");
-                prop_assert!(s.hypotheses.contains(p), "true pose {p:?} dropped");
+                prop_assert!(s.hypotheses.contains(p) || dropped_by_a_pixel(&env, p), "true pose {p:?} dropped");
             }
             // The mass is a distribution over the covered cells.
             let mass = s.hypotheses.mass().as_slice();
@@ -239,7 +291,8 @@ proptest! {
                     prop_assert!(!(bare && camera_sees_free(&env, top)), "pose {:?} is in plain sight", g.pose(id as usize));
                 }
             }
-            if env.outcome().is_some() || k >= picks.len() {
+            // No feasible action left: an agent would decline (`no-action`).
+            if env.outcome().is_some() || k >= picks.len() || s.feasible.is_empty() {
                 break;
             }
             let a = s.feasible[picks[k] as usize % s.feasible.len()];
