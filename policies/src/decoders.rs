@@ -193,7 +193,7 @@ impl Decoder {
                 space.candidates(s, self.kind.scope(), &mut acts, &mut feats);
                 let mut best: Option<(f64, Sp::Action)> = None;
                 let mut sc = vec![0.0; 2 * acts.len()];
-                scores_distinct(model, &feats, acts.len(), &mut sc);
+                model.scores_batch(&feats, acts.len(), &mut sc);
                 for (i, &a) in acts.iter().enumerate() {
                     let margin = sc[2 * i + 1];
                     if self.kind == DecoderKind::B8 && margin <= 0.0 {
@@ -209,36 +209,6 @@ impl Decoder {
                 }
             }
         }
-    }
-}
-
-/// [`Model::scores_batch`] of `n` rows, each distinct row scored once: BE
-/// scores every unopened cell, and most cells far from the hypotheses read
-/// the same template. Exactly the scores of `scores_batch` (the same rows
-/// go through the same model); batches of up to 16 rows are passed straight through.
-pub fn scores_distinct(model: &dyn Model, xs: &[f64], n: usize, out: &mut [f64]) {
-    let (d, k) = (model.dim(), model.n_classes());
-    if n <= 16 {
-        model.scores_batch(xs, n, out);
-        return;
-    }
-    let mut index: std::collections::HashMap<Vec<u64>, usize> = std::collections::HashMap::with_capacity(n);
-    let mut unique: Vec<f64> = Vec::new();
-    let slot: Vec<usize> = (0..n)
-        .map(|i| {
-            let row = &xs[i * d..(i + 1) * d];
-            let next = index.len();
-            *index.entry(row.iter().map(|v| v.to_bits()).collect()).or_insert_with(|| {
-                unique.extend_from_slice(row);
-                next
-            })
-        })
-        .collect();
-    let m = index.len();
-    let mut scores = vec![0.0; m * k];
-    model.scores_batch(&unique, m, &mut scores);
-    for (i, &u) in slot.iter().enumerate() {
-        out[i * k..(i + 1) * k].copy_from_slice(&scores[u * k..(u + 1) * k]);
     }
 }
 
@@ -281,33 +251,5 @@ where
     }
     fn decide(&mut self, state: &E::State) -> Decision<E::Action> {
         self.decoding.decoder.decide(&self.decoding.space, self.model.as_ref(), state)
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::{SvmConfig, SvmLearner};
-    use hypodagger::Learner;
-    use proptest::prelude::*;
-
-    proptest! {
-        /// Scoring distinct rows once gives exactly the scores of scoring every row.
-        #[test]
-        fn distinct_rows_score_as_all_rows(picks in proptest::collection::vec(0usize..6, 1..60)) {
-            let mut d = Dataset::new(3, 2);
-            for i in 0..20 {
-                let x = [(i % 4) as f64 / 3.0, (i % 3) as f64 / 2.0, (i % 5) as f64 / 4.0];
-                d.push(&x, usize::from(x[0] + x[1] > 0.8));
-            }
-            let m = SvmLearner::new(SvmConfig::default()).fit(&d, 1).unwrap();
-            // Rows drawn from six templates, so most repeat.
-            let xs: Vec<f64> = picks.iter().flat_map(|&p| [p as f64 / 5.0, 0.5, (p % 2) as f64]).collect();
-            let n = picks.len();
-            let (mut a, mut b) = (vec![0.0; 2 * n], vec![0.0; 2 * n]);
-            m.scores_batch(&xs, n, &mut a);
-            scores_distinct(m.as_ref(), &xs, n, &mut b);
-            prop_assert_eq!(a, b);
-        }
     }
 }
