@@ -235,6 +235,9 @@ pub struct Dagger<'a, E: Env, X: ?Sized, D> {
     pub schedule: &'a dyn BetaSchedule,
     pub settings: &'a DaggerSettings,
     pub eval: &'a dyn Protocol<E>,
+    /// Where `eval` is played when not on `env` (a larger board: the
+    /// transfer protocol); roll-ins and validation stay on `env`.
+    pub eval_env: Option<&'a mut E>,
     pub validation: &'a dyn Protocol<E>,
     /// Held-out states labelled by the expert, for the agreement metric.
     pub heldout: &'a [(E::State, E::Action)],
@@ -332,7 +335,10 @@ where
             .fit_from(&state.data, fit_seed, prev)
             .map_err(|source| DaggerError::Fit { round, source })?;
         let fit_seconds = t.elapsed().as_secs_f64();
-        let eval = evaluate(self.env, self.decode, model.as_ref(), self.eval);
+        let eval = match self.eval_env.as_deref_mut() {
+            Some(env) => evaluate(env, self.decode, model.as_ref(), self.eval),
+            None => evaluate(self.env, self.decode, model.as_ref(), self.eval),
+        };
         let validation = evaluate(self.env, self.decode, model.as_ref(), self.validation);
         let agreement = if self.heldout.is_empty() {
             0.0

@@ -5,6 +5,11 @@
 //! [`TemplateFeaturizer`] reads a k x k patch of every channel around a cell,
 //! padding off-grid cells with a fixed value. The paper's feature is the 3 x 3
 //! inverse-distance template.
+//!
+//! Local agents do not need the whole-board maps: [`inverse_distance_at`]
+//! finds the nearest covered cell by a search outward from the cell, exact as
+//! the whole-board EDT is, and [`TemplateFeaturizer::extract_local`] reads a
+//! template that way, so its cost is what the neighbourhood costs.
 
 use crate::edt::DistanceTransform;
 use crate::grid::{Cell, Grid};
@@ -93,6 +98,73 @@ impl TemplateFeaturizer {
         self.size * self.size * self.channels()
     }
 
+    /// Append the template around `at` to `out`, read from the belief
+    /// directly: the inverse distance by [`inverse_distance_at`], the
+    /// probability as the cell's cover over the set's size, and the observed
+    /// channel from `observed` (called only for on-grid cells). The same
+    /// values as [`TemplateFeaturizer::extract`] on maps updated from `h`.
+    pub fn extract_local<H: HypothesisSet + ?Sized>(
+        &self,
+        h: &H,
+        at: Cell,
+        observed: impl Fn(Cell) -> f64,
+        out: &mut Vec<f64>,
+    ) {
+        self.extract_local_many(h, &[at], observed, out);
+    }
+
+    /// [`TemplateFeaturizer::extract_local`] for several centres in turn
+    /// (B8's 8 neighbours): the inverse distance is searched once per cell of
+    /// the window the templates share, not once per template cell.
+    pub fn extract_local_many<H: HypothesisSet + ?Sized>(
+        &self,
+        h: &H,
+        centres: &[Cell],
+        observed: impl Fn(Cell) -> f64,
+        out: &mut Vec<f64>,
+    ) {
+        let Some(first) = centres.first() else { return };
+        let (rows, cols) = h.dims();
+        let half = self.size / 2;
+        let (mut lo, mut hi) = (*first, *first);
+        for c in centres {
+            lo = Cell::new(lo.row.min(c.row), lo.col.min(c.col));
+            hi = Cell::new(hi.row.max(c.row), hi.col.max(c.col));
+        }
+        let (r0, c0) = (lo.row.saturating_sub(half), lo.col.saturating_sub(half));
+        let (r1, c1) = ((hi.row + half).min(rows - 1), (hi.col + half).min(cols - 1));
+        let w = c1 - c0 + 1;
+        let mut idt = Vec::with_capacity((r1 - r0 + 1) * w);
+        for r in r0..=r1 {
+            for c in c0..=c1 {
+                idt.push(inverse_distance_at(h, Cell::new(r, c)));
+            }
+        }
+        let n = h.len().max(1) as f64;
+        let half = half as isize;
+        for &at in centres {
+            let on_grid = |dr: isize, dc: isize| {
+                let (r, c) = (at.row as isize + dr, at.col as isize + dc);
+                (r >= 0 && c >= 0 && (r as usize) < rows && (c as usize) < cols)
+                    .then(|| Cell::new(r as usize, c as usize))
+            };
+            let mut patch = |value: &dyn Fn(Cell) -> f64| {
+                for dr in -half..=half {
+                    for dc in -half..=half {
+                        out.push(on_grid(dr, dc).map_or(self.padding, value));
+                    }
+                }
+            };
+            patch(&|c| idt[(c.row - r0) * w + c.col - c0]);
+            if self.mine_probability {
+                patch(&|c| f64::from(h.cover(c.row * cols + c.col)) / n);
+            }
+            if self.opened {
+                patch(&observed);
+            }
+        }
+    }
+
     /// Append the template around `at` to `out`.
     pub fn extract(&self, maps: &FeatureMaps, at: Cell, out: &mut Vec<f64>) {
         read_patch(&maps.idt, at, self.size, self.padding, out);
@@ -103,6 +175,65 @@ impl TemplateFeaturizer {
             read_patch(&maps.observed, at, self.size, self.padding, out);
         }
     }
+}
+
+/// Squared Euclidean distance from `at` to the nearest cell of a `rows x
+/// cols` grid where `site(index)` holds; `None` when there is none.
+///
+/// The search walks square rings of growing Chebyshev radius `ρ` around `at`.
+/// Every cell of ring `ρ` lies at least `ρ` away, so once `ρ²` reaches the
+/// best squared distance found no later ring can beat it and the search
+/// stops: exact, and it reads `O(d²)` cells for a nearest site at distance `d`.
+pub fn nearest_site_sq(rows: usize, cols: usize, at: Cell, site: impl Fn(usize) -> bool) -> Option<usize> {
+    let (r0, c0) = (at.row, at.col);
+    let reach = r0.max(rows - 1 - r0).max(c0).max(cols - 1 - c0);
+    let mut best: Option<usize> = None;
+    let visit = |r: usize, c: usize, best: &mut Option<usize>| {
+        if site(r * cols + c) {
+            let d = r.abs_diff(r0).pow(2) + c.abs_diff(c0).pow(2);
+            if best.is_none_or(|b| d < b) {
+                *best = Some(d);
+            }
+        }
+    };
+    for rho in 0..=reach {
+        if best.is_some_and(|b| rho * rho >= b) {
+            break;
+        }
+        let (c_lo, c_hi) = (c0.saturating_sub(rho), (c0 + rho).min(cols - 1));
+        // Top and bottom rows of the ring, full width.
+        if rho <= r0 {
+            for c in c_lo..=c_hi {
+                visit(r0 - rho, c, &mut best);
+            }
+        }
+        if rho > 0 && r0 + rho < rows {
+            for c in c_lo..=c_hi {
+                visit(r0 + rho, c, &mut best);
+            }
+        }
+        // Left and right columns, without the corners.
+        if rho > 0 {
+            let (r_lo, r_hi) = (r0.saturating_sub(rho - 1), (r0 + rho - 1).min(rows - 1));
+            for r in r_lo..=r_hi {
+                if rho <= c0 {
+                    visit(r, c0 - rho, &mut best);
+                }
+                if c0 + rho < cols {
+                    visit(r, c0 + rho, &mut best);
+                }
+            }
+        }
+    }
+    best
+}
+
+/// The inverse distance `1 / (1 + d)` at `at`, `d` the distance to the
+/// nearest cell any hypothesis of `h` covers (0 when none does): the value
+/// the whole-board map [`FeatureMaps::idt`] holds there, bit for bit, read
+/// through [`HypothesisSet::nearest_covered_sq`].
+pub fn inverse_distance_at<H: HypothesisSet + ?Sized>(h: &H, at: Cell) -> f64 {
+    h.nearest_covered_sq(at).map_or(0.0, |d| 1.0 / (1.0 + (d as f64).sqrt()))
 }
 
 /// Append the `k x k` patch of `map` centred on `at` (row-major), off-grid
@@ -119,6 +250,63 @@ pub fn read_patch(map: &Grid<f64>, at: Cell, k: usize, pad: f64, out: &mut Vec<f
 #[cfg(test)]
 mod tests {
     use super::*;
+    use proptest::prelude::*;
+
+    /// A set given by its coverage map alone.
+    struct Cover(Grid<u32>, usize);
+    impl HypothesisSet for Cover {
+        fn len(&self) -> usize {
+            self.1
+        }
+        fn coverage(&self) -> &Grid<u32> {
+            &self.0
+        }
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(256))]
+        /// The local search reads the same template, bit for bit, as the
+        /// whole-board EDT maps, sparse or dense sites, empty included.
+        #[test]
+        fn local_templates_equal_the_whole_board_maps(
+            rows in 1usize..24,
+            cols in 1usize..24,
+            density in prop_oneof![Just(0u32), 1u32..4, 4u32..100],
+            seed in any::<u64>(),
+            size in prop_oneof![Just(1usize), Just(3), Just(5)],
+            flags in any::<(bool, bool)>(),
+        ) {
+            use rand::{RngExt, SeedableRng};
+            let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
+            let cov: Vec<u32> = (0..rows * cols)
+                .map(|_| if rng.random_range(0..100u32) < density { rng.random_range(1..5u32) } else { 0 })
+                .collect();
+            let h = Cover(Grid::from_vec(rows, cols, cov).unwrap(), 1 + rng.random_range(0..9usize));
+            let observed = |c: Cell| ((c.row * 7 + c.col) % 3) as f64;
+            let f = TemplateFeaturizer { size, padding: -0.5, mine_probability: flags.0, opened: flags.1 };
+            let mut maps = FeatureMaps::new(rows, cols);
+            maps.update(&h, f.mine_probability);
+            for (i, o) in maps.observed.as_mut_slice().iter_mut().enumerate() {
+                *o = observed(Cell::new(i / cols, i % cols));
+            }
+            let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            for i in 0..rows * cols {
+                let at = Cell::new(i / cols, i % cols);
+                let (mut whole, mut local) = (Vec::new(), Vec::new());
+                f.extract(&maps, at, &mut whole);
+                f.extract_local(&h, at, observed, &mut local);
+                prop_assert_eq!(bits(&whole), bits(&local), "cell {:?}", at);
+                // Several centres at once (a cell's neighbours, as B8 reads them).
+                let centres: Vec<Cell> = maps.idt.neighbours(at).map(|(_, c)| c).collect();
+                let (mut whole, mut local) = (Vec::new(), Vec::new());
+                for &c in &centres {
+                    f.extract(&maps, c, &mut whole);
+                }
+                f.extract_local_many(&h, &centres, observed, &mut local);
+                prop_assert_eq!(bits(&whole), bits(&local), "neighbours of {:?}", at);
+            }
+        }
+    }
 
     #[test]
     fn patch_pads_off_grid() {

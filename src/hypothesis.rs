@@ -14,8 +14,30 @@ pub trait HypothesisSet {
     fn is_empty(&self) -> bool {
         self.len() == 0
     }
-    /// Per cell: how many poses cover it.
+    /// Per cell: how many poses cover it (the whole-board map: BE, renders
+    /// and CNN features read it).
     fn coverage(&self) -> &Grid<u32>;
+    /// Rows and columns of the grid the footprints live on.
+    fn dims(&self) -> (usize, usize) {
+        let c = self.coverage();
+        (c.rows(), c.cols())
+    }
+    /// How many poses cover cell index `i`. Sets that keep coverage
+    /// incrementally answer without building the whole-board map, so the
+    /// local features ([`crate::features::inverse_distance_at`]) cost what
+    /// the neighbourhood costs.
+    fn cover(&self, i: usize) -> u32 {
+        self.coverage().as_slice()[i]
+    }
+    /// Squared Euclidean distance from `at` to the nearest covered cell
+    /// (`None` when no cell is covered): by default the outward ring search
+    /// of [`crate::features::nearest_site_sq`] over [`HypothesisSet::cover`].
+    /// A set that knows its support is small may scan it instead; either
+    /// way the answer is exact.
+    fn nearest_covered_sq(&self, at: crate::grid::Cell) -> Option<usize> {
+        let (rows, cols) = self.dims();
+        crate::features::nearest_site_sq(rows, cols, at, |i| self.cover(i) > 0)
+    }
     /// Per cell: the share of poses that cover it (the mine probability in
     /// minesweeper).
     fn probability(&self, out: &mut Grid<f64>) {

@@ -31,8 +31,15 @@ pub trait Task: Sync {
     fn make_env(&self) -> Result<Self::E, EnvError>;
     /// The configured expert, seeded.
     fn make_expert(&self, env: &Self::E, seed: u64) -> Box<dyn Expert<Self::E> + Send>;
-    /// The test and the validation protocol, disjoint.
+    /// The test and the validation protocol, disjoint. The test protocol
+    /// is played on [`Task::make_eval_env`]'s env where there is one.
     fn protocols(&self, env: &mut Self::E) -> Result<Protocols<Self::E>, EnvError>;
+    /// An env other than the training one (a larger board) that every
+    /// round's test protocol is played on; `None` (the default): the
+    /// training env.
+    fn make_eval_env(&self) -> Result<Option<Self::E>, EnvError> {
+        Ok(None)
+    }
 }
 
 /// A decoder as the table holds it: labels become samples, scores actions.
@@ -113,4 +120,19 @@ pub trait TableTask {
     }
     /// The test protocol, each trial's place in the table, and the table's names.
     fn test_protocol(&self, env: &mut Self::E) -> Result<TableProtocol<Self::E>, EnvError>;
+    /// The transfer protocol: labels of further envs (larger boards) every
+    /// row is also played on after training, each with its own
+    /// [`TableTask::test_protocol`]. Default: none.
+    fn transfer_boards(&self) -> Vec<String> {
+        Vec::new()
+    }
+    /// A fresh env of transfer board `i` of [`TableTask::transfer_boards`].
+    fn transfer_env(&self, i: usize) -> Result<Self::E, EnvError> {
+        Err(EnvError::Config(format!("no transfer board {i}")))
+    }
+    /// The reference row the transfer table divides each agent's actions
+    /// by (the minesweeper: `info-gain`); `None`: no ratio column.
+    fn transfer_reference(&self) -> Option<String> {
+        None
+    }
 }

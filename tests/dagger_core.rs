@@ -53,6 +53,7 @@ fn an_invalid_learner_fails_before_round_0_does_anything() {
         schedule: &Schedule::Indicator,
         settings: &settings,
         eval: &protocol,
+        eval_env: None,
         validation: &protocol,
         heldout: &[],
         label_targets: None,

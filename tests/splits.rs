@@ -65,7 +65,7 @@ fn dagger_roll_ins_validation_and_test_are_disjoint() {
     cfg.validation.starts = 10;
     let kit = MineTask(&cfg);
     let mut env = kit.make_env().unwrap();
-    let (test, validation) = kit.trials(&env);
+    let (test, validation) = kit.trials(&env).unwrap();
     let t: HashSet<_> = test.iter().map(|x| (x.pose_id, x.start)).collect();
     let v: HashSet<_> = validation.iter().map(|x| (x.pose_id, x.start)).collect();
     assert_eq!((t.len(), v.len()), (test.len(), validation.len()), "no repeats within a split");

@@ -1,12 +1,11 @@
 //! Experts for the modified minesweeper.
 
-use hypodagger::features::FeatureMaps;
+use hypodagger::features::inverse_distance_at;
 use hypodagger::grid::{Cell, Grid};
 use hypodagger::{Decision, Expert, HypothesisSet};
 use hypodagger_envs::minesweeper::{MineState, MineTruth, Minesweeper};
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
-use std::collections::VecDeque;
 
 /// The expert names a config may use.
 pub const EXPERT_NAMES: [&str; 4] = ["info-gain", "oracle", "heuristic", "optimal"];
@@ -53,32 +52,61 @@ fn entropy(h: &[u32; 10]) -> f64 {
 }
 
 /// Breadth-first search over 8-connected cells where `walkable` holds, from
-/// `start`. Returns the distance (`u32::MAX` unreached) and parent of every cell.
+/// a start, expanded one cell at a time on demand so a caller that stops at
+/// the first level holding what it looks for pays for those levels only.
+/// The scratch is kept between calls and cleared by epoch stamps.
+#[derive(Default, Clone)]
 struct Bfs {
+    epoch: u32,
+    seen: Vec<u32>,
     dist: Vec<u32>,
     parent: Vec<u32>,
-    order: Vec<u32>,
+    /// Every reached cell in BFS order; `queue[..head]` are the expanded ones.
+    queue: Vec<u32>,
+    head: usize,
 }
 
 impl Bfs {
-    fn run(grid: &Grid<Option<u8>>, start: Cell, walkable: impl Fn(usize) -> bool) -> Bfs {
-        let n = grid.len();
-        let mut b = Bfs { dist: vec![u32::MAX; n], parent: vec![u32::MAX; n], order: Vec::new() };
-        let s = grid.index(start);
-        b.dist[s] = 0;
-        let mut q = VecDeque::from([s]);
-        while let Some(i) = q.pop_front() {
-            b.order.push(i as u32);
-            for (_, nb) in grid.neighbours(grid.cell(i)) {
-                let j = grid.index(nb);
-                if b.dist[j] == u32::MAX && walkable(j) {
-                    b.dist[j] = b.dist[i] + 1;
-                    b.parent[j] = i as u32;
-                    q.push_back(j);
-                }
+    fn start(&mut self, cells: usize, start: usize) {
+        if self.seen.len() != cells {
+            *self =
+                Bfs { seen: vec![0; cells], dist: vec![0; cells], parent: vec![0; cells], ..Bfs::default() };
+        }
+        self.epoch = self.epoch.wrapping_add(1);
+        if self.epoch == 0 {
+            self.seen.fill(0);
+            self.epoch = 1;
+        }
+        self.queue.clear();
+        self.head = 0;
+        self.seen[start] = self.epoch;
+        self.dist[start] = 0;
+        self.queue.push(start as u32);
+    }
+
+    /// Distance from the start; `u32::MAX` for a cell not reached (yet).
+    fn dist(&self, i: usize) -> u32 {
+        if self.seen[i] == self.epoch {
+            self.dist[i]
+        } else {
+            u32::MAX
+        }
+    }
+
+    /// The next cell in BFS order (its walkable neighbours are queued).
+    fn next(&mut self, grid: &Grid<Option<u8>>, walkable: impl Fn(usize) -> bool) -> Option<usize> {
+        let i = *self.queue.get(self.head)? as usize;
+        self.head += 1;
+        for (_, nb) in grid.neighbours(grid.cell(i)) {
+            let j = grid.index(nb);
+            if self.seen[j] != self.epoch && walkable(j) {
+                self.seen[j] = self.epoch;
+                self.dist[j] = self.dist[i] + 1;
+                self.parent[j] = i as u32;
+                self.queue.push(j as u32);
             }
         }
-        b
+        Some(i)
     }
 
     /// The first step from the start on the BFS path to reached cell `t`.
@@ -91,6 +119,35 @@ impl Bfs {
     }
 }
 
+/// Per-cell values computed on first use in a decision, cleared by epoch.
+#[derive(Default, Clone)]
+struct Lazy<T> {
+    epoch: u32,
+    mark: Vec<u32>,
+    value: Vec<T>,
+}
+
+impl<T: Copy + Default> Lazy<T> {
+    fn start(&mut self, cells: usize) {
+        if self.mark.len() != cells {
+            *self = Lazy { epoch: 0, mark: vec![0; cells], value: vec![T::default(); cells] };
+        }
+        self.epoch = self.epoch.wrapping_add(1);
+        if self.epoch == 0 {
+            self.mark.fill(0);
+            self.epoch = 1;
+        }
+    }
+
+    fn get(&mut self, i: usize, f: impl FnOnce() -> T) -> T {
+        if self.mark[i] != self.epoch {
+            self.mark[i] = self.epoch;
+            self.value[i] = f();
+        }
+        self.value[i]
+    }
+}
+
 /// The belief-only information-gain expert.
 ///
 /// Among neighbours that no hypothesis marks as a mine, open the one whose
@@ -100,39 +157,53 @@ impl Bfs {
 /// lowest cell index). If no safe informative cell can be reached, open the
 /// reachable informative cell least likely to be a mine (then nearest, then
 /// highest entropy); as a last resort the least likely neighbour.
+///
+/// A decision reads the cells its search reaches: the search stops after the
+/// nearest level holding a safe informative cell, and a cell's entropy comes
+/// from the poses near it ([`MineHypotheses::outcome_histogram`]).
+///
+/// [`MineHypotheses::outcome_histogram`]: hypodagger_envs::minesweeper::MineHypotheses::outcome_histogram
 #[derive(Default, Clone)]
 pub struct InfoGain {
-    hist: Vec<[u32; 10]>,
+    bfs: Bfs,
+    ent: Lazy<f64>,
 }
 
 impl InfoGain {
     pub fn choose(&mut self, s: &MineState) -> Cell {
         let h = s.hypotheses();
-        h.outcome_histograms(&mut self.hist);
         let opened = s.opened();
-        let cov = h.coverage().as_slice();
+        let cells = opened.len();
         let n_h = h.len() as f64;
-        let ent: Vec<f64> = self.hist.iter().map(entropy).collect();
-        let informative = |i: usize| opened.as_slice()[i].is_none() && ent[i] > 1e-12;
+        let cov = |i: usize| h.cover(i);
+        self.ent.start(cells);
+        let ent = &mut self.ent;
+        // The entropy of an unopened informative cell; `None` for the others.
+        let mut informative = |i: usize| {
+            let e = opened.as_slice()[i]
+                .is_none()
+                .then(|| ent.get(i, || entropy(&h.outcome_histogram(opened.cell(i)))));
+            e.filter(|&e| e > 1e-12)
+        };
 
         // Phase 1: nearest safe informative cell over safe cells.
-        let bfs = Bfs::run(opened, s.current(), |j| cov[j] == 0);
+        let bfs = &mut self.bfs;
+        bfs.start(cells, opened.index(s.current()));
         let mut best: Option<(u32, f64, usize)> = None;
-        for &i in &bfs.order {
-            let i = i as usize;
-            let d = bfs.dist[i];
+        while let Some(i) = bfs.next(opened, |j| cov(j) == 0) {
+            let d = bfs.dist(i);
             if let Some((bd, _, _)) = best {
                 if d > bd {
                     break;
                 }
             }
-            if d > 0 && informative(i) {
+            if let Some(e) = informative(i).filter(|_| d > 0) {
                 let better = match best {
                     None => true,
-                    Some((_, be, bi)) => ent[i] > be + 1e-12 || ((ent[i] - be).abs() <= 1e-12 && i < bi),
+                    Some((_, be, bi)) => e > be + 1e-12 || ((e - be).abs() <= 1e-12 && i < bi),
                 };
                 if better {
-                    best = Some((d, ent[i], i));
+                    best = Some((d, e, i));
                 }
             }
         }
@@ -140,16 +211,18 @@ impl InfoGain {
             return opened.cell(bfs.first_step(i));
         }
 
-        // Phase 2: informative cells next to the safe region, least likely mine first.
+        // Phase 2 (the search above ran to the end): informative cells next
+        // to the safe region, least likely mine first.
         let mut best2: Option<(f64, u32, f64, usize, usize)> = None; // (p, dist, -ent, idx, via)
-        for &v in &bfs.order {
-            let v = v as usize;
+        for k in 0..bfs.queue.len() {
+            let v = bfs.queue[k] as usize;
             for (_, nb) in opened.neighbours(opened.cell(v)) {
                 let u = opened.index(nb);
-                if !informative(u) || cov[u] as f64 >= n_h {
+                let Some(e) = informative(u) else { continue };
+                if cov(u) as f64 >= n_h {
                     continue;
                 }
-                let key = (f64::from(cov[u]) / n_h, bfs.dist[v] + 1, -ent[u], u, v);
+                let key = (f64::from(cov(u)) / n_h, bfs.dist(v) + 1, -e, u, v);
                 let better = match best2 {
                     None => true,
                     Some(b) => (key.0, key.1, key.2, key.3) < (b.0, b.1, b.2, b.3),
@@ -167,7 +240,7 @@ impl InfoGain {
         s.local_actions()
             .min_by(|a, b| {
                 let (ia, ib) = (opened.index(a.1), opened.index(b.1));
-                cov[ia].cmp(&cov[ib]).then(ia.cmp(&ib))
+                cov(ia).cmp(&cov(ib)).then(ia.cmp(&ib))
             })
             .map(|(_, c)| c)
             .expect("a board of at least 2 cells gives every cell a neighbour")
@@ -191,13 +264,12 @@ impl Expert<Minesweeper> for InfoGain {
 /// towards the nearest cell that eliminates any.
 #[derive(Default, Clone)]
 pub struct Oracle {
-    hist: Vec<[u32; 10]>,
+    bfs: Bfs,
 }
 
 impl Oracle {
     pub fn choose(&mut self, s: &MineState, truth: &MineTruth) -> Cell {
         let h = s.hypotheses();
-        h.outcome_histograms(&mut self.hist);
         let opened = s.opened();
         let n_h = h.len() as u32;
         let mines = truth.mines.as_slice();
@@ -205,19 +277,22 @@ impl Oracle {
             if mines[i] || opened.as_slice()[i].is_some() {
                 0
             } else {
-                n_h - self.hist[i][truth.numbers.as_slice()[i] as usize]
+                n_h - h.outcome_histogram(opened.cell(i))[truth.numbers.as_slice()[i] as usize]
             }
         };
-        let bfs = Bfs::run(opened, s.current(), |j| !mines[j]);
+        let bfs = &mut self.bfs;
+        bfs.start(opened.len(), opened.index(s.current()));
         let mut best: Option<(u32, u32, usize)> = None;
-        for &i in &bfs.order {
-            let i = i as usize;
-            let d = bfs.dist[i];
+        while let Some(i) = bfs.next(opened, |j| !mines[j]) {
+            let d = bfs.dist(i);
             if matches!(best, Some((bd, _, _)) if d > bd) {
                 break;
             }
+            if d == 0 {
+                continue;
+            }
             let e = elim(i);
-            if d > 0 && e > 0 && best.is_none_or(|(_, be, bi)| e > be || (e == be && i < bi)) {
+            if e > 0 && best.is_none_or(|(_, be, bi)| e > be || (e == be && i < bi)) {
                 best = Some((d, e, i));
             }
         }
@@ -253,30 +328,29 @@ impl Expert<Minesweeper> for Oracle {
 pub struct Heuristic {
     seed: u64,
     rng: StdRng,
-    maps: Option<FeatureMaps>,
 }
 
 impl Heuristic {
     pub fn new(seed: u64) -> Self {
-        Heuristic { seed, rng: StdRng::seed_from_u64(seed), maps: None }
+        Heuristic { seed, rng: StdRng::seed_from_u64(seed) }
     }
 
+    /// Reads the coverage and the inverse distance at the 8 neighbours only
+    /// ([`inverse_distance_at`]: the whole-board map's values).
     pub fn choose(&mut self, s: &MineState) -> Cell {
-        let maps = self.maps.get_or_insert_with(|| FeatureMaps::new(s.rows(), s.cols()));
-        if maps.idt.rows() != s.rows() || maps.idt.cols() != s.cols() {
-            *maps = FeatureMaps::new(s.rows(), s.cols());
-        }
-        maps.update(s.hypotheses(), false);
-        let cov = s.hypotheses().coverage();
+        let h = s.hypotheses();
+        let cols = s.cols();
+        let covered = |c: Cell| h.cover(c.row * cols + c.col) > 0;
         let nbrs: Vec<Cell> = s.local_actions().map(|(_, c)| c).collect();
         let tiers: [Vec<Cell>; 3] = [
-            nbrs.iter().copied().filter(|&c| !s.is_open(c) && cov[c] == 0).collect(),
+            nbrs.iter().copied().filter(|&c| !s.is_open(c) && !covered(c)).collect(),
             nbrs.iter().copied().filter(|&c| !s.is_open(c)).collect(),
             nbrs,
         ];
         let tier = tiers.iter().find(|t| !t.is_empty()).expect("every cell has a neighbour");
-        let top = tier.iter().map(|&c| maps.idt[c]).fold(f64::NEG_INFINITY, f64::max);
-        let ties: Vec<Cell> = tier.iter().copied().filter(|&c| maps.idt[c] == top).collect();
+        let idt: Vec<f64> = tier.iter().map(|&c| inverse_distance_at(h, c)).collect();
+        let top = idt.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        let ties: Vec<Cell> = tier.iter().zip(&idt).filter(|(_, &v)| v == top).map(|(&c, _)| c).collect();
         ties[self.rng.random_range(0..ties.len())]
     }
 }

@@ -12,10 +12,54 @@
 
 use hypodagger::Model;
 use std::collections::HashMap;
+use std::hash::{BuildHasherDefault, Hasher};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
 
-type Cache = HashMap<Box<[u64]>, Box<[f64]>>;
+type Cache = HashMap<Box<[u64]>, Box<[f64]>, BuildHasherDefault<RowHasher>>;
+
+/// A fast hash of a row's bits (multiply-rotate per word, a 64-bit finaliser):
+/// the keys are the program's own feature rows, so no keyed hash is needed,
+/// and SipHash over 9 words per candidate cell was most of BE's lookup.
+#[derive(Default)]
+pub struct RowHasher(u64);
+
+impl RowHasher {
+    #[inline]
+    fn add(&mut self, v: u64) {
+        self.0 = (self.0.rotate_left(5) ^ v).wrapping_mul(0x517c_c1b7_2722_0a95);
+    }
+}
+
+impl Hasher for RowHasher {
+    fn write(&mut self, bytes: &[u8]) {
+        let mut chunks = bytes.chunks_exact(8);
+        for c in &mut chunks {
+            self.add(u64::from_le_bytes(c.try_into().expect("8 bytes")));
+        }
+        let rest = chunks.remainder();
+        if !rest.is_empty() {
+            let mut b = [0u8; 8];
+            b[..rest.len()].copy_from_slice(rest);
+            self.add(u64::from_le_bytes(b));
+        }
+    }
+    fn write_u64(&mut self, v: u64) {
+        self.add(v);
+    }
+    fn write_usize(&mut self, v: usize) {
+        self.add(v as u64);
+    }
+    fn finish(&self) -> u64 {
+        // murmur3's fmix64.
+        let mut h = self.0;
+        h ^= h >> 33;
+        h = h.wrapping_mul(0xff51_afd7_ed55_8ccd);
+        h ^= h >> 33;
+        h = h.wrapping_mul(0xc4ce_b9fe_1a85_ec53);
+        h ^ (h >> 33)
+    }
+}
 
 /// A model and the scores it computed, by row.
 pub struct Memoised {
@@ -52,13 +96,20 @@ impl Memoised {
         }
     }
 
+    /// The bare model.
+    pub fn inner(&self) -> &dyn Model {
+        self.inner.as_ref()
+    }
+
     /// Rows the model itself has scored so far (cache misses).
     pub fn misses(&self) -> usize {
         self.misses.load(Ordering::Relaxed)
     }
 
-    fn key(x: &[f64]) -> Box<[u64]> {
-        x.iter().map(|v| v.to_bits()).collect()
+    /// The row's bits, into a reused buffer (a lookup allocates nothing).
+    fn key_into(x: &[f64], buf: &mut Vec<u64>) {
+        buf.clear();
+        buf.extend(x.iter().map(|v| v.to_bits()));
     }
 
     fn store(&self, cache: &mut Cache, key: Box<[u64]>, scores: &[f64]) {
@@ -80,35 +131,41 @@ impl Model for Memoised {
         self.inner.dim()
     }
     fn scores(&self, x: &[f64], out: &mut [f64]) {
-        let key = Self::key(x);
+        let mut key = Vec::with_capacity(x.len());
+        Self::key_into(x, &mut key);
         let mut cache = self.cache.lock().unwrap_or_else(|e| e.into_inner());
-        if let Some(s) = cache.get(&key) {
+        if let Some(s) = cache.get(key.as_slice()) {
             out.copy_from_slice(s);
             return;
         }
         self.inner.scores(x, out);
         self.misses.fetch_add(1, Ordering::Relaxed);
-        self.store(&mut cache, key, out);
+        self.store(&mut cache, key.into_boxed_slice(), out);
     }
     fn scores_batch(&self, xs: &[f64], n: usize, out: &mut [f64]) {
         let (d, k) = (self.dim(), self.n_classes());
         let mut cache = self.cache.lock().unwrap_or_else(|e| e.into_inner());
         // Rows not in the cache, each distinct one once: (its key, the rows it fills).
-        let mut pending: HashMap<Box<[u64]>, usize> = HashMap::new();
+        let mut pending: HashMap<Box<[u64]>, usize, BuildHasherDefault<RowHasher>> = HashMap::default();
         let mut fills: Vec<(usize, usize)> = Vec::new();
         let mut rows: Vec<f64> = Vec::new();
+        let mut key = Vec::with_capacity(d);
         for i in 0..n {
             let x = &xs[i * d..(i + 1) * d];
-            let key = Self::key(x);
-            if let Some(s) = cache.get(&key) {
+            Self::key_into(x, &mut key);
+            if let Some(s) = cache.get(key.as_slice()) {
                 out[i * k..(i + 1) * k].copy_from_slice(s);
                 continue;
             }
-            let next = pending.len();
-            let j = *pending.entry(key).or_insert_with(|| {
-                rows.extend_from_slice(x);
-                next
-            });
+            let j = match pending.get(key.as_slice()) {
+                Some(&j) => j,
+                None => {
+                    let j = pending.len();
+                    rows.extend_from_slice(x);
+                    pending.insert(key.as_slice().into(), j);
+                    j
+                }
+            };
             fills.push((i, j));
         }
         if pending.is_empty() {

@@ -56,41 +56,90 @@ impl Demos {
 /// Roll out the task's demonstrator for its demonstration episodes and label
 /// every state it acted in for every decoder (negatives drawn from the
 /// `be-negatives` stream of each episode). `progress` gets the episodes done.
-pub fn demonstrations<K: TableTask>(
+///
+/// Episodes run on [`crate::table::PLAY_THREADS`] threads (the first on
+/// `env`, the others on envs of their own, each with its own demonstrator
+/// and decoders); every episode is reset and reseeded from its index, and the
+/// samples are joined in episode order, so the datasets are the same bytes
+/// whatever the thread count.
+pub fn demonstrations<K: TableTask + Sync>(
     task: &K,
     env: &mut K::E,
-    mut progress: impl FnMut(usize),
+    progress: impl FnMut(usize) + Send,
 ) -> Result<Demos, EnvError> {
+    use std::sync::atomic::{AtomicUsize, Ordering};
+    use std::sync::Mutex;
+    let n = task.demo_episodes();
+    let threads = crate::table::play_threads(n);
+    let next = AtomicUsize::new(0);
+    let finished = AtomicUsize::new(0);
+    let progress = Mutex::new(progress);
+    // Per episode: its samples per decoder, the states it acted in, whether it won, its start key.
+    type Episode = (Vec<Dataset>, usize, bool, u64);
+    let slots: Vec<Mutex<Option<Episode>>> = (0..n).map(|_| Mutex::new(None)).collect();
+    let worker = |env: &mut K::E| -> Result<(), EnvError> {
+        let decs = task.decoders();
+        let (_, mut expert) = task.demonstrator(env);
+        loop {
+            let i = next.fetch_add(1, Ordering::Relaxed);
+            if i >= n {
+                return Ok(());
+            }
+            let key = task.start_demo(env, i)?;
+            expert.reset(derive(task.seed(), "train", i as u64));
+            let mut rng = StdRng::seed_from_u64(derive(task.seed(), "be-negatives", i as u64));
+            let mut sets: Vec<Dataset> = decs.iter().map(|(_, d)| d.empty_dataset()).collect();
+            let mut states = 0;
+            let result = run_episode(
+                env,
+                |e| {
+                    let d = query(expert.as_mut(), e);
+                    if let Decision::Act(a) = d {
+                        states += 1;
+                        for ((_, dec), set) in decs.iter().zip(sets.iter_mut()) {
+                            dec.add_samples(e.state(), a, &mut rng, set);
+                        }
+                    }
+                    d
+                },
+                |_, _, _| {},
+            )?;
+            *slots[i].lock().unwrap_or_else(|e| e.into_inner()) =
+                Some((sets, states, result.outcome.is_success(), key));
+            let k = finished.fetch_add(1, Ordering::Relaxed) + 1;
+            (progress.lock().unwrap_or_else(|e| e.into_inner()))(k);
+        }
+    };
+    let results: Vec<Result<(), EnvError>> = std::thread::scope(|sc| {
+        let others: Vec<_> =
+            (1..threads).map(|_| sc.spawn(|| task.make_env().and_then(|mut e| worker(&mut e)))).collect();
+        let first = worker(env);
+        std::iter::once(first)
+            .chain(others.into_iter().map(|h| {
+                h.join().unwrap_or_else(|_| Err(EnvError::Config("a demonstration thread panicked".into())))
+            }))
+            .collect()
+    });
+    results.into_iter().collect::<Result<(), EnvError>>()?;
     let decs = task.decoders();
     let mut sets: Vec<Dataset> = decs.iter().map(|(_, d)| d.empty_dataset()).collect();
-    let (name, mut expert) = task.demonstrator(env);
+    let (name, _) = task.demonstrator(env);
     let (mut states, mut wins) = (0, 0);
     let mut pairs = HashSet::new();
-    for i in 0..task.demo_episodes() {
-        pairs.insert(task.start_demo(env, i)?);
-        expert.reset(derive(task.seed(), "train", i as u64));
-        let mut rng = StdRng::seed_from_u64(derive(task.seed(), "be-negatives", i as u64));
-        let result = run_episode(
-            env,
-            |e| {
-                let d = query(expert.as_mut(), e);
-                if let Decision::Act(a) = d {
-                    states += 1;
-                    for ((_, dec), set) in decs.iter().zip(sets.iter_mut()) {
-                        dec.add_samples(e.state(), a, &mut rng, set);
-                    }
-                }
-                d
-            },
-            |_, _, _| {},
-        )?;
-        wins += usize::from(result.outcome.is_success());
-        progress(i + 1);
+    for slot in slots {
+        let (ep, st, won, key) =
+            slot.into_inner().unwrap_or_else(|e| e.into_inner()).expect("every episode was played");
+        for (set, part) in sets.iter_mut().zip(&ep) {
+            set.extend(part);
+        }
+        states += st;
+        wins += usize::from(won);
+        pairs.insert(key);
     }
     Ok(Demos {
         sets: decs.into_iter().map(|(n, _)| n).zip(sets).collect(),
         expert: name,
-        episodes: task.demo_episodes(),
+        episodes: n,
         states,
         expert_successes: wins,
         distinct_pairs: pairs.len(),
@@ -200,7 +249,7 @@ pub fn build<K: TableTask>(
 
 /// Any agent by name, trained on the task's demonstrations if it is a
 /// learned one.
-pub fn by_name<K: TableTask>(task: &K, name: &str) -> anyhow::Result<Agent<K::E>> {
+pub fn by_name<K: TableTask + Sync>(task: &K, name: &str) -> anyhow::Result<Agent<K::E>> {
     let mut env = task.make_env()?;
     let demos = match task.player(&env, name) {
         Some(Player::Learned { .. }) => Some(demonstrations(task, &mut env, |_| {})?),

@@ -2,21 +2,26 @@
 //!
 //! * env steps per second on the default board, hypothesis update included
 //!   (a seeded random walk over local actions, reset when an episode ends);
-//! * per-step cost on square boards of 10 to 160 cells: the env step with its
-//!   hypothesis update, and the features (exact EDT + a 3 x 3 template);
+//! * per-step cost on square boards of 10 to 160 cells along the heuristic
+//!   player's episodes: the env step with its hypothesis update, the local
+//!   agents' features read locally (MC's state template, B8's 8 candidate
+//!   templates), their sum and its ratio to the 10 x 10 board's, HP's
+//!   decision, and the whole-board maps BE reads (exact EDT + a template);
 //! * the SVM fit time of each agent on the default demonstration set;
 //! * the wall time of the whole default `table` run, and of the same table
 //!   on 20 x 20 and 40 x 40 boards.
 //!
-//! Figures are medians over repetitions, on one thread.
+//! Figures are medians over repetitions, on one thread, except the whole
+//! tables (played on every core, as `table` plays them).
 
 use crate::config::RunConfig;
 use crate::mine;
 use crate::progress::Progress;
 use hypodagger::features::{FeatureMaps, TemplateFeaturizer};
 use hypodagger::seed::derive;
-use hypodagger::Env;
-use hypodagger_envs::minesweeper::{Minesweeper, MinesweeperConfig};
+use hypodagger::{Env, Expert, LocalActionSpace, Scope};
+use hypodagger_envs::minesweeper::{MineActions, Minesweeper, MinesweeperConfig};
+use hypodagger_experts::minesweeper::Heuristic;
 use hypodagger_policies::DecoderKind;
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
@@ -29,44 +34,278 @@ fn median(mut v: Vec<f64>) -> f64 {
     v[v.len() / 2]
 }
 
-/// Mean seconds per env step and per feature computation over `steps`
-/// random local steps on an `n x n` board.
-fn per_step(n: usize, steps: usize, seed: u64) -> (f64, f64, usize) {
-    let mut env = Minesweeper::new(MinesweeperConfig {
-        rows: n,
-        cols: n,
-        max_actions: hypodagger::check::limits::ACTIONS,
-        ..Default::default()
-    })
-    .expect("valid board");
+/// Mean seconds per step over `steps` local steps on an `n x n` board
+/// (episodes reset when they end; resets are not timed). The walker is a
+/// seeded random walk or the heuristic player HP (a local agent heading for
+/// the structure, as the learned local agents do).
+struct PerStep {
+    /// The env step with its hypothesis update.
+    env: f64,
+    /// MC's state template and B8's 8 candidate templates, read locally
+    /// through the decoders' action space.
+    local: f64,
+    /// HP's decision (coverage and inverse distance at the 8 neighbours);
+    /// 0 for the random walk.
+    hp: f64,
+    /// The whole-board maps (EDT of the support) and one template from them,
+    /// what BE's global candidates and the renders read.
+    whole: f64,
+    poses: usize,
+}
+
+fn per_step(n: usize, steps: usize, seed: u64, heuristic: bool) -> PerStep {
+    let mut env =
+        Minesweeper::new(MinesweeperConfig { rows: n, cols: n, max_actions: 10 * n, ..Default::default() })
+            .expect("valid board");
     let mut rng = StdRng::seed_from_u64(seed);
+    let mut hp = Heuristic::new(seed);
     let feat = TemplateFeaturizer::default();
+    let actions = MineActions::new(feat.clone());
     let mut maps = FeatureMaps::new(n, n);
-    let mut out = Vec::with_capacity(9);
-    let (mut t_env, mut t_feat, mut done, mut episode) = (0.0, 0.0, 0usize, 0u64);
-    env.reset(episode);
+    let (mut cands, mut out) = (Vec::with_capacity(8), Vec::with_capacity(9 * 9));
+    let (mut t_env, mut t_local, mut t_hp, mut t_whole) = (0.0, 0.0, 0.0, 0.0);
+    let mut episode = 0u64;
+    env.reset(seed);
+    hp.reset(seed);
     let mut nbrs = Vec::with_capacity(8);
-    while done < steps {
+    for _ in 0..steps {
         while env.outcome().is_some() {
             episode += 1;
             env.reset(seed ^ episode);
+            hp.reset(seed ^ episode);
         }
-        nbrs.clear();
-        nbrs.extend(env.state().local_actions().map(|(_, c)| c));
-        let a = nbrs[rng.random_range(0..nbrs.len())];
+        let a = if heuristic {
+            let t = Instant::now();
+            let a = black_box(hp.choose(env.state()));
+            t_hp += t.elapsed().as_secs_f64();
+            a
+        } else {
+            nbrs.clear();
+            nbrs.extend(env.state().local_actions().map(|(_, c)| c));
+            nbrs[rng.random_range(0..nbrs.len())]
+        };
         let t = Instant::now();
         black_box(env.step(a).expect("legal"));
         t_env += t.elapsed().as_secs_f64();
+        let s = env.state();
         let t = Instant::now();
-        maps.update(env.state().hypotheses(), false);
         out.clear();
-        feat.extract(&maps, env.state().current(), &mut out);
+        actions.state_features(s, &mut out);
+        actions.candidates(s, Scope::Local, &mut cands, &mut out);
         black_box(&out);
-        t_feat += t.elapsed().as_secs_f64();
-        done += 1;
+        t_local += t.elapsed().as_secs_f64();
+        let t = Instant::now();
+        maps.update(s.hypotheses(), false);
+        out.clear();
+        feat.extract(&maps, s.current(), &mut out);
+        black_box(&out);
+        t_whole += t.elapsed().as_secs_f64();
     }
-    (t_env / steps as f64, t_feat / steps as f64, env.table().len())
+    let k = steps as f64;
+    PerStep { env: t_env / k, local: t_local / k, hp: t_hp / k, whole: t_whole / k, poses: env.table().len() }
 }
+
+/// The per-step cost on boards of 10 x 10 to 160 x 160 (the scale claim's
+/// cost side: a local agent's step must not grow with the board).
+fn per_step_table(quick: bool, progress: &Progress) {
+    let reps = if quick { 1 } else { 5 };
+    println!(
+        "Steps of the heuristic player HP, budget 10 x side; a local agent's step = the env step \
+         with its hypothesis update + MC's and B8's templates (read locally).\n"
+    );
+    println!(
+        "| board | poses | env step + hypothesis update (µs) | MC's + B8's 9 templates (µs) \
+         | local agent's step (µs) | × 10 x 10 | HP's decision (µs) | whole-board maps: EDT + 1 template (µs) |"
+    );
+    println!("|---|---|---|---|---|---|---|---|");
+    let mut base = None;
+    for n in [10usize, 20, 40, 80, 160] {
+        let steps = if quick { 5_000 } else { 40_000 };
+        let runs: Vec<PerStep> = (0..reps).map(|r| per_step(n, steps, 100 + r as u64, true)).collect();
+        let m = |f: fn(&PerStep) -> f64| median(runs.iter().map(f).collect());
+        let step = m(|r| r.env + r.local);
+        let base = *base.get_or_insert(step);
+        progress.line(&format!("board {n} x {n} done"));
+        println!(
+            "| {n} x {n} | {} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} |",
+            runs[0].poses,
+            m(|r| r.env) * 1e6,
+            m(|r| r.local) * 1e6,
+            step * 1e6,
+            step / base,
+            m(|r| r.hp) * 1e6,
+            m(|r| r.whole) * 1e6
+        );
+    }
+}
+
+/// `hypodagger bench --only scale`: the per-step table and the tables on
+/// larger boards.
+pub fn scale_bench(quick: bool, with_table: bool, progress: &Progress) -> anyhow::Result<()> {
+    println!("## hypodagger bench --only scale\n");
+    per_step_table(quick, progress);
+    if with_table {
+        scale_tables(quick)?;
+    }
+    Ok(())
+}
+
+/// The default table trained and played on 20 x 20 and 40 x 40 boards, the
+/// budget the board's side x 10, and the transfer table (trained on 10 x 10,
+/// played on 10 x 10 to 80 x 80: `runs/configs/transfer.toml`); once each,
+/// on every core (they take seconds).
+fn scale_tables(quick: bool) -> anyhow::Result<()> {
+    let cfg = RunConfig::default_config();
+    let quiet = Progress::new(true);
+    println!();
+    let sides: &[usize] = if quick { &[20] } else { &[20, 40] };
+    for &n in sides {
+        let mut big = cfg.clone();
+        big.board.rows = n;
+        big.board.cols = n;
+        big.board.max_actions = 10 * n;
+        let t = Instant::now();
+        crate::tasks::TableRun::run(&big, &quiet)?;
+        println!(
+            "the default table on {n} x {n} (trained there, {}-action budget): {:.2} s",
+            10 * n,
+            t.elapsed().as_secs_f64()
+        );
+    }
+    if !quick {
+        let transfer = RunConfig::parse(TRANSFER_TOML, "runs/configs/transfer.toml")?;
+        let t = Instant::now();
+        crate::tasks::TableRun::run(&transfer, &quiet)?;
+        println!(
+            "the transfer table (runs/configs/transfer.toml: trained on 10 x 10, played on 10 x 10 to 80 x 80, \
+             budget 1 action per cell): {:.2} s",
+            t.elapsed().as_secs_f64()
+        );
+    }
+    Ok(())
+}
+
+/// A continuous two-class dataset without repeated rows: `n` points of
+/// `[0, 1]^dim` (seeded), labelled by a noisy non-linear rule (about 1
+/// positive in 3).
+fn continuous_dataset(n: usize, dim: usize, seed: u64) -> hypodagger::Dataset {
+    let mut rng = StdRng::seed_from_u64(seed);
+    let mut d = hypodagger::Dataset::new(dim, 2);
+    let mut x = vec![0.0; dim];
+    for _ in 0..n {
+        for v in x.iter_mut() {
+            *v = rng.random::<f64>();
+        }
+        let r =
+            (x[0] - 0.5).powi(2) + (x[1] - 0.5).powi(2) + 0.3 * x[2] * x[3] + rng.random_range(-0.05..0.05);
+        d.push(&x, usize::from(r < 0.12));
+    }
+    d
+}
+
+/// `hypodagger bench --only svm`: SMO and DCD, with and without shrinking, on
+/// a continuous 25 000 x 9 dataset, beside scikit-learn's libsvm (SVC) and
+/// liblinear (LinearSVC) on the same file, with the time ratios, where
+/// python3 has scikit-learn (`examples/svm_sklearn.py`).
+pub fn svm_bench(quick: bool) -> anyhow::Result<()> {
+    use hypodagger::Model;
+    use hypodagger_policies::svm::{Solver, SvmConfig, SvmLearner};
+    let (n, reps) = if quick { (5_000, 1) } else { (25_000, 3) };
+    // DCD fits take tens of milliseconds: more repetitions for a steady median.
+    let linear_reps = 3 * reps;
+    let data = continuous_dataset(n, 9, 11);
+    let dir = std::env::temp_dir().join(format!("hypodagger-svm-bench-{}", std::process::id()));
+    std::fs::create_dir_all(&dir)?;
+    let file = dir.join("continuous.libsvm");
+    let mut text = String::new();
+    for i in 0..data.len() {
+        text.push_str(if data.label(i) == 1 { "+1" } else { "-1" });
+        for (k, v) in data.row(i).iter().enumerate() {
+            text.push_str(&format!(" {}:{v:?}", k + 1));
+        }
+        text.push('\n');
+    }
+    hypodagger::io::write_atomic(&file, text.as_bytes())?;
+    let accuracy = |m: &dyn Model| {
+        (0..data.len())
+            .filter(|&i| {
+                hypodagger::learn::argmax(&{
+                    let mut s = vec![0.0; 2];
+                    m.scores(data.row(i), &mut s);
+                    s
+                }) == data.label(i)
+            })
+            .count() as f64
+            / data.len() as f64
+    };
+    println!(
+        "\n## SVM fits on a continuous {n} x 9 dataset (no repeated rows; C = 1, balanced; medians of {reps} \
+         kernel and {linear_reps} linear fits)\n"
+    );
+    let mut ours = Vec::new();
+    for (solver, shrinking) in
+        [(Solver::Kernel, false), (Solver::Kernel, true), (Solver::Linear, false), (Solver::Linear, true)]
+    {
+        let cfg = SvmConfig { solver, shrinking, probability: false, gamma: 2.0, ..Default::default() };
+        let learner = SvmLearner::new(cfg.clone());
+        let mut times = Vec::new();
+        let mut model = None;
+        for _ in 0..if solver == Solver::Linear { linear_reps } else { reps } {
+            let t = Instant::now();
+            model = Some(learner.fit_svm(&data, 1)?);
+            times.push(t.elapsed().as_secs_f64());
+        }
+        let m = model.expect("at least one repetition");
+        ours.push((cfg.describe(), median(times), accuracy(&m), m.n_support()));
+    }
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/svm_sklearn.py");
+    let reference = std::process::Command::new("python3")
+        .arg(&script)
+        .arg(&file)
+        .arg(reps.to_string())
+        .arg(linear_reps.to_string())
+        .output()
+        .map_err(|e| format!("python3: {e}"))
+        .and_then(|o| {
+            if o.status.success() {
+                serde_json::from_slice::<serde_json::Value>(&o.stdout)
+                    .map_err(|e| format!("unreadable output: {e}"))
+            } else {
+                Err(String::from_utf8_lossy(&o.stderr).lines().last().unwrap_or("failed").to_string())
+            }
+        });
+    let _ = std::fs::remove_dir_all(&dir);
+    println!("| solver | fit (s) | training accuracy | support vectors | reference | reference fit (s) | ours / reference |");
+    println!("|---|---|---|---|---|---|---|");
+    for (i, (name, secs, acc, sv)) in ours.iter().enumerate() {
+        let kernel = i < 2;
+        let (rname, rsecs, racc) = match &reference {
+            Ok(v) if kernel => (
+                format!("scikit-learn {} SVC (libsvm, shrinking)", v["sklearn"].as_str().unwrap_or("?")),
+                v["svc_seconds"].as_f64(),
+                v["svc_accuracy"].as_f64(),
+            ),
+            Ok(v) => (
+                format!("scikit-learn {} LinearSVC (liblinear)", v["sklearn"].as_str().unwrap_or("?")),
+                v["linear_seconds"].as_f64(),
+                v["linear_accuracy"].as_f64(),
+            ),
+            Err(why) => (format!("skipped ({why})"), None, None),
+        };
+        let sv = if kernel { sv.to_string() } else { "–".into() };
+        let (rs, ratio) = match rsecs {
+            Some(r) => {
+                (format!("{r:.3} (accuracy {:.4})", racc.unwrap_or(f64::NAN)), format!("{:.2}", secs / r))
+            }
+            None => ("–".into(), "–".into()),
+        };
+        println!("| {name} | {secs:.3} | {acc:.4} | {sv} | {rname} | {rs} | {ratio} |");
+    }
+    Ok(())
+}
+
+/// The transfer config, embedded for the bench.
+const TRANSFER_TOML: &str = include_str!("../configs/transfer.toml");
 
 /// One DAgger run per learner (seed 1, no baseline): mean wall time of a
 /// round, and the fit time and dataset size of the last round.
@@ -330,35 +569,12 @@ pub fn clutter_bench(quick: bool, with_table: bool) -> anyhow::Result<()> {
 
 pub fn run(quick: bool, with_table: bool, with_dagger: bool, progress: Progress) -> anyhow::Result<()> {
     let reps = if quick { 1 } else { 5 };
-    println!("## hypodagger bench ({} repetitions, medians, one thread)\n", reps);
+    println!("## hypodagger bench ({} repetitions, medians, one thread; whole tables on every core)\n", reps);
 
     let steps = if quick { 20_000 } else { 200_000 };
-    let sps = median(
-        (0..reps)
-            .map(|r| {
-                let (e, _, _) = per_step(10, steps, r as u64);
-                1.0 / e
-            })
-            .collect(),
-    );
+    let sps = median((0..reps).map(|r| 1.0 / per_step(10, steps, r as u64, false).env).collect());
     println!("env steps per second, 10 x 10 board, hypothesis update included: {:.0}\n", sps);
-
-    println!("| board | poses | env step + hypothesis update (µs) | features: EDT + 3x3 template (µs) |");
-    println!("|---|---|---|---|");
-    for n in [10usize, 20, 40, 80, 160] {
-        let steps = ((if quick { 200_000 } else { 2_000_000 }) / (n * n)).max(50);
-        let mut e = Vec::new();
-        let mut f = Vec::new();
-        let mut poses = 0;
-        for r in 0..reps {
-            let (a, b, p) = per_step(n, steps, 100 + r as u64);
-            e.push(a);
-            f.push(b);
-            poses = p;
-        }
-        progress.line(&format!("board {n} x {n} done"));
-        println!("| {n} x {n} | {poses} | {:.2} | {:.2} |", median(e) * 1e6, median(f) * 1e6);
-    }
+    per_step_table(quick, &progress);
 
     let cfg = RunConfig::default_config();
     let t = Instant::now();
@@ -406,22 +622,10 @@ pub fn run(quick: bool, with_table: bool, with_dagger: bool, progress: Progress)
             "\nwhole default table (demonstrations, 3 fits, 6 rows x 100 trials): {:.3} s",
             median(times)
         );
-        // The same table trained and played on larger boards, the budget
-        // the board's side x 10 (once each: they take seconds to a minute).
-        let sides: &[usize] = if quick { &[20] } else { &[20, 40] };
-        for &n in sides {
-            let mut big = cfg.clone();
-            big.board.rows = n;
-            big.board.cols = n;
-            big.board.max_actions = 10 * n;
-            let t = Instant::now();
-            crate::tasks::TableRun::run(&big, &quiet)?;
-            println!(
-                "the same table on {n} x {n} (trained there, {}-action budget): {:.2} s",
-                10 * n,
-                t.elapsed().as_secs_f64()
-            );
-        }
+    }
+    svm_bench(quick)?;
+    if with_table {
+        scale_tables(quick)?;
     }
     optimal_bench(quick)?;
     clutter_bench(quick, with_table)?;

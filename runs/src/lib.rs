@@ -290,8 +290,11 @@ enum Cmd {
         no_dagger: bool,
         /// Only one part: `clutter` (scenes, the per-stage action cost, the
         /// clutter table) or `optimal` (the exact optimum's solve times, beside
-        /// the Python brute force of examples/optimal_brute.py where python3 runs).
-        #[arg(long, value_parser = ["clutter", "optimal"])]
+        /// the Python brute force of examples/optimal_brute.py where python3 runs)
+        /// or `scale` (the per-step cost from 10 x 10 to 160 x 160 and the tables
+        /// on larger boards) or `svm` (SMO and DCD, with and without shrinking,
+        /// beside scikit-learn's libsvm and liblinear on a continuous 25k x 9 set).
+        #[arg(long, value_parser = ["clutter", "optimal", "scale", "svm"])]
         only: Option<String>,
     },
 }
@@ -427,6 +430,8 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
         }
         Some(Cmd::Bench { quick, no_table, no_dagger, only }) => match only.as_deref() {
             Some("clutter") => bench::clutter_bench(quick, !no_table),
+            Some("scale") => bench::scale_bench(quick, !no_table, &progress),
+            Some("svm") => bench::svm_bench(quick),
             Some(_) => bench::optimal_bench(quick),
             None => bench::run(quick, !no_table, !no_dagger, progress),
         },

@@ -30,7 +30,10 @@ pub fn env(cfg: &RunConfig) -> Result<Minesweeper, hypodagger::EnvError> {
 
 /// The demonstrations of the config, labelled for MC, BE and B8 (see
 /// [`agents::demonstrations`]).
-pub fn demonstrations(cfg: &RunConfig, progress: impl FnMut(usize)) -> Result<Demos, hypodagger::EnvError> {
+pub fn demonstrations(
+    cfg: &RunConfig,
+    progress: impl FnMut(usize) + Send,
+) -> Result<Demos, hypodagger::EnvError> {
     let task = MineTable(cfg);
     agents::demonstrations(&task, &mut task.make_env()?, progress)
 }

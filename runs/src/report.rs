@@ -316,6 +316,7 @@ fn table_report(dir: &Path, jobs: &JobsFile) -> Result<Report, UsageError> {
         }
     }
     let cost_json = cost_section(&mut md, jobs, &costs, tables[0]["failure_cost"].as_f64());
+    let (transfer_json, transfer_fig) = transfer_section(&mut md, jobs, &tables, &agents);
     let mut poi = Vec::new();
     let names: Vec<&String> = agents.iter().filter(|(_, r)| r == "agent").map(|(a, _)| a).collect();
     if names.len() > 1 {
@@ -346,45 +347,153 @@ fn table_report(dir: &Path, jobs: &JobsFile) -> Result<Report, UsageError> {
     }
     let rows: Vec<(String, &RunScores)> = names.iter().map(|n| ((*n).clone(), &success[*n])).collect();
     per_task(&mut md, jobs, "Success", &rows);
-    let fig = (jobs.tasks > 1).then(|| Figure {
-        title: format!("{}: success by task (IQM, {:.0}% CI over seeds)", jobs.name, r.confidence * 100.0),
-        columns: 1,
-        panels: vec![Panel {
-            title: "success rate by task".into(),
-            x_label: "task".into(),
-            y_label: "success rate".into(),
-            series: agents
-                .iter()
-                .enumerate()
-                .map(|(i, (a, _))| {
-                    let s = &out[i]["per_run_success"];
-                    let points = (0..jobs.tasks)
-                        .map(|t| {
-                            let runs: Vec<f64> = s[t]
-                                .as_array()
-                                .map_or(Vec::new(), |v| v.iter().filter_map(Value::as_f64).collect());
-                            let ci = stats::stratified_bootstrap(
-                                &[runs],
-                                stats::iqm,
-                                r.reps,
-                                r.confidence,
-                                derive(0x7a5c, a, t as u64),
-                            );
-                            (t as f64, ci.point, ci.low, ci.high)
-                        })
-                        .collect();
-                    Series { name: a.clone(), color: plot::palette(i), dashed: false, points }
-                })
-                .collect(),
-        }],
+    let fig = transfer_fig.or_else(|| {
+        (jobs.tasks > 1).then(|| Figure {
+            title: format!(
+                "{}: success by task (IQM, {:.0}% CI over seeds)",
+                jobs.name,
+                r.confidence * 100.0
+            ),
+            columns: 1,
+            panels: vec![Panel {
+                title: "success rate by task".into(),
+                x_label: "task".into(),
+                y_label: "success rate".into(),
+                series: agents
+                    .iter()
+                    .enumerate()
+                    .map(|(i, (a, _))| {
+                        let s = &out[i]["per_run_success"];
+                        let points = (0..jobs.tasks)
+                            .map(|t| {
+                                let runs: Vec<f64> = s[t]
+                                    .as_array()
+                                    .map_or(Vec::new(), |v| v.iter().filter_map(Value::as_f64).collect());
+                                let ci = stats::stratified_bootstrap(
+                                    &[runs],
+                                    stats::iqm,
+                                    r.reps,
+                                    r.confidence,
+                                    derive(0x7a5c, a, t as u64),
+                                );
+                                (t as f64, ci.point, ci.low, ci.high)
+                            })
+                            .collect();
+                        Series { name: a.clone(), color: plot::palette(i), dashed: false, points }
+                    })
+                    .collect(),
+            }],
+        })
     });
     let json = json!({
         "name": jobs.name, "command": jobs.command, "env": jobs.env, "seeds": jobs.seeds,
         "tasks": jobs.tasks, "jobs": jobs.jobs.len(), "reps": r.reps, "confidence": r.confidence,
         "splits": splits.0, "agents": out, "probability_of_improvement": poi,
         "expected_cost": cost_json,
+        "transfer": transfer_json,
     });
     Ok((json, md, fig))
+}
+
+/// Tables with a transfer protocol (`[protocol] boards`): per evaluation
+/// board and row, the success rate and the actions ratio to the reference
+/// row (over the trials both solved), each a mean over the jobs with its
+/// bootstrap interval; and a figure of success against the board's side.
+/// The first task's boards are the columns (every task of a sweep lists the
+/// same boards, or the section names the task that does not).
+fn transfer_section(
+    md: &mut String,
+    jobs: &JobsFile,
+    tables: &[Value],
+    agents: &[(String, String)],
+) -> (Value, Option<Figure>) {
+    let boards: Vec<String> = tables[0]["transfer"]
+        .as_array()
+        .map_or(Vec::new(), |b| b.iter().filter_map(|x| x["board"].as_str().map(String::from)).collect());
+    if boards.is_empty() {
+        return (Value::Null, None);
+    }
+    let r = &jobs.report;
+    let reference = tables[0]["transfer_reference"].as_str().unwrap_or("–").to_string();
+    // The value of `key` for row `agent` on board `bi` of table `t` (NaN where absent).
+    let value = |t: &Value, bi: usize, agent: &str, key: &str| -> Option<f64> {
+        let b = &t["transfer"][bi];
+        if b["board"].as_str() != Some(boards[bi].as_str()) {
+            return None;
+        }
+        b["rows"].as_array()?.iter().find(|row| row["agent"] == agent)?[key].as_f64()
+    };
+    let _ = writeln!(
+        md,
+        "\n## Transfer: trained on the training board, played on larger ones\n\n\
+         Per board: success rate and actions × {reference} (the row's actions over the trials it and \
+         {reference} both solved, divided by {reference}'s), each the mean over the {} jobs with its \
+         {:.0}% bootstrap interval; a job where the row solved no trial {reference} solved has no ratio.\n",
+        jobs.jobs.len(),
+        r.confidence * 100.0
+    );
+    let mut head = "| agent |".to_string();
+    let mut rule = "|---|".to_string();
+    for b in &boards {
+        let _ = write!(head, " {b}: success | × {reference} |");
+        rule.push_str("---|---|");
+    }
+    let _ = writeln!(md, "{head}\n{rule}");
+    let mut out = Vec::new();
+    let mut series = Vec::new();
+    let side = |b: &str| b.split(" x ").next().and_then(|x| x.trim().parse::<f64>().ok()).unwrap_or(0.0);
+    for (ai, (a, role)) in agents.iter().enumerate() {
+        let name = if role == "expert" { format!("*{a}* (expert)") } else { a.clone() };
+        let _ = write!(md, "| {name} |");
+        let mut points = Vec::new();
+        let mut per_board = Vec::new();
+        for (bi, b) in boards.iter().enumerate() {
+            let seed = derive(0x7f4, a, bi as u64);
+            let col = |key: &str| -> RunScores {
+                by_task(jobs, tables.iter().map(|t| value(t, bi, a, key)))
+                    .into_iter()
+                    .map(|t| t.into_iter().flatten().collect())
+                    .collect()
+            };
+            let interval = |v: &RunScores, stream: &str| {
+                v.iter().all(|t| !t.is_empty()).then(|| {
+                    stats::stratified_bootstrap(v, stats::mean, r.reps, r.confidence, derive(seed, stream, 0))
+                })
+            };
+            let (success, ratio) = (col("success_rate"), col("actions_ratio"));
+            let (si, ri) = (interval(&success, "success"), interval(&ratio, "ratio"));
+            let cell = |i: &Option<Interval>, pct: bool| match i {
+                Some(i) if pct => format!("{:.2} ({:.2}–{:.2})", i.point, i.low, i.high),
+                Some(i) => format!("{:.2}× ({:.2}–{:.2})", i.point, i.low, i.high),
+                None => "–".into(),
+            };
+            let _ = write!(md, " {} | {} |", cell(&si, true), cell(&ri, false));
+            if let Some(i) = &si {
+                points.push((side(b), i.point, i.low, i.high));
+            }
+            per_board.push(json!({ "board": b, "success": si, "actions_ratio": ri,
+                "per_run_success": success, "per_run_ratio": ratio }));
+        }
+        md.push('\n');
+        series.push(Series { name: a.clone(), color: plot::palette(ai), dashed: role == "expert", points });
+        out.push(json!({ "agent": a, "role": role, "boards": per_board }));
+    }
+    let fig = Figure {
+        title: format!(
+            "{}: success on larger boards (mean, {:.0}% CI over {} jobs)",
+            jobs.name,
+            r.confidence * 100.0,
+            jobs.jobs.len()
+        ),
+        columns: 1,
+        panels: vec![Panel {
+            title: "success rate by board side (trained on the training board)".into(),
+            x_label: "board side".into(),
+            y_label: "success rate".into(),
+            series,
+        }],
+    };
+    (json!({ "reference": reference, "boards": boards, "rows": out }), Some(fig))
 }
 
 /// Tables with a cost column (`E[actions] + F · P(failure)`): per task, each

@@ -432,8 +432,14 @@ pub fn run(sweep: &Sweep, opts: &SweepOptions, progress: &Progress) -> anyhow::R
     let next = AtomicUsize::new(0);
     let done = AtomicUsize::new(0);
     let errors: Mutex<Vec<(usize, anyhow::Error)>> = Mutex::new(Vec::new());
+    let workers = opts.workers.clamp(1, todo.len().max(1));
+    if workers > 1 {
+        // The workers share the cores: each job's table plays on one thread
+        // (its results do not depend on the thread count).
+        crate::table::PLAY_THREADS.store(1, Ordering::Relaxed);
+    }
     std::thread::scope(|sc| {
-        for _ in 0..opts.workers.clamp(1, todo.len().max(1)) {
+        for _ in 0..workers {
             sc.spawn(|| loop {
                 let i = next.fetch_add(1, Ordering::SeqCst);
                 if i >= todo.len() || !errors.lock().expect("no poisoned lock").is_empty() {

@@ -71,6 +71,23 @@ pub struct Row {
     /// The env's event counts summed over the agent's trials.
     #[serde(skip_serializing_if = "std::collections::BTreeMap::is_empty")]
     pub events: std::collections::BTreeMap<String, usize>,
+    /// Transfer boards only: the agent's actions over the trials it and the
+    /// reference row both solved, divided by the reference's on them.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub actions_ratio: Option<f64>,
+    /// Transfer boards only: how many trials that ratio is over.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub paired_trials: Option<usize>,
+}
+
+/// The rows played on one board of the transfer protocol.
+#[derive(Clone, Debug, Serialize)]
+pub struct TransferBoard {
+    /// The board and its budget (`20 x 20 (budget 400)`).
+    pub board: String,
+    pub columns: Vec<String>,
+    pub rows: Vec<Row>,
+    pub trials: Vec<Trial>,
 }
 
 /// Fit statistics of a learned agent.
@@ -128,6 +145,12 @@ pub struct TableResult {
     pub fits: Vec<FitInfo>,
     pub rows: Vec<Row>,
     pub trials: Vec<Trial>,
+    /// The row the transfer boards' `actions_ratio` divides by.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub transfer_reference: Option<String>,
+    /// The transfer protocol: the same rows on further boards.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub transfer: Vec<TransferBoard>,
     /// The fitted models, written to `models/<agent>.<ext>`.
     #[serde(skip)]
     pub models: Vec<(String, Box<dyn Model>)>,
@@ -135,7 +158,11 @@ pub struct TableResult {
 
 /// Train the task's agents on its demonstrations and play them and its
 /// reference experts on its test protocol: the whole table, any env.
-pub fn run<K: TableTask>(task: &K, name: &str, progress: &Progress) -> anyhow::Result<TableResult> {
+pub fn run<K>(task: &K, name: &str, progress: &Progress) -> anyhow::Result<TableResult>
+where
+    K: TableTask + Sync,
+    K::E: Sync,
+{
     let mut env = task.make_env()?;
     let (agent_rows, expert_rows) = task.rows();
     let learned = agent_rows
@@ -153,47 +180,51 @@ pub fn run<K: TableTask>(task: &K, name: &str, progress: &Progress) -> anyhow::R
         Some(d) => d.info(),
         None => serde_json::json!({ "expert": task.demonstrator(&env).0, "episodes": 0 }),
     };
+    // The agents are fitted on parallel threads (each fit is seeded on its
+    // own), and kept in row order.
+    let named: Vec<(&String, &'static str)> =
+        agent_rows.iter().map(|n| (n, "agent")).chain(expert_rows.iter().map(|n| (n, "expert"))).collect();
+    for (n, _) in &named {
+        if let (Some(d), Some(hypodagger::task::Player::Learned { decoder, .. })) =
+            (&demos, task.player(&env, n))
+        {
+            let samples = d.get(&decoder).map_or(0, |s| s.len());
+            progress.line(&format!("fitting {n} on {samples} samples"));
+        }
+    }
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    type Built<E> = anyhow::Result<(Agent<E>, Vec<FitInfo>)>;
+    let slots: Vec<std::sync::Mutex<Option<Built<K::E>>>> =
+        named.iter().map(|_| Default::default()).collect();
+    std::thread::scope(|sc| {
+        for _ in 0..play_threads(named.len()) {
+            sc.spawn(|| loop {
+                let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                let Some((n, _)) = named.get(i) else { return };
+                let mut f = Vec::new();
+                let built = agents::build(task, &env, n, demos.as_ref(), &mut f).map(|a| (a, f));
+                *slots[i].lock().unwrap_or_else(|e| e.into_inner()) = Some(built);
+            });
+        }
+    });
     let mut fits = Vec::new();
     let mut players: Vec<(Agent<K::E>, &'static str)> = Vec::new();
-    for (names, role) in [(&agent_rows, "agent"), (&expert_rows, "expert")] {
-        for n in names {
-            if let (Some(d), Some(hypodagger::task::Player::Learned { decoder, .. })) =
-                (&demos, task.player(&env, n))
-            {
-                let samples = d.get(&decoder).map_or(0, |s| s.len());
-                progress.line(&format!("fitting {n} on {samples} samples"));
-            }
-            players.push((agents::build(task, &env, n, demos.as_ref(), &mut fits)?, role));
-        }
+    for (slot, (_, role)) in slots.into_iter().zip(&named) {
+        let (agent, f) =
+            slot.into_inner().unwrap_or_else(|e| e.into_inner()).expect("every agent was built")?;
+        fits.extend(f);
+        players.push((agent, role));
     }
     let hypodagger::task::TableProtocol { protocol, trials: keys, layout } = task.test_protocol(&mut env)?;
-    let bar = progress.bar((keys.len() * players.len()) as u64, "protocol");
-    let mut trials = Vec::new();
-    for (agent, _) in players.iter_mut() {
-        for (ti, key) in keys.iter().enumerate() {
-            protocol.start(&mut env, ti);
-            let r = agent.play(&mut env, derive(task.seed(), "trial", ti as u64), |_, _, _| {})?;
-            trials.push(Trial {
-                agent: agent.name(),
-                pose_index: key.column,
-                start_index: key.row,
-                detail: key.detail.clone(),
-                success: r.outcome.is_success(),
-                actions: r.actions,
-                failure_reason: match r.outcome {
-                    Outcome::Success => None,
-                    Outcome::Failure(f) => Some(f.as_str().into()),
-                },
-                events: hypodagger::Env::events(&env)
-                    .into_iter()
-                    .filter(|e| e.1 > 0)
-                    .map(|(k, v)| (k.to_string(), v))
-                    .collect(),
-            });
-            bar.inc();
-        }
+    let trials =
+        play_all(task, &|| task.make_env(), &players, protocol.as_ref(), &keys, "protocol", progress)?;
+    let mut transfer = Vec::new();
+    for (i, label) in task.transfer_boards().into_iter().enumerate() {
+        let p = task.test_protocol(&mut task.transfer_env(i)?)?;
+        let make = || task.transfer_env(i);
+        let t = play_all(task, &make, &players, p.protocol.as_ref(), &p.trials, &label, progress)?;
+        transfer.push((label, p.layout.columns, t));
     }
-    bar.finish();
     let roles: Vec<(String, &'static str, &'static str)> =
         players.iter().map(|(a, role)| (a.name(), *role, a.action_set())).collect();
     let models = players
@@ -203,7 +234,7 @@ pub fn run<K: TableTask>(task: &K, name: &str, progress: &Progress) -> anyhow::R
             Agent::Expert { .. } => None,
         })
         .collect();
-    Ok(assemble(
+    let mut result = assemble(
         Header {
             name: name.into(),
             seed: task.seed(),
@@ -218,7 +249,181 @@ pub fn run<K: TableTask>(task: &K, name: &str, progress: &Progress) -> anyhow::R
         &roles,
         trials,
         models,
-    ))
+    );
+    if !transfer.is_empty() {
+        let reference = task.transfer_reference();
+        result.transfer = transfer
+            .into_iter()
+            .map(|(board, columns, trials)| {
+                let rows = roles
+                    .iter()
+                    .map(|(name, role, set)| {
+                        let mut r = row(name, role, set, &trials, columns.len(), result.failure_cost);
+                        if let Some(reference) = &reference {
+                            let (ratio, paired) = actions_ratio(&trials, name, reference);
+                            (r.actions_ratio, r.paired_trials) = (ratio, Some(paired));
+                        }
+                        r
+                    })
+                    .collect();
+                TransferBoard { board, columns, rows, trials }
+            })
+            .collect();
+        result.transfer_reference = reference;
+    }
+    Ok(result)
+}
+
+/// Threads a table plays its trials on (0: all the machine's cores). The
+/// sweep engine sets 1 when it runs several jobs at once.
+pub static PLAY_THREADS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+
+/// The threads for `jobs` independent episodes: [`PLAY_THREADS`] (0: the
+/// machine's cores), at most one per job.
+pub fn play_threads(jobs: usize) -> usize {
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    match PLAY_THREADS.load(std::sync::atomic::Ordering::Relaxed) {
+        0 => cores,
+        t => t,
+    }
+    .clamp(1, jobs.max(1))
+}
+
+/// One worker's copy of a player: its own decoder and model copy (their
+/// scratch and score memo are per thread, and a memo hit returns the very
+/// bits the model computes) or its own expert (reseeded every trial).
+enum Replica<E: hypodagger::Env> {
+    Learned(hypodagger::task::DynDecode<E>, Box<dyn Model>),
+    Expert(Box<dyn hypodagger::Expert<E> + Send>),
+}
+
+/// Play every trial of `protocol` with every player, on
+/// [`PLAY_THREADS`] threads, each with its own env from `make_env` and its
+/// own copy of the player. Every trial starts from `protocol.start` and
+/// reseeds the player, so the trials (kept in player, then trial order) are
+/// the same whatever the thread count.
+fn play_all<K: TableTask + Sync>(
+    task: &K,
+    make_env: &(dyn Fn() -> Result<K::E, hypodagger::EnvError> + Sync),
+    players: &[(Agent<K::E>, &'static str)],
+    protocol: &(dyn hypodagger::dagger::Protocol<K::E> + Sync),
+    keys: &[hypodagger::task::TrialKey],
+    what: &str,
+    progress: &Progress,
+) -> anyhow::Result<Vec<Trial>> {
+    use std::sync::atomic::{AtomicUsize, Ordering};
+    let bar = progress.bar((keys.len() * players.len()) as u64, what);
+    let threads = play_threads(keys.len());
+    let mut trials = Vec::with_capacity(keys.len() * players.len());
+    for (agent, _) in players {
+        let name = agent.name();
+        // Only the fitted model crosses threads (an expert is rebuilt per worker).
+        let fitted: Option<&dyn Model> = agent.model();
+        let next = AtomicUsize::new(0);
+        let done: Vec<std::sync::Mutex<Option<Trial>>> = keys.iter().map(|_| Default::default()).collect();
+        let worker = || -> anyhow::Result<()> {
+            let mut env = make_env()?;
+            let mut replica = match fitted {
+                Some(model) => {
+                    let Some(hypodagger::task::Player::Learned { decoder, .. }) = task.player(&env, &name)
+                    else {
+                        anyhow::bail!("{name}: the task no longer names it a learned agent");
+                    };
+                    let mut decs = task.decoders();
+                    let at = decs
+                        .iter()
+                        .position(|(n, _)| *n == decoder)
+                        .expect("a task's players use its decoders");
+                    Replica::Learned(
+                        decs.swap_remove(at).1,
+                        hypodagger_policies::memo::Memoised::wrap(model_inner(model).clone_box()),
+                    )
+                }
+                None => match task.player(&env, &name) {
+                    Some(hypodagger::task::Player::Expert(e)) => Replica::Expert(e),
+                    _ => anyhow::bail!("{name}: the task no longer names it an expert"),
+                },
+            };
+            loop {
+                let ti = next.fetch_add(1, Ordering::Relaxed);
+                let Some(key) = keys.get(ti) else { return Ok(()) };
+                protocol.start(&mut env, ti);
+                let seed = derive(task.seed(), "trial", ti as u64);
+                let act = |r: &mut Replica<K::E>, e: &K::E| match r {
+                    Replica::Learned(decode, model) => {
+                        decode.decide(model.as_ref(), hypodagger::Env::state(e))
+                    }
+                    Replica::Expert(x) => hypodagger::policy::query(x.as_mut(), e),
+                };
+                if let Replica::Expert(x) = &mut replica {
+                    x.reset(seed);
+                }
+                let r = hypodagger::rollout::run_episode(&mut env, |e| act(&mut replica, e), |_, _, _| {})
+                    .map_err(|e| anyhow::anyhow!("agent {name} took an illegal action: {e}"))?;
+                let trial = Trial {
+                    agent: name.clone(),
+                    pose_index: key.column,
+                    start_index: key.row,
+                    detail: key.detail.clone(),
+                    success: r.outcome.is_success(),
+                    actions: r.actions,
+                    failure_reason: match r.outcome {
+                        Outcome::Success => None,
+                        Outcome::Failure(f) => Some(f.as_str().into()),
+                    },
+                    events: hypodagger::Env::events(&env)
+                        .into_iter()
+                        .filter(|e| e.1 > 0)
+                        .map(|(k, v)| (k.to_string(), v))
+                        .collect(),
+                };
+                *done[ti].lock().unwrap_or_else(|e| e.into_inner()) = Some(trial);
+                bar.inc();
+            }
+        };
+        let results: Vec<anyhow::Result<()>> = std::thread::scope(|sc| {
+            let hs: Vec<_> = (0..threads).map(|_| sc.spawn(worker)).collect();
+            hs.into_iter()
+                .map(|h| h.join().unwrap_or_else(|_| Err(anyhow::anyhow!("a player thread panicked"))))
+                .collect()
+        });
+        results.into_iter().collect::<anyhow::Result<()>>()?;
+        trials.extend(
+            done.into_iter()
+                .map(|t| t.into_inner().unwrap_or_else(|e| e.into_inner()).expect("every trial was played")),
+        );
+    }
+    bar.finish();
+    Ok(trials)
+}
+
+/// The model under a score memo (the table wraps its learned agents).
+fn model_inner(m: &dyn Model) -> &dyn Model {
+    m.as_any().downcast_ref::<hypodagger_policies::memo::Memoised>().map_or(m, |x| x.inner())
+}
+
+/// `agent`'s actions over the trials it and `reference` both solved,
+/// divided by `reference`'s on those trials (`None` when they share no
+/// solved trial), and how many trials that is. Trials pair by their place
+/// (pose and start index): every row plays the same trials.
+pub fn actions_ratio(trials: &[Trial], agent: &str, reference: &str) -> (Option<f64>, usize) {
+    let solved = |name: &str| -> std::collections::BTreeMap<(usize, usize), usize> {
+        trials
+            .iter()
+            .filter(|t| t.agent == name && t.success)
+            .map(|t| ((t.pose_index, t.start_index), t.actions))
+            .collect()
+    };
+    let (a, r) = (solved(agent), solved(reference));
+    let (mut sa, mut sr, mut n) = (0usize, 0usize, 0usize);
+    for (k, &x) in &a {
+        if let Some(&y) = r.get(k) {
+            sa += x;
+            sr += y;
+            n += 1;
+        }
+    }
+    ((n > 0 && sr > 0).then(|| sa as f64 / sr as f64), n)
 }
 
 /// Names and labels of a table.
@@ -276,6 +481,8 @@ pub fn assemble(
         fits,
         rows,
         trials,
+        transfer_reference: None,
+        transfer: Vec::new(),
         models,
     }
 }
@@ -336,6 +543,8 @@ fn row(
         expected_actions,
         expected_cost: failure_cost.map(|f| expected_actions + f * failure_rate),
         events,
+        actions_ratio: None,
+        paired_trials: None,
     }
 }
 
@@ -448,10 +657,83 @@ pub fn markdown(t: &TableResult) -> String {
     if t.failure_cost.is_some() {
         s.push_str("\nE[cost] = mean actions over every trial + F x the share of trials that failed (any reason): the `optimal` expert's objective.\n");
     }
+    s.push_str(&transfer_markdown(t));
     if !t.fits.is_empty() {
         let _ = writeln!(s, "\n| Agent | Model | Samples | Support vectors |\n|---|---|---|---|");
         for f in &t.fits {
             let _ = writeln!(s, "| {} | {} | {} | {} |", f.agent, f.model, f.samples, f.support_vectors);
+        }
+    }
+    s
+}
+
+/// One transfer cell: success (95% CI) · mean actions · ratio to the reference.
+fn transfer_cell(r: &Row) -> String {
+    let (sr, _) = summary(r);
+    let ma = r.mean_actions.map_or("–".into(), |m| format!("{m:.1}"));
+    match r.actions_ratio {
+        Some(x) => format!("{sr} · {ma} · {x:.2}×"),
+        None => format!("{sr} · {ma} · –"),
+    }
+}
+
+/// The transfer table (empty without transfer boards): one line per row,
+/// one column per board.
+fn transfer_markdown(t: &TableResult) -> String {
+    let mut s = String::new();
+    if t.transfer.is_empty() {
+        return s;
+    }
+    let reference = t.transfer_reference.as_deref().unwrap_or("–");
+    let _ = writeln!(
+        s,
+        "\n## Transfer: trained on the board above, played on each board below\n\n\
+         Each cell: successes (95% CI) · mean actions over the successes · × {reference} = the row's \
+         actions over the trials it and {reference} both solved, divided by {reference}'s on them.\n"
+    );
+    let mut head = "| Agent |".to_string();
+    let mut rule = "|---|".to_string();
+    for b in &t.transfer {
+        let _ = write!(head, " {} |", b.board);
+        rule.push_str("---|");
+    }
+    let _ = writeln!(s, "{head}\n{rule}");
+    for (i, r) in t.rows.iter().enumerate() {
+        let name =
+            if r.role == "expert" { format!("*{}* (expert)", r.agent) } else { format!("**{}**", r.agent) };
+        let _ = write!(s, "| {name} |");
+        for b in &t.transfer {
+            let _ = write!(s, " {} |", transfer_cell(&b.rows[i]));
+        }
+        s.push('\n');
+    }
+    s
+}
+
+/// The transfer table as CSV: one line per row and board.
+pub fn transfer_csv(t: &TableResult) -> String {
+    let mut s = String::from("agent,role,action_set,board,trials,successes,success_rate,success_ci_low,success_ci_high,mean_actions,mean_actions_ci95,expected_actions,actions_ratio,paired_trials\n");
+    let f = |x: Option<f64>| x.map_or(String::new(), |v| format!("{v:.4}"));
+    for b in &t.transfer {
+        for r in &b.rows {
+            let _ = writeln!(
+                s,
+                "{},{},{},{},{},{},{:.4},{:.4},{:.4},{},{},{:.4},{},{}",
+                r.agent,
+                r.role,
+                r.action_set,
+                b.board,
+                r.trials,
+                r.successes,
+                r.success_rate,
+                r.success_ci95.0,
+                r.success_ci95.1,
+                f(r.mean_actions),
+                f(r.mean_actions_ci95),
+                r.expected_actions,
+                f(r.actions_ratio),
+                r.paired_trials.map_or(String::new(), |n| n.to_string())
+            );
         }
     }
     s
@@ -492,6 +774,18 @@ pub fn terminal(t: &TableResult, color: bool) -> String {
         }
         let (sr, ma) = summary(r);
         let _ = writeln!(s, "  {sr:<20} {ma:<16} {}", failures_text(r));
+    }
+    for b in &t.transfer {
+        let _ = writeln!(
+            s,
+            "\ntransfer to {}: success (95% CI) · mean actions · × {}",
+            b.board,
+            t.transfer_reference.as_deref().unwrap_or("–")
+        );
+        for r in &b.rows {
+            let name = if r.role == "expert" { format!("({})", r.agent) } else { r.agent.clone() };
+            let _ = writeln!(s, "{name:<12} {}", transfer_cell(r));
+        }
     }
     s
 }
@@ -544,5 +838,8 @@ pub fn write(t: &TableResult, dir: &Path) -> std::io::Result<()> {
     }
     write_atomic(&dir.join("table.json"), serde_json::to_string_pretty(t).expect("serialisable").as_bytes())?;
     write_atomic(&dir.join("table.csv"), csv(t).as_bytes())?;
+    if !t.transfer.is_empty() {
+        write_atomic(&dir.join("transfer.csv"), transfer_csv(t).as_bytes())?;
+    }
     write_atomic(&dir.join("table.md"), markdown(t).as_bytes())
 }

@@ -5,7 +5,7 @@ use hypodagger::grid::{Cell, Grid};
 use hypodagger::{HypothesisSet, Observe};
 use serde::{Deserialize, Serialize};
 use std::collections::HashSet;
-use std::sync::Arc;
+use std::sync::{Arc, OnceLock};
 
 /// A placement of the structure: the top-left of the rotated shape's
 /// bounding box, and the rotation in degrees (clockwise).
@@ -31,6 +31,42 @@ pub struct PoseTable {
     cells: Vec<u32>,
     /// Bounding box per pose: (row0, col0, row1, col1), inclusive.
     bbox: Vec<[u32; 4]>,
+    /// Per cell, the poses covering it (the inverted index), ascending.
+    covering: CellLists,
+    /// Per cell, the poses with a non-zero outcome there (a footprint cell
+    /// in its 3 x 3 neighbourhood), ascending: the only poses an opening of
+    /// the cell can tell apart from "0".
+    near: CellLists,
+}
+
+/// One ascending list of pose ids per cell, stored flat.
+#[derive(Clone, Debug, Default)]
+struct CellLists {
+    start: Vec<u32>,
+    ids: Vec<u32>,
+}
+
+impl CellLists {
+    /// Lists from `(cell, pose)` pairs produced in ascending pose order.
+    fn build(cells: usize, each: impl Fn(&mut dyn FnMut(usize, u32))) -> CellLists {
+        let mut count = vec![0u32; cells + 1];
+        each(&mut |cell, _| count[cell + 1] += 1);
+        for i in 0..cells {
+            count[i + 1] += count[i];
+        }
+        let mut ids = vec![0u32; count[cells] as usize];
+        let mut next = count.clone();
+        each(&mut |cell, id| {
+            ids[next[cell] as usize] = id;
+            next[cell] += 1;
+        });
+        CellLists { start: count, ids }
+    }
+
+    #[inline]
+    fn of(&self, cell: usize) -> &[u32] {
+        &self.ids[self.start[cell] as usize..self.start[cell + 1] as usize]
+    }
 }
 
 impl PoseTable {
@@ -38,8 +74,16 @@ impl PoseTable {
     /// `rows x cols` board.
     pub fn new(rows: usize, cols: usize, shape: &Shape, rotations: &[u32]) -> PoseTable {
         let mut seen = HashSet::new();
-        let mut t =
-            PoseTable { rows, cols, k: shape.len(), poses: Vec::new(), cells: Vec::new(), bbox: Vec::new() };
+        let mut t = PoseTable {
+            rows,
+            cols,
+            k: shape.len(),
+            poses: Vec::new(),
+            cells: Vec::new(),
+            bbox: Vec::new(),
+            covering: CellLists::default(),
+            near: CellLists::default(),
+        };
         for &rot in rotations {
             let s = shape.rotated(rot);
             if s.height() > rows || s.width() > cols {
@@ -64,7 +108,38 @@ impl PoseTable {
                 }
             }
         }
+        let n = rows * cols;
+        t.covering = CellLists::build(n, |put| {
+            for id in 0..t.len() {
+                for &f in t.footprint(id) {
+                    put(f as usize, id as u32);
+                }
+            }
+        });
+        t.near = CellLists::build(n, |put| {
+            for id in 0..t.len() {
+                let [r0, c0, r1, c1] = t.bbox[id];
+                for r in r0.saturating_sub(1) as usize..=(r1 as usize + 1).min(rows - 1) {
+                    for c in c0.saturating_sub(1) as usize..=(c1 as usize + 1).min(cols - 1) {
+                        if t.outcome(id, Cell::new(r, c)) != 0 {
+                            put(r * cols + c, id as u32);
+                        }
+                    }
+                }
+            }
+        });
         t
+    }
+
+    /// The poses covering cell index `i`, ascending.
+    pub fn covering(&self, i: usize) -> &[u32] {
+        self.covering.of(i)
+    }
+
+    /// The poses whose outcome at cell index `i` is not 0 (a mine or a
+    /// non-zero number), ascending.
+    pub fn near(&self, i: usize) -> &[u32] {
+        self.near.of(i)
     }
 
     pub fn len(&self) -> usize {
@@ -144,37 +219,152 @@ pub struct Opened {
     pub reveal: Reveal,
 }
 
-/// The exact set of poses consistent with every opened cell, updated
-/// incrementally: each observation filters the current set, never the full
-/// table, and per-cell coverage is decremented for every removed pose.
+/// The exact set of poses consistent with every opened cell, updated at the
+/// cost of the opened cell's neighbourhood, not of the board.
+///
+/// Two representations, both exact:
+/// * *every pose but the removed ones* — the start of an episode. Opening a
+///   cell that shows 0 removes the poses of [`PoseTable::near`] for it (each
+///   pose is stamped removed and its footprint's coverage decremented);
+/// * *a list* — the first opening that shows a non-zero number (or a mine)
+///   keeps only poses near (covering) that cell, so the set is rebuilt from
+///   that short list and never filtered pose by pose.
+///
+/// Stamps are compared with an epoch that a reset or a rebuild advances, so
+/// nothing is cleared cell by cell: a cell's coverage is its stamped value,
+/// else the full table's (first form) or 0 (list). The whole-board coverage
+/// map and the ascending list of alive ids are built only when asked for
+/// ([`HypothesisSet::coverage`], [`MineHypotheses::alive`]), and kept until
+/// the next observation.
 #[derive(Clone, Debug)]
 pub struct MineHypotheses {
     table: Arc<PoseTable>,
-    alive: Vec<u32>,
-    coverage: Grid<u32>,
+    len: usize,
+    listed: bool,
+    /// The set, ascending, when `listed`.
+    list: Vec<u32>,
+    epoch: u32,
+    /// Per pose: `== epoch` marks a removed pose (first form) or an alive one (list).
+    mark: Vec<u32>,
+    /// Per cell: the coverage where `cov_mark == epoch`.
+    cov: Vec<u32>,
+    cov_mark: Vec<u32>,
+    /// Full coverage of the table (every pose), shared.
+    full_cov: Arc<Vec<u32>>,
+    alive_ids: OnceLock<Vec<u32>>,
+    coverage_map: OnceLock<Grid<u32>>,
+    /// The covered cells, ascending, while `listed` (built on first use).
+    support_cells: OnceLock<Vec<u32>>,
 }
 
 impl MineHypotheses {
     /// Every pose of the table.
     pub fn full(table: Arc<PoseTable>) -> Self {
-        let mut coverage = Grid::filled(table.rows, table.cols, 0u32);
-        for id in 0..table.len() {
-            for &f in table.footprint(id) {
-                coverage.as_mut_slice()[f as usize] += 1;
-            }
+        let n = table.rows * table.cols;
+        let full_cov = Arc::new((0..n).map(|i| table.covering(i).len() as u32).collect());
+        MineHypotheses {
+            len: table.len(),
+            listed: false,
+            list: Vec::new(),
+            epoch: 1,
+            mark: vec![0; table.len()],
+            cov: vec![0; n],
+            cov_mark: vec![0; n],
+            full_cov,
+            alive_ids: OnceLock::new(),
+            coverage_map: OnceLock::new(),
+            support_cells: OnceLock::new(),
+            table,
         }
-        MineHypotheses { alive: (0..table.len() as u32).collect(), table, coverage }
+    }
+
+    /// Back to every pose of the table, in constant time.
+    pub fn reset(&mut self) {
+        self.advance();
+        self.listed = false;
+        self.list.clear();
+        self.len = self.table.len();
+    }
+
+    /// A new epoch: every stamp goes stale.
+    fn advance(&mut self) {
+        self.epoch = self.epoch.wrapping_add(1);
+        if self.epoch == 0 {
+            self.mark.fill(0);
+            self.cov_mark.fill(0);
+            self.epoch = 1;
+        }
+        self.forget();
+    }
+
+    /// Drop what was built from the set (it changed).
+    fn forget(&mut self) {
+        self.alive_ids.take();
+        self.coverage_map.take();
+        self.support_cells.take();
     }
 
     pub fn table(&self) -> &Arc<PoseTable> {
         &self.table
     }
-    /// Ids of the poses still consistent, ascending.
+
+    /// Ids of the poses still consistent, ascending (built on first call
+    /// after an observation while the set is in its first form).
     pub fn alive(&self) -> &[u32] {
-        &self.alive
+        if self.listed {
+            return &self.list;
+        }
+        self.alive_ids
+            .get_or_init(|| (0..self.table.len() as u32).filter(|&p| self.contains(p as usize)).collect())
     }
+
     pub fn contains(&self, id: usize) -> bool {
-        self.alive.binary_search(&(id as u32)).is_ok()
+        (self.mark[id] == self.epoch) == self.listed
+    }
+
+    /// How many poses cover cell index `i`, in constant time.
+    #[inline]
+    pub fn cover_at(&self, i: usize) -> u32 {
+        if self.cov_mark[i] == self.epoch {
+            self.cov[i]
+        } else if self.listed {
+            0
+        } else {
+            self.full_cov[i]
+        }
+    }
+
+    fn add_footprint(&mut self, id: usize, up: bool) {
+        for &f in self.table.footprint(id) {
+            let f = f as usize;
+            let v = self.cover_at(f);
+            self.cov[f] = if up { v + 1 } else { v - 1 };
+            self.cov_mark[f] = self.epoch;
+        }
+    }
+
+    /// The histogram over the set of what opening cell `cell` would reveal
+    /// (index 0..=8 a number, [`MINE_OUTCOME`] a mine), from the poses near
+    /// the cell only (or the list, when shorter).
+    pub fn outcome_histogram(&self, cell: Cell) -> [u32; 10] {
+        let t = &*self.table;
+        let i = cell.row * t.cols + cell.col;
+        let mut h = [0u32; 10];
+        h[0] = self.len as u32;
+        let mut count = |id: usize| {
+            let o = t.outcome(id, cell);
+            if o != 0 {
+                h[0] -= 1;
+                h[o] += 1;
+            }
+        };
+        let near = t.near(i);
+        if self.listed && self.list.len() < near.len() {
+            self.list.iter().for_each(|&id| count(id as usize));
+        } else {
+            near.iter().filter(|&&id| self.contains(id as usize)).for_each(|&id| count(id as usize));
+        }
+        h
     }
 
     /// Per cell, the histogram over the hypothesis set of what opening it
@@ -182,13 +372,13 @@ impl MineHypotheses {
     /// One pass over the set, touching only each pose's neighbourhood.
     pub fn outcome_histograms(&self, out: &mut Vec<[u32; 10]>) {
         let t = &*self.table;
-        let n = self.alive.len() as u32;
+        let n = self.len as u32;
         out.clear();
         out.resize(t.rows * t.cols, [0; 10]);
         for h in out.iter_mut() {
             h[0] = n;
         }
-        for &id in &self.alive {
+        for &id in self.alive() {
             let id = id as usize;
             let [r0, c0, r1, c1] = t.bbox[id];
             let rr0 = r0.saturating_sub(1) as usize;
@@ -219,29 +409,102 @@ fn consistent(t: &PoseTable, id: usize, obs: &Opened) -> bool {
 
 impl HypothesisSet for MineHypotheses {
     fn len(&self) -> usize {
-        self.alive.len()
+        self.len
     }
 
     fn coverage(&self) -> &Grid<u32> {
-        &self.coverage
+        self.coverage_map.get_or_init(|| {
+            let (rows, cols) = (self.table.rows, self.table.cols);
+            Grid::from_vec(rows, cols, (0..rows * cols).map(|i| self.cover_at(i)).collect())
+                .expect("rows x cols values")
+        })
+    }
+
+    fn dims(&self) -> (usize, usize) {
+        (self.table.rows, self.table.cols)
+    }
+
+    fn cover(&self, i: usize) -> u32 {
+        self.cover_at(i)
+    }
+
+    /// In the list form the support is a few footprints: scan its cells
+    /// (a bound independent of how far `at` is from them); in the first form
+    /// the covered cells are dense and the outward ring search stops early.
+    fn nearest_covered_sq(&self, at: Cell) -> Option<usize> {
+        let cols = self.table.cols;
+        if !self.listed {
+            return hypodagger::features::nearest_site_sq(self.table.rows, cols, at, |i| {
+                self.cover_at(i) > 0
+            });
+        }
+        let cells = self.support_cells.get_or_init(|| {
+            let mut v: Vec<u32> =
+                self.list.iter().flat_map(|&id| self.table.footprint(id as usize).iter().copied()).collect();
+            v.sort_unstable();
+            v.dedup();
+            v
+        });
+        cells
+            .iter()
+            .map(|&i| {
+                let (r, c) = (i as usize / cols, i as usize % cols);
+                r.abs_diff(at.row).pow(2) + c.abs_diff(at.col).pow(2)
+            })
+            .min()
     }
 }
 
 impl Observe<Opened> for MineHypotheses {
     fn observe(&mut self, obs: &Opened) -> usize {
-        let before = self.alive.len();
-        let t = &*self.table;
-        let cov = self.coverage.as_mut_slice();
-        self.alive.retain(|&id| {
-            let keep = consistent(t, id as usize, obs);
-            if !keep {
-                for &f in t.footprint(id as usize) {
-                    cov[f as usize] -= 1;
+        let before = self.len;
+        let table = self.table.clone();
+        let t = &*table;
+        let i = obs.cell.row * t.cols + obs.cell.col;
+        if self.listed {
+            let mut list = std::mem::take(&mut self.list);
+            list.retain(|&id| {
+                let keep = consistent(t, id as usize, obs);
+                if !keep {
+                    self.mark[id as usize] = 0;
+                    self.add_footprint(id as usize, false);
+                }
+                keep
+            });
+            self.len = list.len();
+            self.list = list;
+        } else if obs.reveal == Reveal::Number(0) {
+            // Exactly the poses near the cell disagree with a 0.
+            for &id in t.near(i) {
+                if self.mark[id as usize] != self.epoch {
+                    self.mark[id as usize] = self.epoch;
+                    self.add_footprint(id as usize, false);
+                    self.len -= 1;
                 }
             }
-            keep
-        });
-        before - self.alive.len()
+        } else {
+            // A number or a mine: only poses near (covering) the cell agree.
+            let from = if obs.reveal == Reveal::Mine { t.covering(i) } else { t.near(i) };
+            let mut list = std::mem::take(&mut self.list);
+            list.clear();
+            list.extend(
+                from.iter()
+                    .copied()
+                    .filter(|&id| self.contains(id as usize) && consistent(t, id as usize, obs)),
+            );
+            self.advance();
+            self.listed = true;
+            for &id in &list {
+                self.mark[id as usize] = self.epoch;
+                self.add_footprint(id as usize, true);
+            }
+            self.len = list.len();
+            self.list = list;
+        }
+        if self.len != before {
+            self.forget();
+        }
+        before - self.len
     }
 }
 

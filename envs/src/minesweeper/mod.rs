@@ -295,7 +295,7 @@ impl Minesweeper {
         }
         self.truth = MineTruth { pose_id, pose: self.table.pose(pose_id), mines, numbers };
         self.state.opened.fill(None);
-        self.state.hypotheses = MineHypotheses::full(self.table.clone());
+        self.state.hypotheses.reset();
         self.state.current = start;
         self.actions = 0;
         self.outcome = None;
@@ -393,7 +393,9 @@ impl Env for Minesweeper {
 /// The minesweeper's actions and local features for the paper's decoders:
 /// 8 direction classes for MC, the 8 neighbours (local) or every unopened
 /// cell (global) as candidates for BE and B8, each read as a template of the
-/// inverse distance map around the cell.
+/// inverse distance map around the cell. The state and local templates are
+/// read from the belief around the cell; only the global candidates compute
+/// the whole-board maps.
 pub struct MineActions {
     featurizer: TemplateFeaturizer,
     /// Reused buffers (a clone starts with its own).
@@ -409,7 +411,16 @@ impl MineActions {
         &self.featurizer
     }
 
-    /// Compute the feature maps of `s` and run `f` on them.
+    /// The template around `at`, read locally from the belief
+    /// ([`TemplateFeaturizer::extract_local`]: the same values as the
+    /// whole-board maps, at the cost of the neighbourhood).
+    pub fn local_template(&self, s: &MineState, at: Cell, out: &mut Vec<f64>) {
+        let opened = s.opened();
+        self.featurizer.extract_local(s.hypotheses(), at, |c| f64::from(u8::from(opened[c].is_some())), out);
+    }
+
+    /// Compute the whole-board feature maps of `s` and run `f` on them (the
+    /// global candidates of BE read every unopened cell; renders and tests).
     pub fn with_maps<R>(&self, s: &MineState, f: impl FnOnce(&FeatureMaps) -> R) -> R {
         let mut slot = self.maps.lock().unwrap_or_else(|e| e.into_inner());
         let maps = slot.get_or_insert_with(|| FeatureMaps::new(s.rows(), s.cols()));
@@ -455,21 +466,32 @@ impl LocalActionSpace<MineState> for MineActions {
     }
 
     fn state_features(&self, s: &MineState, out: &mut Vec<f64>) {
-        self.with_maps(s, |m| self.featurizer.extract(m, s.current, out));
+        self.local_template(s, s.current, out);
     }
 
     fn candidates(&self, s: &MineState, scope: Scope, actions: &mut Vec<Cell>, feats: &mut Vec<f64>) {
         actions.clear();
         feats.clear();
         match scope {
-            Scope::Local => actions.extend(s.local_actions().map(|(_, c)| c)),
-            Scope::Global => actions.extend(s.global_actions()),
-        }
-        self.with_maps(s, |m| {
-            for &c in actions.iter() {
-                self.featurizer.extract(m, c, feats);
+            Scope::Local => {
+                actions.extend(s.local_actions().map(|(_, c)| c));
+                let opened = s.opened();
+                self.featurizer.extract_local_many(
+                    s.hypotheses(),
+                    actions,
+                    |c| f64::from(u8::from(opened[c].is_some())),
+                    feats,
+                );
             }
-        });
+            Scope::Global => {
+                actions.extend(s.global_actions());
+                self.with_maps(s, |m| {
+                    for &c in actions.iter() {
+                        self.featurizer.extract(m, c, feats);
+                    }
+                });
+            }
+        }
     }
 }
 

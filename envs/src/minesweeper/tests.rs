@@ -132,6 +132,9 @@ proptest! {
         choices in proptest::collection::vec(any::<u16>(), 1..40),
     ) {
         let mut e = env(n, n, rot);
+        // A first episode on the same env, so the second starts from a reset
+        // set (stale stamps of every kind) rather than a fresh one.
+        random_history(&mut e, seed ^ 1, &choices, !global);
         let sizes = random_history(&mut e, seed, &choices, global);
         prop_assert!(sizes.windows(2).all(|w| w[1] <= w[0]), "set grew: {sizes:?}");
         let h = e.state().hypotheses();
@@ -148,5 +151,24 @@ proptest! {
             for &f in h.table().footprint(id as usize) { cov[f as usize] += 1; }
         }
         prop_assert_eq!(h.coverage().as_slice(), cov.as_slice());
+        // The per-cell histograms read from the poses near each cell equal
+        // the whole-board pass over the set.
+        let mut hist = Vec::new();
+        h.outcome_histograms(&mut hist);
+        for (i, want) in hist.iter().enumerate() {
+            prop_assert_eq!(&h.outcome_histogram(Cell::new(i / n, i % n)), want, "cell {}", i);
+        }
+        // Local templates equal the whole-board maps', bit for bit, for every
+        // channel.
+        let f = hypodagger::features::TemplateFeaturizer { size: 3, padding: 0.25, mine_probability: true, opened: true };
+        let acts = MineActions::new(f.clone());
+        for i in 0..n * n {
+            let at = Cell::new(i / n, i % n);
+            let (mut local, mut whole) = (Vec::new(), Vec::new());
+            acts.local_template(e.state(), at, &mut local);
+            acts.with_maps(e.state(), |m| f.extract(m, at, &mut whole));
+            let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            prop_assert_eq!(bits(&local), bits(&whole), "cell {:?}", at);
+        }
     }
 }

@@ -34,7 +34,21 @@ pub struct LinearSolution {
 
 /// Fit to projected-gradient spread `eps` (at most `max_epochs` passes in a
 /// seeded random order).
-pub fn solve(p: &Problem, loss: Loss, eps: f64, max_epochs: usize, seed: u64) -> LinearSolution {
+///
+/// With `shrinking` (liblinear's, Hsieh et al. 2008 §3.2): a variable at a
+/// bound whose gradient lies beyond the last pass's projected-gradient
+/// extremes is set aside for the following passes; when the active ones
+/// meet the tolerance every variable comes back for a last check. The same
+/// stopping rule on every variable; without shrinking the passes are exactly
+/// the plain solver's.
+pub fn solve(
+    p: &Problem,
+    loss: Loss,
+    eps: f64,
+    max_epochs: usize,
+    seed: u64,
+    shrinking: bool,
+) -> LinearSolution {
     let Problem { dim, x, y, c } = *p;
     let n = y.len();
     let row = |i: usize| &x[i * dim..(i + 1) * dim];
@@ -50,16 +64,28 @@ pub fn solve(p: &Problem, loss: Loss, eps: f64, max_epochs: usize, seed: u64) ->
     let mut rng = StdRng::seed_from_u64(seed);
     let mut epochs = 0;
     let mut converged = false;
+    let mut active = n;
+    // The last pass's projected-gradient extremes (the shrinking thresholds).
+    let (mut pg_max_old, mut pg_min_old) = (f64::INFINITY, f64::NEG_INFINITY);
     while epochs < max_epochs {
         epochs += 1;
-        order.shuffle(&mut rng);
+        order[..active].shuffle(&mut rng);
         // Starting the spread at 0 makes it bound max |PG| (equal non-zero
         // projected gradients would otherwise read as converged).
         let (mut pg_max, mut pg_min) = (0.0f64, 0.0f64);
-        for &i in &order {
+        let mut s = 0;
+        while s < active {
+            let i = order[s];
             let xi = row(i);
             let wx: f64 = xi.iter().zip(&w).map(|(a, b)| a * b).sum::<f64>() + w[dim];
             let g = y[i] * wx - 1.0 + diag[i] * alpha[i];
+            let set_aside = shrinking
+                && ((alpha[i] <= 0.0 && g > pg_max_old) || (alpha[i] >= upper[i] && g < pg_min_old));
+            if set_aside {
+                active -= 1;
+                order.swap(s, active);
+                continue;
+            }
             let pg = if alpha[i] <= 0.0 {
                 g.min(0.0)
             } else if alpha[i] >= upper[i] {
@@ -78,11 +104,20 @@ pub fn solve(p: &Problem, loss: Loss, eps: f64, max_epochs: usize, seed: u64) ->
                 }
                 w[dim] += d;
             }
+            s += 1;
         }
         if pg_max - pg_min < eps {
-            converged = true;
-            break;
+            if active == n {
+                converged = true;
+                break;
+            }
+            // The active ones meet the tolerance: check every variable.
+            active = n;
+            (pg_max_old, pg_min_old) = (f64::INFINITY, f64::NEG_INFINITY);
+            continue;
         }
+        pg_max_old = if pg_max <= 0.0 { f64::INFINITY } else { pg_max };
+        pg_min_old = if pg_min >= 0.0 { f64::NEG_INFINITY } else { pg_min };
     }
     let b = w.pop().unwrap_or(0.0);
     LinearSolution { w, b, alpha, epochs, converged }

@@ -104,6 +104,12 @@ pub struct SvmConfig {
     pub max_iter: usize,
     /// Fit a Platt sigmoid for probability outputs.
     pub probability: bool,
+    /// Shrinking, as libsvm's `-h 1` (SMO) and liblinear's DCD do it: set
+    /// aside variables stuck at a bound, check them all before stopping. The
+    /// same tolerance, a different path (the digits below it differ), so it
+    /// is off by default: the README's figures were measured without it.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub shrinking: bool,
 }
 
 impl Default for SvmConfig {
@@ -120,6 +126,7 @@ impl Default for SvmConfig {
             cache_mb: 200,
             max_iter: 10_000_000,
             probability: true,
+            shrinking: false,
         }
     }
 }
@@ -151,12 +158,13 @@ impl SvmConfig {
     }
 
     pub fn describe(&self) -> String {
+        let shrink = if self.shrinking { ", shrinking" } else { "" };
         match self.solver {
             Solver::Kernel => match self.kernel {
-                KernelKind::Rbf => format!("smo(rbf, C={}, gamma={})", self.c, self.gamma),
-                KernelKind::Linear => format!("smo(linear, C={})", self.c),
+                KernelKind::Rbf => format!("smo(rbf, C={}, gamma={}{shrink})", self.c, self.gamma),
+                KernelKind::Linear => format!("smo(linear, C={}{shrink})", self.c),
             },
-            Solver::Linear => format!("dcd({:?}, C={})", self.loss, self.c).to_lowercase(),
+            Solver::Linear => format!("dcd({:?}, C={}{shrink})", self.loss, self.c).to_lowercase(),
         }
     }
 }
@@ -273,7 +281,7 @@ impl BinarySvm {
             Solver::Kernel => {
                 let kernel = cfg.kernel();
                 let p = smo::Problem { dim: data.dim, x: &data.x, y: &data.y, c: &c };
-                let s = smo::solve(&p, kernel, cfg.tolerance, cfg.cache_mb, cfg.max_iter);
+                let s = smo::solve(&p, kernel, cfg.tolerance, cfg.cache_mb, cfg.max_iter, cfg.shrinking);
                 if !s.converged {
                     capped = Some(format!("smo: {} iterations (max_iter)", s.iterations));
                 }
@@ -306,6 +314,7 @@ impl BinarySvm {
                     cfg.linear_tolerance,
                     (cfg.max_iter / 10).clamp(1, 100_000),
                     seed,
+                    cfg.shrinking,
                 );
                 if !s.converged {
                     capped = Some(format!("dcd: {} epochs (max_iter / 10)", s.epochs));

@@ -12,9 +12,16 @@ pub use super::Problem;
 
 const TAU: f64 = 1e-12;
 
-/// Least-recently-used cache of rows of `Q`.
+/// Least-recently-used cache of rows of `Q`. A row is *complete* (every
+/// column) or filled on the active set of the generation it was computed in;
+/// shrinking only removes variables, so such a row stays valid until the
+/// active set grows again (a new generation).
 struct RowCache {
     rows: Vec<Option<Box<[f64]>>>,
+    complete: Vec<bool>,
+    gen: Vec<u32>,
+    /// The active set's generation.
+    current: u32,
     prev: Vec<usize>,
     next: Vec<usize>,
     capacity: usize,
@@ -29,6 +36,9 @@ impl RowCache {
         // Sentinel node `n` heads a circular list, most recent first.
         RowCache {
             rows: (0..n).map(|_| None).collect(),
+            complete: vec![false; n],
+            gen: vec![0; n],
+            current: 0,
             prev: vec![n; n + 1],
             next: vec![n; n + 1],
             capacity,
@@ -51,14 +61,26 @@ impl RowCache {
         self.prev[first] = i;
     }
 
-    /// Row `i`, computing it with `fill` on a miss.
-    fn get(&mut self, i: usize, fill: impl FnOnce(&mut [f64])) -> &[f64] {
+    /// Row `i`, just fetched by [`RowCache::get`].
+    fn cached(&self, i: usize) -> &[f64] {
+        self.rows[i].as_deref().expect("fetched rows are cached")
+    }
+
+    /// Row `i`, valid at least on the active set (every column when
+    /// `full`), computing it with `fill(row, full)` on a miss; `fill` fills
+    /// every column when `full` or when the active set is everything
+    /// (`all_active`), else the active columns.
+    fn get(&mut self, i: usize, full: bool, all_active: bool, fill: impl FnOnce(&mut [f64], bool)) -> &[f64] {
         let n = self.rows.len();
-        if self.rows[i].is_some() {
+        let valid = self.complete[i] || (!full && self.gen[i] == self.current);
+        if self.rows[i].is_some() && valid {
             self.unlink(i);
             self.push_front(i);
         } else {
-            let mut buf = if self.used >= self.capacity {
+            let mut buf = if let Some(b) = self.rows[i].take() {
+                self.unlink(i);
+                b
+            } else if self.used >= self.capacity {
                 let victim = self.prev[n];
                 self.unlink(victim);
                 self.rows[victim].take().expect("listed rows are cached")
@@ -66,7 +88,10 @@ impl RowCache {
                 self.used += 1;
                 vec![0.0; n].into_boxed_slice()
             };
-            fill(&mut buf);
+            let whole = full || all_active;
+            fill(&mut buf, whole);
+            self.complete[i] = whole;
+            self.gen[i] = self.current;
             self.rows[i] = Some(buf);
             self.push_front(i);
         }
@@ -90,56 +115,211 @@ pub struct Solution {
 }
 
 /// Solve the dual to tolerance `eps` on the maximal violating pair
-/// (`m(a) − M(a) < eps`, libsvm's stopping rule).
+/// (`m(a) − M(a)` < eps, libsvm's stopping rule).
+///
+/// With `shrinking` (libsvm's `-h 1`, Fan, Chen & Lin 2005 §4 and the libsvm
+/// guide): every `min(n, 1000)` iterations the variables at a bound whose
+/// gradient says they will stay there are set aside, so selection, gradient
+/// updates and kernel rows run on the active set only; the gradient of the
+/// set-aside ones is rebuilt from `Ḡ` (the upper-bound variables' part,
+/// kept up to date) when the active set meets the tolerance (once early, at
+/// 10 x the tolerance, as libsvm does), and the stopping rule is checked on
+/// every variable before the solver stops. The solution meets the same
+/// tolerance; the path, and so the digits below it, differ. Without
+/// shrinking the iterates are exactly the plain solver's.
 #[allow(clippy::needless_range_loop)] // i, j, t index several arrays in step
-pub fn solve(p: &Problem, kernel: Kernel, eps: f64, cache_mb: usize, max_iter: usize) -> Solution {
+pub fn solve(
+    p: &Problem,
+    kernel: Kernel,
+    eps: f64,
+    cache_mb: usize,
+    max_iter: usize,
+    shrinking: bool,
+) -> Solution {
+    let n = p.y.len();
+    solve_with_cache(p, kernel, eps, RowCache::new(n, cache_mb), max_iter, shrinking)
+}
+
+/// [`solve`] with a cache of `rows` rows (at least 2): tests reach eviction
+/// and partial rows on small problems.
+#[cfg(test)]
+pub(crate) fn solve_rows(
+    p: &Problem,
+    kernel: Kernel,
+    eps: f64,
+    rows: usize,
+    max_iter: usize,
+    shrinking: bool,
+) -> Solution {
+    let mut cache = RowCache::new(p.y.len(), 1);
+    cache.capacity = rows.clamp(2, p.y.len().max(2));
+    solve_with_cache(p, kernel, eps, cache, max_iter, shrinking)
+}
+
+#[allow(clippy::needless_range_loop)]
+fn solve_with_cache(
+    p: &Problem,
+    kernel: Kernel,
+    eps: f64,
+    mut cache: RowCache,
+    max_iter: usize,
+    shrinking: bool,
+) -> Solution {
     let n = p.y.len();
     let row = |i: usize| &p.x[i * p.dim..(i + 1) * p.dim];
     let qd: Vec<f64> = (0..n).map(|i| kernel.eval(row(i), row(i))).collect();
-    let mut cache = RowCache::new(n, cache_mb);
-    let fill = |i: usize, out: &mut [f64]| {
-        let xi = row(i);
-        for (j, o) in out.iter_mut().enumerate() {
-            *o = p.y[i] * p.y[j] * kernel.eval(xi, row(j));
-        }
-    };
     let mut alpha = vec![0.0; n];
     let mut g = vec![-1.0; n];
+    let mut g_bar = vec![0.0; n];
     let mut iter = 0;
     let upper = |a: &[f64], t: usize| a[t] >= p.c[t];
     let lower = |a: &[f64], t: usize| a[t] <= 0.0;
-    let mut qi_buf = vec![0.0; n];
-    while iter < max_iter {
+    // Membership of I_up (may move up in the y-direction) and I_low, kept
+    // per variable and updated with its alpha.
+    let in_up_of = |a: &[f64], t: usize| if p.y[t] > 0.0 { !upper(a, t) } else { !lower(a, t) };
+    let in_low_of = |a: &[f64], t: usize| if p.y[t] > 0.0 { !lower(a, t) } else { !upper(a, t) };
+    let mut in_up: Vec<bool> = (0..n).map(|t| in_up_of(&alpha, t)).collect();
+    let mut in_low: Vec<bool> = (0..n).map(|t| in_low_of(&alpha, t)).collect();
+    let mut active: Vec<usize> = (0..n).collect();
+    let mut is_active = vec![true; n];
+    let mut unshrink = false;
+    let mut counter = n.min(1000) + 1;
+    // Fill row `i` of Q: every column, or the active ones.
+    let fill = |i: usize, out: &mut [f64], whole: bool, active: &[usize]| {
+        let xi = row(i);
+        if whole {
+            for (j, o) in out.iter_mut().enumerate() {
+                *o = p.y[i] * p.y[j] * kernel.eval(xi, row(j));
+            }
+        } else {
+            for &j in active {
+                out[j] = p.y[i] * p.y[j] * kernel.eval(xi, row(j));
+            }
+        }
+    };
+    // The gradient of the set-aside variables from Ḡ and the free variables:
+    // by the free variables' full rows, or by the set-aside variables' rows
+    // over the active set, whichever reads fewer kernel values (libsvm's
+    // choice in reconstruct_gradient).
+    let reconstruct =
+        |g: &mut [f64], alpha: &[f64], g_bar: &[f64], is_active: &[bool], cache: &mut RowCache| {
+            let inactive: Vec<usize> = (0..n).filter(|&t| !is_active[t]).collect();
+            if inactive.is_empty() {
+                return;
+            }
+            for &t in &inactive {
+                g[t] = g_bar[t] - 1.0;
+            }
+            let free: Vec<usize> = (0..n).filter(|&i| alpha[i] > 0.0 && alpha[i] < p.c[i]).collect();
+            let active: Vec<usize> = (0..n).filter(|&t| is_active[t]).collect();
+            if free.len() * n <= 2 * active.len() * inactive.len() {
+                for &i in &free {
+                    let qi = cache.get(i, true, false, |o, w| fill(i, o, w, &[]));
+                    for &t in &inactive {
+                        g[t] += alpha[i] * qi[t];
+                    }
+                }
+            } else {
+                let free_active: Vec<usize> =
+                    active.iter().copied().filter(|&j| alpha[j] > 0.0 && alpha[j] < p.c[j]).collect();
+                for &t in &inactive {
+                    let xt = row(t);
+                    let mut sum = 0.0;
+                    for &j in &free_active {
+                        sum += alpha[j] * p.y[t] * p.y[j] * kernel.eval(xt, row(j));
+                    }
+                    g[t] += sum;
+                }
+            }
+        };
+    // After a reconstruction the next selection runs on every variable before
+    // any shrinking (libsvm re-selects at once, then shrinks on the next step).
+    let mut check_all = false;
+    loop {
+        if iter >= max_iter {
+            break;
+        }
+        if shrinking && !std::mem::take(&mut check_all) {
+            counter -= 1;
+            if counter == 0 {
+                counter = n.min(1000);
+                // libsvm's do_shrinking: the violation bounds on the active set.
+                let (mut gmax1, mut gmax2) = (f64::NEG_INFINITY, f64::NEG_INFINITY);
+                for &t in &active {
+                    if p.y[t] > 0.0 {
+                        if !upper(&alpha, t) {
+                            gmax1 = gmax1.max(-g[t]);
+                        }
+                        if !lower(&alpha, t) {
+                            gmax2 = gmax2.max(g[t]);
+                        }
+                    } else {
+                        if !upper(&alpha, t) {
+                            gmax2 = gmax2.max(-g[t]);
+                        }
+                        if !lower(&alpha, t) {
+                            gmax1 = gmax1.max(g[t]);
+                        }
+                    }
+                }
+                if !unshrink && gmax1 + gmax2 <= eps * 10.0 {
+                    // Close to the end: every variable back, once.
+                    unshrink = true;
+                    reconstruct(&mut g, &alpha, &g_bar, &is_active, &mut cache);
+                    active = (0..n).collect();
+                    is_active.fill(true);
+                    cache.current += 1;
+                }
+                let shrunk = |t: usize| {
+                    if upper(&alpha, t) {
+                        if p.y[t] > 0.0 {
+                            -g[t] > gmax1
+                        } else {
+                            -g[t] > gmax2
+                        }
+                    } else if lower(&alpha, t) {
+                        if p.y[t] > 0.0 {
+                            g[t] > gmax2
+                        } else {
+                            g[t] > gmax1
+                        }
+                    } else {
+                        false
+                    }
+                };
+                active.retain(|&t| {
+                    let keep = !shrunk(t);
+                    is_active[t] = keep;
+                    keep
+                });
+            }
+        }
+        let all_active = active.len() == n;
         // Select i: maximal -y_t G_t over I_up.
         let mut gmax = f64::NEG_INFINITY;
         let mut i = usize::MAX;
-        for t in 0..n {
-            if p.y[t] > 0.0 {
-                if !upper(&alpha, t) && -g[t] >= gmax {
-                    gmax = -g[t];
-                    i = t;
-                }
-            } else if !lower(&alpha, t) && g[t] >= gmax {
-                gmax = g[t];
+        for &t in &active {
+            let v = -(p.y[t] * g[t]);
+            if in_up[t] && v >= gmax {
+                gmax = v;
                 i = t;
             }
         }
-        if i == usize::MAX {
-            break;
-        }
-        qi_buf.copy_from_slice(cache.get(i, |o| fill(i, o)));
-        let qi = &qi_buf;
-        // Select j by the second-order gain.
-        let mut gmax2 = f64::NEG_INFINITY;
         let mut j = usize::MAX;
-        let mut best = f64::INFINITY;
-        for t in 0..n {
-            if p.y[t] > 0.0 {
-                if !lower(&alpha, t) {
-                    let diff = gmax + g[t];
-                    gmax2 = gmax2.max(g[t]);
+        let mut gmax2 = f64::NEG_INFINITY;
+        if i != usize::MAX {
+            let qi = cache.get(i, false, all_active, |o, w| fill(i, o, w, &active));
+            // Select j by the second-order gain over I_low (y_t G_t, +-1
+            // products: the same bits as the two signed cases written out).
+            let mut best = f64::INFINITY;
+            let two_yi = 2.0 * p.y[i];
+            for &t in &active {
+                if in_low[t] {
+                    let v = p.y[t] * g[t];
+                    gmax2 = gmax2.max(v);
+                    let diff = gmax + v;
                     if diff > 0.0 {
-                        let quad = qd[i] + qd[t] - 2.0 * p.y[i] * qi[t];
+                        let quad = qd[i] + qd[t] - two_yi * p.y[t] * qi[t];
                         let obj = -(diff * diff) / if quad > 0.0 { quad } else { TAU };
                         if obj <= best {
                             best = obj;
@@ -147,24 +327,25 @@ pub fn solve(p: &Problem, kernel: Kernel, eps: f64, cache_mb: usize, max_iter: u
                         }
                     }
                 }
-            } else if !upper(&alpha, t) {
-                let diff = gmax - g[t];
-                gmax2 = gmax2.max(-g[t]);
-                if diff > 0.0 {
-                    let quad = qd[i] + qd[t] + 2.0 * p.y[i] * qi[t];
-                    let obj = -(diff * diff) / if quad > 0.0 { quad } else { TAU };
-                    if obj <= best {
-                        best = obj;
-                        j = t;
-                    }
-                }
             }
         }
-        if gmax + gmax2 < eps || j == usize::MAX {
-            break;
+        if i == usize::MAX || gmax + gmax2 < eps || j == usize::MAX {
+            if all_active {
+                break;
+            }
+            // Optimal on the active set: rebuild every gradient, check them all.
+            reconstruct(&mut g, &alpha, &g_bar, &is_active, &mut cache);
+            active = (0..n).collect();
+            is_active.fill(true);
+            cache.current += 1;
+            counter = 1;
+            check_all = true;
+            continue;
         }
         iter += 1;
-        let qj = cache.get(j, |o| fill(j, o));
+        // Row i is the most recent, so fetching row j (capacity >= 2) keeps it.
+        cache.get(j, false, all_active, |o, w| fill(j, o, w, &active));
+        let (qi, qj) = (cache.cached(i), cache.cached(j));
         let (ci, cj) = (p.c[i], p.c[j]);
         let (old_i, old_j) = (alpha[i], alpha[j]);
         if p.y[i] != p.y[j] {
@@ -217,9 +398,36 @@ pub fn solve(p: &Problem, kernel: Kernel, eps: f64, cache_mb: usize, max_iter: u
             }
         }
         let (di, dj) = (alpha[i] - old_i, alpha[j] - old_j);
-        for t in 0..n {
-            g[t] += qi[t] * di + qj[t] * dj;
+        for k in [i, j] {
+            in_up[k] = in_up_of(&alpha, k);
+            in_low[k] = in_low_of(&alpha, k);
         }
+        if all_active {
+            for t in 0..n {
+                g[t] += qi[t] * di + qj[t] * dj;
+            }
+        } else {
+            for &t in &active {
+                g[t] += qi[t] * di + qj[t] * dj;
+            }
+        }
+        if shrinking {
+            // Ḡ: the upper-bound variables' part of the gradient, on every variable.
+            for (k, old) in [(i, old_i), (j, old_j)] {
+                let (was, is) = (old >= p.c[k], upper(&alpha, k));
+                if was != is {
+                    let sign = if is { p.c[k] } else { -p.c[k] };
+                    let qk = cache.get(k, true, all_active, |o, w| fill(k, o, w, &active));
+                    for t in 0..n {
+                        g_bar[t] += sign * qk[t];
+                    }
+                }
+            }
+        }
+    }
+    if active.len() < n {
+        // Stopped at max_iter while shrunk: every gradient for rho and the objective.
+        reconstruct(&mut g, &alpha, &g_bar, &is_active, &mut cache);
     }
     // Bias (libsvm's calculate_rho).
     let (mut ub, mut lb, mut sum_free, mut nr_free) = (f64::INFINITY, f64::NEG_INFINITY, 0.0, 0usize);

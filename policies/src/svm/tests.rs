@@ -4,6 +4,8 @@
 
 use super::*;
 use hypodagger::Dataset;
+use proptest::prop_assert;
+use proptest::prop_assume;
 
 /// The generated dataset; the same formula in Python gives the scikit-learn
 /// reference values below.
@@ -44,7 +46,7 @@ fn smo_hand_checked_separable_pair() {
     let y = [-1.0, 1.0];
     let c = [1e6, 1e6];
     let p = Problem { dim: 2, x: &x, y: &y, c: &c };
-    let s = smo::solve(&p, Kernel::Linear, 1e-9, 1, 1000);
+    let s = smo::solve(&p, Kernel::Linear, 1e-9, 1, 1000, false);
     assert!((s.alpha[0] - 0.5).abs() < 1e-9 && (s.alpha[1] - 0.5).abs() < 1e-9, "{:?}", s.alpha);
     assert!((s.rho - 1.0).abs() < 1e-9, "b = -rho = {}", -s.rho);
 }
@@ -68,7 +70,7 @@ fn dcd_hand_checked_separable_pair() {
     let x = [0.0, 0.0, 2.0, 0.0];
     let y = [-1.0, 1.0];
     let c = [1e6, 1e6];
-    let s = dcd::solve(&Problem { dim: 2, x: &x, y: &y, c: &c }, Loss::Hinge, 1e-10, 100_000, 7);
+    let s = dcd::solve(&Problem { dim: 2, x: &x, y: &y, c: &c }, Loss::Hinge, 1e-10, 100_000, 7, false);
     assert!(
         (s.w[0] - 1.0).abs() < 1e-6 && s.w[1].abs() < 1e-9 && (s.b + 1.0).abs() < 1e-6,
         "{:?} {}",
@@ -84,14 +86,19 @@ fn smo_satisfies_kkt_and_matches_libsvm() {
     let c = vec![1.0; 60];
     let k = Kernel::Rbf { gamma: 0.5 };
     let p = Problem { dim: 2, x: &x, y: &y, c: &c };
-    let s = smo::solve(&p, k, 1e-6, 1, 1_000_000);
-    let v = smo::kkt_violation(&p, k, &s.alpha);
+    for shrinking in [false, true] {
+        libsvm_reference(&p, &x, &y, k, smo::solve(&p, k, 1e-6, 1, 1_000_000, shrinking));
+    }
+}
+
+fn libsvm_reference(p: &Problem, x: &[f64], y: &[f64], k: Kernel, s: smo::Solution) {
+    let v = smo::kkt_violation(p, k, &s.alpha);
     assert!(v < 1e-5, "KKT violation {v}");
     assert!(s.alpha.iter().all(|&a| (0.0..=1.0).contains(&a)));
     assert!(y.iter().zip(&s.alpha).map(|(y, a)| y * a).sum::<f64>().abs() < 1e-9);
     // scikit-learn 1.9.1 SVC(C=1, kernel='rbf', gamma=0.5, tol=1e-8):
     // dual objective -12.0634890295, intercept -0.1708083944, 20 support vectors.
-    let obj = dual_objective(&x, &y, k, &s.alpha);
+    let obj = dual_objective(x, y, k, &s.alpha);
     assert!((obj - -12.063_489_029_5).abs() < 1e-5, "dual objective {obj}");
     assert!((s.objective - obj).abs() < 1e-6, "tracked objective {} vs {obj}", s.objective);
     assert!((-s.rho - -0.170_808_394_4).abs() < 1e-3, "intercept {}", -s.rho);
@@ -149,10 +156,10 @@ fn dcd_satisfies_kkt_and_matches_liblinear() {
         (Loss::Hinge, [1.783_525_99, 0.700_545_04], -0.674_114_005_6, 9.316_586_706_3),
         (Loss::SquaredHinge, [1.590_996_94, 0.701_529_91], -0.471_988_375_9, 8.277_744_657_8),
     ];
-    for (loss, w, b, primal) in reference {
-        let s = dcd::solve(&Problem { dim: 2, x: &x, y: &y, c: &c }, loss, 1e-9, 1_000_000, 3);
+    for ((loss, w, b, primal), shrinking) in reference.into_iter().flat_map(|r| [(r, false), (r, true)]) {
+        let s = dcd::solve(&Problem { dim: 2, x: &x, y: &y, c: &c }, loss, 1e-9, 1_000_000, 3, shrinking);
         let v = dcd_kkt(&x, &y, &c, loss, &s);
-        assert!(v < 1e-8, "{loss:?}: KKT violation {v}");
+        assert!(v < 1e-8, "{loss:?} (shrinking {shrinking}): KKT violation {v}");
         let p = dcd::primal(2, &x, &y, &c, loss, &s.w, s.b);
         assert!((p - primal).abs() < 1e-6, "{loss:?}: primal {p} vs {primal}");
         assert!((s.w[0] - w[0]).abs() < 1e-4 && (s.w[1] - w[1]).abs() < 1e-4 && (s.b - b).abs() < 1e-4);
@@ -202,4 +209,101 @@ fn ova_and_json_roundtrip() {
 fn bad_hyper_parameters_are_named() {
     let e = SvmLearner::new(SvmConfig { c: -1.0, ..Default::default() }).fit_svm(&Dataset::new(1, 2), 0);
     assert!(e.unwrap_err().to_string().contains("svm.c = -1"));
+}
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig::with_cases(40))]
+    /// Shrinking reaches the same tolerance: its solution's KKT violation,
+    /// recomputed from scratch, is below `eps`, its tracked gradient and
+    /// objective are the solution's, and its dual objective is within the
+    /// bound an eps-violating point has, `eps * sum(C)`, of the plain solver's
+    /// (each is within that of the optimum). Small caches make rows partial
+    /// and evicted while variables are set aside.
+    #[test]
+    fn shrinking_meets_the_tolerance_of_the_plain_solver(
+        seed in proptest::prelude::any::<u64>(),
+        n in 30usize..260,
+        c in 0.05f64..20.0,
+        gamma in 0.1f64..4.0,
+        cache_rows in proptest::prelude::prop_oneof![proptest::prelude::Just(0usize), 2usize..40],
+    ) {
+        use rand::{RngExt, SeedableRng};
+        let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
+        let mut x = Vec::new();
+        let mut y = Vec::new();
+        for _ in 0..n {
+            let (a, b) = (rng.random_range(-2.0..2.0f64), rng.random_range(-2.0..2.0f64));
+            x.extend([a, b]);
+            // A noisy circle: overlapping classes, many bounded variables.
+            y.push(if a * a + b * b + rng.random_range(-0.8..0.8) < 1.5 { 1.0 } else { -1.0 });
+        }
+        prop_assume!(y.iter().any(|&v| v > 0.0) && y.iter().any(|&v| v < 0.0));
+        let cs: Vec<f64> = (0..n).map(|i| c * (1.0 + (i % 3) as f64)).collect();
+        let p = Problem { dim: 2, x: &x, y: &y, c: &cs };
+        let k = Kernel::Rbf { gamma };
+        let eps = 1e-4;
+        // cache_rows rows of n values (0: the whole matrix).
+        let rows = if cache_rows == 0 { n } else { cache_rows };
+        let plain = smo::solve_rows(&p, k, eps, rows, 10_000_000, false);
+        let shrunk = smo::solve_rows(&p, k, eps, rows, 10_000_000, true);
+        // Without shrinking the cache size changes nothing.
+        let whole = smo::solve(&p, k, eps, 64, 10_000_000, false);
+        prop_assert!(whole.alpha == plain.alpha && whole.iterations == plain.iterations);
+        prop_assert!(plain.converged && shrunk.converged);
+        let v = smo::kkt_violation(&p, k, &shrunk.alpha);
+        prop_assert!(v < eps + 1e-9, "KKT violation {} with shrinking", v);
+        let exact = dual_objective(&x, &y, k, &shrunk.alpha);
+        prop_assert!((shrunk.objective - exact).abs() < 1e-7 * (1.0 + exact.abs()), "tracked objective");
+        let bound = eps * cs.iter().sum::<f64>();
+        prop_assert!((shrunk.objective - plain.objective).abs() <= 2.0 * bound,
+            "objectives {} vs {}", shrunk.objective, plain.objective);
+        prop_assert!(y.iter().zip(&shrunk.alpha).map(|(y, a)| y * a).sum::<f64>().abs() < 1e-9);
+    }
+}
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig::with_cases(40))]
+    /// DCD with shrinking meets the plain solver's stopping rule on every
+    /// variable: the projected gradients of its solution, recomputed from
+    /// its `w`, spread less than `eps`, as the plain solver's do.
+    #[test]
+    fn dcd_shrinking_meets_the_stopping_rule(
+        seed in proptest::prelude::any::<u64>(),
+        n in 20usize..400,
+        c in 0.05f64..10.0,
+        squared in proptest::prelude::any::<bool>(),
+    ) {
+        use rand::{RngExt, SeedableRng};
+        let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
+        let (mut x, mut y) = (Vec::new(), Vec::new());
+        for _ in 0..n {
+            let v: Vec<f64> = (0..3).map(|_| rng.random_range(-1.0..1.0f64)).collect();
+            y.push(if v[0] + 0.5 * v[1] + rng.random_range(-0.5..0.5) > 0.0 { 1.0 } else { -1.0 });
+            x.extend(v);
+        }
+        let cs: Vec<f64> = (0..n).map(|i| c * (1.0 + (i % 2) as f64)).collect();
+        let loss = if squared { Loss::SquaredHinge } else { Loss::Hinge };
+        let p = Problem { dim: 3, x: &x, y: &y, c: &cs };
+        let eps = 1e-3;
+        for shrinking in [false, true] {
+            let s = dcd::solve(&p, loss, eps, 1_000_000, seed, shrinking);
+            prop_assert!(s.converged);
+            // The spread of the projected gradients at the solution.
+            let (upper, diag): (Vec<f64>, Vec<f64>) = match loss {
+                Loss::Hinge => (cs.clone(), vec![0.0; n]),
+                Loss::SquaredHinge => (vec![f64::INFINITY; n], cs.iter().map(|ci| 0.5 / ci).collect()),
+            };
+            let (mut hi, mut lo) = (0.0f64, 0.0f64);
+            for i in 0..n {
+                let wx: f64 = x[3 * i..3 * i + 3].iter().zip(&s.w).map(|(a, b)| a * b).sum::<f64>() + s.b;
+                let g = y[i] * wx - 1.0 + diag[i] * s.alpha[i];
+                let pg = if s.alpha[i] <= 0.0 { g.min(0.0) } else if s.alpha[i] >= upper[i] { g.max(0.0) } else { g };
+                hi = hi.max(pg);
+                lo = lo.min(pg);
+            }
+            // The last pass measured the spread before its own updates moved w;
+            // recomputed after them it is within one more pass's change (2 eps).
+            prop_assert!(hi - lo < 2.0 * eps, "shrinking {}: spread {}", shrinking, hi - lo);
+        }
+    }
 }

@@ -126,8 +126,8 @@ impl Default for DaggerConfig {
             board: MinesweeperConfig::default(),
             features: TemplateFeaturizer::default(),
             dagger: LoopConfig::default(),
-            protocol: ProtocolConfig { poses: 10, starts: 10, exhaustive: false },
-            validation: ProtocolConfig { poses: 20, starts: 10, exhaustive: false },
+            protocol: ProtocolConfig { poses: 10, starts: 10, ..Default::default() },
+            validation: ProtocolConfig { poses: 20, starts: 10, ..Default::default() },
             clutter: ClutterSection::default(),
             optimal: Default::default(),
             learners: vec![
@@ -252,6 +252,30 @@ impl DaggerConfig {
             }
             let what = format!("{what}.poses x {what}.starts");
             check::product(&what, &[p.poses, p.starts], limits::EPISODES)?;
+        }
+        let v = &self.validation;
+        if !v.boards.is_empty() || v.budget_per_cell.is_some() || v.budget_per_side.is_some() {
+            return Err(
+                "validation.boards / budget_per_*: the validation protocol (which selects the round) \
+                 is played on the training board; give an evaluation board in [protocol]"
+                    .into(),
+            );
+        }
+        if !self.protocol.boards.is_empty() {
+            if self.env != "minesweeper" {
+                return Err(format!(
+                    "protocol.boards: env = {:?} has no boards (minesweeper only)",
+                    self.env
+                ));
+            }
+            if self.protocol.boards.len() > 1 {
+                return Err(format!(
+                    "protocol.boards lists {} boards: a DAgger run evaluates its rounds on one board \
+                     (a table config takes several)",
+                    self.protocol.boards.len()
+                ));
+            }
+            self.protocol.validate(&self.board)?;
         }
         if self.learners.is_empty() {
             return Err("learners is empty: add at least one [[learners]] entry".into());

@@ -122,8 +122,11 @@ pub fn figure(cfg: &DaggerConfig, runs: &[RunResult]) -> Figure {
             });
         }
     }
+    let board = crate::tasks::MineTask(cfg)
+        .eval_board()
+        .map_or(String::new(), |b| format!(", tested on {} x {}", b.rows, b.cols));
     Figure {
-        title: format!("{}: {} on {} seeds (mean, 95% CI)", cfg.name, cfg.env, cfg.seeds.len()),
+        title: format!("{}: {}{board} on {} seeds (mean, 95% CI)", cfg.name, cfg.env, cfg.seeds.len()),
         columns: 2,
         panels,
     }
@@ -185,6 +188,11 @@ pub(super) fn write_outputs(cfg: &DaggerConfig, runs: &[RunResult], dir: &Path) 
         "runs": runs,
         "summary": summaries(runs),
     });
+    let mut json = json;
+    if let Some(b) = crate::tasks::MineTask(cfg).eval_board() {
+        // The transfer protocol: the test trials are on another board.
+        json["splits"]["test_board"] = crate::tasks::MineTable::board_label(&b).into();
+    }
     write_atomic(&dir.join("curve.json"), serde_json::to_string_pretty(&json)?.as_bytes())?;
     let fig = figure(cfg, runs);
     write_atomic(&dir.join("curve.svg"), plot::svg(&fig).as_bytes())?;

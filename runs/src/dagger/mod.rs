@@ -132,6 +132,7 @@ fn run_job<K: Task>(
     let learner = entry.learner.as_ref();
     let run_seed = derive(cfg.seed, "dagger-seed", seed);
     let mut env = ctx.task.make_env()?;
+    let mut eval_env = ctx.task.make_eval_env()?;
     let mut expert = ctx.task.make_expert(&env, derive(run_seed, "expert", 0));
     let mut out = Vec::new();
     let mut targets: Vec<usize> = Vec::new();
@@ -164,6 +165,7 @@ fn run_job<K: Task>(
             schedule,
             settings: &settings,
             eval: ctx.shared.eval.as_ref(),
+            eval_env: eval_env.as_mut(),
             validation: ctx.shared.validation.as_ref(),
             heldout: &ctx.shared.heldout,
             label_targets: if method == Method::Bc { Some(&targets) } else { None },

@@ -31,34 +31,64 @@ impl Task for MineTask<'_> {
     type Space = MineActions;
     /// The env with both protocols' (pose, start) pairs reserved, so every
     /// roll-in and held-out episode is disjoint from them.
+    /// (With an evaluation board of another size, its test trials cannot be
+    /// roll-in episodes, so only the validation trials are reserved.)
     fn make_env(&self) -> Result<Minesweeper, EnvError> {
         let mut env = Minesweeper::new(self.0.board.clone())?;
         if self.0.expert == "optimal" {
             optimal_preflight(&env, &self.0.optimal)?;
         }
-        let (test, validation) = self.trials(&env);
+        let (test, validation) = self.trials(&env)?;
+        let test = if self.same_board(&env) { test } else { Vec::new() };
         env.reserve(test.iter().chain(&validation).map(|t| (t.pose_id, t.start)))?;
         Ok(env)
+    }
+    fn make_eval_env(&self) -> Result<Option<Minesweeper>, EnvError> {
+        self.eval_board().map(Minesweeper::new).transpose()
     }
     fn make_expert(&self, _env: &Minesweeper, seed: u64) -> Box<dyn Expert<Minesweeper> + Send> {
         experts::by_name_with(&self.0.expert, seed, &self.0.optimal).expect("validated expert")
     }
     fn protocols(&self, env: &mut Minesweeper) -> Result<Protocols<Minesweeper>, EnvError> {
-        let (test, validation) = self.trials(env);
+        let (test, validation) = self.trials(env)?;
         Ok((Box::new(MineProtocol(test)), Box::new(MineProtocol(validation))))
     }
 }
 
 impl MineTask<'_> {
-    /// The test trials, and the validation trials drawn disjoint from them.
-    pub fn trials(&self, env: &Minesweeper) -> (Vec<mine::TrialSpec>, Vec<mine::TrialSpec>) {
+    /// The evaluation board of `[protocol] boards`, with its budget.
+    pub fn eval_board(&self) -> Option<hypodagger_envs::minesweeper::MinesweeperConfig> {
+        let p = &self.0.protocol;
+        (!p.boards.is_empty()).then(|| p.eval_board(&self.0.board, 0))
+    }
+
+    /// Whether the test trials are on a board of `env`'s size.
+    fn same_board(&self, env: &Minesweeper) -> bool {
+        self.eval_board().is_none_or(|b| (b.rows, b.cols) == (env.config().rows, env.config().cols))
+    }
+
+    /// The test trials (drawn on the evaluation board where there is one),
+    /// and the validation trials, on the training board `env`, drawn
+    /// disjoint from the test trials.
+    pub fn trials(
+        &self,
+        env: &Minesweeper,
+    ) -> Result<(Vec<mine::TrialSpec>, Vec<mine::TrialSpec>), EnvError> {
         let c = self.0;
+        let board = self.eval_board();
+        let other = board.map(Minesweeper::new).transpose()?;
+        let test_env = other.as_ref().unwrap_or(env);
         let test =
-            mine::trials(env, c.seed, c.protocol.poses, c.protocol.starts, "eval", &Default::default());
-        let taken = test.iter().map(|t| (t.pose_id, t.start)).collect();
+            mine::trials(test_env, c.seed, c.protocol.poses, c.protocol.starts, "eval", &Default::default());
+        // On a board of the training size the two protocols share the pose table.
+        let taken = if self.same_board(env) {
+            test.iter().map(|t| (t.pose_id, t.start)).collect()
+        } else {
+            Default::default()
+        };
         let validation =
             mine::trials(env, c.seed, c.validation.poses, c.validation.starts, "validation", &taken);
-        (test, validation)
+        Ok((test, validation))
     }
 }
 
@@ -155,9 +185,38 @@ impl TableTask for MineTable<'_> {
         };
         Ok(TableProtocol { protocol: Box::new(MineProtocol(specs)), trials: keys, layout })
     }
+    /// One per `[protocol] boards` entry: the training board's shape at
+    /// that size with the protocol's budget.
+    fn transfer_boards(&self) -> Vec<String> {
+        let c = self.0;
+        (0..c.protocol.boards.len()).map(|i| Self::board_label(&c.protocol.eval_board(&c.board, i))).collect()
+    }
+    /// Nothing is reserved there: no demonstration is drawn on it (on a
+    /// board of the training size the trials are the training env's test
+    /// trials, which that env reserves).
+    fn transfer_env(&self, i: usize) -> Result<Minesweeper, EnvError> {
+        let c = self.0;
+        let env = Minesweeper::new(c.protocol.eval_board(&c.board, i))?;
+        if c.table.experts.iter().any(|e| e == "optimal") {
+            optimal_preflight(&env, &c.optimal)?;
+        }
+        Ok(env)
+    }
+    fn transfer_reference(&self) -> Option<String> {
+        let (agents, experts) = self.rows();
+        ["info-gain".to_string()]
+            .into_iter()
+            .chain(experts)
+            .find(|r| self.0.table.experts.contains(r) || agents.contains(r))
+    }
 }
 
 impl MineTable<'_> {
+    /// The label of an evaluation board: `20 x 20 (budget 400)`.
+    pub fn board_label(b: &hypodagger_envs::minesweeper::MinesweeperConfig) -> String {
+        format!("{} x {} (budget {})", b.rows, b.cols, b.max_actions)
+    }
+
     /// The decoding of a learned agent of kind `kind`.
     pub fn decoding(&self, kind: DecoderKind) -> Decoding<MineActions> {
         super::paper_decoding(MineActions::new(self.0.features.clone()), kind, self.0.demos.be_negatives)
