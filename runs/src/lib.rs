@@ -462,7 +462,13 @@ fn table_cmd(
     let dir = out_dir(job.name())?;
     if check {
         let (rows, trials) = job.size();
-        println!("config ok: {rows} table rows x {trials} trials; would write {}", dir.display());
+        let boards = job.transfer_boards();
+        let more = if boards.is_empty() {
+            String::new()
+        } else {
+            format!(", then the same rows on {} more boards ({})", boards.len(), boards.join(", "))
+        };
+        println!("config ok: {rows} table rows x {trials} trials{more}; would write {}", dir.display());
         return Ok(());
     }
     let result = job.run(&progress)?;

@@ -275,8 +275,8 @@ impl DaggerConfig {
                     self.protocol.boards.len()
                 ));
             }
-            self.protocol.validate(&self.board)?;
         }
+        self.protocol.validate(&self.board)?;
         if self.learners.is_empty() {
             return Err("learners is empty: add at least one [[learners]] entry".into());
         }
@@ -360,5 +360,17 @@ mod tests {
         assert_eq!(DaggerConfig::default_config(), DaggerConfig::default());
         let small = DaggerConfig::parse("name = \"x\"\n[dagger]\nrounds = 2", "t").unwrap();
         assert_eq!((small.dagger.rounds, small.learners.len()), (2, 3));
+    }
+
+    #[test]
+    fn evaluation_boards_are_checked() {
+        let e = |extra: &str| DaggerConfig::parse(&format!("name = \"x\"\n{extra}"), "t").unwrap_err().0;
+        let ok =
+            DaggerConfig::parse("name = \"x\"\n[protocol]\nboards = [[20, 20]]\nbudget_per_side = 10", "t");
+        assert_eq!(ok.unwrap().protocol.eval_board(&MinesweeperConfig::default(), 0).max_actions, 200);
+        assert!(e("[protocol]\nboards = [[20, 20], [30, 30]]\nbudget_per_cell = 1").contains("one board"));
+        assert!(e("[protocol]\nbudget_per_cell = 1").contains("protocol.boards is empty"));
+        assert!(e("[validation]\nboards = [[20, 20]]\nbudget_per_cell = 1").contains("validation.boards"));
+        assert!(e("[protocol]\nboards = [[20, 20]]").contains("without a budget"));
     }
 }

@@ -267,4 +267,7 @@ impl super::TableRun for RunConfig {
     fn run(&self, progress: &crate::progress::Progress) -> anyhow::Result<crate::table::TableResult> {
         crate::table::run(&MineTable(self), &self.name, progress)
     }
+    fn transfer_boards(&self) -> Vec<String> {
+        TableTask::transfer_boards(&MineTable(self))
+    }
 }

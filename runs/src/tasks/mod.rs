@@ -81,6 +81,10 @@ pub trait TableRun: Send + Sync {
     fn to_toml(&self) -> String;
     /// Train, play and tabulate.
     fn run(&self, progress: &Progress) -> anyhow::Result<TableResult>;
+    /// The transfer protocol's further boards, by label (none by default).
+    fn transfer_boards(&self) -> Vec<String> {
+        Vec::new()
+    }
 }
 
 /// Parses and validates a table config: the text, where it came from (for
