@@ -17,6 +17,32 @@ pub struct DemosConfig {
     pub expert: String,
     pub episodes: usize,
     pub be_negatives: usize,
+    /// Recorded episodes (`hypodagger play --record`, or `episode` traces)
+    /// to train on instead of `expert`'s: one file or several, relative to
+    /// the config's folder. Every episode in them is used (`episodes` and
+    /// `expert` are then not); a file from another board or shape is refused.
+    #[serde(default, skip_serializing_if = "Vec::is_empty", deserialize_with = "one_or_many")]
+    pub file: Vec<String>,
+    /// The episodes of `file`, read and checked when the config is loaded.
+    #[serde(skip)]
+    pub recorded: std::sync::Arc<Vec<crate::human::Recorded>>,
+    /// Recorded episodes left out because they start on a test trial.
+    #[serde(skip)]
+    pub left_out: usize,
+}
+
+/// A string or a list of strings.
+fn one_or_many<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Vec<String>, D::Error> {
+    #[derive(Deserialize)]
+    #[serde(untagged)]
+    enum OneOrMany {
+        One(String),
+        Many(Vec<String>),
+    }
+    Ok(match OneOrMany::deserialize(d)? {
+        OneOrMany::One(s) => vec![s],
+        OneOrMany::Many(v) => v,
+    })
 }
 
 /// The evaluation protocol.
@@ -154,7 +180,14 @@ pub struct RunConfig {
 
 impl Default for DemosConfig {
     fn default() -> Self {
-        DemosConfig { expert: "info-gain".into(), episodes: 200, be_negatives: 8 }
+        DemosConfig {
+            expert: "info-gain".into(),
+            episodes: 200,
+            be_negatives: 8,
+            file: Vec::new(),
+            recorded: Default::default(),
+            left_out: 0,
+        }
     }
 }
 
@@ -240,11 +273,37 @@ impl RunConfig {
         Ok(cfg)
     }
 
-    /// Read, parse and validate a config file.
+    /// Read, parse and validate a config file (recorded demonstrations
+    /// relative to its folder).
     pub fn load(path: &Path) -> Result<RunConfig, ConfigError> {
         let text = std::fs::read_to_string(path)
             .map_err(|e| ConfigError(format!("cannot read config {}: {e}", path.display())))?;
-        RunConfig::parse(&text, &format!("config {}", path.display()))
+        let origin = format!("config {}", path.display());
+        let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
+        RunConfig::parse(&text, &origin)?.with_recorded(dir, &origin)
+    }
+
+    /// Read and check the recorded demonstrations of `demos.file`, relative
+    /// to `dir`.
+    pub fn with_recorded(mut self, dir: &Path, origin: &str) -> Result<RunConfig, ConfigError> {
+        if self.demos.file.is_empty() {
+            return Ok(self);
+        }
+        let files: Vec<std::path::PathBuf> = self.demos.file.iter().map(|f| dir.join(f)).collect();
+        let rec = crate::human::load(&self, &files).map_err(|e| ConfigError(format!("{origin}: {e}")))?;
+        // Train and test stay disjoint: an episode recorded elsewhere (another
+        // seed) that starts on one of this config's test trials is left out.
+        let env = crate::mine::env(&self).map_err(|e| ConfigError(format!("{origin}: {e}")))?;
+        let (kept, dropped): (Vec<_>, Vec<_>) =
+            rec.into_iter().partition(|r| !env.reserved().contains(&(r.pose_id, r.start)));
+        if kept.is_empty() {
+            return Err(ConfigError(format!(
+                "{origin}: demos.file: every recorded episode starts on a test trial of this config"
+            )));
+        }
+        self.demos.left_out = dropped.len();
+        self.demos.recorded = std::sync::Arc::new(kept);
+        Ok(self)
     }
 
     /// Check every field.

@@ -34,26 +34,38 @@ pub fn trace(cfg: &RunConfig, agent: &str, seed: u64) -> anyhow::Result<String> 
     });
     let mut steps: Vec<TraceStep> = Vec::new();
     let r = mine::play(&mut env, &mut a, &spec, seed, Some(&mut steps))?;
+    Ok(render(&header, &steps, r.outcome, r.actions, &env))
+}
+
+/// A trace as JSON lines: `header`, one line per step, the outcome (with the
+/// hypothesis count `env` ends with). `hypodagger play` records the same.
+pub fn render(
+    header: &serde_json::Value,
+    steps: &[TraceStep],
+    outcome: Outcome,
+    actions: usize,
+    env: &hypodagger_envs::minesweeper::Minesweeper,
+) -> String {
     let mut out = String::new();
     out.push_str(&header.to_string());
     out.push('\n');
-    for s in &steps {
+    for s in steps {
         let v = json!({ "type": "action", "step": s.step, "row": s.row, "col": s.col,
                         "revealed": s.revealed, "number": s.number, "hypotheses": s.hypotheses });
         out.push_str(&v.to_string());
         out.push('\n');
     }
-    let (result, reason) = match r.outcome {
+    let (result, reason) = match outcome {
         Outcome::Success => ("success", None),
         Outcome::Failure(f) => ("failure", Some(f.as_str())),
     };
     out.push_str(
-        &json!({ "type": "outcome", "result": result, "reason": reason, "actions": r.actions,
+        &json!({ "type": "outcome", "result": result, "reason": reason, "actions": actions,
                  "hypotheses": env.state().hypotheses().len() })
         .to_string(),
     );
     out.push('\n');
-    Ok(out)
+    out
 }
 
 pub fn run(

@@ -24,6 +24,7 @@ pub mod config;
 pub mod dagger;
 pub mod demos;
 pub mod episode;
+pub mod human;
 pub mod mine;
 pub mod optimal;
 pub mod outdir;

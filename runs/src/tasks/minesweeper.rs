@@ -111,14 +111,34 @@ impl TableTask for MineTable<'_> {
     }
     fn demonstrator(&self, _env: &Minesweeper) -> (String, Box<dyn Expert<Minesweeper> + Send>) {
         let c = self.0;
+        if !c.demos.file.is_empty() {
+            let rec = &c.demos.recorded;
+            let seeds = (0..rec.len()).map(|i| derive(c.seed, "train", i as u64));
+            let left = match c.demos.left_out {
+                0 => String::new(),
+                k => format!("; {k} left out: they start on a test trial"),
+            };
+            let name = format!("recorded ({} episodes from {}{left})", rec.len(), c.demos.file.join(", "));
+            return (name, Box::new(crate::human::Replay::new(rec, seeds)));
+        }
         let e = experts::by_name_with(&c.demos.expert, derive(c.seed, "demo-expert", 0), &c.optimal)
             .expect("validated expert");
         (c.demos.expert.clone(), e)
     }
     fn demo_episodes(&self) -> usize {
-        self.0.demos.episodes
+        if self.0.demos.file.is_empty() {
+            self.0.demos.episodes
+        } else {
+            self.0.demos.recorded.len()
+        }
     }
+    /// A recorded episode restarts at its own pose and start (checked, when
+    /// the config loaded, to replay exactly as recorded).
     fn start_demo(&self, env: &mut Minesweeper, i: usize) -> Result<u64, EnvError> {
+        if let Some(r) = (!self.0.demos.file.is_empty()).then(|| &self.0.demos.recorded[i]) {
+            env.reset_to(r.pose_id, r.start)?;
+            return Ok(((r.pose_id as u64) << 32) | (r.start.row as u64) << 16 | r.start.col as u64);
+        }
         let seed = derive(self.0.seed, "train", i as u64);
         env.reset(seed);
         let (pose, start) = env.draw(seed);
@@ -227,7 +247,9 @@ impl MineTable<'_> {
 pub const ENTRY: super::EnvEntry = super::EnvEntry {
     name: "minesweeper",
     table_toml: crate::config::DEFAULT_TOML,
-    parse_table: |text, origin, _dir| Ok(Box::new(RunConfig::parse(text, origin)?)),
+    parse_table: |text, origin, dir| {
+        Ok(Box::new(RunConfig::parse(text, origin)?.with_recorded(dir, origin)?))
+    },
     dagger: |cfg, engine| {
         let plugged: Vec<Plugged<MineActions>> =
             cfg.learners.iter().map(|l| Plugged::from_entry(cfg, l)).collect::<anyhow::Result<_>>()?;

@@ -1,0 +1,387 @@
+//! A person at the controls: the key input behind one trait (a scripted key
+//! stream here; the terminal UI is another implementation), a session that
+//! plays episodes from keys and appends each finished one to a recording,
+//! and recorded episodes read back as demonstrations (`[demos] file`).
+//!
+//! A recording is JSON lines in the trace schema `hypodagger episode`
+//! writes — a header (board, shape, rotations, pose, start), one line per
+//! action, the outcome — one episode after another. Each finished episode is
+//! appended atomically (the file is rewritten through a temporary file and a
+//! rename), so an interrupted session loses at most the episode in progress.
+
+use crate::config::RunConfig;
+use crate::mine::{self, TraceStep};
+use hypodagger::grid::{Cell, DIRECTIONS};
+use hypodagger::seed::derive;
+use hypodagger::{Decision, Env, Expert, HypothesisSet};
+use hypodagger_envs::minesweeper::{MineState, MineTruth, Minesweeper, Pose, Reveal};
+use serde_json::Value;
+use std::collections::{HashMap, VecDeque};
+use std::path::{Path, PathBuf};
+
+/// What a key asks for.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Key {
+    /// Open the neighbour in direction `DIRECTIONS[k]` (N, NE, E, SE, S, SW, W, NW).
+    Move(usize),
+    /// Show or hide the help.
+    Help,
+    /// Show or hide the belief panels (coverage, inverse distance).
+    Panels,
+    /// End the session (the episode in progress is not recorded).
+    Quit,
+}
+
+/// The key a character stands for: `h j k l` and `y u b n` (vi), the
+/// numpad digits 1–9 (5 does nothing), `?` help, `p` panels, `q` quit.
+pub fn key_of_char(c: char) -> Option<Key> {
+    let dir = |name: &str| hypodagger::grid::DIRECTION_NAMES.iter().position(|n| *n == name).map(Key::Move);
+    match c {
+        'k' | '8' => dir("N"),
+        'u' | '9' => dir("NE"),
+        'l' | '6' => dir("E"),
+        'n' | '3' => dir("SE"),
+        'j' | '2' => dir("S"),
+        'b' | '1' => dir("SW"),
+        'h' | '4' => dir("W"),
+        'y' | '7' => dir("NW"),
+        '?' => Some(Key::Help),
+        'p' => Some(Key::Panels),
+        'q' => Some(Key::Quit),
+        _ => None,
+    }
+}
+
+/// Where keys come from: a terminal, or a script.
+pub trait Input {
+    /// The next key; `None` when the input has ended (treated as quitting).
+    fn next_key(&mut self) -> Option<Key>;
+}
+
+/// A scripted key stream: the keys of a string, in order (whitespace and
+/// characters that are no key are skipped; `up`, `down`, `left`, `right`
+/// may be written out as words).
+#[derive(Debug)]
+pub struct Scripted(VecDeque<Key>);
+
+impl Scripted {
+    pub fn new(script: &str) -> Result<Scripted, String> {
+        let mut keys = VecDeque::new();
+        for word in script.split_whitespace() {
+            let named = match word {
+                "up" => Some('k'),
+                "down" => Some('j'),
+                "left" => Some('h'),
+                "right" => Some('l'),
+                _ => None,
+            };
+            if let Some(c) = named {
+                keys.push_back(key_of_char(c).expect("a key"));
+                continue;
+            }
+            for c in word.chars() {
+                keys.push_back(key_of_char(c).ok_or_else(|| format!("script: {c:?} is not a key"))?);
+            }
+        }
+        Ok(Scripted(keys))
+    }
+
+    /// Keys that play `moves` (cells, each a neighbour of the one before).
+    pub fn from_moves(start: Cell, moves: &[Cell]) -> Scripted {
+        let mut keys = VecDeque::new();
+        let mut at = start;
+        for &m in moves {
+            let d = (m.row as isize - at.row as isize, m.col as isize - at.col as isize);
+            if let Some(k) = DIRECTIONS.iter().position(|&x| x == d) {
+                keys.push_back(Key::Move(k));
+            }
+            at = m;
+        }
+        Scripted(keys)
+    }
+
+    /// Append keys.
+    pub fn extend(&mut self, more: Scripted) {
+        self.0.extend(more.0);
+    }
+}
+
+impl Input for Scripted {
+    fn next_key(&mut self) -> Option<Key> {
+        self.0.pop_front()
+    }
+}
+
+/// What a session did.
+#[derive(Debug, Default)]
+pub struct SessionResult {
+    /// Episodes played to their end (and recorded, with a recording file).
+    pub finished: usize,
+    pub successes: usize,
+    /// Keys that asked for a move off the board (ignored).
+    pub ignored: usize,
+}
+
+/// The episode of a session: `index` draws its pose and start from the
+/// `human` stream of the config's seed, never on a test trial (the env
+/// reserves them).
+pub fn episode_seed(cfg: &RunConfig, index: usize) -> u64 {
+    derive(cfg.seed, "human", index as u64)
+}
+
+/// Play up to `episodes` episodes from `input`, calling `show` after every
+/// change (a UI draws there), and append each finished episode to `record`.
+pub fn session(
+    cfg: &RunConfig,
+    input: &mut dyn Input,
+    episodes: usize,
+    record: Option<&Path>,
+    mut show: impl FnMut(&Minesweeper, Option<Key>),
+) -> anyhow::Result<SessionResult> {
+    let mut env = mine::env(cfg)?;
+    let mut out = SessionResult::default();
+    'episodes: for i in 0..episodes {
+        let seed = episode_seed(cfg, i);
+        env.reset(seed);
+        let header = header(cfg, &env, seed);
+        let mut steps: Vec<TraceStep> = Vec::new();
+        show(&env, None);
+        while env.outcome().is_none() {
+            let Some(key) = input.next_key() else { break 'episodes };
+            match key {
+                Key::Quit => break 'episodes,
+                Key::Move(k) => {
+                    let (dr, dc) = DIRECTIONS[k];
+                    let Some(to) = env.state().opened().offset(env.state().current(), dr, dc) else {
+                        out.ignored += 1;
+                        continue;
+                    };
+                    env.step(to)?;
+                    steps.push(trace_step(&env, steps.len() + 1, to));
+                }
+                Key::Help | Key::Panels => {}
+            }
+            show(&env, Some(key));
+        }
+        let outcome = env.outcome().expect("the episode ended");
+        out.finished += 1;
+        out.successes += usize::from(outcome.is_success());
+        if let Some(path) = record {
+            let text = crate::episode::render(&header, &steps, outcome, env.actions_taken(), &env);
+            append_atomic(path, &text)?;
+        }
+    }
+    Ok(out)
+}
+
+fn header(cfg: &RunConfig, env: &Minesweeper, seed: u64) -> Value {
+    let start = env.state().current();
+    serde_json::json!({
+        "type": "header",
+        "agent": "human",
+        "action_set": "local",
+        "seed": seed,
+        "rows": cfg.board.rows,
+        "cols": cfg.board.cols,
+        "shape": env.shape().cells(),
+        "rotations": cfg.board.rotations,
+        "pose": env.truth().pose,
+        "start": { "row": start.row, "col": start.col, "number": env.state().opened()[start] },
+        "hypotheses": env.state().hypotheses().len(),
+    })
+}
+
+fn trace_step(env: &Minesweeper, step: usize, a: Cell) -> TraceStep {
+    let (revealed, number) = match env.last_opened().map(|o| o.reveal) {
+        None => ("already-open", None),
+        Some(Reveal::Mine) => ("mine", None),
+        Some(Reveal::Number(n)) => ("number", Some(n)),
+    };
+    TraceStep { step, row: a.row, col: a.col, revealed, number, hypotheses: env.state().hypotheses().len() }
+}
+
+/// Append `text` to `path` atomically: the whole file is rewritten through a
+/// temporary file and a rename, so a reader (or a crash) sees it with or
+/// without the new episode, never half of it.
+pub fn append_atomic(path: &Path, text: &str) -> std::io::Result<()> {
+    let mut all = match std::fs::read(path) {
+        Ok(b) => b,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Vec::new(),
+        Err(e) => return Err(e),
+    };
+    all.extend_from_slice(text.as_bytes());
+    hypodagger::io::write_atomic(path, &all)
+}
+
+/// One recorded episode, checked against the config's board by replaying it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Recorded {
+    /// The file and the line of its header, for messages.
+    pub origin: String,
+    pub pose_id: usize,
+    pub start: Cell,
+    pub actions: Vec<Cell>,
+}
+
+/// Read recorded episodes from `files` (JSON lines, the trace schema) and
+/// check each against `cfg`'s board: the same size, shape and rotations,
+/// every action a legal move, every revealed number the one the board gives.
+/// A file that ends inside an episode, or holds none, is refused.
+pub fn load(cfg: &RunConfig, files: &[PathBuf]) -> Result<Vec<Recorded>, String> {
+    let mut env = Minesweeper::new(cfg.board.clone()).map_err(|e| e.to_string())?;
+    let mut out = Vec::new();
+    for f in files {
+        let text = std::fs::read_to_string(f)
+            .map_err(|e| format!("demos.file {}: cannot read: {e}", f.display()))?;
+        let before = out.len();
+        let mut open: Option<(usize, Recorded, Value)> = None;
+        for (ln, line) in text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty()) {
+            let at = format!("demos.file {} line {}", f.display(), ln + 1);
+            let v: Value = serde_json::from_str(line).map_err(|e| format!("{at}: not JSON: {e}"))?;
+            match v["type"].as_str() {
+                Some("header") => {
+                    if open.is_some() {
+                        return Err(format!("{at}: a header inside an unfinished episode"));
+                    }
+                    let r = check_header(cfg, &env, &v).map_err(|e| format!("{at}: {e}"))?;
+                    env.reset_to(r.pose_id, r.start).map_err(|e| format!("{at}: {e}"))?;
+                    open = Some((ln + 1, Recorded { origin: at.clone(), ..r }, v));
+                }
+                Some("action") => {
+                    let Some((_, rec, _)) = open.as_mut() else {
+                        return Err(format!("{at}: an action outside an episode"));
+                    };
+                    let cell = match (v["row"].as_u64(), v["col"].as_u64()) {
+                        (Some(r), Some(c)) => Cell::new(r as usize, c as usize),
+                        _ => return Err(format!("{at}: an action without row and col")),
+                    };
+                    if env.outcome().is_some() || !env.state().is_local(cell) {
+                        return Err(format!(
+                            "{at}: ({}, {}) is not a move from the replayed state",
+                            cell.row, cell.col
+                        ));
+                    }
+                    env.step(cell).map_err(|e| format!("{at}: {e}"))?;
+                    let got = trace_step(&env, 0, cell);
+                    if v["revealed"].as_str() != Some(got.revealed)
+                        || v["number"].as_u64() != got.number.map(u64::from)
+                    {
+                        return Err(format!(
+                            "{at}: the recording says ({}, {}) revealed {} {}, the board gives {} {}: \
+                             the file is from another board or shape",
+                            cell.row,
+                            cell.col,
+                            v["revealed"],
+                            v["number"],
+                            got.revealed,
+                            got.number.map_or("-".into(), |n| n.to_string())
+                        ));
+                    }
+                    rec.actions.push(cell);
+                }
+                Some("outcome") => {
+                    let Some((_, rec, _)) = open.take() else {
+                        return Err(format!("{at}: an outcome outside an episode"));
+                    };
+                    out.push(rec);
+                }
+                other => {
+                    return Err(format!("{at}: line type {other:?}: expected header, action or outcome"))
+                }
+            }
+        }
+        if let Some((ln, _, _)) = open {
+            return Err(format!(
+                "demos.file {} line {ln}: the last episode has no outcome line",
+                f.display()
+            ));
+        }
+        if out.len() == before {
+            return Err(format!("demos.file {}: no recorded episode", f.display()));
+        }
+    }
+    Ok(out)
+}
+
+fn check_header(cfg: &RunConfig, env: &Minesweeper, v: &Value) -> Result<Recorded, String> {
+    let b = &cfg.board;
+    let rows = v["rows"].as_u64().unwrap_or(0) as usize;
+    let cols = v["cols"].as_u64().unwrap_or(0) as usize;
+    let shape: Option<Vec<(usize, usize)>> = serde_json::from_value(v["shape"].clone()).ok();
+    let rotations: Option<Vec<u32>> = serde_json::from_value(v["rotations"].clone()).ok();
+    if (rows, cols) != (b.rows, b.cols) {
+        return Err(format!(
+            "recorded on a {rows} x {cols} board; the config's board is {} x {}",
+            b.rows, b.cols
+        ));
+    }
+    if shape.as_deref() != Some(env.shape().cells()) || rotations.as_ref() != Some(&b.rotations) {
+        return Err(format!(
+            "recorded with shape {} and rotations {}; the config has {:?} at {:?}",
+            v["shape"], v["rotations"], b.shape, b.rotations
+        ));
+    }
+    let pose: Pose = serde_json::from_value(v["pose"].clone()).map_err(|e| format!("header pose: {e}"))?;
+    let pose_id =
+        env.table().id_of(pose, env.shape()).ok_or_else(|| format!("pose {pose:?} is not on the board"))?;
+    let start = match (v["start"]["row"].as_u64(), v["start"]["col"].as_u64()) {
+        (Some(r), Some(c)) => Cell::new(r as usize, c as usize),
+        _ => return Err("header without start row and col".into()),
+    };
+    Ok(Recorded { origin: String::new(), pose_id, start, actions: Vec::new() })
+}
+
+/// The recorded episodes as a demonstrator: in the episode started from
+/// `seed`, it makes the recorded moves in order (`NoAction` after the last).
+/// It reads nothing but its recording.
+pub struct Replay {
+    by_seed: HashMap<u64, Vec<Cell>>,
+    current: Vec<Cell>,
+    next: usize,
+}
+
+impl Replay {
+    /// `seeds[i]` is the seed episode `i` is started with.
+    pub fn new(recorded: &[Recorded], seeds: impl Iterator<Item = u64>) -> Replay {
+        let by_seed = seeds.zip(recorded).map(|(s, r)| (s, r.actions.clone())).collect();
+        Replay { by_seed, current: Vec::new(), next: 0 }
+    }
+}
+
+impl Expert<Minesweeper> for Replay {
+    fn name(&self) -> String {
+        "recorded".into()
+    }
+    fn reads_truth(&self) -> bool {
+        false
+    }
+    fn reset(&mut self, episode_seed: u64) {
+        self.current = self.by_seed.get(&episode_seed).cloned().unwrap_or_default();
+        self.next = 0;
+    }
+    fn label(&mut self, _s: &MineState, _truth: Option<&MineTruth>) -> Decision<Cell> {
+        match self.current.get(self.next) {
+            Some(&a) => {
+                self.next += 1;
+                Decision::Act(a)
+            }
+            None => Decision::NoAction,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn keys_and_scripts() {
+        assert_eq!(key_of_char('l'), Some(Key::Move(2)));
+        assert_eq!(key_of_char('7'), Some(Key::Move(7)));
+        assert_eq!(key_of_char('5'), None);
+        let mut s = Scripted::new("kl up ?q").unwrap();
+        let keys: Vec<Key> = std::iter::from_fn(|| s.next_key()).collect();
+        assert_eq!(keys, [Key::Move(0), Key::Move(2), Key::Move(0), Key::Help, Key::Quit]);
+        assert!(Scripted::new("kx").unwrap_err().contains("'x'"));
+    }
+}
