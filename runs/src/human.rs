@@ -30,6 +30,8 @@ pub enum Key {
     Panels,
     /// End the session (the episode in progress is not recorded).
     Quit,
+    /// Draw again (the window changed size).
+    Redraw,
 }
 
 /// The key a character stands for: `h j k l` and `y u b n` (vi), the
@@ -159,7 +161,7 @@ pub fn session(
                     env.step(to)?;
                     steps.push(trace_step(&env, steps.len() + 1, to));
                 }
-                Key::Help | Key::Panels => {}
+                Key::Help | Key::Panels | Key::Redraw => {}
             }
             show(&env, Some(key));
         }

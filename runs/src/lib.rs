@@ -36,6 +36,7 @@ pub mod report;
 pub mod sweep;
 pub mod table;
 pub mod tasks;
+pub mod tui;
 pub mod vision;
 
 use clap::{Parser, Subcommand};
@@ -212,6 +213,26 @@ enum Cmd {
         #[arg(long)]
         config: Option<PathBuf>,
     },
+    /// Play the modified minesweeper yourself in the terminal and record the
+    /// finished episodes (JSON lines, the trace schema of `episode`) for
+    /// `[demos] file`. Keys: arrows, h j k l, y u b n, numpad 1-9; ? help,
+    /// p the belief panels, q or Ctrl-C quits (the episode in progress is not
+    /// recorded; the finished ones are, each appended atomically).
+    Play {
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Recording to append each finished episode to.
+        #[arg(long)]
+        record: Option<PathBuf>,
+        /// Episodes to play (poses and starts from the config's seed, never a
+        /// test trial).
+        #[arg(long, default_value_t = 10)]
+        episodes: usize,
+        /// Play this key script instead of reading the terminal (no screen):
+        /// characters as the keys above, or the words up/down/left/right.
+        #[arg(long)]
+        script: Option<String>,
+    },
     /// Export the demonstration datasets the agents are trained on, one file
     /// per agent kind: OUT with .mc, .be, .b8 before its extension.
     Demos {
@@ -384,6 +405,35 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
             }
             other => Err(UsageError(format!("episode --env {other}: no trace format for this env")).into()),
         },
+        Some(Cmd::Play { config, record, episodes, script }) => {
+            let cfg = load(&config)?;
+            if episodes == 0 {
+                return Err(UsageError("--episodes 0: play at least one episode".into()).into());
+            }
+            let r = match script {
+                Some(s) => {
+                    let mut input = human::Scripted::new(&s).map_err(UsageError)?;
+                    human::session(&cfg, &mut input, episodes, record.as_deref(), |_, _| {})?
+                }
+                None => {
+                    use std::io::IsTerminal;
+                    if !std::io::stdin().is_terminal() || !std::io::stdout().is_terminal() {
+                        return Err(UsageError(
+                            "play: stdin and stdout must be a terminal (or give --script KEYS)".into(),
+                        )
+                        .into());
+                    }
+                    tui::play(&cfg, episodes, record.as_deref())?
+                }
+            };
+            let recorded = match (&record, r.finished) {
+                (Some(p), n) if n > 0 => format!("; appended to {}", p.display()),
+                (Some(_), _) => "; nothing recorded (no episode finished)".into(),
+                (None, _) => "; not recorded (no --record)".into(),
+            };
+            println!("played {} episodes to their end ({} solved){recorded}", r.finished, r.successes);
+            Ok(())
+        }
         Some(Cmd::Demos { out, format, config }) => {
             let cfg = load(&config)?;
             demos::run(&cfg, &out, format, progress)
