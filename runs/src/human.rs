@@ -132,7 +132,8 @@ pub fn episode_seed(cfg: &RunConfig, index: usize) -> u64 {
 }
 
 /// Play up to `episodes` episodes from `input`, calling `show` after every
-/// change (a UI draws there), and append each finished episode to `record`.
+/// change (a UI draws there; the last call of an episode comes after it is
+/// recorded), and append each finished episode to `record`.
 pub fn session(
     cfg: &RunConfig,
     input: &mut dyn Input,
@@ -163,7 +164,9 @@ pub fn session(
                 }
                 Key::Help | Key::Panels | Key::Redraw => {}
             }
-            show(&env, Some(key));
+            if env.outcome().is_none() {
+                show(&env, Some(key));
+            }
         }
         let outcome = env.outcome().expect("the episode ended");
         out.finished += 1;
@@ -172,6 +175,8 @@ pub fn session(
             let text = crate::episode::render(&header, &steps, outcome, env.actions_taken(), &env);
             append_atomic(path, &text)?;
         }
+        // The ended episode, once it is on disk (a UI may pause on it).
+        show(&env, None);
     }
     Ok(out)
 }

@@ -154,6 +154,11 @@ pub fn play(cfg: &RunConfig, episodes: usize, record: Option<&Path>) -> anyhow::
         if let Err(e) = terminal.draw(|f| draw(f, env, &view, &maps)) {
             failed.get_or_insert(e);
         }
+        if env.outcome().is_some() {
+            // Let the person see how it ended before the next board (keys
+            // typed meanwhile wait in the terminal's buffer).
+            std::thread::sleep(std::time::Duration::from_millis(1500));
+        }
     })?;
     if let Some(e) = failed {
         return Err(e.into());

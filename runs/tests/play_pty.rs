@@ -179,7 +179,9 @@ fn a_session_killed_mid_episode_keeps_whole_episodes_and_restores_the_terminal()
     let (first, _, _) = game(&cfg, 0);
     pty.type_keys(&first, &mut out);
     let (second, _, _) = game(&cfg, 1);
-    // Part of the second episode, then SIGTERM.
+    // The first episode's end is shown for 1.5 s; then part of the second
+    // episode, then SIGTERM.
+    std::thread::sleep(Duration::from_millis(2000));
     pty.type_keys(&second[..second.len() / 2], &mut out);
     // SAFETY: a signal to our own child.
     unsafe { libc::kill(pty.child.id() as i32, libc::SIGTERM) };
