@@ -263,9 +263,11 @@ proptest::proptest! {
 
 proptest::proptest! {
     #![proptest_config(proptest::prelude::ProptestConfig::with_cases(40))]
-    /// DCD with shrinking meets the plain solver's stopping rule on every
-    /// variable: the projected gradients of its solution, recomputed from
-    /// its `w`, spread less than `eps`, as the plain solver's do.
+    /// DCD with shrinking stops on the plain solver's rule over every
+    /// variable: the projected gradients of its solution, recomputed from its
+    /// `w`, are within the bound that rule implies (below), as the plain
+    /// solver's are. (The libsvm/liblinear reference tests above check both
+    /// against scikit-learn to 1e-6 at a tight tolerance.)
     #[test]
     fn dcd_shrinking_meets_the_stopping_rule(
         seed in proptest::prelude::any::<u64>(),
@@ -301,9 +303,15 @@ proptest::proptest! {
                 hi = hi.max(pg);
                 lo = lo.min(pg);
             }
-            // The last pass measured the spread before its own updates moved w;
-            // recomputed after them it is within one more pass's change (2 eps).
-            prop_assert!(hi - lo < 2.0 * eps, "shrinking {}: spread {}", shrinking, hi - lo);
+            // The stopping pass saw every |PG_i| < eps (the spread starts at 0),
+            // each before the later updates of that pass moved w. Update j moves
+            // alpha_j by at most eps / Q_jj, so w by eps * |x_j| / Q_jj, and
+            // variable i's gradient by |x_i| times that (x with its constant 1):
+            // recomputed, |PG_i| <= eps (1 + |x_i| sum_j |x_j| / Q_jj).
+            let norm = |i: usize| (x[3 * i..3 * i + 3].iter().map(|v| v * v).sum::<f64>() + 1.0).sqrt();
+            let drift: f64 = (0..n).map(|j| norm(j) / (norm(j).powi(2) + diag[j])).sum();
+            let bound = (0..n).map(|i| eps * (1.0 + norm(i) * drift)).fold(0.0, f64::max);
+            prop_assert!(hi <= bound && -lo <= bound, "shrinking {}: PG in [{}, {}], bound {}", shrinking, lo, hi, bound);
         }
     }
 }
