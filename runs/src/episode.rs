@@ -19,10 +19,27 @@ pub fn trace(cfg: &RunConfig, agent: &str, seed: u64) -> anyhow::Result<String> 
     let (pose_id, start) = env.draw(seed);
     let spec = TrialSpec { pose_index: 0, start_index: 0, pose_id, start };
     env.reset_to(pose_id, start).expect("drawn starts are safe");
-    let header = json!({
+    let header = header(cfg, &env, &a.name(), a.action_set(), seed);
+    let mut steps: Vec<TraceStep> = Vec::new();
+    let r = mine::play(&mut env, &mut a, &spec, seed, Some(&mut steps))?;
+    Ok(render(&header, &steps, r.outcome, r.actions, &env))
+}
+
+/// A trace's header for the episode `env` was just reset to: the board,
+/// shape cells, rotations, the pose (for replay), the start cell and its
+/// number, the hypothesis count.
+pub fn header(
+    cfg: &RunConfig,
+    env: &hypodagger_envs::minesweeper::Minesweeper,
+    agent: &str,
+    action_set: &str,
+    seed: u64,
+) -> serde_json::Value {
+    let start = env.state().current();
+    json!({
         "type": "header",
-        "agent": a.name(),
-        "action_set": a.action_set(),
+        "agent": agent,
+        "action_set": action_set,
         "seed": seed,
         "rows": cfg.board.rows,
         "cols": cfg.board.cols,
@@ -31,10 +48,7 @@ pub fn trace(cfg: &RunConfig, agent: &str, seed: u64) -> anyhow::Result<String> 
         "pose": env.truth().pose,
         "start": { "row": start.row, "col": start.col, "number": env.state().opened()[start] },
         "hypotheses": env.state().hypotheses().len(),
-    });
-    let mut steps: Vec<TraceStep> = Vec::new();
-    let r = mine::play(&mut env, &mut a, &spec, seed, Some(&mut steps))?;
-    Ok(render(&header, &steps, r.outcome, r.actions, &env))
+    })
 }
 
 /// A trace as JSON lines: `header`, one line per step, the outcome (with the

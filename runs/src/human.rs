@@ -13,8 +13,8 @@ use crate::config::RunConfig;
 use crate::mine::{self, TraceStep};
 use hypodagger::grid::{Cell, DIRECTIONS};
 use hypodagger::seed::derive;
-use hypodagger::{Decision, Env, Expert, HypothesisSet};
-use hypodagger_envs::minesweeper::{MineState, MineTruth, Minesweeper, Pose, Reveal};
+use hypodagger::{Decision, Env, Expert};
+use hypodagger_envs::minesweeper::{MineState, MineTruth, Minesweeper, Pose};
 use serde_json::Value;
 use std::collections::{HashMap, VecDeque};
 use std::path::{Path, PathBuf};
@@ -146,7 +146,7 @@ pub fn session(
     'episodes: for i in 0..episodes {
         let seed = episode_seed(cfg, i);
         env.reset(seed);
-        let header = header(cfg, &env, seed);
+        let header = crate::episode::header(cfg, &env, "human", "local", seed);
         let mut steps: Vec<TraceStep> = Vec::new();
         show(&env, None);
         while env.outcome().is_none() {
@@ -160,7 +160,7 @@ pub fn session(
                         continue;
                     };
                     env.step(to)?;
-                    steps.push(trace_step(&env, steps.len() + 1, to));
+                    steps.push(mine::trace_step(&env, steps.len() + 1, to));
                 }
                 Key::Help | Key::Panels | Key::Redraw => {}
             }
@@ -179,32 +179,6 @@ pub fn session(
         show(&env, None);
     }
     Ok(out)
-}
-
-fn header(cfg: &RunConfig, env: &Minesweeper, seed: u64) -> Value {
-    let start = env.state().current();
-    serde_json::json!({
-        "type": "header",
-        "agent": "human",
-        "action_set": "local",
-        "seed": seed,
-        "rows": cfg.board.rows,
-        "cols": cfg.board.cols,
-        "shape": env.shape().cells(),
-        "rotations": cfg.board.rotations,
-        "pose": env.truth().pose,
-        "start": { "row": start.row, "col": start.col, "number": env.state().opened()[start] },
-        "hypotheses": env.state().hypotheses().len(),
-    })
-}
-
-fn trace_step(env: &Minesweeper, step: usize, a: Cell) -> TraceStep {
-    let (revealed, number) = match env.last_opened().map(|o| o.reveal) {
-        None => ("already-open", None),
-        Some(Reveal::Mine) => ("mine", None),
-        Some(Reveal::Number(n)) => ("number", Some(n)),
-    };
-    TraceStep { step, row: a.row, col: a.col, revealed, number, hypotheses: env.state().hypotheses().len() }
 }
 
 /// Append `text` to `path` atomically: the whole file is rewritten through a
@@ -269,7 +243,7 @@ pub fn load(cfg: &RunConfig, files: &[PathBuf]) -> Result<Vec<Recorded>, String>
                         ));
                     }
                     env.step(cell).map_err(|e| format!("{at}: {e}"))?;
-                    let got = trace_step(&env, 0, cell);
+                    let got = mine::trace_step(&env, 0, cell);
                     if v["revealed"].as_str() != Some(got.revealed)
                         || v["number"].as_u64() != got.number.map(u64::from)
                     {

@@ -176,6 +176,16 @@ pub struct TraceStep {
     pub hypotheses: usize,
 }
 
+/// Action `step`, `a`, just taken in `env`, as a trace line records it.
+pub fn trace_step(env: &Minesweeper, step: usize, a: Cell) -> TraceStep {
+    let (revealed, number) = match env.last_opened().map(|o| o.reveal) {
+        None => ("already-open", None),
+        Some(Reveal::Mine) => ("mine", None),
+        Some(Reveal::Number(n)) => ("number", Some(n)),
+    };
+    TraceStep { step, row: a.row, col: a.col, revealed, number, hypotheses: env.state().hypotheses().len() }
+}
+
 /// Play one protocol trial with `agent`; `trace` receives every action.
 pub fn play(
     env: &mut Minesweeper,
@@ -189,19 +199,7 @@ pub fn play(
     agent.play(env, episode_seed, |e, a, _| {
         step += 1;
         if let Some(t) = trace.as_deref_mut() {
-            let (revealed, number) = match e.last_opened().map(|o| o.reveal) {
-                None => ("already-open", None),
-                Some(Reveal::Mine) => ("mine", None),
-                Some(Reveal::Number(n)) => ("number", Some(n)),
-            };
-            t.push(TraceStep {
-                step,
-                row: a.row,
-                col: a.col,
-                revealed,
-                number,
-                hypotheses: e.state().hypotheses().len(),
-            });
+            t.push(trace_step(e, step, a));
         }
     })
 }
