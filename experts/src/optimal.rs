@@ -96,41 +96,8 @@ impl std::fmt::Display for TooManyStates {
 
 impl std::error::Error for TooManyStates {}
 
-/// A fast hash for the memo's bitset keys (FxHash's multiply-rotate).
-#[derive(Default, Clone, Copy)]
-struct Fx(u64);
-
-impl Fx {
-    fn add(&mut self, x: u64) {
-        self.0 = (self.0.rotate_left(5) ^ x).wrapping_mul(0x517c_c1b7_2722_0a95);
-    }
-}
-
-impl Hasher for Fx {
-    fn write(&mut self, bytes: &[u8]) {
-        for c in bytes.chunks(8) {
-            let mut b = [0u8; 8];
-            b[..c.len()].copy_from_slice(c);
-            self.add(u64::from_le_bytes(b));
-        }
-    }
-    fn write_u64(&mut self, x: u64) {
-        self.add(x);
-    }
-    fn write_usize(&mut self, x: usize) {
-        self.add(x as u64);
-    }
-    /// With murmur3's finaliser: the multiply chain leaves the low bits
-    /// (hashbrown's bucket index) poorly mixed.
-    fn finish(&self) -> u64 {
-        let mut h = self.0;
-        h ^= h >> 33;
-        h = h.wrapping_mul(0xff51_afd7_ed55_8ccd);
-        h ^= h >> 33;
-        h = h.wrapping_mul(0xc4ce_b9fe_1a85_ec53);
-        h ^ (h >> 33)
-    }
-}
+/// The memo's hash of its bitset keys.
+type Fx = hypodagger::io::FxHasher;
 
 /// Keys of up to this many words (the cell and a bitset of up to 448 poses)
 /// are built on the stack.
@@ -191,7 +158,7 @@ pub struct Solver {
 fn shard_of(key: &[u64]) -> usize {
     let mut h = Fx::default();
     for &w in key {
-        h.add(w);
+        h.write_u64(w);
     }
     (h.finish() >> 40) as usize % SHARDS
 }

@@ -12,54 +12,14 @@
 
 use hypodagger::Model;
 use std::collections::HashMap;
-use std::hash::{BuildHasherDefault, Hasher};
+use std::hash::BuildHasherDefault;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
 
+/// Rows hashed by their bits with [`hypodagger::io::FxHasher`] (SipHash over
+/// 9 words per candidate cell was most of BE's lookup).
 type Cache = HashMap<Box<[u64]>, Box<[f64]>, BuildHasherDefault<RowHasher>>;
-
-/// A fast hash of a row's bits (multiply-rotate per word, a 64-bit finaliser):
-/// the keys are the program's own feature rows, so no keyed hash is needed,
-/// and SipHash over 9 words per candidate cell was most of BE's lookup.
-#[derive(Default)]
-pub struct RowHasher(u64);
-
-impl RowHasher {
-    #[inline]
-    fn add(&mut self, v: u64) {
-        self.0 = (self.0.rotate_left(5) ^ v).wrapping_mul(0x517c_c1b7_2722_0a95);
-    }
-}
-
-impl Hasher for RowHasher {
-    fn write(&mut self, bytes: &[u8]) {
-        let mut chunks = bytes.chunks_exact(8);
-        for c in &mut chunks {
-            self.add(u64::from_le_bytes(c.try_into().expect("8 bytes")));
-        }
-        let rest = chunks.remainder();
-        if !rest.is_empty() {
-            let mut b = [0u8; 8];
-            b[..rest.len()].copy_from_slice(rest);
-            self.add(u64::from_le_bytes(b));
-        }
-    }
-    fn write_u64(&mut self, v: u64) {
-        self.add(v);
-    }
-    fn write_usize(&mut self, v: usize) {
-        self.add(v as u64);
-    }
-    fn finish(&self) -> u64 {
-        // murmur3's fmix64.
-        let mut h = self.0;
-        h ^= h >> 33;
-        h = h.wrapping_mul(0xff51_afd7_ed55_8ccd);
-        h ^= h >> 33;
-        h = h.wrapping_mul(0xc4ce_b9fe_1a85_ec53);
-        h ^ (h >> 33)
-    }
-}
+type RowHasher = hypodagger::io::FxHasher;
 
 /// A model and the scores it computed, by row.
 pub struct Memoised {
