@@ -13,6 +13,14 @@
 //! state is labelled with the expert's cost-to-go of every action
 //! ([`Expert::cost_to_go`]), one expert query per state as in DAgger.
 //!
+//! Which states are labelled is the run's [`Query`]: every visited state
+//! (DAgger, the default); only where the learner is unsure — its margin
+//! below a threshold, or a bootstrap ensemble disagreeing with it — with
+//! the expert acting there and the learner elsewhere (gated queries, as in
+//! EnsembleDAgger); or only where the expert, watching the learner, takes
+//! over ([`Expert::intervene`]: HG-DAgger, Kelly et al. 2019). Round 0 is
+//! behaviour cloning in every mode.
+//!
 //! Each round's policy is evaluated on a fixed protocol and on a separate
 //! validation protocol; the returned policy is the best round on validation,
 //! or the last.
@@ -24,7 +32,7 @@
 
 use crate::env::{Env, FailureReason, Outcome};
 use crate::learn::{Dataset, LearnError, Learner, Model};
-use crate::policy::{query, query_costs, Decision, Expert};
+use crate::policy::{query, query_costs, query_intervene, Decision, Expert};
 use crate::rollout::run_episode;
 use crate::seed::derive;
 use rand::rngs::StdRng;
@@ -102,6 +110,68 @@ pub trait Decode<S, A> {
     }
     /// The action of `model` in `s`.
     fn decide(&self, model: &dyn Model, s: &S) -> Decision<A>;
+    /// The action and how sure the model is of it: the gap between the
+    /// best and the second-best action's score ([`Query::Margin`] asks the
+    /// expert below a threshold); `None` (the default): no margin.
+    fn decide_with_margin(&self, model: &dyn Model, s: &S) -> (Decision<A>, Option<f64>) {
+        (self.decide(model, s), None)
+    }
+}
+
+/// Which visited states the expert labels, and who acts there. Round 0 is
+/// behaviour cloning in every mode (no learner yet: the expert acts and
+/// labels every state).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum Query {
+    /// DAgger: every visited state is labelled; the β-mixture acts.
+    #[default]
+    All,
+    /// Gated by the margin (the learner's best action score minus its
+    /// second best, [`Decode::decide_with_margin`]): below `threshold`
+    /// the learner asks, the expert labels and acts; elsewhere the learner
+    /// acts alone and nothing is labelled. The schedule is not used.
+    Margin { threshold: f64 },
+    /// Gated by disagreement (EnsembleDAgger, Menda et al. 2019, with a
+    /// vote in place of a variance): `members` models fitted each round on
+    /// bootstrap resamples of the aggregated data; where more than
+    /// `threshold` of them decide otherwise than the learner, it asks (the
+    /// expert labels and acts). The schedule is not used.
+    Ensemble { members: usize, threshold: f64 },
+    /// HG-DAgger (Kelly et al. 2019): the learner acts, the expert watches
+    /// and takes over ([`Expert::intervene`]); only the states it controls
+    /// are labelled. The schedule is not used.
+    Takeover,
+}
+
+impl Query {
+    /// Check the parameters; the message names the field.
+    pub fn validate(&self) -> Result<(), String> {
+        match *self {
+            Query::Margin { threshold } if !(threshold.is_finite() && threshold >= 0.0) => {
+                Err(format!("query.threshold = {threshold}: a margin threshold must be finite and >= 0"))
+            }
+            Query::Ensemble { members, .. } if !(2..=50).contains(&members) => {
+                Err(format!("query.members = {members}: an ensemble needs 2 to 50 members"))
+            }
+            Query::Ensemble { threshold, .. } if !(0.0..1.0).contains(&threshold) => Err(format!(
+                "query.threshold = {threshold}: the share of members that disagree must lie in [0, 1)"
+            )),
+            _ => Ok(()),
+        }
+    }
+
+    /// Short name for tables and messages.
+    pub fn describe(&self) -> String {
+        match self {
+            Query::All => "all states".into(),
+            Query::Margin { threshold } => format!("margin < {threshold}"),
+            Query::Ensemble { members, threshold } => {
+                format!("{members}-member bootstrap ensemble, disagreement > {threshold}")
+            }
+            Query::Takeover => "takeover (HG-DAgger)".into(),
+        }
+    }
 }
 
 /// A fixed list of evaluation episodes.
@@ -147,6 +217,9 @@ pub struct DaggerSettings {
     pub warm_start: bool,
     pub selection: Selection,
     pub seed: u64,
+    /// Which states are labelled (default: every visited state).
+    #[serde(default)]
+    pub query: Query,
 }
 
 /// Results of playing a protocol.
@@ -168,6 +241,13 @@ pub struct RoundMetrics {
     /// Expert labels asked for in this round's roll-ins.
     pub labels: usize,
     pub labels_total: usize,
+    /// States visited in this round's roll-ins (labelled or not).
+    #[serde(default)]
+    pub steps: usize,
+    /// Seconds a person spent answering in this round ([`Expert::seconds_spent`];
+    /// absent for a program).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub person_seconds: Option<f64>,
     pub episodes: usize,
     /// Samples in the aggregated dataset.
     pub dataset_size: usize,
@@ -224,6 +304,12 @@ pub enum DaggerError {
     /// A cost-sensitive learner met an expert or decoder without costs.
     #[error("{0}")]
     Costs(String),
+    /// A gated query met a decoder without a margin.
+    #[error("{0}")]
+    Gate(String),
+    /// The expert asked to end the run ([`Expert::stopped`]) during this round.
+    #[error("the expert ended the run during round {round}")]
+    Stopped { round: usize },
 }
 
 /// One DAgger run: the pieces, borrowed.
@@ -269,12 +355,25 @@ where
         if round == 0 {
             self.learner.validate().map_err(DaggerError::Learner)?;
         }
-        let beta = if round == 0 { 1.0 } else { self.schedule.beta(round).clamp(0.0, 1.0) };
+        // Gated and takeover rounds have no mixture: the learner acts unless the expert does.
+        let beta = match (round, &s.query) {
+            (0, _) => 1.0,
+            (_, Query::All) => self.schedule.beta(round).clamp(0.0, 1.0),
+            _ => 0.0,
+        };
         let round_seed = derive(s.seed, self.stream, round as u64);
         let mut labels = 0usize;
         let mut episodes = 0usize;
         let target = self.label_targets.map(|t| t[round.min(t.len() - 1)]);
         let budget = s.label_budget.unwrap_or(usize::MAX);
+        let mut steps = 0usize;
+        let seconds_before = self.expert.seconds_spent();
+        // The gate's ensemble: fitted on bootstrap resamples of the data the
+        // current model was fitted on (so a resumed run refits the same members).
+        let members = match (&s.query, &state.model) {
+            (Query::Ensemble { members, .. }, Some(_)) => self.ensemble(state, round, *members)?,
+            _ => Vec::new(),
+        };
         loop {
             let enough = match target {
                 Some(t) => state.labels_total >= t,
@@ -293,37 +392,78 @@ where
                 if state.labels_total >= budget || target.is_some_and(|t| state.labels_total >= t) {
                     break;
                 }
-                let Decision::Act(label) = query(self.expert, self.env) else {
-                    break;
-                };
-                labels += 1;
-                state.labels_total += 1;
-                if self.learner.wants_costs() {
-                    // AggreVaTe: the same query, answered with the cost-to-go of every action.
-                    let costs = query_costs(self.expert, self.env).ok_or_else(|| {
-                        DaggerError::Costs(format!(
-                            "learner {} is cost-sensitive, but expert {} gives no cost-to-go",
-                            self.learner.describe(),
-                            self.expert.name()
-                        ))
-                    })?;
-                    self.decode.add_cost_samples(self.env.state(), &costs, &mut state.data).ok_or_else(
-                        || DaggerError::Costs("this decoder has no cost-sensitive form (use MC)".into()),
-                    )?;
-                } else {
-                    self.decode.add_samples(self.env.state(), label, &mut sample_rng, &mut state.data);
-                }
-                let expert_acts = mix.random::<f64>() < beta;
-                let action = match (&state.model, expert_acts) {
-                    (Some(m), false) => match self.decode.decide(m.as_ref(), self.env.state()) {
-                        Decision::Act(a) => a,
-                        Decision::NoAction => break,
-                    },
-                    _ => label,
+                steps += 1;
+                let learner = state.model.as_deref();
+                let action = match (&s.query, learner) {
+                    (Query::All, _) | (_, None) => {
+                        let Decision::Act(label) = self.ask(round)? else {
+                            break;
+                        };
+                        self.record(state, label, &mut sample_rng)?;
+                        labels += 1;
+                        let expert_acts = mix.random::<f64>() < beta;
+                        match (&state.model, expert_acts) {
+                            (Some(m), false) => match self.decode.decide(m.as_ref(), self.env.state()) {
+                                Decision::Act(a) => a,
+                                Decision::NoAction => break,
+                            },
+                            _ => label,
+                        }
+                    }
+                    (Query::Takeover, Some(m)) => {
+                        let proposed = self.decode.decide(m, self.env.state());
+                        let taken = query_intervene(self.expert, self.env, &proposed);
+                        if self.expert.stopped() {
+                            return Err(DaggerError::Stopped { round });
+                        }
+                        match (taken, proposed) {
+                            (None, Decision::Act(a)) => a,
+                            (None, Decision::NoAction) | (Some(Decision::NoAction), _) => break,
+                            (Some(Decision::Act(a)), _) => {
+                                self.record(state, a, &mut sample_rng)?;
+                                labels += 1;
+                                a
+                            }
+                        }
+                    }
+                    (gate, Some(m)) => {
+                        let (own, unsure) = match *gate {
+                            Query::Margin { threshold } => {
+                                let (d, margin) = self.decode.decide_with_margin(m, self.env.state());
+                                let margin = margin.ok_or_else(|| {
+                                    DaggerError::Gate("query = margin: this decoder gives no margin".into())
+                                })?;
+                                (d, margin < threshold)
+                            }
+                            Query::Ensemble { threshold, .. } => {
+                                let d = self.decode.decide(m, self.env.state());
+                                let st = self.env.state();
+                                let differ = members
+                                    .iter()
+                                    .filter(|e| self.decode.decide(e.as_ref(), st) != d)
+                                    .count();
+                                (d, differ as f64 > threshold * members.len() as f64)
+                            }
+                            Query::All | Query::Takeover => unreachable!("handled above"),
+                        };
+                        match own {
+                            Decision::Act(a) if !unsure => a,
+                            // Unsure (or no action of its own): the expert labels and acts.
+                            _ => {
+                                let Decision::Act(label) = self.ask(round)? else {
+                                    break;
+                                };
+                                self.record(state, label, &mut sample_rng)?;
+                                labels += 1;
+                                label
+                            }
+                        }
+                    }
                 };
                 self.env.step(action).map_err(|source| DaggerError::Env { round, source })?;
             }
         }
+        let person_seconds = self.expert.seconds_spent().map(|t| t - seconds_before.unwrap_or(0.0));
         if state.labels_total >= budget {
             state.exhausted = true;
         }
@@ -355,6 +495,8 @@ where
             beta,
             labels,
             labels_total: state.labels_total,
+            steps,
+            person_seconds,
             episodes,
             dataset_size: state.data.len(),
             eval,
@@ -376,6 +518,63 @@ where
         state.curve.push(metrics.clone());
         state.next_round += 1;
         Ok(metrics)
+    }
+
+    /// The expert's label in the env's current state (a person quitting ends the round).
+    fn ask(&mut self, round: usize) -> Result<Decision<E::Action>, DaggerError> {
+        let d = query(self.expert, self.env);
+        if self.expert.stopped() {
+            return Err(DaggerError::Stopped { round });
+        }
+        Ok(d)
+    }
+
+    /// Add the current state's samples, labelled `label` (AggreVaTe: with
+    /// the expert's cost-to-go of every action), and count the label.
+    fn record(
+        &mut self,
+        state: &mut DaggerState,
+        label: E::Action,
+        rng: &mut StdRng,
+    ) -> Result<(), DaggerError> {
+        state.labels_total += 1;
+        if self.learner.wants_costs() {
+            // AggreVaTe: the same query, answered with the cost-to-go of every action.
+            let costs = query_costs(self.expert, self.env).ok_or_else(|| {
+                DaggerError::Costs(format!(
+                    "learner {} is cost-sensitive, but expert {} gives no cost-to-go",
+                    self.learner.describe(),
+                    self.expert.name()
+                ))
+            })?;
+            self.decode.add_cost_samples(self.env.state(), &costs, &mut state.data).ok_or_else(|| {
+                DaggerError::Costs("this decoder has no cost-sensitive form (use MC)".into())
+            })?;
+        } else {
+            self.decode.add_samples(self.env.state(), label, rng, &mut state.data);
+        }
+        Ok(())
+    }
+
+    /// `members` models fitted on bootstrap resamples (rows drawn with
+    /// replacement, as many as the data holds) of the aggregated data.
+    fn ensemble(
+        &self,
+        state: &DaggerState,
+        round: usize,
+        members: usize,
+    ) -> Result<Vec<Box<dyn Model>>, DaggerError> {
+        let n = state.data.len();
+        (0..members)
+            .map(|k| {
+                let seed = derive(derive(self.settings.seed, "ensemble", round as u64), "member", k as u64);
+                let mut rng = StdRng::seed_from_u64(derive(seed, "resample", 0));
+                let idx: Vec<usize> = (0..n).map(|_| rng.random_range(0..n)).collect();
+                self.learner
+                    .fit(&state.data.subset(&idx), derive(seed, "fit", 0))
+                    .map_err(|source| DaggerError::Fit { round, source })
+            })
+            .collect()
     }
 }
 

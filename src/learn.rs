@@ -51,6 +51,19 @@ impl Dataset {
         self.costs.extend_from_slice(costs);
     }
 
+    /// The rows `idx` (repeats allowed: a bootstrap resample), in that order.
+    pub fn subset(&self, idx: &[usize]) -> Dataset {
+        let mut out = Dataset::new(self.dim, self.n_classes);
+        for &i in idx {
+            out.x.extend_from_slice(self.row(i));
+            out.y.push(self.y[i]);
+            if let Some(c) = self.costs(i) {
+                out.costs.extend_from_slice(c);
+            }
+        }
+        out
+    }
+
     /// Whether the rows carry costs ([`Dataset::push_costs`]).
     pub fn has_costs(&self) -> bool {
         !self.costs.is_empty()

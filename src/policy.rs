@@ -42,6 +42,30 @@ pub trait Expert<E: Env> {
         let _ = (state, truth);
         None
     }
+    /// HG-DAgger (Kelly et al. 2019): the learner is about to play
+    /// `proposed` in `state`. `None` lets it; `Some(decision)` takes over
+    /// (the state is then labelled with the expert's action, which is
+    /// played). A program takes over exactly where its own action differs
+    /// from the learner's (the default); a person decides by watching.
+    fn intervene(
+        &mut self,
+        state: &E::State,
+        truth: Option<&E::Truth>,
+        proposed: &Decision<E::Action>,
+    ) -> Option<Decision<E::Action>> {
+        let own = self.label(state, truth);
+        (own != *proposed).then_some(own)
+    }
+    /// Seconds a person has spent answering so far (cumulative); `None`
+    /// for a program. The loop reports each round's share per label.
+    fn seconds_spent(&self) -> Option<f64> {
+        None
+    }
+    /// Whether the expert asked to end the run (a person quitting); the
+    /// loop stops the round with [`crate::dagger::DaggerError::Stopped`].
+    fn stopped(&self) -> bool {
+        false
+    }
 }
 
 /// Ask `expert` for its action in the env's current state, handing it the
@@ -49,6 +73,17 @@ pub trait Expert<E: Env> {
 pub fn query<E: Env, X: Expert<E> + ?Sized>(expert: &mut X, env: &E) -> Decision<E::Action> {
     let truth = expert.reads_truth().then(|| env.truth());
     expert.label(env.state(), truth)
+}
+
+/// Let `expert` watch the learner's `proposed` decision in the env's current
+/// state ([`Expert::intervene`]), on the same terms as [`query`].
+pub fn query_intervene<E: Env, X: Expert<E> + ?Sized>(
+    expert: &mut X,
+    env: &E,
+    proposed: &Decision<E::Action>,
+) -> Option<Decision<E::Action>> {
+    let truth = expert.reads_truth().then(|| env.truth());
+    expert.intervene(env.state(), truth, proposed)
 }
 
 /// Ask `expert` for the cost-to-go of every action in the env's current

@@ -99,3 +99,194 @@ fn a_scripted_person_records_and_the_table_trains_on_it() {
     assert!(e.contains("recorded on a 8 x 8 board") && e.contains("9 x 9"), "{e}");
     std::fs::remove_dir_all(&d).unwrap();
 }
+
+// ---- a person in the DAgger loop: HG-DAgger -------------------------------------
+
+use hypodagger::Env;
+use hypodagger_envs::minesweeper::Minesweeper;
+use hypodagger_runs::human::{Ask, Person, Prompt};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Arc;
+
+#[derive(Default)]
+struct Counts {
+    /// Moves the person gave (round 0's play and every takeover).
+    labels: AtomicUsize,
+    /// Moves given while watching: the learner was about to open a mine.
+    takeovers: AtomicUsize,
+    /// Proposals let through.
+    accepted: AtomicUsize,
+}
+
+/// A scripted "person" who knows where the mines are (a replica of the
+/// run's env, started from the episode seed the screen shows) and takes
+/// over whenever the learner's next move opens a mine; their own move is
+/// info-gain's, or the first safe neighbour when that one is a mine.
+struct MineWatcher {
+    replica: Minesweeper,
+    seed: Option<u64>,
+    expert: InfoGain,
+    next: Option<Key>,
+    counts: Arc<Counts>,
+}
+
+impl Input for MineWatcher {
+    fn next_key(&mut self) -> Option<Key> {
+        self.next.take()
+    }
+}
+
+impl Person for MineWatcher {
+    fn show(&mut self, p: &Prompt, _key: Option<Key>) {
+        if self.seed != Some(p.episode_seed) {
+            self.replica.reset(p.episode_seed);
+            self.seed = Some(p.episode_seed);
+            assert_eq!(
+                self.replica.state().current(),
+                p.state.current(),
+                "the replica starts where the run does"
+            );
+        }
+        let mines = &self.replica.truth().mines;
+        let s = p.state;
+        let key_to = |to: hypodagger::grid::Cell| {
+            let d = (to.row as isize - s.current().row as isize, to.col as isize - s.current().col as isize);
+            Key::Move(DIRECTIONS.iter().position(|&x| x == d).expect("a neighbour"))
+        };
+        let own = self.expert.choose(s);
+        let safe = if mines[own] {
+            DIRECTIONS
+                .iter()
+                .filter_map(|&(dr, dc)| s.opened().offset(s.current(), dr, dc))
+                .find(|&c| !mines[c])
+                .expect("a safe neighbour")
+        } else {
+            own
+        };
+        self.next = Some(match p.ask {
+            Ask::Watch { proposed: Some(c) } if !mines[c] => {
+                self.counts.accepted.fetch_add(1, Ordering::SeqCst);
+                Key::Accept
+            }
+            ask => {
+                if matches!(ask, Ask::Watch { .. }) {
+                    self.counts.takeovers.fetch_add(1, Ordering::SeqCst);
+                }
+                self.counts.labels.fetch_add(1, Ordering::SeqCst);
+                key_to(safe)
+            }
+        });
+    }
+}
+
+#[test]
+fn hg_dagger_with_a_person_who_takes_over_before_a_mine() {
+    let text = "name = \"hg\"\nseeds = [1]\nexpert = \"human\"\nheldout_episodes = 0\n\
+                [dagger]\nrounds = 4\nepisodes_per_round = 6\nbaseline = false\nquery = { kind = \"takeover\" }\n\
+                [protocol]\nposes = 4\nstarts = 4\n[validation]\nposes = 4\nstarts = 4\n\
+                [[learners]]\nname = \"MC-SVM\"\ndecoder = \"MC\"\n\
+                model = { type = \"svm\", c = 1.0, gamma = 2.0, class_weight = \"balanced\" }\n";
+    let cfg = hypodagger_runs::dagger::DaggerConfig::parse(text, "test").unwrap();
+    let counts = Arc::new(Counts::default());
+    let replica = hypodagger::task::Task::make_env(&hypodagger_runs::tasks::MineTask(&cfg)).unwrap();
+    let person =
+        MineWatcher { replica, seed: None, expert: InfoGain::default(), next: None, counts: counts.clone() };
+    let d = std::env::temp_dir().join(format!("hd-hg-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    let opts = hypodagger_runs::dagger::Options {
+        out: d.join("out"),
+        resume: false,
+        threads: 2,
+        halt: Default::default(),
+        person: Some(human::share(person)),
+    };
+    let o =
+        hypodagger_runs::dagger::run(&cfg, &opts, &hypodagger_runs::progress::Progress::new(true)).unwrap();
+    assert!(!o.stopped);
+    let curve: Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("out/curve.json")).unwrap()).unwrap();
+    let runs = curve["runs"].as_array().unwrap();
+    assert_eq!(runs.len(), 1, "DAgger only (no BC baseline)");
+    assert_eq!(runs[0]["query"]["kind"], "takeover");
+    let rounds = runs[0]["curve"].as_array().unwrap();
+    assert_eq!(rounds.len(), 4);
+    let n = |m: &Value, k: &str| m[k].as_u64().unwrap() as usize;
+    // Round 0 is the person's play: every state labelled.
+    assert_eq!(n(&rounds[0], "labels"), n(&rounds[0], "steps"));
+    // Later rounds: exactly the takeover steps are labelled.
+    let later: usize = rounds[1..].iter().map(|m| n(m, "labels")).sum();
+    let takeovers = counts.takeovers.load(Ordering::SeqCst);
+    assert_eq!(later, takeovers, "labels after round 0 = takeover steps");
+    assert!(takeovers > 0, "the learner did head for a mine at least once");
+    assert!(counts.accepted.load(Ordering::SeqCst) > 0, "and moved on its own elsewhere");
+    assert_eq!(n(rounds.last().unwrap(), "labels_total"), counts.labels.load(Ordering::SeqCst));
+    for m in rounds {
+        assert!(m["person_seconds"].as_f64().unwrap() >= 0.0, "the person's time is recorded");
+    }
+    let csv = std::fs::read_to_string(d.join("out/curve.csv")).unwrap();
+    let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
+    let col = header.iter().position(|h| *h == "person_seconds_per_label").unwrap();
+    for line in csv.lines().skip(1) {
+        let v: f64 = line.split(',').nth(col).unwrap().parse().expect("seconds per label");
+        assert!(v >= 0.0);
+    }
+    std::fs::remove_dir_all(&d).unwrap();
+}
+
+#[test]
+fn dagger_relabels_with_a_scripted_person_and_stops_when_they_quit() {
+    let d = std::env::temp_dir().join(format!("hd-relabel-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    let cfg = d.join("c.toml");
+    std::fs::write(
+        &cfg,
+        "name = \"relabel\"\nseeds = [1]\nexpert = \"human\"\nheldout_episodes = 0\n\
+         [board]\nmax_actions = 10\n\
+         [dagger]\nrounds = 2\nepisodes_per_round = 1\nbaseline = false\n\
+         [protocol]\nposes = 2\nstarts = 2\n[validation]\nposes = 2\nstarts = 2\n\
+         [[learners]]\nname = \"MC-SVM\"\ndecoder = \"MC\"\n\
+         model = { type = \"svm\", c = 1.0, gamma = 2.0, class_weight = \"balanced\" }\n",
+    )
+    .unwrap();
+    let run = |out: &str, script: &str| {
+        let out = d.join(out);
+        let code = hypodagger_runs::run([
+            "hypodagger",
+            "dagger",
+            "--config",
+            cfg.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--script",
+            script,
+        ]);
+        (code, out)
+    };
+    // Enough keys for both rounds: every state of the roll-ins is shown and labelled.
+    // Every direction in turn: from any cell, some are on the board.
+    let (code, out) = run("full", &"kulnjbhy".repeat(30));
+    assert_eq!(code, 0);
+    let csv = std::fs::read_to_string(out.join("curve.csv")).unwrap();
+    let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
+    let at = |line: &str, k: &str| {
+        line.split(',').nth(header.iter().position(|h| *h == k).unwrap()).unwrap().to_string()
+    };
+    let rows: Vec<&str> = csv.lines().skip(1).collect();
+    assert_eq!(rows.len(), 2);
+    for r in &rows {
+        assert_eq!(at(r, "labels"), at(r, "steps"), "relabelling: every visited state");
+        assert!(at(r, "person_seconds_per_label").parse::<f64>().is_ok());
+    }
+    // One key: the script ends (the person quits) in round 0; nothing finished, nothing at --out.
+    let (code, out) = run("quit", "l");
+    assert_eq!(code, 0);
+    assert!(!out.exists(), "an unfinished run does not take the place of --out");
+    // A program does not read keys.
+    let other = d.join("prog.toml");
+    std::fs::write(&other, "name = \"p\"\n").unwrap();
+    let code =
+        hypodagger_runs::run(["hypodagger", "dagger", "--config", other.to_str().unwrap(), "--script", "l"]);
+    assert_eq!(code, 2);
+    std::fs::remove_dir_all(&d).unwrap();
+}

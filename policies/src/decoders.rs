@@ -171,6 +171,21 @@ impl Decoder {
         model: &dyn Model,
         s: &S,
     ) -> Decision<Sp::Action> {
+        self.decide_with_margin(space, model, s).0
+    }
+
+    /// The decoder's action in `s` and its margin: the best score among
+    /// the legal actions minus the second best (MC: one-vs-all class
+    /// scores; BE, B8: the binary score of each candidate), `+inf` with
+    /// fewer than two candidates. A small margin is an unsure choice (the
+    /// gated DAgger loop asks the expert there).
+    pub fn decide_with_margin<S, Sp: LocalActionSpace<S>>(
+        &self,
+        space: &Sp,
+        model: &dyn Model,
+        s: &S,
+    ) -> (Decision<Sp::Action>, f64) {
+        let gap = |best: f64, second: f64| if second.is_finite() { best - second } else { f64::INFINITY };
         match self.kind {
             DecoderKind::Mc => {
                 let mut f = Vec::with_capacity(space.state_dim());
@@ -183,19 +198,30 @@ impl Decoder {
                     }
                 }
                 let k = argmax(&scores);
+                let second = (0..scores.len())
+                    .filter(|&j| j != k)
+                    .map(|j| scores[j])
+                    .fold(f64::NEG_INFINITY, f64::max);
                 match space.class_action(s, k) {
-                    Some(a) => Decision::Act(a),
-                    None => Decision::NoAction,
+                    Some(a) => (Decision::Act(a), gap(scores[k], second)),
+                    None => (Decision::NoAction, 0.0),
                 }
             }
             DecoderKind::Be | DecoderKind::B8 => {
                 let (mut acts, mut feats) = (Vec::new(), Vec::new());
                 space.candidates(s, self.kind.scope(), &mut acts, &mut feats);
                 let mut best: Option<(f64, Sp::Action)> = None;
+                let (mut top, mut second) = (f64::NEG_INFINITY, f64::NEG_INFINITY);
                 let mut sc = vec![0.0; 2 * acts.len()];
                 model.scores_batch(&feats, acts.len(), &mut sc);
                 for (i, &a) in acts.iter().enumerate() {
                     let margin = sc[2 * i + 1];
+                    if margin > top {
+                        second = top;
+                        top = margin;
+                    } else if margin > second {
+                        second = margin;
+                    }
                     if self.kind == DecoderKind::B8 && margin <= 0.0 {
                         continue;
                     }
@@ -204,8 +230,8 @@ impl Decoder {
                     }
                 }
                 match best {
-                    Some((_, a)) => Decision::Act(a),
-                    None => Decision::NoAction,
+                    Some((_, a)) => (Decision::Act(a), gap(top, second)),
+                    None => (Decision::NoAction, 0.0),
                 }
             }
         }
@@ -231,6 +257,10 @@ impl<S, Sp: LocalActionSpace<S>> Decode<S, Sp::Action> for Decoding<Sp> {
     }
     fn decide(&self, model: &dyn Model, s: &S) -> Decision<Sp::Action> {
         self.decoder.decide(&self.space, model, s)
+    }
+    fn decide_with_margin(&self, model: &dyn Model, s: &S) -> (Decision<Sp::Action>, Option<f64>) {
+        let (d, m) = self.decoder.decide_with_margin(&self.space, model, s);
+        (d, Some(m))
     }
 }
 

@@ -335,7 +335,7 @@ class_weight = "balanced""#;
     println!("\n| learner | rounds | mean round (s) | last fit (s) | last dataset |");
     println!("|---|---|---|---|---|");
     for (name, dec, model, features) in entries {
-        let entry = LearnerEntry { name: name.into(), decoder: dec.into(), model, features };
+        let entry = LearnerEntry { name: name.into(), decoder: dec.into(), model, features, query: None };
         let plugged = Plugged::from_entry(&cfg, &entry)?;
         let t = Instant::now();
         let runs = run_plugged(&cfg, &[plugged], 1)?;
@@ -356,6 +356,7 @@ class_weight = "balanced""#;
         resume: false,
         threads: std::thread::available_parallelism().map_or(1, |n| n.get()),
         halt: Default::default(),
+        person: None,
     };
     let t = Instant::now();
     crate::dagger::run(&DaggerConfig::default_config(), &opts, &Progress::new(true))?;

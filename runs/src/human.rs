@@ -32,10 +32,15 @@ pub enum Key {
     Quit,
     /// Draw again (the window changed size).
     Redraw,
+    /// Let the learner make the move shown (HG-DAgger: space or `.`).
+    Accept,
+    /// Take control, or give it back (HG-DAgger: `t`).
+    Control,
 }
 
 /// The key a character stands for: `h j k l` and `y u b n` (vi), the
-/// numpad digits 1–9 (5 does nothing), `?` help, `p` panels, `q` quit.
+/// numpad digits 1–9 (5 does nothing), `?` help, `p` panels, `q` quit;
+/// in the DAgger loop space or `.` lets the learner move, `t` takes control.
 pub fn key_of_char(c: char) -> Option<Key> {
     let dir = |name: &str| hypodagger::grid::DIRECTION_NAMES.iter().position(|n| *n == name).map(Key::Move);
     match c {
@@ -47,6 +52,8 @@ pub fn key_of_char(c: char) -> Option<Key> {
         'b' | '1' => dir("SW"),
         'h' | '4' => dir("W"),
         'y' | '7' => dir("NW"),
+        ' ' | '.' => Some(Key::Accept),
+        't' => Some(Key::Control),
         '?' => Some(Key::Help),
         'p' => Some(Key::Panels),
         'q' => Some(Key::Quit),
@@ -60,9 +67,9 @@ pub trait Input {
     fn next_key(&mut self) -> Option<Key>;
 }
 
-/// A scripted key stream: the keys of a string, in order (whitespace and
-/// characters that are no key are skipped; `up`, `down`, `left`, `right`
-/// may be written out as words).
+/// A scripted key stream: the keys of a string, in order (whitespace is
+/// skipped, a character that is no key refused; `up`, `down`, `left`,
+/// `right` and `space` may be written out as words).
 #[derive(Debug)]
 pub struct Scripted(VecDeque<Key>);
 
@@ -75,6 +82,7 @@ impl Scripted {
                 "down" => Some('j'),
                 "left" => Some('h'),
                 "right" => Some('l'),
+                "space" => Some('.'),
                 _ => None,
             };
             if let Some(c) = named {
@@ -111,6 +119,160 @@ impl Scripted {
 impl Input for Scripted {
     fn next_key(&mut self) -> Option<Key> {
         self.0.pop_front()
+    }
+}
+
+/// What the person is asked, in a state of the DAgger loop.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Ask {
+    /// Relabelling: the learner visited this state; which move would you make?
+    Label,
+    /// HG-DAgger: the learner is about to make `proposed` (`None`: it has
+    /// no move); let it (space) or take over (a move key, or `t` to keep control).
+    Watch { proposed: Option<Cell> },
+}
+
+/// What a person is shown: the state as the agent sees it, the question,
+/// and where they are in the run.
+pub struct Prompt<'a> {
+    pub state: &'a MineState,
+    pub ask: Ask,
+    /// The seed the episode was started with (the board's status line shows it).
+    pub episode_seed: u64,
+    /// Labels this person has given so far in the run.
+    pub labels: usize,
+    /// The person holds control (HG-DAgger): every state asks for a move.
+    pub in_control: bool,
+}
+
+/// A person in the loop: keys in ([`Input`]), prompts out. The terminal is
+/// one implementation ([`crate::tui::TerminalPerson`]); a [`Scripted`]
+/// stream (which ignores what it is shown) is another, and a test may
+/// write its own that decides from the prompt.
+pub trait Person: Input {
+    /// Show `prompt`; `key` is the key that caused the redraw (help, panels).
+    fn show(&mut self, prompt: &Prompt, key: Option<Key>) {
+        let _ = (prompt, key);
+    }
+}
+
+impl Person for Scripted {}
+
+/// One person, shared by the jobs of a run (which then run one at a time).
+pub type SharedPerson = std::sync::Arc<std::sync::Mutex<Box<dyn Person + Send>>>;
+
+/// Share `person` between the jobs of a run.
+pub fn share(person: impl Person + Send + 'static) -> SharedPerson {
+    std::sync::Arc::new(std::sync::Mutex::new(Box::new(person)))
+}
+
+/// A person as the DAgger loop's expert (`expert = "human"`): asked for a
+/// move in every state the loop labels ([`Ask::Label`]), or watching the
+/// learner and taking over ([`Ask::Watch`], `query = { kind = "takeover" }`).
+/// It reads nothing but the state it is shown. The seconds from each
+/// prompt to its answer add up in [`Expert::seconds_spent`]; quitting (`q`,
+/// or the end of a script) ends the run after its last finished round.
+pub struct HumanExpert {
+    person: SharedPerson,
+    episode_seed: u64,
+    in_control: bool,
+    labels: usize,
+    seconds: f64,
+    quit: bool,
+}
+
+impl HumanExpert {
+    pub fn new(person: SharedPerson) -> HumanExpert {
+        HumanExpert { person, episode_seed: 0, in_control: false, labels: 0, seconds: 0.0, quit: false }
+    }
+
+    /// Show `ask` and read keys until one answers it: `Some(move)`, or
+    /// `None` for "let the learner move" (watching only). Quitting sets `quit`.
+    fn answer(&mut self, s: &MineState, ask: Ask) -> Option<Decision<Cell>> {
+        let t = std::time::Instant::now();
+        let mut person = self.person.lock().unwrap_or_else(|p| p.into_inner());
+        let mut ask = ask;
+        let mut key = None;
+        let out = loop {
+            let prompt = Prompt {
+                state: s,
+                ask,
+                episode_seed: self.episode_seed,
+                labels: self.labels,
+                in_control: self.in_control,
+            };
+            person.show(&prompt, key);
+            key = person.next_key();
+            match key {
+                None | Some(Key::Quit) => {
+                    self.quit = true;
+                    break Some(Decision::NoAction);
+                }
+                Some(Key::Move(k)) => {
+                    let (dr, dc) = DIRECTIONS[k];
+                    if let Some(to) = s.opened().offset(s.current(), dr, dc) {
+                        break Some(Decision::Act(to));
+                    }
+                }
+                Some(Key::Accept) if matches!(ask, Ask::Watch { .. }) && !self.in_control => break None,
+                Some(Key::Control) if matches!(ask, Ask::Watch { .. }) || self.in_control => {
+                    self.in_control = !self.in_control;
+                    if !self.in_control {
+                        break None;
+                    }
+                }
+                Some(_) => {}
+            }
+            if self.in_control {
+                ask = Ask::Label;
+            }
+        };
+        self.seconds += t.elapsed().as_secs_f64();
+        if matches!(out, Some(Decision::Act(_))) {
+            self.labels += 1;
+        }
+        out
+    }
+}
+
+impl Expert<Minesweeper> for HumanExpert {
+    fn name(&self) -> String {
+        "human".into()
+    }
+    fn reads_truth(&self) -> bool {
+        false
+    }
+    fn reset(&mut self, episode_seed: u64) {
+        self.episode_seed = episode_seed;
+        self.in_control = false;
+    }
+    fn label(&mut self, s: &MineState, _truth: Option<&MineTruth>) -> Decision<Cell> {
+        if self.quit {
+            return Decision::NoAction;
+        }
+        self.answer(s, Ask::Label).unwrap_or(Decision::NoAction)
+    }
+    fn intervene(
+        &mut self,
+        s: &MineState,
+        _truth: Option<&MineTruth>,
+        proposed: &Decision<Cell>,
+    ) -> Option<Decision<Cell>> {
+        if self.quit {
+            return Some(Decision::NoAction);
+        }
+        let proposed = match proposed {
+            Decision::Act(c) => Some(*c),
+            Decision::NoAction => None,
+        };
+        let ask = if self.in_control { Ask::Label } else { Ask::Watch { proposed } };
+        self.answer(s, ask)
+    }
+    fn seconds_spent(&self) -> Option<f64> {
+        Some(self.seconds)
+    }
+    fn stopped(&self) -> bool {
+        self.quit
     }
 }
 
@@ -162,7 +324,7 @@ pub fn session(
                     env.step(to)?;
                     steps.push(mine::trace_step(&env, steps.len() + 1, to));
                 }
-                Key::Help | Key::Panels | Key::Redraw => {}
+                Key::Help | Key::Panels | Key::Redraw | Key::Accept | Key::Control => {}
             }
             if env.outcome().is_none() {
                 show(&env, Some(key));

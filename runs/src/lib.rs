@@ -132,6 +132,11 @@ enum Cmd {
         /// Fail every run after this round, as if its next round had failed (for testing).
         #[arg(long, hide = true)]
         fail_after: Option<usize>,
+        /// With expert = "human": read the person's keys from this string
+        /// instead of the terminal (as `play --script`; `.` or `space` lets
+        /// the learner move, `t` takes or gives back control).
+        #[arg(long)]
+        script: Option<String>,
     },
     /// Run a sweep: a base config x base seeds x a grid of overrides, one job folder each; resumable.
     ///
@@ -386,11 +391,11 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
     match cli.cmd {
         None => {
             table_cmd("minesweeper", &None, &None, false, progress)?;
-            dagger_cmd(&None, &None, false, None, dagger::Halt::default(), false, progress)
+            dagger_cmd(&None, &None, false, None, dagger::Halt::default(), false, None, progress)
         }
-        Some(Cmd::Dagger { config, out, resume, threads, stop_after, fail_after, check }) => {
+        Some(Cmd::Dagger { config, out, resume, threads, stop_after, fail_after, check, script }) => {
             let halt = dagger::Halt { stop_after, fail_after };
-            dagger_cmd(&config, &out, resume, threads, halt, check, progress)
+            dagger_cmd(&config, &out, resume, threads, halt, check, script, progress)
         }
         Some(Cmd::Table { env, config, out, check }) => table_cmd(&env, &config, &out, check, progress),
         Some(Cmd::Episode { agent, env, seed, trace, config }) => match env.as_str() {
@@ -542,6 +547,7 @@ fn table_cmd(
     Ok(())
 }
 
+#[allow(clippy::too_many_arguments)]
 fn dagger_cmd(
     config: &Option<PathBuf>,
     out: &Option<PathBuf>,
@@ -549,6 +555,7 @@ fn dagger_cmd(
     threads: Option<usize>,
     halt: dagger::Halt,
     check: bool,
+    script: Option<String>,
     progress: Progress,
 ) -> anyhow::Result<()> {
     let cfg = match config {
@@ -572,14 +579,47 @@ fn dagger_cmd(
         );
         return Ok(());
     }
-    let opts = dagger::Options { out: dir, resume, threads, halt };
+    let human = cfg.expert == dagger::config::HUMAN;
+    let person = match (human, script) {
+        (false, Some(_)) => {
+            return Err(UsageError(format!(
+                "--script: the keys of a person, but expert = {:?} is a program (set expert = \"human\")",
+                cfg.expert
+            ))
+            .into())
+        }
+        (false, None) => None,
+        (true, Some(s)) => Some(human::share(human::Scripted::new(&s).map_err(UsageError)?)),
+        (true, None) => {
+            use std::io::IsTerminal;
+            if !std::io::stdin().is_terminal() || !std::io::stdout().is_terminal() {
+                return Err(UsageError(
+                    "expert = \"human\": stdin and stdout must be a terminal (or give --script KEYS)".into(),
+                )
+                .into());
+            }
+            Some(human::share(tui::TerminalPerson::new(cfg.board.rows, cfg.board.cols)?))
+        }
+    };
+    // The terminal is the person's while they answer: no progress bars on it.
+    let progress = if human { Progress::new(true) } else { progress };
+    let opts = dagger::Options { out: dir, resume, threads, halt, person };
     let t0 = std::time::Instant::now();
     let o = dagger::run(&cfg, &opts, &progress)?;
+    // Leave the terminal (the person's screen) before printing.
+    drop(opts);
     let mut stdout = std::io::stdout().lock();
     if o.already_finished {
         writeln!(
             stdout,
             "the run in {} is finished and made by this config: nothing to resume",
+            o.dir.display()
+        )?;
+    } else if o.stopped && human {
+        writeln!(
+            stdout,
+            "the person quit: the finished rounds are checkpointed in {}.partial; continue with --resume --out {}",
+            o.dir.display(),
             o.dir.display()
         )?;
     } else if o.stopped {

@@ -60,6 +60,11 @@ fn read_json(p: &Path) -> Result<Value, UsageError> {
     serde_json::from_slice(&b).map_err(|e| UsageError(format!("{}: not valid JSON: {e}", p.display())))
 }
 
+/// An interval of counts (labels), without decimals.
+fn fmt_n(i: &Interval) -> String {
+    format!("{:.0} ({:.0}–{:.0})", i.point, i.low, i.high)
+}
+
 fn fmt_i(i: &Interval) -> String {
     format!("{:.3} ({:.3}–{:.3})", i.point, i.low, i.high)
 }
@@ -592,6 +597,7 @@ fn dagger_report(dir: &Path, jobs: &JobsFile) -> Result<Report, UsageError> {
     // curves[learner][method][job]
     let mut curves: BTreeMap<(usize, String), BTreeMap<String, Vec<Curve>>> = BTreeMap::new();
     let mut order: Vec<String> = Vec::new();
+    let mut queries: BTreeMap<String, hypodagger::dagger::Query> = BTreeMap::new();
     let files: Vec<Value> = jobs
         .jobs
         .iter()
@@ -613,6 +619,10 @@ fn dagger_report(dir: &Path, jobs: &JobsFile) -> Result<Report, UsageError> {
             }
             let li = order.iter().position(|l| *l == learner).expect("just added");
             let method = run["method"].as_str().unwrap_or("").to_string();
+            if method == "dagger" {
+                let q: Option<hypodagger::dagger::Query> = serde_json::from_value(run["query"].clone()).ok();
+                queries.entry(learner.clone()).or_insert(q.unwrap_or_default());
+            }
             let points = run["curve"]
                 .as_array()
                 .map(|c| {
@@ -762,7 +772,8 @@ fn dagger_report(dir: &Path, jobs: &JobsFile) -> Result<Report, UsageError> {
     if dagger_finals.len() > 1 {
         md.push_str(
             "\nLearners against each other, final-round success of their DAgger runs (AggreVaTe for a \
-             cost-sensitive learner), at the same label budget: P(row > column) with its interval.\n\n| |",
+             cost-sensitive learner) after the same rounds (the same labels unless a learner's queries are \
+             gated; see the gated section then): P(row > column) with its interval.\n\n| |",
         );
         for (n, _) in &dagger_finals {
             let _ = write!(md, " {n} |");
@@ -787,6 +798,7 @@ fn dagger_report(dir: &Path, jobs: &JobsFile) -> Result<Report, UsageError> {
             md.push('\n');
         }
     }
+    let gated = gated_section(&mut md, jobs, &curves, &queries);
     let fig = Figure {
         title: format!(
             "{}: IQM success over {} seeds ({:.0}% CI)",
@@ -813,7 +825,162 @@ fn dagger_report(dir: &Path, jobs: &JobsFile) -> Result<Report, UsageError> {
     let json = json!({
         "name": jobs.name, "command": jobs.command, "env": jobs.env, "seeds": jobs.seeds,
         "tasks": jobs.tasks, "jobs": n_jobs, "reps": r.reps, "confidence": r.confidence,
-        "splits": splits.0, "learners": entries, "between_learners": between,
+        "splits": splits.0, "learners": entries, "between_learners": between, "gated": gated,
     });
     Ok((json, md, Some(fig)))
+}
+
+/// The labels a run needed to first reach test success `level`, linearly
+/// interpolated between rounds (`NaN`: never reached).
+fn labels_to_reach(c: &Curve, level: f64) -> f64 {
+    let p = &c.points;
+    match p.first() {
+        None => f64::NAN,
+        Some(&(l, s)) if s >= level => l,
+        _ => p
+            .windows(2)
+            .find(|w| w[0].1 < level && w[1].1 >= level)
+            .map_or(f64::NAN, |w| w[0].0 + (level - w[0].1) / (w[1].1 - w[0].1) * (w[1].0 - w[0].0)),
+    }
+}
+
+/// A run's test success at `labels`, linearly interpolated between rounds
+/// (held at the ends).
+fn success_at(c: &Curve, labels: f64) -> f64 {
+    let p = &c.points;
+    if p.is_empty() {
+        return f64::NAN;
+    }
+    if labels <= p[0].0 {
+        return p[0].1;
+    }
+    for w in p.windows(2) {
+        if labels <= w[1].0 {
+            let span = w[1].0 - w[0].0;
+            return if span > 0.0 { w[0].1 + (labels - w[0].0) / span * (w[1].1 - w[0].1) } else { w[1].1 };
+        }
+    }
+    p[p.len() - 1].1
+}
+
+/// Success levels the gated section reads labels at.
+const GATED_LEVELS: [f64; 2] = [0.8, 0.9];
+
+/// Gated (or takeover) learners against the plain-DAgger learner of the
+/// sweep: paired by seed, the difference in final success at the gated
+/// run's own label count, and at each level the labels both needed and
+/// the share saved. Empty without a gated and a plain learner.
+fn gated_section(
+    md: &mut String,
+    jobs: &JobsFile,
+    curves: &BTreeMap<(usize, String), BTreeMap<String, Vec<Curve>>>,
+    queries: &BTreeMap<String, hypodagger::dagger::Query>,
+) -> Value {
+    use hypodagger::dagger::Query;
+    let r = &jobs.report;
+    let dagger_of =
+        |name: &str| curves.iter().find(|((_, l), _)| l == name).and_then(|(_, m)| m.get("dagger"));
+    let Some(plain) = queries.iter().find(|(_, q)| **q == Query::All).map(|(l, _)| l.clone()) else {
+        return json!([]);
+    };
+    let gated: Vec<(&String, &Query)> = queries.iter().filter(|(_, q)| **q != Query::All).collect();
+    let (Some(pc), false) = (dagger_of(&plain), gated.is_empty()) else {
+        return json!([]);
+    };
+    // Drop the runs a statistic has no value for (and tasks left empty).
+    let finite = |v: Vec<Vec<f64>>| -> RunScores {
+        v.into_iter()
+            .map(|t| t.into_iter().filter(|x| x.is_finite()).collect::<Vec<_>>())
+            .filter(|t| !t.is_empty())
+            .collect()
+    };
+    let ci = |v: &RunScores, what: &str, k: u64| -> Option<Interval> {
+        (!v.is_empty()).then(|| {
+            stats::stratified_bootstrap(v, stats::mean, r.reps, r.confidence, derive(0x6a7e, what, k))
+        })
+    };
+    let show = |i: &Option<Interval>| i.as_ref().map_or("–".to_string(), fmt_i);
+    let show_n = |i: &Option<Interval>| i.as_ref().map_or("–".to_string(), fmt_n);
+    let _ = writeln!(
+        md,
+        "
+## Gated queries against plain DAgger ({plain})
+
+Each gated learner's run is paired with {plain}'s run \
+         of the same seed. *Δ success at equal labels*: the gated run's final test success minus {plain}'s success \
+         at the same number of labels (its curve interpolated between rounds). *Labels to reach s*: the labels a run \
+         needed to first reach test success s (interpolated between rounds), mean over the runs that reached it \
+         (how many did, of {n}); *saved*: per seed where both reached it, 1 − gated labels / plain labels, mean. \
+         Intervals: {conf:.0}% stratified bootstrap over seeds.
+",
+        n = jobs.jobs.len(),
+        conf = r.confidence * 100.0
+    );
+    let mut head = String::from("| learner | query | labels (final) | Δ success at equal labels |");
+    let mut rule = String::from("|---|---|---|---|");
+    for l in GATED_LEVELS {
+        let _ = write!(head, " labels to {l} | saved at {l} |");
+        rule.push_str("---|---|");
+    }
+    let _ = writeln!(
+        md,
+        "{head}
+{rule}"
+    );
+    let mut out = Vec::new();
+    let plain_final: Vec<f64> = pc.iter().map(|c| c.points.last().map_or(f64::NAN, |p| p.0)).collect();
+    let mut plain_row = format!(
+        "| {plain} | all states | {:.0} | – |",
+        plain_final.iter().sum::<f64>() / plain_final.len().max(1) as f64
+    );
+    for l in GATED_LEVELS {
+        let v = finite(by_task(jobs, pc.iter().map(|c| labels_to_reach(c, l))));
+        let reached: usize = v.iter().map(Vec::len).sum();
+        let _ = write!(plain_row, " {} ({reached}) | – |", show_n(&ci(&v, &plain, (l * 100.0) as u64)));
+    }
+    let _ = writeln!(md, "{plain_row}");
+    for (name, q) in gated {
+        let Some(gc) = dagger_of(name) else { continue };
+        if gc.len() != pc.len() {
+            continue;
+        }
+        let finals: Vec<f64> = gc.iter().map(|c| c.points.last().map_or(f64::NAN, |p| p.0)).collect();
+        let delta = finite(by_task(
+            jobs,
+            gc.iter()
+                .zip(pc)
+                .map(|(g, p)| g.final_success() - success_at(p, g.points.last().map_or(f64::NAN, |x| x.0))),
+        ));
+        let d = ci(&delta, name, 0);
+        let mut row = format!(
+            "| {name} | {} | {:.0} | {} |",
+            q.describe(),
+            finals.iter().sum::<f64>() / finals.len().max(1) as f64,
+            show(&d)
+        );
+        let mut levels = Vec::new();
+        for l in GATED_LEVELS {
+            let k = (l * 100.0) as u64;
+            let v = finite(by_task(jobs, gc.iter().map(|c| labels_to_reach(c, l))));
+            let reached: usize = v.iter().map(Vec::len).sum();
+            let saved = finite(by_task(
+                jobs,
+                gc.iter().zip(pc).map(|(g, p)| 1.0 - labels_to_reach(g, l) / labels_to_reach(p, l)),
+            ));
+            let (li, si) = (ci(&v, name, k), ci(&saved, name, k + 1000));
+            let _ = write!(row, " {} ({reached}) | {} |", show_n(&li), show(&si));
+            levels.push(json!({ "level": l, "labels": li, "reached": reached, "saved": si,
+                "paired": saved.iter().map(Vec::len).sum::<usize>() }));
+        }
+        let _ = writeln!(md, "{row}");
+        out.push(json!({ "learner": name, "query": q, "against": plain, "delta_success_at_equal_labels": d,
+            "mean_final_labels": finals.iter().sum::<f64>() / finals.len().max(1) as f64, "levels": levels }));
+    }
+    md.push_str(
+        "
+A Δ interval that contains 0 says no difference in success at equal labels; *saved* counts only the \
+         seeds where both runs reached the level (a run that never did is in neither mean).
+",
+    );
+    json!(out)
 }

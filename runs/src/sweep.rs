@@ -325,6 +325,11 @@ impl Sweep {
                 let bad = |c: ConfigError| UsageError(c.0);
                 let (cfg, resolved) = if spec.command == "dagger" {
                     let c = DaggerConfig::parse(&text, &what).map_err(bad)?;
+                    if c.expert == dagger::config::HUMAN {
+                        return Err(UsageError(format!(
+                            "{what}: expert = \"human\": a sweep's jobs cannot ask a person; run `hypodagger dagger` in a terminal"
+                        )));
+                    }
                     let r = c.to_toml();
                     (JobConfig::Dagger(Box::new(c)), r)
                 } else {
@@ -484,8 +489,13 @@ fn run_job(sweep: &Sweep, j: usize, dir: &Path) -> anyhow::Result<()> {
         }
         JobConfig::Dagger(c) => {
             let resume = outdir::partial_path(dir).join("config.toml").is_file();
-            let opts =
-                dagger::Options { out: dir.to_path_buf(), resume, threads: 1, halt: Default::default() };
+            let opts = dagger::Options {
+                out: dir.to_path_buf(),
+                resume,
+                threads: 1,
+                halt: Default::default(),
+                person: None,
+            };
             dagger::run(c, &opts, &quiet).map(|_| ())
         }
     }

@@ -11,7 +11,7 @@ use crate::human::{self, key_of_char, Input, Key, SessionResult};
 use hypodagger::features::FeatureMaps;
 use hypodagger::grid::Cell;
 use hypodagger::{Env, HypothesisSet, Outcome};
-use hypodagger_envs::minesweeper::Minesweeper;
+use hypodagger_envs::minesweeper::MineState;
 use ratatui::backend::CrosstermBackend;
 use ratatui::crossterm::event::{self, Event, KeyCode, KeyEventKind, KeyModifiers};
 use ratatui::crossterm::execute;
@@ -151,7 +151,19 @@ pub fn play(cfg: &RunConfig, episodes: usize, record: Option<&Path>) -> anyhow::
             _ => {}
         }
         maps.update(env.state().hypotheses(), true);
-        if let Err(e) = terminal.draw(|f| draw(f, env, &view, &maps)) {
+        let outcome = match env.outcome() {
+            None => "playing".to_string(),
+            Some(Outcome::Success) => "solved: one pose left".to_string(),
+            Some(Outcome::Failure(why)) => format!("failed: {}", why.as_str()),
+        };
+        let status = format!(
+            "poses left {} · actions {}/{} · {outcome} · ? help, p panels, q quit",
+            env.state().hypotheses().len(),
+            env.actions_taken(),
+            env.config().max_actions
+        );
+        let screen = Screen { state: env.state(), status: &status, proposed: None, help: PLAY_HELP };
+        if let Err(e) = terminal.draw(|f| draw(f, &screen, &view, &maps)) {
             failed.get_or_insert(e);
         }
         if env.outcome().is_some() {
@@ -166,12 +178,25 @@ pub fn play(cfg: &RunConfig, episodes: usize, record: Option<&Path>) -> anyhow::
     Ok(r)
 }
 
-fn draw(f: &mut ratatui::Frame, env: &Minesweeper, view: &View, maps: &FeatureMaps) {
-    let s = env.state();
+const PLAY_HELP: &str = "move: arrows, h j k l (W S N E), y u b n (NW NE SW SE), numpad 1-9 · ? help · p panels · q or Ctrl-C quit (the episode in progress is not recorded)";
+
+const DAGGER_HELP: &str = "label: the move you would make here (arrows, h j k l, y u b n, numpad 1-9) · watching: space or . lets the learner make the marked move, a move key takes over for this state, t takes control until t again · ? help · p panels · q quits (finished rounds are kept; --resume continues)";
+
+/// What one frame shows: the state, a status line, the learner's proposed
+/// move (marked), and the help text of `?`.
+struct Screen<'a> {
+    state: &'a MineState,
+    status: &'a str,
+    proposed: Option<Cell>,
+    help: &'a str,
+}
+
+fn draw(f: &mut ratatui::Frame, screen: &Screen, view: &View, maps: &FeatureMaps) {
+    let s = screen.state;
     let (rows, cols) = (s.rows(), s.cols());
     let boards = if view.panels { 3 } else { 1 };
     let need_w = (boards * (2 * cols + 3)) as u16;
-    let need_h = (rows + 2 + 3) as u16;
+    let need_h = (rows + 2 + 4) as u16;
     let area = f.area();
     if area.width < need_w || area.height < need_h {
         let msg = format!(
@@ -193,6 +218,9 @@ fn draw(f: &mut ratatui::Frame, env: &Minesweeper, view: &View, maps: &FeatureMa
         };
         if c == s.current() {
             style = style.add_modifier(Modifier::REVERSED);
+        }
+        if Some(c) == screen.proposed {
+            style = style.bg(Color::Magenta).fg(Color::White);
         }
         Span::styled(text, style)
     };
@@ -227,24 +255,85 @@ fn draw(f: &mut ratatui::Frame, env: &Minesweeper, view: &View, maps: &FeatureMa
             rect,
         );
     }
-    let outcome = match env.outcome() {
-        None => "playing".to_string(),
-        Some(Outcome::Success) => "solved: one pose left".to_string(),
-        Some(Outcome::Failure(why)) => format!("failed: {}", why.as_str()),
-    };
-    let status = format!(
-        "poses left {} · actions {}/{} · {outcome} · ? help, p panels, q quit",
-        s.hypotheses().len(),
-        env.actions_taken(),
-        env.config().max_actions
-    );
     let y = area.y + rows as u16 + 2;
-    f.render_widget(Paragraph::new(status), ratatui::layout::Rect::new(area.x, y, area.width, 1));
+    f.render_widget(
+        Paragraph::new(screen.status).wrap(ratatui::widgets::Wrap { trim: true }),
+        ratatui::layout::Rect::new(area.x, y, area.width, 2),
+    );
     if view.help {
-        let help = "move: arrows, h j k l (W S N E), y u b n (NW NE SW SE), numpad 1-9 · ? help · p panels · q or Ctrl-C quit (the episode in progress is not recorded)";
         f.render_widget(
-            Paragraph::new(help).wrap(ratatui::widgets::Wrap { trim: true }),
-            ratatui::layout::Rect::new(area.x, y + 1, area.width, 2),
+            Paragraph::new(screen.help).wrap(ratatui::widgets::Wrap { trim: true }),
+            ratatui::layout::Rect::new(area.x, y + 2, area.width, area.height.saturating_sub(y + 2 - area.y)),
         );
+    }
+}
+
+/// The person of a DAgger run with `expert = "human"`, at the terminal:
+/// each prompt draws the state (the learner's proposed move marked in
+/// magenta when watching) with what is asked; keys as in `play`, plus
+/// space / `.` (let the learner move) and `t` (take or give back control).
+/// The terminal is restored when it is dropped (and on signals and panics).
+pub struct TerminalPerson {
+    terminal: Terminal<CrosstermBackend<std::io::Stdout>>,
+    view: View,
+    maps: FeatureMaps,
+    _restore: Restore,
+}
+
+impl TerminalPerson {
+    pub fn new(rows: usize, cols: usize) -> anyhow::Result<TerminalPerson> {
+        let restore = Restore::enter()?;
+        let terminal = Terminal::new(CrosstermBackend::new(std::io::stdout()))?;
+        Ok(TerminalPerson {
+            terminal,
+            view: View::default(),
+            maps: FeatureMaps::new(rows, cols),
+            _restore: restore,
+        })
+    }
+}
+
+impl Input for TerminalPerson {
+    fn next_key(&mut self) -> Option<Key> {
+        TerminalInput.next_key()
+    }
+}
+
+impl human::Person for TerminalPerson {
+    fn show(&mut self, p: &human::Prompt, key: Option<Key>) {
+        match key {
+            Some(Key::Help) => self.view.help = !self.view.help,
+            Some(Key::Panels) => self.view.panels = !self.view.panels,
+            _ => {}
+        }
+        self.maps.update(p.state.hypotheses(), true);
+        let (question, proposed) = match p.ask {
+            human::Ask::Label if p.in_control => {
+                ("you have control: your move (t gives it back)".to_string(), None)
+            }
+            human::Ask::Label => {
+                ("the learner visited this state: which move would you make here?".to_string(), None)
+            }
+            human::Ask::Watch { proposed: Some(c) } => (
+                format!(
+                    "the learner moves to ({}, {}), marked: space lets it, a move key takes over",
+                    c.row, c.col
+                ),
+                Some(c),
+            ),
+            human::Ask::Watch { proposed: None } => {
+                ("the learner has no move: a move key takes over, space lets it fail".to_string(), None)
+            }
+        };
+        let status = format!(
+            "{question} · poses left {} · labels given {} · episode {:016x} · ? help, p panels, q quit",
+            p.state.hypotheses().len(),
+            p.labels,
+            p.episode_seed
+        );
+        let screen = Screen { state: p.state, status: &status, proposed, help: DAGGER_HELP };
+        let (view, maps) = (&self.view, &self.maps);
+        // A failed draw shows on the next one; the keys still answer.
+        let _ = self.terminal.draw(|f| draw(f, &screen, view, maps));
     }
 }

@@ -1,7 +1,8 @@
 //! `hypodagger play` in a real pseudo-terminal (libc's openpty): a scripted
 //! game typed key by key is recorded and replays to the same outcome; a
 //! session killed mid-episode leaves only whole episodes and the terminal's
-//! modes as they were.
+//! modes as they were; `dagger` with a person as the expert asks in the
+//! terminal and gives it back when they quit.
 #![cfg(target_os = "linux")]
 
 use hypodagger::grid::DIRECTIONS;
@@ -191,4 +192,41 @@ fn a_session_killed_mid_episode_keeps_whole_episodes_and_restores_the_terminal()
     assert!(String::from_utf8_lossy(&out).contains("\x1b[?1049l"), "alternate screen left");
     let replayed = hypodagger_runs::human::load(&cfg, &[rec]).unwrap();
     assert_eq!(replayed.len(), 1, "only the finished episode is recorded");
+}
+
+#[test]
+fn a_person_in_the_dagger_loop_answers_in_the_terminal_and_quits() {
+    let d = tmp("dagger");
+    let cfg_path = d.join("h.toml");
+    std::fs::write(
+        &cfg_path,
+        "name = \"h\"\nseeds = [1]\nexpert = \"human\"\nheldout_episodes = 0\n\
+         [board]\nmax_actions = 5\n\
+         [dagger]\nrounds = 3\nepisodes_per_round = 2\nbaseline = false\nquery = { kind = \"takeover\" }\n\
+         [protocol]\nposes = 2\nstarts = 2\n[validation]\nposes = 2\nstarts = 2\n\
+         [[learners]]\nname = \"MC-SVM\"\ndecoder = \"MC\"\n\
+         model = { type = \"svm\", c = 1.0, gamma = 2.0, class_weight = \"balanced\" }\n",
+    )
+    .unwrap();
+    let out_dir = d.join("out");
+    let mut pty =
+        spawn(&["dagger", "--config", cfg_path.to_str().unwrap(), "--out", out_dir.to_str().unwrap()]);
+    let mut out = Vec::new();
+    std::thread::sleep(Duration::from_millis(500));
+    // Help, panels, three moves (fewer than the run has states: at least one
+    // per episode, six episodes), then quit.
+    pty.type_keys(b"?plkjq", &mut out);
+    let status = pty.wait(&mut out);
+    let text = String::from_utf8_lossy(&out);
+    assert!(status.success(), "{status:?}: {text}");
+    // (ratatui moves the cursor over spaces: look for single words.)
+    assert!(text.contains("visited"), "a state was shown to label: {text}");
+    assert!(text.contains("marked"), "a learner's move was shown to watch: {text}");
+    assert!(
+        text.contains("\x1b[?1049h") && text.contains("\x1b[?1049l"),
+        "alternate screen entered and left"
+    );
+    assert!(pty.restored(), "terminal modes restored");
+    assert!(text.contains("the person quit"), "{text}");
+    assert!(!out_dir.exists(), "the unfinished run is left in DIR.partial");
 }

@@ -3,7 +3,7 @@
 
 use crate::config::{ConfigError, ProtocolConfig};
 use crate::UsageError;
-use hypodagger::dagger::{Schedule, Selection};
+use hypodagger::dagger::{Query, Schedule, Selection};
 use hypodagger::features::TemplateFeaturizer;
 use hypodagger_envs::clutter::actions::ClutterFeatures;
 use hypodagger_envs::clutter::Clutter;
@@ -12,6 +12,10 @@ use hypodagger_experts::minesweeper as experts;
 use hypodagger_policies::{DecoderKind, LearnerSpec};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
+
+/// The expert name of a person at the terminal (`hypodagger dagger` asks
+/// them through [`crate::human`]).
+pub const HUMAN: &str = "human";
 
 /// The embedded default (`runs/configs/dagger.toml`).
 pub const DEFAULT_TOML: &str = include_str!("../../configs/dagger.toml");
@@ -28,6 +32,14 @@ pub struct LoopConfig {
     pub selection: Selection,
     pub baseline: bool,
     pub be_negatives: usize,
+    /// Which visited states are labelled (default: all, plain DAgger);
+    /// a learner's own `query` overrides it.
+    #[serde(skip_serializing_if = "is_all")]
+    pub query: Query,
+}
+
+fn is_all(q: &Query) -> bool {
+    *q == Query::All
 }
 
 impl Default for LoopConfig {
@@ -41,6 +53,7 @@ impl Default for LoopConfig {
             selection: Selection::BestValidation,
             baseline: true,
             be_negatives: 8,
+            query: Query::All,
         }
     }
 }
@@ -56,9 +69,17 @@ pub struct LearnerEntry {
     /// Features for this learner (default: the run's `[features]`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub features: Option<TemplateFeaturizer>,
+    /// Which states this learner's DAgger run labels (default: `[dagger] query`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub query: Option<Query>,
 }
 
 impl LearnerEntry {
+    /// The learner's query rule: its own, or the run's.
+    pub fn query<'a>(&'a self, run: &'a LoopConfig) -> &'a Query {
+        self.query.as_ref().unwrap_or(&run.query)
+    }
+
     /// The decoder, parsed (validated when the config loads).
     pub fn decoder_kind(&self) -> Result<DecoderKind, UsageError> {
         DecoderKind::parse(&self.decoder)
@@ -115,6 +136,7 @@ impl Default for DaggerConfig {
             decoder: decoder.into(),
             model,
             features: None,
+            query: None,
         };
         DaggerConfig {
             name: "dagger".into(),
@@ -205,12 +227,14 @@ impl DaggerConfig {
                 return Err(format!("env = {other:?}: unknown environment; known: minesweeper, clutter"))
             }
         };
-        if !names.contains(&self.expert.as_str()) {
+        let person = self.expert == HUMAN && self.env == "minesweeper";
+        if !(names.contains(&self.expert.as_str()) || person) {
             return Err(format!(
-                "expert = {:?} is not a {} expert; known: {}",
+                "expert = {:?} is not a {} expert; known: {}{}",
                 self.expert,
                 self.env,
-                names.join(", ")
+                names.join(", "),
+                if self.env == "minesweeper" { ", human (a person at the terminal)" } else { "" }
             ));
         }
         if self.seeds.is_empty() {
@@ -238,6 +262,29 @@ impl DaggerConfig {
         check::count("dagger.episodes_per_round", d.episodes_per_round, 1, limits::EPISODES)?;
         check::count("dagger.be_negatives", d.be_negatives, 0, 10_000)?;
         d.schedule.validate().map_err(|e| format!("dagger.{e}"))?;
+        d.query.validate().map_err(|e| format!("dagger.{e}"))?;
+        for (i, l) in self.learners.iter().enumerate() {
+            if let Some(q) = &l.query {
+                q.validate().map_err(|e| format!("learners[{i}].{e}"))?;
+            }
+        }
+        if self.expert == HUMAN {
+            if self.env != "minesweeper" {
+                return Err(format!(
+                    "expert = \"human\": env = {:?} has no terminal view (minesweeper only)",
+                    self.env
+                ));
+            }
+            if d.baseline {
+                return Err("expert = \"human\" with dagger.baseline = true: the BC baseline would ask the person for as many labels again; set baseline = false".into());
+            }
+            if self.heldout_episodes > 0 {
+                return Err(format!(
+                    "expert = \"human\" with heldout_episodes = {}: the agreement metric would ask the person to play them first; set heldout_episodes = 0",
+                    self.heldout_episodes
+                ));
+            }
+        }
         for (what, p) in [("protocol", &self.protocol), ("validation", &self.validation)] {
             if p.exhaustive {
                 return Err(format!(
@@ -360,6 +407,24 @@ mod tests {
         assert_eq!(DaggerConfig::default_config(), DaggerConfig::default());
         let small = DaggerConfig::parse("name = \"x\"\n[dagger]\nrounds = 2", "t").unwrap();
         assert_eq!((small.dagger.rounds, small.learners.len()), (2, 3));
+    }
+
+    #[test]
+    fn human_and_query_settings_are_checked() {
+        let e = |extra: &str| DaggerConfig::parse(&format!("name = \"x\"\n{extra}"), "t").unwrap_err().0;
+        let human = "expert = \"human\"\nheldout_episodes = 0\n";
+        assert!(e(&format!("{human}[dagger]\nbaseline = true")).contains("baseline = false"));
+        assert!(e("expert = \"human\"\n[dagger]\nbaseline = false").contains("heldout_episodes = 50"));
+        let ok =
+            DaggerConfig::parse(&format!("name = \"x\"\n{human}[dagger]\nbaseline = false"), "t").unwrap();
+        assert_eq!(ok.expert, HUMAN);
+        assert!(e("[dagger]\nquery = { kind = \"margin\", threshold = -0.5 }")
+            .contains("dagger.query.threshold = -0.5"));
+        assert!(e("[[learners]]\nname = \"a\"\ndecoder = \"MC\"\nmodel = { type = \"svm\" }\nquery = { kind = \"ensemble\", members = 1, threshold = 0.0 }")
+            .contains("learners[0].query.members = 1"));
+        assert!(e("[dagger]\nquery = { kind = \"sometimes\" }").contains("sometimes"));
+        // The default query is not written out (old configs keep their bytes).
+        assert!(!DaggerConfig::default().to_toml().contains("query"));
     }
 
     #[test]

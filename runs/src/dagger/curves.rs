@@ -17,14 +17,14 @@ fn opt(x: Option<f64>) -> String {
 /// `curve.csv`: one row per learner, method, seed and round.
 pub fn curve_csv(runs: &[RunResult]) -> String {
     let mut s = String::from(
-        "learner,decoder,model,method,seed,round,beta,labels,labels_total,episodes,dataset_size,success_rate,successes,trials,mean_actions,fail_mine,fail_budget,fail_no_action,agreement,val_success_rate,selected\n",
+        "learner,decoder,model,method,seed,round,beta,labels,labels_total,episodes,dataset_size,success_rate,successes,trials,mean_actions,fail_mine,fail_budget,fail_no_action,agreement,val_success_rate,selected,steps,person_seconds_per_label\n",
     );
     for r in runs {
         for m in &r.curve {
             let f = |k: &str| m.eval.failures.get(k).copied().unwrap_or(0);
             let _ = writeln!(
                 s,
-                "{},{},{},{},{},{},{:.6},{},{},{},{},{:.6},{},{},{},{},{},{},{:.6},{:.6},{}",
+                "{},{},{},{},{},{},{:.6},{},{},{},{},{:.6},{},{},{},{},{},{},{:.6},{:.6},{},{},{}",
                 r.learner,
                 r.decoder,
                 r.model,
@@ -45,7 +45,9 @@ pub fn curve_csv(runs: &[RunResult]) -> String {
                 f("no-action"),
                 m.agreement,
                 m.validation.success_rate,
-                m.round == r.selected_round
+                m.round == r.selected_round,
+                m.steps,
+                opt(m.person_seconds.map(|t| t / m.labels.max(1) as f64))
             );
         }
     }

@@ -29,7 +29,7 @@ use crate::tasks::{Proto, Task};
 use crate::UsageError;
 use checkpoint::{ckpt_path, fnv, load_ckpt, save_ckpt};
 use curves::write_outputs;
-use hypodagger::dagger::{expert_states, Dagger, DaggerSettings, DaggerState, RoundMetrics, Schedule};
+use hypodagger::dagger::{expert_states, Dagger, DaggerSettings, DaggerState, Query, RoundMetrics, Schedule};
 use hypodagger::io::write_atomic;
 use hypodagger::seed::derive;
 use hypodagger::Env;
@@ -65,6 +65,8 @@ pub struct RunResult {
     pub decoder: String,
     pub model: String,
     pub method: Method,
+    /// Which states the run labelled (BC: all of its expert roll-ins).
+    pub query: Query,
     pub seed: u64,
     pub curve: Vec<RoundMetrics>,
     pub selected_round: usize,
@@ -148,6 +150,16 @@ fn run_job<K: Task>(
             warm_start: cfg.dagger.warm_start && learner.supports_warm_start(),
             selection: cfg.dagger.selection,
             seed: run_seed,
+            // BC labels every state of its expert roll-ins; DAgger uses the learner's rule.
+            query: match method {
+                Method::Bc => Query::All,
+                Method::Dagger => cfg
+                    .learners
+                    .iter()
+                    .find(|l| l.name == entry.name)
+                    .map_or(&cfg.dagger.query, |l| l.query(&cfg.dagger))
+                    .clone(),
+            },
         };
         let path = ctx.dir.map(|d| ckpt_path(d, &entry.name, seed, method));
         let loaded = match &path {
@@ -178,7 +190,12 @@ fn run_job<K: Task>(
             if let Some(k) = ctx.halt.fail_after.filter(|&k| state.next_round > k) {
                 anyhow::bail!("{} seed {seed}: simulated failure after round {k} (--fail-after)", entry.name);
             }
-            let m = dagger.round(&mut state).map_err(|e| match e {
+            let m = match dagger.round(&mut state) {
+                // A person quit: the finished rounds are checkpointed; stop like an interruption.
+                Err(hypodagger::dagger::DaggerError::Stopped { .. }) => return Ok(None),
+                r => r,
+            };
+            let m = m.map_err(|e| match e {
                 // Round 0 with no labels: the expert never acted, which a
                 // config can cause (perception finding nothing to act on).
                 hypodagger::dagger::DaggerError::Fit { round: 0, source: hypodagger::LearnError::Empty } => {
@@ -226,6 +243,7 @@ fn run_job<K: Task>(
             decoder: entry.decoder.as_str().into(),
             model: entry.model_type.clone(),
             method,
+            query: settings.query.clone(),
             seed,
             curve: state.curve,
             selected_round,
@@ -245,6 +263,9 @@ pub struct Options {
     pub threads: usize,
     /// Test hooks: end every run early.
     pub halt: Halt,
+    /// The person `expert = "human"` asks (the terminal, or a script); the
+    /// jobs then run one at a time.
+    pub person: Option<crate::human::SharedPerson>,
 }
 
 /// Test hooks that end every run after a round: as if interrupted
@@ -277,6 +298,13 @@ fn first_difference(a: &str, b: &str) -> String {
 /// built in `DIR.partial/` and replaces `opts.out` only once it has finished
 /// ([`crate::outdir`]); `--resume` continues `DIR.partial/` and deletes nothing.
 pub fn run(cfg: &DaggerConfig, opts: &Options, progress: &Progress) -> anyhow::Result<Outcome> {
+    if cfg.expert == config::HUMAN && opts.person.is_none() {
+        return Err(UsageError(
+            "expert = \"human\": no person to ask (run `hypodagger dagger` in a terminal, or give --script KEYS)"
+                .into(),
+        )
+        .into());
+    }
     let dir = &opts.out;
     let toml_text = cfg.to_toml();
     let digest = fnv(toml_text.as_bytes());
@@ -327,8 +355,14 @@ pub fn run(cfg: &DaggerConfig, opts: &Options, progress: &Progress) -> anyhow::R
         write_atomic(&st.path().join("config.toml"), toml_text.as_bytes())?;
         st
     };
-    let engine =
-        Engine { dir: Some(staged.path()), digest, halt: opts.halt, threads: opts.threads, progress };
+    let engine = Engine {
+        dir: Some(staged.path()),
+        digest,
+        halt: opts.halt,
+        threads: if opts.person.is_some() { 1 } else { opts.threads },
+        progress,
+        person: opts.person.clone(),
+    };
     let (runs, stopped) = (crate::tasks::env_entry(&cfg.env)?.dagger)(cfg, &engine)?;
     if stopped {
         return Ok(Outcome {
@@ -352,7 +386,7 @@ pub fn run_plugged(
     threads: usize,
 ) -> anyhow::Result<Vec<RunResult>> {
     let quiet = Progress::new(true);
-    let e = Engine { dir: None, digest: 0, halt: Halt::default(), threads, progress: &quiet };
+    let e = Engine { dir: None, digest: 0, halt: Halt::default(), threads, progress: &quiet, person: None };
     Ok(e.run(&crate::tasks::MineTask(cfg), cfg, plugged)?.0)
 }
 
@@ -366,6 +400,8 @@ pub struct Engine<'a> {
     pub halt: Halt,
     pub threads: usize,
     pub progress: &'a Progress,
+    /// The person of `expert = "human"` (see [`Options::person`]).
+    pub person: Option<crate::human::SharedPerson>,
 }
 
 impl Engine<'_> {
@@ -381,6 +417,11 @@ impl Engine<'_> {
         <K::E as Env>::State: Clone + Sync,
         <K::E as Env>::Action: Sync,
     {
+        if cfg.expert == config::HUMAN && self.person.is_none() {
+            return Err(
+                UsageError("expert = \"human\": no person to ask (Engine::person is None)".into()).into()
+            );
+        }
         // Every learner's hyper-parameters, before any work (a plugged-in
         // learner's too; config learners were checked when the config loaded).
         for p in plugged {

@@ -55,6 +55,30 @@ impl Task for MineTask<'_> {
     }
 }
 
+/// The minesweeper task with a person as the expert (`expert = "human"`):
+/// everything as [`MineTask`], but every job's expert asks `person`.
+pub struct HumanTask<'a> {
+    pub task: MineTask<'a>,
+    pub person: crate::human::SharedPerson,
+}
+
+impl Task for HumanTask<'_> {
+    type E = Minesweeper;
+    type Space = MineActions;
+    fn make_env(&self) -> Result<Minesweeper, EnvError> {
+        self.task.make_env()
+    }
+    fn make_eval_env(&self) -> Result<Option<Minesweeper>, EnvError> {
+        self.task.make_eval_env()
+    }
+    fn make_expert(&self, _env: &Minesweeper, _seed: u64) -> Box<dyn Expert<Minesweeper> + Send> {
+        Box::new(crate::human::HumanExpert::new(self.person.clone()))
+    }
+    fn protocols(&self, env: &mut Minesweeper) -> Result<Protocols<Minesweeper>, EnvError> {
+        self.task.protocols(env)
+    }
+}
+
 impl MineTask<'_> {
     /// The evaluation board of `[protocol] boards`, with its budget.
     pub fn eval_board(&self) -> Option<hypodagger_envs::minesweeper::MinesweeperConfig> {
@@ -253,7 +277,12 @@ pub const ENTRY: super::EnvEntry = super::EnvEntry {
     dagger: |cfg, engine| {
         let plugged: Vec<Plugged<MineActions>> =
             cfg.learners.iter().map(|l| Plugged::from_entry(cfg, l)).collect::<anyhow::Result<_>>()?;
-        engine.run(&MineTask(cfg), cfg, &plugged)
+        match (&engine.person, cfg.expert == crate::dagger::config::HUMAN) {
+            (Some(p), true) => {
+                engine.run(&HumanTask { task: MineTask(cfg), person: p.clone() }, cfg, &plugged)
+            }
+            _ => engine.run(&MineTask(cfg), cfg, &plugged),
+        }
     },
 };
 
