@@ -654,9 +654,14 @@ fn dagger_report(dir: &Path, jobs: &JobsFile) -> Result<Report, UsageError> {
          episode starts on one (tests/splits.rs).\n",
         splits.1
     );
+    if curves.values().any(|m| m.contains_key("bc")) {
+        md.push_str(
+            "Each DAgger run is paired with behaviour cloning on the same seed, trained on exactly as many \
+             expert labels as DAgger had asked for by each round. ",
+        );
+    }
     md.push_str(
-        "Each DAgger run is paired with behaviour cloning on the same seed, trained on exactly as many expert \
-         labels as DAgger had asked for by each round. *final*: the last round's success on the test \
+        "*final*: the last round's success on the test \
          protocol; *area*: the mean success over the label range (area under success versus labels, divided \
          by its width); *selected*: the round picked on the validation protocol, with its own label count.\n\n",
     );
