@@ -105,6 +105,14 @@ enum Cmd {
     /// with behaviour cloning on the same number of expert labels as the
     /// baseline. Writes curve.csv/json/svg/png, timing.csv, models/ and a
     /// checkpoint per round.
+    ///
+    /// `[dagger] query` (or a learner's `query`) picks the labelled states:
+    /// "all" (default), "margin" / "ensemble" (gated: the learner asks where
+    /// it is unsure) or "takeover" (HG-DAgger). With expert = "human" you are
+    /// the expert: the terminal shows each state to label, or the learner's
+    /// next move to let through (space) or take over (a move key; t keeps
+    /// control); q ends the run after its last finished round (--resume
+    /// continues).
     Dagger {
         /// DAgger config (TOML); default: the embedded runs/configs/dagger.toml.
         #[arg(long)]

@@ -565,6 +565,10 @@ mod tests {
         let configs = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs");
         let c = "name = \"d\"\ncommand = \"dagger\"\nconfig = \"dagger-clutter.toml\"\nseeds = [1]";
         assert_eq!(Sweep::parse(c, "spec", &configs).unwrap().env, "clutter");
+        // No person answers a sweep's jobs.
+        let human = "name = \"h\"\ncommand = \"dagger\"\nseeds = [1]\n[grid]\nexpert = [\"human\"]\n\
+                     heldout_episodes = [0]\n\"dagger.baseline\" = [false]";
+        assert!(e(human).contains("cannot ask a person"), "{}", e(human));
     }
 
     #[test]
