@@ -609,8 +609,10 @@ fn dagger_cmd(
             Some(human::share(tui::TerminalPerson::new(cfg.board.rows, cfg.board.cols)?))
         }
     };
-    // The terminal is the person's while they answer: no progress bars on it.
+    // The terminal is the person's while they answer: no progress bars on
+    // it, and one job at a time.
     let progress = if human { Progress::new(true) } else { progress };
+    let threads = if human { 1 } else { threads };
     let opts = dagger::Options { out: dir, resume, threads, halt, person };
     let t0 = std::time::Instant::now();
     let o = dagger::run(&cfg, &opts, &progress)?;
