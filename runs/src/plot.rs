@@ -36,7 +36,7 @@ pub struct Figure {
 
 /// A colour per series index (colour-blind safe, Okabe–Ito).
 pub fn palette(i: usize) -> Rgb {
-    const P: [Rgb; 7] = [
+    const P: [Rgb; 10] = [
         [0, 114, 178],
         [213, 94, 0],
         [0, 158, 115],
@@ -44,6 +44,9 @@ pub fn palette(i: usize) -> Rgb {
         [230, 159, 0],
         [86, 180, 233],
         [80, 80, 80],
+        [136, 34, 85],
+        [153, 153, 51],
+        [17, 119, 51],
     ];
     P[i % P.len()]
 }

@@ -597,7 +597,8 @@ fn dagger_report(dir: &Path, jobs: &JobsFile) -> Result<Report, UsageError> {
     // curves[learner][method][job]
     let mut curves: BTreeMap<(usize, String), BTreeMap<String, Vec<Curve>>> = BTreeMap::new();
     let mut order: Vec<String> = Vec::new();
-    let mut queries: BTreeMap<String, hypodagger::dagger::Query> = BTreeMap::new();
+    // learner -> (its DAgger run's query, "decoder model")
+    let mut queries: BTreeMap<String, (hypodagger::dagger::Query, String)> = BTreeMap::new();
     let files: Vec<Value> = jobs
         .jobs
         .iter()
@@ -621,7 +622,12 @@ fn dagger_report(dir: &Path, jobs: &JobsFile) -> Result<Report, UsageError> {
             let method = run["method"].as_str().unwrap_or("").to_string();
             if method == "dagger" {
                 let q: Option<hypodagger::dagger::Query> = serde_json::from_value(run["query"].clone()).ok();
-                queries.entry(learner.clone()).or_insert(q.unwrap_or_default());
+                let kind = format!(
+                    "{} {}",
+                    run["decoder"].as_str().unwrap_or(""),
+                    run["model"].as_str().unwrap_or("")
+                );
+                queries.entry(learner.clone()).or_insert((q.unwrap_or_default(), kind));
             }
             let points = run["curve"]
                 .as_array()
@@ -872,26 +878,40 @@ fn success_at(c: &Curve, labels: f64) -> f64 {
 const GATED_LEVELS: [f64; 2] = [0.8, 0.9];
 
 /// Gated (or takeover) learners against the plain-DAgger learner of the
-/// sweep: paired by seed, the difference in final success at the gated
-/// run's own label count, and at each level the labels both needed and
-/// the share saved. Empty without a gated and a plain learner.
+/// same decoder and model: paired by seed, the difference in final success
+/// at the gated run's own label count, and at each level the labels both
+/// needed and the share saved. Empty without such a pair.
 fn gated_section(
     md: &mut String,
     jobs: &JobsFile,
     curves: &BTreeMap<(usize, String), BTreeMap<String, Vec<Curve>>>,
-    queries: &BTreeMap<String, hypodagger::dagger::Query>,
+    queries: &BTreeMap<String, (hypodagger::dagger::Query, String)>,
 ) -> Value {
     use hypodagger::dagger::Query;
     let r = &jobs.report;
-    let dagger_of =
-        |name: &str| curves.iter().find(|((_, l), _)| l == name).and_then(|(_, m)| m.get("dagger"));
-    let Some(plain) = queries.iter().find(|(_, q)| **q == Query::All).map(|(l, _)| l.clone()) else {
+    // Learners in config order, with their DAgger runs.
+    let learners: Vec<(&String, &Query, &String, &Vec<Curve>)> = curves
+        .iter()
+        .filter_map(|((_, l), m)| {
+            let (q, kind) = queries.get(l)?;
+            Some((l, q, kind, m.get("dagger")?))
+        })
+        .collect();
+    let groups: Vec<_> = learners
+        .iter()
+        .filter(|(_, q, _, _)| **q == Query::All)
+        .map(|p| {
+            let gated: Vec<_> = learners
+                .iter()
+                .filter(|g| *g.1 != Query::All && g.2 == p.2 && g.3.len() == p.3.len())
+                .collect();
+            (p, gated)
+        })
+        .filter(|(_, g)| !g.is_empty())
+        .collect();
+    if groups.is_empty() {
         return json!([]);
-    };
-    let gated: Vec<(&String, &Query)> = queries.iter().filter(|(_, q)| **q != Query::All).collect();
-    let (Some(pc), false) = (dagger_of(&plain), gated.is_empty()) else {
-        return json!([]);
-    };
+    }
     // Drop the runs a statistic has no value for (and tasks left empty).
     let finite = |v: Vec<Vec<f64>>| -> RunScores {
         v.into_iter()
@@ -906,18 +926,18 @@ fn gated_section(
     };
     let show = |i: &Option<Interval>| i.as_ref().map_or("–".to_string(), fmt_i);
     let show_n = |i: &Option<Interval>| i.as_ref().map_or("–".to_string(), fmt_n);
+    let mean_final_labels = |cs: &[Curve]| {
+        cs.iter().map(|c| c.points.last().map_or(f64::NAN, |p| p.0)).sum::<f64>() / cs.len().max(1) as f64
+    };
     let _ = writeln!(
         md,
-        "
-## Gated queries against plain DAgger ({plain})
-
-Each gated learner's run is paired with {plain}'s run \
-         of the same seed. *Δ success at equal labels*: the gated run's final test success minus {plain}'s success \
-         at the same number of labels (its curve interpolated between rounds). *Labels to reach s*: the labels a run \
-         needed to first reach test success s (interpolated between rounds), mean over the runs that reached it \
-         (how many did, of {n}); *saved*: per seed where both reached it, 1 − gated labels / plain labels, mean. \
-         Intervals: {conf:.0}% stratified bootstrap over seeds.
-",
+        "\n## Gated queries against plain DAgger\n\nEach gated (or takeover) learner's run is paired with the run \
+         of the same seed of the plain-DAgger learner with its decoder and model. *Δ success at equal labels*: the \
+         gated run's final test success minus the plain run's success at the same number of labels (its curve \
+         interpolated between rounds). *Labels to reach s*: the labels a run needed to first reach test success s \
+         (interpolated between rounds), mean over the runs that reached it (how many did, of {n}); *saved*: per \
+         seed where both reached it, 1 − gated labels / plain labels, mean. Intervals: {conf:.0}% stratified \
+         bootstrap over seeds.\n",
         n = jobs.jobs.len(),
         conf = r.confidence * 100.0
     );
@@ -927,65 +947,51 @@ Each gated learner's run is paired with {plain}'s run \
         let _ = write!(head, " labels to {l} | saved at {l} |");
         rule.push_str("---|---|");
     }
-    let _ = writeln!(
-        md,
-        "{head}
-{rule}"
-    );
     let mut out = Vec::new();
-    let plain_final: Vec<f64> = pc.iter().map(|c| c.points.last().map_or(f64::NAN, |p| p.0)).collect();
-    let mut plain_row = format!(
-        "| {plain} | all states | {:.0} | – |",
-        plain_final.iter().sum::<f64>() / plain_final.len().max(1) as f64
-    );
-    for l in GATED_LEVELS {
-        let v = finite(by_task(jobs, pc.iter().map(|c| labels_to_reach(c, l))));
-        let reached: usize = v.iter().map(Vec::len).sum();
-        let _ = write!(plain_row, " {} ({reached}) | – |", show_n(&ci(&v, &plain, (l * 100.0) as u64)));
-    }
-    let _ = writeln!(md, "{plain_row}");
-    for (name, q) in gated {
-        let Some(gc) = dagger_of(name) else { continue };
-        if gc.len() != pc.len() {
-            continue;
-        }
-        let finals: Vec<f64> = gc.iter().map(|c| c.points.last().map_or(f64::NAN, |p| p.0)).collect();
-        let delta = finite(by_task(
-            jobs,
-            gc.iter()
-                .zip(pc)
-                .map(|(g, p)| g.final_success() - success_at(p, g.points.last().map_or(f64::NAN, |x| x.0))),
-        ));
-        let d = ci(&delta, name, 0);
-        let mut row = format!(
-            "| {name} | {} | {:.0} | {} |",
-            q.describe(),
-            finals.iter().sum::<f64>() / finals.len().max(1) as f64,
-            show(&d)
-        );
-        let mut levels = Vec::new();
+    for ((plain, _, _, pc), gated) in groups {
+        let _ = writeln!(md, "{head}\n{rule}");
+        let mut plain_row = format!("| {plain} | all states | {:.0} | – |", mean_final_labels(pc));
         for l in GATED_LEVELS {
-            let k = (l * 100.0) as u64;
-            let v = finite(by_task(jobs, gc.iter().map(|c| labels_to_reach(c, l))));
+            let v = finite(by_task(jobs, pc.iter().map(|c| labels_to_reach(c, l))));
             let reached: usize = v.iter().map(Vec::len).sum();
-            let saved = finite(by_task(
-                jobs,
-                gc.iter().zip(pc).map(|(g, p)| 1.0 - labels_to_reach(g, l) / labels_to_reach(p, l)),
-            ));
-            let (li, si) = (ci(&v, name, k), ci(&saved, name, k + 1000));
-            let _ = write!(row, " {} ({reached}) | {} |", show_n(&li), show(&si));
-            levels.push(json!({ "level": l, "labels": li, "reached": reached, "saved": si,
-                "paired": saved.iter().map(Vec::len).sum::<usize>() }));
+            let _ = write!(plain_row, " {} ({reached}) | – |", show_n(&ci(&v, plain, (l * 100.0) as u64)));
         }
-        let _ = writeln!(md, "{row}");
-        out.push(json!({ "learner": name, "query": q, "against": plain, "delta_success_at_equal_labels": d,
-            "mean_final_labels": finals.iter().sum::<f64>() / finals.len().max(1) as f64, "levels": levels }));
+        let _ = writeln!(md, "{plain_row}");
+        for (name, q, _, gc) in gated {
+            let delta = finite(by_task(
+                jobs,
+                gc.iter().zip(pc.iter()).map(|(g, p)| {
+                    g.final_success() - success_at(p, g.points.last().map_or(f64::NAN, |x| x.0))
+                }),
+            ));
+            let d = ci(&delta, name, 0);
+            let mut row =
+                format!("| {name} | {} | {:.0} | {} |", q.describe(), mean_final_labels(gc), show(&d));
+            let mut levels = Vec::new();
+            for l in GATED_LEVELS {
+                let k = (l * 100.0) as u64;
+                let v = finite(by_task(jobs, gc.iter().map(|c| labels_to_reach(c, l))));
+                let reached: usize = v.iter().map(Vec::len).sum();
+                let saved = finite(by_task(
+                    jobs,
+                    gc.iter()
+                        .zip(pc.iter())
+                        .map(|(g, p)| 1.0 - labels_to_reach(g, l) / labels_to_reach(p, l)),
+                ));
+                let (li, si) = (ci(&v, name, k), ci(&saved, name, k + 1000));
+                let _ = write!(row, " {} ({reached}) | {} |", show_n(&li), show(&si));
+                levels.push(json!({ "level": l, "labels": li, "reached": reached, "saved": si,
+                    "paired": saved.iter().map(Vec::len).sum::<usize>() }));
+            }
+            let _ = writeln!(md, "{row}");
+            out.push(json!({ "learner": name, "query": q, "against": plain,
+                "delta_success_at_equal_labels": d, "mean_final_labels": mean_final_labels(gc), "levels": levels }));
+        }
+        md.push('\n');
     }
     md.push_str(
-        "
-A Δ interval that contains 0 says no difference in success at equal labels; *saved* counts only the \
-         seeds where both runs reached the level (a run that never did is in neither mean).
-",
+        "A Δ interval that contains 0 says no difference in success at equal labels; *saved* counts only the \
+         seeds where both runs reached the level (a run that never did is in neither mean).\n",
     );
     json!(out)
 }

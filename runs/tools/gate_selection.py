@@ -6,7 +6,8 @@ between rounds; mean over the seeds that reached it, and how many did).
 
 The rule runs/configs/dagger-gated.toml states: per gate, the threshold with
 the fewest labels to reach 0.9 among those where at least 90% of the seeds
-reach it. Standard library only.
+reach it; where none does, the highest final validation success. Standard
+library only.
 
     python3 runs/tools/gate_selection.py runs/out/dagger-gated-validation/curve.csv
 """
