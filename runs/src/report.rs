@@ -995,3 +995,21 @@ fn gated_section(
     );
     json!(out)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn curves_are_read_between_rounds() {
+        let c = Curve { points: vec![(10.0, 0.5), (20.0, 0.7), (40.0, 0.9)], selected: 0 };
+        assert!((labels_to_reach(&c, 0.8) - 30.0).abs() < 1e-9);
+        assert_eq!(labels_to_reach(&c, 0.4), 10.0, "reached in round 0");
+        assert!(labels_to_reach(&c, 0.95).is_nan(), "never reached");
+        assert!((success_at(&c, 15.0) - 0.6).abs() < 1e-9);
+        assert_eq!((success_at(&c, 5.0), success_at(&c, 100.0)), (0.5, 0.9), "held at the ends");
+        // A dip and a recovery: the first crossing counts.
+        let d = Curve { points: vec![(0.0, 0.5), (10.0, 0.9), (20.0, 0.6), (30.0, 0.95)], selected: 0 };
+        assert!((labels_to_reach(&d, 0.7) - 5.0).abs() < 1e-9);
+    }
+}

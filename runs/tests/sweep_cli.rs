@@ -117,6 +117,48 @@ fn reports_do_not_depend_on_workers_shards_or_interruptions() {
     }
 }
 
+/// Plain DAgger and takeover for one learner, 3 seeds.
+const GATED_SPEC: &str = r#"
+name = "small-gated"
+command = "dagger"
+seeds = [4, 5, 6]
+[grid]
+"dagger.rounds" = [3]
+"dagger.episodes_per_round" = [3]
+"dagger.baseline" = [false]
+"protocol.poses" = [3]
+"protocol.starts" = [2]
+"validation.poses" = [2]
+"validation.starts" = [2]
+"heldout_episodes" = [0]
+"learners" = [[{ name = "MC-plain", decoder = "MC", model = { type = "logistic" } }, { name = "MC-take", decoder = "MC", model = { type = "logistic" }, query = { kind = "takeover" } }]]
+[report]
+reps = 1000
+"#;
+
+#[test]
+fn the_report_pairs_a_gated_learner_with_its_plain_one() {
+    let d = tmp("gated");
+    ok(&sweep(&d, GATED_SPEC, "s", &[]));
+    ok(&report(&d.join("s")));
+    let md = std::fs::read_to_string(d.join("s/report.md")).unwrap();
+    assert!(md.contains("## Gated queries against plain DAgger"), "{md}");
+    let json: serde_json::Value = serde_json::from_slice(&read(&d.join("s/report.json"))).unwrap();
+    let g = &json["gated"][0];
+    assert_eq!((g["learner"].as_str(), g["against"].as_str()), (Some("MC-take"), Some("MC-plain")));
+    // Its mean final label count, recomputed from the jobs' curves.
+    let mut finals = Vec::new();
+    for e in std::fs::read_dir(d.join("s/jobs")).unwrap() {
+        let c: serde_json::Value =
+            serde_json::from_slice(&read(&e.unwrap().path().join("curve.json"))).unwrap();
+        let run = c["runs"].as_array().unwrap().iter().find(|r| r["learner"] == "MC-take").unwrap().clone();
+        assert_eq!(run["query"]["kind"], "takeover");
+        finals.push(run["curve"].as_array().unwrap().last().unwrap()["labels_total"].as_f64().unwrap());
+    }
+    let mean = finals.iter().sum::<f64>() / finals.len() as f64;
+    assert!((g["mean_final_labels"].as_f64().unwrap() - mean).abs() < 1e-9);
+}
+
 #[test]
 fn bad_specs_are_refused_before_anything_is_written() {
     let d = tmp("bad");
