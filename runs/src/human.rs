@@ -526,5 +526,38 @@ mod tests {
         let keys: Vec<Key> = std::iter::from_fn(|| s.next_key()).collect();
         assert_eq!(keys, [Key::Move(0), Key::Move(2), Key::Move(0), Key::Help, Key::Quit]);
         assert!(Scripted::new("kx").unwrap_err().contains("'x'"));
+        assert_eq!(Scripted::new("space t").unwrap().0, [Key::Accept, Key::Control]);
+    }
+
+    #[test]
+    fn a_watching_person_lets_through_takes_over_and_holds_control() {
+        let board = hypodagger_envs::minesweeper::MinesweeperConfig::default();
+        let mut env = Minesweeper::new(board).unwrap();
+        // A start with an eastern neighbour.
+        let seed = (0..100u64)
+            .find(|&k| {
+                env.reset(k);
+                env.state().current().col + 1 < env.state().cols()
+            })
+            .unwrap();
+        env.reset(seed);
+        let s = env.state().clone();
+        let east = Decision::Act(s.opened().offset(s.current(), 0, 1).unwrap());
+        let proposed = Decision::Act(s.current());
+        let keys = Scripted::new(". ? l t l t").unwrap();
+        let mut h = HumanExpert::new(share(keys));
+        h.reset(seed);
+        assert_eq!(h.intervene(&s, None, &proposed), None, "space lets the learner move");
+        assert_eq!(h.intervene(&s, None, &proposed), Some(east), "? redraws, l takes over");
+        assert!(!h.in_control, "one state only");
+        assert_eq!(h.intervene(&s, None, &proposed), Some(east), "t then l: control and a move");
+        assert!(h.in_control, "control is held");
+        assert_eq!(h.intervene(&s, None, &proposed), None, "t gives it back");
+        assert!(!h.in_control);
+        assert_eq!(h.labels, 2);
+        // The script is over: the person has quit.
+        assert_eq!(h.label(&s, None), Decision::NoAction);
+        assert!(h.stopped());
+        assert!(h.seconds_spent().unwrap() >= 0.0);
     }
 }
