@@ -290,3 +290,49 @@ fn dagger_relabels_with_a_scripted_person_and_stops_when_they_quit() {
     assert_eq!(code, 2);
     std::fs::remove_dir_all(&d).unwrap();
 }
+
+/// Keys from a script, counting the prompts shown.
+struct Counting {
+    keys: human::Scripted,
+    shown: Arc<AtomicUsize>,
+}
+
+impl Input for Counting {
+    fn next_key(&mut self) -> Option<Key> {
+        self.keys.next_key()
+    }
+}
+
+impl Person for Counting {
+    fn show(&mut self, _p: &Prompt, _key: Option<Key>) {
+        self.shown.fetch_add(1, Ordering::SeqCst);
+    }
+}
+
+#[test]
+fn after_the_person_quits_no_later_job_asks_them() {
+    let text = "name = \"q\"\nseeds = [1, 2]\nexpert = \"human\"\nheldout_episodes = 0\n\
+                [dagger]\nrounds = 2\nepisodes_per_round = 2\nbaseline = false\n\
+                [protocol]\nposes = 2\nstarts = 2\n[validation]\nposes = 2\nstarts = 2\n\
+                [[learners]]\nname = \"MC-SVM\"\ndecoder = \"MC\"\nmodel = { type = \"svm\" }\n\
+                [[learners]]\nname = \"MC-LR\"\ndecoder = \"MC\"\nmodel = { type = \"logistic\" }\n";
+    let cfg = hypodagger_runs::dagger::DaggerConfig::parse(text, "test").unwrap();
+    let shown = Arc::new(AtomicUsize::new(0));
+    // One move, then q; the keys after it would answer the other three jobs.
+    let keys = human::Scripted::new(&format!("l q {}", "kulnjbhy".repeat(20))).unwrap();
+    let d = std::env::temp_dir().join(format!("hd-quit-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    let opts = hypodagger_runs::dagger::Options {
+        out: d.join("out"),
+        resume: false,
+        threads: 2,
+        halt: Default::default(),
+        person: Some(human::share(Counting { keys, shown: shown.clone() })),
+    };
+    let o =
+        hypodagger_runs::dagger::run(&cfg, &opts, &hypodagger_runs::progress::Progress::new(true)).unwrap();
+    assert!(o.stopped);
+    assert_eq!(shown.load(Ordering::SeqCst), 2, "two prompts: the move and the quit");
+    assert!(!d.join("out").exists());
+    std::fs::remove_dir_all(&d).unwrap();
+}

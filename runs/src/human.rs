@@ -158,12 +158,27 @@ pub trait Person: Input {
 
 impl Person for Scripted {}
 
-/// One person, shared by the jobs of a run (which then run one at a time).
-pub type SharedPerson = std::sync::Arc<std::sync::Mutex<Box<dyn Person + Send>>>;
+/// One person, shared by the jobs of a run (which then run one at a time),
+/// and whether they quit (then every later job stops at once, unasked).
+#[derive(Clone)]
+pub struct SharedPerson {
+    person: std::sync::Arc<std::sync::Mutex<Box<dyn Person + Send>>>,
+    quit: std::sync::Arc<std::sync::atomic::AtomicBool>,
+}
 
 /// Share `person` between the jobs of a run.
 pub fn share(person: impl Person + Send + 'static) -> SharedPerson {
-    std::sync::Arc::new(std::sync::Mutex::new(Box::new(person)))
+    SharedPerson {
+        person: std::sync::Arc::new(std::sync::Mutex::new(Box::new(person))),
+        quit: Default::default(),
+    }
+}
+
+impl SharedPerson {
+    /// Whether the person has quit the run.
+    pub fn quit(&self) -> bool {
+        self.quit.load(std::sync::atomic::Ordering::SeqCst)
+    }
 }
 
 /// A person as the DAgger loop's expert (`expert = "human"`): asked for a
@@ -171,26 +186,27 @@ pub fn share(person: impl Person + Send + 'static) -> SharedPerson {
 /// learner and taking over ([`Ask::Watch`], `query = { kind = "takeover" }`).
 /// It reads nothing but the state it is shown. The seconds from each
 /// prompt to its answer add up in [`Expert::seconds_spent`]; quitting (`q`,
-/// or the end of a script) ends the run after its last finished round.
+/// or the end of a script) ends the run after its last finished round, and
+/// the jobs after it stop before asking anything.
 pub struct HumanExpert {
     person: SharedPerson,
     episode_seed: u64,
     in_control: bool,
     labels: usize,
     seconds: f64,
-    quit: bool,
 }
 
 impl HumanExpert {
     pub fn new(person: SharedPerson) -> HumanExpert {
-        HumanExpert { person, episode_seed: 0, in_control: false, labels: 0, seconds: 0.0, quit: false }
+        HumanExpert { person, episode_seed: 0, in_control: false, labels: 0, seconds: 0.0 }
     }
 
     /// Show `ask` and read keys until one answers it: `Some(move)`, or
     /// `None` for "let the learner move" (watching only). Quitting sets `quit`.
     fn answer(&mut self, s: &MineState, ask: Ask) -> Option<Decision<Cell>> {
         let t = std::time::Instant::now();
-        let mut person = self.person.lock().unwrap_or_else(|p| p.into_inner());
+        let shared = self.person.clone();
+        let mut person = shared.person.lock().unwrap_or_else(|p| p.into_inner());
         let mut ask = ask;
         let mut key = None;
         let out = loop {
@@ -205,7 +221,7 @@ impl HumanExpert {
             key = person.next_key();
             match key {
                 None | Some(Key::Quit) => {
-                    self.quit = true;
+                    shared.quit.store(true, std::sync::atomic::Ordering::SeqCst);
                     break Some(Decision::NoAction);
                 }
                 Some(Key::Move(k)) => {
@@ -247,7 +263,7 @@ impl Expert<Minesweeper> for HumanExpert {
         self.in_control = false;
     }
     fn label(&mut self, s: &MineState, _truth: Option<&MineTruth>) -> Decision<Cell> {
-        if self.quit {
+        if self.person.quit() {
             return Decision::NoAction;
         }
         self.answer(s, Ask::Label).unwrap_or(Decision::NoAction)
@@ -258,7 +274,7 @@ impl Expert<Minesweeper> for HumanExpert {
         _truth: Option<&MineTruth>,
         proposed: &Decision<Cell>,
     ) -> Option<Decision<Cell>> {
-        if self.quit {
+        if self.person.quit() {
             return Some(Decision::NoAction);
         }
         let proposed = match proposed {
@@ -272,7 +288,7 @@ impl Expert<Minesweeper> for HumanExpert {
         Some(self.seconds)
     }
     fn stopped(&self) -> bool {
-        self.quit
+        self.person.quit()
     }
 }
 
