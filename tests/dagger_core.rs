@@ -1,8 +1,10 @@
-//! The core DAgger loop checks the learner before round 0: a learner whose
-//! `validate` fails costs no roll-in, no label and no fit.
+//! The core DAgger loop checks the learner before round 0 (a learner whose
+//! `validate` fails costs no roll-in, no label and no fit), and labels the
+//! states its `Query` says: all of them, the gated ones, or the takeovers.
 
 use hypodagger::dagger::{
-    Dagger, DaggerError, DaggerSettings, DaggerState, Decode, Schedule, SeedProtocol, Selection,
+    BetaSchedule, Dagger, DaggerError, DaggerSettings, DaggerState, Decode, Query, RoundMetrics, Schedule,
+    SeedProtocol, Selection,
 };
 use hypodagger::{Dataset, LearnError, Learner, Model};
 use hypodagger_envs::minesweeper::{MineActions, Minesweeper, MinesweeperConfig};
@@ -27,31 +29,37 @@ impl Learner for Bad {
     }
 }
 
-#[test]
-fn an_invalid_learner_fails_before_round_0_does_anything() {
+/// Three rounds of `episodes` roll-ins each on the default board (MC
+/// decoder; seeds 1 and 2 as both protocols), stopping at the first error.
+fn drive(
+    expert: &mut dyn Expert<Minesweeper>,
+    learner: &dyn Learner,
+    schedule: &dyn BetaSchedule,
+    episodes: usize,
+    seed: u64,
+    query: Query,
+) -> (DaggerState, Result<(), DaggerError>) {
     let mut env = Minesweeper::new(MinesweeperConfig::default()).unwrap();
-    let mut expert = hypodagger_experts::minesweeper::by_name("info-gain", 1).unwrap();
     let decode = Decoding {
         space: MineActions::new(Default::default()),
         decoder: Decoder { kind: DecoderKind::Mc, extra_negatives: 0 },
     };
-    let learner = Bad { fits: AtomicUsize::new(0) };
     let settings = DaggerSettings {
         rounds: 3,
-        episodes_per_round: 2,
+        episodes_per_round: episodes,
         label_budget: None,
         warm_start: false,
         selection: Selection::Last,
-        seed: 1,
-        query: Default::default(),
+        seed,
+        query,
     };
     let protocol = SeedProtocol(vec![1, 2]);
     let mut dagger = Dagger {
         env: &mut env,
-        expert: expert.as_mut(),
+        expert,
         decode: &decode,
-        learner: &learner,
-        schedule: &Schedule::Indicator,
+        learner,
+        schedule,
         settings: &settings,
         eval: &protocol,
         eval_env: None,
@@ -61,7 +69,20 @@ fn an_invalid_learner_fails_before_round_0_does_anything() {
         stream: "dagger",
     };
     let mut state = DaggerState::new(decode.empty_dataset());
-    let e = dagger.round(&mut state).expect_err("refused");
+    while !dagger.done(&state) {
+        if let Err(e) = dagger.round(&mut state) {
+            return (state, Err(e));
+        }
+    }
+    (state, Ok(()))
+}
+
+#[test]
+fn an_invalid_learner_fails_before_round_0_does_anything() {
+    let mut expert = hypodagger_experts::minesweeper::by_name("info-gain", 1).unwrap();
+    let learner = Bad { fits: AtomicUsize::new(0) };
+    let (state, r) = drive(expert.as_mut(), &learner, &Schedule::Indicator, 2, 1, Query::All);
+    let e = r.expect_err("refused");
     assert!(matches!(e, DaggerError::Learner(_)), "{e}");
     assert!(e.to_string().contains("bad.k = 0"), "{e}");
     assert_eq!((state.next_round, state.labels_total, state.data.len()), (0, 0, 0), "no roll-in");
@@ -70,7 +91,6 @@ fn an_invalid_learner_fails_before_round_0_does_anything() {
 
 // ---- which states are labelled (Query) ------------------------------------------
 
-use hypodagger::dagger::{Query, RoundMetrics};
 use hypodagger::{Decision, Expert};
 use hypodagger_envs::minesweeper::{MineState, MineTruth};
 use hypodagger_policies::{svm::ClassWeight, SvmConfig, SvmLearner};
@@ -109,47 +129,16 @@ impl Expert<Minesweeper> for Watching {
 /// Three rounds of `query` with `schedule`: the curve, the final data, and
 /// how often the (watching) expert disagreed with a proposal.
 fn run(query: Query, schedule: Schedule) -> (Vec<RoundMetrics>, Dataset, usize) {
-    let mut env = Minesweeper::new(MinesweeperConfig::default()).unwrap();
     let mut expert =
         Watching { inner: hypodagger_experts::minesweeper::by_name("info-gain", 1).unwrap(), disagreed: 0 };
-    let decode = Decoding {
-        space: MineActions::new(Default::default()),
-        decoder: Decoder { kind: DecoderKind::Mc, extra_negatives: 0 },
-    };
     let learner = SvmLearner::new(SvmConfig {
         c: 1.0,
         gamma: 2.0,
         class_weight: ClassWeight::Balanced,
         ..Default::default()
     });
-    let settings = DaggerSettings {
-        rounds: 3,
-        episodes_per_round: 4,
-        label_budget: None,
-        warm_start: false,
-        selection: Selection::Last,
-        seed: 7,
-        query,
-    };
-    let protocol = SeedProtocol(vec![1, 2]);
-    let mut dagger = Dagger {
-        env: &mut env,
-        expert: &mut expert,
-        decode: &decode,
-        learner: &learner,
-        schedule: &schedule,
-        settings: &settings,
-        eval: &protocol,
-        eval_env: None,
-        validation: &protocol,
-        heldout: &[],
-        label_targets: None,
-        stream: "dagger",
-    };
-    let mut state = DaggerState::new(decode.empty_dataset());
-    while !dagger.done(&state) {
-        dagger.round(&mut state).unwrap();
-    }
+    let (state, r) = drive(&mut expert, &learner, &schedule, 4, 7, query);
+    r.unwrap();
     (state.curve, state.data, expert.disagreed)
 }
 

@@ -179,6 +179,26 @@ impl Person for MineWatcher {
     }
 }
 
+/// `dagger::run` with `person` as the expert, into a fresh temp folder's `out/`.
+fn run_with(
+    cfg: &hypodagger_runs::dagger::DaggerConfig,
+    person: impl Person + Send + 'static,
+    name: &str,
+) -> (hypodagger_runs::dagger::Outcome, std::path::PathBuf) {
+    let d = std::env::temp_dir().join(format!("hd-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    let opts = hypodagger_runs::dagger::Options {
+        out: d.join("out"),
+        resume: false,
+        threads: 2,
+        halt: Default::default(),
+        person: Some(human::share(person)),
+    };
+    let o =
+        hypodagger_runs::dagger::run(cfg, &opts, &hypodagger_runs::progress::Progress::new(true)).unwrap();
+    (o, d)
+}
+
 #[test]
 fn hg_dagger_with_a_person_who_takes_over_before_a_mine() {
     let text = "name = \"hg\"\nseeds = [1]\nexpert = \"human\"\nheldout_episodes = 0\n\
@@ -191,17 +211,7 @@ fn hg_dagger_with_a_person_who_takes_over_before_a_mine() {
     let replica = hypodagger::task::Task::make_env(&hypodagger_runs::tasks::MineTask(&cfg)).unwrap();
     let person =
         MineWatcher { replica, seed: None, expert: InfoGain::default(), next: None, counts: counts.clone() };
-    let d = std::env::temp_dir().join(format!("hd-hg-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    let opts = hypodagger_runs::dagger::Options {
-        out: d.join("out"),
-        resume: false,
-        threads: 2,
-        halt: Default::default(),
-        person: Some(human::share(person)),
-    };
-    let o =
-        hypodagger_runs::dagger::run(&cfg, &opts, &hypodagger_runs::progress::Progress::new(true)).unwrap();
+    let (o, d) = run_with(&cfg, person, "hg");
     assert!(!o.stopped);
     let curve: Value =
         serde_json::from_str(&std::fs::read_to_string(d.join("out/curve.json")).unwrap()).unwrap();
@@ -320,17 +330,7 @@ fn after_the_person_quits_no_later_job_asks_them() {
     let shown = Arc::new(AtomicUsize::new(0));
     // One move, then q; the keys after it would answer the other three jobs.
     let keys = human::Scripted::new(&format!("l q {}", "kulnjbhy".repeat(20))).unwrap();
-    let d = std::env::temp_dir().join(format!("hd-quit-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    let opts = hypodagger_runs::dagger::Options {
-        out: d.join("out"),
-        resume: false,
-        threads: 2,
-        halt: Default::default(),
-        person: Some(human::share(Counting { keys, shown: shown.clone() })),
-    };
-    let o =
-        hypodagger_runs::dagger::run(&cfg, &opts, &hypodagger_runs::progress::Progress::new(true)).unwrap();
+    let (o, d) = run_with(&cfg, Counting { keys, shown: shown.clone() }, "quit");
     assert!(o.stopped);
     assert_eq!(shown.load(Ordering::SeqCst), 2, "two prompts: the move and the quit");
     assert!(!d.join("out").exists());
