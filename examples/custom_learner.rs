@@ -52,8 +52,14 @@ fn knn_curves(seeds: usize, rounds: usize, k: usize) -> anyhow::Result<Vec<RunRe
     cfg.dagger.rounds = rounds;
     let learner = Box::new(KnnLearner { k });
     let space = MineActions::new(cfg.features.clone());
-    let knn =
-        Plugged { name: "MC-kNN".into(), decoder: DecoderKind::Mc, model_type: "knn".into(), space, learner };
+    let knn = Plugged {
+        name: "MC-kNN".into(),
+        decoder: DecoderKind::Mc,
+        model_type: "knn".into(),
+        space,
+        learner,
+        query: None,
+    };
     run_plugged(&cfg, &[knn], 2)
 }
 

@@ -75,11 +75,6 @@ pub struct LearnerEntry {
 }
 
 impl LearnerEntry {
-    /// The learner's query rule: its own, or the run's.
-    pub fn query<'a>(&'a self, run: &'a LoopConfig) -> &'a Query {
-        self.query.as_ref().unwrap_or(&run.query)
-    }
-
     /// The decoder, parsed (validated when the config loads).
     pub fn decoder_kind(&self) -> Result<DecoderKind, UsageError> {
         DecoderKind::parse(&self.decoder)

@@ -86,6 +86,8 @@ pub struct Plugged<Sp = MineActions> {
     /// The env's action space with its features.
     pub space: Sp,
     pub learner: Box<dyn Learner>,
+    /// Which states its DAgger run labels; `None`: the config's `[dagger] query`.
+    pub query: Option<Query>,
 }
 
 /// Shared, precomputed pieces.
@@ -153,12 +155,7 @@ fn run_job<K: Task>(
             // BC labels every state of its expert roll-ins; DAgger uses the learner's rule.
             query: match method {
                 Method::Bc => Query::All,
-                Method::Dagger => cfg
-                    .learners
-                    .iter()
-                    .find(|l| l.name == entry.name)
-                    .map_or(&cfg.dagger.query, |l| l.query(&cfg.dagger))
-                    .clone(),
+                Method::Dagger => entry.query.as_ref().unwrap_or(&cfg.dagger.query).clone(),
             },
         };
         let path = ctx.dir.map(|d| ckpt_path(d, &entry.name, seed, method));

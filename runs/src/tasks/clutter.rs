@@ -193,6 +193,7 @@ impl Plugged<ClutterActions> {
             model_type: l.model.type_name().into(),
             learner: l.model.build(&cfg.features)?,
             space: ClutterActions::new(cfg.clutter.features.clone()),
+            query: l.query.clone(),
         })
     }
 }

@@ -296,6 +296,7 @@ impl Plugged<MineActions> {
             model_type: l.model.type_name().into(),
             learner: Box::new(hypodagger_policies::memo::MemoLearner(l.model.build(&features)?)),
             space: MineActions::new(features),
+            query: l.query.clone(),
         })
     }
 }
