@@ -213,9 +213,16 @@ fn a_person_in_the_dagger_loop_answers_in_the_terminal_and_quits() {
         spawn(&["dagger", "--config", cfg_path.to_str().unwrap(), "--out", out_dir.to_str().unwrap()]);
     let mut out = Vec::new();
     std::thread::sleep(Duration::from_millis(500));
-    // Help, panels, three moves (fewer than the run has states: at least one
-    // per episode, six episodes), then quit.
-    pty.type_keys(b"?plkjq", &mut out);
+    // Help and panels, then moves (each answers a label prompt of round 0)
+    // until the learner's first move is shown to watch, then quit there.
+    pty.type_keys(b"?p", &mut out);
+    for k in b"kulnjbhy".iter().cycle().take(400) {
+        if String::from_utf8_lossy(&out).contains("marked") {
+            break;
+        }
+        pty.type_keys(&[*k], &mut out);
+    }
+    pty.type_keys(b"q", &mut out);
     let status = pty.wait(&mut out);
     let text = String::from_utf8_lossy(&out);
     assert!(status.success(), "{status:?}: {text}");
