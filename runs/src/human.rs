@@ -202,7 +202,8 @@ impl HumanExpert {
     }
 
     /// Show `ask` and read keys until one answers it: `Some(move)`, or
-    /// `None` for "let the learner move" (watching only). Quitting sets `quit`.
+    /// `None` for "let the learner move" (watching only). Quitting (or the
+    /// end of the keys) sets the shared quit flag and answers `NoAction`.
     fn answer(&mut self, s: &MineState, ask: Ask) -> Option<Decision<Cell>> {
         let t = std::time::Instant::now();
         let shared = self.person.clone();
