@@ -462,6 +462,9 @@ where
                 };
                 self.env.step(action).map_err(|source| DaggerError::Env { round, source })?;
             }
+            if let Some(outcome) = self.env.outcome() {
+                self.expert.episode_end(self.env.state(), outcome);
+            }
         }
         let person_seconds = self.expert.seconds_spent().map(|t| t - seconds_before.unwrap_or(0.0));
         if state.labels_total >= budget {

@@ -56,6 +56,11 @@ pub trait Expert<E: Env> {
         let own = self.label(state, truth);
         (own != *proposed).then_some(own)
     }
+    /// The loop's roll-in episode just ended with `outcome` in `state` (a
+    /// person is shown how it ended); programs ignore it.
+    fn episode_end(&mut self, state: &E::State, outcome: crate::env::Outcome) {
+        let _ = (state, outcome);
+    }
     /// Seconds a person has spent answering so far (cumulative); `None`
     /// for a program. The loop reports each round's share per label.
     fn seconds_spent(&self) -> Option<f64> {

@@ -116,6 +116,8 @@ struct Counts {
     takeovers: AtomicUsize,
     /// Proposals let through.
     accepted: AtomicUsize,
+    /// Episode ends shown.
+    ended: AtomicUsize,
 }
 
 /// A scripted "person" who knows where the mines are (a replica of the
@@ -138,6 +140,10 @@ impl Input for MineWatcher {
 
 impl Person for MineWatcher {
     fn show(&mut self, p: &Prompt, _key: Option<Key>) {
+        if let Ask::Ended(_) = p.ask {
+            self.counts.ended.fetch_add(1, Ordering::SeqCst);
+            return;
+        }
         if self.seed != Some(p.episode_seed) {
             self.replica.reset(p.episode_seed);
             self.seed = Some(p.episode_seed);
@@ -229,6 +235,10 @@ fn hg_dagger_with_a_person_who_takes_over_before_a_mine() {
     assert_eq!(later, takeovers, "labels after round 0 = takeover steps");
     assert!(takeovers > 0, "the learner did head for a mine at least once");
     assert!(counts.accepted.load(Ordering::SeqCst) > 0, "and moved on its own elsewhere");
+    // Every roll-in episode ends with an outcome here (no learner without a
+    // move: MC always has one), and each end is shown.
+    let episodes: usize = rounds.iter().map(|m| n(m, "episodes")).sum();
+    assert_eq!(counts.ended.load(Ordering::SeqCst), episodes, "each episode's end is shown");
     assert_eq!(n(rounds.last().unwrap(), "labels_total"), counts.labels.load(Ordering::SeqCst));
     for m in rounds {
         assert!(m["person_seconds"].as_f64().unwrap() >= 0.0, "the person's time is recorded");
@@ -314,8 +324,10 @@ impl Input for Counting {
 }
 
 impl Person for Counting {
-    fn show(&mut self, _p: &Prompt, _key: Option<Key>) {
-        self.shown.fetch_add(1, Ordering::SeqCst);
+    fn show(&mut self, p: &Prompt, _key: Option<Key>) {
+        if !matches!(p.ask, Ask::Ended(_)) {
+            self.shown.fetch_add(1, Ordering::SeqCst);
+        }
     }
 }
 

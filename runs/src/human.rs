@@ -130,6 +130,8 @@ pub enum Ask {
     /// HG-DAgger: the learner is about to make `proposed` (`None`: it has
     /// no move); let it (space) or take over (a move key, or `t` to keep control).
     Watch { proposed: Option<Cell> },
+    /// Nothing to answer: the roll-in episode ended so (shown, no key read).
+    Ended(hypodagger::Outcome),
 }
 
 /// What a person is shown: the state as the agent sees it, the question,
@@ -284,6 +286,21 @@ impl Expert<Minesweeper> for HumanExpert {
         };
         let ask = if self.in_control { Ask::Label } else { Ask::Watch { proposed } };
         self.answer(s, ask)
+    }
+    fn episode_end(&mut self, s: &MineState, outcome: hypodagger::Outcome) {
+        if self.person.quit() {
+            return;
+        }
+        let shared = self.person.clone();
+        let mut person = shared.person.lock().unwrap_or_else(|p| p.into_inner());
+        let prompt = Prompt {
+            state: s,
+            ask: Ask::Ended(outcome),
+            episode_seed: self.episode_seed,
+            labels: self.labels,
+            in_control: self.in_control,
+        };
+        person.show(&prompt, None);
     }
     fn seconds_spent(&self) -> Option<f64> {
         Some(self.seconds)

@@ -324,6 +324,13 @@ impl human::Person for TerminalPerson {
             human::Ask::Watch { proposed: None } => {
                 ("the learner has no move: a move key takes over, space lets it fail".to_string(), None)
             }
+            human::Ask::Ended(o) => (
+                match o {
+                    Outcome::Success => "the episode ended: solved, one pose left".to_string(),
+                    Outcome::Failure(why) => format!("the episode ended: failed ({})", why.as_str()),
+                },
+                None,
+            ),
         };
         let status = format!(
             "{question} · poses left {} · labels given {} · episode {:016x} · ? help, p panels, q quit",
@@ -335,5 +342,9 @@ impl human::Person for TerminalPerson {
         let (view, maps) = (&self.view, &self.maps);
         // A failed draw shows on the next one; the keys still answer.
         let _ = self.terminal.draw(|f| draw(f, &screen, view, maps));
+        if matches!(p.ask, human::Ask::Ended(_)) {
+            // Let the person see how it ended (keys typed meanwhile wait).
+            std::thread::sleep(std::time::Duration::from_millis(1500));
+        }
     }
 }

@@ -220,7 +220,15 @@ fn a_person_in_the_dagger_loop_answers_in_the_terminal_and_quits() {
         if String::from_utf8_lossy(&out).contains("marked") {
             break;
         }
+        // One key per redraw (an episode's end is shown for 1.5 s), so no
+        // key is left waiting to answer a later question.
+        let before = out.len();
         pty.type_keys(&[*k], &mut out);
+        let t = Instant::now();
+        while out.len() == before && t.elapsed() < Duration::from_secs(5) {
+            std::thread::sleep(Duration::from_millis(20));
+            pty.drain(&mut out);
+        }
     }
     pty.type_keys(b"q", &mut out);
     let status = pty.wait(&mut out);
