@@ -22,6 +22,12 @@ impl Input for Watched {
 
 const BOARD: &str = "name = \"human\"\nseed = 5\n[board]\nrows = 8\ncols = 8\nmax_actions = 64\n[protocol]\nposes = 3\nstarts = 3\n";
 
+/// `hypodagger table --quiet --config CFG --out OUT`; its exit code.
+fn table(cfg: &std::path::Path, out: &std::path::Path) -> i32 {
+    let (cfg, out) = (cfg.to_str().unwrap(), out.to_str().unwrap());
+    hypodagger_runs::run(["hypodagger", "table", "--quiet", "--config", cfg, "--out", out])
+}
+
 #[test]
 fn a_scripted_person_records_and_the_table_trains_on_it() {
     let d = std::env::temp_dir().join(format!("hd-human-{}", std::process::id()));
@@ -55,16 +61,7 @@ fn a_scripted_person_records_and_the_table_trains_on_it() {
     let cfg_path = d.join("c.toml");
     std::fs::write(&cfg_path, format!("{BOARD}[demos]\nfile = \"me.jsonl\"\n")).unwrap();
     let out = d.join("out");
-    let code = hypodagger_runs::run([
-        "hypodagger",
-        "table",
-        "--quiet",
-        "--config",
-        cfg_path.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-    ]);
-    assert_eq!(code, 0);
+    assert_eq!(table(&cfg_path, &out), 0);
     let v: Value = serde_json::from_str(&std::fs::read_to_string(out.join("table.json")).unwrap()).unwrap();
     let demos = &v["demonstrations"];
     assert!(demos["expert"].as_str().unwrap().starts_with("recorded (4 episodes from me.jsonl"), "{demos}");
@@ -84,16 +81,7 @@ fn a_scripted_person_records_and_the_table_trains_on_it() {
     );
     std::fs::write(&cfg_path, other).unwrap();
     let never = d.join("never");
-    let code = hypodagger_runs::run([
-        "hypodagger",
-        "table",
-        "--quiet",
-        "--config",
-        cfg_path.to_str().unwrap(),
-        "--out",
-        never.to_str().unwrap(),
-    ]);
-    assert_eq!(code, 2);
+    assert_eq!(table(&cfg_path, &never), 2);
     assert!(!never.exists());
     let e = RunConfig::load(&cfg_path).unwrap_err().0;
     assert!(e.contains("recorded on a 8 x 8 board") && e.contains("9 x 9"), "{e}");

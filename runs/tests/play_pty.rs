@@ -120,22 +120,23 @@ fn game(cfg: &RunConfig, i: usize) -> (Vec<u8>, String, usize) {
     (keys, result.to_string(), env.actions_taken())
 }
 
-#[test]
-fn a_typed_game_is_recorded_and_replays_to_the_same_outcome() {
-    let d = tmp("game");
+/// `hypodagger play` of `episodes` episodes on a pty, recording into a
+/// fresh folder: the config, the recording's path and the pty.
+fn play(name: &str, episodes: usize) -> (RunConfig, PathBuf, Pty) {
+    let d = tmp(name);
     let cfg_path = d.join("c.toml");
     std::fs::write(&cfg_path, CONFIG).unwrap();
     let cfg = RunConfig::load(&cfg_path).unwrap();
     let rec = d.join("me.jsonl");
-    let mut pty = spawn(&[
-        "play",
-        "--config",
-        cfg_path.to_str().unwrap(),
-        "--episodes",
-        "1",
-        "--record",
-        rec.to_str().unwrap(),
-    ]);
+    let n = episodes.to_string();
+    let args =
+        ["play", "--config", cfg_path.to_str().unwrap(), "--episodes", &n, "--record", rec.to_str().unwrap()];
+    (cfg, rec.clone(), spawn(&args))
+}
+
+#[test]
+fn a_typed_game_is_recorded_and_replays_to_the_same_outcome() {
+    let (cfg, rec, mut pty) = play("game", 1);
     let mut out = Vec::new();
     std::thread::sleep(Duration::from_millis(500));
     pty.type_keys(b"?p", &mut out);
@@ -161,20 +162,7 @@ fn a_typed_game_is_recorded_and_replays_to_the_same_outcome() {
 
 #[test]
 fn a_session_killed_mid_episode_keeps_whole_episodes_and_restores_the_terminal() {
-    let d = tmp("kill");
-    let cfg_path = d.join("c.toml");
-    std::fs::write(&cfg_path, CONFIG).unwrap();
-    let cfg = RunConfig::load(&cfg_path).unwrap();
-    let rec = d.join("me.jsonl");
-    let mut pty = spawn(&[
-        "play",
-        "--config",
-        cfg_path.to_str().unwrap(),
-        "--episodes",
-        "3",
-        "--record",
-        rec.to_str().unwrap(),
-    ]);
+    let (cfg, rec, mut pty) = play("kill", 3);
     let mut out = Vec::new();
     std::thread::sleep(Duration::from_millis(500));
     let (first, _, _) = game(&cfg, 0);
