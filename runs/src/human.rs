@@ -203,6 +203,17 @@ impl HumanExpert {
         HumanExpert { person, episode_seed: 0, in_control: false, labels: 0, seconds: 0.0 }
     }
 
+    /// What the person is shown about `s`.
+    fn prompt<'a>(&self, s: &'a MineState, ask: Ask) -> Prompt<'a> {
+        Prompt {
+            state: s,
+            ask,
+            episode_seed: self.episode_seed,
+            labels: self.labels,
+            in_control: self.in_control,
+        }
+    }
+
     /// Show `ask` and read keys until one answers it: `Some(move)`, or
     /// `None` for "let the learner move" (watching only). Quitting (or the
     /// end of the keys) sets the shared quit flag and answers `NoAction`.
@@ -213,14 +224,7 @@ impl HumanExpert {
         let mut ask = ask;
         let mut key = None;
         let out = loop {
-            let prompt = Prompt {
-                state: s,
-                ask,
-                episode_seed: self.episode_seed,
-                labels: self.labels,
-                in_control: self.in_control,
-            };
-            person.show(&prompt, key);
+            person.show(&self.prompt(s, ask), key);
             key = person.next_key();
             match key {
                 None | Some(Key::Quit) => {
@@ -293,14 +297,7 @@ impl Expert<Minesweeper> for HumanExpert {
         }
         let shared = self.person.clone();
         let mut person = shared.person.lock().unwrap_or_else(|p| p.into_inner());
-        let prompt = Prompt {
-            state: s,
-            ask: Ask::Ended(outcome),
-            episode_seed: self.episode_seed,
-            labels: self.labels,
-            in_control: self.in_control,
-        };
-        person.show(&prompt, None);
+        person.show(&self.prompt(s, Ask::Ended(outcome)), None);
     }
     fn seconds_spent(&self) -> Option<f64> {
         Some(self.seconds)
