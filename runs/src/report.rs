@@ -247,7 +247,7 @@ fn table_report(dir: &Path, jobs: &JobsFile) -> Result<Report, UsageError> {
     );
     let _ = writeln!(
         md,
-        "Splits per job: {}. Test pairs are distinct, and no demonstration starts on one (tests/splits.rs).\n",
+        "Splits per job: {}. Test pairs are distinct, and no demonstration starts on one (runs/tests/it/splits.rs).\n",
         splits.1
     );
     md.push_str("| agent | success IQM | success mean | mean actions (successes) | trials | failures |\n");
@@ -657,7 +657,7 @@ fn dagger_report(dir: &Path, jobs: &JobsFile) -> Result<Report, UsageError> {
     let _ = writeln!(
         md,
         "Splits per job: {}. Test and validation trials are distinct and disjoint, and no roll-in or held-out \
-         episode starts on one (tests/splits.rs).\n",
+         episode starts on one (runs/tests/it/splits.rs).\n",
         splits.1
     );
     if curves.values().any(|m| m.contains_key("bc")) {

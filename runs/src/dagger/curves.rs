@@ -181,7 +181,7 @@ pub(super) fn write_outputs(cfg: &DaggerConfig, runs: &[RunResult], dir: &Path) 
         "expert": cfg.expert,
         "seeds": cfg.seeds,
         // Test and validation trials are distinct and disjoint, and no
-        // roll-in or held-out episode starts on one (tests/splits.rs).
+        // roll-in or held-out episode starts on one (runs/tests/it/splits.rs).
         "splits": {
             "test_trials": runs.first().and_then(|r| r.curve.first()).map(|m| m.eval.trials),
             "validation_trials": runs.first().and_then(|r| r.curve.first()).map(|m| m.validation.trials),

@@ -77,7 +77,7 @@ pub struct RunResult {
 }
 
 /// A learner plugged into the loop: from a config entry, or written outside
-/// the crates (see `examples/custom_learner.rs`).
+/// the crates (see `runs/examples/custom_learner.rs`).
 pub struct Plugged<Sp = MineActions> {
     pub name: String,
     pub decoder: DecoderKind,

@@ -54,7 +54,7 @@ impl ClutterTask<'_> {
     /// The (placement, layout) seed pairs of the test and validation
     /// protocols. Training and roll-in scenes are `reset(s)`, the pair
     /// (s, s); protocol pairs have distinct seeds from their own streams, so
-    /// the splits are disjoint scenes (`tests/splits.rs` checks the pairs).
+    /// the splits are disjoint scenes (`runs/tests/it/splits.rs` checks the pairs).
     pub fn pairs(&self) -> (Vec<Scene>, Vec<Scene>) {
         let c = self.0;
         (

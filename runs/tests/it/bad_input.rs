@@ -5,21 +5,16 @@
 //! round or was killed. A property test feeds randomly mutated copies of
 //! every shipped config to `table` and `dagger`.
 
+use crate::util::{self, bin};
 use proptest::prelude::*;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_hypodagger"))
-}
 
 fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("hd-bad-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+    util::tmp(&format!("bad-{name}"))
 }
 
 /// Every file under `d` (relative path -> FNV-1a hash of its bytes).

@@ -3,18 +3,13 @@
 //! sweep being killed and continued; finished jobs never run twice; bad
 //! specs are refused before anything is written.
 
+use crate::util::{self, bin};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_hypodagger"))
-}
 
 fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("hd-sweep-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+    util::tmp(&format!("sweep-{name}"))
 }
 
 fn ok(o: &Output) {

@@ -91,7 +91,7 @@ fn clutter_protocol_scenes_are_never_training_scenes() {
     // Training and roll-in scenes are `reset(s)`: placement and layout from
     // the same seed. Protocol scenes pair seeds of their own streams.
     let text =
-        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/runs/configs/dagger-clutter.toml"))
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/configs/dagger-clutter.toml"))
             .unwrap();
     let cfg = DaggerConfig::parse(&text, "dagger-clutter").unwrap();
     let (test, validation) = ClutterTask(&cfg).pairs();

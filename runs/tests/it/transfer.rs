@@ -2,14 +2,12 @@
 //! played on other boards after training, the same bytes on any number of
 //! threads, and DAgger rounds evaluated on a larger board.
 
+use crate::util;
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 
 fn dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("hd-transfer-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+    util::tmp(&format!("transfer-{name}"))
 }
 
 /// A small table: trained on 8 x 8 (budget 64 = one action per cell), played
@@ -31,20 +29,7 @@ budget_per_cell = 1.0
 "#;
 
 fn table(d: &Path, text: &str) -> Value {
-    let cfg = d.join("c.toml");
-    std::fs::write(&cfg, text).unwrap();
-    let out = d.join("out");
-    let code = hypodagger_runs::run([
-        "hypodagger",
-        "table",
-        "--quiet",
-        "--config",
-        cfg.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-    ]);
-    assert_eq!(code, 0);
-    serde_json::from_str(&std::fs::read_to_string(out.join("table.json")).unwrap()).unwrap()
+    util::table_json(d, text, &[])
 }
 
 /// What defines a trial's result.
@@ -116,13 +101,8 @@ fn the_thread_count_changes_no_byte() {
     for threads in [1, 2] {
         hypodagger_runs::table::PLAY_THREADS.store(threads, Ordering::Relaxed);
         let d = dir(&format!("clutter{threads}"));
-        let cfg = d.join("c.toml");
-        std::fs::write(&cfg, clutter).unwrap();
-        let out = d.join("out");
-        let args = ["hypodagger", "table", "--env", "clutter", "--quiet", "--config", cfg.to_str().unwrap()];
-        let code = hypodagger_runs::run(args.into_iter().chain(["--out", out.to_str().unwrap()]));
-        assert_eq!(code, 0);
-        bytes.push(std::fs::read(out.join("table.json")).unwrap());
+        util::table_json(&d, clutter, &["--env", "clutter"]);
+        bytes.push(std::fs::read(d.join("out/table.json")).unwrap());
     }
     hypodagger_runs::table::PLAY_THREADS.store(0, Ordering::Relaxed);
     assert_eq!(bytes[0], bytes[1], "the clutter table.json differs with the thread count");
@@ -143,9 +123,7 @@ fn bad_transfer_settings_are_refused_before_any_file() {
         let cfg = d.join("c.toml");
         std::fs::write(&cfg, &text).unwrap();
         let out = d.join("never");
-        let code = hypodagger_runs::run([
-            "hypodagger",
-            "table",
+        let code = util::run(&["table",
             "--quiet",
             "--config",
             cfg.to_str().unwrap(),
@@ -208,9 +186,7 @@ model = { type = "svm", c = 1.0, gamma = 2.0, class_weight = "balanced" }
     let path = d.join("c.toml");
     std::fs::write(&path, text).unwrap();
     let out = d.join("out");
-    let code = hypodagger_runs::run([
-        "hypodagger",
-        "dagger",
+    let code = util::run(&["dagger",
         "--quiet",
         "--config",
         path.to_str().unwrap(),

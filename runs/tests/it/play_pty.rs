@@ -5,6 +5,7 @@
 //! terminal and gives it back when they quit.
 #![cfg(target_os = "linux")]
 
+use crate::util;
 use hypodagger::grid::DIRECTIONS;
 use hypodagger::Env;
 use hypodagger_experts::minesweeper::InfoGain;
@@ -97,10 +98,7 @@ impl Pty {
 }
 
 fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("hd-pty-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+    util::tmp(&format!("pty-{name}"))
 }
 
 /// The keys of info-gain's game on session episode `i`, and its outcome.

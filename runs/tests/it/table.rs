@@ -1,13 +1,12 @@
 //! End to end: the paper's table on the default config.
 
+use crate::util;
 use serde_json::Value;
 use std::path::PathBuf;
 use std::sync::OnceLock;
 
 fn out_dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("hd-e2e-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
+    util::tmp(&format!("table-{name}"))
 }
 
 /// Run the default table once for all tests of this file.
@@ -15,7 +14,7 @@ fn default_table() -> &'static (PathBuf, Value) {
     static T: OnceLock<(PathBuf, Value)> = OnceLock::new();
     T.get_or_init(|| {
         let d = out_dir("default");
-        let code = hypodagger_runs::run(["hypodagger", "table", "--quiet", "--out", d.to_str().unwrap()]);
+        let code = util::run(&["table", "--quiet", "--out", d.to_str().unwrap()]);
         assert_eq!(code, 0);
         let v: Value = serde_json::from_str(&std::fs::read_to_string(d.join("table.json")).unwrap()).unwrap();
         (d, v)
@@ -89,7 +88,7 @@ fn oracle_never_opens_a_mine_on_the_protocol() {
 fn same_config_gives_the_same_bytes() {
     let (first, _) = default_table();
     let d = out_dir("again");
-    assert_eq!(hypodagger_runs::run(["hypodagger", "table", "--quiet", "--out", d.to_str().unwrap()]), 0);
+    assert_eq!(util::run(&["table", "--quiet", "--out", d.to_str().unwrap()]), 0);
     for f in ["table.json", "table.csv", "table.md", "models/MC.json", "models/BE.json", "models/B8.json"] {
         assert_eq!(std::fs::read(first.join(f)).unwrap(), std::fs::read(d.join(f)).unwrap(), "{f} differs");
     }

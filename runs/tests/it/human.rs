@@ -2,6 +2,7 @@
 //! the finished episodes are recorded in the trace schema, and the table's
 //! agents train on the recording (`[demos] file`).
 
+use crate::util;
 use hypodagger::grid::DIRECTIONS;
 use hypodagger_experts::minesweeper::InfoGain;
 use hypodagger_runs::config::RunConfig;
@@ -25,14 +26,12 @@ const BOARD: &str = "name = \"human\"\nseed = 5\n[board]\nrows = 8\ncols = 8\nma
 /// `hypodagger table --quiet --config CFG --out OUT`; its exit code.
 fn table(cfg: &std::path::Path, out: &std::path::Path) -> i32 {
     let (cfg, out) = (cfg.to_str().unwrap(), out.to_str().unwrap());
-    hypodagger_runs::run(["hypodagger", "table", "--quiet", "--config", cfg, "--out", out])
+    util::run(&["table", "--quiet", "--config", cfg, "--out", out])
 }
 
 #[test]
 fn a_scripted_person_records_and_the_table_trains_on_it() {
-    let d = std::env::temp_dir().join(format!("hd-human-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
+    let d = util::tmp("human-record");
     let cfg = RunConfig::parse(BOARD, "test").unwrap();
     let file = d.join("me.jsonl");
     // The "person" presses the key of info-gain's move after every change,
@@ -179,8 +178,7 @@ fn run_with(
     person: impl Person + Send + 'static,
     name: &str,
 ) -> (hypodagger_runs::dagger::Outcome, std::path::PathBuf) {
-    let d = std::env::temp_dir().join(format!("hd-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
+    let d = util::tmp(&format!("human-{name}"));
     let opts = hypodagger_runs::dagger::Options {
         out: d.join("out"),
         resume: false,
@@ -243,9 +241,7 @@ fn hg_dagger_with_a_person_who_takes_over_before_a_mine() {
 
 #[test]
 fn dagger_relabels_with_a_scripted_person_and_stops_when_they_quit() {
-    let d = std::env::temp_dir().join(format!("hd-relabel-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
+    let d = util::tmp("human-relabel");
     let cfg = d.join("c.toml");
     std::fs::write(
         &cfg,
@@ -259,9 +255,7 @@ fn dagger_relabels_with_a_scripted_person_and_stops_when_they_quit() {
     .unwrap();
     let run = |out: &str, script: &str| {
         let out = d.join(out);
-        let code = hypodagger_runs::run([
-            "hypodagger",
-            "dagger",
+        let code = util::run(&["dagger",
             "--config",
             cfg.to_str().unwrap(),
             "--out",
@@ -294,7 +288,7 @@ fn dagger_relabels_with_a_scripted_person_and_stops_when_they_quit() {
     let other = d.join("prog.toml");
     std::fs::write(&other, "name = \"p\"\n").unwrap();
     let code =
-        hypodagger_runs::run(["hypodagger", "dagger", "--config", other.to_str().unwrap(), "--script", "l"]);
+        util::run(&["dagger", "--config", other.to_str().unwrap(), "--script", "l"]);
     assert_eq!(code, 2);
     std::fs::remove_dir_all(&d).unwrap();
 }

@@ -1,18 +1,13 @@
 //! The clutter commands through the binary: the table, traces, pictures and
 //! bad input.
 
+use crate::util::{self, bin};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_hypodagger"))
-}
 
 fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("hd-clutter-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+    util::tmp(&format!("clutter-{name}"))
 }
 
 const SMALL: &str = r#"

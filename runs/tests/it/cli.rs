@@ -1,21 +1,16 @@
 //! The binary on bad input: one clear message naming what was wrong, exit
 //! code 2, and nothing already in the output folder touched.
 
+use crate::util::{self, bin};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_hypodagger"))
-}
 
 fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("hd-cli-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+    util::tmp(&format!("cli-{name}"))
 }
 
-const DEFAULT: &str = include_str!("../configs/default.toml");
+const DEFAULT: &str = include_str!("../../configs/default.toml");
 
 /// Run `table` on a config made by editing the default; expect exit 2 and
 /// `needle` in stderr, and the output folder untouched.

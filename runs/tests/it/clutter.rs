@@ -3,6 +3,7 @@
 //! 10 x 10 with 40 takes about 9 minutes on one core), and the hypothesis set
 //! and the oracle on the default scenes.
 
+use crate::util;
 use std::sync::OnceLock;
 
 const TRIALS: u64 = 20;
@@ -11,29 +12,12 @@ const TRIALS: u64 = 20;
 fn table() -> &'static serde_json::Value {
     static T: OnceLock<serde_json::Value> = OnceLock::new();
     T.get_or_init(|| {
-        let dir = std::env::temp_dir().join(format!("hd-e2e-clutter-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).unwrap();
-        let cfg = dir.join("clutter.toml");
-        let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/runs/configs/clutter.toml"))
+        let dir = util::tmp("e2e-clutter");
+        let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/configs/clutter.toml"))
             .unwrap()
             .replace("placements = 10\nlayouts = 10", "placements = 5\nlayouts = 4")
             .replace("episodes = 40", "episodes = 16");
-        std::fs::write(&cfg, text).unwrap();
-        let out = dir.join("out");
-        let code = hypodagger_runs::run([
-            "hypodagger",
-            "table",
-            "--env",
-            "clutter",
-            "--quiet",
-            "--config",
-            cfg.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-        ]);
-        assert_eq!(code, 0);
-        let v = serde_json::from_str(&std::fs::read_to_string(out.join("table.json")).unwrap()).unwrap();
+        let v = util::table_json(&dir, &text, &["--env", "clutter"]);
         std::fs::remove_dir_all(dir).unwrap();
         v
     })
@@ -84,11 +68,9 @@ fn clutter_table_oracle_beats_the_heuristic_and_rows_add_up() {
 /// curves are consistent and the selected round is chosen on validation.
 #[test]
 fn dagger_on_clutter_runs_matched_against_bc() {
-    let dir = std::env::temp_dir().join(format!("hd-e2e-dagger-clutter-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = util::tmp("e2e-dagger-clutter");
     let text =
-        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/runs/configs/dagger-clutter.toml"))
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/configs/dagger-clutter.toml"))
             .unwrap()
             .replace("seeds = [1, 2]", "seeds = [1]")
             .replace("rounds = 5", "rounds = 2")
@@ -98,9 +80,7 @@ fn dagger_on_clutter_runs_matched_against_bc() {
     let cfg = dir.join("cfg.toml");
     std::fs::write(&cfg, &text).unwrap();
     let out = dir.join("run");
-    let code = hypodagger_runs::run([
-        "hypodagger",
-        "dagger",
+    let code = util::run(&["dagger",
         "--quiet",
         "--config",
         cfg.to_str().unwrap(),

@@ -2,18 +2,13 @@
 //! runs and thread counts, interruption and `--resume`, swapping learners by
 //! config, the PNG plot, and bad input (exit 2, run folder untouched).
 
+use crate::util::{self, bin};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_hypodagger"))
-}
 
 fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("hd-dagger-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+    util::tmp(&format!("dagger-{name}"))
 }
 
 /// A small but complete config: two learners, two seeds, three rounds.

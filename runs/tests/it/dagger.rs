@@ -3,6 +3,7 @@
 //! curve files are consistent, BC is matched on labels, the schedule is the
 //! configured one and the returned round is chosen on validation.
 
+use crate::util;
 use std::collections::BTreeMap;
 
 type Row = BTreeMap<String, String>;
@@ -19,12 +20,10 @@ fn f(r: &Row, k: &str) -> f64 {
 
 #[test]
 fn default_comparison_curves_are_consistent_matched_and_selected_on_validation() {
-    // As the binary does: candle single-threaded, runs in parallel. (The only
-    // test in this file, so nothing reads the environment concurrently.)
-    std::env::set_var("RAYON_NUM_THREADS", "1");
-    let dir = std::env::temp_dir().join(format!("hd-e2e-dagger-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    assert_eq!(hypodagger_runs::run(["hypodagger", "dagger", "--quiet", "--out", dir.to_str().unwrap()]), 0);
+    // Through the binary, which runs candle single-threaded and the runs in parallel.
+    let dir = util::tmp("e2e-dagger").join("out");
+    let o = util::bin().args(["dagger", "--quiet", "--out", dir.to_str().unwrap()]).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let cfg = hypodagger_runs::dagger::DaggerConfig::default_config();
     let rs = rows(&std::fs::read_to_string(dir.join("curve.csv")).unwrap());
     let (learners, seeds, rounds) = (cfg.learners.len(), cfg.seeds.len(), cfg.dagger.rounds);

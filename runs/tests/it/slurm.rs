@@ -6,13 +6,11 @@
 //! `HD_SLURM_MARKER` set it writes that file once it has passed, and
 //! `.ci/run` fails without it.
 
+use crate::util::bin;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::{Duration, Instant};
 
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_hypodagger"))
-}
 
 fn script() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("slurm/local-cluster.sh")

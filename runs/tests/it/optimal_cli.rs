@@ -1,20 +1,15 @@
 //! `hypodagger optimal` and the `optimal` expert from the command line.
 
+use crate::util::{self, bin};
 use std::path::PathBuf;
 use std::process::Command;
 
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_hypodagger"))
-}
 
 fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("hd-optimal-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+    util::tmp(&format!("optimal-{name}"))
 }
 
-const DEFAULT: &str = include_str!("../configs/default.toml");
+const DEFAULT: &str = include_str!("../../configs/default.toml");
 
 /// The default config on a `rows x cols` board, with `edits` (from, to) made.
 fn config(d: &std::path::Path, rows: usize, cols: usize, edits: &[(&str, &str)]) -> PathBuf {
