@@ -3,7 +3,8 @@
 use hypodagger::{Dataset, LearnError, Learner, Model};
 use hypodagger_envs::minesweeper::MineActions;
 use hypodagger_policies::DecoderKind;
-use hypodagger_runs::dagger::{run_plugged, DaggerConfig, Plugged, RunResult};
+use hypodagger_runs::engine::dagger::{DaggerConfig, Plugged, RunResult};
+use hypodagger_runs::envs::minesweeper::task::run_plugged;
 
 /// Scores each class by its share of the k nearest training samples.
 #[derive(Clone)]

@@ -14,9 +14,8 @@
 //! Figures are medians over repetitions, on one thread, except the whole
 //! tables (played on every core, as `table` plays them).
 
-use crate::config::RunConfig;
-use crate::mine;
-use crate::progress::Progress;
+use crate::engine::progress::Progress;
+use crate::envs::minesweeper::config::RunConfig;
 use hypodagger::features::{FeatureMaps, TemplateFeaturizer};
 use hypodagger::seed::derive;
 use hypodagger::{Env, Expert, LocalActionSpace, Scope};
@@ -165,7 +164,7 @@ fn scale_tables(quick: bool) -> anyhow::Result<()> {
         big.board.cols = n;
         big.board.max_actions = 10 * n;
         let t = Instant::now();
-        crate::tasks::TableRun::run(&big, &quiet)?;
+        crate::engine::entry::TableRun::run(&big, &quiet)?;
         println!(
             "the default table on {n} x {n} (trained there, {}-action budget): {:.2} s",
             10 * n,
@@ -175,7 +174,7 @@ fn scale_tables(quick: bool) -> anyhow::Result<()> {
     if !quick {
         let transfer = RunConfig::parse(TRANSFER_TOML, "runs/configs/transfer.toml")?;
         let t = Instant::now();
-        crate::tasks::TableRun::run(&transfer, &quiet)?;
+        crate::engine::entry::TableRun::run(&transfer, &quiet)?;
         println!(
             "the transfer table (runs/configs/transfer.toml: trained on 10 x 10, played on 10 x 10 to 80 x 80, \
              budget 1 action per cell): {:.2} s",
@@ -310,7 +309,8 @@ const TRANSFER_TOML: &str = include_str!("../configs/transfer.toml");
 /// One DAgger run per learner (seed 1, no baseline): mean wall time of a
 /// round, and the fit time and dataset size of the last round.
 fn dagger_rounds(quick: bool) -> anyhow::Result<()> {
-    use crate::dagger::{run_plugged, DaggerConfig, LearnerEntry, Plugged};
+    use crate::engine::dagger::{DaggerConfig, LearnerEntry, Plugged};
+    use crate::envs::minesweeper::task::run_plugged;
     use hypodagger_policies::LearnerSpec;
     let mut cfg = DaggerConfig::default_config();
     cfg.seeds = vec![1];
@@ -351,7 +351,7 @@ class_weight = "balanced""#;
         );
     }
     let dir = std::env::temp_dir().join(format!("hypodagger-bench-{}", std::process::id()));
-    let opts = crate::dagger::Options {
+    let opts = crate::engine::dagger::Options {
         out: dir.clone(),
         resume: false,
         threads: std::thread::available_parallelism().map_or(1, |n| n.get()),
@@ -359,7 +359,7 @@ class_weight = "balanced""#;
         person: None,
     };
     let t = Instant::now();
-    crate::dagger::run(&DaggerConfig::default_config(), &opts, &Progress::new(true))?;
+    crate::envs::run_dagger(&DaggerConfig::default_config(), &opts, &Progress::new(true))?;
     println!(
         "\ndefault DAgger comparison (3 learners x 5 seeds x 10 rounds, DAgger + BC, {} threads): {:.2} s",
         opts.threads,
@@ -557,9 +557,9 @@ pub fn clutter_bench(quick: bool, with_table: bool) -> anyhow::Result<()> {
     );
 
     if with_table {
-        let cfg = crate::clutter::ClutterRunConfig::default_config();
+        let cfg = crate::envs::clutter::config::ClutterRunConfig::default_config();
         let t = Instant::now();
-        crate::tasks::TableRun::run(&cfg, &Progress::new(true))?;
+        crate::engine::entry::TableRun::run(&cfg, &Progress::new(true))?;
         println!(
             "\nclutter table (40 oracle demonstrations, 2 fits, 5 rows x 100 scenes): {:.2} s",
             t.elapsed().as_secs_f64()
@@ -579,7 +579,7 @@ pub fn run(quick: bool, with_table: bool, with_dagger: bool, progress: Progress)
 
     let cfg = RunConfig::default_config();
     let t = Instant::now();
-    let demos = mine::demonstrations(&cfg, |_| {})?;
+    let demos = crate::envs::minesweeper::task::demonstrations(&cfg, |_| {})?;
     println!(
         "\ndemonstrations ({} info-gain episodes, {} states): {:.3} s\n",
         demos.episodes,
@@ -592,7 +592,7 @@ pub fn run(quick: bool, with_table: bool, with_dagger: bool, progress: Progress)
         let mut times = Vec::new();
         let mut sv = 0;
         for _ in 0..reps {
-            let f = mine::fit(&cfg, &demos, kind)?;
+            let f = crate::envs::minesweeper::task::fit(&cfg, &demos, kind)?;
             times.push(f.seconds);
             sv = f.model.n_support();
         }
@@ -601,8 +601,9 @@ pub fn run(quick: bool, with_table: bool, with_dagger: bool, progress: Progress)
     let mut lin = cfg.clone();
     lin.svm.solver = hypodagger_policies::svm::Solver::Linear;
     for kind in [DecoderKind::Mc, DecoderKind::Be, DecoderKind::B8] {
-        let times: Vec<f64> =
-            (0..reps).map(|_| mine::fit(&lin, &demos, kind).map(|f| f.seconds)).collect::<Result<_, _>>()?;
+        let times: Vec<f64> = (0..reps)
+            .map(|_| crate::envs::minesweeper::task::fit(&lin, &demos, kind).map(|f| f.seconds))
+            .collect::<Result<_, _>>()?;
         println!(
             "| {} (linear DCD) | {} | {:.1} | – |",
             kind.as_str(),
@@ -616,7 +617,7 @@ pub fn run(quick: bool, with_table: bool, with_dagger: bool, progress: Progress)
         let times: Vec<f64> = (0..reps)
             .map(|_| {
                 let t = Instant::now();
-                crate::tasks::TableRun::run(&cfg, &quiet).map(|_| t.elapsed().as_secs_f64())
+                crate::engine::entry::TableRun::run(&cfg, &quiet).map(|_| t.elapsed().as_secs_f64())
             })
             .collect::<Result<_, _>>()?;
         println!(

@@ -17,7 +17,7 @@
 //!   success with its own label count — P(DAgger > BC) on the final round
 //!   and on the area, and IQM learning curves with their bands.
 
-use crate::plot::{self, Figure, Panel, Series};
+use crate::engine::plot::{self, Figure, Panel, Series};
 use crate::sweep::{finished, JobInfo, ReportSpec};
 use crate::UsageError;
 use hypodagger::io::write_atomic;

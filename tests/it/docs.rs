@@ -102,7 +102,10 @@ fn every_relative_link_and_anchor_resolves() {
 fn the_readme_is_a_front_page_and_names_no_path_outside_the_repository() {
     let text = std::fs::read_to_string(root().join("README.md")).unwrap();
     let lines = text.lines().count();
-    assert!(lines <= 250, "README.md has {lines} lines: move detail to docs/ (the front page is at most 250)");
+    assert!(
+        lines <= 250,
+        "README.md has {lines} lines: move detail to docs/ (the front page is at most 250)"
+    );
     for page in pages() {
         let t = std::fs::read_to_string(&page).unwrap();
         assert!(!t.contains("../shared"), "{} names a path outside the repository", page.display());

@@ -3,8 +3,8 @@
 //! cell, BE an unopened cell anywhere.
 
 use hypodagger::Env;
-use hypodagger_runs::config::RunConfig;
-use hypodagger_runs::mine::{self, Agent};
+use hypodagger_runs::envs::minesweeper::config::RunConfig;
+use hypodagger_runs::envs::minesweeper::task::Agent;
 use proptest::prelude::*;
 use std::sync::{Mutex, OnceLock};
 
@@ -12,7 +12,10 @@ fn agents() -> &'static Mutex<Vec<Agent>> {
     static A: OnceLock<Mutex<Vec<Agent>>> = OnceLock::new();
     A.get_or_init(|| {
         let cfg = RunConfig::default_config();
-        let v = mine::ALL_AGENT_NAMES.iter().map(|n| mine::agent_by_name(&cfg, n).unwrap()).collect();
+        let v = hypodagger_runs::envs::minesweeper::board::ALL_AGENT_NAMES
+            .iter()
+            .map(|n| hypodagger_runs::envs::minesweeper::task::agent_by_name(&cfg, n).unwrap())
+            .collect();
         Mutex::new(v)
     })
 }
@@ -22,7 +25,7 @@ proptest! {
     #[test]
     fn agents_take_only_legal_actions(seed in any::<u64>()) {
         let cfg = RunConfig::default_config();
-        let mut env = mine::env(&cfg).unwrap();
+        let mut env = hypodagger_runs::envs::minesweeper::board::env(&cfg).unwrap();
         let mut agents = agents().lock().unwrap();
         for agent in agents.iter_mut() {
             let (pose_id, start) = env.draw(seed);
@@ -50,8 +53,8 @@ proptest! {
 fn memoised_agents_act_as_their_bare_models() {
     use hypodagger::{Decision, Model};
     let cfg = RunConfig::default_config();
-    let task = hypodagger_runs::tasks::MineTable(&cfg);
-    let mut env = mine::env(&cfg).unwrap();
+    let task = hypodagger_runs::envs::minesweeper::task::MineTable(&cfg);
+    let mut env = hypodagger_runs::envs::minesweeper::board::env(&cfg).unwrap();
     let mut agents = agents().lock().unwrap();
     for agent in agents.iter_mut().filter(|a| a.model().is_some()) {
         let bare: Box<dyn Model> =

@@ -12,7 +12,6 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
-
 fn tmp(name: &str) -> PathBuf {
     util::tmp(&format!("bad-{name}"))
 }

@@ -3,8 +3,6 @@
 
 use crate::util::{self, bin};
 use std::path::{Path, PathBuf};
-use std::process::Command;
-
 
 fn tmp(name: &str) -> PathBuf {
     util::tmp(&format!("cli-{name}"))

@@ -69,24 +69,18 @@ fn clutter_table_oracle_beats_the_heuristic_and_rows_add_up() {
 #[test]
 fn dagger_on_clutter_runs_matched_against_bc() {
     let dir = util::tmp("e2e-dagger-clutter");
-    let text =
-        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/configs/dagger-clutter.toml"))
-            .unwrap()
-            .replace("seeds = [1, 2]", "seeds = [1]")
-            .replace("rounds = 5", "rounds = 2")
-            .replace("episodes_per_round = 16", "episodes_per_round = 4")
-            .replace("poses = 10\nstarts = 10", "poses = 3\nstarts = 2")
-            .replace("poses = 4\nstarts = 3", "poses = 2\nstarts = 2");
+    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/configs/dagger-clutter.toml"))
+        .unwrap()
+        .replace("seeds = [1, 2]", "seeds = [1]")
+        .replace("rounds = 5", "rounds = 2")
+        .replace("episodes_per_round = 16", "episodes_per_round = 4")
+        .replace("poses = 10\nstarts = 10", "poses = 3\nstarts = 2")
+        .replace("poses = 4\nstarts = 3", "poses = 2\nstarts = 2");
     let cfg = dir.join("cfg.toml");
     std::fs::write(&cfg, &text).unwrap();
     let out = dir.join("run");
-    let code = util::run(&["dagger",
-        "--quiet",
-        "--config",
-        cfg.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let code =
+        util::run(&["dagger", "--quiet", "--config", cfg.to_str().unwrap(), "--out", out.to_str().unwrap()]);
     assert_eq!(code, 0);
     let json: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("curve.json")).unwrap()).unwrap();

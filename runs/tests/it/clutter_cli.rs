@@ -3,8 +3,6 @@
 
 use crate::util::{self, bin};
 use std::path::{Path, PathBuf};
-use std::process::Command;
-
 
 fn tmp(name: &str) -> PathBuf {
     util::tmp(&format!("clutter-{name}"))
@@ -243,6 +241,6 @@ fn vision_measures_the_classifier_and_refuses_zero_scenes() {
     assert_eq!((n, csv.lines().count()), (10, 1 + n * (n + 1)));
     let o = bin().args(["vision", "--confusion", "0", "--out"]).arg(d.join("w")).output().unwrap();
     assert_eq!(o.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&o.stderr).contains("--confusion 0"));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("'0' for '--confusion"));
     assert!(!d.join("w").exists());
 }

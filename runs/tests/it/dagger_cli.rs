@@ -4,8 +4,6 @@
 
 use crate::util::{self, bin};
 use std::path::{Path, PathBuf};
-use std::process::Command;
-
 
 fn tmp(name: &str) -> PathBuf {
     util::tmp(&format!("dagger-{name}"))
@@ -184,7 +182,7 @@ fn bad_input_is_refused_without_touching_the_run() {
     );
     rejects(&d, &swap("rounds = 3", "rounds = 0"), &[], "dagger.rounds = 0");
     rejects(&d, &swap("seeds = [1, 2]", "seeds = []"), &[], "seeds = []");
-    rejects(&d, SMALL, &["--threads", "0"], "--threads 0");
+    rejects(&d, SMALL, &["--threads", "0"], "'0' for '--threads");
     // A resume with another config, and from an empty folder.
     rejects(
         &d,

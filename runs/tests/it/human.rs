@@ -5,8 +5,8 @@
 use crate::util;
 use hypodagger::grid::DIRECTIONS;
 use hypodagger_experts::minesweeper::InfoGain;
-use hypodagger_runs::config::RunConfig;
-use hypodagger_runs::human::{self, Input, Key};
+use hypodagger_runs::envs::minesweeper::config::RunConfig;
+use hypodagger_runs::envs::minesweeper::human::{self, Input, Key};
 use serde_json::Value;
 use std::cell::RefCell;
 use std::collections::VecDeque;
@@ -82,7 +82,7 @@ fn a_scripted_person_records_and_the_table_trains_on_it() {
     let never = d.join("never");
     assert_eq!(table(&cfg_path, &never), 2);
     assert!(!never.exists());
-    let e = RunConfig::load(&cfg_path).unwrap_err().0;
+    let e = hypodagger_runs::envs::minesweeper::load(Some(&cfg_path)).unwrap_err().0;
     assert!(e.contains("recorded on a 8 x 8 board") && e.contains("9 x 9"), "{e}");
     std::fs::remove_dir_all(&d).unwrap();
 }
@@ -91,7 +91,7 @@ fn a_scripted_person_records_and_the_table_trains_on_it() {
 
 use hypodagger::Env;
 use hypodagger_envs::minesweeper::Minesweeper;
-use hypodagger_runs::human::{Ask, Person, Prompt};
+use hypodagger_runs::envs::minesweeper::human::{Ask, Person, Prompt};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Arc;
 
@@ -174,20 +174,24 @@ impl Person for MineWatcher {
 
 /// `dagger::run` with `person` as the expert, into a fresh temp folder's `out/`.
 fn run_with(
-    cfg: &hypodagger_runs::dagger::DaggerConfig,
+    cfg: &hypodagger_runs::engine::dagger::DaggerConfig,
     person: impl Person + Send + 'static,
     name: &str,
-) -> (hypodagger_runs::dagger::Outcome, std::path::PathBuf) {
+) -> (hypodagger_runs::engine::dagger::Outcome, std::path::PathBuf) {
     let d = util::tmp(&format!("human-{name}"));
-    let opts = hypodagger_runs::dagger::Options {
+    let opts = hypodagger_runs::engine::dagger::Options {
         out: d.join("out"),
         resume: false,
         threads: 2,
         halt: Default::default(),
-        person: Some(human::share(person)),
+        person: Some(std::sync::Arc::new(human::share(person))),
     };
-    let o =
-        hypodagger_runs::dagger::run(cfg, &opts, &hypodagger_runs::progress::Progress::new(true)).unwrap();
+    let o = hypodagger_runs::envs::run_dagger(
+        cfg,
+        &opts,
+        &hypodagger_runs::engine::progress::Progress::new(true),
+    )
+    .unwrap();
     (o, d)
 }
 
@@ -198,9 +202,10 @@ fn hg_dagger_with_a_person_who_takes_over_before_a_mine() {
                 [protocol]\nposes = 4\nstarts = 4\n[validation]\nposes = 4\nstarts = 4\n\
                 [[learners]]\nname = \"MC-SVM\"\ndecoder = \"MC\"\n\
                 model = { type = \"svm\", c = 1.0, gamma = 2.0, class_weight = \"balanced\" }\n";
-    let cfg = hypodagger_runs::dagger::DaggerConfig::parse(text, "test").unwrap();
+    let cfg = hypodagger_runs::engine::dagger::DaggerConfig::parse(text, "test").unwrap();
     let counts = Arc::new(Counts::default());
-    let replica = hypodagger::task::Task::make_env(&hypodagger_runs::tasks::MineTask(&cfg)).unwrap();
+    let replica =
+        hypodagger::task::Task::make_env(&hypodagger_runs::envs::minesweeper::task::MineTask(&cfg)).unwrap();
     let person =
         MineWatcher { replica, seed: None, expert: InfoGain::default(), next: None, counts: counts.clone() };
     let (o, d) = run_with(&cfg, person, "hg");
@@ -255,7 +260,8 @@ fn dagger_relabels_with_a_scripted_person_and_stops_when_they_quit() {
     .unwrap();
     let run = |out: &str, script: &str| {
         let out = d.join(out);
-        let code = util::run(&["dagger",
+        let code = util::run(&[
+            "dagger",
             "--config",
             cfg.to_str().unwrap(),
             "--out",
@@ -287,8 +293,7 @@ fn dagger_relabels_with_a_scripted_person_and_stops_when_they_quit() {
     // A program does not read keys.
     let other = d.join("prog.toml");
     std::fs::write(&other, "name = \"p\"\n").unwrap();
-    let code =
-        util::run(&["dagger", "--config", other.to_str().unwrap(), "--script", "l"]);
+    let code = util::run(&["dagger", "--config", other.to_str().unwrap(), "--script", "l"]);
     assert_eq!(code, 2);
     std::fs::remove_dir_all(&d).unwrap();
 }
@@ -320,7 +325,7 @@ fn after_the_person_quits_no_later_job_asks_them() {
                 [protocol]\nposes = 2\nstarts = 2\n[validation]\nposes = 2\nstarts = 2\n\
                 [[learners]]\nname = \"MC-SVM\"\ndecoder = \"MC\"\nmodel = { type = \"svm\" }\n\
                 [[learners]]\nname = \"MC-LR\"\ndecoder = \"MC\"\nmodel = { type = \"logistic\" }\n";
-    let cfg = hypodagger_runs::dagger::DaggerConfig::parse(text, "test").unwrap();
+    let cfg = hypodagger_runs::engine::dagger::DaggerConfig::parse(text, "test").unwrap();
     let shown = Arc::new(AtomicUsize::new(0));
     // One move, then q; the keys after it would answer the other three jobs.
     let keys = human::Scripted::new(&format!("l q {}", "kulnjbhy".repeat(20))).unwrap();

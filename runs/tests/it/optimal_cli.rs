@@ -2,8 +2,6 @@
 
 use crate::util::{self, bin};
 use std::path::PathBuf;
-use std::process::Command;
-
 
 fn tmp(name: &str) -> PathBuf {
     util::tmp(&format!("optimal-{name}"))

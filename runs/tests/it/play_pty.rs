@@ -9,7 +9,7 @@ use crate::util;
 use hypodagger::grid::DIRECTIONS;
 use hypodagger::Env;
 use hypodagger_experts::minesweeper::InfoGain;
-use hypodagger_runs::config::RunConfig;
+use hypodagger_runs::envs::minesweeper::config::RunConfig;
 use std::io::{Read, Write};
 use std::os::fd::{AsRawFd, FromRawFd, OwnedFd};
 use std::os::unix::process::CommandExt;
@@ -103,8 +103,8 @@ fn tmp(name: &str) -> PathBuf {
 
 /// The keys of info-gain's game on session episode `i`, and its outcome.
 fn game(cfg: &RunConfig, i: usize) -> (Vec<u8>, String, usize) {
-    let mut env = hypodagger_runs::mine::env(cfg).unwrap();
-    env.reset(hypodagger_runs::human::episode_seed(cfg, i));
+    let mut env = hypodagger_runs::envs::minesweeper::board::env(cfg).unwrap();
+    env.reset(hypodagger_runs::envs::minesweeper::human::episode_seed(cfg, i));
     let mut ex = InfoGain::default();
     let mut keys = Vec::new();
     while env.outcome().is_none() {
@@ -154,7 +154,7 @@ fn a_typed_game_is_recorded_and_replays_to_the_same_outcome() {
     let last = lines.last().unwrap();
     assert_eq!((last["type"].as_str(), last["result"].as_str()), (Some("outcome"), Some(result.as_str())));
     assert_eq!(last["actions"].as_u64(), Some(actions as u64));
-    let replayed = hypodagger_runs::human::load(&cfg, &[rec]).unwrap();
+    let replayed = hypodagger_runs::envs::minesweeper::recording::load(&cfg, &[rec]).unwrap();
     assert_eq!((replayed.len(), replayed[0].actions.len()), (1, actions));
 }
 
@@ -176,7 +176,7 @@ fn a_session_killed_mid_episode_keeps_whole_episodes_and_restores_the_terminal()
     assert!(!status.success());
     assert!(pty.restored(), "terminal modes restored after SIGTERM");
     assert!(String::from_utf8_lossy(&out).contains("\x1b[?1049l"), "alternate screen left");
-    let replayed = hypodagger_runs::human::load(&cfg, &[rec]).unwrap();
+    let replayed = hypodagger_runs::envs::minesweeper::recording::load(&cfg, &[rec]).unwrap();
     assert_eq!(replayed.len(), 1, "only the finished episode is recorded");
 }
 

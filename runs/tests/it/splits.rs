@@ -3,18 +3,22 @@
 //! every training, roll-in and held-out episode (`reset(seed)`) redraws a
 //! reserved pair.
 
+use hypodagger::task::Task;
 use hypodagger::Env;
-use hypodagger_runs::config::RunConfig;
-use hypodagger_runs::dagger::DaggerConfig;
-use hypodagger_runs::tasks::{ClutterTask, MineTask, Task};
+use hypodagger_runs::engine::dagger::DaggerConfig;
+use hypodagger_runs::envs::clutter::task::ClutterTask;
+use hypodagger_runs::envs::minesweeper::config::RunConfig;
+use hypodagger_runs::envs::minesweeper::task::MineTask;
 use std::collections::HashSet;
 
 #[test]
 fn table_demonstrations_never_start_on_a_test_trial() {
     let cfg = RunConfig::default_config();
-    let env = hypodagger_runs::mine::env(&cfg).unwrap();
-    let test: HashSet<_> =
-        hypodagger_runs::mine::protocol(&cfg, &env).iter().map(|t| (t.pose_id, t.start)).collect();
+    let env = hypodagger_runs::envs::minesweeper::board::env(&cfg).unwrap();
+    let test: HashSet<_> = hypodagger_runs::envs::minesweeper::board::protocol(&cfg, &env)
+        .iter()
+        .map(|t| (t.pose_id, t.start))
+        .collect();
     assert_eq!(test.len(), cfg.protocol.poses * cfg.protocol.starts, "distinct test pairs");
     assert_eq!(env.reserved(), &test);
     // Many more training seeds than the default 200 demonstrations.
@@ -30,8 +34,8 @@ fn the_exhaustive_protocol_is_half_the_pairs_and_demonstrations_start_in_the_oth
     cfg.board.rows = 7;
     cfg.board.cols = 7;
     cfg.protocol.exhaustive = true;
-    let env = hypodagger_runs::mine::env(&cfg).unwrap();
-    let specs = hypodagger_runs::mine::protocol(&cfg, &env);
+    let env = hypodagger_runs::envs::minesweeper::board::env(&cfg).unwrap();
+    let specs = hypodagger_runs::envs::minesweeper::board::protocol(&cfg, &env);
     let t = env.table();
     let total: usize = (0..t.len()).map(|p| 49 - t.footprint(p).len()).sum();
     let test: HashSet<_> = specs.iter().map(|x| (x.pose_id, x.start)).collect();
@@ -53,8 +57,10 @@ fn the_exhaustive_protocol_is_half_the_pairs_and_demonstrations_start_in_the_oth
     }
     // Another base seed splits differently.
     cfg.seed += 1;
-    let other: HashSet<_> =
-        hypodagger_runs::mine::protocol(&cfg, &env).iter().map(|x| (x.pose_id, x.start)).collect();
+    let other: HashSet<_> = hypodagger_runs::envs::minesweeper::board::protocol(&cfg, &env)
+        .iter()
+        .map(|x| (x.pose_id, x.start))
+        .collect();
     assert_ne!(other, test);
 }
 
@@ -82,7 +88,7 @@ fn dagger_roll_ins_validation_and_test_are_disjoint() {
 fn a_protocol_too_large_for_the_board_is_bad_input() {
     let text = "name = \"tiny\"\n[board]\nrows = 4\ncols = 4\n[protocol]\nposes = 10\nstarts = 10\n";
     let cfg = RunConfig::parse(text, "t").unwrap();
-    let e = hypodagger_runs::mine::env(&cfg).unwrap_err().to_string();
+    let e = hypodagger_runs::envs::minesweeper::board::env(&cfg).unwrap_err().to_string();
     assert!(e.contains("keep at least half for training"), "{e}");
 }
 
@@ -91,8 +97,7 @@ fn clutter_protocol_scenes_are_never_training_scenes() {
     // Training and roll-in scenes are `reset(s)`: placement and layout from
     // the same seed. Protocol scenes pair seeds of their own streams.
     let text =
-        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/configs/dagger-clutter.toml"))
-            .unwrap();
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/configs/dagger-clutter.toml")).unwrap();
     let cfg = DaggerConfig::parse(&text, "dagger-clutter").unwrap();
     let (test, validation) = ClutterTask(&cfg).pairs();
     assert_eq!(test.len(), cfg.protocol.poses * cfg.protocol.starts);

@@ -5,8 +5,7 @@
 
 use crate::util::{self, bin};
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-
+use std::process::Output;
 
 fn tmp(name: &str) -> PathBuf {
     util::tmp(&format!("sweep-{name}"))

@@ -107,8 +107,9 @@ fn saved_models_load_and_decide_like_the_run() {
     .unwrap();
     assert_eq!((m.n_classes(), m.dim()), (8, 9));
     // Refit from the same config: the same model, bit for bit.
-    let cfg = hypodagger_runs::config::RunConfig::default_config();
-    let demos = hypodagger_runs::mine::demonstrations(&cfg, |_| {}).unwrap();
-    let f = hypodagger_runs::mine::fit(&cfg, &demos, hypodagger_policies::DecoderKind::Mc).unwrap();
+    let cfg = hypodagger_runs::envs::minesweeper::config::RunConfig::default_config();
+    let demos = hypodagger_runs::envs::minesweeper::task::demonstrations(&cfg, |_| {}).unwrap();
+    let f = hypodagger_runs::envs::minesweeper::task::fit(&cfg, &demos, hypodagger_policies::DecoderKind::Mc)
+        .unwrap();
     assert_eq!(f.model, m);
 }

@@ -88,7 +88,7 @@ fn the_thread_count_changes_no_byte() {
     use std::sync::atomic::Ordering;
     let mut bytes = Vec::new();
     for threads in [1, 2, 3] {
-        hypodagger_runs::table::PLAY_THREADS.store(threads, Ordering::Relaxed);
+        hypodagger_runs::engine::table::PLAY_THREADS.store(threads, Ordering::Relaxed);
         let d = dir(&format!("threads{threads}"));
         table(&d, SMALL);
         bytes.push(std::fs::read(d.join("out").join("table.json")).unwrap());
@@ -99,12 +99,12 @@ fn the_thread_count_changes_no_byte() {
         "name = \"small-clutter\"\n[demos]\nepisodes = 4\n[protocol]\nplacements = 2\nlayouts = 2\n";
     let mut bytes = Vec::new();
     for threads in [1, 2] {
-        hypodagger_runs::table::PLAY_THREADS.store(threads, Ordering::Relaxed);
+        hypodagger_runs::engine::table::PLAY_THREADS.store(threads, Ordering::Relaxed);
         let d = dir(&format!("clutter{threads}"));
         util::table_json(&d, clutter, &["--env", "clutter"]);
         bytes.push(std::fs::read(d.join("out/table.json")).unwrap());
     }
-    hypodagger_runs::table::PLAY_THREADS.store(0, Ordering::Relaxed);
+    hypodagger_runs::engine::table::PLAY_THREADS.store(0, Ordering::Relaxed);
     assert_eq!(bytes[0], bytes[1], "the clutter table.json differs with the thread count");
 }
 
@@ -123,7 +123,8 @@ fn bad_transfer_settings_are_refused_before_any_file() {
         let cfg = d.join("c.toml");
         std::fs::write(&cfg, &text).unwrap();
         let out = d.join("never");
-        let code = util::run(&["table",
+        let code = util::run(&[
+            "table",
             "--quiet",
             "--config",
             cfg.to_str().unwrap(),
@@ -132,7 +133,7 @@ fn bad_transfer_settings_are_refused_before_any_file() {
         ]);
         assert_eq!(code, 2, "{needle}");
         assert!(!out.exists(), "nothing written for a bad config");
-        let e = hypodagger_runs::config::RunConfig::parse(&text, "c").unwrap_err().0;
+        let e = hypodagger_runs::envs::minesweeper::config::RunConfig::parse(&text, "c").unwrap_err().0;
         assert!(e.contains(needle), "{e}");
     }
 }
@@ -164,8 +165,8 @@ name = "MC-SVM"
 decoder = "MC"
 model = { type = "svm", c = 1.0, gamma = 2.0, class_weight = "balanced" }
 "#;
-    let cfg = hypodagger_runs::dagger::DaggerConfig::parse(text, "c").unwrap();
-    let task = hypodagger_runs::tasks::MineTask(&cfg);
+    let cfg = hypodagger_runs::engine::dagger::DaggerConfig::parse(text, "c").unwrap();
+    let task = hypodagger_runs::envs::minesweeper::task::MineTask(&cfg);
     let eval = hypodagger::task::Task::make_eval_env(&task).unwrap().expect("an evaluation board");
     assert_eq!((eval.config().rows, eval.config().cols, eval.config().max_actions), (12, 12, 144));
     let mut train = hypodagger::task::Task::make_env(&task).unwrap();
@@ -186,13 +187,8 @@ model = { type = "svm", c = 1.0, gamma = 2.0, class_weight = "balanced" }
     let path = d.join("c.toml");
     std::fs::write(&path, text).unwrap();
     let out = d.join("out");
-    let code = util::run(&["dagger",
-        "--quiet",
-        "--config",
-        path.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let code =
+        util::run(&["dagger", "--quiet", "--config", path.to_str().unwrap(), "--out", out.to_str().unwrap()]);
     assert_eq!(code, 0);
     let v: Value = serde_json::from_str(&std::fs::read_to_string(out.join("curve.json")).unwrap()).unwrap();
     assert_eq!(v["splits"]["test_board"], "12 x 12 (budget 144)");

@@ -2,7 +2,6 @@
 //! env: roll out the demonstrator and label its states for every decoder,
 //! fit the learned agents, build any agent by name and play it.
 
-use crate::table::FitInfo;
 use crate::UsageError;
 use hypodagger::policy::query;
 use hypodagger::rollout::{run_episode, EpisodeResult};
@@ -11,6 +10,7 @@ use hypodagger::task::{DynDecode, Player, TableTask};
 use hypodagger::{Dataset, Decision, Env, EnvError, Expert, Model};
 use rand::rngs::StdRng;
 use rand::SeedableRng;
+use serde::Serialize;
 use std::collections::HashSet;
 use std::time::Instant;
 
@@ -57,7 +57,7 @@ impl Demos {
 /// every state it acted in for every decoder (negatives drawn from the
 /// `be-negatives` stream of each episode). `progress` gets the episodes done.
 ///
-/// Episodes run on [`crate::table::PLAY_THREADS`] threads (the first on
+/// Episodes run on [`PLAY_THREADS`] threads (the first on
 /// `env`, the others on envs of their own, each with its own demonstrator
 /// and decoders); every episode is reset and reseeded from its index, and the
 /// samples are joined in episode order, so the datasets are the same bytes
@@ -70,7 +70,7 @@ pub fn demonstrations<K: TableTask + Sync>(
     use std::sync::atomic::{AtomicUsize, Ordering};
     use std::sync::Mutex;
     let n = task.demo_episodes();
-    let threads = crate::table::play_threads(n);
+    let threads = play_threads(n);
     let next = AtomicUsize::new(0);
     let finished = AtomicUsize::new(0);
     let progress = Mutex::new(progress);
@@ -256,4 +256,57 @@ pub fn by_name<K: TableTask + Sync>(task: &K, name: &str) -> anyhow::Result<Agen
         _ => None,
     };
     build(task, &env, name, demos.as_ref(), &mut Vec::new())
+}
+
+/// Fit statistics of a learned agent.
+#[derive(Clone, Debug, Serialize)]
+pub struct FitInfo {
+    pub agent: String,
+    pub model: String,
+    pub samples: usize,
+    pub support_vectors: usize,
+    /// Solvers that stopped at their iteration cap before converging.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub unconverged: Vec<String>,
+    /// Wall time; kept out of the output files so they are byte-reproducible.
+    #[serde(skip)]
+    pub seconds: f64,
+}
+
+impl FitInfo {
+    /// The fit of `agent`; warns on stderr about solvers that stopped at their cap.
+    pub fn new(agent: &str, model: &dyn Model, samples: usize, seconds: f64) -> FitInfo {
+        let unconverged = model.unconverged();
+        for u in &unconverged {
+            crate::engine::progress::warn(&format!(
+                "{agent}: the solver stopped at its iteration cap before converging ({u}); raise svm.max_iter or loosen the tolerance"
+            ));
+        }
+        FitInfo {
+            agent: agent.into(),
+            model: model.describe(),
+            samples,
+            support_vectors: model
+                .as_any()
+                .downcast_ref::<hypodagger_policies::SvmModel>()
+                .map_or(0, hypodagger_policies::SvmModel::n_support),
+            unconverged,
+            seconds,
+        }
+    }
+}
+
+/// Threads a table plays its trials on (0: all the machine's cores). The
+/// sweep engine sets 1 when it runs several jobs at once.
+pub static PLAY_THREADS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+
+/// The threads for `jobs` independent episodes: [`PLAY_THREADS`] (0: the
+/// machine's cores), at most one per job.
+pub fn play_threads(jobs: usize) -> usize {
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    match PLAY_THREADS.load(std::sync::atomic::Ordering::Relaxed) {
+        0 => cores,
+        t => t,
+    }
+    .clamp(1, jobs.max(1))
 }

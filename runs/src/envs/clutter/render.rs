@@ -3,9 +3,9 @@
 //! above, the depth image, the point-cloud clusters, the hypotheses projected
 //! onto the table, the occupancy grid and the inverse distance map.
 
-use crate::canvas::{viridis, Canvas, Rgb};
-use crate::clutter::ClutterRunConfig;
-use crate::plot::{palette, text};
+use crate::engine::canvas::{viridis, Canvas, Rgb};
+use crate::engine::plot::{palette, text};
+use crate::envs::clutter::config::ClutterRunConfig;
 use hypodagger::edt::DistanceTransform;
 use hypodagger::grid::Grid;
 use hypodagger::rollout::run_episode;
@@ -177,13 +177,13 @@ pub fn frame(env: &Clutter, step: usize) -> Canvas {
 
 /// Play one episode with `agent` and draw every frame into `dir`.
 pub fn run(cfg: &ClutterRunConfig, agent: &str, seed: u64, dir: &Path) -> anyhow::Result<usize> {
-    crate::outdir::check_replaceable(dir)?;
-    let mut a = crate::clutter::agent_by_name(cfg, agent)?;
+    crate::engine::outdir::check_replaceable(dir)?;
+    let mut a = crate::envs::clutter::trace::agent_by_name(cfg, agent)?;
     let mut env = cfg.env();
     env.try_reset_with(seed, seed)?;
     let mut frames = vec![frame(&env, 0)];
     run_episode(&mut env, |e| a.act(e), |e, _, _| frames.push(frame(e, frames.len())))?;
-    crate::outdir::write_run(dir, "render", |dir| {
+    crate::engine::outdir::write_run(dir, "render", |dir| {
         for (i, f) in frames.iter().enumerate() {
             f.save_png(&dir.join(format!("clutter_step_{i:03}.png")))?;
         }

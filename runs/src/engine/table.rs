@@ -3,8 +3,9 @@
 //! trials and failures; best per pose highlighted), with success rates and
 //! mean actions with 95% confidence intervals.
 
-use crate::agents::{self, Agent};
-use crate::progress::Progress;
+use crate::engine::agents::{self, play_threads, Agent};
+pub use crate::engine::agents::{FitInfo, PLAY_THREADS};
+use crate::engine::progress::Progress;
 use hypodagger::io::write_atomic;
 use hypodagger::seed::derive;
 use hypodagger::stats::{mean_ci, wilson, MeanCi};
@@ -88,44 +89,6 @@ pub struct TransferBoard {
     pub columns: Vec<String>,
     pub rows: Vec<Row>,
     pub trials: Vec<Trial>,
-}
-
-/// Fit statistics of a learned agent.
-#[derive(Clone, Debug, Serialize)]
-pub struct FitInfo {
-    pub agent: String,
-    pub model: String,
-    pub samples: usize,
-    pub support_vectors: usize,
-    /// Solvers that stopped at their iteration cap before converging.
-    #[serde(skip_serializing_if = "Vec::is_empty")]
-    pub unconverged: Vec<String>,
-    /// Wall time; kept out of the output files so they are byte-reproducible.
-    #[serde(skip)]
-    pub seconds: f64,
-}
-
-impl FitInfo {
-    /// The fit of `agent`; warns on stderr about solvers that stopped at their cap.
-    pub fn new(agent: &str, model: &dyn Model, samples: usize, seconds: f64) -> FitInfo {
-        let unconverged = model.unconverged();
-        for u in &unconverged {
-            crate::progress::warn(&format!(
-                "{agent}: the solver stopped at its iteration cap before converging ({u}); raise svm.max_iter or loosen the tolerance"
-            ));
-        }
-        FitInfo {
-            agent: agent.into(),
-            model: model.describe(),
-            samples,
-            support_vectors: model
-                .as_any()
-                .downcast_ref::<hypodagger_policies::SvmModel>()
-                .map_or(0, hypodagger_policies::SvmModel::n_support),
-            unconverged,
-            seconds,
-        }
-    }
 }
 
 /// The whole result.
@@ -272,21 +235,6 @@ where
         result.transfer_reference = reference;
     }
     Ok(result)
-}
-
-/// Threads a table plays its trials on (0: all the machine's cores). The
-/// sweep engine sets 1 when it runs several jobs at once.
-pub static PLAY_THREADS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
-
-/// The threads for `jobs` independent episodes: [`PLAY_THREADS`] (0: the
-/// machine's cores), at most one per job.
-pub fn play_threads(jobs: usize) -> usize {
-    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-    match PLAY_THREADS.load(std::sync::atomic::Ordering::Relaxed) {
-        0 => cores,
-        t => t,
-    }
-    .clamp(1, jobs.max(1))
 }
 
 /// One worker's copy of a player: its own decoder and model copy (their

@@ -15,7 +15,8 @@
 //! | `checkpoints/` | one file per learner, seed and method, rewritten atomically each round |
 //!
 //! [`config`] holds the config, [`checkpoint`] the checkpoints, [`curves`]
-//! the output writers; what an env contributes is a [`crate::tasks::Task`].
+//! the output writers; what an env contributes is a [`Task`], run by the
+//! env's [`RunDagger`].
 
 mod checkpoint;
 pub mod config;
@@ -24,17 +25,16 @@ pub mod curves;
 pub use config::{ClutterSection, DaggerConfig, LearnerEntry, LoopConfig, DEFAULT_TOML};
 pub use curves::{curve_csv, figure, learner_names, summaries, summary_text, Summary};
 
-use crate::progress::Progress;
-use crate::tasks::{Proto, Task};
+use crate::engine::progress::Progress;
 use crate::UsageError;
 use checkpoint::{ckpt_path, fnv, load_ckpt, save_ckpt};
 use curves::write_outputs;
 use hypodagger::dagger::{expert_states, Dagger, DaggerSettings, DaggerState, Query, RoundMetrics, Schedule};
 use hypodagger::io::write_atomic;
 use hypodagger::seed::derive;
+use hypodagger::task::{Proto, Task};
 use hypodagger::Env;
 use hypodagger::{Learner, Model};
-use hypodagger_envs::minesweeper::MineActions;
 use hypodagger_policies::{Decoder, DecoderKind, Decoding};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -78,7 +78,7 @@ pub struct RunResult {
 
 /// A learner plugged into the loop: from a config entry, or written outside
 /// the crates (see `runs/examples/custom_learner.rs`).
-pub struct Plugged<Sp = MineActions> {
+pub struct Plugged<Sp> {
     pub name: String,
     pub decoder: DecoderKind,
     /// What the curve files call the model (`svm`, `mlp`, `knn`, …).
@@ -262,8 +262,34 @@ pub struct Options {
     pub halt: Halt,
     /// The person `expert = "human"` asks (the terminal, or a script); the
     /// jobs then run one at a time.
-    pub person: Option<crate::human::SharedPerson>,
+    pub person: Option<Person>,
 }
+
+/// A person as the expert, as the env that asks them holds one (the
+/// minesweeper's terminal or key script): the engine only passes it on to
+/// the env's tasks and runs their jobs one at a time.
+pub type Person = std::sync::Arc<dyn std::any::Any + Send + Sync>;
+
+/// What an env's [`RunDagger`] gives back: the runs in job order, whether a
+/// test hook stopped them, and the board the test protocol was played on
+/// where it is not the training one.
+pub struct Jobs {
+    pub runs: Vec<RunResult>,
+    pub stopped: bool,
+    pub test_board: Option<TestBoard>,
+}
+
+/// An evaluation env other than the training one (the transfer protocol).
+#[derive(Clone, Debug)]
+pub struct TestBoard {
+    /// For figure titles, e.g. `20 x 20`.
+    pub size: String,
+    /// For `curve.json`, e.g. `20 x 20 (budget 400)`.
+    pub label: String,
+}
+
+/// Runs the DAgger jobs of a config on its env (an env entry's part).
+pub type RunDagger = fn(&DaggerConfig, &Engine) -> anyhow::Result<Jobs>;
 
 /// Test hooks that end every run after a round: as if interrupted
 /// (`stop_after`, resumable) or as if that round had failed (`fail_after`).
@@ -293,8 +319,13 @@ fn first_difference(a: &str, b: &str) -> String {
 
 /// Run (or with `opts.resume` continue) the config's DAgger runs. The run is
 /// built in `DIR.partial/` and replaces `opts.out` only once it has finished
-/// ([`crate::outdir`]); `--resume` continues `DIR.partial/` and deletes nothing.
-pub fn run(cfg: &DaggerConfig, opts: &Options, progress: &Progress) -> anyhow::Result<Outcome> {
+/// ([`crate::engine::outdir`]); `--resume` continues `DIR.partial/` and deletes nothing.
+pub fn run(
+    cfg: &DaggerConfig,
+    opts: &Options,
+    progress: &Progress,
+    jobs: RunDagger,
+) -> anyhow::Result<Outcome> {
     if cfg.expert == config::HUMAN && opts.person.is_none() {
         return Err(UsageError(
             "expert = \"human\": no person to ask (run `hypodagger dagger` in a terminal, or give --script KEYS)"
@@ -323,7 +354,7 @@ pub fn run(cfg: &DaggerConfig, opts: &Options, progress: &Progress) -> anyhow::R
         Ok(())
     };
     let staged = if opts.resume {
-        match crate::outdir::Staged::unfinished(dir)? {
+        match crate::engine::outdir::Staged::unfinished(dir)? {
             Some(st) => {
                 same_config(&st.path().join("config.toml"), "unfinished run")?;
                 // Check every checkpoint before any run continues, so a corrupt
@@ -348,7 +379,7 @@ pub fn run(cfg: &DaggerConfig, opts: &Options, progress: &Progress) -> anyhow::R
             }
         }
     } else {
-        let st = crate::outdir::Staged::fresh(dir, &crate::outdir::note)?;
+        let st = crate::engine::outdir::Staged::fresh(dir, &crate::engine::outdir::note)?;
         write_atomic(&st.path().join("config.toml"), toml_text.as_bytes())?;
         st
     };
@@ -360,7 +391,7 @@ pub fn run(cfg: &DaggerConfig, opts: &Options, progress: &Progress) -> anyhow::R
         progress,
         person: opts.person.clone(),
     };
-    let (runs, stopped) = (crate::tasks::env_entry(&cfg.env)?.dagger)(cfg, &engine)?;
+    let Jobs { runs, stopped, test_board } = jobs(cfg, &engine)?;
     if stopped {
         return Ok(Outcome {
             summaries: Vec::new(),
@@ -369,22 +400,9 @@ pub fn run(cfg: &DaggerConfig, opts: &Options, progress: &Progress) -> anyhow::R
             already_finished: false,
         });
     }
-    write_outputs(cfg, &runs, staged.path())?;
+    write_outputs(cfg, &runs, test_board.as_ref(), staged.path())?;
     staged.commit("dagger")?;
     Ok(Outcome { summaries: summaries(&runs), dir: dir.clone(), stopped: false, already_finished: false })
-}
-
-/// Run DAgger (and the BC baseline if the config asks) for learners that
-/// need not come from a config — the loop a custom learner plugs into. No
-/// checkpoints; returns every run, in the order learners x seeds.
-pub fn run_plugged(
-    cfg: &DaggerConfig,
-    plugged: &[Plugged],
-    threads: usize,
-) -> anyhow::Result<Vec<RunResult>> {
-    let quiet = Progress::new(true);
-    let e = Engine { dir: None, digest: 0, halt: Halt::default(), threads, progress: &quiet, person: None };
-    Ok(e.run(&crate::tasks::MineTask(cfg), cfg, plugged)?.0)
 }
 
 /// How the jobs of one DAgger config run: where checkpoints go, on how many
@@ -398,7 +416,7 @@ pub struct Engine<'a> {
     pub threads: usize,
     pub progress: &'a Progress,
     /// The person of `expert = "human"` (see [`Options::person`]).
-    pub person: Option<crate::human::SharedPerson>,
+    pub person: Option<Person>,
 }
 
 impl Engine<'_> {

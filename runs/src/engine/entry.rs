@@ -1,28 +1,11 @@
-//! The envs the commands run on, one file per env, and the registry that
-//! names them ([`ENVS`]).
-//!
-//! An env's file implements [`Task`] (the DAgger loop's side: env, expert,
-//! protocols, action space) and [`hypodagger::task::TableTask`] (the
-//! table's: demonstrations, decoders, agents, test protocol), and gives an
-//! [`EnvEntry`]: how to load its table config and how to run the DAgger loop
-//! on it. `table`, `dagger` and `sweep` look envs up here by name, so a new
-//! env is a new file and one line in [`ENVS`]; none of those commands
-//! changes. What stays per env outside this folder: its section of the
-//! DAgger config (`[board]`, `[clutter]`, checked in `dagger/config.rs`),
-//! and `episode` and `render`, whose traces and pictures are the env's own
-//! (they refuse an env they have no format for).
+//! What an env gives the commands: an [`EnvEntry`] (its name, its table
+//! config, its DAgger jobs), the [`TableRun`] a table config loads into,
+//! and the paper's decoders and SVM players over any env's action space.
+//! The registry of entries is `crate::envs`; nothing here names an env.
 
-mod clutter;
-mod minesweeper;
-
-pub use clutter::{scenes, ClutterProtocol, ClutterTable, ClutterTask, Scene};
-pub use hypodagger::task::{Proto, Protocols, Task};
-pub use minesweeper::{MineTable, MineTask};
-
-use crate::config::ConfigError;
-use crate::dagger::{DaggerConfig, Engine, RunResult};
-use crate::progress::Progress;
-use crate::table::TableResult;
+use crate::engine::config::ConfigError;
+use crate::engine::progress::Progress;
+use crate::engine::table::TableResult;
 use crate::UsageError;
 use std::path::Path;
 
@@ -91,8 +74,7 @@ pub trait TableRun: Send + Sync {
 /// messages) and the folder files it names are relative to.
 pub type ParseTable = fn(text: &str, origin: &str, dir: &Path) -> Result<Box<dyn TableRun>, ConfigError>;
 
-/// Runs the DAgger jobs of a config; the runs, and whether a test hook stopped them.
-pub type RunDagger = fn(&DaggerConfig, &Engine) -> anyhow::Result<(Vec<RunResult>, bool)>;
+pub use crate::engine::dagger::RunDagger;
 
 /// What the commands know about an env.
 pub struct EnvEntry {
@@ -105,22 +87,26 @@ pub struct EnvEntry {
     pub parse_table: ParseTable,
     /// Run the DAgger jobs of a config whose `env` is this one.
     pub dagger: RunDagger,
+    /// `episode`: one episode as JSON lines.
+    pub episode: Episode,
+    /// `render`: the env's pictures of one episode.
+    pub render: Render,
 }
 
-/// Every env, the default first.
-pub const ENVS: [EnvEntry; 2] = [minesweeper::ENTRY, clutter::ENTRY];
+/// The trace of the episode drawn from `seed` with agent `agent` (any name
+/// the env's table knows), on the env's table config at `config` or its
+/// default, as JSON lines: a header, one line per action, the outcome.
+pub type Episode = fn(config: Option<&Path>, agent: &str, seed: u64) -> anyhow::Result<String>;
 
-/// The names of [`ENVS`].
-pub fn env_names() -> Vec<&'static str> {
-    ENVS.iter().map(|e| e.name).collect()
-}
-
-/// The env called `name`.
-pub fn env_entry(name: &str) -> Result<&'static EnvEntry, UsageError> {
-    ENVS.iter().find(|e| e.name == name).ok_or_else(|| {
-        UsageError(format!("env {name:?} is not an environment; known: {}", env_names().join(", ")))
-    })
-}
+/// Draw the episode drawn from `seed` with `agent` (`None`: the env's
+/// default player) into the folder `out`, replaced as a whole when done.
+pub type Render = fn(
+    config: Option<&Path>,
+    agent: Option<&str>,
+    seed: u64,
+    out: &Path,
+    progress: &Progress,
+) -> anyhow::Result<()>;
 
 impl EnvEntry {
     /// The table config at `path`, or the embedded default.

@@ -2,11 +2,11 @@
 //! with ab_glyph from the bundled DejaVu Sans, so nothing depends on system
 //! font libraries.
 
-use crate::canvas::{hex, Canvas, Rgb};
+use crate::engine::canvas::{hex, Canvas, Rgb};
 use ab_glyph::{Font, FontRef, PxScale, ScaleFont};
 use std::fmt::Write as _;
 
-static FONT: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
+static FONT: &[u8] = include_bytes!("../../assets/DejaVuSans.ttf");
 
 /// One line: points `(x, mean, low, high)`; the band is drawn where low < high.
 #[derive(Clone, Debug)]

@@ -1,12 +1,12 @@
 //! The clutter tasks: the DAgger loop's ([`ClutterTask`]) and the table's
 //! ([`ClutterTable`]).
 
-use super::{Protocols, Task};
-use crate::clutter::{ClutterRunConfig, AGENTS};
-use crate::dagger::{DaggerConfig, LearnerEntry, Plugged};
+use crate::engine::dagger::{DaggerConfig, LearnerEntry, Plugged};
+use crate::envs::clutter::config::{ClutterRunConfig, AGENTS};
 use hypodagger::dagger::Protocol;
 use hypodagger::seed::derive;
 use hypodagger::task::{DynDecode, Player, TableLayout, TableProtocol, TableTask, TrialKey};
+use hypodagger::task::{Protocols, Task};
 use hypodagger::{EnvError, Expert};
 use hypodagger_envs::clutter::actions::ClutterActions;
 use hypodagger_envs::clutter::Clutter;
@@ -105,7 +105,7 @@ impl TableTask for ClutterTable<'_> {
         Ok(seed)
     }
     fn decoders(&self) -> Vec<(String, DynDecode<Clutter>)> {
-        super::paper_decoders::<Clutter, _>(
+        crate::engine::entry::paper_decoders::<Clutter, _>(
             [DecoderKind::Be, DecoderKind::B8, DecoderKind::Mc],
             || ClutterActions::new(self.0.features.clone()),
             self.0.demos.be_negatives,
@@ -116,7 +116,7 @@ impl TableTask for ClutterTable<'_> {
     }
     fn player(&self, env: &Clutter, name: &str) -> Option<Player<Clutter>> {
         let c = self.0;
-        if let Some(p) = super::svm_player(name, &c.svm, c.seed) {
+        if let Some(p) = crate::engine::entry::svm_player(name, &c.svm, c.seed) {
             return Some(p);
         }
         let expert = if name == "HP" { "heuristic" } else { name };
@@ -162,24 +162,13 @@ impl TableTask for ClutterTable<'_> {
 impl ClutterTable<'_> {
     /// The decoding of a learned agent of kind `kind`.
     pub fn decoding(&self, kind: DecoderKind) -> Decoding<ClutterActions> {
-        super::paper_decoding(ClutterActions::new(self.0.features.clone()), kind, self.0.demos.be_negatives)
+        crate::engine::entry::paper_decoding(
+            ClutterActions::new(self.0.features.clone()),
+            kind,
+            self.0.demos.be_negatives,
+        )
     }
 }
-
-/// The clutter scene in the registry.
-pub const ENTRY: super::EnvEntry = super::EnvEntry {
-    name: "clutter",
-    table_toml: crate::clutter::DEFAULT_TOML,
-    parse_table: |text, origin, dir| Ok(Box::new(ClutterRunConfig::parse_in(text, origin, dir)?)),
-    dagger: |cfg, engine| {
-        let plugged: Vec<Plugged<ClutterActions>> = cfg
-            .learners
-            .iter()
-            .map(|l| Plugged::from_clutter_entry(cfg, l))
-            .collect::<anyhow::Result<_>>()?;
-        engine.run(&ClutterTask(cfg), cfg, &plugged)
-    },
-};
 
 impl Plugged<ClutterActions> {
     /// The clutter learner of config entry `l`.
@@ -198,7 +187,7 @@ impl Plugged<ClutterActions> {
     }
 }
 
-impl super::TableRun for ClutterRunConfig {
+impl crate::engine::entry::TableRun for ClutterRunConfig {
     fn name(&self) -> &str {
         &self.name
     }
@@ -208,7 +197,10 @@ impl super::TableRun for ClutterRunConfig {
     fn to_toml(&self) -> String {
         toml::to_string(self).expect("configs serialise")
     }
-    fn run(&self, progress: &crate::progress::Progress) -> anyhow::Result<crate::table::TableResult> {
-        crate::table::run(&ClutterTable(self), &self.name, progress)
+    fn run(
+        &self,
+        progress: &crate::engine::progress::Progress,
+    ) -> anyhow::Result<crate::engine::table::TableResult> {
+        crate::engine::table::run(&ClutterTable(self), &self.name, progress)
     }
 }

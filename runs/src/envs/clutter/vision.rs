@@ -12,9 +12,9 @@
 //! is `missed`. Its visible fraction is its pixels in the scene over its
 //! pixels when rendered alone at the same pose.
 
-use crate::canvas::{viridis, Canvas};
-use crate::clutter::ClutterRunConfig;
-use crate::plot::{self, palette, text, Figure, Panel, Series};
+use crate::engine::canvas::{viridis, Canvas};
+use crate::engine::plot::{self, palette, text, Figure, Panel, Series};
+use crate::envs::clutter::config::ClutterRunConfig;
 use hypodagger::seed::derive;
 use hypodagger::Env;
 use hypodagger_envs::clutter::scene::World;
@@ -202,7 +202,7 @@ pub fn run(
     cfg: &ClutterRunConfig,
     confusion_scenes: Option<usize>,
     out: &Path,
-    progress: &crate::progress::Progress,
+    progress: &crate::engine::progress::Progress,
 ) -> anyhow::Result<()> {
     let c = &cfg.clutter;
     let db = c.object_db().map_err(crate::UsageError)?;
@@ -242,12 +242,12 @@ pub fn run(
         );
     }
     let Some(scenes) = confusion_scenes else { return Ok(()) };
-    crate::outdir::check_replaceable(out)?;
+    crate::engine::outdir::check_replaceable(out)?;
     let bar = progress.bar(scenes as u64, "held-out scenes");
     let m = confusion(cfg, scenes, |i| bar.set(i as u64))?;
     bar.finish();
     let fig = recognition_figure(&m);
-    crate::outdir::write_run(out, "vision", |d| {
+    crate::engine::outdir::write_run(out, "vision", |d| {
         hypodagger::io::write_atomic(&d.join("confusion.csv"), confusion_csv(&m).as_bytes())?;
         hypodagger::io::write_atomic(&d.join("recognition.csv"), recognition_csv(&m).as_bytes())?;
         hypodagger::io::write_atomic(

@@ -9,15 +9,17 @@
 //! appended atomically (the file is rewritten through a temporary file and a
 //! rename), so an interrupted session loses at most the episode in progress.
 
-use crate::config::RunConfig;
-use crate::mine::{self, TraceStep};
+use crate::envs::minesweeper::board::TraceStep;
+use crate::envs::minesweeper::config::RunConfig;
 use hypodagger::grid::{Cell, DIRECTIONS};
 use hypodagger::seed::derive;
+use hypodagger::task::{Protocols, Task};
+use hypodagger::EnvError;
 use hypodagger::{Decision, Env, Expert};
-use hypodagger_envs::minesweeper::{MineState, MineTruth, Minesweeper, Pose};
-use serde_json::Value;
-use std::collections::{HashMap, VecDeque};
-use std::path::{Path, PathBuf};
+use hypodagger_envs::minesweeper::MineActions;
+use hypodagger_envs::minesweeper::{MineState, MineTruth, Minesweeper};
+use std::collections::VecDeque;
+use std::path::Path;
 
 /// What a key asks for.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -148,7 +150,7 @@ pub struct Prompt<'a> {
 }
 
 /// A person in the loop: keys in ([`Input`]), prompts out. The terminal is
-/// one implementation ([`crate::tui::TerminalPerson`]); a [`Scripted`]
+/// one implementation ([`crate::envs::minesweeper::tui::TerminalPerson`]); a [`Scripted`]
 /// stream (which ignores what it is shown) is another, and a test may
 /// write its own that decides from the prompt.
 pub trait Person: Input {
@@ -334,12 +336,12 @@ pub fn session(
     record: Option<&Path>,
     mut show: impl FnMut(&Minesweeper, Option<Key>),
 ) -> anyhow::Result<SessionResult> {
-    let mut env = mine::env(cfg)?;
+    let mut env = crate::envs::minesweeper::board::env(cfg)?;
     let mut out = SessionResult::default();
     'episodes: for i in 0..episodes {
         let seed = episode_seed(cfg, i);
         env.reset(seed);
-        let header = crate::episode::header(cfg, &env, "human", "local", seed);
+        let header = crate::envs::minesweeper::trace::header(cfg, &env, "human", "local", seed);
         let mut steps: Vec<TraceStep> = Vec::new();
         show(&env, None);
         while env.outcome().is_none() {
@@ -353,7 +355,7 @@ pub fn session(
                         continue;
                     };
                     env.step(to)?;
-                    steps.push(mine::trace_step(&env, steps.len() + 1, to));
+                    steps.push(crate::envs::minesweeper::board::trace_step(&env, steps.len() + 1, to));
                 }
                 Key::Help | Key::Panels | Key::Redraw | Key::Accept | Key::Control => {}
             }
@@ -365,7 +367,8 @@ pub fn session(
         out.finished += 1;
         out.successes += usize::from(outcome.is_success());
         if let Some(path) = record {
-            let text = crate::episode::render(&header, &steps, outcome, env.actions_taken(), &env);
+            let text =
+                crate::envs::minesweeper::trace::render(&header, &steps, outcome, env.actions_taken(), &env);
             append_atomic(path, &text)?;
         }
         // The ended episode, once it is on disk (a UI may pause on it).
@@ -387,160 +390,27 @@ pub fn append_atomic(path: &Path, text: &str) -> std::io::Result<()> {
     hypodagger::io::write_atomic(path, &all)
 }
 
-/// One recorded episode, checked against the config's board by replaying it.
-#[derive(Clone, Debug, PartialEq)]
-pub struct Recorded {
-    /// The file and the line of its header, for messages.
-    pub origin: String,
-    pub pose_id: usize,
-    pub start: Cell,
-    pub actions: Vec<Cell>,
+/// The minesweeper task with a person as the expert (`expert = "human"`):
+/// everything as [`MineTask`], but every job's expert asks `person`.
+pub struct HumanTask<'a> {
+    pub task: crate::envs::minesweeper::task::MineTask<'a>,
+    pub person: SharedPerson,
 }
 
-/// Read recorded episodes from `files` (JSON lines, the trace schema) and
-/// check each against `cfg`'s board: the same size, shape and rotations,
-/// every action a legal move, every revealed number the one the board gives.
-/// A file that ends inside an episode, or holds none, is refused.
-pub fn load(cfg: &RunConfig, files: &[PathBuf]) -> Result<Vec<Recorded>, String> {
-    let mut env = Minesweeper::new(cfg.board.clone()).map_err(|e| e.to_string())?;
-    let mut out = Vec::new();
-    for f in files {
-        let text = std::fs::read_to_string(f)
-            .map_err(|e| format!("demos.file {}: cannot read: {e}", f.display()))?;
-        let before = out.len();
-        let mut open: Option<(usize, Recorded, Value)> = None;
-        for (ln, line) in text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty()) {
-            let at = format!("demos.file {} line {}", f.display(), ln + 1);
-            let v: Value = serde_json::from_str(line).map_err(|e| format!("{at}: not JSON: {e}"))?;
-            match v["type"].as_str() {
-                Some("header") => {
-                    if open.is_some() {
-                        return Err(format!("{at}: a header inside an unfinished episode"));
-                    }
-                    let r = check_header(cfg, &env, &v).map_err(|e| format!("{at}: {e}"))?;
-                    env.reset_to(r.pose_id, r.start).map_err(|e| format!("{at}: {e}"))?;
-                    open = Some((ln + 1, Recorded { origin: at.clone(), ..r }, v));
-                }
-                Some("action") => {
-                    let Some((_, rec, _)) = open.as_mut() else {
-                        return Err(format!("{at}: an action outside an episode"));
-                    };
-                    let cell = match (v["row"].as_u64(), v["col"].as_u64()) {
-                        (Some(r), Some(c)) => Cell::new(r as usize, c as usize),
-                        _ => return Err(format!("{at}: an action without row and col")),
-                    };
-                    if env.outcome().is_some() || !env.state().is_local(cell) {
-                        return Err(format!(
-                            "{at}: ({}, {}) is not a move from the replayed state",
-                            cell.row, cell.col
-                        ));
-                    }
-                    env.step(cell).map_err(|e| format!("{at}: {e}"))?;
-                    let got = mine::trace_step(&env, 0, cell);
-                    if v["revealed"].as_str() != Some(got.revealed)
-                        || v["number"].as_u64() != got.number.map(u64::from)
-                    {
-                        return Err(format!(
-                            "{at}: the recording says ({}, {}) revealed {} {}, the board gives {} {}: \
-                             the file is from another board or shape",
-                            cell.row,
-                            cell.col,
-                            v["revealed"],
-                            v["number"],
-                            got.revealed,
-                            got.number.map_or("-".into(), |n| n.to_string())
-                        ));
-                    }
-                    rec.actions.push(cell);
-                }
-                Some("outcome") => {
-                    let Some((_, rec, _)) = open.take() else {
-                        return Err(format!("{at}: an outcome outside an episode"));
-                    };
-                    out.push(rec);
-                }
-                other => {
-                    return Err(format!("{at}: line type {other:?}: expected header, action or outcome"))
-                }
-            }
-        }
-        if let Some((ln, _, _)) = open {
-            return Err(format!(
-                "demos.file {} line {ln}: the last episode has no outcome line",
-                f.display()
-            ));
-        }
-        if out.len() == before {
-            return Err(format!("demos.file {}: no recorded episode", f.display()));
-        }
+impl Task for HumanTask<'_> {
+    type E = Minesweeper;
+    type Space = MineActions;
+    fn make_env(&self) -> Result<Minesweeper, EnvError> {
+        self.task.make_env()
     }
-    Ok(out)
-}
-
-fn check_header(cfg: &RunConfig, env: &Minesweeper, v: &Value) -> Result<Recorded, String> {
-    let b = &cfg.board;
-    let rows = v["rows"].as_u64().unwrap_or(0) as usize;
-    let cols = v["cols"].as_u64().unwrap_or(0) as usize;
-    let shape: Option<Vec<(usize, usize)>> = serde_json::from_value(v["shape"].clone()).ok();
-    let rotations: Option<Vec<u32>> = serde_json::from_value(v["rotations"].clone()).ok();
-    if (rows, cols) != (b.rows, b.cols) {
-        return Err(format!(
-            "recorded on a {rows} x {cols} board; the config's board is {} x {}",
-            b.rows, b.cols
-        ));
+    fn make_eval_env(&self) -> Result<Option<Minesweeper>, EnvError> {
+        self.task.make_eval_env()
     }
-    if shape.as_deref() != Some(env.shape().cells()) || rotations.as_ref() != Some(&b.rotations) {
-        return Err(format!(
-            "recorded with shape {} and rotations {}; the config has {:?} at {:?}",
-            v["shape"], v["rotations"], b.shape, b.rotations
-        ));
+    fn make_expert(&self, _env: &Minesweeper, _seed: u64) -> Box<dyn Expert<Minesweeper> + Send> {
+        Box::new(HumanExpert::new(self.person.clone()))
     }
-    let pose: Pose = serde_json::from_value(v["pose"].clone()).map_err(|e| format!("header pose: {e}"))?;
-    let pose_id =
-        env.table().id_of(pose, env.shape()).ok_or_else(|| format!("pose {pose:?} is not on the board"))?;
-    let start = match (v["start"]["row"].as_u64(), v["start"]["col"].as_u64()) {
-        (Some(r), Some(c)) => Cell::new(r as usize, c as usize),
-        _ => return Err("header without start row and col".into()),
-    };
-    Ok(Recorded { origin: String::new(), pose_id, start, actions: Vec::new() })
-}
-
-/// The recorded episodes as a demonstrator: in the episode started from
-/// `seed`, it makes the recorded moves in order (`NoAction` after the last).
-/// It reads nothing but its recording.
-pub struct Replay {
-    by_seed: HashMap<u64, Vec<Cell>>,
-    current: Vec<Cell>,
-    next: usize,
-}
-
-impl Replay {
-    /// `seeds[i]` is the seed episode `i` is started with.
-    pub fn new(recorded: &[Recorded], seeds: impl Iterator<Item = u64>) -> Replay {
-        let by_seed = seeds.zip(recorded).map(|(s, r)| (s, r.actions.clone())).collect();
-        Replay { by_seed, current: Vec::new(), next: 0 }
-    }
-}
-
-impl Expert<Minesweeper> for Replay {
-    fn name(&self) -> String {
-        "recorded".into()
-    }
-    fn reads_truth(&self) -> bool {
-        false
-    }
-    fn reset(&mut self, episode_seed: u64) {
-        self.current = self.by_seed.get(&episode_seed).cloned().unwrap_or_default();
-        self.next = 0;
-    }
-    fn label(&mut self, _s: &MineState, _truth: Option<&MineTruth>) -> Decision<Cell> {
-        match self.current.get(self.next) {
-            Some(&a) => {
-                self.next += 1;
-                Decision::Act(a)
-            }
-            None => Decision::NoAction,
-        }
+    fn protocols(&self, env: &mut Minesweeper) -> Result<Protocols<Minesweeper>, EnvError> {
+        self.task.protocols(env)
     }
 }
 

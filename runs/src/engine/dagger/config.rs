@@ -1,7 +1,7 @@
 //! DAgger run configs (TOML): the `[dagger]` loop, the learners, the
 //! protocols and either env's section, all validated when they load.
 
-use crate::config::{ConfigError, ProtocolConfig};
+use crate::engine::config::{ConfigError, ProtocolConfig};
 use crate::UsageError;
 use hypodagger::dagger::{Query, Schedule, Selection};
 use hypodagger::features::TemplateFeaturizer;
@@ -14,11 +14,11 @@ use serde::{Deserialize, Serialize};
 use std::path::Path;
 
 /// The expert name of a person at the terminal (`hypodagger dagger` asks
-/// them through [`crate::human`]).
+/// them through [`crate::envs::minesweeper::human`]).
 pub const HUMAN: &str = "human";
 
 /// The embedded default (`runs/configs/dagger.toml`).
-pub const DEFAULT_TOML: &str = include_str!("../../configs/dagger.toml");
+pub const DEFAULT_TOML: &str = include_str!("../../../configs/dagger.toml");
 
 /// The `[dagger]` table.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -173,7 +173,7 @@ impl DaggerConfig {
     }
 
     pub fn parse(text: &str, origin: &str) -> Result<DaggerConfig, ConfigError> {
-        let cfg: DaggerConfig = crate::config::from_toml(text, origin)?;
+        let cfg: DaggerConfig = crate::engine::config::from_toml(text, origin)?;
         cfg.validate().map_err(|m| ConfigError(format!("{origin}: {m}")))?;
         Ok(cfg)
     }

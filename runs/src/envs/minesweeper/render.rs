@@ -3,10 +3,9 @@
 //! (b) the hidden structure, (c) the inverse distance transform of the
 //! hypothesis set (cells any hypothesis covers are 1). PNG and SVG.
 
-use crate::canvas::{hex, viridis, Canvas, Rgb};
-use crate::config::RunConfig;
-use crate::mine;
-use crate::progress::Progress;
+use crate::engine::canvas::{hex, viridis, Canvas, Rgb};
+use crate::engine::progress::Progress;
+use crate::envs::minesweeper::config::RunConfig;
 use hypodagger::features::FeatureMaps;
 use hypodagger::grid::{Cell, Grid};
 use hypodagger::io::write_atomic;
@@ -160,8 +159,8 @@ pub fn svg(f: &Frame) -> String {
 
 /// Play one episode and draw every frame; returns the frames drawn.
 pub fn frames(cfg: &RunConfig, agent: &str, seed: u64) -> anyhow::Result<Vec<Frame>> {
-    let mut a = mine::agent_by_name(cfg, agent)?;
-    let mut env = mine::env(cfg)?;
+    let mut a = crate::envs::minesweeper::task::agent_by_name(cfg, agent)?;
+    let mut env = crate::envs::minesweeper::board::env(cfg)?;
     let (pose_id, start) = env.draw(seed);
     env.reset_to(pose_id, start).expect("drawn starts are safe");
     let mut maps = FeatureMaps::new(cfg.board.rows, cfg.board.cols);
@@ -179,10 +178,10 @@ pub fn frames(cfg: &RunConfig, agent: &str, seed: u64) -> anyhow::Result<Vec<Fra
 }
 
 pub fn run(cfg: &RunConfig, agent: &str, seed: u64, dir: &Path, progress: Progress) -> anyhow::Result<()> {
-    crate::outdir::check_replaceable(dir)?;
+    crate::engine::outdir::check_replaceable(dir)?;
     let fs = frames(cfg, agent, seed)?;
     let last = fs.last().expect("at least the start frame");
-    crate::outdir::write_run(dir, "render", |dir| {
+    crate::engine::outdir::write_run(dir, "render", |dir| {
         for f in &fs {
             png(f).save_png(&dir.join(format!("step_{:03}.png", f.step)))?;
             write_atomic(&dir.join(format!("step_{:03}.svg", f.step)), svg(f).as_bytes())?;

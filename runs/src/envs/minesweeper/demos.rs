@@ -9,9 +9,8 @@
 //!   has every feature.
 //! * CSV: a header `label,f0,f1,…`, then one row per sample.
 
-use crate::config::RunConfig;
-use crate::mine;
-use crate::progress::Progress;
+use crate::engine::progress::Progress;
+use crate::envs::minesweeper::config::RunConfig;
 use hypodagger::io::write_atomic;
 use hypodagger::Dataset;
 use hypodagger_policies::DecoderKind;
@@ -85,7 +84,7 @@ pub fn run(cfg: &RunConfig, out: &Path, fmt: Format, progress: Progress) -> anyh
         .into());
     }
     let bar = progress.bar(cfg.demos.episodes as u64, "demonstrations");
-    let demos = mine::demonstrations(cfg, |i| bar.set(i as u64))?;
+    let demos = crate::envs::minesweeper::task::demonstrations(cfg, |i| bar.set(i as u64))?;
     bar.finish();
     for kind in [DecoderKind::Mc, DecoderKind::Be, DecoderKind::B8] {
         let p = kind_path(out, kind);

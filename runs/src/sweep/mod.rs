@@ -27,19 +27,18 @@
 //! The sweep folder holds `sweep.toml` (the spec), `jobs.json` (every job:
 //! task, seed, overrides, folder and a digest of its config) and
 //! `jobs/t<task>-s<seed>/`, each a run folder written atomically (see
-//! [`crate::outdir`]). A job whose folder is finished is never run again,
+//! [`crate::engine::outdir`]). A job whose folder is finished is never run again,
 //! so a killed sweep continues where it stopped, and `--shard` splits the
 //! jobs between processes or Slurm array tasks. Every job is deterministic
 //! and single-threaded, so the folders (and the report made from them) do
 //! not depend on the number of workers, the shard split or the order jobs
 //! ran in.
 
-use crate::config::ConfigError;
-#[cfg(test)]
-use crate::config::RunConfig;
-use crate::dagger::{self, DaggerConfig};
-use crate::progress::Progress;
-use crate::{outdir, UsageError};
+use crate::engine::config::ConfigError;
+use crate::engine::dagger::{self, DaggerConfig};
+use crate::engine::outdir;
+use crate::engine::progress::Progress;
+use crate::UsageError;
 use hypodagger::io::write_atomic;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -153,7 +152,7 @@ pub struct SweepSpec {
 /// What a job runs.
 pub enum JobConfig {
     /// A table of any env.
-    Table(Box<dyn crate::tasks::TableRun>),
+    Table(Box<dyn crate::engine::entry::TableRun>),
     Dagger(Box<DaggerConfig>),
 }
 
@@ -253,11 +252,11 @@ impl Sweep {
     /// Parse a spec whose relative paths are relative to `dir`.
     pub fn parse(text: &str, origin: &str, dir: &Path) -> Result<Sweep, UsageError> {
         let e = |m: String| UsageError(format!("{origin}: {m}"));
-        let spec: SweepSpec = crate::config::from_toml(text, origin).map_err(|c| UsageError(c.0))?;
+        let spec: SweepSpec = crate::engine::config::from_toml(text, origin).map_err(|c| UsageError(c.0))?;
         hypodagger::check::file_name("name", &spec.name).map_err(e)?;
         let seeds = spec.seeds.expand().map_err(e)?;
-        let env = spec.env.as_deref().unwrap_or("minesweeper");
-        let entry = crate::tasks::env_entry(env).map_err(|m| e(m.0))?;
+        let env = spec.env.as_deref().unwrap_or(crate::envs::DEFAULT_ENV);
+        let entry = crate::envs::env_entry(env).map_err(|m| e(m.0))?;
         match spec.command.as_str() {
             "table" => {}
             "dagger" if spec.env.is_none() => {}
@@ -441,7 +440,7 @@ pub fn run(sweep: &Sweep, opts: &SweepOptions, progress: &Progress) -> anyhow::R
     if workers > 1 {
         // The workers share the cores: each job's table plays on one thread
         // (its results do not depend on the thread count).
-        crate::table::PLAY_THREADS.store(1, Ordering::Relaxed);
+        crate::engine::table::PLAY_THREADS.store(1, Ordering::Relaxed);
     }
     std::thread::scope(|sc| {
         for _ in 0..workers {
@@ -483,7 +482,7 @@ fn run_job(sweep: &Sweep, j: usize, dir: &Path) -> anyhow::Result<()> {
             let r = c.run(&quiet)?;
             let cfg = c.to_toml();
             outdir::write_run(dir, "table", |d| {
-                crate::table::write(&r, d)?;
+                crate::engine::table::write(&r, d)?;
                 Ok(write_atomic(&d.join("config.toml"), cfg.as_bytes())?)
             })
         }
@@ -496,7 +495,7 @@ fn run_job(sweep: &Sweep, j: usize, dir: &Path) -> anyhow::Result<()> {
                 halt: Default::default(),
                 person: None,
             };
-            dagger::run(c, &opts, &quiet).map(|_| ())
+            crate::envs::run_dagger(c, &opts, &quiet).map(|_| ())
         }
     }
 }
@@ -533,6 +532,7 @@ fn shell_quote(s: &str) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::envs::minesweeper::config::RunConfig;
 
     #[test]
     fn specs_expand_into_validated_jobs() {

@@ -3,25 +3,21 @@
 //! one line per action (the opened cell, what it revealed, the hypothesis
 //! count after it) and the outcome.
 
-use crate::config::RunConfig;
-use crate::mine::{self, TraceStep, TrialSpec};
-use crate::progress::Progress;
-use hypodagger::io::write_atomic;
+use crate::envs::minesweeper::board::{TraceStep, TrialSpec};
+use crate::envs::minesweeper::config::RunConfig;
 use hypodagger::{Env, HypothesisSet, Outcome};
 use serde_json::json;
-use std::io::Write;
-use std::path::Path;
 
 /// The trace of the episode drawn from `seed` with agent `agent`, as JSON lines.
 pub fn trace(cfg: &RunConfig, agent: &str, seed: u64) -> anyhow::Result<String> {
-    let mut a = mine::agent_by_name(cfg, agent)?;
-    let mut env = mine::env(cfg)?;
+    let mut a = crate::envs::minesweeper::task::agent_by_name(cfg, agent)?;
+    let mut env = crate::envs::minesweeper::board::env(cfg)?;
     let (pose_id, start) = env.draw(seed);
     let spec = TrialSpec { pose_index: 0, start_index: 0, pose_id, start };
     env.reset_to(pose_id, start).expect("drawn starts are safe");
     let header = header(cfg, &env, &a.name(), a.action_set(), seed);
     let mut steps: Vec<TraceStep> = Vec::new();
-    let r = mine::play(&mut env, &mut a, &spec, seed, Some(&mut steps))?;
+    let r = crate::envs::minesweeper::board::play(&mut env, &mut a, &spec, seed, Some(&mut steps))?;
     Ok(render(&header, &steps, r.outcome, r.actions, &env))
 }
 
@@ -80,27 +76,4 @@ pub fn render(
     );
     out.push('\n');
     out
-}
-
-pub fn run(
-    cfg: &RunConfig,
-    agent: &str,
-    seed: u64,
-    path: Option<&Path>,
-    progress: Progress,
-) -> anyhow::Result<()> {
-    emit(&trace(cfg, agent, seed)?, path, progress)
-}
-
-/// Write a trace to `path` (atomically) or stdout.
-pub fn emit(t: &str, path: Option<&Path>, progress: Progress) -> anyhow::Result<()> {
-    match path {
-        Some(p) => {
-            write_atomic(p, t.as_bytes())?;
-            let last = t.lines().last().unwrap_or_default();
-            progress.line(&format!("wrote {} ({} actions): {last}", p.display(), t.lines().count() - 2));
-        }
-        None => std::io::stdout().lock().write_all(t.as_bytes())?,
-    }
-    Ok(())
 }

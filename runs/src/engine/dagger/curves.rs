@@ -1,8 +1,8 @@
 //! The run's outputs: `curve.csv`, `curve.json`, the learning-curve figure,
 //! `timing.csv`, the selected models, and the summary printed on stdout.
 
-use super::{DaggerConfig, Method, Outcome, RunResult};
-use crate::plot::{self, Figure, Panel, Series};
+use super::{DaggerConfig, Method, Outcome, RunResult, TestBoard};
+use crate::engine::plot::{self, Figure, Panel, Series};
 use hypodagger::dagger::RoundMetrics;
 use hypodagger::io::write_atomic;
 use hypodagger::stats::mean_ci;
@@ -84,7 +84,7 @@ fn band(
 }
 
 /// The learning-curve figure.
-pub fn figure(cfg: &DaggerConfig, runs: &[RunResult]) -> Figure {
+pub fn figure(cfg: &DaggerConfig, runs: &[RunResult], test_board: Option<&TestBoard>) -> Figure {
     let mut panels = Vec::new();
     type Metric = fn(&RoundMetrics) -> Option<f64>;
     let metrics: [(&str, &str, Metric); 2] = [
@@ -124,9 +124,7 @@ pub fn figure(cfg: &DaggerConfig, runs: &[RunResult]) -> Figure {
             });
         }
     }
-    let board = crate::tasks::MineTask(cfg)
-        .eval_board()
-        .map_or(String::new(), |b| format!(", tested on {} x {}", b.rows, b.cols));
+    let board = test_board.map_or(String::new(), |b| format!(", tested on {}", b.size));
     Figure {
         title: format!("{}: {}{board} on {} seeds (mean, 95% CI)", cfg.name, cfg.env, cfg.seeds.len()),
         columns: 2,
@@ -173,7 +171,12 @@ pub fn summaries(runs: &[RunResult]) -> Vec<Summary> {
     v
 }
 
-pub(super) fn write_outputs(cfg: &DaggerConfig, runs: &[RunResult], dir: &Path) -> anyhow::Result<()> {
+pub(super) fn write_outputs(
+    cfg: &DaggerConfig,
+    runs: &[RunResult],
+    test_board: Option<&TestBoard>,
+    dir: &Path,
+) -> anyhow::Result<()> {
     write_atomic(&dir.join("curve.csv"), curve_csv(runs).as_bytes())?;
     let json = serde_json::json!({
         "name": cfg.name,
@@ -191,12 +194,12 @@ pub(super) fn write_outputs(cfg: &DaggerConfig, runs: &[RunResult], dir: &Path) 
         "summary": summaries(runs),
     });
     let mut json = json;
-    if let Some(b) = crate::tasks::MineTask(cfg).eval_board() {
+    if let Some(b) = test_board {
         // The transfer protocol: the test trials are on another board.
-        json["splits"]["test_board"] = crate::tasks::MineTable::board_label(&b).into();
+        json["splits"]["test_board"] = b.label.clone().into();
     }
     write_atomic(&dir.join("curve.json"), serde_json::to_string_pretty(&json)?.as_bytes())?;
-    let fig = figure(cfg, runs);
+    let fig = figure(cfg, runs, test_board);
     write_atomic(&dir.join("curve.svg"), plot::svg(&fig).as_bytes())?;
     plot::png(&fig).save_png(&dir.join("curve.png"))?;
     let mut t = String::from("learner,method,seed,round,fit_seconds\n");

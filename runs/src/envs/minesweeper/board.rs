@@ -1,22 +1,19 @@
 //! The minesweeper pieces the commands share: the env of a config, its
 //! protocol trials, demonstrations and fits as the table makes them, and
 //! one trial played with a trace (the table's side of the env is
-//! [`MineTable`]).
+//! [`super::task::MineTable`]).
 
-use crate::agents::{self, Demos};
-use crate::config::RunConfig;
-use crate::tasks::MineTable;
+use crate::engine::agents;
+use crate::envs::minesweeper::config::RunConfig;
 use hypodagger::grid::Cell;
 use hypodagger::rollout::EpisodeResult;
 use hypodagger::seed::derive;
-use hypodagger::task::TableTask;
+
 use hypodagger::{Env, HypothesisSet};
 use hypodagger_envs::minesweeper::{Minesweeper, Reveal};
-use hypodagger_policies::{DecoderKind, SvmLearner, SvmModel};
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
 use serde::Serialize;
-use std::time::Instant;
 
 /// Build the env of a config with the test protocol's (pose, start) pairs
 /// reserved ([`Minesweeper::reserve`]): demonstrations never start on a test
@@ -27,35 +24,6 @@ pub fn env(cfg: &RunConfig) -> Result<Minesweeper, hypodagger::EnvError> {
     env.reserve(test.iter().map(|t| (t.pose_id, t.start)))?;
     Ok(env)
 }
-
-/// The demonstrations of the config, labelled for MC, BE and B8 (see
-/// [`agents::demonstrations`]).
-pub fn demonstrations(
-    cfg: &RunConfig,
-    progress: impl FnMut(usize) + Send,
-) -> Result<Demos, hypodagger::EnvError> {
-    let task = MineTable(cfg);
-    agents::demonstrations(&task, &mut task.make_env()?, progress)
-}
-
-/// A fitted agent model and how long the fit took.
-pub struct Fitted {
-    pub kind: DecoderKind,
-    pub model: SvmModel,
-    pub seconds: f64,
-    pub samples: usize,
-}
-
-/// Fit the SVM of one decoder kind on its demonstrations, as the table does.
-pub fn fit(cfg: &RunConfig, demos: &Demos, kind: DecoderKind) -> Result<Fitted, hypodagger::LearnError> {
-    let data = demos.get(kind.as_str()).ok_or(hypodagger::LearnError::Empty)?;
-    let t = Instant::now();
-    let model = SvmLearner::new(cfg.svm.clone()).fit_svm(data, derive(cfg.seed, "fit", kind as u64))?;
-    Ok(Fitted { kind, model, seconds: t.elapsed().as_secs_f64(), samples: data.len() })
-}
-
-/// A minesweeper agent: a learned policy or an expert.
-pub type Agent = agents::Agent<Minesweeper>;
 
 /// One trial of the protocol.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
@@ -189,7 +157,7 @@ pub fn trace_step(env: &Minesweeper, step: usize, a: Cell) -> TraceStep {
 /// Play one protocol trial with `agent`; `trace` receives every action.
 pub fn play(
     env: &mut Minesweeper,
-    agent: &mut Agent,
+    agent: &mut agents::Agent<Minesweeper>,
     trial: &TrialSpec,
     episode_seed: u64,
     mut trace: Option<&mut Vec<TraceStep>>,
@@ -206,9 +174,3 @@ pub fn play(
 
 /// Every name `--agent` accepts.
 pub const ALL_AGENT_NAMES: [&str; 7] = ["MC", "BE", "B8", "HP", "info-gain", "oracle", "heuristic"];
-
-/// Build any agent by name, training it on the config's demonstrations if it
-/// is a learned one. Unknown names are a [`crate::UsageError`].
-pub fn agent_by_name(cfg: &RunConfig, name: &str) -> anyhow::Result<Agent> {
-    agents::by_name(&MineTable(cfg), name)
-}

@@ -1,16 +1,19 @@
 //! The minesweeper tasks: the DAgger loop's ([`MineTask`]) and the table's
 //! ([`MineTable`]).
 
-use super::{Protocols, Task};
-use crate::config::RunConfig;
-use crate::dagger::{DaggerConfig, LearnerEntry, Plugged};
-use crate::mine::{self, MineProtocol};
+use crate::engine::agents::{self, Demos};
+use crate::engine::dagger::{DaggerConfig, LearnerEntry, Plugged};
+use crate::envs::minesweeper::board::MineProtocol;
+use crate::envs::minesweeper::config::RunConfig;
 use hypodagger::seed::derive;
 use hypodagger::task::{DynDecode, Player, TableLayout, TableProtocol, TableTask, TrialKey};
+use hypodagger::task::{Protocols, Task};
 use hypodagger::{Env, EnvError, Expert};
 use hypodagger_envs::minesweeper::{MineActions, Minesweeper};
 use hypodagger_experts::minesweeper as experts;
 use hypodagger_policies::{DecoderKind, Decoding};
+use hypodagger_policies::{SvmLearner, SvmModel};
+use std::time::Instant;
 
 /// Refuse a board the `optimal` expert cannot solve within its state bound.
 fn optimal_preflight(
@@ -55,35 +58,19 @@ impl Task for MineTask<'_> {
     }
 }
 
-/// The minesweeper task with a person as the expert (`expert = "human"`):
-/// everything as [`MineTask`], but every job's expert asks `person`.
-pub struct HumanTask<'a> {
-    pub task: MineTask<'a>,
-    pub person: crate::human::SharedPerson,
-}
-
-impl Task for HumanTask<'_> {
-    type E = Minesweeper;
-    type Space = MineActions;
-    fn make_env(&self) -> Result<Minesweeper, EnvError> {
-        self.task.make_env()
-    }
-    fn make_eval_env(&self) -> Result<Option<Minesweeper>, EnvError> {
-        self.task.make_eval_env()
-    }
-    fn make_expert(&self, _env: &Minesweeper, _seed: u64) -> Box<dyn Expert<Minesweeper> + Send> {
-        Box::new(crate::human::HumanExpert::new(self.person.clone()))
-    }
-    fn protocols(&self, env: &mut Minesweeper) -> Result<Protocols<Minesweeper>, EnvError> {
-        self.task.protocols(env)
-    }
-}
-
 impl MineTask<'_> {
     /// The evaluation board of `[protocol] boards`, with its budget.
     pub fn eval_board(&self) -> Option<hypodagger_envs::minesweeper::MinesweeperConfig> {
         let p = &self.0.protocol;
         (!p.boards.is_empty()).then(|| p.eval_board(&self.0.board, 0))
+    }
+
+    /// The evaluation board of `[protocol] boards`, as the curves name it.
+    pub fn test_board(&self) -> Option<crate::engine::dagger::TestBoard> {
+        self.eval_board().map(|b| crate::engine::dagger::TestBoard {
+            size: format!("{} x {}", b.rows, b.cols),
+            label: MineTable::board_label(&b),
+        })
     }
 
     /// Whether the test trials are on a board of `env`'s size.
@@ -97,21 +84,36 @@ impl MineTask<'_> {
     pub fn trials(
         &self,
         env: &Minesweeper,
-    ) -> Result<(Vec<mine::TrialSpec>, Vec<mine::TrialSpec>), EnvError> {
+    ) -> Result<
+        (Vec<crate::envs::minesweeper::board::TrialSpec>, Vec<crate::envs::minesweeper::board::TrialSpec>),
+        EnvError,
+    > {
         let c = self.0;
         let board = self.eval_board();
         let other = board.map(Minesweeper::new).transpose()?;
         let test_env = other.as_ref().unwrap_or(env);
-        let test =
-            mine::trials(test_env, c.seed, c.protocol.poses, c.protocol.starts, "eval", &Default::default());
+        let test = crate::envs::minesweeper::board::trials(
+            test_env,
+            c.seed,
+            c.protocol.poses,
+            c.protocol.starts,
+            "eval",
+            &Default::default(),
+        );
         // On a board of the training size the two protocols share the pose table.
         let taken = if self.same_board(env) {
             test.iter().map(|t| (t.pose_id, t.start)).collect()
         } else {
             Default::default()
         };
-        let validation =
-            mine::trials(env, c.seed, c.validation.poses, c.validation.starts, "validation", &taken);
+        let validation = crate::envs::minesweeper::board::trials(
+            env,
+            c.seed,
+            c.validation.poses,
+            c.validation.starts,
+            "validation",
+            &taken,
+        );
         Ok((test, validation))
     }
 }
@@ -126,7 +128,7 @@ impl TableTask for MineTable<'_> {
     }
     /// The env with the test protocol's (pose, start) pairs reserved.
     fn make_env(&self) -> Result<Minesweeper, EnvError> {
-        let env = mine::env(self.0)?;
+        let env = crate::envs::minesweeper::board::env(self.0)?;
         let c = self.0;
         if c.demos.expert == "optimal" || c.table.experts.iter().any(|e| e == "optimal") {
             optimal_preflight(&env, &c.optimal)?;
@@ -143,7 +145,7 @@ impl TableTask for MineTable<'_> {
                 k => format!("; {k} left out: they start on a test trial"),
             };
             let name = format!("recorded ({} episodes from {}{left})", rec.len(), c.demos.file.join(", "));
-            return (name, Box::new(crate::human::Replay::new(rec, seeds)));
+            return (name, Box::new(crate::envs::minesweeper::recording::Replay::new(rec, seeds)));
         }
         let e = experts::by_name_with(&c.demos.expert, derive(c.seed, "demo-expert", 0), &c.optimal)
             .expect("validated expert");
@@ -169,7 +171,7 @@ impl TableTask for MineTable<'_> {
         Ok(((pose as u64) << 32) | (start.row as u64) << 16 | start.col as u64)
     }
     fn decoders(&self) -> Vec<(String, DynDecode<Minesweeper>)> {
-        super::paper_decoders::<Minesweeper, _>(
+        crate::engine::entry::paper_decoders::<Minesweeper, _>(
             [DecoderKind::Mc, DecoderKind::Be, DecoderKind::B8],
             || MineActions::new(self.0.features.clone()),
             self.0.demos.be_negatives,
@@ -180,14 +182,14 @@ impl TableTask for MineTable<'_> {
     }
     fn player(&self, _env: &Minesweeper, name: &str) -> Option<Player<Minesweeper>> {
         let c = self.0;
-        if let Some(p) = super::svm_player(name, &c.svm, c.seed) {
+        if let Some(p) = crate::engine::entry::svm_player(name, &c.svm, c.seed) {
             return Some(p);
         }
         let expert = if name == "HP" { "heuristic" } else { name };
         experts::by_name_with(expert, derive(c.seed, "heuristic", 0), &c.optimal).map(Player::Expert)
     }
     fn agent_names(&self) -> Vec<String> {
-        mine::ALL_AGENT_NAMES.iter().map(|s| s.to_string()).collect()
+        crate::envs::minesweeper::board::ALL_AGENT_NAMES.iter().map(|s| s.to_string()).collect()
     }
     fn action_set(&self, name: &str) -> &'static str {
         if name == "BE" {
@@ -201,7 +203,7 @@ impl TableTask for MineTable<'_> {
         Some(self.0.optimal.mine_cost)
     }
     fn test_protocol(&self, env: &mut Minesweeper) -> Result<TableProtocol<Minesweeper>, EnvError> {
-        let specs = mine::protocol(self.0, env);
+        let specs = crate::envs::minesweeper::board::protocol(self.0, env);
         let keys = specs
             .iter()
             .map(|s| TrialKey {
@@ -263,28 +265,13 @@ impl MineTable<'_> {
 
     /// The decoding of a learned agent of kind `kind`.
     pub fn decoding(&self, kind: DecoderKind) -> Decoding<MineActions> {
-        super::paper_decoding(MineActions::new(self.0.features.clone()), kind, self.0.demos.be_negatives)
+        crate::engine::entry::paper_decoding(
+            MineActions::new(self.0.features.clone()),
+            kind,
+            self.0.demos.be_negatives,
+        )
     }
 }
-
-/// The minesweeper in the registry.
-pub const ENTRY: super::EnvEntry = super::EnvEntry {
-    name: "minesweeper",
-    table_toml: crate::config::DEFAULT_TOML,
-    parse_table: |text, origin, dir| {
-        Ok(Box::new(RunConfig::parse(text, origin)?.with_recorded(dir, origin)?))
-    },
-    dagger: |cfg, engine| {
-        let plugged: Vec<Plugged<MineActions>> =
-            cfg.learners.iter().map(|l| Plugged::from_entry(cfg, l)).collect::<anyhow::Result<_>>()?;
-        match (&engine.person, cfg.expert == crate::dagger::config::HUMAN) {
-            (Some(p), true) => {
-                engine.run(&HumanTask { task: MineTask(cfg), person: p.clone() }, cfg, &plugged)
-            }
-            _ => engine.run(&MineTask(cfg), cfg, &plugged),
-        }
-    },
-};
 
 impl Plugged<MineActions> {
     /// The minesweeper learner of config entry `l`.
@@ -301,13 +288,14 @@ impl Plugged<MineActions> {
     }
 }
 
-impl super::TableRun for RunConfig {
+impl crate::engine::entry::TableRun for RunConfig {
     fn name(&self) -> &str {
         &self.name
     }
     fn size(&self) -> (usize, usize) {
         let trials = if self.protocol.exhaustive {
-            Minesweeper::new(self.board.clone()).map_or(0, |e| mine::exhaustive_half(&e, self.seed).len())
+            Minesweeper::new(self.board.clone())
+                .map_or(0, |e| crate::envs::minesweeper::board::exhaustive_half(&e, self.seed).len())
         } else {
             self.protocol.poses * self.protocol.starts
         };
@@ -316,10 +304,69 @@ impl super::TableRun for RunConfig {
     fn to_toml(&self) -> String {
         RunConfig::to_toml(self)
     }
-    fn run(&self, progress: &crate::progress::Progress) -> anyhow::Result<crate::table::TableResult> {
-        crate::table::run(&MineTable(self), &self.name, progress)
+    fn run(
+        &self,
+        progress: &crate::engine::progress::Progress,
+    ) -> anyhow::Result<crate::engine::table::TableResult> {
+        crate::engine::table::run(&MineTable(self), &self.name, progress)
     }
     fn transfer_boards(&self) -> Vec<String> {
         TableTask::transfer_boards(&MineTable(self))
     }
+}
+
+/// The demonstrations of the config, labelled for MC, BE and B8 (see
+/// [`agents::demonstrations`]).
+pub fn demonstrations(
+    cfg: &RunConfig,
+    progress: impl FnMut(usize) + Send,
+) -> Result<Demos, hypodagger::EnvError> {
+    let task = MineTable(cfg);
+    agents::demonstrations(&task, &mut task.make_env()?, progress)
+}
+
+/// A fitted agent model and how long the fit took.
+pub struct Fitted {
+    pub kind: DecoderKind,
+    pub model: SvmModel,
+    pub seconds: f64,
+    pub samples: usize,
+}
+
+/// Fit the SVM of one decoder kind on its demonstrations, as the table does.
+pub fn fit(cfg: &RunConfig, demos: &Demos, kind: DecoderKind) -> Result<Fitted, hypodagger::LearnError> {
+    let data = demos.get(kind.as_str()).ok_or(hypodagger::LearnError::Empty)?;
+    let t = Instant::now();
+    let model = SvmLearner::new(cfg.svm.clone()).fit_svm(data, derive(cfg.seed, "fit", kind as u64))?;
+    Ok(Fitted { kind, model, seconds: t.elapsed().as_secs_f64(), samples: data.len() })
+}
+
+/// A minesweeper agent: a learned policy or an expert.
+pub type Agent = agents::Agent<Minesweeper>;
+
+/// Build any agent by name, training it on the config's demonstrations if it
+/// is a learned one. Unknown names are a [`crate::UsageError`].
+pub fn agent_by_name(cfg: &RunConfig, name: &str) -> anyhow::Result<Agent> {
+    agents::by_name(&MineTable(cfg), name)
+}
+
+/// Run DAgger (and the BC baseline if the config asks) on the minesweeper
+/// for learners that need not come from a config — the loop a custom
+/// learner plugs into (`runs/examples/custom_learner.rs`). No checkpoints;
+/// returns every run, in the order learners x seeds.
+pub fn run_plugged(
+    cfg: &DaggerConfig,
+    plugged: &[Plugged<MineActions>],
+    threads: usize,
+) -> anyhow::Result<Vec<crate::engine::dagger::RunResult>> {
+    let quiet = crate::engine::progress::Progress::new(true);
+    let e = crate::engine::dagger::Engine {
+        dir: None,
+        digest: 0,
+        halt: Default::default(),
+        threads,
+        progress: &quiet,
+        person: None,
+    };
+    Ok(e.run(&MineTask(cfg), cfg, plugged)?.0)
 }

@@ -1,0 +1,666 @@
+//! The command line: the clap types, and one function per command that
+//! looks the env up in the registry and calls an engine.
+
+use crate::engine::progress::Progress;
+use crate::envs::minesweeper::config::RunConfig;
+use crate::UsageError;
+use clap::{Parser, Subcommand};
+use std::ffi::OsString;
+
+use std::io::{IsTerminal, Write};
+use std::path::{Path, PathBuf};
+
+/// Imitation learning of search policies under partial observability.
+///
+/// With no command, runs `table` on the embedded default config (writing
+/// runs/out/default/), then the default DAgger comparison (runs/out/dagger/).
+#[derive(Parser, Debug)]
+#[command(name = "hypodagger", version)]
+pub(crate) struct Cli {
+    #[command(subcommand)]
+    cmd: Option<Cmd>,
+    /// No progress output.
+    #[arg(long, global = true)]
+    quiet: bool,
+}
+
+/// The `--env` argument: a name in the registry ([`crate::envs::ENVS`]).
+fn env_arg() -> clap::builder::PossibleValuesParser {
+    clap::builder::PossibleValuesParser::new(crate::envs::env_names())
+}
+
+#[derive(Subcommand, Debug)]
+enum Cmd {
+    /// Train the paper's agents and print its Table 1 on the protocol
+    /// (poses x starts; with `[protocol] exhaustive = true`, every pair of a
+    /// seeded half of the (pose, start) pairs, and an E[cost] column).
+    /// Writes DIR/table.md, table.csv, table.json and DIR/models/*.json.
+    Table(TableArgs),
+    /// Run DAgger (Ross et al. 2011) for every learner and seed of a config,
+    /// with behaviour cloning on the same number of expert labels as the
+    /// baseline. Writes curve.csv/json/svg/png, timing.csv, models/ and a
+    /// checkpoint per round.
+    ///
+    /// `[dagger] query` (or a learner's `query`) picks the labelled states:
+    /// "all" (default), "margin" / "ensemble" (gated: the learner asks where
+    /// it is unsure) or "takeover" (HG-DAgger). With expert = "human" you are
+    /// the expert: the terminal shows each state to label, or the learner's
+    /// next move to let through (space) or take over (a move key; t keeps
+    /// control); q ends the run after its last finished round (--resume
+    /// continues).
+    Dagger(DaggerArgs),
+    /// Run a sweep: a base config x base seeds x a grid of overrides, one job folder each; resumable.
+    ///
+    /// The base config is a table or a dagger config, of either env; jobs run in parallel.
+    ///
+    /// A spec (TOML):
+    ///
+    ///   name = "table-seeds"
+    ///   command = "table"                    # or "dagger"
+    ///   env = "minesweeper"                  # table only; or "clutter"
+    ///   config = "../configs/default.toml"   # relative to the spec; default: embedded
+    ///   seeds = "1..20"                      # inclusive range, or a list [1, 5, 9]
+    ///   [grid]                               # optional: every combination is a task
+    ///   "board.rows" = [10, 20]
+    ///   "svm.gamma" = [0.5, 2.0]
+    ///   [slurm]                              # optional, for --slurm
+    ///   cpus = 2
+    ///   time = "00:30:00"
+    ///   [report]
+    ///   reps = 50000                         # bootstrap repetitions
+    ///
+    /// Job j is task j / S on seed j % S (S seeds) and goes to
+    /// DIR/jobs/tTTT-sSEED/, a run folder written atomically. A finished job is
+    /// never run again: run the same command to continue a killed sweep.
+    /// --shard I --shards N runs the jobs with j % N == I (several processes
+    /// or machines share DIR). --slurm writes and submits a Slurm job array of
+    /// such shards. Then: hypodagger report DIR.
+    ///
+    /// Example: hypodagger sweep runs/sweeps/table.toml && hypodagger report runs/out/sweeps/table
+    #[command(verbatim_doc_comment)]
+    Sweep(SweepArgs),
+    /// Aggregate a finished sweep into DIR/report.md, report.json and
+    /// report.svg/png: IQM and mean with stratified-bootstrap intervals over
+    /// seeds, probabilities of improvement, IQM learning curves (rliable's
+    /// statistics). Reads the job folders only, so shards and reruns merge.
+    Report(ReportArgs),
+    /// Play one episode and write its trace as JSON lines.
+    Episode(EpisodeArgs),
+    /// Play the modified minesweeper yourself in the terminal and record the
+    /// finished episodes (JSON lines, the trace schema of `episode`) for
+    /// `[demos] file`. Keys: arrows, h j k l, y u b n, numpad 1-9; ? help,
+    /// p the belief panels, q or Ctrl-C quits (the episode in progress is not
+    /// recorded; the finished ones are, each appended atomically).
+    Play(PlayArgs),
+    /// Export the demonstration datasets the agents are trained on, one file
+    /// per agent kind: OUT with .mc, .be, .b8 before its extension.
+    Demos(DemosArgs),
+    /// Draw the paper's Figure 1: the board as the agent sees it, the hidden
+    /// structure and the inverse-distance map of the hypothesis set, after
+    /// each action of one episode (PNG and SVG). With --env clutter, its
+    /// Figures 3-4: scene, depth image, clusters, hypotheses, occupancy and
+    /// inverse distance (PNG).
+    Render(RenderArgs),
+    /// Build or load the clutter classifier; --confusion measures it on held-out scenes.
+    ///
+    /// The classifier is the Viewpoint Pose Tree; it is cached on disk
+    /// ($HYPODAGGER_CACHE, else the system's temporary folder), keyed by the
+    /// models, camera and settings. With --confusion,
+    /// measure it on held-out scenes: DIR/confusion.csv/json/png (true x
+    /// predicted class, `missed` when no cluster is mostly the object) and
+    /// recognition.csv/svg/png (rate against the object's visible fraction).
+    Vision(VisionArgs),
+    /// The exact optimum of a minesweeper board: the policy minimising
+    /// E[actions] + F x P(opening a mine) with local moves, solved by
+    /// memoised search over (cell, consistent poses), averaged over every
+    /// (pose, safe start) pair. Prints and writes DIR/optimal.json (expected
+    /// cost, P(failure), E[actions], states solved, seconds). F and the state
+    /// bound are `[optimal] mine_cost` and `max_states` in the config; a board
+    /// past the bound is refused.
+    Optimal(OptimalArgs),
+    /// Measure speed: env steps per second, per-step cost on 10..160 boards,
+    /// SVM fit times, the wall time of the default table, one DAgger round
+    /// per learner and the default DAgger comparison.
+    Bench(BenchArgs),
+}
+
+/// The arguments of `hypodagger table`.
+#[derive(clap::Args, Debug)]
+pub(crate) struct TableArgs {
+    /// The environment; clutter runs 10 target placements x 10 layouts.
+    #[arg(long, value_parser = env_arg(), default_value = crate::envs::DEFAULT_ENV)]
+    pub env: String,
+    /// Run config (TOML); default: the embedded runs/configs/default.toml
+    /// (runs/configs/clutter.toml with --env clutter).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Output folder; default: runs/out/<config name>/. It is replaced as
+    /// a whole when the run succeeds (built in DIR.partial/ beside it), and
+    /// left as it was when the run fails.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Only validate the config and --out, say what would run, and exit
+    /// (0 when valid, 2 otherwise) without writing anything.
+    #[arg(long)]
+    pub check: bool,
+}
+
+/// The arguments of `hypodagger dagger` (the default: the embedded config).
+#[derive(clap::Args, Debug, Default)]
+pub(crate) struct DaggerArgs {
+    /// DAgger config (TOML); default: the embedded runs/configs/dagger.toml.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Run folder; default: runs/out/<config name>/. The run is built in
+    /// DIR.partial/ beside it (checkpoints included) and replaces DIR as a
+    /// whole when it has finished; a failed or killed run leaves DIR as it was.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Continue the unfinished run of --out (in DIR.partial/) from its
+    /// checkpoints (same config only).
+    #[arg(long)]
+    pub resume: bool,
+    /// Only validate the config and --out, say what would run, and exit
+    /// (0 when valid, 2 otherwise) without writing anything.
+    #[arg(long)]
+    pub check: bool,
+    /// Runs in parallel (learner x seed); default: the number of cores.
+    /// Results do not depend on it.
+    #[arg(long, value_parser = at_least_one)]
+    pub threads: Option<usize>,
+    /// Stop every run after this round, as if interrupted (for testing --resume).
+    #[arg(long, hide = true)]
+    pub stop_after: Option<usize>,
+    /// Fail every run after this round, as if its next round had failed (for testing).
+    #[arg(long, hide = true)]
+    pub fail_after: Option<usize>,
+    /// With expert = "human": read the person's keys from this string
+    /// instead of the terminal (as `play --script`; `.` or `space` lets
+    /// the learner move, `t` takes or gives back control).
+    #[arg(long)]
+    pub script: Option<String>,
+}
+
+/// The arguments of `hypodagger sweep`.
+#[derive(clap::Args, Debug)]
+pub(crate) struct SweepArgs {
+    /// The sweep spec (TOML).
+    pub spec: PathBuf,
+    /// Sweep folder; default: runs/out/sweeps/<spec name>/.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Jobs in parallel; default: the number of cores. Results do not depend on it.
+    #[arg(long, value_parser = at_least_one)]
+    pub workers: Option<usize>,
+    /// Run only shard I of --shards N (jobs j with j % N == I).
+    #[arg(long, requires = "shards")]
+    pub shard: Option<usize>,
+    /// The number of shards the jobs are split into (with --shard).
+    #[arg(long, requires = "shard", value_parser = at_least_one)]
+    pub shards: Option<usize>,
+    /// Write DIR/sweep.sbatch, a Slurm job array whose task I runs
+    /// `hypodagger sweep SPEC --out DIR --shard I --shards N`; submit it
+    /// when sbatch is on PATH, else print the command.
+    #[arg(long, conflicts_with = "shard")]
+    pub slurm: bool,
+    /// Only validate the spec and every job's config, and list the jobs.
+    #[arg(long)]
+    pub check: bool,
+}
+
+/// The arguments of `hypodagger report`.
+#[derive(clap::Args, Debug)]
+pub(crate) struct ReportArgs {
+    /// The sweep folder.
+    pub dir: PathBuf,
+    /// Bootstrap repetitions (default: the spec's, 50000).
+    #[arg(long)]
+    pub reps: Option<usize>,
+}
+
+/// The arguments of `hypodagger episode`.
+#[derive(clap::Args, Debug)]
+pub(crate) struct EpisodeArgs {
+    /// MC, BE, B8, HP, info-gain, oracle or heuristic.
+    #[arg(long)]
+    pub agent: String,
+    #[arg(long, value_parser = env_arg(), default_value = crate::envs::DEFAULT_ENV)]
+    pub env: String,
+    /// Episode seed: draws the pose and the start cell.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Trace file (JSON lines); default: print to stdout.
+    #[arg(long)]
+    pub trace: Option<PathBuf>,
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+}
+
+/// The arguments of `hypodagger play`.
+#[derive(clap::Args, Debug)]
+pub(crate) struct PlayArgs {
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Recording to append each finished episode to.
+    #[arg(long)]
+    pub record: Option<PathBuf>,
+    /// Episodes to play (poses and starts from the config's seed, never a
+    /// test trial).
+    #[arg(long, default_value_t = 10, value_parser = at_least_one)]
+    pub episodes: usize,
+    /// Play this key script instead of reading the terminal (no screen):
+    /// characters as the keys above, or the words up/down/left/right.
+    #[arg(long)]
+    pub script: Option<String>,
+}
+
+/// The arguments of `hypodagger demos`.
+#[derive(clap::Args, Debug)]
+pub(crate) struct DemosArgs {
+    /// Output path, e.g. runs/out/demos.libsvm -> demos.mc.libsvm, …
+    #[arg(long)]
+    pub out: PathBuf,
+    #[arg(long, value_enum, default_value_t = crate::envs::minesweeper::demos::Format::Libsvm)]
+    pub format: crate::envs::minesweeper::demos::Format,
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+}
+
+/// The arguments of `hypodagger render`.
+#[derive(clap::Args, Debug)]
+pub(crate) struct RenderArgs {
+    #[arg(long, value_parser = env_arg(), default_value = crate::envs::DEFAULT_ENV)]
+    pub env: String,
+    /// Output folder.
+    #[arg(long, default_value = "runs/out/render")]
+    pub out: PathBuf,
+    /// The agent playing the episode (as for `episode`); default:
+    /// info-gain (clutter: the oracle with the default config).
+    #[arg(long)]
+    pub agent: Option<String>,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+}
+
+/// The arguments of `hypodagger vision`.
+#[derive(clap::Args, Debug)]
+pub(crate) struct VisionArgs {
+    /// Clutter config (TOML); default: the embedded runs/configs/clutter.toml.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Measure the confusion matrix on this many held-out scenes (default 100).
+    #[arg(long, num_args = 0..=1, default_missing_value = "100", value_parser = at_least_one)]
+    pub confusion: Option<usize>,
+    /// Output folder of --confusion, replaced as a whole when it is done.
+    #[arg(long, default_value = "runs/out/vision")]
+    pub out: PathBuf,
+}
+
+/// The arguments of `hypodagger optimal`.
+#[derive(clap::Args, Debug)]
+pub(crate) struct OptimalArgs {
+    /// Run config (TOML; its [board] and [optimal]); default: the embedded one.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Output folder, replaced as a whole when done.
+    #[arg(long, default_value = "runs/out/optimal")]
+    pub out: PathBuf,
+}
+
+/// The arguments of `hypodagger bench`.
+#[derive(clap::Args, Debug)]
+pub(crate) struct BenchArgs {
+    /// Fewer repetitions (a quick look, noisier figures).
+    #[arg(long)]
+    pub quick: bool,
+    /// Skip timing the whole default table.
+    #[arg(long)]
+    pub no_table: bool,
+    /// Skip the DAgger rounds and the default DAgger comparison.
+    #[arg(long)]
+    pub no_dagger: bool,
+    /// Only one part: `clutter` (scenes, the per-stage action cost, the
+    /// clutter table) or `optimal` (the exact optimum's solve times, beside
+    /// the Python brute force of examples/optimal_brute.py where python3 runs)
+    /// or `scale` (the per-step cost from 10 x 10 to 160 x 160 and the tables
+    /// on larger boards) or `svm` (SMO and DCD, with and without shrinking,
+    /// beside scikit-learn's libsvm and liblinear on a continuous 25k x 9 set).
+    #[arg(long, value_parser = ["clutter", "optimal", "scale", "svm"])]
+    pub only: Option<String>,
+}
+
+fn load(config: &Option<PathBuf>) -> Result<RunConfig, UsageError> {
+    crate::envs::minesweeper::load(config.as_deref())
+}
+
+/// A count of at least one (`--threads`, `--workers`, `--episodes`, …).
+fn at_least_one(v: &str) -> Result<usize, String> {
+    match v.parse::<usize>() {
+        Ok(0) => Err("give at least 1".into()),
+        Ok(n) => Ok(n),
+        Err(e) => Err(e.to_string()),
+    }
+}
+
+/// Parse the command line (the first argument is the program name).
+pub(crate) fn parse<I, T>(args: I) -> Result<Cli, clap::Error>
+where
+    I: IntoIterator<Item = T>,
+    T: Into<OsString> + Clone,
+{
+    Cli::try_parse_from(args)
+}
+
+pub(crate) fn dispatch(cli: Cli) -> anyhow::Result<()> {
+    let progress = Progress::new(cli.quiet);
+    match cli.cmd {
+        None => {
+            table_cmd(crate::envs::DEFAULT_ENV, &None, &None, false, progress)?;
+            dagger(DaggerArgs::default(), progress)
+        }
+        Some(Cmd::Table(a)) => table_cmd(&a.env, &a.config, &a.out, a.check, progress),
+        Some(Cmd::Dagger(a)) => dagger(a, progress),
+        Some(Cmd::Sweep(a)) => sweep_cmd(a, progress),
+        Some(Cmd::Report(a)) => report(a),
+        Some(Cmd::Episode(a)) => {
+            let t = (crate::envs::env_entry(&a.env)?.episode)(a.config.as_deref(), &a.agent, a.seed)?;
+            emit(&t, a.trace.as_deref(), progress)
+        }
+        Some(Cmd::Play(a)) => play(a),
+        Some(Cmd::Demos(a)) => {
+            crate::envs::minesweeper::demos::run(&load(&a.config)?, &a.out, a.format, progress)
+        }
+        Some(Cmd::Render(a)) => (crate::envs::env_entry(&a.env)?.render)(
+            a.config.as_deref(),
+            a.agent.as_deref(),
+            a.seed,
+            &a.out,
+            &progress,
+        ),
+        Some(Cmd::Vision(a)) => {
+            let cfg = crate::envs::clutter::load(a.config.as_deref())?;
+            crate::envs::clutter::vision::run(&cfg, a.confusion, &a.out, &progress)
+        }
+        Some(Cmd::Optimal(a)) => {
+            crate::envs::minesweeper::optimal::run(&load(&a.config)?, &a.out, &progress).map(|_| ())
+        }
+        Some(Cmd::Bench(a)) => match a.only.as_deref() {
+            Some("clutter") => crate::bench::clutter_bench(a.quick, !a.no_table),
+            Some("scale") => crate::bench::scale_bench(a.quick, !a.no_table, &progress),
+            Some("svm") => crate::bench::svm_bench(a.quick),
+            Some(_) => crate::bench::optimal_bench(a.quick),
+            None => crate::bench::run(a.quick, !a.no_table, !a.no_dagger, progress),
+        },
+    }
+}
+
+fn report(a: ReportArgs) -> anyhow::Result<()> {
+    let o = crate::report::run(&a.dir, a.reps)?;
+    println!(
+        "report of {} jobs: {}",
+        o.jobs,
+        o.files.iter().map(|f| format!("{}/{f}", a.dir.display())).collect::<Vec<_>>().join(", ")
+    );
+    Ok(())
+}
+
+fn play(a: PlayArgs) -> anyhow::Result<()> {
+    let cfg = load(&a.config)?;
+    let r = match &a.script {
+        Some(s) => {
+            let mut input = crate::envs::minesweeper::human::Scripted::new(s).map_err(UsageError)?;
+            crate::envs::minesweeper::human::session(
+                &cfg,
+                &mut input,
+                a.episodes,
+                a.record.as_deref(),
+                |_, _| {},
+            )?
+        }
+        None => {
+            if !std::io::stdin().is_terminal() || !std::io::stdout().is_terminal() {
+                return Err(UsageError(
+                    "play: stdin and stdout must be a terminal (or give --script KEYS)".into(),
+                )
+                .into());
+            }
+            crate::envs::minesweeper::tui::play(&cfg, a.episodes, a.record.as_deref())?
+        }
+    };
+    let recorded = match (&a.record, r.finished) {
+        (Some(p), n) if n > 0 => format!("; appended to {}", p.display()),
+        (Some(_), _) => "; nothing recorded (no episode finished)".into(),
+        (None, _) => "; not recorded (no --record)".into(),
+    };
+    println!("played {} episodes to their end ({} solved){recorded}", r.finished, r.successes);
+    Ok(())
+}
+
+fn table_cmd(
+    env: &str,
+    config: &Option<PathBuf>,
+    out: &Option<PathBuf>,
+    check: bool,
+    progress: Progress,
+) -> anyhow::Result<()> {
+    let t0 = std::time::Instant::now();
+    let out_dir = |name: &str| -> Result<PathBuf, UsageError> {
+        let dir = out.clone().unwrap_or_else(|| Path::new("runs/out").join(name));
+        crate::engine::outdir::check_replaceable(&dir)?;
+        Ok(dir)
+    };
+    let job = crate::envs::env_entry(env)?.load_table(config.as_deref())?;
+    let dir = out_dir(job.name())?;
+    if check {
+        let (rows, trials) = job.size();
+        let boards = job.transfer_boards();
+        let more = if boards.is_empty() {
+            String::new()
+        } else {
+            format!(", then the same rows on {} more boards ({})", boards.len(), boards.join(", "))
+        };
+        println!("config ok: {rows} table rows x {trials} trials{more}; would write {}", dir.display());
+        return Ok(());
+    }
+    let result = job.run(&progress)?;
+    crate::engine::outdir::write_run(&dir, "table", |d| Ok(crate::engine::table::write(&result, d)?))?;
+    let mut stdout = std::io::stdout().lock();
+    writeln!(stdout, "{}", crate::engine::table::terminal(&result, std::io::stdout().is_terminal()))?;
+    for f in &result.fits {
+        writeln!(
+            stdout,
+            "fit {}: {} on {} samples, {} support vectors, {:.3}s",
+            f.agent, f.model, f.samples, f.support_vectors, f.seconds
+        )?;
+    }
+    writeln!(
+        stdout,
+        "wrote {}/table.md, table.csv, table.json, models/*.json ({:.1}s)",
+        dir.display(),
+        t0.elapsed().as_secs_f64()
+    )?;
+    Ok(())
+}
+
+fn dagger(a: DaggerArgs, progress: Progress) -> anyhow::Result<()> {
+    let DaggerArgs { config, out, resume, check, threads, stop_after, fail_after, script } = a;
+    let halt = crate::engine::dagger::Halt { stop_after, fail_after };
+    let cfg = match config {
+        None => crate::engine::dagger::DaggerConfig::default_config(),
+        Some(p) => crate::engine::dagger::DaggerConfig::load(&p).map_err(|e| UsageError(e.0))?,
+    };
+    let threads = threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let dir = out.clone().unwrap_or_else(|| Path::new("runs/out").join(&cfg.name));
+    crate::engine::outdir::check_replaceable(&dir)?;
+    if check {
+        println!(
+            "config ok: {} learners x {} seeds x {} rounds ({}); would write {}",
+            cfg.learners.len(),
+            cfg.seeds.len(),
+            cfg.dagger.rounds,
+            if cfg.dagger.baseline { "DAgger and BC" } else { "DAgger" },
+            dir.display()
+        );
+        return Ok(());
+    }
+    let human = cfg.expert == crate::engine::dagger::config::HUMAN;
+    let person = match (human, script) {
+        (false, Some(_)) => {
+            return Err(UsageError(format!(
+                "--script: the keys of a person, but expert = {:?} is a program (set expert = \"human\")",
+                cfg.expert
+            ))
+            .into())
+        }
+        (false, None) => None,
+        (true, Some(s)) => Some(crate::envs::minesweeper::human::share(
+            crate::envs::minesweeper::human::Scripted::new(&s).map_err(UsageError)?,
+        )),
+        (true, None) => {
+            use std::io::IsTerminal;
+            if !std::io::stdin().is_terminal() || !std::io::stdout().is_terminal() {
+                return Err(UsageError(
+                    "expert = \"human\": stdin and stdout must be a terminal (or give --script KEYS)".into(),
+                )
+                .into());
+            }
+            Some(crate::envs::minesweeper::human::share(crate::envs::minesweeper::tui::TerminalPerson::new(
+                cfg.board.rows,
+                cfg.board.cols,
+            )?))
+        }
+    };
+    // The terminal is the person's while they answer: no progress bars on
+    // it, and one job at a time.
+    let progress = if human { Progress::new(true) } else { progress };
+    let threads = if human { 1 } else { threads };
+    let person = person.map(|p| std::sync::Arc::new(p) as crate::engine::dagger::Person);
+    let opts = crate::engine::dagger::Options { out: dir, resume, threads, halt, person };
+    let t0 = std::time::Instant::now();
+    let o = crate::envs::run_dagger(&cfg, &opts, &progress)?;
+    // Leave the terminal (the person's screen) before printing.
+    drop(opts);
+    let mut stdout = std::io::stdout().lock();
+    if o.already_finished {
+        writeln!(
+            stdout,
+            "the run in {} is finished and made by this config: nothing to resume",
+            o.dir.display()
+        )?;
+    } else if o.stopped && human {
+        writeln!(
+            stdout,
+            "the person quit: the finished rounds are checkpointed in {}.partial; continue with --resume --out {}",
+            o.dir.display(),
+            o.dir.display()
+        )?;
+    } else if o.stopped {
+        writeln!(
+            stdout,
+            "stopped after round {}; continue with --resume --out {}",
+            halt.stop_after.unwrap_or(0),
+            o.dir.display()
+        )?;
+    } else {
+        write!(stdout, "{}", crate::engine::dagger::summary_text(&o))?;
+        writeln!(stdout, "dagger: {:.1}s on {threads} threads", t0.elapsed().as_secs_f64())?;
+    }
+    Ok(())
+}
+
+fn sweep_cmd(a: SweepArgs, progress: Progress) -> anyhow::Result<()> {
+    let SweepArgs { spec, out, workers, shard, shards, slurm, check } = a;
+    let shard = shard.zip(shards);
+    let spec = spec.as_path();
+    let sw = crate::sweep::Sweep::load(spec)?;
+    if let Some((i, n)) = shard {
+        if i >= n {
+            return Err(UsageError(format!("--shard {i} --shards {n}: need 0 <= shard < shards")).into());
+        }
+    }
+    let dir = out.clone().unwrap_or_else(|| Path::new("runs/out/sweeps").join(&sw.spec.name));
+    crate::sweep::check_sweep_dir(&dir, &sw)?;
+    if check {
+        println!(
+            "spec ok: {} x {} tasks x {} seeds = {} jobs; would write {}",
+            sw.spec.command,
+            sw.tasks,
+            sw.seeds.len(),
+            sw.jobs.len(),
+            dir.display()
+        );
+        return Ok(());
+    }
+    if slurm {
+        return slurm_submit(&sw, spec, &dir);
+    }
+    let workers = workers.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let t0 = std::time::Instant::now();
+    let o =
+        crate::sweep::run(&sw, &crate::sweep::SweepOptions { out: dir.clone(), workers, shard }, &progress)?;
+    println!(
+        "sweep {}: ran {} jobs, {} already finished ({} of {} jobs in this {}), {:.1}s on {workers} workers; \
+         next: hypodagger report {}",
+        sw.spec.name,
+        o.ran,
+        o.skipped,
+        o.mine,
+        o.total,
+        if shard.is_some() { "shard" } else { "sweep" },
+        t0.elapsed().as_secs_f64(),
+        dir.display()
+    );
+    Ok(())
+}
+
+/// Write the sbatch script of a sweep and submit it if sbatch is on PATH.
+fn slurm_submit(sw: &crate::sweep::Sweep, spec: &Path, dir: &Path) -> anyhow::Result<()> {
+    let abs = |p: &Path| std::path::absolute(p).map_err(|e| UsageError(format!("{}: {e}", p.display())));
+    let (spec_abs, dir_abs) = (abs(spec)?, abs(dir)?);
+    let exe = std::env::current_exe()?;
+    let shards = sw.spec.slurm.tasks.unwrap_or(sw.jobs.len()).min(sw.jobs.len()).max(1);
+    let script = crate::sweep::sbatch_script(sw, &spec_abs, &dir_abs, &exe, shards);
+    // The folder records the sweep before any array task starts.
+    hypodagger::io::write_atomic(&dir.join("sweep.toml"), sw.spec_text.as_bytes())?;
+    hypodagger::io::write_atomic(&dir.join("jobs.json"), sw.jobs_json().as_bytes())?;
+    std::fs::create_dir_all(dir.join("slurm"))?;
+    let path = dir.join("sweep.sbatch");
+    hypodagger::io::write_atomic(&path, script.as_bytes())?;
+    let has_sbatch = std::env::var_os("PATH")
+        .is_some_and(|p| std::env::split_paths(&p).any(|d| d.join("sbatch").is_file()));
+    if !has_sbatch {
+        println!(
+            "wrote {} ({} array tasks); submit it with: sbatch {}",
+            path.display(),
+            shards,
+            path.display()
+        );
+        return Ok(());
+    }
+    let o = std::process::Command::new("sbatch").arg("--parsable").arg(&path).output()?;
+    if !o.status.success() {
+        anyhow::bail!("sbatch {}: {}", path.display(), String::from_utf8_lossy(&o.stderr).trim());
+    }
+    let id = String::from_utf8_lossy(&o.stdout).trim().to_string();
+    println!(
+        "submitted job array {id} ({shards} tasks) from {}; when it is done: hypodagger report {}",
+        path.display(),
+        dir.display()
+    );
+    Ok(())
+}
+
+/// Write a trace to `path` (atomically) or stdout.
+fn emit(t: &str, path: Option<&Path>, progress: Progress) -> anyhow::Result<()> {
+    match path {
+        Some(p) => {
+            hypodagger::io::write_atomic(p, t.as_bytes())?;
+            let last = t.lines().last().unwrap_or_default();
+            progress.line(&format!("wrote {} ({} actions): {last}", p.display(), t.lines().count() - 2));
+        }
+        None => std::io::stdout().lock().write_all(t.as_bytes())?,
+    }
+    Ok(())
+}

@@ -1,0 +1,68 @@
+//! The paper's modified minesweeper: everything it contributes to the
+//! commands, and its registry entry ([`ENTRY`]). [`task`] holds its DAgger
+//! and table tasks; [`config`] its table config; [`board`] the env of a config, its
+//! protocols and one trial played with a trace; [`trace`] `episode`'s
+//! format; [`render`] Figure 1; [`demos`] the exported training sets;
+//! [`optimal`] the exact optimum; [`recording`] recorded episodes as
+//! demonstrations; [`human`] and [`tui`] a person at the keys
+//! (`play`, `expert = "human"`).
+
+pub mod board;
+pub mod config;
+pub mod demos;
+pub mod human;
+pub mod optimal;
+pub mod recording;
+pub mod render;
+pub mod task;
+pub mod trace;
+pub mod tui;
+
+use crate::engine::dagger::{Jobs, Plugged};
+use crate::engine::entry::EnvEntry;
+use config::RunConfig;
+use hypodagger_envs::minesweeper::MineActions;
+use task::MineTask;
+
+/// The minesweeper in the registry.
+pub const ENTRY: EnvEntry = EnvEntry {
+    name: "minesweeper",
+    table_toml: config::DEFAULT_TOML,
+    parse_table: |text, origin, dir| {
+        Ok(Box::new(recording::with_recorded(RunConfig::parse(text, origin)?, dir, origin)?))
+    },
+    dagger: |cfg, engine| {
+        let plugged: Vec<Plugged<MineActions>> =
+            cfg.learners.iter().map(|l| Plugged::from_entry(cfg, l)).collect::<anyhow::Result<_>>()?;
+        let task = MineTask(cfg);
+        let test_board = task.test_board();
+        let (runs, stopped) = match (&engine.person, cfg.expert == crate::engine::dagger::config::HUMAN) {
+            (Some(p), true) => {
+                let person = p
+                    .downcast_ref::<human::SharedPerson>()
+                    .ok_or_else(|| {
+                        anyhow::anyhow!("expert = \"human\": the person is not a minesweeper player")
+                    })?
+                    .clone();
+                engine.run(&human::HumanTask { task, person }, cfg, &plugged)?
+            }
+            _ => engine.run(&task, cfg, &plugged)?,
+        };
+        Ok(Jobs { runs, stopped, test_board })
+    },
+    episode: |config, agent, seed| trace::trace(&load(config)?, agent, seed),
+    render: |config, agent, seed, out, progress| {
+        render::run(&load(config)?, agent.unwrap_or("info-gain"), seed, out, *progress)
+    },
+};
+
+/// The table config at `path` with its recorded demonstrations read (or the
+/// embedded default), as the commands that train or play load it.
+pub fn load(path: Option<&std::path::Path>) -> Result<RunConfig, crate::UsageError> {
+    let Some(p) = path else { return Ok(RunConfig::default_config()) };
+    let origin = format!("config {}", p.display());
+    let dir = p.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(std::path::Path::new("."));
+    RunConfig::load(p)
+        .and_then(|c| recording::with_recorded(c, dir, &origin))
+        .map_err(|e| crate::UsageError(e.0))
+}
