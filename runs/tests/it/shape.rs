@@ -34,8 +34,10 @@ fn modules() -> BTreeMap<String, PathBuf> {
         .collect()
 }
 
-/// The code of a file without its comments (doc links are not imports).
+/// The code of a file without its comments (doc links are not imports) and
+/// without its unit tests (the `#[cfg(test)]` module at its end).
 fn code(text: &str) -> String {
+    let text = text.split("\n#[cfg(test)]").next().unwrap();
     text.lines().map(|l| l.split("//").next().unwrap()).collect::<Vec<_>>().join("\n")
 }
 
@@ -51,10 +53,9 @@ fn edges(m: &str, text: &str, mods: &BTreeMap<String, PathBuf>) -> BTreeSet<Stri
     let parent: Vec<&str> =
         m.split("::").collect::<Vec<_>>().split_last().map_or(Vec::new(), |(_, p)| p.to_vec());
     for (prefix, base) in [("crate::", Vec::new()), ("super::", parent)] {
-        let mut rest = text;
-        while let Some(i) = rest.find(prefix) {
-            let before = rest[..i].chars().next_back();
-            rest = &rest[i + prefix.len()..];
+        for (i, _) in text.match_indices(prefix) {
+            let before = text[..i].chars().next_back();
+            let rest = &text[i + prefix.len()..];
             if before.is_some_and(|c| c.is_alphanumeric() || c == '_' || c == ':') {
                 continue;
             }
