@@ -1,17 +1,26 @@
 //! An env written outside the crates — a corridor with one hidden target —
-//! run through the same `table` code as the minesweeper and the clutter
-//! scene, by implementing [`TableTask`]: its demonstrator, its decoder, its
-//! agents and its test protocol. Nothing in the commands changes.
-//! `cargo run --release --example custom_env`
+//! registered from outside (`hypodagger_runs::envs::register`) and run by
+//! the same commands as the minesweeper and the clutter scene: `table`,
+//! `dagger`, `sweep`, `report` and `episode`. It implements [`TableTask`]
+//! (its demonstrator, decoder, agents and test protocol), [`Task`] (its
+//! DAgger side) and a [`LocalActionSpace`], and gives an [`EnvEntry`];
+//! nothing outside this file changes.
+//! `cargo run --release --example custom_env` prints its table.
 use hypodagger::dagger::{Decode, Protocol};
 use hypodagger::seed::derive;
-use hypodagger::task::{DynDecode, Player, TableLayout, TableProtocol, TableTask, TrialKey};
-use hypodagger::{Dataset, Decision, Env, EnvError, Expert, FailureReason, Model, Outcome, Step};
-use hypodagger_policies::{SvmConfig, SvmLearner};
+use hypodagger::task::{DynDecode, Player, Protocols, TableLayout, TableProtocol, TableTask, Task, TrialKey};
+use hypodagger::{
+    Dataset, Decision, Env, EnvError, Expert, FailureReason, LocalActionSpace, Model, Outcome, Scope, Step,
+};
+use hypodagger_policies::{DecoderKind, SvmConfig, SvmLearner};
+use hypodagger_runs::engine::config::{from_toml, ConfigError};
+use hypodagger_runs::engine::dagger::{DaggerConfig, Jobs, Plugged};
+use hypodagger_runs::engine::entry::{EnvEntry, TableRun};
 use hypodagger_runs::engine::progress::Progress;
 use hypodagger_runs::engine::table::{self, TableResult};
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
+use serde::{Deserialize, Serialize};
 use std::collections::HashSet;
 
 /// What the agent sees: where it is and the opened interval `lo..=hi` (it
@@ -263,6 +272,253 @@ impl TableTask for CorridorTable {
     }
 }
 
+/// The corridor's table config (TOML): `name`, `seed`, `n` cells, `demos`
+/// demonstrations.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+struct CorridorConfig {
+    name: String,
+    seed: u64,
+    n: usize,
+    demos: usize,
+}
+
+impl Default for CorridorConfig {
+    fn default() -> Self {
+        CorridorConfig { name: "corridor".into(), seed: 7, n: 30, demos: 40 }
+    }
+}
+
+impl CorridorConfig {
+    fn parse(text: &str, origin: &str) -> Result<CorridorConfig, ConfigError> {
+        let c: CorridorConfig = from_toml(text, origin)?;
+        check_n(c.n).map_err(|m| ConfigError(format!("{origin}: {m}")))?;
+        if c.demos == 0 {
+            return Err(ConfigError(format!("{origin}: demos = 0: give at least one demonstration")));
+        }
+        Ok(c)
+    }
+    fn table(&self) -> CorridorTable {
+        CorridorTable { n: self.n, seed: self.seed, demos: self.demos }
+    }
+}
+
+fn check_n(n: usize) -> Result<(), String> {
+    if (8..=10_000).contains(&n) {
+        Ok(())
+    } else {
+        Err(format!("n = {n}: a corridor has 8 to 10000 cells"))
+    }
+}
+
+impl TableRun for CorridorConfig {
+    fn name(&self) -> &str {
+        &self.name
+    }
+    fn size(&self) -> (usize, usize) {
+        (3, 12)
+    }
+    fn to_toml(&self) -> String {
+        toml::to_string(self).expect("configs serialise")
+    }
+    fn run(&self, progress: &Progress) -> anyhow::Result<TableResult> {
+        table::run(&self.table(), &self.name, progress)
+    }
+}
+
+/// MC over the corridor: the two moves are the classes, the features those
+/// of [`TwoWay`]; the binary decoders see each legal move with them.
+#[derive(Clone)]
+struct CorridorActions;
+impl LocalActionSpace<Seen> for CorridorActions {
+    type Action = Dir;
+    fn n_classes(&self) -> usize {
+        2
+    }
+    fn state_dim(&self) -> usize {
+        4
+    }
+    fn candidate_dim(&self) -> usize {
+        5
+    }
+    fn class_action(&self, s: &Seen, k: usize) -> Option<Dir> {
+        step_to(s, k).map(|_| k)
+    }
+    fn action_class(&self, _: &Seen, a: Dir) -> Option<usize> {
+        Some(a)
+    }
+    fn state_features(&self, s: &Seen, out: &mut Vec<f64>) {
+        out.extend(features(s));
+    }
+    fn candidates(&self, s: &Seen, _: Scope, actions: &mut Vec<Dir>, feats: &mut Vec<f64>) {
+        for d in [0, 1].into_iter().filter(|&d| step_to(s, d).is_some()) {
+            actions.push(d);
+            feats.extend(features(s));
+            feats.push(d as f64);
+        }
+    }
+}
+
+/// The `[corridor]` table of a DAgger config.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+struct CorridorSection {
+    n: usize,
+}
+
+impl Default for CorridorSection {
+    fn default() -> Self {
+        CorridorSection { n: 30 }
+    }
+}
+
+#[derive(Debug, Default, Serialize, Deserialize)]
+#[serde(default)]
+struct Tables {
+    corridor: CorridorSection,
+}
+
+/// The corridor's DAgger side: the env with both protocols reserved, its
+/// expert, and disjoint test and validation trials.
+struct CorridorTask {
+    cfg: DaggerConfig,
+    n: usize,
+}
+
+impl CorridorTask {
+    fn new(cfg: &DaggerConfig) -> CorridorTask {
+        let t: Tables = cfg.section.clone().try_into().expect("checked when the config loaded");
+        CorridorTask { cfg: cfg.clone(), n: t.corridor.n }
+    }
+    fn trials(&self) -> (Vec<(usize, usize)>, Vec<(usize, usize)>) {
+        let table = CorridorTable { n: self.n, seed: self.cfg.seed, demos: 1 };
+        let test = table.trials();
+        let mut rng = StdRng::seed_from_u64(derive(self.cfg.seed, "validation", 0));
+        let env = Corridor::new(self.n);
+        let mut validation: Vec<(usize, usize)> = Vec::new();
+        while validation.len() < 12 {
+            let p = env.draw(&mut rng);
+            if !test.contains(&p) && !validation.contains(&p) {
+                validation.push(p);
+            }
+        }
+        (test, validation)
+    }
+}
+
+impl Task for CorridorTask {
+    type E = Corridor;
+    type Space = CorridorActions;
+    fn make_env(&self) -> Result<Corridor, EnvError> {
+        let (test, validation) = self.trials();
+        let mut env = Corridor::new(self.n);
+        env.reserved = test.into_iter().chain(validation).collect();
+        Ok(env)
+    }
+    fn make_expert(&self, _: &Corridor, _: u64) -> Box<dyn Expert<Corridor> + Send> {
+        match self.cfg.expert.as_str() {
+            "oracle" => Box::new(Oracle),
+            _ => Box::new(Sweep),
+        }
+    }
+    fn protocols(&self, _: &mut Corridor) -> Result<Protocols<Corridor>, EnvError> {
+        let (test, validation) = self.trials();
+        Ok((Box::new(Trials(test)), Box::new(Trials(validation))))
+    }
+}
+
+/// The corridor's embedded DAgger config.
+const DAGGER_TOML: &str = r#"
+name = "corridor-dagger"
+env = "corridor"
+expert = "sweep"
+seeds = [1, 2]
+heldout_episodes = 5
+[corridor]
+n = 30
+[dagger]
+rounds = 3
+episodes_per_round = 4
+[protocol]
+poses = 3
+starts = 4
+[validation]
+poses = 3
+starts = 4
+[[learners]]
+name = "MC-SVM"
+decoder = "MC"
+model = { type = "svm", class_weight = "balanced" }
+"#;
+
+/// The corridor's entry: all the commands need to know of it.
+static CORRIDOR: EnvEntry = EnvEntry {
+    name: "corridor",
+    table_toml: "name = \"corridor\"\n",
+    parse_table: |text, origin, _| Ok(Box::new(CorridorConfig::parse(text, origin)?)),
+    dagger_toml: DAGGER_TOML,
+    dagger_keys: &["corridor"],
+    dagger_section: |text, origin, cfg| {
+        let t: Tables = from_toml(text, origin)?;
+        let bad = |m: String| ConfigError(format!("{origin}: {m}"));
+        check_n(t.corridor.n).map_err(|m| bad(format!("corridor.{m}")))?;
+        if !["sweep", "oracle"].contains(&cfg.expert.as_str()) {
+            return Err(bad(format!(
+                "expert = {:?}: the corridor's experts are sweep and oracle",
+                cfg.expert
+            )));
+        }
+        if let Some(i) = cfg.learners.iter().position(|l| l.decoder != "MC") {
+            return Err(bad(format!("learners[{i}].decoder: the corridor has MC only")));
+        }
+        Ok(toml::Table::try_from(&t).expect("sections serialise"))
+    },
+    dagger: |cfg, engine| {
+        let plugged = cfg
+            .learners
+            .iter()
+            .map(|l| {
+                Ok(Plugged {
+                    name: l.name.clone(),
+                    decoder: DecoderKind::Mc,
+                    model_type: l.model.type_name().into(),
+                    space: CorridorActions,
+                    learner: l.model.build(&Default::default())?,
+                    query: l.query.clone(),
+                })
+            })
+            .collect::<anyhow::Result<Vec<_>>>()?;
+        let (runs, stopped) = engine.run(&CorridorTask::new(cfg), cfg, &plugged)?;
+        Ok(Jobs { runs, stopped, test_board: None })
+    },
+    person: None,
+    episode: |config, agent, seed| {
+        let cfg = match config {
+            None => CorridorConfig::default(),
+            Some(p) => CorridorConfig::parse(&std::fs::read_to_string(p)?, &p.display().to_string())?,
+        };
+        let table = cfg.table();
+        let mut a = hypodagger_runs::engine::agents::by_name(&table, agent)?;
+        let mut env = table.make_env()?;
+        env.reset(seed);
+        let mut out = serde_json::json!({ "type": "header", "env": "corridor", "agent": agent, "seed": seed,
+            "n": cfg.n, "target": env.target, "start": env.seen.pos })
+        .to_string();
+        out.push('\n');
+        let r = a.play(&mut env, seed, |e, d, _| {
+            out.push_str(&serde_json::json!({ "type": "action", "move": d, "at": e.seen.pos }).to_string());
+            out.push('\n');
+        })?;
+        let result = if r.outcome == Outcome::Success { "success" } else { "failure" };
+        out.push_str(
+            &serde_json::json!({ "type": "outcome", "result": result, "actions": r.actions }).to_string(),
+        );
+        out.push('\n');
+        Ok(out)
+    },
+    render: None,
+};
+
 fn corridor_table(n: usize, demos: usize) -> anyhow::Result<TableResult> {
     table::run(&CorridorTable { n, seed: 7, demos }, "corridor", &Progress::new(true))
 }
@@ -292,4 +548,67 @@ fn a_custom_env_runs_through_the_table() {
     assert_eq!(t.fits.len(), 1);
     assert_eq!(t.fits[0].samples as u64, t.demonstrations["states"].as_u64().unwrap());
     assert_eq!(t.demonstrations["episodes"], 40);
+}
+
+/// The registered corridor through the command line, as a user runs it:
+/// `table`, `dagger`, `sweep` + `report` and `episode`, each from its own
+/// config, into a fresh folder.
+#[test]
+fn the_registered_corridor_runs_through_every_command() {
+    hypodagger_runs::envs::register(&CORRIDOR).unwrap();
+    assert!(hypodagger_runs::envs::register(&CORRIDOR).is_err(), "a name is registered once");
+    let d = std::env::temp_dir().join(format!("hd-corridor-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    let run = |args: &[&str]| hypodagger_runs::run(std::iter::once("hypodagger").chain(args.iter().copied()));
+    let path = |f: &str| d.join(f).to_str().unwrap().to_string();
+
+    // table
+    assert_eq!(run(&["table", "--env", "corridor", "--quiet", "--out", &path("table")]), 0);
+    let t: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("table/table.json")).unwrap()).unwrap();
+    assert_eq!(t["trials"].as_array().unwrap().len(), 3 * 12);
+
+    // dagger: DAgger and BC for one learner on two seeds, three rounds each
+    std::fs::write(d.join("dagger.toml"), DAGGER_TOML).unwrap();
+    assert_eq!(run(&["dagger", "--quiet", "--config", &path("dagger.toml"), "--out", &path("dagger")]), 0);
+    let csv = std::fs::read_to_string(d.join("dagger/curve.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 1 + 2 * 2 * 3, "{csv}");
+    assert!(csv.lines().skip(1).all(|l| l.starts_with("MC-SVM,MC,svm,")), "{csv}");
+    // A minesweeper table in a corridor config is refused, naming the env it belongs to.
+    std::fs::write(d.join("bad.toml"), format!("{DAGGER_TOML}[board]\nrows = 8\n")).unwrap();
+    assert_eq!(run(&["dagger", "--quiet", "--config", &path("bad.toml"), "--out", &path("never")]), 2);
+    assert!(!d.join("never").exists());
+
+    // sweep + report: the table on two seeds
+    let spec = "name = \"corridor-seeds\"\ncommand = \"table\"\nenv = \"corridor\"\nseeds = [1, 2]\n[report]\nreps = 200\n";
+    std::fs::write(d.join("spec.toml"), spec).unwrap();
+    assert_eq!(run(&["sweep", &path("spec.toml"), "--quiet", "--workers", "2", "--out", &path("sweep")]), 0);
+    assert_eq!(run(&["report", &path("sweep")]), 0);
+    let report = std::fs::read_to_string(d.join("sweep/report.md")).unwrap();
+    assert!(report.contains("| MC |") && report.contains("| *sweep* (expert) |"), "{report}");
+
+    // episode: the oracle walks straight to the target
+    assert_eq!(
+        run(&[
+            "episode",
+            "--env",
+            "corridor",
+            "--agent",
+            "oracle",
+            "--seed",
+            "3",
+            "--trace",
+            &path("t.jsonl")
+        ]),
+        0
+    );
+    let trace = std::fs::read_to_string(d.join("t.jsonl")).unwrap();
+    let lines: Vec<serde_json::Value> = trace.lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    let (target, start) = (lines[0]["target"].as_u64().unwrap(), lines[0]["start"].as_u64().unwrap());
+    assert_eq!(lines.last().unwrap()["result"], "success");
+    assert_eq!(lines.len() as u64 - 2, target.abs_diff(start));
+    // and render says the corridor has no pictures
+    assert_eq!(run(&["render", "--env", "corridor", "--out", &path("render")]), 2);
+    std::fs::remove_dir_all(&d).unwrap();
 }

@@ -3,7 +3,7 @@
 use hypodagger::{Dataset, LearnError, Learner, Model};
 use hypodagger_envs::minesweeper::MineActions;
 use hypodagger_policies::DecoderKind;
-use hypodagger_runs::engine::dagger::{DaggerConfig, Plugged, RunResult};
+use hypodagger_runs::engine::dagger::{Plugged, RunResult};
 use hypodagger_runs::envs::minesweeper::task::run_plugged;
 
 /// Scores each class by its share of the k nearest training samples.
@@ -48,11 +48,11 @@ impl Learner for KnnLearner {
 
 /// DAgger with the kNN learner on the MC decoder, for `seeds` seeds and `rounds` rounds.
 fn knn_curves(seeds: usize, rounds: usize, k: usize) -> anyhow::Result<Vec<RunResult>> {
-    let mut cfg = DaggerConfig::default_config();
+    let mut cfg = hypodagger_runs::envs::default_dagger();
     cfg.seeds.truncate(seeds);
     cfg.dagger.rounds = rounds;
     let learner = Box::new(KnnLearner { k });
-    let space = MineActions::new(cfg.features.clone());
+    let space = MineActions::new(hypodagger_runs::envs::minesweeper::dagger::MineSection::of(&cfg).features);
     let knn = Plugged {
         name: "MC-kNN".into(),
         decoder: DecoderKind::Mc,

@@ -309,10 +309,10 @@ const TRANSFER_TOML: &str = include_str!("../configs/transfer.toml");
 /// One DAgger run per learner (seed 1, no baseline): mean wall time of a
 /// round, and the fit time and dataset size of the last round.
 fn dagger_rounds(quick: bool) -> anyhow::Result<()> {
-    use crate::engine::dagger::{DaggerConfig, LearnerEntry, Plugged};
+    use crate::engine::dagger::{LearnerEntry, Plugged};
     use crate::envs::minesweeper::task::run_plugged;
     use hypodagger_policies::LearnerSpec;
-    let mut cfg = DaggerConfig::default_config();
+    let mut cfg = crate::envs::default_dagger();
     cfg.seeds = vec![1];
     cfg.dagger.baseline = false;
     if quick {
@@ -359,7 +359,7 @@ class_weight = "balanced""#;
         person: None,
     };
     let t = Instant::now();
-    crate::envs::run_dagger(&DaggerConfig::default_config(), &opts, &Progress::new(true))?;
+    crate::envs::run_dagger(&crate::envs::default_dagger(), &opts, &Progress::new(true))?;
     println!(
         "\ndefault DAgger comparison (3 learners x 5 seeds x 10 rounds, DAgger + BC, {} threads): {:.2} s",
         opts.threads,

@@ -2,11 +2,12 @@
 //! looks the env up in the registry and calls an engine.
 
 use crate::engine::progress::Progress;
+use crate::engine::{dagger, outdir, table};
 use crate::envs::minesweeper::config::RunConfig;
-use crate::UsageError;
+use crate::envs::{self, clutter, minesweeper};
+use crate::{bench, report, sweep, UsageError};
 use clap::{Parser, Subcommand};
 use std::ffi::OsString;
-
 use std::io::{IsTerminal, Write};
 use std::path::{Path, PathBuf};
 
@@ -24,9 +25,9 @@ pub(crate) struct Cli {
     quiet: bool,
 }
 
-/// The `--env` argument: a name in the registry ([`crate::envs::ENVS`]).
+/// The `--env` argument: a name in the registry ([`envs::entries`]).
 fn env_arg() -> clap::builder::PossibleValuesParser {
-    clap::builder::PossibleValuesParser::new(crate::envs::env_names())
+    clap::builder::PossibleValuesParser::new(envs::env_names())
 }
 
 #[derive(Subcommand, Debug)]
@@ -128,7 +129,7 @@ enum Cmd {
 #[derive(clap::Args, Debug)]
 pub(crate) struct TableArgs {
     /// The environment; clutter runs 10 target placements x 10 layouts.
-    #[arg(long, value_parser = env_arg(), default_value = crate::envs::DEFAULT_ENV)]
+    #[arg(long, value_parser = env_arg(), default_value = envs::DEFAULT_ENV)]
     pub env: String,
     /// Run config (TOML); default: the embedded runs/configs/default.toml
     /// (runs/configs/clutter.toml with --env clutter).
@@ -224,7 +225,7 @@ pub(crate) struct EpisodeArgs {
     /// MC, BE, B8, HP, info-gain, oracle or heuristic.
     #[arg(long)]
     pub agent: String,
-    #[arg(long, value_parser = env_arg(), default_value = crate::envs::DEFAULT_ENV)]
+    #[arg(long, value_parser = env_arg(), default_value = envs::DEFAULT_ENV)]
     pub env: String,
     /// Episode seed: draws the pose and the start cell.
     #[arg(long, default_value_t = 0)]
@@ -260,8 +261,8 @@ pub(crate) struct DemosArgs {
     /// Output path, e.g. runs/out/demos.libsvm -> demos.mc.libsvm, …
     #[arg(long)]
     pub out: PathBuf,
-    #[arg(long, value_enum, default_value_t = crate::envs::minesweeper::demos::Format::Libsvm)]
-    pub format: crate::envs::minesweeper::demos::Format,
+    #[arg(long, value_enum, default_value_t = minesweeper::demos::Format::Libsvm)]
+    pub format: minesweeper::demos::Format,
     #[arg(long)]
     pub config: Option<PathBuf>,
 }
@@ -269,7 +270,7 @@ pub(crate) struct DemosArgs {
 /// The arguments of `hypodagger render`.
 #[derive(clap::Args, Debug)]
 pub(crate) struct RenderArgs {
-    #[arg(long, value_parser = env_arg(), default_value = crate::envs::DEFAULT_ENV)]
+    #[arg(long, value_parser = env_arg(), default_value = envs::DEFAULT_ENV)]
     pub env: String,
     /// Output folder.
     #[arg(long, default_value = "runs/out/render")]
@@ -332,7 +333,7 @@ pub(crate) struct BenchArgs {
 }
 
 fn load(config: &Option<PathBuf>) -> Result<RunConfig, UsageError> {
-    crate::envs::minesweeper::load(config.as_deref())
+    minesweeper::load(config.as_deref())
 }
 
 /// A count of at least one (`--threads`, `--workers`, `--episodes`, …).
@@ -357,7 +358,7 @@ pub(crate) fn dispatch(cli: Cli) -> anyhow::Result<()> {
     let progress = Progress::new(cli.quiet);
     match cli.cmd {
         None => {
-            table_cmd(crate::envs::DEFAULT_ENV, &None, &None, false, progress)?;
+            table_cmd(envs::DEFAULT_ENV, &None, &None, false, progress)?;
             dagger(DaggerArgs::default(), progress)
         }
         Some(Cmd::Table(a)) => table_cmd(&a.env, &a.config, &a.out, a.check, progress),
@@ -365,39 +366,34 @@ pub(crate) fn dispatch(cli: Cli) -> anyhow::Result<()> {
         Some(Cmd::Sweep(a)) => sweep_cmd(a, progress),
         Some(Cmd::Report(a)) => report(a),
         Some(Cmd::Episode(a)) => {
-            let t = (crate::envs::env_entry(&a.env)?.episode)(a.config.as_deref(), &a.agent, a.seed)?;
+            let t = (envs::env_entry(&a.env)?.episode)(a.config.as_deref(), &a.agent, a.seed)?;
             emit(&t, a.trace.as_deref(), progress)
         }
         Some(Cmd::Play(a)) => play(a),
-        Some(Cmd::Demos(a)) => {
-            crate::envs::minesweeper::demos::run(&load(&a.config)?, &a.out, a.format, progress)
+        Some(Cmd::Demos(a)) => minesweeper::demos::run(&load(&a.config)?, &a.out, a.format, progress),
+        Some(Cmd::Render(a)) => {
+            let render = envs::env_entry(&a.env)?
+                .render
+                .ok_or_else(|| UsageError(format!("render --env {}: this env has no pictures", a.env)))?;
+            render(a.config.as_deref(), a.agent.as_deref(), a.seed, &a.out, &progress)
         }
-        Some(Cmd::Render(a)) => (crate::envs::env_entry(&a.env)?.render)(
-            a.config.as_deref(),
-            a.agent.as_deref(),
-            a.seed,
-            &a.out,
-            &progress,
-        ),
         Some(Cmd::Vision(a)) => {
-            let cfg = crate::envs::clutter::load(a.config.as_deref())?;
-            crate::envs::clutter::vision::run(&cfg, a.confusion, &a.out, &progress)
+            let cfg = clutter::load(a.config.as_deref())?;
+            clutter::vision::run(&cfg, a.confusion, &a.out, &progress)
         }
-        Some(Cmd::Optimal(a)) => {
-            crate::envs::minesweeper::optimal::run(&load(&a.config)?, &a.out, &progress).map(|_| ())
-        }
+        Some(Cmd::Optimal(a)) => minesweeper::optimal::run(&load(&a.config)?, &a.out, &progress).map(|_| ()),
         Some(Cmd::Bench(a)) => match a.only.as_deref() {
-            Some("clutter") => crate::bench::clutter_bench(a.quick, !a.no_table),
-            Some("scale") => crate::bench::scale_bench(a.quick, !a.no_table, &progress),
-            Some("svm") => crate::bench::svm_bench(a.quick),
-            Some(_) => crate::bench::optimal_bench(a.quick),
-            None => crate::bench::run(a.quick, !a.no_table, !a.no_dagger, progress),
+            Some("clutter") => bench::clutter_bench(a.quick, !a.no_table),
+            Some("scale") => bench::scale_bench(a.quick, !a.no_table, &progress),
+            Some("svm") => bench::svm_bench(a.quick),
+            Some(_) => bench::optimal_bench(a.quick),
+            None => bench::run(a.quick, !a.no_table, !a.no_dagger, progress),
         },
     }
 }
 
 fn report(a: ReportArgs) -> anyhow::Result<()> {
-    let o = crate::report::run(&a.dir, a.reps)?;
+    let o = report::run(&a.dir, a.reps)?;
     println!(
         "report of {} jobs: {}",
         o.jobs,
@@ -410,14 +406,8 @@ fn play(a: PlayArgs) -> anyhow::Result<()> {
     let cfg = load(&a.config)?;
     let r = match &a.script {
         Some(s) => {
-            let mut input = crate::envs::minesweeper::human::Scripted::new(s).map_err(UsageError)?;
-            crate::envs::minesweeper::human::session(
-                &cfg,
-                &mut input,
-                a.episodes,
-                a.record.as_deref(),
-                |_, _| {},
-            )?
+            let mut input = minesweeper::human::Scripted::new(s).map_err(UsageError)?;
+            minesweeper::human::session(&cfg, &mut input, a.episodes, a.record.as_deref(), |_, _| {})?
         }
         None => {
             if !std::io::stdin().is_terminal() || !std::io::stdout().is_terminal() {
@@ -426,7 +416,7 @@ fn play(a: PlayArgs) -> anyhow::Result<()> {
                 )
                 .into());
             }
-            crate::envs::minesweeper::tui::play(&cfg, a.episodes, a.record.as_deref())?
+            minesweeper::tui::play(&cfg, a.episodes, a.record.as_deref())?
         }
     };
     let recorded = match (&a.record, r.finished) {
@@ -448,10 +438,10 @@ fn table_cmd(
     let t0 = std::time::Instant::now();
     let out_dir = |name: &str| -> Result<PathBuf, UsageError> {
         let dir = out.clone().unwrap_or_else(|| Path::new("runs/out").join(name));
-        crate::engine::outdir::check_replaceable(&dir)?;
+        outdir::check_replaceable(&dir)?;
         Ok(dir)
     };
-    let job = crate::envs::env_entry(env)?.load_table(config.as_deref())?;
+    let job = envs::env_entry(env)?.load_table(config.as_deref())?;
     let dir = out_dir(job.name())?;
     if check {
         let (rows, trials) = job.size();
@@ -465,9 +455,9 @@ fn table_cmd(
         return Ok(());
     }
     let result = job.run(&progress)?;
-    crate::engine::outdir::write_run(&dir, "table", |d| Ok(crate::engine::table::write(&result, d)?))?;
+    outdir::write_run(&dir, "table", |d| Ok(table::write(&result, d)?))?;
     let mut stdout = std::io::stdout().lock();
-    writeln!(stdout, "{}", crate::engine::table::terminal(&result, std::io::stdout().is_terminal()))?;
+    writeln!(stdout, "{}", table::terminal(&result, std::io::stdout().is_terminal()))?;
     for f in &result.fits {
         writeln!(
             stdout,
@@ -486,14 +476,14 @@ fn table_cmd(
 
 fn dagger(a: DaggerArgs, progress: Progress) -> anyhow::Result<()> {
     let DaggerArgs { config, out, resume, check, threads, stop_after, fail_after, script } = a;
-    let halt = crate::engine::dagger::Halt { stop_after, fail_after };
+    let halt = dagger::Halt { stop_after, fail_after };
     let cfg = match config {
-        None => crate::engine::dagger::DaggerConfig::default_config(),
-        Some(p) => crate::engine::dagger::DaggerConfig::load(&p).map_err(|e| UsageError(e.0))?,
+        None => envs::default_dagger(),
+        Some(p) => envs::load_dagger(&p).map_err(|e| UsageError(e.0))?,
     };
     let threads = threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
     let dir = out.clone().unwrap_or_else(|| Path::new("runs/out").join(&cfg.name));
-    crate::engine::outdir::check_replaceable(&dir)?;
+    outdir::check_replaceable(&dir)?;
     if check {
         println!(
             "config ok: {} learners x {} seeds x {} rounds ({}); would write {}",
@@ -505,7 +495,7 @@ fn dagger(a: DaggerArgs, progress: Progress) -> anyhow::Result<()> {
         );
         return Ok(());
     }
-    let human = cfg.expert == crate::engine::dagger::config::HUMAN;
+    let human = cfg.expert == dagger::config::HUMAN;
     let person = match (human, script) {
         (false, Some(_)) => {
             return Err(UsageError(format!(
@@ -515,31 +505,21 @@ fn dagger(a: DaggerArgs, progress: Progress) -> anyhow::Result<()> {
             .into())
         }
         (false, None) => None,
-        (true, Some(s)) => Some(crate::envs::minesweeper::human::share(
-            crate::envs::minesweeper::human::Scripted::new(&s).map_err(UsageError)?,
-        )),
-        (true, None) => {
-            use std::io::IsTerminal;
-            if !std::io::stdin().is_terminal() || !std::io::stdout().is_terminal() {
-                return Err(UsageError(
-                    "expert = \"human\": stdin and stdout must be a terminal (or give --script KEYS)".into(),
-                )
-                .into());
-            }
-            Some(crate::envs::minesweeper::human::share(crate::envs::minesweeper::tui::TerminalPerson::new(
-                cfg.board.rows,
-                cfg.board.cols,
-            )?))
+        (true, script) => {
+            let entry = envs::env_entry(&cfg.env)?;
+            let make = entry.person.ok_or_else(|| {
+                UsageError(format!("expert = \"human\": env = {:?} cannot ask a person", cfg.env))
+            })?;
+            Some(make(&cfg, script.as_deref())?)
         }
     };
     // The terminal is the person's while they answer: no progress bars on
     // it, and one job at a time.
     let progress = if human { Progress::new(true) } else { progress };
     let threads = if human { 1 } else { threads };
-    let person = person.map(|p| std::sync::Arc::new(p) as crate::engine::dagger::Person);
-    let opts = crate::engine::dagger::Options { out: dir, resume, threads, halt, person };
+    let opts = dagger::Options { out: dir, resume, threads, halt, person };
     let t0 = std::time::Instant::now();
-    let o = crate::envs::run_dagger(&cfg, &opts, &progress)?;
+    let o = envs::run_dagger(&cfg, &opts, &progress)?;
     // Leave the terminal (the person's screen) before printing.
     drop(opts);
     let mut stdout = std::io::stdout().lock();
@@ -564,7 +544,7 @@ fn dagger(a: DaggerArgs, progress: Progress) -> anyhow::Result<()> {
             o.dir.display()
         )?;
     } else {
-        write!(stdout, "{}", crate::engine::dagger::summary_text(&o))?;
+        write!(stdout, "{}", dagger::summary_text(&o))?;
         writeln!(stdout, "dagger: {:.1}s on {threads} threads", t0.elapsed().as_secs_f64())?;
     }
     Ok(())
@@ -574,14 +554,14 @@ fn sweep_cmd(a: SweepArgs, progress: Progress) -> anyhow::Result<()> {
     let SweepArgs { spec, out, workers, shard, shards, slurm, check } = a;
     let shard = shard.zip(shards);
     let spec = spec.as_path();
-    let sw = crate::sweep::Sweep::load(spec)?;
+    let sw = sweep::Sweep::load(spec)?;
     if let Some((i, n)) = shard {
         if i >= n {
             return Err(UsageError(format!("--shard {i} --shards {n}: need 0 <= shard < shards")).into());
         }
     }
     let dir = out.clone().unwrap_or_else(|| Path::new("runs/out/sweeps").join(&sw.spec.name));
-    crate::sweep::check_sweep_dir(&dir, &sw)?;
+    sweep::check_sweep_dir(&dir, &sw)?;
     if check {
         println!(
             "spec ok: {} x {} tasks x {} seeds = {} jobs; would write {}",
@@ -594,12 +574,11 @@ fn sweep_cmd(a: SweepArgs, progress: Progress) -> anyhow::Result<()> {
         return Ok(());
     }
     if slurm {
-        return slurm_submit(&sw, spec, &dir);
+        return sweep::slurm::submit(&sw, spec, &dir);
     }
     let workers = workers.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
     let t0 = std::time::Instant::now();
-    let o =
-        crate::sweep::run(&sw, &crate::sweep::SweepOptions { out: dir.clone(), workers, shard }, &progress)?;
+    let o = sweep::run(&sw, &sweep::SweepOptions { out: dir.clone(), workers, shard }, &progress)?;
     println!(
         "sweep {}: ran {} jobs, {} already finished ({} of {} jobs in this {}), {:.1}s on {workers} workers; \
          next: hypodagger report {}",
@@ -610,43 +589,6 @@ fn sweep_cmd(a: SweepArgs, progress: Progress) -> anyhow::Result<()> {
         o.total,
         if shard.is_some() { "shard" } else { "sweep" },
         t0.elapsed().as_secs_f64(),
-        dir.display()
-    );
-    Ok(())
-}
-
-/// Write the sbatch script of a sweep and submit it if sbatch is on PATH.
-fn slurm_submit(sw: &crate::sweep::Sweep, spec: &Path, dir: &Path) -> anyhow::Result<()> {
-    let abs = |p: &Path| std::path::absolute(p).map_err(|e| UsageError(format!("{}: {e}", p.display())));
-    let (spec_abs, dir_abs) = (abs(spec)?, abs(dir)?);
-    let exe = std::env::current_exe()?;
-    let shards = sw.spec.slurm.tasks.unwrap_or(sw.jobs.len()).min(sw.jobs.len()).max(1);
-    let script = crate::sweep::sbatch_script(sw, &spec_abs, &dir_abs, &exe, shards);
-    // The folder records the sweep before any array task starts.
-    hypodagger::io::write_atomic(&dir.join("sweep.toml"), sw.spec_text.as_bytes())?;
-    hypodagger::io::write_atomic(&dir.join("jobs.json"), sw.jobs_json().as_bytes())?;
-    std::fs::create_dir_all(dir.join("slurm"))?;
-    let path = dir.join("sweep.sbatch");
-    hypodagger::io::write_atomic(&path, script.as_bytes())?;
-    let has_sbatch = std::env::var_os("PATH")
-        .is_some_and(|p| std::env::split_paths(&p).any(|d| d.join("sbatch").is_file()));
-    if !has_sbatch {
-        println!(
-            "wrote {} ({} array tasks); submit it with: sbatch {}",
-            path.display(),
-            shards,
-            path.display()
-        );
-        return Ok(());
-    }
-    let o = std::process::Command::new("sbatch").arg("--parsable").arg(&path).output()?;
-    if !o.status.success() {
-        anyhow::bail!("sbatch {}: {}", path.display(), String::from_utf8_lossy(&o.stderr).trim());
-    }
-    let id = String::from_utf8_lossy(&o.stdout).trim().to_string();
-    println!(
-        "submitted job array {id} ({shards} tasks) from {}; when it is done: hypodagger report {}",
-        path.display(),
         dir.display()
     );
     Ok(())

@@ -85,13 +85,38 @@ pub struct EnvEntry {
     /// Parse and validate a table config; files it names are read relative
     /// to the folder given.
     pub parse_table: ParseTable,
+    /// The embedded default DAgger config (TOML) of this env.
+    pub dagger_toml: &'static str,
+    /// The top-level tables this env adds to a DAgger config.
+    pub dagger_keys: &'static [&'static str],
+    /// Parse this env's tables from a DAgger config's text and check them
+    /// (and the rest of the config, the generic part already checked, by
+    /// this env's rules); the tables, every field filled in.
+    pub dagger_section: DaggerSection,
     /// Run the DAgger jobs of a config whose `env` is this one.
     pub dagger: RunDagger,
+    /// A person as the expert (`expert = "human"`), from the terminal or a
+    /// key script; `None`: this env cannot ask one.
+    pub person: Option<MakePerson>,
     /// `episode`: one episode as JSON lines.
     pub episode: Episode,
-    /// `render`: the env's pictures of one episode.
-    pub render: Render,
+    /// `render`: the env's pictures of one episode (`None`: it has none).
+    pub render: Option<Render>,
 }
+
+/// See [`EnvEntry::dagger_section`].
+pub type DaggerSection = fn(
+    text: &str,
+    origin: &str,
+    cfg: &crate::engine::dagger::DaggerConfig,
+) -> Result<toml::Table, ConfigError>;
+
+/// The person of a DAgger config with `expert = "human"`: the terminal, or
+/// the keys of `script`.
+pub type MakePerson = fn(
+    cfg: &crate::engine::dagger::DaggerConfig,
+    script: Option<&str>,
+) -> anyhow::Result<crate::engine::dagger::Person>;
 
 /// The trace of the episode drawn from `seed` with agent `agent` (any name
 /// the env's table knows), on the env's table config at `config` or its

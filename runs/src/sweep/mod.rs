@@ -34,6 +34,8 @@
 //! not depend on the number of workers, the shard split or the order jobs
 //! ran in.
 
+pub mod slurm;
+
 use crate::engine::config::ConfigError;
 use crate::engine::dagger::{self, DaggerConfig};
 use crate::engine::outdir;
@@ -298,7 +300,7 @@ impl Sweep {
                 (t, format!("config {}", p.display()), d)
             }
             None => {
-                let t = if spec.command == "dagger" { dagger::DEFAULT_TOML } else { entry.table_toml };
+                let t = if spec.command == "dagger" { entry.dagger_toml } else { entry.table_toml };
                 (t.to_string(), "the embedded default config".to_string(), PathBuf::from("."))
             }
         };
@@ -323,7 +325,7 @@ impl Sweep {
                 let what = format!("{origin}: job task {t} seed {seed}");
                 let bad = |c: ConfigError| UsageError(c.0);
                 let (cfg, resolved) = if spec.command == "dagger" {
-                    let c = DaggerConfig::parse(&text, &what).map_err(bad)?;
+                    let c = crate::envs::parse_dagger(&text, &what).map_err(bad)?;
                     if c.expert == dagger::config::HUMAN {
                         return Err(UsageError(format!(
                             "{what}: expert = \"human\": a sweep's jobs cannot ask a person; run `hypodagger dagger` in a terminal"
@@ -498,35 +500,6 @@ fn run_job(sweep: &Sweep, j: usize, dir: &Path) -> anyhow::Result<()> {
             crate::envs::run_dagger(c, &opts, &quiet).map(|_| ())
         }
     }
-}
-
-/// The sbatch script of a job array over `shards` shards.
-pub fn sbatch_script(sweep: &Sweep, spec: &Path, out: &Path, exe: &Path, shards: usize) -> String {
-    let s = &sweep.spec.slurm;
-    let mut t = String::from("#!/bin/bash\n");
-    t.push_str(&format!("#SBATCH --job-name=hd-{}\n", sweep.spec.name));
-    t.push_str(&format!("#SBATCH --array=0-{}%{}\n", shards - 1, s.max_parallel));
-    t.push_str(&format!("#SBATCH --cpus-per-task={}\n", s.cpus));
-    t.push_str(&format!("#SBATCH --mem={}\n", s.mem));
-    t.push_str(&format!("#SBATCH --time={}\n", s.time));
-    if let Some(p) = &s.partition {
-        t.push_str(&format!("#SBATCH --partition={p}\n"));
-    }
-    t.push_str(&format!("#SBATCH --output={}/slurm/%A_%a.out\n", out.display()));
-    t.push_str("set -euo pipefail\n");
-    t.push_str(&format!(
-        "exec {} sweep {} --out {} --workers {} --shard \"$SLURM_ARRAY_TASK_ID\" --shards {} --quiet\n",
-        shell_quote(&exe.display().to_string()),
-        shell_quote(&spec.display().to_string()),
-        shell_quote(&out.display().to_string()),
-        s.cpus,
-        shards
-    ));
-    t
-}
-
-fn shell_quote(s: &str) -> String {
-    format!("'{}'", s.replace('\'', "'\\''"))
 }
 
 #[cfg(test)]

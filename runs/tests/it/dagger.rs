@@ -24,7 +24,7 @@ fn default_comparison_curves_are_consistent_matched_and_selected_on_validation()
     let dir = util::tmp("e2e-dagger").join("out");
     let o = util::bin().args(["dagger", "--quiet", "--out", dir.to_str().unwrap()]).output().unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let cfg = hypodagger_runs::engine::dagger::DaggerConfig::default_config();
+    let cfg = hypodagger_runs::envs::default_dagger();
     let rs = rows(&std::fs::read_to_string(dir.join("curve.csv")).unwrap());
     let (learners, seeds, rounds) = (cfg.learners.len(), cfg.seeds.len(), cfg.dagger.rounds);
     assert_eq!(rs.len(), learners * seeds * 2 * rounds, "learner x seed x method x round rows");

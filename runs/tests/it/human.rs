@@ -202,10 +202,11 @@ fn hg_dagger_with_a_person_who_takes_over_before_a_mine() {
                 [protocol]\nposes = 4\nstarts = 4\n[validation]\nposes = 4\nstarts = 4\n\
                 [[learners]]\nname = \"MC-SVM\"\ndecoder = \"MC\"\n\
                 model = { type = \"svm\", c = 1.0, gamma = 2.0, class_weight = \"balanced\" }\n";
-    let cfg = hypodagger_runs::engine::dagger::DaggerConfig::parse(text, "test").unwrap();
+    let cfg = hypodagger_runs::envs::parse_dagger(text, "test").unwrap();
     let counts = Arc::new(Counts::default());
     let replica =
-        hypodagger::task::Task::make_env(&hypodagger_runs::envs::minesweeper::task::MineTask(&cfg)).unwrap();
+        hypodagger::task::Task::make_env(&hypodagger_runs::envs::minesweeper::task::MineTask::new(&cfg))
+            .unwrap();
     let person =
         MineWatcher { replica, seed: None, expert: InfoGain::default(), next: None, counts: counts.clone() };
     let (o, d) = run_with(&cfg, person, "hg");
@@ -325,7 +326,7 @@ fn after_the_person_quits_no_later_job_asks_them() {
                 [protocol]\nposes = 2\nstarts = 2\n[validation]\nposes = 2\nstarts = 2\n\
                 [[learners]]\nname = \"MC-SVM\"\ndecoder = \"MC\"\nmodel = { type = \"svm\" }\n\
                 [[learners]]\nname = \"MC-LR\"\ndecoder = \"MC\"\nmodel = { type = \"logistic\" }\n";
-    let cfg = hypodagger_runs::engine::dagger::DaggerConfig::parse(text, "test").unwrap();
+    let cfg = hypodagger_runs::envs::parse_dagger(text, "test").unwrap();
     let shown = Arc::new(AtomicUsize::new(0));
     // One move, then q; the keys after it would answer the other three jobs.
     let keys = human::Scripted::new(&format!("l q {}", "kulnjbhy".repeat(20))).unwrap();

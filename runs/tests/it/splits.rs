@@ -5,7 +5,6 @@
 
 use hypodagger::task::Task;
 use hypodagger::Env;
-use hypodagger_runs::engine::dagger::DaggerConfig;
 use hypodagger_runs::envs::clutter::task::ClutterTask;
 use hypodagger_runs::envs::minesweeper::config::RunConfig;
 use hypodagger_runs::envs::minesweeper::task::MineTask;
@@ -66,10 +65,10 @@ fn the_exhaustive_protocol_is_half_the_pairs_and_demonstrations_start_in_the_oth
 
 #[test]
 fn dagger_roll_ins_validation_and_test_are_disjoint() {
-    let mut cfg = DaggerConfig::default_config();
+    let mut cfg = hypodagger_runs::envs::default_dagger();
     cfg.validation.poses = 20;
     cfg.validation.starts = 10;
-    let kit = MineTask(&cfg);
+    let kit = MineTask::new(&cfg);
     let mut env = kit.make_env().unwrap();
     let (test, validation) = kit.trials(&env).unwrap();
     let t: HashSet<_> = test.iter().map(|x| (x.pose_id, x.start)).collect();
@@ -98,8 +97,8 @@ fn clutter_protocol_scenes_are_never_training_scenes() {
     // the same seed. Protocol scenes pair seeds of their own streams.
     let text =
         std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/configs/dagger-clutter.toml")).unwrap();
-    let cfg = DaggerConfig::parse(&text, "dagger-clutter").unwrap();
-    let (test, validation) = ClutterTask(&cfg).pairs();
+    let cfg = hypodagger_runs::envs::parse_dagger(&text, "dagger-clutter").unwrap();
+    let (test, validation) = ClutterTask::new(&cfg).pairs();
     assert_eq!(test.len(), cfg.protocol.poses * cfg.protocol.starts);
     let t: HashSet<_> = test.iter().collect();
     let v: HashSet<_> = validation.iter().collect();

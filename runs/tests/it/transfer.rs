@@ -165,8 +165,8 @@ name = "MC-SVM"
 decoder = "MC"
 model = { type = "svm", c = 1.0, gamma = 2.0, class_weight = "balanced" }
 "#;
-    let cfg = hypodagger_runs::engine::dagger::DaggerConfig::parse(text, "c").unwrap();
-    let task = hypodagger_runs::envs::minesweeper::task::MineTask(&cfg);
+    let cfg = hypodagger_runs::envs::parse_dagger(text, "c").unwrap();
+    let task = hypodagger_runs::envs::minesweeper::task::MineTask::new(&cfg);
     let eval = hypodagger::task::Task::make_eval_env(&task).unwrap().expect("an evaluation board");
     assert_eq!((eval.config().rows, eval.config().cols, eval.config().max_actions), (12, 12, 144));
     let mut train = hypodagger::task::Task::make_env(&task).unwrap();

@@ -1,24 +1,33 @@
-//! DAgger run configs (TOML): the `[dagger]` loop, the learners, the
-//! protocols and either env's section, all validated when they load.
+//! DAgger run configs (TOML): the `[dagger]` loop, the seeds, the learners
+//! and the protocols, checked here; the env's own tables (the
+//! minesweeper's `[board]`, `[features]`, `[optimal]`; the clutter env's
+//! `[clutter]`) are parsed and checked by the env's entry, which keeps them
+//! in [`DaggerConfig::section`]. Loading a config builds nothing.
 
 use crate::engine::config::{ConfigError, ProtocolConfig};
 use crate::UsageError;
 use hypodagger::dagger::{Query, Schedule, Selection};
 use hypodagger::features::TemplateFeaturizer;
-use hypodagger_envs::clutter::actions::ClutterFeatures;
-use hypodagger_envs::clutter::Clutter;
-use hypodagger_envs::minesweeper::MinesweeperConfig;
-use hypodagger_experts::minesweeper as experts;
 use hypodagger_policies::{DecoderKind, LearnerSpec};
 use serde::{Deserialize, Serialize};
-use std::path::Path;
 
-/// The expert name of a person at the terminal (`hypodagger dagger` asks
-/// them through [`crate::envs::minesweeper::human`]).
+/// The expert name of a person at the terminal (an env that can ask one
+/// says so in its entry).
 pub const HUMAN: &str = "human";
 
-/// The embedded default (`runs/configs/dagger.toml`).
-pub const DEFAULT_TOML: &str = include_str!("../../../configs/dagger.toml");
+/// The top-level keys every DAgger config has; an env adds its own tables.
+pub const KEYS: [&str; 10] = [
+    "name",
+    "env",
+    "seed",
+    "seeds",
+    "expert",
+    "heldout_episodes",
+    "dagger",
+    "protocol",
+    "validation",
+    "learners",
+];
 
 /// The `[dagger]` table.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -82,37 +91,26 @@ impl LearnerEntry {
     }
 }
 
-/// A DAgger run config. Every field left out takes the value of the
-/// embedded `runs/configs/dagger.toml`.
+/// A DAgger run config. Every field left out takes its default (the
+/// values of the embedded `runs/configs/dagger.toml`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
+#[serde(default)]
 pub struct DaggerConfig {
     pub name: String,
+    /// The env's registry name (`""` until the registry fills in its default).
     pub env: String,
     pub seed: u64,
     pub seeds: Vec<u64>,
     pub expert: String,
     pub heldout_episodes: usize,
-    pub board: MinesweeperConfig,
-    pub features: TemplateFeaturizer,
+    /// The env's own tables, as its entry checked and completed them (its
+    /// tasks read them back with their own types).
+    #[serde(skip)]
+    pub section: toml::Table,
     pub dagger: LoopConfig,
     pub protocol: ProtocolConfig,
     pub validation: ProtocolConfig,
-    /// The clutter env and its features (with `env = "clutter"`; the
-    /// protocols then read `poses` as target placements and `starts` as
-    /// clutter layouts).
-    pub clutter: ClutterSection,
-    /// The `optimal` expert's settings (minesweeper).
-    pub optimal: hypodagger_experts::optimal::OptimalConfig,
     pub learners: Vec<LearnerEntry>,
-}
-
-/// The `[clutter]` table of a DAgger config.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct ClutterSection {
-    pub env: hypodagger_envs::clutter::ClutterConfig,
-    pub features: ClutterFeatures,
 }
 
 impl Default for DaggerConfig {
@@ -135,18 +133,15 @@ impl Default for DaggerConfig {
         };
         DaggerConfig {
             name: "dagger".into(),
-            env: "minesweeper".into(),
+            env: String::new(),
             seed: 2015,
             seeds: vec![1, 2, 3, 4, 5],
             expert: "info-gain".into(),
             heldout_episodes: 50,
-            board: MinesweeperConfig::default(),
-            features: TemplateFeaturizer::default(),
+            section: toml::Table::new(),
             dagger: LoopConfig::default(),
             protocol: ProtocolConfig { poses: 10, starts: 10, ..Default::default() },
             validation: ProtocolConfig { poses: 20, starts: 10, ..Default::default() },
-            clutter: ClutterSection::default(),
-            optimal: Default::default(),
             learners: vec![
                 entry("MC-SVM", "MC", svm()),
                 entry("B8-SVM", "B8", svm()),
@@ -167,71 +162,16 @@ impl Default for DaggerConfig {
 }
 
 impl DaggerConfig {
-    pub fn default_config() -> DaggerConfig {
-        DaggerConfig::parse(DEFAULT_TOML, "the embedded default DAgger config")
-            .expect("the embedded default is valid")
+    /// The generic part of `text` (types checked with line and column):
+    /// every key but the env's tables, which stay in the text for its entry.
+    pub fn parse_generic(text: &str, origin: &str) -> Result<DaggerConfig, ConfigError> {
+        crate::engine::config::from_toml(text, origin)
     }
 
-    pub fn parse(text: &str, origin: &str) -> Result<DaggerConfig, ConfigError> {
-        let cfg: DaggerConfig = crate::engine::config::from_toml(text, origin)?;
-        cfg.validate().map_err(|m| ConfigError(format!("{origin}: {m}")))?;
-        Ok(cfg)
-    }
-
-    pub fn load(path: &Path) -> Result<DaggerConfig, ConfigError> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| ConfigError(format!("cannot read config {}: {e}", path.display())))?;
-        DaggerConfig::parse(&text, &format!("config {}", path.display()))
-    }
-
+    /// Check every generic field (the env's entry checks the rest).
     pub fn validate(&self) -> Result<(), String> {
         use hypodagger::check::{self, limits};
         check::file_name("name", &self.name)?;
-        let names: &[&str] = match self.env.as_str() {
-            "minesweeper" => {
-                if self.clutter != ClutterSection::default() {
-                    return Err(
-                        "[clutter] is set but env = \"minesweeper\": set env = \"clutter\" or remove it"
-                            .into(),
-                    );
-                }
-                self.board.validate()?;
-                self.features.validate()?;
-                &experts::EXPERT_NAMES
-            }
-            "clutter" => {
-                if self.board != MinesweeperConfig::default()
-                    || self.features != TemplateFeaturizer::default()
-                {
-                    return Err(
-                        "[board] or [features] is set but env = \"clutter\": clutter runs read [clutter.env] and [clutter.features]".into(),
-                    );
-                }
-                self.clutter.features.validate_as("clutter.features")?;
-                if let Some(i) = self.learners.iter().position(|l| l.features.is_some()) {
-                    return Err(format!("learners[{i}].features: clutter learners read [clutter.features]"));
-                }
-                if let Some(i) = self.learners.iter().position(|l| l.model.type_name() == "cnn") {
-                    return Err(format!(
-                        "learners[{i}].model: the cnn reads minesweeper windows; use svm, logistic or mlp"
-                    ));
-                }
-                &hypodagger_experts::clutter::EXPERT_NAMES
-            }
-            other => {
-                return Err(format!("env = {other:?}: unknown environment; known: minesweeper, clutter"))
-            }
-        };
-        let person = self.expert == HUMAN && self.env == "minesweeper";
-        if !(names.contains(&self.expert.as_str()) || person) {
-            return Err(format!(
-                "expert = {:?} is not a {} expert; known: {}{}",
-                self.expert,
-                self.env,
-                names.join(", "),
-                if self.env == "minesweeper" { ", human (a person at the terminal)" } else { "" }
-            ));
-        }
         if self.seeds.is_empty() {
             return Err("seeds = []: give at least one seed".into());
         }
@@ -264,12 +204,6 @@ impl DaggerConfig {
             }
         }
         if self.expert == HUMAN {
-            if self.env != "minesweeper" {
-                return Err(format!(
-                    "expert = \"human\": env = {:?} has no terminal view (minesweeper only)",
-                    self.env
-                ));
-            }
             if d.baseline {
                 return Err("expert = \"human\" with dagger.baseline = true: the BC baseline would ask the person for as many labels again; set baseline = false".into());
             }
@@ -303,27 +237,17 @@ impl DaggerConfig {
                     .into(),
             );
         }
-        if !self.protocol.boards.is_empty() {
-            if self.env != "minesweeper" {
-                return Err(format!(
-                    "protocol.boards: env = {:?} has no boards (minesweeper only)",
-                    self.env
-                ));
-            }
-            if self.protocol.boards.len() > 1 {
-                return Err(format!(
-                    "protocol.boards lists {} boards: a DAgger run evaluates its rounds on one board \
-                     (a table config takes several)",
-                    self.protocol.boards.len()
-                ));
-            }
+        if self.protocol.boards.len() > 1 {
+            return Err(format!(
+                "protocol.boards lists {} boards: a DAgger run evaluates its rounds on one board \
+                 (a table config takes several)",
+                self.protocol.boards.len()
+            ));
         }
-        self.protocol.validate(&self.board)?;
         if self.learners.is_empty() {
             return Err("learners is empty: add at least one [[learners]] entry".into());
         }
         check::count("learners: number of entries", self.learners.len(), 1, 100)?;
-        self.optimal.validate()?;
         for (i, l) in self.learners.iter().enumerate() {
             check::file_name(&format!("learners[{i}].name"), &l.name)?;
             if self.learners[..i].iter().any(|o| o.name == l.name) {
@@ -338,58 +262,49 @@ impl DaggerConfig {
             if let Some(f) = &l.features {
                 f.validate().map_err(|e| format!("learners[{i}].{e}"))?;
             }
-            let learner =
-                l.model.build(self.featurizer(l)).map_err(|e| format!("learners[{i}].model: {e}"))?;
-            if learner.wants_costs() {
-                // AggreVaTe: states are labelled with the expert's cost-to-go of every action.
-                if l.decoder != "MC" {
-                    return Err(format!(
-                        "learners[{i}] ({:?}): a cost-sensitive model (type = {:?}) needs decoder = \"MC\", not {:?}",
-                        l.name,
-                        l.model.type_name(),
-                        l.decoder
-                    ));
-                }
-                // Exact kernel ridge is refused past `max_rows` at fit time: refuse the run now
-                // when the labels it may collect (one row each for MC) could exceed it.
-                if let hypodagger_policies::LearnerSpec::Csoaa(c) = &l.model {
-                    let d = &self.dagger;
-                    let rows = d.label_budget.unwrap_or(
-                        d.rounds.saturating_mul(d.episodes_per_round).saturating_mul(self.board.max_actions),
-                    );
-                    if c.regressor == hypodagger_policies::csoaa::Regressor::Kernel && rows > c.max_rows {
-                        return Err(format!(
-                            "learners[{i}] ({:?}): max_rows = {} but the run may collect {rows} labels (dagger.label_budget, or rounds x episodes_per_round x board.max_actions); raise max_rows or set a label budget",
-                            l.name, c.max_rows
-                        ));
-                    }
-                }
-                if self.env != "minesweeper"
-                    || !hypodagger_experts::minesweeper::COST_EXPERTS.contains(&self.expert.as_str())
-                {
-                    return Err(format!(
-                        "learners[{i}] ({:?}): a cost-sensitive model needs an expert with a cost-to-go of every action ({} on minesweeper); expert = {:?} on {} gives none",
-                        l.name,
-                        hypodagger_experts::minesweeper::COST_EXPERTS.join(", "),
-                        self.expert,
-                        self.env
-                    ));
-                }
-            }
-        }
-        if self.env == "clutter" {
-            // Last: builds the env and draws its first scene.
-            Clutter::new(self.clutter.env.clone()).map_err(|e| e.to_string())?;
         }
         Ok(())
     }
 
-    pub fn featurizer<'a>(&'a self, l: &'a LearnerEntry) -> &'a TemplateFeaturizer {
-        l.features.as_ref().unwrap_or(&self.features)
-    }
-
+    /// The config as TOML: the generic keys, then the env's tables in the
+    /// place the embedded configs give them (after `heldout_episodes`).
     pub fn to_toml(&self) -> String {
-        toml::to_string(self).expect("configs serialise")
+        #[derive(Serialize)]
+        struct Head<'a> {
+            name: &'a str,
+            env: &'a str,
+            seed: u64,
+            seeds: &'a [u64],
+            expert: &'a str,
+            heldout_episodes: usize,
+        }
+        #[derive(Serialize)]
+        struct Tail<'a> {
+            dagger: &'a LoopConfig,
+            protocol: &'a ProtocolConfig,
+            validation: &'a ProtocolConfig,
+            learners: &'a [LearnerEntry],
+        }
+        let head = Head {
+            name: &self.name,
+            env: &self.env,
+            seed: self.seed,
+            seeds: &self.seeds,
+            expert: &self.expert,
+            heldout_episodes: self.heldout_episodes,
+        };
+        let tail = Tail {
+            dagger: &self.dagger,
+            protocol: &self.protocol,
+            validation: &self.validation,
+            learners: &self.learners,
+        };
+        let mut s = toml::to_string(&head).expect("configs serialise");
+        for part in [toml::to_string(&self.section), toml::to_string(&tail)] {
+            s.push('\n');
+            s.push_str(&part.expect("configs serialise"));
+        }
+        s
     }
 }
 
@@ -397,40 +312,42 @@ impl DaggerConfig {
 mod tests {
     use super::*;
 
-    #[test]
-    fn embedded_default_equals_default() {
-        assert_eq!(DaggerConfig::default_config(), DaggerConfig::default());
-        let small = DaggerConfig::parse("name = \"x\"\n[dagger]\nrounds = 2", "t").unwrap();
-        assert_eq!((small.dagger.rounds, small.learners.len()), (2, 3));
+    fn parse(text: &str) -> Result<DaggerConfig, String> {
+        let c = DaggerConfig::parse_generic(text, "t").map_err(|e| e.0)?;
+        c.validate()?;
+        Ok(c)
     }
 
     #[test]
-    fn human_and_query_settings_are_checked() {
-        let e = |extra: &str| DaggerConfig::parse(&format!("name = \"x\"\n{extra}"), "t").unwrap_err().0;
+    fn generic_settings_are_checked() {
+        let e = |extra: &str| parse(&format!("name = \"x\"\n{extra}")).unwrap_err();
+        let small = parse("name = \"x\"\n[dagger]\nrounds = 2").unwrap();
+        assert_eq!((small.dagger.rounds, small.learners.len()), (2, 3));
         let human = "expert = \"human\"\nheldout_episodes = 0\n";
         assert!(e(&format!("{human}[dagger]\nbaseline = true")).contains("baseline = false"));
         assert!(e("expert = \"human\"\n[dagger]\nbaseline = false").contains("heldout_episodes = 50"));
-        let ok =
-            DaggerConfig::parse(&format!("name = \"x\"\n{human}[dagger]\nbaseline = false"), "t").unwrap();
-        assert_eq!(ok.expert, HUMAN);
         assert!(e("[dagger]\nquery = { kind = \"margin\", threshold = -0.5 }")
             .contains("dagger.query.threshold = -0.5"));
         assert!(e("[[learners]]\nname = \"a\"\ndecoder = \"MC\"\nmodel = { type = \"svm\" }\nquery = { kind = \"ensemble\", members = 1, threshold = 0.0 }")
             .contains("learners[0].query.members = 1"));
         assert!(e("[dagger]\nquery = { kind = \"sometimes\" }").contains("sometimes"));
+        assert!(e("[protocol]\nboards = [[20, 20], [30, 30]]\nbudget_per_cell = 1").contains("one board"));
+        assert!(e("[validation]\nboards = [[20, 20]]\nbudget_per_cell = 1").contains("validation.boards"));
         // The default query is not written out (old configs keep their bytes).
         assert!(!DaggerConfig::default().to_toml().contains("query"));
     }
 
     #[test]
-    fn evaluation_boards_are_checked() {
-        let e = |extra: &str| DaggerConfig::parse(&format!("name = \"x\"\n{extra}"), "t").unwrap_err().0;
-        let ok =
-            DaggerConfig::parse("name = \"x\"\n[protocol]\nboards = [[20, 20]]\nbudget_per_side = 10", "t");
-        assert_eq!(ok.unwrap().protocol.eval_board(&MinesweeperConfig::default(), 0).max_actions, 200);
-        assert!(e("[protocol]\nboards = [[20, 20], [30, 30]]\nbudget_per_cell = 1").contains("one board"));
-        assert!(e("[protocol]\nbudget_per_cell = 1").contains("protocol.boards is empty"));
-        assert!(e("[validation]\nboards = [[20, 20]]\nbudget_per_cell = 1").contains("validation.boards"));
-        assert!(e("[protocol]\nboards = [[20, 20]]").contains("without a budget"));
+    fn the_env_tables_go_after_the_generic_keys() {
+        let mut c = DaggerConfig { env: "e".into(), ..Default::default() };
+        c.section.insert(
+            "board".into(),
+            toml::Value::Table(toml::Table::from_iter([("rows".to_string(), 7.into())])),
+        );
+        let t = c.to_toml();
+        let (b, d) = (t.find("[board]").unwrap(), t.find("[dagger]").unwrap());
+        assert!(t.find("heldout_episodes").unwrap() < b && b < d, "{t}");
+        let back = DaggerConfig::parse_generic(&t, "t").unwrap();
+        assert_eq!(back, DaggerConfig { section: toml::Table::new(), ..c });
     }
 }

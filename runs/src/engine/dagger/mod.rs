@@ -22,7 +22,7 @@ mod checkpoint;
 pub mod config;
 pub mod curves;
 
-pub use config::{ClutterSection, DaggerConfig, LearnerEntry, LoopConfig, DEFAULT_TOML};
+pub use config::{DaggerConfig, LearnerEntry, LoopConfig};
 pub use curves::{curve_csv, figure, learner_names, summaries, summary_text, Summary};
 
 use crate::engine::progress::Progress;

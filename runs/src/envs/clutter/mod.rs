@@ -5,6 +5,7 @@
 //! [`render`] Figures 3-4; [`vision`] the classifier and its confusion.
 
 pub mod config;
+pub mod dagger;
 pub mod render;
 pub mod task;
 pub mod trace;
@@ -21,17 +22,21 @@ pub const ENTRY: EnvEntry = EnvEntry {
     name: "clutter",
     table_toml: config::DEFAULT_TOML,
     parse_table: |text, origin, dir| Ok(Box::new(ClutterRunConfig::parse_in(text, origin, dir)?)),
+    dagger_toml: dagger::DEFAULT_TOML,
+    dagger_keys: dagger::KEYS,
+    dagger_section: dagger::ClutterSection::parse,
     dagger: |cfg, engine| {
         let plugged: Vec<Plugged<ClutterActions>> = cfg
             .learners
             .iter()
             .map(|l| Plugged::from_clutter_entry(cfg, l))
             .collect::<anyhow::Result<_>>()?;
-        let (runs, stopped) = engine.run(&ClutterTask(cfg), cfg, &plugged)?;
+        let (runs, stopped) = engine.run(&ClutterTask::new(cfg), cfg, &plugged)?;
         Ok(Jobs { runs, stopped, test_board: None })
     },
+    person: None,
     episode: |config, agent, seed| trace::trace(&load(config)?, agent, seed),
-    render: |config, agent, seed, out, _| {
+    render: Some(|config, agent, seed, out, _| {
         // The oracle by default: on the default heaps it finds the target.
         let agent = agent.unwrap_or(if config.is_none() { "oracle" } else { "info-gain" });
         let n = render::run(&load(config)?, agent, seed, out)?;
@@ -41,7 +46,7 @@ pub const ENTRY: EnvEntry = EnvEntry {
             n - 1
         );
         Ok(())
-    },
+    }),
 };
 
 /// The clutter table config at `path`, or the embedded default.

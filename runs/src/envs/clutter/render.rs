@@ -3,9 +3,9 @@
 //! above, the depth image, the point-cloud clusters, the hypotheses projected
 //! onto the table, the occupancy grid and the inverse distance map.
 
+use super::config::ClutterRunConfig;
 use crate::engine::canvas::{viridis, Canvas, Rgb};
 use crate::engine::plot::{palette, text};
-use crate::envs::clutter::config::ClutterRunConfig;
 use hypodagger::edt::DistanceTransform;
 use hypodagger::grid::Grid;
 use hypodagger::rollout::run_episode;
@@ -178,7 +178,7 @@ pub fn frame(env: &Clutter, step: usize) -> Canvas {
 /// Play one episode with `agent` and draw every frame into `dir`.
 pub fn run(cfg: &ClutterRunConfig, agent: &str, seed: u64, dir: &Path) -> anyhow::Result<usize> {
     crate::engine::outdir::check_replaceable(dir)?;
-    let mut a = crate::envs::clutter::trace::agent_by_name(cfg, agent)?;
+    let mut a = super::trace::agent_by_name(cfg, agent)?;
     let mut env = cfg.env();
     env.try_reset_with(seed, seed)?;
     let mut frames = vec![frame(&env, 0)];

@@ -1,8 +1,9 @@
 //! The clutter tasks: the DAgger loop's ([`ClutterTask`]) and the table's
 //! ([`ClutterTable`]).
 
+use super::config::{ClutterRunConfig, AGENTS};
+use super::dagger::ClutterSection;
 use crate::engine::dagger::{DaggerConfig, LearnerEntry, Plugged};
-use crate::envs::clutter::config::{ClutterRunConfig, AGENTS};
 use hypodagger::dagger::Protocol;
 use hypodagger::seed::derive;
 use hypodagger::task::{DynDecode, Player, TableLayout, TableProtocol, TableTask, TrialKey};
@@ -29,17 +30,27 @@ impl Protocol<Clutter> for ClutterProtocol {
     }
 }
 
-/// The clutter task of a DAgger config.
-pub struct ClutterTask<'a>(pub &'a DaggerConfig);
+/// The clutter task of a DAgger config: its generic part and its `[clutter]`.
+pub struct ClutterTask<'a> {
+    pub cfg: &'a DaggerConfig,
+    pub sec: ClutterSection,
+}
+
+impl<'a> ClutterTask<'a> {
+    /// The task of a config the registry loaded (its section checked then).
+    pub fn new(cfg: &'a DaggerConfig) -> ClutterTask<'a> {
+        ClutterTask { cfg, sec: ClutterSection::of(cfg) }
+    }
+}
 
 impl Task for ClutterTask<'_> {
     type E = Clutter;
     type Space = ClutterActions;
     fn make_env(&self) -> Result<Clutter, EnvError> {
-        Clutter::new(self.0.clutter.env.clone())
+        Clutter::new(self.sec.env.clone())
     }
     fn make_expert(&self, env: &Clutter, _seed: u64) -> Box<dyn Expert<Clutter> + Send> {
-        hypodagger_experts::clutter::by_name(&self.0.expert, env).expect("validated expert")
+        hypodagger_experts::clutter::by_name(&self.cfg.expert, env).expect("validated expert")
     }
     fn protocols(&self, env: &mut Clutter) -> Result<Protocols<Clutter>, EnvError> {
         let (test, validation) = self.pairs();
@@ -56,7 +67,7 @@ impl ClutterTask<'_> {
     /// (s, s); protocol pairs have distinct seeds from their own streams, so
     /// the splits are disjoint scenes (`runs/tests/it/splits.rs` checks the pairs).
     pub fn pairs(&self) -> (Vec<Scene>, Vec<Scene>) {
-        let c = self.0;
+        let c = self.cfg;
         (
             scenes(c.seed, "eval", c.protocol.poses, c.protocol.starts),
             scenes(c.seed, "validation", c.validation.poses, c.validation.starts),
@@ -180,8 +191,8 @@ impl Plugged<ClutterActions> {
             name: l.name.clone(),
             decoder: l.decoder_kind()?,
             model_type: l.model.type_name().into(),
-            learner: l.model.build(&cfg.features)?,
-            space: ClutterActions::new(cfg.clutter.features.clone()),
+            learner: l.model.build(&hypodagger::features::TemplateFeaturizer::default())?,
+            space: ClutterActions::new(ClutterSection::of(cfg).features),
             query: l.query.clone(),
         })
     }

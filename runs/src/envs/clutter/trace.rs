@@ -2,9 +2,9 @@
 //! with the table, the objects and the target, one line per action, the
 //! outcome).
 
+use super::config::ClutterRunConfig;
+use super::task::ClutterTable;
 use crate::engine::agents;
-use crate::envs::clutter::config::ClutterRunConfig;
-use crate::envs::clutter::task::ClutterTable;
 use hypodagger::rollout::run_episode;
 use hypodagger::{Decision, Env, HypothesisSet, Outcome};
 use hypodagger_envs::clutter::Clutter;

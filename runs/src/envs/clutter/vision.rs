@@ -12,9 +12,9 @@
 //! is `missed`. Its visible fraction is its pixels in the scene over its
 //! pixels when rendered alone at the same pose.
 
+use super::config::ClutterRunConfig;
 use crate::engine::canvas::{viridis, Canvas};
 use crate::engine::plot::{self, palette, text, Figure, Panel, Series};
-use crate::envs::clutter::config::ClutterRunConfig;
 use hypodagger::seed::derive;
 use hypodagger::Env;
 use hypodagger_envs::clutter::scene::World;

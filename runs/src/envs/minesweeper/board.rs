@@ -3,8 +3,8 @@
 //! one trial played with a trace (the table's side of the env is
 //! [`super::task::MineTable`]).
 
+use super::config::RunConfig;
 use crate::engine::agents;
-use crate::envs::minesweeper::config::RunConfig;
 use hypodagger::grid::Cell;
 use hypodagger::rollout::EpisodeResult;
 use hypodagger::seed::derive;

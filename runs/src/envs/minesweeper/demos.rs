@@ -9,8 +9,8 @@
 //!   has every feature.
 //! * CSV: a header `label,f0,f1,…`, then one row per sample.
 
+use super::config::RunConfig;
 use crate::engine::progress::Progress;
-use crate::envs::minesweeper::config::RunConfig;
 use hypodagger::io::write_atomic;
 use hypodagger::Dataset;
 use hypodagger_policies::DecoderKind;
@@ -84,7 +84,7 @@ pub fn run(cfg: &RunConfig, out: &Path, fmt: Format, progress: Progress) -> anyh
         .into());
     }
     let bar = progress.bar(cfg.demos.episodes as u64, "demonstrations");
-    let demos = crate::envs::minesweeper::task::demonstrations(cfg, |i| bar.set(i as u64))?;
+    let demos = super::task::demonstrations(cfg, |i| bar.set(i as u64))?;
     bar.finish();
     for kind in [DecoderKind::Mc, DecoderKind::Be, DecoderKind::B8] {
         let p = kind_path(out, kind);

@@ -9,8 +9,8 @@
 //! appended atomically (the file is rewritten through a temporary file and a
 //! rename), so an interrupted session loses at most the episode in progress.
 
-use crate::envs::minesweeper::board::TraceStep;
-use crate::envs::minesweeper::config::RunConfig;
+use super::board::TraceStep;
+use super::config::RunConfig;
 use hypodagger::grid::{Cell, DIRECTIONS};
 use hypodagger::seed::derive;
 use hypodagger::task::{Protocols, Task};
@@ -150,7 +150,7 @@ pub struct Prompt<'a> {
 }
 
 /// A person in the loop: keys in ([`Input`]), prompts out. The terminal is
-/// one implementation ([`crate::envs::minesweeper::tui::TerminalPerson`]); a [`Scripted`]
+/// one implementation ([`super::tui::TerminalPerson`]); a [`Scripted`]
 /// stream (which ignores what it is shown) is another, and a test may
 /// write its own that decides from the prompt.
 pub trait Person: Input {
@@ -336,12 +336,12 @@ pub fn session(
     record: Option<&Path>,
     mut show: impl FnMut(&Minesweeper, Option<Key>),
 ) -> anyhow::Result<SessionResult> {
-    let mut env = crate::envs::minesweeper::board::env(cfg)?;
+    let mut env = super::board::env(cfg)?;
     let mut out = SessionResult::default();
     'episodes: for i in 0..episodes {
         let seed = episode_seed(cfg, i);
         env.reset(seed);
-        let header = crate::envs::minesweeper::trace::header(cfg, &env, "human", "local", seed);
+        let header = super::trace::header(cfg, &env, "human", "local", seed);
         let mut steps: Vec<TraceStep> = Vec::new();
         show(&env, None);
         while env.outcome().is_none() {
@@ -355,7 +355,7 @@ pub fn session(
                         continue;
                     };
                     env.step(to)?;
-                    steps.push(crate::envs::minesweeper::board::trace_step(&env, steps.len() + 1, to));
+                    steps.push(super::board::trace_step(&env, steps.len() + 1, to));
                 }
                 Key::Help | Key::Panels | Key::Redraw | Key::Accept | Key::Control => {}
             }
@@ -367,8 +367,7 @@ pub fn session(
         out.finished += 1;
         out.successes += usize::from(outcome.is_success());
         if let Some(path) = record {
-            let text =
-                crate::envs::minesweeper::trace::render(&header, &steps, outcome, env.actions_taken(), &env);
+            let text = super::trace::render(&header, &steps, outcome, env.actions_taken(), &env);
             append_atomic(path, &text)?;
         }
         // The ended episode, once it is on disk (a UI may pause on it).
@@ -393,7 +392,7 @@ pub fn append_atomic(path: &Path, text: &str) -> std::io::Result<()> {
 /// The minesweeper task with a person as the expert (`expert = "human"`):
 /// everything as [`MineTask`], but every job's expert asks `person`.
 pub struct HumanTask<'a> {
-    pub task: crate::envs::minesweeper::task::MineTask<'a>,
+    pub task: super::task::MineTask<'a>,
     pub person: SharedPerson,
 }
 

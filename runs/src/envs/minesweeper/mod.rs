@@ -9,6 +9,7 @@
 
 pub mod board;
 pub mod config;
+pub mod dagger;
 pub mod demos;
 pub mod human;
 pub mod optimal;
@@ -31,10 +32,13 @@ pub const ENTRY: EnvEntry = EnvEntry {
     parse_table: |text, origin, dir| {
         Ok(Box::new(recording::with_recorded(RunConfig::parse(text, origin)?, dir, origin)?))
     },
+    dagger_toml: dagger::DEFAULT_TOML,
+    dagger_keys: dagger::KEYS,
+    dagger_section: dagger::MineSection::parse,
     dagger: |cfg, engine| {
         let plugged: Vec<Plugged<MineActions>> =
             cfg.learners.iter().map(|l| Plugged::from_entry(cfg, l)).collect::<anyhow::Result<_>>()?;
-        let task = MineTask(cfg);
+        let task = MineTask::new(cfg);
         let test_board = task.test_board();
         let (runs, stopped) = match (&engine.person, cfg.expert == crate::engine::dagger::config::HUMAN) {
             (Some(p), true) => {
@@ -50,10 +54,28 @@ pub const ENTRY: EnvEntry = EnvEntry {
         };
         Ok(Jobs { runs, stopped, test_board })
     },
+    person: Some(|cfg, script| {
+        let person = match script {
+            Some(s) => human::share(human::Scripted::new(s).map_err(crate::UsageError)?),
+            None => {
+                use std::io::IsTerminal;
+                if !std::io::stdin().is_terminal() || !std::io::stdout().is_terminal() {
+                    return Err(crate::UsageError(
+                        "expert = \"human\": stdin and stdout must be a terminal (or give --script KEYS)"
+                            .into(),
+                    )
+                    .into());
+                }
+                let b = dagger::MineSection::of(cfg).board;
+                human::share(tui::TerminalPerson::new(b.rows, b.cols)?)
+            }
+        };
+        Ok(std::sync::Arc::new(person))
+    }),
     episode: |config, agent, seed| trace::trace(&load(config)?, agent, seed),
-    render: |config, agent, seed, out, progress| {
+    render: Some(|config, agent, seed, out, progress| {
         render::run(&load(config)?, agent.unwrap_or("info-gain"), seed, out, *progress)
-    },
+    }),
 };
 
 /// The table config at `path` with its recorded demonstrations read (or the

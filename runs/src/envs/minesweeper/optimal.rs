@@ -2,9 +2,9 @@
 //! over every (pose, safe start) pair (see [`hypodagger_experts::optimal`]),
 //! beside the experts played out over the same pairs.
 
+use super::config::RunConfig;
 use crate::engine::outdir;
 use crate::engine::progress::Progress;
-use crate::envs::minesweeper::config::RunConfig;
 use crate::UsageError;
 use hypodagger::seed::derive;
 use hypodagger_envs::minesweeper::{Minesweeper, PoseTable, Shape};

@@ -2,8 +2,8 @@
 //! `play` or `episode` traces read, replayed against the config's board and
 //! checked, and played back as a demonstrator ([`Replay`]).
 
+use super::config::{Recorded, RunConfig};
 use crate::engine::config::ConfigError;
-use crate::envs::minesweeper::config::{Recorded, RunConfig};
 use hypodagger::grid::Cell;
 use hypodagger::{Decision, Env, Expert};
 use hypodagger_envs::minesweeper::{MineState, MineTruth, Minesweeper, Pose};
@@ -50,7 +50,7 @@ pub fn load(cfg: &RunConfig, files: &[PathBuf]) -> Result<Vec<Recorded>, String>
                         ));
                     }
                     env.step(cell).map_err(|e| format!("{at}: {e}"))?;
-                    let got = crate::envs::minesweeper::board::trace_step(&env, 0, cell);
+                    let got = super::board::trace_step(&env, 0, cell);
                     if v["revealed"].as_str() != Some(got.revealed)
                         || v["number"].as_u64() != got.number.map(u64::from)
                     {

@@ -3,9 +3,9 @@
 //! (b) the hidden structure, (c) the inverse distance transform of the
 //! hypothesis set (cells any hypothesis covers are 1). PNG and SVG.
 
+use super::config::RunConfig;
 use crate::engine::canvas::{hex, viridis, Canvas, Rgb};
 use crate::engine::progress::Progress;
-use crate::envs::minesweeper::config::RunConfig;
 use hypodagger::features::FeatureMaps;
 use hypodagger::grid::{Cell, Grid};
 use hypodagger::io::write_atomic;
@@ -159,8 +159,8 @@ pub fn svg(f: &Frame) -> String {
 
 /// Play one episode and draw every frame; returns the frames drawn.
 pub fn frames(cfg: &RunConfig, agent: &str, seed: u64) -> anyhow::Result<Vec<Frame>> {
-    let mut a = crate::envs::minesweeper::task::agent_by_name(cfg, agent)?;
-    let mut env = crate::envs::minesweeper::board::env(cfg)?;
+    let mut a = super::task::agent_by_name(cfg, agent)?;
+    let mut env = super::board::env(cfg)?;
     let (pose_id, start) = env.draw(seed);
     env.reset_to(pose_id, start).expect("drawn starts are safe");
     let mut maps = FeatureMaps::new(cfg.board.rows, cfg.board.cols);

@@ -1,10 +1,11 @@
 //! The minesweeper tasks: the DAgger loop's ([`MineTask`]) and the table's
 //! ([`MineTable`]).
 
+use super::board::MineProtocol;
+use super::config::RunConfig;
+use super::dagger::MineSection;
 use crate::engine::agents::{self, Demos};
 use crate::engine::dagger::{DaggerConfig, LearnerEntry, Plugged};
-use crate::envs::minesweeper::board::MineProtocol;
-use crate::envs::minesweeper::config::RunConfig;
 use hypodagger::seed::derive;
 use hypodagger::task::{DynDecode, Player, TableLayout, TableProtocol, TableTask, TrialKey};
 use hypodagger::task::{Protocols, Task};
@@ -26,8 +27,19 @@ fn optimal_preflight(
     })
 }
 
-/// The minesweeper task of a DAgger config.
-pub struct MineTask<'a>(pub &'a DaggerConfig);
+/// The minesweeper task of a DAgger config: its generic part and its
+/// minesweeper tables.
+pub struct MineTask<'a> {
+    pub cfg: &'a DaggerConfig,
+    pub sec: MineSection,
+}
+
+impl<'a> MineTask<'a> {
+    /// The task of a config the registry loaded (its section checked then).
+    pub fn new(cfg: &'a DaggerConfig) -> MineTask<'a> {
+        MineTask { cfg, sec: MineSection::of(cfg) }
+    }
+}
 
 impl Task for MineTask<'_> {
     type E = Minesweeper;
@@ -37,9 +49,9 @@ impl Task for MineTask<'_> {
     /// (With an evaluation board of another size, its test trials cannot be
     /// roll-in episodes, so only the validation trials are reserved.)
     fn make_env(&self) -> Result<Minesweeper, EnvError> {
-        let mut env = Minesweeper::new(self.0.board.clone())?;
-        if self.0.expert == "optimal" {
-            optimal_preflight(&env, &self.0.optimal)?;
+        let mut env = Minesweeper::new(self.sec.board.clone())?;
+        if self.cfg.expert == "optimal" {
+            optimal_preflight(&env, &self.sec.optimal)?;
         }
         let (test, validation) = self.trials(&env)?;
         let test = if self.same_board(&env) { test } else { Vec::new() };
@@ -50,7 +62,7 @@ impl Task for MineTask<'_> {
         self.eval_board().map(Minesweeper::new).transpose()
     }
     fn make_expert(&self, _env: &Minesweeper, seed: u64) -> Box<dyn Expert<Minesweeper> + Send> {
-        experts::by_name_with(&self.0.expert, seed, &self.0.optimal).expect("validated expert")
+        experts::by_name_with(&self.cfg.expert, seed, &self.sec.optimal).expect("validated expert")
     }
     fn protocols(&self, env: &mut Minesweeper) -> Result<Protocols<Minesweeper>, EnvError> {
         let (test, validation) = self.trials(env)?;
@@ -61,8 +73,8 @@ impl Task for MineTask<'_> {
 impl MineTask<'_> {
     /// The evaluation board of `[protocol] boards`, with its budget.
     pub fn eval_board(&self) -> Option<hypodagger_envs::minesweeper::MinesweeperConfig> {
-        let p = &self.0.protocol;
-        (!p.boards.is_empty()).then(|| p.eval_board(&self.0.board, 0))
+        let p = &self.cfg.protocol;
+        (!p.boards.is_empty()).then(|| p.eval_board(&self.sec.board, 0))
     }
 
     /// The evaluation board of `[protocol] boards`, as the curves name it.
@@ -84,15 +96,12 @@ impl MineTask<'_> {
     pub fn trials(
         &self,
         env: &Minesweeper,
-    ) -> Result<
-        (Vec<crate::envs::minesweeper::board::TrialSpec>, Vec<crate::envs::minesweeper::board::TrialSpec>),
-        EnvError,
-    > {
-        let c = self.0;
+    ) -> Result<(Vec<super::board::TrialSpec>, Vec<super::board::TrialSpec>), EnvError> {
+        let c = self.cfg;
         let board = self.eval_board();
         let other = board.map(Minesweeper::new).transpose()?;
         let test_env = other.as_ref().unwrap_or(env);
-        let test = crate::envs::minesweeper::board::trials(
+        let test = super::board::trials(
             test_env,
             c.seed,
             c.protocol.poses,
@@ -106,14 +115,8 @@ impl MineTask<'_> {
         } else {
             Default::default()
         };
-        let validation = crate::envs::minesweeper::board::trials(
-            env,
-            c.seed,
-            c.validation.poses,
-            c.validation.starts,
-            "validation",
-            &taken,
-        );
+        let validation =
+            super::board::trials(env, c.seed, c.validation.poses, c.validation.starts, "validation", &taken);
         Ok((test, validation))
     }
 }
@@ -128,7 +131,7 @@ impl TableTask for MineTable<'_> {
     }
     /// The env with the test protocol's (pose, start) pairs reserved.
     fn make_env(&self) -> Result<Minesweeper, EnvError> {
-        let env = crate::envs::minesweeper::board::env(self.0)?;
+        let env = super::board::env(self.0)?;
         let c = self.0;
         if c.demos.expert == "optimal" || c.table.experts.iter().any(|e| e == "optimal") {
             optimal_preflight(&env, &c.optimal)?;
@@ -145,7 +148,7 @@ impl TableTask for MineTable<'_> {
                 k => format!("; {k} left out: they start on a test trial"),
             };
             let name = format!("recorded ({} episodes from {}{left})", rec.len(), c.demos.file.join(", "));
-            return (name, Box::new(crate::envs::minesweeper::recording::Replay::new(rec, seeds)));
+            return (name, Box::new(super::recording::Replay::new(rec, seeds)));
         }
         let e = experts::by_name_with(&c.demos.expert, derive(c.seed, "demo-expert", 0), &c.optimal)
             .expect("validated expert");
@@ -189,7 +192,7 @@ impl TableTask for MineTable<'_> {
         experts::by_name_with(expert, derive(c.seed, "heuristic", 0), &c.optimal).map(Player::Expert)
     }
     fn agent_names(&self) -> Vec<String> {
-        crate::envs::minesweeper::board::ALL_AGENT_NAMES.iter().map(|s| s.to_string()).collect()
+        super::board::ALL_AGENT_NAMES.iter().map(|s| s.to_string()).collect()
     }
     fn action_set(&self, name: &str) -> &'static str {
         if name == "BE" {
@@ -203,7 +206,7 @@ impl TableTask for MineTable<'_> {
         Some(self.0.optimal.mine_cost)
     }
     fn test_protocol(&self, env: &mut Minesweeper) -> Result<TableProtocol<Minesweeper>, EnvError> {
-        let specs = crate::envs::minesweeper::board::protocol(self.0, env);
+        let specs = super::board::protocol(self.0, env);
         let keys = specs
             .iter()
             .map(|s| TrialKey {
@@ -276,7 +279,7 @@ impl MineTable<'_> {
 impl Plugged<MineActions> {
     /// The minesweeper learner of config entry `l`.
     pub fn from_entry(cfg: &DaggerConfig, l: &LearnerEntry) -> anyhow::Result<Plugged<MineActions>> {
-        let features = cfg.featurizer(l).clone();
+        let features = MineSection::of(cfg).featurizer(l).clone();
         Ok(Plugged {
             name: l.name.clone(),
             decoder: l.decoder_kind()?,
@@ -295,7 +298,7 @@ impl crate::engine::entry::TableRun for RunConfig {
     fn size(&self) -> (usize, usize) {
         let trials = if self.protocol.exhaustive {
             Minesweeper::new(self.board.clone())
-                .map_or(0, |e| crate::envs::minesweeper::board::exhaustive_half(&e, self.seed).len())
+                .map_or(0, |e| super::board::exhaustive_half(&e, self.seed).len())
         } else {
             self.protocol.poses * self.protocol.starts
         };
@@ -368,5 +371,5 @@ pub fn run_plugged(
         progress: &quiet,
         person: None,
     };
-    Ok(e.run(&MineTask(cfg), cfg, plugged)?.0)
+    Ok(e.run(&MineTask::new(cfg), cfg, plugged)?.0)
 }

@@ -3,21 +3,21 @@
 //! one line per action (the opened cell, what it revealed, the hypothesis
 //! count after it) and the outcome.
 
-use crate::envs::minesweeper::board::{TraceStep, TrialSpec};
-use crate::envs::minesweeper::config::RunConfig;
+use super::board::{TraceStep, TrialSpec};
+use super::config::RunConfig;
 use hypodagger::{Env, HypothesisSet, Outcome};
 use serde_json::json;
 
 /// The trace of the episode drawn from `seed` with agent `agent`, as JSON lines.
 pub fn trace(cfg: &RunConfig, agent: &str, seed: u64) -> anyhow::Result<String> {
-    let mut a = crate::envs::minesweeper::task::agent_by_name(cfg, agent)?;
-    let mut env = crate::envs::minesweeper::board::env(cfg)?;
+    let mut a = super::task::agent_by_name(cfg, agent)?;
+    let mut env = super::board::env(cfg)?;
     let (pose_id, start) = env.draw(seed);
     let spec = TrialSpec { pose_index: 0, start_index: 0, pose_id, start };
     env.reset_to(pose_id, start).expect("drawn starts are safe");
     let header = header(cfg, &env, &a.name(), a.action_set(), seed);
     let mut steps: Vec<TraceStep> = Vec::new();
-    let r = crate::envs::minesweeper::board::play(&mut env, &mut a, &spec, seed, Some(&mut steps))?;
+    let r = super::board::play(&mut env, &mut a, &spec, seed, Some(&mut steps))?;
     Ok(render(&header, &steps, r.outcome, r.actions, &env))
 }
 

@@ -1,13 +1,13 @@
 //! `hypodagger play`: the board in a terminal (ratatui over crossterm), keys
-//! read as [`crate::envs::minesweeper::human::Key`]s, each finished episode recorded.
+//! read as [`super::human::Key`]s, each finished episode recorded.
 //!
 //! The terminal is restored on every way out: quitting, Ctrl-C (read as a
 //! key in raw mode), an error, a panic (a hook restores it before the panic
 //! message) and SIGTERM / SIGHUP / SIGINT (a handler puts the saved modes
 //! back). A window smaller than the board says so instead of drawing.
 
-use crate::envs::minesweeper::config::RunConfig;
-use crate::envs::minesweeper::human::{self, key_of_char, Input, Key, SessionResult};
+use super::config::RunConfig;
+use super::human::{self, key_of_char, Input, Key, SessionResult};
 use hypodagger::features::FeatureMaps;
 use hypodagger::grid::Cell;
 use hypodagger::{Env, HypothesisSet, Outcome};
