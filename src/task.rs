@@ -5,8 +5,8 @@
 //! protocol and how the table names its cells). The `table`, `dagger` and
 //! `sweep` commands of the `hypodagger` binary are generic over them; each
 //! env's implementations live above the crates they need
-//! (`runs/src/tasks/`, one file per env), so adding an env adds one file
-//! and one line in the registry there, and touches none of those commands.
+//! (`runs/src/envs/<env>/`, one folder per env), so adding an env adds one
+//! folder and one line in the registry there, and touches no command.
 
 use crate::dagger::{Decode, Protocol};
 use crate::env::{Env, EnvError};

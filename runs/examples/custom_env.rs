@@ -5,7 +5,9 @@
 //! (its demonstrator, decoder, agents and test protocol), [`Task`] (its
 //! DAgger side) and a [`LocalActionSpace`], and gives an [`EnvEntry`];
 //! nothing outside this file changes.
-//! `cargo run --release --example custom_env` prints its table.
+//! `cargo run --release --example custom_env` prints its table;
+//! `cargo run --release --example custom_env -- table --env corridor` (or
+//! any other command line) runs the commands with the corridor registered.
 use hypodagger::dagger::{Decode, Protocol};
 use hypodagger::seed::derive;
 use hypodagger::task::{DynDecode, Player, Protocols, TableLayout, TableProtocol, TableTask, Task, TrialKey};
@@ -378,6 +380,9 @@ struct Tables {
     corridor: CorridorSection,
 }
 
+/// A (target, start) pair.
+type Pair = (usize, usize);
+
 /// The corridor's DAgger side: the env with both protocols reserved, its
 /// expert, and disjoint test and validation trials.
 struct CorridorTask {
@@ -390,12 +395,13 @@ impl CorridorTask {
         let t: Tables = cfg.section.clone().try_into().expect("checked when the config loaded");
         CorridorTask { cfg: cfg.clone(), n: t.corridor.n }
     }
-    fn trials(&self) -> (Vec<(usize, usize)>, Vec<(usize, usize)>) {
+    /// The test and the validation (target, start) pairs, disjoint.
+    fn trials(&self) -> (Vec<Pair>, Vec<Pair>) {
         let table = CorridorTable { n: self.n, seed: self.cfg.seed, demos: 1 };
         let test = table.trials();
         let mut rng = StdRng::seed_from_u64(derive(self.cfg.seed, "validation", 0));
         let env = Corridor::new(self.n);
-        let mut validation: Vec<(usize, usize)> = Vec::new();
+        let mut validation: Vec<Pair> = Vec::new();
         while validation.len() < 12 {
             let p = env.draw(&mut rng);
             if !test.contains(&p) && !validation.contains(&p) {
@@ -523,7 +529,14 @@ fn corridor_table(n: usize, demos: usize) -> anyhow::Result<TableResult> {
     table::run(&CorridorTable { n, seed: 7, demos }, "corridor", &Progress::new(true))
 }
 
+/// Any `hypodagger` command line with the corridor registered, e.g.
+/// `cargo run --release --example custom_env -- table --env corridor`;
+/// with no arguments, the corridor's table as markdown.
 fn main() -> anyhow::Result<()> {
+    hypodagger_runs::envs::register(&CORRIDOR)?;
+    if std::env::args().len() > 1 {
+        std::process::exit(hypodagger_runs::run(std::env::args()));
+    }
     print!("{}", table::markdown(&corridor_table(30, 40)?));
     Ok(())
 }
