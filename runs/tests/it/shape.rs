@@ -1,7 +1,7 @@
 //! The crate's shape, read from its sources: the modules of `runs/src` and
 //! the `crate::…` (and `super::…`) paths between them form no cycle, the
-//! engines (`engine/`) name no env, and the sweep and report engines reach
-//! envs through the registry only.
+//! engines (`engine/`) name no env (nor the env crates), and the sweep and
+//! report engines reach envs through the registry only.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
@@ -143,10 +143,16 @@ fn the_module_graph_has_no_cycle() {
 #[test]
 fn engines_name_no_env_and_sweeps_reach_envs_through_the_registry() {
     let g = graph();
+    let mods = modules();
     for (m, to) in &g {
         if m.starts_with("engine") {
             let out: Vec<&String> = to.iter().filter(|t| !t.starts_with("engine")).collect();
             assert!(out.is_empty(), "{m} imports {out:?}: an engine imports engines only");
+            // Nor the env crates: an engine meets an env through the core traits.
+            let text = code(&std::fs::read_to_string(&mods[m]).unwrap());
+            for krate in ["hypodagger_envs", "hypodagger_experts"] {
+                assert!(!text.contains(krate), "{m} names {krate}: an engine knows no env");
+            }
         }
         if m.starts_with("sweep") || m.starts_with("report") {
             let env: Vec<&String> = to.iter().filter(|t| t.starts_with("envs::")).collect();

@@ -1,6 +1,7 @@
 //! Run configs (TOML). The default is embedded in the binary; every field is
 //! validated before any work starts, with a message naming the field.
 
+use super::boards::Boards;
 use crate::engine::config::{from_toml, ConfigError, ProtocolConfig};
 use hypodagger::features::TemplateFeaturizer;
 use hypodagger_envs::minesweeper::MinesweeperConfig;
@@ -192,7 +193,7 @@ impl RunConfig {
                 ));
             }
         }
-        self.protocol.validate(&self.board)?;
+        self.protocol.validate_boards(&self.board)?;
         if self.table.agents.is_empty() && self.table.experts.is_empty() {
             return Err("table.agents and table.experts are both empty: nothing to evaluate".into());
         }

@@ -3,6 +3,7 @@
 //! minesweeper's rules for the expert, the learners and the evaluation
 //! board.
 
+use super::boards::Boards;
 use crate::engine::config::{from_toml, ConfigError};
 use crate::engine::dagger::config::HUMAN;
 use crate::engine::dagger::{DaggerConfig, LearnerEntry};
@@ -57,7 +58,7 @@ impl MineSection {
                 experts::EXPERT_NAMES.join(", ")
             ));
         }
-        cfg.protocol.validate(&self.board)?;
+        cfg.protocol.validate_boards(&self.board)?;
         self.optimal.validate()?;
         for (i, l) in cfg.learners.iter().enumerate() {
             let learner =

@@ -1,13 +1,15 @@
 //! The paper's modified minesweeper: everything it contributes to the
 //! commands, and its registry entry ([`ENTRY`]). [`task`] holds its DAgger
-//! and table tasks; [`config`] its table config; [`board`] the env of a config, its
-//! protocols and one trial played with a trace; [`trace`] `episode`'s
+//! and table tasks; [`config`] its table config; [`dagger`] its tables of a
+//! DAgger config; [`boards`] the transfer protocol's boards; [`board`] the
+//! env of a config, its protocols and one trial played with a trace; [`trace`] `episode`'s
 //! format; [`render`] Figure 1; [`demos`] the exported training sets;
 //! [`optimal`] the exact optimum; [`recording`] recorded episodes as
 //! demonstrations; [`human`] and [`tui`] a person at the keys
 //! (`play`, `expert = "human"`).
 
 pub mod board;
+pub mod boards;
 pub mod config;
 pub mod dagger;
 pub mod demos;

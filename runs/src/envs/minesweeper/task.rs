@@ -2,6 +2,7 @@
 //! ([`MineTable`]).
 
 use super::board::MineProtocol;
+use super::boards::Boards;
 use super::config::RunConfig;
 use super::dagger::MineSection;
 use crate::engine::agents::{self, Demos};
