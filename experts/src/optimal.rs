@@ -30,7 +30,7 @@ use hypodagger::grid::Cell;
 use hypodagger::policy::query;
 use hypodagger::seed::derive;
 use hypodagger::{Decision, Env, Expert, FailureReason, Outcome};
-use hypodagger_envs::minesweeper::{MineState, MineTruth, Minesweeper, PoseTable, MINE_OUTCOME};
+use hypodagger_envs::minesweeper::{MineState, MineTruth, Minesweeper, PoseTable, Shape, MINE_OUTCOME};
 use serde::{Deserialize, Serialize};
 use std::collections::HashMap;
 use std::hash::{BuildHasherDefault, Hasher};
@@ -78,20 +78,140 @@ pub struct Value {
     pub actions: f64,
 }
 
-/// The solver ran past [`OptimalConfig::max_states`].
+/// The solver ran past [`OptimalConfig::max_states`], or would have
+/// (`estimate`: refused before solving, see [`estimate_states`]).
 #[derive(Clone, Debug, PartialEq)]
 pub struct TooManyStates {
     pub limit: usize,
+    pub estimate: Option<StateEstimate>,
+}
+
+impl TooManyStates {
+    fn past(limit: usize) -> TooManyStates {
+        TooManyStates { limit, estimate: None }
+    }
 }
 
 impl std::fmt::Display for TooManyStates {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(
-            f,
-            "the exact solution needs more than optimal.max_states = {} states; use a smaller board or raise the bound (about 100 bytes per state)",
-            self.limit
-        )
+        match &self.estimate {
+            None => {
+                write!(f, "the exact solution needs more than optimal.max_states = {} states", self.limit)?
+            }
+            Some(e) => write!(
+                f,
+                "the exact solution would need about {:.1e} states, more than optimal.max_states = {} ({e})",
+                e.states, self.limit
+            )?,
+        }
+        write!(f, "; use a smaller board or raise the bound (about 100 bytes per state)")
     }
+}
+
+/// How many states [`Solver::solve_all`] would solve on a board, found
+/// before solving it: the same shape and rotations (and the same mine cost,
+/// so the same cut) solved exactly on smaller boards `(rows - k) x (cols -
+/// k)`, `k` falling while each fits in [`PROBE_STATES`] (a board predicted
+/// past 4 times that is not tried), and the growth of the last two extrapolated to the
+/// board, log-linearly in the number of poses. An estimate, not a bound:
+/// the growth per pose drifts with the board (ln states per pose, H at
+/// 0/90 degrees: 0.075, 0.066, 0.082, 0.088, 0.090 from 6 x 6 to 11 x 11);
+/// it is tested within a factor of 4 where the truth can be solved. When
+/// the board itself fits in the probe the count is exact.
+#[derive(Clone, Debug, PartialEq)]
+pub struct StateEstimate {
+    pub states: f64,
+    /// The boards solved for it (rows, cols, poses, states), the largest
+    /// two; one, the board itself, when exact.
+    pub from: Vec<(usize, usize, usize, usize)>,
+}
+
+impl std::fmt::Display for StateEstimate {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self.from.as_slice() {
+            [a, b] => write!(
+                f,
+                "extrapolated from the same shape solved exactly on {} x {} ({} poses, {} states) and {} x {} ({} poses, {} states)",
+                a.0, a.1, a.2, a.3, b.0, b.1, b.2, b.3
+            ),
+            _ => write!(f, "counted exactly"),
+        }
+    }
+}
+
+/// The most states one board of [`estimate_states`] may take (about 0.5 s
+/// on two cores).
+pub const PROBE_STATES: usize = 150_000;
+
+/// The fewest states a smaller board of [`estimate_states`] must take to
+/// be extrapolated from.
+const MIN_PROBE_STATES: usize = 100;
+
+/// Estimate the states of solving a `rows x cols` board of `shape` and
+/// `rotations` under `cfg` (see [`StateEstimate`]); `None` when fewer than
+/// two smaller boards with poses could be solved (nothing to extrapolate).
+pub fn estimate_states(
+    rows: usize,
+    cols: usize,
+    shape: &Shape,
+    rotations: &[u32],
+    cfg: &OptimalConfig,
+) -> Option<StateEstimate> {
+    estimate_within(rows, cols, shape, rotations, cfg, PROBE_STATES)
+}
+
+/// [`estimate_states`] with `probe` states the most per board.
+fn estimate_within(
+    rows: usize,
+    cols: usize,
+    shape: &Shape,
+    rotations: &[u32],
+    cfg: &OptimalConfig,
+    probe_states: usize,
+) -> Option<StateEstimate> {
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let probe = OptimalConfig { max_states: probe_states, ..cfg.clone() };
+    let mut solved: Vec<(usize, usize, usize, usize)> = Vec::new();
+    for k in (0..rows.min(cols)).rev() {
+        let (r, c) = (rows - k, cols - k);
+        let table = Arc::new(PoseTable::new(r, c, shape, rotations));
+        if table.len() < 2 {
+            continue;
+        }
+        // A board the last two put far past the probe is not tried (one
+        // that is tried and is past it costs the probe's states).
+        if let [.., a, b] = solved.as_slice() {
+            if extrapolate(a, b, table.len()) > 4.0 * probe_states as f64 {
+                break;
+            }
+        }
+        let solver = Solver::new(table.clone(), probe.clone());
+        if solver.solve_all(threads).is_err() {
+            break;
+        }
+        if k == 0 {
+            return Some(StateEstimate {
+                states: solver.states() as f64,
+                from: vec![(r, c, table.len(), solver.states())],
+            });
+        }
+        // Boards of a few states say nothing of the growth (one whose
+        // every start names the pose has none).
+        if solver.states() >= MIN_PROBE_STATES {
+            solved.push((r, c, table.len(), solver.states()));
+        }
+    }
+    let [.., a, b] = solved.as_slice() else { return None };
+    let states = extrapolate(a, b, PoseTable::new(rows, cols, shape, rotations).len());
+    Some(StateEstimate { states, from: vec![*a, *b] })
+}
+
+/// The states at `poses`, log-linear in the poses through the solved
+/// boards `a` and `b` (rows, cols, poses, states), never falling.
+fn extrapolate(a: &(usize, usize, usize, usize), b: &(usize, usize, usize, usize), poses: usize) -> f64 {
+    let (la, lb) = ((a.3.max(1) as f64).ln(), (b.3.max(1) as f64).ln());
+    let slope = if b.2 > a.2 { ((lb - la) / (b.2 - a.2) as f64).max(0.0) } else { 0.0 };
+    (lb + slope * poses.saturating_sub(b.2) as f64).exp()
 }
 
 impl std::error::Error for TooManyStates {}
@@ -362,7 +482,7 @@ impl Solver {
         }
         let v = best.expect("a cell with two poses left has an undetermined cell somewhere reachable");
         if self.states() >= bound {
-            return Err(TooManyStates { limit: self.cfg.max_states });
+            return Err(TooManyStates::past(self.cfg.max_states));
         }
         if self.memo[shard].lock().unwrap_or_else(|e| e.into_inner()).insert(Box::from(key), v).is_none() {
             self.states.fetch_add(1, Ordering::Relaxed);
@@ -435,7 +555,7 @@ impl Solver {
         let (mut total, mut pairs) = (Value::default(), 0u64);
         for ((_, s), v) in tasks.iter().zip(values) {
             let Some(v) = v.into_inner().unwrap_or_else(|e| e.into_inner()) else {
-                return Err(TooManyStates { limit: self.cfg.max_states });
+                return Err(TooManyStates::past(self.cfg.max_states));
             };
             let v = v?;
             let w = f64::from(count(s));
@@ -474,10 +594,29 @@ impl Solver {
     }
 }
 
+/// Refuse a board whose [`estimate_states`] is past `cfg.max_states`,
+/// before solving it (within a second, where solving would take minutes).
+pub fn check_size(
+    rows: usize,
+    cols: usize,
+    shape: &Shape,
+    rotations: &[u32],
+    cfg: &OptimalConfig,
+) -> Result<(), TooManyStates> {
+    match estimate_states(rows, cols, shape, rotations, cfg) {
+        Some(e) if e.states > cfg.max_states as f64 => {
+            Err(TooManyStates { limit: cfg.max_states, estimate: Some(e) })
+        }
+        _ => Ok(()),
+    }
+}
+
 /// Check that the board of `env` can be solved within `cfg.max_states`
-/// (solving it, into the shared memo): a config naming the `optimal` expert
-/// is refused before any run starts if not.
+/// ([`check_size`], then solving it into the shared memo): a config naming
+/// the `optimal` expert is refused before any run starts if not.
 pub fn preflight(env: &Minesweeper, cfg: &OptimalConfig) -> Result<Value, TooManyStates> {
+    let b = env.config();
+    check_size(b.rows, b.cols, env.shape(), &b.rotations, cfg)?;
     let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
     Solver::shared(env.table(), cfg).solve_all(threads)
 }
@@ -776,6 +915,40 @@ mod tests {
         let one = solve(1);
         assert_eq!(solve(2), one);
         assert_eq!(solve(5), one);
+    }
+
+    #[test]
+    fn the_state_estimate_is_exact_within_the_probe_and_near_past_it() {
+        let shape =
+            |rows: &[&str]| Shape::parse(&rows.iter().map(|r| r.to_string()).collect::<Vec<_>>()).unwrap();
+        let cfg = OptimalConfig::default();
+        let h = ["#.#", "###", "#.#"];
+        let asym = ["#.#", "###", "#.."];
+        for (n, rows, rotations, probe) in [
+            (9, &h, &[0, 90][..], 5_000),
+            (9, &h, &[0, 90][..], 20_000),
+            (8, &asym, &[0, 90, 180, 270][..], 5_000),
+        ] {
+            let s = shape(rows);
+            let solver = Solver::new(table(n, n, rows, rotations), cfg.clone());
+            solver.solve_all(2).unwrap();
+            let truth = solver.states() as f64;
+            // Within the probe: the board itself is solved, so exact.
+            let e = estimate_within(n, n, &s, rotations, &cfg, solver.states()).unwrap();
+            assert_eq!((e.states, e.from.len()), (truth, 1), "{n} x {n}");
+            // Past it: extrapolated from two smaller boards, within a factor
+            // of 4 (what the docs claim of it).
+            let e = estimate_within(n, n, &s, rotations, &cfg, probe).unwrap();
+            assert_eq!(e.from.len(), 2, "{e:?}");
+            assert!(e.from.iter().all(|b| b.3 <= probe && b.0 < n), "{e:?}");
+            assert!(e.states >= truth / 4.0 && e.states <= truth * 4.0, "{n} x {n}: {e:?} vs {truth}");
+        }
+        // A board refused on the estimate says so, naming the boards.
+        let e = check_size(14, 14, &shape(&h), &[0, 90], &cfg).unwrap_err();
+        assert!(e.estimate.is_some() && e.to_string().contains("9 x 9"), "{e}");
+        assert!(check_size(8, 8, &shape(&h), &[0, 90], &cfg).is_ok());
+        // Fewer than two boards with two or more poses: nothing to extrapolate.
+        assert_eq!(estimate_within(4, 4, &shape(&h), &[0], &cfg, 1), None);
     }
 
     #[test]

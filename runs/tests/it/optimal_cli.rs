@@ -75,6 +75,33 @@ fn refuses_a_board_past_the_state_bound() {
 }
 
 #[test]
+fn a_board_far_past_the_bound_is_refused_before_solving() {
+    let d = tmp("estimate");
+    let cfg = config(&d, 14, 14, &[]);
+    let out = d.join("out");
+    let t = std::time::Instant::now();
+    let o = bin().args(["optimal", "--quiet", "--config"]).arg(&cfg).arg("--out").arg(&out).output().unwrap();
+    let seconds = t.elapsed().as_secs_f64();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    assert!(err.contains("14 x 14 board") && err.contains("optimal.max_states = 20000000"), "{err}");
+    // The estimate is named, with the smaller boards it came from; each of
+    // them took at most the probe's states, so the work is bounded whatever
+    // the machine (solving 14 x 14 runs for minutes).
+    let about: f64 = err.split("about ").nth(1).and_then(|r| r.split(' ').next()).unwrap().parse().unwrap();
+    assert!(about > 2e7, "{err}");
+    let probe = hypodagger_experts::optimal::PROBE_STATES;
+    let solved: Vec<usize> =
+        err.split(" states)").filter_map(|p| p.rsplit(' ').next().and_then(|n| n.parse().ok())).collect();
+    assert_eq!(solved.len(), 2, "{err}");
+    assert!(solved.iter().all(|&n| n <= probe), "{err}");
+    assert!(seconds < 10.0, "refused after {seconds:.1} s");
+    assert!(!out.exists(), "nothing written");
+    std::fs::remove_dir_all(d).unwrap();
+}
+
+#[test]
 fn bad_settings_are_named() {
     let d = tmp("bad");
     let cfg = config(&d, 6, 6, &[("mine_cost = 100.0", "mine_cost = -1.0")]);

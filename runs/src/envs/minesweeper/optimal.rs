@@ -9,7 +9,7 @@ use crate::UsageError;
 use hypodagger::seed::derive;
 use hypodagger_envs::minesweeper::{Minesweeper, PoseTable, Shape};
 use hypodagger_experts::minesweeper as experts;
-use hypodagger_experts::optimal::{play_all, Played, Solver, Value};
+use hypodagger_experts::optimal::{check_size, play_all, Played, Solver, TooManyStates, Value};
 use serde::Serialize;
 use std::path::Path;
 use std::sync::Arc;
@@ -43,10 +43,11 @@ pub fn solve(cfg: &RunConfig) -> anyhow::Result<OptimalReport> {
     let table = Arc::new(PoseTable::new(b.rows, b.cols, &shape, &b.rotations));
     let pairs: u64 = (0..table.len()).map(|p| (b.rows * b.cols - table.footprint(p).len()) as u64).sum();
     let clock = Instant::now();
+    let too_many = |e: TooManyStates| UsageError(format!("{} x {} board: {e}", b.rows, b.cols));
+    check_size(b.rows, b.cols, &shape, &b.rotations, &cfg.optimal).map_err(too_many)?;
     let solver = Solver::shared(&table, &cfg.optimal);
     let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
-    let v: Value =
-        solver.solve_all(threads).map_err(|e| UsageError(format!("{} x {} board: {e}", b.rows, b.cols)))?;
+    let v: Value = solver.solve_all(threads).map_err(too_many)?;
     Ok(OptimalReport {
         rows: b.rows,
         cols: b.cols,
