@@ -39,6 +39,30 @@ struct JobsFile {
     tasks: usize,
     jobs: Vec<JobInfo>,
     report: ReportSpec,
+    /// The builds that finished the jobs, each with its jobs (read from the
+    /// job folders, not from jobs.json).
+    #[serde(skip)]
+    builds: BTreeMap<String, Vec<usize>>,
+}
+
+/// Job indices as short ranges: "0-3, 7, 9-10".
+fn job_ranges(v: &[usize]) -> String {
+    let mut out: Vec<String> = Vec::new();
+    let mut i = 0;
+    while i < v.len() {
+        let mut k = i;
+        while k + 1 < v.len() && v[k + 1] == v[k] + 1 {
+            k += 1;
+        }
+        out.push(if k > i { format!("{}-{}", v[i], v[k]) } else { v[i].to_string() });
+        i = k + 1;
+    }
+    out.join(", ")
+}
+
+/// The builds of a sweep, for its report: "0.1.0+ab… (jobs 0-9)".
+fn builds_text(b: &BTreeMap<String, Vec<usize>>) -> String {
+    b.iter().map(|(k, v)| format!("{k} (jobs {})", job_ranges(v))).collect::<Vec<_>>().join("; ")
 }
 
 /// An IQM and a mean, each with its interval.
@@ -76,7 +100,7 @@ pub struct ReportOutcome {
 }
 
 /// Aggregate the sweep in `dir`; `reps` overrides the spec's repetitions.
-pub fn run(dir: &Path, reps: Option<usize>) -> anyhow::Result<ReportOutcome> {
+pub fn run(dir: &Path, reps: Option<usize>, mixed_builds: bool) -> anyhow::Result<ReportOutcome> {
     let jf = dir.join("jobs.json");
     if !jf.is_file() {
         return Err(UsageError(format!("{}: no sweep here (no jobs.json)", dir.display())).into());
@@ -98,10 +122,24 @@ pub fn run(dir: &Path, reps: Option<usize>) -> anyhow::Result<ReportOutcome> {
         ))
         .into());
     }
-    let (json, md, fig) = match jobs.command.as_str() {
+    for j in &jobs.jobs {
+        let b = crate::sweep::job_build(dir, j).expect("every job is finished");
+        jobs.builds.entry(b).or_default().push(j.index);
+    }
+    if jobs.builds.len() > 1 && !mixed_builds {
+        return Err(UsageError(format!(
+            "{}: its jobs were finished by {} builds: {}; run the sweep again with one build (it runs the other builds' jobs again) or pass --mixed-builds to report them together",
+            dir.display(),
+            jobs.builds.len(),
+            builds_text(&jobs.builds)
+        ))
+        .into());
+    }
+    let (mut json, md, fig) = match jobs.command.as_str() {
         "table" => table_report(dir, &jobs)?,
         _ => dagger_report(dir, &jobs)?,
     };
+    json["builds"] = json!(jobs.builds);
     let mut files = vec!["report.md".to_string(), "report.json".to_string()];
     write_atomic(&dir.join("report.json"), serde_json::to_string_pretty(&json)?.as_bytes())?;
     write_atomic(&dir.join("report.md"), md.as_bytes())?;
@@ -140,6 +178,16 @@ fn header(jobs: &JobsFile) -> String {
         jobs.jobs.len(),
         jobs.report.confidence * 100.0,
         jobs.report.reps
+    );
+    let _ = writeln!(
+        s,
+        "{}: {}.\n",
+        if jobs.builds.len() > 1 {
+            "Built by several builds of hypodagger (--mixed-builds)"
+        } else {
+            "Built by hypodagger"
+        },
+        builds_text(&jobs.builds)
     );
     if jobs.tasks > 1 {
         s.push_str("| task | overrides |\n|---|---|\n");

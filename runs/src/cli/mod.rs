@@ -1,6 +1,7 @@
 //! The command line: the clap types, and one function per command that
 //! looks the env up in the registry and calls an engine.
 
+use crate::engine::progress::plural;
 use crate::engine::progress::Progress;
 use crate::engine::{dagger, outdir, table};
 use crate::envs::minesweeper::config::RunConfig;
@@ -16,7 +17,7 @@ use std::path::{Path, PathBuf};
 /// With no command, runs `table` on the embedded default config (writing
 /// runs/out/default/), then the default DAgger comparison (runs/out/dagger/).
 #[derive(Parser, Debug)]
-#[command(name = "hypodagger", version)]
+#[command(name = "hypodagger", version = crate::engine::outdir::BUILD)]
 pub(crate) struct Cli {
     #[command(subcommand)]
     cmd: Option<Cmd>,
@@ -207,6 +208,12 @@ pub(crate) struct SweepArgs {
     /// Only validate the spec and every job's config, and list the jobs.
     #[arg(long)]
     pub check: bool,
+    /// Keep jobs that another build of hypodagger finished (the folder
+    /// then mixes builds, which `report` refuses without --mixed-builds).
+    /// Default: run them again; their old folders move to
+    /// DIR/superseded/<build>/.
+    #[arg(long)]
+    pub accept_other_builds: bool,
 }
 
 /// The arguments of `hypodagger report`.
@@ -217,6 +224,10 @@ pub(crate) struct ReportArgs {
     /// Bootstrap repetitions (default: the spec's, 50000).
     #[arg(long)]
     pub reps: Option<usize>,
+    /// Report jobs finished by different builds together (the report lists
+    /// the builds and their jobs). Default: refuse such a sweep.
+    #[arg(long)]
+    pub mixed_builds: bool,
 }
 
 /// The arguments of `hypodagger episode`.
@@ -393,7 +404,7 @@ pub(crate) fn dispatch(cli: Cli) -> anyhow::Result<()> {
 }
 
 fn report(a: ReportArgs) -> anyhow::Result<()> {
-    let o = report::run(&a.dir, a.reps)?;
+    let o = report::run(&a.dir, a.reps, a.mixed_builds)?;
     println!(
         "report of {} jobs: {}",
         o.jobs,
@@ -551,7 +562,7 @@ fn dagger(a: DaggerArgs, progress: Progress) -> anyhow::Result<()> {
 }
 
 fn sweep_cmd(a: SweepArgs, progress: Progress) -> anyhow::Result<()> {
-    let SweepArgs { spec, out, workers, shard, shards, slurm, check } = a;
+    let SweepArgs { spec, out, workers, shard, shards, slurm, check, accept_other_builds } = a;
     let shard = shard.zip(shards);
     let spec = spec.as_path();
     let sw = sweep::Sweep::load(spec)?;
@@ -574,21 +585,31 @@ fn sweep_cmd(a: SweepArgs, progress: Progress) -> anyhow::Result<()> {
         return Ok(());
     }
     if slurm {
-        return sweep::slurm::submit(&sw, spec, &dir);
+        return sweep::slurm::submit(&sw, spec, &dir, accept_other_builds);
     }
     let workers = workers.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
     let t0 = std::time::Instant::now();
-    let o = sweep::run(&sw, &sweep::SweepOptions { out: dir.clone(), workers, shard }, &progress)?;
+    let opts = sweep::SweepOptions { out: dir.clone(), workers, shard, accept_other_builds };
+    let o = sweep::run(&sw, &opts, &progress)?;
+    let mut builds = String::new();
+    if !o.superseded.is_empty() {
+        builds += &format!(", {} of another build run again", plural(o.superseded.len(), "job"));
+    }
+    if !o.accepted.is_empty() {
+        builds +=
+            &format!(" ({} of another build kept: --accept-other-builds)", plural(o.accepted.len(), "job"));
+    }
     println!(
-        "sweep {}: ran {} jobs, {} already finished ({} of {} jobs in this {}), {:.1}s on {workers} workers; \
+        "sweep {}: ran {}, {} already finished{builds} ({} of {} in this {}), {:.1}s on {}; \
          next: hypodagger report {}",
         sw.spec.name,
-        o.ran,
+        plural(o.ran, "job"),
         o.skipped,
         o.mine,
-        o.total,
+        plural(o.total, "job"),
         if shard.is_some() { "shard" } else { "sweep" },
         t0.elapsed().as_secs_f64(),
+        plural(workers, "worker"),
         dir.display()
     );
     Ok(())

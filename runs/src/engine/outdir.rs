@@ -18,9 +18,30 @@ use crate::UsageError;
 use std::fs::File;
 use std::path::{Path, PathBuf};
 
-/// The file that marks a folder as a hypodagger run (its content: the command).
+/// The file that marks a folder as a hypodagger run (its content: the
+/// command, then `build ` and the [`BUILD`] that finished it).
 pub const MARKER: &str = ".hypodagger-run";
 const LOCK: &str = ".lock";
+/// `DIR.partial/`'s record of the build that started it.
+const STARTED_BY: &str = ".hypodagger-build";
+
+/// This build: the crate version and a hash of every source the binary was
+/// built from (`runs/build.rs`). Two binaries with the same `BUILD` run the
+/// same code.
+pub const BUILD: &str = concat!(env!("CARGO_PKG_VERSION"), "+", env!("HYPODAGGER_SOURCES"));
+
+/// The build that finished the run in `dir` (`None`: no run there, or one
+/// from before runs were stamped).
+pub fn build_of(dir: &Path) -> Option<String> {
+    let text = std::fs::read_to_string(dir.join(MARKER)).ok()?;
+    text.lines().find_map(|l| l.strip_prefix("build ")).map(str::to_string)
+}
+
+/// The build that started the unfinished run in `DIR.partial/`.
+pub fn partial_build(dir: &Path) -> Option<String> {
+    let text = std::fs::read_to_string(partial_path(dir).join(STARTED_BY)).ok()?;
+    Some(text.trim().to_string())
+}
 
 /// A run's output folder being built beside its final place.
 pub struct Staged {
@@ -112,6 +133,8 @@ impl Staged {
         }
         std::fs::create_dir_all(&partial).map_err(|e| io_err(&partial, e))?;
         let lock = lock(&partial)?;
+        hypodagger::io::write_atomic(&partial.join(STARTED_BY), format!("{BUILD}\n").as_bytes())
+            .map_err(|e| io_err(&partial, e))?;
         Ok(Staged { dir: dir.to_path_buf(), partial, lock: Some(lock) })
     }
 
@@ -139,8 +162,11 @@ impl Staged {
     /// The run succeeded: mark the folder as a `command` run and move it into
     /// place, replacing the previous contents of `DIR`.
     pub fn commit(mut self, command: &str) -> anyhow::Result<PathBuf> {
-        hypodagger::io::write_atomic(&self.partial.join(MARKER), format!("{command}\n").as_bytes())
-            .map_err(|e| io_err(&self.partial, e))?;
+        hypodagger::io::write_atomic(
+            &self.partial.join(MARKER),
+            format!("{command}\nbuild {BUILD}\n").as_bytes(),
+        )
+        .map_err(|e| io_err(&self.partial, e))?;
         // The lock file goes first (on Unix a held lock survives the unlink);
         // the lock itself is released when `self.lock` drops below.
         let _ = std::fs::remove_file(self.partial.join(LOCK));

@@ -128,3 +128,24 @@ impl Bar {
         }
     }
 }
+
+/// `n` and the noun, singular for one: "1 episode", "3 episodes" (`noun`
+/// takes an `s`; give the plural after a `|` otherwise: "axis|axes").
+pub fn plural(n: usize, noun: &str) -> String {
+    let (one, many) = match noun.split_once('|') {
+        Some((a, b)) => (a.to_string(), b.to_string()),
+        None => (noun.to_string(), format!("{noun}s")),
+    };
+    format!("{n} {}", if n == 1 { one } else { many })
+}
+
+#[cfg(test)]
+mod plural_tests {
+    #[test]
+    fn one_is_singular() {
+        assert_eq!(super::plural(1, "episode"), "1 episode");
+        assert_eq!(super::plural(0, "episode"), "0 episodes");
+        assert_eq!(super::plural(3, "label"), "3 labels");
+        assert_eq!(super::plural(2, "axis|axes"), "2 axes");
+    }
+}

@@ -384,6 +384,9 @@ pub struct SweepOptions {
     pub workers: usize,
     /// Run only the jobs `j` with `j % shards == shard`.
     pub shard: Option<(usize, usize)>,
+    /// Take jobs finished by another build as finished (default: run them
+    /// again, their folders moved to `superseded/<build>/`).
+    pub accept_other_builds: bool,
 }
 
 /// The sweep folder must be new, empty, or hold this very sweep.
@@ -417,12 +420,43 @@ pub fn finished(dir: &Path, job: &JobInfo) -> bool {
     dir.join(&job.dir).join(outdir::MARKER).is_file()
 }
 
+/// What a job folder's stamp says when no build is recorded (a run from
+/// before runs were stamped).
+pub const UNSTAMPED: &str = "unstamped";
+
+/// The build that finished job `job` (`None`: not finished).
+pub fn job_build(dir: &Path, job: &JobInfo) -> Option<String> {
+    let d = dir.join(&job.dir);
+    finished(dir, job).then(|| outdir::build_of(&d).unwrap_or_else(|| UNSTAMPED.to_string()))
+}
+
 /// What a sweep call did.
 pub struct SweepOutcome {
     pub ran: usize,
     pub skipped: usize,
     pub total: usize,
     pub mine: usize,
+    /// Finished jobs of another build, run again (their old folders moved
+    /// to `superseded/<build>/`).
+    pub superseded: Vec<usize>,
+    /// Finished jobs of another build, kept (`--accept-other-builds`).
+    pub accepted: Vec<usize>,
+}
+
+/// Move job `job`'s finished folder to `superseded/<build>/`, never over
+/// another (a second one gets `.1`, `.2`, ...).
+fn supersede(dir: &Path, job: &JobInfo, build: &str) -> anyhow::Result<PathBuf> {
+    let base = dir.join("superseded").join(build);
+    std::fs::create_dir_all(&base)?;
+    let name = Path::new(&job.dir).file_name().map(|n| n.to_string_lossy().to_string()).unwrap_or_default();
+    let mut to = base.join(&name);
+    let mut k = 0;
+    while to.exists() {
+        k += 1;
+        to = base.join(format!("{name}.{k}"));
+    }
+    std::fs::rename(dir.join(&job.dir), &to)?;
+    Ok(to)
 }
 
 /// Run the sweep's jobs (this shard's), skipping finished ones.
@@ -433,6 +467,25 @@ pub fn run(sweep: &Sweep, opts: &SweepOptions, progress: &Progress) -> anyhow::R
     write_atomic(&dir.join("jobs.json"), sweep.jobs_json().as_bytes())?;
     let mine: Vec<usize> =
         (0..sweep.jobs.len()).filter(|&j| opts.shard.is_none_or(|(s, n)| j % n == s)).collect();
+    // Jobs another build finished: run again (the old folder kept aside),
+    // or kept when asked; a sweep's folders never mix builds silently.
+    let (mut superseded, mut accepted) = (Vec::new(), Vec::new());
+    for &j in &mine {
+        let job = &sweep.jobs[j];
+        let Some(b) = job_build(dir, job).filter(|b| b != outdir::BUILD) else { continue };
+        if opts.accept_other_builds {
+            accepted.push(j);
+        } else {
+            let to = supersede(dir, job, &b)?;
+            outdir::note(&format!(
+                "job {j} ({}) was finished by build {b}, not this one ({}): running it again; the old folder is now {}",
+                job.dir,
+                outdir::BUILD,
+                to.display()
+            ));
+            superseded.push(j);
+        }
+    }
     let todo: Vec<usize> = mine.iter().copied().filter(|&j| !finished(dir, &sweep.jobs[j])).collect();
     let bar = progress.bar(todo.len() as u64, &format!("{}: jobs", sweep.spec.name));
     let next = AtomicUsize::new(0);
@@ -452,7 +505,7 @@ pub fn run(sweep: &Sweep, opts: &SweepOptions, progress: &Progress) -> anyhow::R
                     break;
                 }
                 let j = todo[i];
-                if let Err(err) = run_job(sweep, j, &dir.join(&sweep.jobs[j].dir)) {
+                if let Err(err) = run_job(sweep, j, &dir.join(&sweep.jobs[j].dir), opts.accept_other_builds) {
                     errors.lock().expect("no poisoned lock").push((j, err));
                     break;
                 }
@@ -473,11 +526,14 @@ pub fn run(sweep: &Sweep, opts: &SweepOptions, progress: &Progress) -> anyhow::R
         skipped: mine.len() - todo.len(),
         total: sweep.jobs.len(),
         mine: mine.len(),
+        superseded,
+        accepted,
     })
 }
 
-/// Run job `j` into `dir` (a run folder; an unfinished DAgger job resumes).
-fn run_job(sweep: &Sweep, j: usize, dir: &Path) -> anyhow::Result<()> {
+/// Run job `j` into `dir` (a run folder; an unfinished DAgger job resumes
+/// if this build started it, or `any_build`).
+fn run_job(sweep: &Sweep, j: usize, dir: &Path, any_build: bool) -> anyhow::Result<()> {
     let quiet = Progress::new(true);
     match &sweep.configs[j] {
         JobConfig::Table(c) => {
@@ -489,7 +545,8 @@ fn run_job(sweep: &Sweep, j: usize, dir: &Path) -> anyhow::Result<()> {
             })
         }
         JobConfig::Dagger(c) => {
-            let resume = outdir::partial_path(dir).join("config.toml").is_file();
+            let resume = outdir::partial_path(dir).join("config.toml").is_file()
+                && (any_build || outdir::partial_build(dir).as_deref() == Some(outdir::BUILD));
             let opts = dagger::Options {
                 out: dir.to_path_buf(),
                 resume,

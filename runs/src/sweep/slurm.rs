@@ -7,7 +7,14 @@ use crate::UsageError;
 use std::path::Path;
 
 /// The sbatch script of a job array over `shards` shards.
-pub fn sbatch_script(sweep: &Sweep, spec: &Path, out: &Path, exe: &Path, shards: usize) -> String {
+pub fn sbatch_script(
+    sweep: &Sweep,
+    spec: &Path,
+    out: &Path,
+    exe: &Path,
+    shards: usize,
+    accept_other_builds: bool,
+) -> String {
     let s = &sweep.spec.slurm;
     let mut t = String::from("#!/bin/bash\n");
     t.push_str(&format!("#SBATCH --job-name=hd-{}\n", sweep.spec.name));
@@ -21,12 +28,13 @@ pub fn sbatch_script(sweep: &Sweep, spec: &Path, out: &Path, exe: &Path, shards:
     t.push_str(&format!("#SBATCH --output={}/slurm/%A_%a.out\n", out.display()));
     t.push_str("set -euo pipefail\n");
     t.push_str(&format!(
-        "exec {} sweep {} --out {} --workers {} --shard \"$SLURM_ARRAY_TASK_ID\" --shards {} --quiet\n",
+        "exec {} sweep {} --out {} --workers {} --shard \"$SLURM_ARRAY_TASK_ID\" --shards {}{} --quiet\n",
         shell_quote(&exe.display().to_string()),
         shell_quote(&spec.display().to_string()),
         shell_quote(&out.display().to_string()),
         s.cpus,
-        shards
+        shards,
+        if accept_other_builds { " --accept-other-builds" } else { "" }
     ));
     t
 }
@@ -36,12 +44,12 @@ fn shell_quote(s: &str) -> String {
 }
 
 /// Write the sbatch script of a sweep and submit it if sbatch is on PATH.
-pub fn submit(sw: &Sweep, spec: &Path, dir: &Path) -> anyhow::Result<()> {
+pub fn submit(sw: &Sweep, spec: &Path, dir: &Path, accept_other_builds: bool) -> anyhow::Result<()> {
     let abs = |p: &Path| std::path::absolute(p).map_err(|e| UsageError(format!("{}: {e}", p.display())));
     let (spec_abs, dir_abs) = (abs(spec)?, abs(dir)?);
     let exe = std::env::current_exe()?;
     let shards = sw.spec.slurm.tasks.unwrap_or(sw.jobs.len()).min(sw.jobs.len()).max(1);
-    let script = sbatch_script(sw, &spec_abs, &dir_abs, &exe, shards);
+    let script = sbatch_script(sw, &spec_abs, &dir_abs, &exe, shards, accept_other_builds);
     // The folder records the sweep before any array task starts.
     hypodagger::io::write_atomic(&dir.join("sweep.toml"), sw.spec_text.as_bytes())?;
     hypodagger::io::write_atomic(&dir.join("jobs.json"), sw.jobs_json().as_bytes())?;

@@ -203,3 +203,65 @@ fn slurm_script_without_sbatch_on_path() {
     }
     std::fs::remove_dir_all(d).unwrap();
 }
+
+/// The build stamp of a finished job folder, rewritten.
+fn stamp(job: &Path, content: &str) {
+    let marker = job.join(".hypodagger-run");
+    assert!(std::fs::read_to_string(&marker).unwrap().contains("build "), "jobs are stamped");
+    std::fs::write(marker, content).unwrap();
+}
+
+#[test]
+fn jobs_of_another_build_are_run_again_and_a_mixed_report_is_refused() {
+    let d = tmp("builds");
+    ok(&sweep(&d, TABLE_SPEC, "clean", &[]));
+    ok(&report(&d.join("clean")));
+    ok(&sweep(&d, TABLE_SPEC, "mixed", &[]));
+    let mixed = d.join("mixed");
+    let jobs: serde_json::Value = serde_json::from_slice(&read(&mixed.join("jobs.json"))).unwrap();
+    let dir_of = |j: usize| mixed.join(jobs["jobs"][j]["dir"].as_str().unwrap());
+    // Job 0 from another build, job 4 from before builds were stamped.
+    stamp(&dir_of(0), "table\nbuild 0.0.0+00000000deadbeef\n");
+    stamp(&dir_of(4), "table\n");
+    let before: Vec<Vec<u8>> = (0..6).map(|j| read(&dir_of(j).join("table.json"))).collect();
+
+    // The report refuses the mixture, naming the builds and their jobs.
+    let o = report(&mixed);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("3 builds") && err.contains("0.0.0+00000000deadbeef (jobs 0)"), "{err}");
+    assert!(err.contains("unstamped (jobs 4)") && err.contains("--mixed-builds"), "{err}");
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    assert!(!mixed.join("report.md").exists(), "nothing written");
+    // Told to, it reports them together and says so.
+    let o = bin().arg("report").arg(&mixed).arg("--mixed-builds").output().unwrap();
+    ok(&o);
+    let md = String::from_utf8(read(&mixed.join("report.md"))).unwrap();
+    assert!(md.contains("several builds") && md.contains("deadbeef (jobs 0)"), "{md}");
+
+    // Continued with --accept-other-builds, nothing runs again.
+    let o = sweep(&d, TABLE_SPEC, "mixed", &["--accept-other-builds"]);
+    ok(&o);
+    let said = String::from_utf8_lossy(&o.stdout);
+    assert!(said.contains("ran 0 jobs") && said.contains("2 jobs of another build kept"), "{said}");
+    assert!(std::fs::read_to_string(dir_of(0).join(".hypodagger-run")).unwrap().contains("deadbeef"));
+
+    // Continued plainly, the two jobs run again, their old folders kept aside.
+    let o = sweep(&d, TABLE_SPEC, "mixed", &[]);
+    ok(&o);
+    let said = String::from_utf8_lossy(&o.stdout);
+    assert!(said.contains("ran 2 jobs") && said.contains("2 jobs of another build run again"), "{said}");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("job 0") && err.contains("finished by build 0.0.0+00000000deadbeef"), "{err}");
+    let old = mixed.join("superseded/0.0.0+00000000deadbeef").join(dir_of(0).file_name().unwrap());
+    assert!(std::fs::read_to_string(old.join(".hypodagger-run")).unwrap().contains("deadbeef"));
+    assert!(mixed.join("superseded/unstamped").join(dir_of(4).file_name().unwrap()).is_dir());
+    for (j, b) in before.iter().enumerate() {
+        assert_eq!(&read(&dir_of(j).join("table.json")), b, "job {j}: deterministic, re-run or not");
+    }
+    // One build again: the report is the clean sweep's, byte for byte.
+    ok(&report(&mixed));
+    for f in ["report.md", "report.json"] {
+        assert_eq!(read(&mixed.join(f)), read(&d.join("clean").join(f)), "{f}");
+    }
+}
