@@ -32,7 +32,7 @@
 
 use crate::env::{Env, FailureReason, Outcome};
 use crate::learn::{Dataset, LearnError, Learner, Model};
-use crate::policy::{query, query_costs, query_intervene, Decision, Expert};
+use crate::policy::{end_episode, query, query_costs, query_intervene, Decision, Expert, LoopPosition};
 use crate::rollout::run_episode;
 use crate::seed::derive;
 use rand::rngs::StdRng;
@@ -387,6 +387,15 @@ where
             let mut sample_rng = StdRng::seed_from_u64(derive(ep_seed, "samples", 0));
             self.env.reset(ep_seed);
             self.expert.reset(ep_seed);
+            self.expert.position(&LoopPosition {
+                stream: self.stream,
+                round,
+                rounds: s.rounds,
+                episode: episodes,
+                episodes: target.is_none().then_some(s.episodes_per_round),
+                labels_total: state.labels_total,
+                has_learner: state.model.is_some(),
+            });
             episodes += 1;
             while self.env.outcome().is_none() {
                 if state.labels_total >= budget || target.is_some_and(|t| state.labels_total >= t) {
@@ -463,7 +472,7 @@ where
                 self.env.step(action).map_err(|source| DaggerError::Env { round, source })?;
             }
             if let Some(outcome) = self.env.outcome() {
-                self.expert.episode_end(self.env.state(), outcome);
+                end_episode(self.expert, self.env, outcome);
             }
         }
         let person_seconds = self.expert.seconds_spent().map(|t| t - seconds_before.unwrap_or(0.0));

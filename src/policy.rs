@@ -56,10 +56,23 @@ pub trait Expert<E: Env> {
         let own = self.label(state, truth);
         (own != *proposed).then_some(own)
     }
-    /// The loop's roll-in episode just ended with `outcome` in `state` (a
-    /// person is shown how it ended); programs ignore it.
-    fn episode_end(&mut self, state: &E::State, outcome: crate::env::Outcome) {
-        let _ = (state, outcome);
+    /// Where the DAgger loop is, told before every roll-in episode (a
+    /// person's screen shows it); programs ignore it.
+    fn position(&mut self, at: &LoopPosition) {
+        let _ = at;
+    }
+    /// Whether the expert is shown each episode's hidden truth once the
+    /// episode is over ([`Expert::episode_end`]'s `answer`): a person is,
+    /// to see what they were looking for. Default: no.
+    fn shown_answers(&self) -> bool {
+        false
+    }
+    /// The loop's roll-in episode just ended with `outcome` in `state`.
+    /// `answer` is the episode's hidden truth, handed over only now, when
+    /// every label of the episode is recorded, and only to an expert that
+    /// asks for it ([`Expert::shown_answers`]); see [`end_episode`].
+    fn episode_end(&mut self, state: &E::State, outcome: crate::env::Outcome, answer: Option<&E::Truth>) {
+        let _ = (state, outcome, answer);
     }
     /// Seconds a person has spent answering so far (cumulative); `None`
     /// for a program. The loop reports each round's share per label.
@@ -71,6 +84,32 @@ pub trait Expert<E: Env> {
     fn stopped(&self) -> bool {
         false
     }
+}
+
+/// Where the DAgger loop is when a roll-in episode starts ([`Expert::position`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct LoopPosition<'a> {
+    /// `"dagger"` or `"bc"` (the loop's stream).
+    pub stream: &'a str,
+    /// This round (0-based) and the run's rounds.
+    pub round: usize,
+    pub rounds: usize,
+    /// This episode of the round (0-based), and the round's episodes
+    /// (`None` when the round runs until a label target).
+    pub episode: usize,
+    pub episodes: Option<usize>,
+    /// Labels in the run's dataset before this episode, every earlier round
+    /// included (also those of a resumed run).
+    pub labels_total: usize,
+    /// Whether a learner exists yet (round 0 has none: the expert plays).
+    pub has_learner: bool,
+}
+
+/// Tell `expert` that the env's episode ended, with the truth if it asked
+/// for answers ([`Expert::shown_answers`]).
+pub fn end_episode<E: Env, X: Expert<E> + ?Sized>(expert: &mut X, env: &E, outcome: crate::env::Outcome) {
+    let answer = expert.shown_answers().then(|| env.truth());
+    expert.episode_end(env.state(), outcome, answer);
 }
 
 /// Ask `expert` for its action in the env's current state, handing it the

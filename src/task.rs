@@ -113,6 +113,11 @@ pub trait TableTask {
     fn agent_names(&self) -> Vec<String>;
     /// `local` (a neighbour of the agent) or `global`: where agent `name` acts.
     fn action_set(&self, name: &str) -> &'static str;
+    /// Warnings about the demonstrations (too few, say) that the table
+    /// prints and writes beside its results. Default: none.
+    fn demo_warnings(&self) -> Vec<String> {
+        Vec::new()
+    }
     /// What a failed trial costs in the table's `expected_cost` column
     /// (E[actions] + F · P(failure)); `None` (the default): no such column.
     fn failure_cost(&self) -> Option<f64> {

@@ -37,6 +37,20 @@ impl std::fmt::Display for UsageError {
 
 impl std::error::Error for UsageError {}
 
+/// A person ended an unfinished run: what they did is kept, and the
+/// message (where it is, how to continue) was printed; exit code 130, as
+/// for an interrupt.
+#[derive(Debug)]
+pub struct PersonQuit;
+
+impl std::fmt::Display for PersonQuit {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("the person quit")
+    }
+}
+
+impl std::error::Error for PersonQuit {}
+
 /// Run the command line `args` (the first is the program name); returns the
 /// exit code. Everything the binary does goes through here.
 pub fn run<I, T>(args: I) -> i32
@@ -58,6 +72,7 @@ where
     };
     match cli::dispatch(cli) {
         Ok(()) => 0,
+        Err(e) if e.is::<PersonQuit>() => 130,
         Err(e) => {
             // Bad input: ours, and an env's setting that fails when used (a
             // protocol scene no layout can be drawn for, say).

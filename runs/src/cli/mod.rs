@@ -162,6 +162,12 @@ pub(crate) struct DaggerArgs {
     /// checkpoints (same config only).
     #[arg(long)]
     pub resume: bool,
+    /// With expert = "human": start over although --out holds a person's
+    /// rounds (a run refuses to otherwise); they are moved aside to
+    /// DIR.partial.restarted-N (and a finished DIR to DIR.restarted-N),
+    /// never deleted.
+    #[arg(long, conflicts_with = "resume")]
+    pub restart: bool,
     /// Only validate the config and --out, say what would run, and exit
     /// (0 when valid, 2 otherwise) without writing anything.
     #[arg(long)]
@@ -260,6 +266,11 @@ pub(crate) struct PlayArgs {
     /// test trial).
     #[arg(long, default_value_t = 10, value_parser = at_least_one)]
     pub episodes: usize,
+    /// The first board: episode index N of the config's seed. Default: go
+    /// on after the boards --record already holds (so sessions never
+    /// repeat a board).
+    #[arg(long)]
+    pub start: Option<usize>,
     /// Play this key script instead of reading the terminal (no screen):
     /// characters as the keys above, or the words up/down/left/right.
     #[arg(long)]
@@ -418,7 +429,7 @@ fn play(a: PlayArgs) -> anyhow::Result<()> {
     let r = match &a.script {
         Some(s) => {
             let mut input = minesweeper::human::Scripted::new(s).map_err(UsageError)?;
-            minesweeper::human::session(&cfg, &mut input, a.episodes, a.record.as_deref(), |_, _| {})?
+            minesweeper::human::session(&cfg, &mut input, a.episodes, a.record.as_deref(), a.start, |_| true)?
         }
         None => {
             if !std::io::stdin().is_terminal() || !std::io::stdout().is_terminal() {
@@ -427,15 +438,24 @@ fn play(a: PlayArgs) -> anyhow::Result<()> {
                 )
                 .into());
             }
-            minesweeper::tui::play(&cfg, a.episodes, a.record.as_deref())?
+            minesweeper::tui::play(&cfg, a.episodes, a.record.as_deref(), a.start)?
         }
     };
     let recorded = match (&a.record, r.finished) {
-        (Some(p), n) if n > 0 => format!("; appended to {}", p.display()),
+        (Some(p), n) if n > 0 => format!(
+            "; appended to {} (it held {} before)",
+            p.display(),
+            plural(r.already_recorded, "episode")
+        ),
         (Some(_), _) => "; nothing recorded (no episode finished)".into(),
         (None, _) => "; not recorded (no --record)".into(),
     };
-    println!("played {} episodes to their end ({} solved){recorded}", r.finished, r.successes);
+    println!(
+        "played {} to their end ({} solved; boards from #{}){recorded}",
+        plural(r.finished, "episode"),
+        r.successes,
+        r.first_index
+    );
     Ok(())
 }
 
@@ -486,7 +506,8 @@ fn table_cmd(
 }
 
 fn dagger(a: DaggerArgs, progress: Progress) -> anyhow::Result<()> {
-    let DaggerArgs { config, out, resume, check, threads, stop_after, fail_after, script } = a;
+    let DaggerArgs { config, out, resume, restart, check, threads, stop_after, fail_after, script } = a;
+    let config_arg = config.clone();
     let halt = dagger::Halt { stop_after, fail_after };
     let cfg = match config {
         None => envs::default_dagger(),
@@ -495,6 +516,26 @@ fn dagger(a: DaggerArgs, progress: Progress) -> anyhow::Result<()> {
     let threads = threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
     let dir = out.clone().unwrap_or_else(|| Path::new("runs/out").join(&cfg.name));
     outdir::check_replaceable(&dir)?;
+    let human = cfg.expert == dagger::config::HUMAN;
+    // A person's labels are never lost by accident: a new run on a folder
+    // holding them needs --resume or --restart (checked before the screen
+    // is the person's, so the message is seen).
+    if human && !resume {
+        if let Some(work) = dagger::persons_work(&dir) {
+            if !restart {
+                return Err(UsageError(format!(
+                    "--out {}: holds {work}; continue it with --resume, or start over with --restart (which moves it aside, never deletes it)",
+                    dir.display()
+                ))
+                .into());
+            }
+            if !check {
+                for to in dagger::set_aside(&dir)? {
+                    outdir::note(&format!("--restart: the earlier work is now in {}", to.display()));
+                }
+            }
+        }
+    }
     if check {
         println!(
             "config ok: {} learners x {} seeds x {} rounds ({}); would write {}",
@@ -506,7 +547,6 @@ fn dagger(a: DaggerArgs, progress: Progress) -> anyhow::Result<()> {
         );
         return Ok(());
     }
-    let human = cfg.expert == dagger::config::HUMAN;
     let person = match (human, script) {
         (false, Some(_)) => {
             return Err(UsageError(format!(
@@ -541,12 +581,29 @@ fn dagger(a: DaggerArgs, progress: Progress) -> anyhow::Result<()> {
             o.dir.display()
         )?;
     } else if o.stopped && human {
+        let partial = outdir::partial_path(&o.dir);
+        let done = dagger::checkpointed(&partial);
+        let rounds: Vec<String> = done
+            .iter()
+            .map(|(l, seed, m, r)| format!("{l} seed {seed} {}: {}", m.as_str(), plural(*r, "round")))
+            .collect();
+        let kept = if rounds.is_empty() {
+            "no round was finished yet".to_string()
+        } else {
+            format!("finished rounds kept ({})", rounds.join(", "))
+        };
+        let config =
+            config_arg.as_ref().map(|c| format!(" --config {}", shell_word(&c.display().to_string())));
         writeln!(
             stdout,
-            "the person quit: the finished rounds are checkpointed in {}.partial; continue with --resume --out {}",
-            o.dir.display(),
-            o.dir.display()
+            "the person quit before the run finished: {kept}; the run and every answer (person.jsonl) are in {}\n\
+             continue with: hypodagger dagger{} --out {} --resume",
+            partial.display(),
+            config.unwrap_or_default(),
+            shell_word(&o.dir.display().to_string())
         )?;
+        stdout.flush()?;
+        return Err(crate::PersonQuit.into());
     } else if o.stopped {
         writeln!(
             stdout,
@@ -556,7 +613,7 @@ fn dagger(a: DaggerArgs, progress: Progress) -> anyhow::Result<()> {
         )?;
     } else {
         write!(stdout, "{}", dagger::summary_text(&o))?;
-        writeln!(stdout, "dagger: {:.1}s on {threads} threads", t0.elapsed().as_secs_f64())?;
+        writeln!(stdout, "dagger: {:.1}s on {}", t0.elapsed().as_secs_f64(), plural(threads, "thread"))?;
     }
     Ok(())
 }
@@ -626,4 +683,13 @@ fn emit(t: &str, path: Option<&Path>, progress: Progress) -> anyhow::Result<()> 
         None => std::io::stdout().lock().write_all(t.as_bytes())?,
     }
     Ok(())
+}
+
+/// `s` as one shell word (quoted when it holds anything but safe characters).
+fn shell_word(s: &str) -> String {
+    if !s.is_empty() && s.chars().all(|c| c.is_ascii_alphanumeric() || "-_./=+:,@".contains(c)) {
+        s.to_string()
+    } else {
+        format!("'{}'", s.replace('\'', "'\\''"))
+    }
 }

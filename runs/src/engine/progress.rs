@@ -32,14 +32,14 @@ impl Progress {
         }
     }
 
-    /// A bar of `len` steps.
-    pub fn bar(&self, len: u64, what: &str) -> Bar {
+    /// A bar of `len` steps, each one `unit` (a noun for [`plural`]).
+    pub fn bar(&self, len: u64, what: &str, unit: &'static str) -> Bar {
         if self.quiet {
-            return Bar { pb: None, what: String::new(), plain: false, len };
+            return Bar { pb: None, what: String::new(), plain: false, len, unit };
         }
         if !self.tty {
-            eprintln!("[hypodagger] {what}: {len} steps");
-            return Bar { pb: None, what: what.into(), plain: true, len };
+            eprintln!("[hypodagger] {what}: {}", plural(len as usize, unit));
+            return Bar { pb: None, what: what.into(), plain: true, len, unit };
         }
         let pb = ProgressBar::new(len);
         pb.set_style(
@@ -48,7 +48,7 @@ impl Progress {
                 .progress_chars("=> "),
         );
         pb.set_message(what.to_string());
-        Bar { pb: Some(pb), what: what.into(), plain: false, len }
+        Bar { pb: Some(pb), what: what.into(), plain: false, len, unit }
     }
 }
 
@@ -62,7 +62,10 @@ impl Progress {
     /// One bar per `(len, label)`; on a terminal they are drawn together.
     pub fn bars(&self, items: &[(u64, String)]) -> Bars {
         if self.quiet || !self.tty {
-            return Bars { _multi: None, bars: items.iter().map(|(n, w)| self.bar(*n, w)).collect() };
+            return Bars {
+                _multi: None,
+                bars: items.iter().map(|(n, w)| self.bar(*n, w, "round")).collect(),
+            };
         }
         let multi = MultiProgress::new();
         let style =
@@ -75,7 +78,7 @@ impl Progress {
                 let pb = multi.add(ProgressBar::new(*n));
                 pb.set_style(style.clone());
                 pb.set_prefix(w.clone());
-                Bar { pb: Some(pb), what: w.clone(), plain: false, len: *n }
+                Bar { pb: Some(pb), what: w.clone(), plain: false, len: *n, unit: "round" }
             })
             .collect();
         Bars { _multi: Some(multi), bars }
@@ -88,6 +91,7 @@ pub struct Bar {
     what: String,
     plain: bool,
     len: u64,
+    unit: &'static str,
 }
 
 impl Bar {
@@ -124,7 +128,7 @@ impl Bar {
         if let Some(pb) = &self.pb {
             pb.finish_and_clear();
         } else if self.plain {
-            eprintln!("[hypodagger] {}: done ({} steps)", self.what, self.len);
+            eprintln!("[hypodagger] {}: done ({})", self.what, plural(self.len as usize, self.unit));
         }
     }
 }

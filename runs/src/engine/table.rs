@@ -5,7 +5,7 @@
 
 use crate::engine::agents::{self, play_threads, Agent};
 pub use crate::engine::agents::{FitInfo, PLAY_THREADS};
-use crate::engine::progress::Progress;
+use crate::engine::progress::{plural, Progress};
 use hypodagger::io::write_atomic;
 use hypodagger::seed::derive;
 use hypodagger::stats::{mean_ci, wilson, MeanCi};
@@ -132,17 +132,24 @@ where
         .iter()
         .any(|a| matches!(task.player(&env, a), Some(hypodagger::task::Player::Learned { .. })));
     let demos = if learned {
-        let bar = progress.bar(task.demo_episodes() as u64, "demonstrations");
+        let bar = progress.bar(task.demo_episodes() as u64, "demonstrations", "episode");
         let d = agents::demonstrations(task, &mut env, |i| bar.set(i as u64))?;
         bar.finish();
         Some(d)
     } else {
         None
     };
-    let demo_info = match &demos {
+    let mut demo_info = match &demos {
         Some(d) => d.info(),
         None => serde_json::json!({ "expert": task.demonstrator(&env).0, "episodes": 0 }),
     };
+    let warnings = if learned { task.demo_warnings() } else { Vec::new() };
+    for w in &warnings {
+        crate::engine::progress::warn(w);
+    }
+    if !warnings.is_empty() {
+        demo_info["warnings"] = serde_json::json!(warnings);
+    }
     // The agents are fitted on parallel threads (each fit is seeded on its
     // own), and kept in row order.
     let named: Vec<(&String, &'static str)> =
@@ -260,7 +267,7 @@ fn play_all<K: TableTask + Sync>(
     progress: &Progress,
 ) -> anyhow::Result<Vec<Trial>> {
     use std::sync::atomic::{AtomicUsize, Ordering};
-    let bar = progress.bar((keys.len() * players.len()) as u64, what);
+    let bar = progress.bar((keys.len() * players.len()) as u64, what, "episode");
     let threads = play_threads(keys.len());
     let mut trials = Vec::with_capacity(keys.len() * players.len());
     for (agent, _) in players {
@@ -543,6 +550,27 @@ fn per_column(t: &TableResult) -> bool {
 pub const MAX_COLUMNS: usize = 16;
 
 /// The table as Markdown: best per pose in bold, failures after `;`.
+/// What the agents learned from, in one line (`None` when nothing was
+/// learned), and the warnings about it.
+fn demo_lines(t: &TableResult) -> Vec<String> {
+    let d = &t.demonstrations;
+    let episodes = d["episodes"].as_u64().unwrap_or(0) as usize;
+    if episodes == 0 {
+        return Vec::new();
+    }
+    let mut v = vec![format!(
+        "The agents learned from {}: {}, {}, {} distinct starts.",
+        d["expert"].as_str().unwrap_or("?"),
+        plural(episodes, "episode"),
+        plural(d["states"].as_u64().unwrap_or(0) as usize, "state"),
+        d["distinct_pairs"].as_u64().unwrap_or(0)
+    )];
+    for w in d["warnings"].as_array().into_iter().flatten() {
+        v.push(format!("Warning: {}.", w.as_str().unwrap_or("")));
+    }
+    v
+}
+
 pub fn markdown(t: &TableResult) -> String {
     let n = t.columns.len();
     let mut s = String::new();
@@ -556,6 +584,9 @@ pub fn markdown(t: &TableResult) -> String {
         t.rows.first().map_or(0, |r| r.trials / n.max(1)),
         t.row_name
     );
+    for l in demo_lines(t) {
+        let _ = writeln!(s, "{l}\n");
+    }
     let _ = writeln!(
         s,
         "Each cell: mean actions over the successful trials of that {0}; `;k` = k failures. **Bold**: best agent per {0} — fewest failures, then fewest actions (reference rows excluded).{1}\n",
@@ -691,6 +722,9 @@ pub fn transfer_csv(t: &TableResult) -> String {
 /// (or marked `*` when `color` is off).
 pub fn terminal(t: &TableResult, color: bool) -> String {
     let mut s = String::new();
+    for l in demo_lines(t) {
+        let _ = writeln!(s, "{l}");
+    }
     let wide = per_column(t);
     let _ = write!(s, "{:<12}", "agent");
     if t.failure_cost.is_some() {

@@ -487,7 +487,7 @@ pub fn run(sweep: &Sweep, opts: &SweepOptions, progress: &Progress) -> anyhow::R
         }
     }
     let todo: Vec<usize> = mine.iter().copied().filter(|&j| !finished(dir, &sweep.jobs[j])).collect();
-    let bar = progress.bar(todo.len() as u64, &format!("{}: jobs", sweep.spec.name));
+    let bar = progress.bar(todo.len() as u64, &format!("{}: jobs", sweep.spec.name), "job");
     let next = AtomicUsize::new(0);
     let done = AtomicUsize::new(0);
     let errors: Mutex<Vec<(usize, anyhow::Error)>> = Mutex::new(Vec::new());

@@ -39,13 +39,15 @@ fn a_scripted_person_records_and_the_table_trains_on_it() {
     let keys = Rc::new(RefCell::new(VecDeque::from([Key::Help])));
     let mut expert = InfoGain::default();
     let mut input = Watched(keys.clone());
-    let r = human::session(&cfg, &mut input, 4, Some(&file), |env, _| {
+    let r = human::session(&cfg, &mut input, 4, Some(&file), None, |f| {
+        let env = f.env;
         if hypodagger::Env::outcome(env).is_none() {
             let s = hypodagger::Env::state(env);
             let to = expert.choose(s);
             let d = (to.row as isize - s.current().row as isize, to.col as isize - s.current().col as isize);
             keys.borrow_mut().push_back(Key::Move(DIRECTIONS.iter().position(|&x| x == d).unwrap()));
         }
+        true
     })
     .unwrap();
     assert_eq!(r.finished, 4);
@@ -72,6 +74,30 @@ fn a_scripted_person_records_and_the_table_trains_on_it() {
     let fits: Vec<&str> =
         v["fits"].as_array().unwrap().iter().map(|f| f["agent"].as_str().unwrap()).collect();
     assert_eq!(fits, ["MC", "BE", "B8"]);
+    // The table says what the agents learned from, and that it is little.
+    let md = std::fs::read_to_string(out.join("table.md")).unwrap();
+    assert!(
+        md.contains("The agents learned from recorded (4 episodes from me.jsonl: 4 distinct, 0 repeated)"),
+        "{md}"
+    );
+    assert!(md.contains("Warning: the agents learn from only 4 recorded episodes"), "{md}");
+    // The same file twice: every episode repeats a board, and the table says so.
+    std::fs::write(&cfg_path, format!("{BOARD}[demos]\nfile = [\"me.jsonl\", \"me.jsonl\"]\n")).unwrap();
+    let twice = d.join("twice");
+    assert_eq!(table(&cfg_path, &twice), 0);
+    let v: Value = serde_json::from_str(&std::fs::read_to_string(twice.join("table.json")).unwrap()).unwrap();
+    assert!(
+        v["demonstrations"]["expert"]
+            .as_str()
+            .unwrap()
+            .contains("8 episodes from me.jsonl, me.jsonl: 4 distinct, 4 repeated"),
+        "{v}"
+    );
+    let warnings = v["demonstrations"]["warnings"].as_array().unwrap();
+    assert!(
+        warnings.iter().any(|w| w.as_str().unwrap().contains("4 episodes of the recording repeat")),
+        "{warnings:?}"
+    );
 
     // A recording from another board is refused, naming both boards.
     let other = format!(
@@ -287,9 +313,10 @@ fn dagger_relabels_with_a_scripted_person_and_stops_when_they_quit() {
         assert_eq!(at(r, "labels"), at(r, "steps"), "relabelling: every visited state");
         assert!(at(r, "person_seconds_per_label").parse::<f64>().is_ok());
     }
-    // One key: the script ends (the person quits) in round 0; nothing finished, nothing at --out.
+    // One key: the script ends (the person quits) in round 0; nothing
+    // finished, nothing at --out, exit 130 (as an interrupt).
     let (code, out) = run("quit", "l");
-    assert_eq!(code, 0);
+    assert_eq!(code, 130);
     assert!(!out.exists(), "an unfinished run does not take the place of --out");
     // A program does not read keys.
     let other = d.join("prog.toml");
@@ -334,5 +361,62 @@ fn after_the_person_quits_no_later_job_asks_them() {
     assert!(o.stopped);
     assert_eq!(shown.load(Ordering::SeqCst), 2, "two prompts: the move and the quit");
     assert!(!d.join("out").exists());
+    std::fs::remove_dir_all(&d).unwrap();
+}
+
+#[test]
+fn a_scripted_person_labels_a_whole_hg_dagger_run_with_watch_mode() {
+    let d = util::tmp("human-watch");
+    let cfg = d.join("c.toml");
+    std::fs::write(
+        &cfg,
+        "name = \"watch\"\nseeds = [1]\nexpert = \"human\"\nheldout_episodes = 0\n\
+         [board]\nmax_actions = 6\n\
+         [dagger]\nrounds = 2\nepisodes_per_round = 3\nbaseline = false\nquery = { kind = \"takeover\" }\n\
+         [protocol]\nposes = 2\nstarts = 2\n[validation]\nposes = 2\nstarts = 2\n\
+         [[learners]]\nname = \"MC-SVM\"\ndecoder = \"MC\"\n\
+         model = { type = \"svm\", c = 1.0, gamma = 2.0, class_weight = \"balanced\" }\n",
+    )
+    .unwrap();
+    // Each chunk: w (watch), two ticks with no key (the learner moves
+    // twice), then a move key (a takeover). In round 0 there is no learner
+    // to watch: w and the ticks do nothing and the move is the label.
+    let script: String = "kulnjbhy".chars().cycle().take(300).map(|k| format!("w__{k} ")).collect();
+    let out = d.join("out");
+    let code = util::run(&[
+        "dagger",
+        "--config",
+        cfg.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--script",
+        &script,
+    ]);
+    assert_eq!(code, 0, "the whole run is answered");
+    let answers: Vec<Value> = std::fs::read_to_string(out.join("person.jsonl"))
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    let count = |round: u64, what: &[&str]| {
+        answers
+            .iter()
+            .filter(|a| a["round"] == round && what.contains(&a["answer"].as_str().unwrap()))
+            .count()
+    };
+    let curve: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("curve.json")).unwrap()).unwrap();
+    let rounds = curve["runs"][0]["curve"].as_array().unwrap();
+    assert_eq!(rounds.len(), 2);
+    let labels = |r: usize| rounds[r]["labels"].as_u64().unwrap() as usize;
+    // Round 0: every state labelled, all by the person.
+    assert_eq!(labels(0), count(0, &["label"]));
+    assert_eq!(labels(0), rounds[0]["steps"].as_u64().unwrap() as usize);
+    // Round 1: the labels are exactly the takeovers; the learner moved by
+    // itself in watch mode in between.
+    assert!(count(1, &["takeover"]) > 0 && count(1, &["watched"]) > 0, "{answers:?}");
+    assert_eq!(labels(1), count(1, &["takeover", "control"]), "labels = takeovers");
+    assert_eq!(count(1, &["label", "let", "quit"]), 0);
+    assert_eq!(rounds[1]["labels_total"].as_u64().unwrap() as usize, labels(0) + labels(1));
     std::fs::remove_dir_all(&d).unwrap();
 }

@@ -130,3 +130,24 @@ pub(super) fn load_ckpt(path: &Path, digest: u64) -> Result<Option<(DaggerState,
     };
     Ok(Some((st, h.fit_seconds)))
 }
+
+/// The checkpoints in a run folder: for each, the learner, seed, method
+/// and the rounds it holds (its header only is read; unreadable ones are
+/// left out), sorted.
+pub fn checkpointed(dir: &Path) -> Vec<(String, u64, Method, usize)> {
+    let mut out = Vec::new();
+    let Ok(learners) = std::fs::read_dir(dir.join("checkpoints")) else { return out };
+    for l in learners.flatten() {
+        let Ok(files) = std::fs::read_dir(l.path()) else { continue };
+        for f in files.flatten() {
+            let Ok(bytes) = std::fs::read(f.path()) else { continue };
+            let Some(rest) = bytes.strip_prefix(MAGIC) else { continue };
+            let Some(nl) = rest.iter().position(|&b| b == b'\n') else { continue };
+            if let Ok(h) = serde_json::from_slice::<CkptHeader>(&rest[..nl]) {
+                out.push((h.learner, h.seed, h.method, h.next_round));
+            }
+        }
+    }
+    out.sort_by(|a, b| (&a.0, a.1, a.2.as_str()).cmp(&(&b.0, b.1, b.2.as_str())));
+    out
+}

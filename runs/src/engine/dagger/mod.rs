@@ -27,6 +27,7 @@ pub use curves::{curve_csv, figure, learner_names, summaries, summary_text, Summ
 
 use crate::engine::progress::Progress;
 use crate::UsageError;
+pub use checkpoint::checkpointed;
 use checkpoint::{ckpt_path, fnv, load_ckpt, save_ckpt};
 use curves::write_outputs;
 use hypodagger::dagger::{expert_states, Dagger, DaggerSettings, DaggerState, Query, RoundMetrics, Schedule};
@@ -315,6 +316,47 @@ fn first_difference(a: &str, b: &str) -> String {
         }
     }
     "their lengths differ".into()
+}
+
+/// What a person's earlier work in `dir` is (a human run's checkpointed
+/// rounds in `DIR.partial/`, or a finished run with their answers), in
+/// words; `None` when there is none.
+pub fn persons_work(dir: &Path) -> Option<String> {
+    let partial = crate::engine::outdir::partial_path(dir);
+    let mut found = Vec::new();
+    if partial.join("config.toml").is_file() {
+        let rounds: usize = checkpointed(&partial).iter().map(|c| c.3).sum();
+        found.push(format!(
+            "an unfinished run in {} ({} checkpointed)",
+            partial.display(),
+            crate::engine::progress::plural(rounds, "round")
+        ));
+    }
+    if dir.join(crate::engine::outdir::MARKER).is_file() && dir.join("person.jsonl").is_file() {
+        found.push(format!("a finished run with a person's answers in {}", dir.display()));
+    }
+    (!found.is_empty()).then(|| found.join(" and "))
+}
+
+/// Move a person's earlier work in `dir` aside for `--restart`: `DIR.partial`
+/// and a finished `DIR` each to the first free `<name>.restarted-N`, never
+/// over anything. Returns where they went.
+pub fn set_aside(dir: &Path) -> anyhow::Result<Vec<PathBuf>> {
+    let mut moved = Vec::new();
+    let partial = crate::engine::outdir::partial_path(dir);
+    for (from, mark) in [(partial, "config.toml"), (dir.to_path_buf(), "person.jsonl")] {
+        if !from.join(mark).is_file() {
+            continue;
+        }
+        let name = from.file_name().map(|n| n.to_string_lossy().to_string()).unwrap_or_default();
+        let to = (1..)
+            .map(|k| from.with_file_name(format!("{name}.restarted-{k}")))
+            .find(|p| !p.exists())
+            .expect("a free name");
+        std::fs::rename(&from, &to).map_err(|e| anyhow::anyhow!("{}: {e}", from.display()))?;
+        moved.push(to);
+    }
+    Ok(moved)
 }
 
 /// Run (or with `opts.resume` continue) the config's DAgger runs. The run is

@@ -243,7 +243,7 @@ pub fn run(
     }
     let Some(scenes) = confusion_scenes else { return Ok(()) };
     crate::engine::outdir::check_replaceable(out)?;
-    let bar = progress.bar(scenes as u64, "held-out scenes");
+    let bar = progress.bar(scenes as u64, "held-out scenes", "scene");
     let m = confusion(cfg, scenes, |i| bar.set(i as u64))?;
     bar.finish();
     let fig = recognition_figure(&m);

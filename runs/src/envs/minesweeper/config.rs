@@ -31,7 +31,14 @@ pub struct DemosConfig {
     /// Recorded episodes left out because they start on a test trial.
     #[serde(skip)]
     pub left_out: usize,
+    /// Recorded episodes (of those kept) whose board — pose and start — an
+    /// earlier one of the recording already had.
+    #[serde(skip)]
+    pub repeated: usize,
 }
+
+/// Fewer recorded episodes than this draw a warning from `table`.
+pub const FEW_RECORDED: usize = 20;
 
 /// One recorded episode, checked against the config's board by replaying it.
 #[derive(Clone, Debug, PartialEq)]
@@ -90,6 +97,7 @@ impl Default for DemosConfig {
             file: Vec::new(),
             recorded: Default::default(),
             left_out: 0,
+            repeated: 0,
         }
     }
 }

@@ -83,7 +83,7 @@ pub fn run(cfg: &RunConfig, out: &Path, fmt: Format, progress: Progress) -> anyh
         ))
         .into());
     }
-    let bar = progress.bar(cfg.demos.episodes as u64, "demonstrations");
+    let bar = progress.bar(cfg.demos.episodes as u64, "demonstrations", "episode");
     let demos = super::task::demonstrations(cfg, |i| bar.set(i as u64))?;
     bar.finish();
     for kind in [DecoderKind::Mc, DecoderKind::Be, DecoderKind::B8] {

@@ -50,7 +50,8 @@ pub const ENTRY: EnvEntry = EnvEntry {
                         anyhow::anyhow!("expert = \"human\": the person is not a minesweeper player")
                     })?
                     .clone();
-                engine.run(&human::HumanTask { task, person }, cfg, &plugged)?
+                let log = engine.dir.map(|d| d.join("person.jsonl"));
+                engine.run(&human::HumanTask { task, person, log }, cfg, &plugged)?
             }
             _ => engine.run(&task, cfg, &plugged)?,
         };

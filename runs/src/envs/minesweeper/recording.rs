@@ -178,6 +178,8 @@ pub fn with_recorded(mut cfg: RunConfig, dir: &Path, origin: &str) -> Result<Run
         )));
     }
     cfg.demos.left_out = dropped.len();
+    let mut seen = std::collections::HashSet::new();
+    cfg.demos.repeated = kept.iter().filter(|r| !seen.insert((r.pose_id, r.start))).count();
     cfg.demos.recorded = std::sync::Arc::new(kept);
     Ok(cfg)
 }

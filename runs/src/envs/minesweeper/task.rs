@@ -7,6 +7,7 @@ use super::config::RunConfig;
 use super::dagger::MineSection;
 use crate::engine::agents::{self, Demos};
 use crate::engine::dagger::{DaggerConfig, LearnerEntry, Plugged};
+use crate::engine::progress::plural;
 use hypodagger::seed::derive;
 use hypodagger::task::{DynDecode, Player, TableLayout, TableProtocol, TableTask, TrialKey};
 use hypodagger::task::{Protocols, Task};
@@ -146,14 +147,39 @@ impl TableTask for MineTable<'_> {
             let seeds = (0..rec.len()).map(|i| derive(c.seed, "train", i as u64));
             let left = match c.demos.left_out {
                 0 => String::new(),
-                k => format!("; {k} left out: they start on a test trial"),
+                k => format!("; {} left out: they start on a test trial", plural(k, "episode")),
             };
-            let name = format!("recorded ({} episodes from {}{left})", rec.len(), c.demos.file.join(", "));
+            let name = format!(
+                "recorded ({} from {}: {} distinct, {} repeated{left})",
+                plural(rec.len(), "episode"),
+                c.demos.file.join(", "),
+                rec.len() - c.demos.repeated,
+                c.demos.repeated
+            );
             return (name, Box::new(super::recording::Replay::new(rec, seeds)));
         }
         let e = experts::by_name_with(&c.demos.expert, derive(c.seed, "demo-expert", 0), &c.optimal)
             .expect("validated expert");
         (c.demos.expert.clone(), e)
+    }
+    fn demo_warnings(&self) -> Vec<String> {
+        let c = self.0;
+        let n = c.demos.recorded.len();
+        let mut w = Vec::new();
+        if !c.demos.file.is_empty() && n < super::config::FEW_RECORDED {
+            w.push(format!(
+                "the agents learn from only {} ({}); the paper's table uses 200 — record more with hypodagger play --record",
+                plural(n, "recorded episode"),
+                c.demos.file.join(", ")
+            ));
+        }
+        if c.demos.repeated > 0 {
+            w.push(format!(
+                "{} of the recording repeat an earlier board (the same pose and start): they count twice",
+                plural(c.demos.repeated, "episode")
+            ));
+        }
+        w
     }
     fn demo_episodes(&self) -> usize {
         if self.0.demos.file.is_empty() {
