@@ -289,7 +289,8 @@ fn keys_typed_during_an_episodes_end_are_not_moves_of_the_next() {
     pty.type_keys(b" ", &mut out);
     let status = pty.wait(&mut out);
     assert!(status.success(), "{status:?}");
-    let replayed = hypodagger_runs::envs::minesweeper::recording::load(&cfg, std::slice::from_ref(&rec)).unwrap();
+    let replayed =
+        hypodagger_runs::envs::minesweeper::recording::load(&cfg, std::slice::from_ref(&rec)).unwrap();
     assert_eq!(replayed.len(), 2);
     // The second episode is exactly the keys typed for it: no l leaked in.
     assert_eq!(replayed[1].actions.len(), actions, "the second board's moves are the person's");

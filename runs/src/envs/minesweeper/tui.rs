@@ -535,6 +535,9 @@ impl human::Person for TerminalPerson {
             human::Ask::Label if !p.at.has_learner => {
                 ("Round 0, no learner yet: you play. Your move?".to_string(), None)
             }
+            human::Ask::Label if p.at.stream == "bc" => {
+                ("Behaviour cloning: you play every move. Your move?".to_string(), None)
+            }
             human::Ask::Label => (
                 "Label this state: which move would you make here? (The roll-in mixes your moves and the learner's.)"
                     .to_string(),
