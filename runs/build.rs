@@ -43,6 +43,9 @@ fn fnv1a(h: &mut u64, bytes: &[u8]) {
 fn main() {
     let runs = PathBuf::from(std::env::var("CARGO_MANIFEST_DIR").expect("cargo sets it"));
     let root = runs.parent().expect("runs/ is inside the workspace").to_path_buf();
+    // Paths are hashed relative to the (canonical) workspace root, so the
+    // stamp does not depend on where the checkout lies.
+    let canonical_root = std::fs::canonicalize(&root).unwrap_or_else(|_| root.clone());
     let crates = [root.clone(), root.join("envs"), root.join("experts"), root.join("policies"), runs.clone()];
     let mut all = vec![root.join("Cargo.lock")];
     for c in &crates {
@@ -67,7 +70,7 @@ fn main() {
         .into_iter()
         .map(|p| {
             let p = std::fs::canonicalize(&p).unwrap_or(p);
-            let rel = p.strip_prefix(&root).unwrap_or(&p).to_string_lossy().replace('\\', "/");
+            let rel = p.strip_prefix(&canonical_root).unwrap_or(&p).to_string_lossy().replace('\\', "/");
             (rel, p)
         })
         .collect();

@@ -520,21 +520,14 @@ fn dagger(a: DaggerArgs, progress: Progress) -> anyhow::Result<()> {
     // A person's labels are never lost by accident: a new run on a folder
     // holding them needs --resume or --restart (checked before the screen
     // is the person's, so the message is seen).
-    if human && !resume {
-        if let Some(work) = dagger::persons_work(&dir) {
-            if !restart {
-                return Err(UsageError(format!(
-                    "--out {}: holds {work}; continue it with --resume, or start over with --restart (which moves it aside, never deletes it)",
-                    dir.display()
-                ))
-                .into());
-            }
-            if !check {
-                for to in dagger::set_aside(&dir)? {
-                    outdir::note(&format!("--restart: the earlier work is now in {}", to.display()));
-                }
-            }
-        }
+    let set_aside = human && !resume && dagger::persons_work(&dir).is_some();
+    if set_aside && !restart {
+        let work = dagger::persons_work(&dir).unwrap_or_default();
+        return Err(UsageError(format!(
+            "--out {}: holds {work}; continue it with --resume, or start over with --restart (which moves it aside, never deletes it)",
+            dir.display()
+        ))
+        .into());
     }
     if check {
         println!(
@@ -564,15 +557,23 @@ fn dagger(a: DaggerArgs, progress: Progress) -> anyhow::Result<()> {
             Some(make(&cfg, script.as_deref())?)
         }
     };
+    // --restart moves the earlier work aside once the person is there to
+    // answer (a failed start leaves it in place); the note comes when the
+    // screen is no longer theirs.
+    let moved = if set_aside { dagger::set_aside(&dir)? } else { Vec::new() };
     // The terminal is the person's while they answer: no progress bars on
     // it, and one job at a time.
     let progress = if human { Progress::new(true) } else { progress };
     let threads = if human { 1 } else { threads };
     let opts = dagger::Options { out: dir, resume, threads, halt, person };
     let t0 = std::time::Instant::now();
-    let o = envs::run_dagger(&cfg, &opts, &progress)?;
+    let result = envs::run_dagger(&cfg, &opts, &progress);
     // Leave the terminal (the person's screen) before printing.
     drop(opts);
+    for to in &moved {
+        outdir::note(&format!("--restart: the earlier work is now in {}", to.display()));
+    }
+    let o = result?;
     let mut stdout = std::io::stdout().lock();
     if o.already_finished {
         writeln!(
