@@ -13,6 +13,7 @@ mod dagger_cli;
 mod human;
 mod optimal_cli;
 mod play_pty;
+mod python;
 mod shape;
 mod slurm;
 mod splits;

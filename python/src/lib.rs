@@ -1,0 +1,354 @@
+//! `hypodagger._hypodagger`, the native module of the Python package: the
+//! minesweeper as a Rust env that the Python `gymnasium.Env` in
+//! `python/hypodagger/envs.py` holds (PyO3 cannot subclass a Python class),
+//! and its experts, asked in the env's current state.
+//!
+//! Bad input is a `ValueError` carrying the CLI's one-line message, never a
+//! panic across the boundary (a panic inside Rust becomes PyO3's
+//! `PanicException`). Nothing here reads the hidden truth except an expert
+//! that declares it ([`hypodagger::policy::query`] decides).
+
+use hypodagger::grid::{Cell, DIRECTIONS};
+use hypodagger::policy::query;
+use hypodagger::seed::derive;
+use hypodagger::{Decision, Env, Expert, HypothesisSet, Outcome};
+use hypodagger_envs::minesweeper::{Minesweeper, MINE_OUTCOME};
+use hypodagger_experts::minesweeper as experts;
+use hypodagger_runs::envs::minesweeper::board::{self, TrialSpec};
+use hypodagger_runs::envs::minesweeper::config::{RunConfig, DEFAULT_TOML};
+use numpy::{IntoPyArray, PyArray1};
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+
+fn value_error(e: impl std::fmt::Display) -> PyErr {
+    PyValueError::new_err(e.to_string())
+}
+
+/// Merge `over` into `base`, table by table (a value in `over` replaces).
+fn merge(base: &mut toml::Table, over: toml::Table) {
+    for (k, v) in over {
+        match (base.get_mut(&k), v) {
+            (Some(toml::Value::Table(b)), toml::Value::Table(o)) => merge(b, o),
+            (_, v) => {
+                base.insert(k, v);
+            }
+        }
+    }
+}
+
+/// The config: `toml` (the text of a config file; `None`: the embedded
+/// default, as `cargo run` uses) with `json` (an object, from Python
+/// keyword overrides) merged into it, validated as the CLI validates.
+fn config(toml_text: Option<&str>, json: Option<&str>, origin: &str) -> PyResult<RunConfig> {
+    let text = toml_text.unwrap_or(DEFAULT_TOML);
+    let Some(json) = json else {
+        return RunConfig::parse(text, origin).map_err(|e| value_error(e.0));
+    };
+    let mut base: toml::Table = toml::from_str(text).map_err(|e| value_error(format!("{origin}: {e}")))?;
+    let over: toml::Table = serde_json::from_str(json)
+        .map_err(|e| value_error(format!("{origin}: the overrides are not a config table: {e}")))?;
+    merge(&mut base, over);
+    let merged = toml::to_string(&base).map_err(value_error)?;
+    RunConfig::parse(&merged, origin).map_err(|e| value_error(e.0))
+}
+
+/// The minesweeper of a config, as a Gymnasium env's core: observations are
+/// the 8 neighbours' local templates (the paper's agents read these:
+/// `[features]`), actions the 8 neighbours (N, NE, E, SE, S, SW, W, NW).
+#[pyclass(module = "hypodagger._hypodagger", unsendable)]
+pub struct MinesweeperCore {
+    cfg: RunConfig,
+    env: Minesweeper,
+    trials: Vec<TrialSpec>,
+    experts: Vec<(String, Box<dyn Expert<Minesweeper> + Send>)>,
+    episode_seed: u64,
+    started: bool,
+    /// Actions that would have left the board this episode: nothing moves,
+    /// but each spends one of the budget.
+    idle: usize,
+    /// The episode ran out of budget on idle actions.
+    cut: bool,
+    action_cost: f64,
+    failure_penalty: f64,
+}
+
+impl MinesweeperCore {
+    /// The 8 neighbour templates, row-major, each `channels x size x size`
+    /// (off-board neighbours: the padding).
+    fn observation(&self) -> Vec<f32> {
+        let f = &self.cfg.features;
+        let s = self.env.state();
+        let dim = f.dim();
+        let mut out = Vec::with_capacity(8 * dim);
+        let mut patch = Vec::with_capacity(dim);
+        for &(dr, dc) in &DIRECTIONS {
+            match s.opened().offset(s.current(), dr, dc) {
+                Some(c) => {
+                    patch.clear();
+                    f.extract_local(s.hypotheses(), c, |x| f64::from(u8::from(s.is_open(x))), &mut patch);
+                    out.extend(patch.iter().map(|&v| v as f32));
+                }
+                None => out.extend(std::iter::repeat_n(f.padding as f32, dim)),
+            }
+        }
+        out
+    }
+
+    /// How the episode ended (`None`: it goes on).
+    fn outcome(&self) -> Option<Outcome> {
+        if self.cut {
+            return Some(Outcome::Failure(hypodagger::FailureReason::Budget));
+        }
+        self.env.outcome()
+    }
+
+    fn info<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let d = PyDict::new(py);
+        d.set_item("hypotheses", self.env.state().hypotheses().len())?;
+        d.set_item("actions", self.env.actions_taken() + self.idle)?;
+        let (outcome, failure) = match self.outcome() {
+            None => (None, None),
+            Some(Outcome::Success) => (Some("success"), None),
+            Some(Outcome::Failure(why)) => (Some("failure"), Some(why.as_str())),
+        };
+        d.set_item("outcome", outcome)?;
+        d.set_item("failure", failure)?;
+        Ok(d)
+    }
+
+    /// The cell of action `a` from the current one, if on the board.
+    fn target(&self, a: usize) -> Option<Cell> {
+        let s = self.env.state();
+        let (dr, dc) = DIRECTIONS[a];
+        s.opened().offset(s.current(), dr, dc)
+    }
+
+    /// The index of expert `name` in `self.experts`, built on first use.
+    fn expert(&mut self, name: &str) -> PyResult<usize> {
+        if let Some(i) = self.experts.iter().position(|(n, _)| n == name) {
+            return Ok(i);
+        }
+        let seed = derive(self.cfg.seed, "python-expert", self.experts.len() as u64);
+        let mut x = experts::by_name_with(name, seed, &self.cfg.optimal).ok_or_else(|| {
+            value_error(format!(
+                "expert {name:?}: not a minesweeper expert (info-gain, oracle, heuristic, optimal)"
+            ))
+        })?;
+        if name == "optimal" {
+            hypodagger_experts::optimal::preflight(&self.env, &self.cfg.optimal)
+                .map_err(|e| value_error(format!("expert \"optimal\": {e}")))?;
+        }
+        x.reset(self.episode_seed);
+        self.experts.push((name.to_string(), x));
+        Ok(self.experts.len() - 1)
+    }
+}
+
+#[pymethods]
+impl MinesweeperCore {
+    #[new]
+    #[pyo3(signature = (toml=None, overrides=None, action_cost=0.0, failure_penalty=0.0, origin="the config"))]
+    fn new(
+        toml: Option<&str>,
+        overrides: Option<&str>,
+        action_cost: f64,
+        failure_penalty: f64,
+        origin: &str,
+    ) -> PyResult<Self> {
+        for (name, v) in [("action_cost", action_cost), ("failure_penalty", failure_penalty)] {
+            if !v.is_finite() || v < 0.0 {
+                return Err(value_error(format!("{name} = {v}: must be finite and at least 0")));
+            }
+        }
+        let cfg = config(toml, overrides, origin)?;
+        let env = board::env(&cfg).map_err(value_error)?;
+        let trials = board::protocol(&cfg, &env);
+        Ok(MinesweeperCore {
+            cfg,
+            env,
+            trials,
+            experts: Vec::new(),
+            episode_seed: 0,
+            started: false,
+            idle: 0,
+            cut: false,
+            action_cost,
+            failure_penalty,
+        })
+    }
+
+    /// `(8, channels, size, size)`.
+    #[getter]
+    fn obs_shape(&self) -> (usize, usize, usize, usize) {
+        let f = &self.cfg.features;
+        (8, f.channels(), f.size, f.size)
+    }
+
+    /// The value of template cells off the board.
+    #[getter]
+    fn padding(&self) -> f64 {
+        self.cfg.features.padding
+    }
+
+    /// The test protocol's trials (`reset(trial=i)` plays trial `i`).
+    #[getter]
+    fn n_trials(&self) -> usize {
+        self.trials.len()
+    }
+
+    #[getter]
+    fn board(&self) -> (usize, usize) {
+        (self.cfg.board.rows, self.cfg.board.cols)
+    }
+
+    #[getter]
+    fn max_actions(&self) -> usize {
+        self.cfg.board.max_actions
+    }
+
+    /// The config's base seed.
+    #[getter]
+    fn seed(&self) -> u64 {
+        self.cfg.seed
+    }
+
+    /// Start an episode: drawn from `seed` (never a test trial), or the
+    /// test protocol's trial `trial` (its pose and start, as the Rust table
+    /// plays it). Returns the observation and the info dict.
+    #[pyo3(signature = (seed, trial=None))]
+    fn reset<'py>(
+        &mut self,
+        py: Python<'py>,
+        seed: u64,
+        trial: Option<usize>,
+    ) -> PyResult<(Bound<'py, PyArray1<f32>>, Bound<'py, PyDict>)> {
+        match trial {
+            None => self.env.reset(seed),
+            Some(i) => {
+                let t = self.trials.get(i).ok_or_else(|| {
+                    value_error(format!(
+                        "options trial = {i}: the test protocol has {} trials (0 to {})",
+                        self.trials.len(),
+                        self.trials.len().saturating_sub(1)
+                    ))
+                })?;
+                self.env.reset_to(t.pose_id, t.start).map_err(value_error)?;
+            }
+        }
+        self.episode_seed = seed;
+        self.started = true;
+        self.idle = 0;
+        self.cut = false;
+        for (_, x) in &mut self.experts {
+            x.reset(seed);
+        }
+        let info = self.info(py)?;
+        if let Some(t) = trial.map(|i| self.trials[i]) {
+            info.set_item("pose_index", t.pose_index)?;
+            info.set_item("start_index", t.start_index)?;
+        }
+        Ok((self.observation().into_pyarray(py), info))
+    }
+
+    /// Take action `action` (0-7: N, NE, E, SE, S, SW, W, NW). An action
+    /// that would leave the board moves nothing but spends one action of
+    /// the budget (`info["legal"]` is false; `action_masks()` avoids it).
+    /// Reward: 1 on success, else 0, less `action_cost` per action and
+    /// `failure_penalty` on failure.
+    #[allow(clippy::type_complexity)]
+    fn step<'py>(
+        &mut self,
+        py: Python<'py>,
+        action: i64,
+    ) -> PyResult<(Bound<'py, PyArray1<f32>>, f64, bool, bool, Bound<'py, PyDict>)> {
+        if !self.started {
+            return Err(value_error("step before reset: call reset() first"));
+        }
+        if self.outcome().is_some() {
+            return Err(value_error("the episode is over: call reset()"));
+        }
+        let a = usize::try_from(action).ok().filter(|&a| a < 8).ok_or_else(|| {
+            value_error(format!("action {action}: must be 0 to 7 (N, NE, E, SE, S, SW, W, NW)"))
+        })?;
+        let (terminated, truncated, legal) = match self.target(a) {
+            Some(to) => {
+                let st = self.env.step(to).map_err(value_error)?;
+                let over_budget = st.outcome.is_none()
+                    && self.env.actions_taken() + self.idle >= self.cfg.board.max_actions;
+                self.cut = over_budget;
+                (st.terminated, st.truncated || over_budget, true)
+            }
+            None => {
+                self.idle += 1;
+                self.cut = self.env.actions_taken() + self.idle >= self.cfg.board.max_actions;
+                (false, self.cut, false)
+            }
+        };
+        let mut reward = -self.action_cost;
+        match self.outcome() {
+            Some(Outcome::Success) => reward += 1.0,
+            Some(Outcome::Failure(_)) => reward -= self.failure_penalty,
+            None => {}
+        }
+        let info = self.info(py)?;
+        info.set_item("legal", legal)?;
+        Ok((self.observation().into_pyarray(py), reward, terminated, truncated, info))
+    }
+
+    /// Which of the 8 actions stay on the board (sb3-contrib's MaskablePPO
+    /// convention).
+    fn action_masks<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<bool>> {
+        (0..8).map(|a| self.target(a).is_some()).collect::<Vec<bool>>().into_pyarray(py)
+    }
+
+    /// The action expert `name` takes in the current state (`None`: it
+    /// declines). Only an expert that declares it reads the truth.
+    fn expert_action(&mut self, name: &str) -> PyResult<Option<usize>> {
+        if !self.started || self.outcome().is_some() {
+            return Err(value_error("expert_action: no episode in progress (call reset())"));
+        }
+        let i = self.expert(name)?;
+        let Decision::Act(to) = query(self.experts[i].1.as_mut(), &self.env) else { return Ok(None) };
+        let s = self.env.state();
+        let d = (to.row as isize - s.current().row as isize, to.col as isize - s.current().col as isize);
+        Ok(DIRECTIONS.iter().position(|&x| x == d))
+    }
+
+    /// The board as text: `.` unopened, digits opened, `X` an opened mine,
+    /// `@` the agent's cell.
+    fn render_ansi(&self) -> String {
+        let s = self.env.state();
+        let mut out = String::new();
+        for r in 0..s.rows() {
+            for c in 0..s.cols() {
+                let cell = Cell::new(r, c);
+                let ch = match s.opened()[cell] {
+                    _ if cell == s.current() && self.env.outcome().is_none() => '@',
+                    Some(n) if n as usize == MINE_OUTCOME => 'X',
+                    Some(n) => char::from(b'0' + n),
+                    None => '.',
+                };
+                out.push(ch);
+                out.push(' ');
+            }
+            out.pop();
+            out.push('\n');
+        }
+        out
+    }
+}
+
+/// The embedded default config (TOML), as `cargo run` uses it.
+#[pyfunction]
+fn default_config() -> &'static str {
+    DEFAULT_TOML
+}
+
+#[pymodule]
+fn _hypodagger(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<MinesweeperCore>()?;
+    m.add_function(wrap_pyfunction!(default_config, m)?)?;
+    m.add("BUILD", hypodagger_runs::engine::outdir::BUILD)?;
+    Ok(())
+}

@@ -1,0 +1,169 @@
+"""The Minesweeper env from Python: Gymnasium's own checker, seeded
+determinism, masks, the protocol's trials, experts, bad input."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import hypodagger
+
+SMALL = {"board": {"rows": 8, "cols": 8, "max_actions": 30}, "protocol": {"poses": 3, "starts": 2}}
+
+
+def make(**kw):
+    return gym.make("hypodagger/Minesweeper-v0", **{**SMALL, **kw})
+
+
+def test_gymnasium_checker_passes():
+    check_env(make().unwrapped, skip_render_check=False)
+
+
+def test_the_default_is_the_cli_default():
+    env = gym.make("hypodagger/Minesweeper-v0").unwrapped
+    assert env._core.board == (10, 10)
+    assert env.observation_space.shape == (8, 1, 3, 3)
+    assert "rows = 10" in hypodagger.default_config()
+
+
+def play(env, seed, policy):
+    obs, info = env.reset(seed=seed)
+    trace = [obs.copy()]
+    while True:
+        obs, r, term, trunc, info = env.step(policy(env))
+        trace.append(obs.copy())
+        if term or trunc:
+            return trace, r, info
+
+
+def first_legal(env):
+    return int(np.flatnonzero(env.unwrapped.action_masks())[0])
+
+
+def test_the_same_seed_gives_the_same_episode():
+    a, ra, ia = play(make(), 7, first_legal)
+    b, rb, ib = play(make(), 7, first_legal)
+    assert len(a) == len(b) and all(np.array_equal(x, y) for x, y in zip(a, b))
+    assert (ra, ia) == (rb, ib)
+    c, _, _ = play(make(), 8, first_legal)
+    assert len(c) != len(a) or any(not np.array_equal(x, y) for x, y in zip(a, c))
+
+
+def test_masks_name_the_moves_on_the_board():
+    env = make().unwrapped
+    env.reset(seed=3)
+    mask = env.action_masks()
+    assert mask.dtype == np.bool_ and mask.shape == (8,)
+    assert mask.any()
+    # An action off the board moves nothing and spends one action.
+    off = [a for a in range(8) if not mask[a]]
+    if off:
+        before = env.render() if env.render_mode else env._core.render_ansi()
+        obs, r, term, trunc, info = env.step(off[0])
+        assert not info["legal"] and info["actions"] == 1 and not term
+        assert env._core.render_ansi() == before
+
+
+def test_off_board_actions_run_out_the_budget():
+    env = make(board={"rows": 8, "cols": 8, "max_actions": 5}).unwrapped
+    for seed in range(20):
+        env.reset(seed=seed)
+        off = [a for a in range(8) if not env.action_masks()[a]]
+        if off:
+            break
+    steps = 0
+    while True:
+        _, r, term, trunc, info = env.step(off[0])
+        steps += 1
+        if term or trunc:
+            break
+    assert (steps, trunc, info["failure"], r) == (5, True, "budget", 0.0)
+
+
+SMALL_TOML = """name = "py"
+[board]
+rows = 8
+cols = 8
+max_actions = 30
+[protocol]
+poses = 3
+starts = 2
+[table]
+agents = ["HP"]
+experts = ["info-gain"]
+"""
+
+
+def test_the_protocol_trials_are_the_rust_tables(tmp_path):
+    """Each trial, played by info-gain from Python, ends as the CLI's table
+    says (HYPODAGGER_BIN: the binary runs/tests/it/python.rs built)."""
+    import json
+    import os
+    import subprocess
+
+    binary = os.environ.get("HYPODAGGER_BIN")
+    assert binary, "HYPODAGGER_BIN must name the hypodagger binary (runs/tests/it/python.rs sets it)"
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(SMALL_TOML)
+    out = tmp_path / "out"
+    subprocess.run([binary, "table", "--quiet", "--config", str(cfg), "--out", str(out)], check=True)
+    table = json.loads((out / "table.json").read_text())
+    rust = {
+        (t["pose_index"], t["start_index"]): (t["success"], t["actions"])
+        for t in table["trials"]
+        if t["agent"] == "info-gain"
+    }
+    env = gym.make("hypodagger/Minesweeper-v0", config=str(cfg)).unwrapped
+    assert env.n_trials == len(rust) == 6
+    mine = {}
+    for t in range(env.n_trials):
+        _, start = env.reset(seed=0, options={"trial": t})
+        key = (start["pose_index"], start["start_index"])
+        while True:
+            a = env.expert_action("info-gain")
+            assert a is not None
+            _, r, term, trunc, info = env.step(a)
+            if term or trunc:
+                assert r == (1.0 if info["outcome"] == "success" else 0.0)
+                mine[key] = (info["outcome"] == "success", info["actions"])
+                break
+    assert mine == rust
+
+
+def test_the_oracle_never_fails():
+    env = make().unwrapped
+    for seed in range(5):
+        _, r, info = play(env, seed, lambda e: e.unwrapped.expert_action("oracle"))
+        assert info["outcome"] == "success" and r == 1.0
+
+
+def test_bad_input_is_an_exception_with_the_clis_message():
+    with pytest.raises(ValueError, match="board.rows"):
+        gym.make("hypodagger/Minesweeper-v0", board={"rows": 0})
+    with pytest.raises(ValueError, match="unknown field"):
+        gym.make("hypodagger/Minesweeper-v0", boards={"rows": 8})
+    with pytest.raises(ValueError, match="cannot read"):
+        gym.make("hypodagger/Minesweeper-v0", config="/no/such/file.toml")
+    with pytest.raises(TypeError):
+        gym.make("hypodagger/Minesweeper-v0", config=3)
+    env = make().unwrapped
+    with pytest.raises(ValueError, match="call reset"):
+        env.step(0)
+    env.reset(seed=1)
+    with pytest.raises(ValueError, match="must be 0 to 7"):
+        env.step(9)
+    with pytest.raises(ValueError, match="not a minesweeper expert"):
+        env.expert_action("nobody")
+    with pytest.raises(ValueError, match="trial"):
+        env.reset(options={"trial": 10_000})
+    with pytest.raises(ValueError, match="unknown keys"):
+        env.reset(options={"pose": 1})
+    with pytest.raises(ValueError, match="action_cost"):
+        make(action_cost=-1.0)
+
+
+def test_render_ansi_draws_the_board():
+    env = make(render_mode="ansi").unwrapped
+    env.reset(seed=2)
+    text = env.render()
+    assert text.count("\n") == 8 and "@" in text
