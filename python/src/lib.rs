@@ -80,15 +80,18 @@ impl MinesweeperCore {
         let f = &self.cfg.features;
         let s = self.env.state();
         let dim = f.dim();
+        let on: Vec<Option<Cell>> =
+            DIRECTIONS.iter().map(|&(dr, dc)| s.opened().offset(s.current(), dr, dc)).collect();
+        let centres: Vec<Cell> = on.iter().flatten().copied().collect();
+        // One pass for the templates of every neighbour on the board (they
+        // share a 5 x 5 window), then the padding of those off it.
+        let mut patches = Vec::with_capacity(centres.len() * dim);
+        f.extract_local_many(s.hypotheses(), &centres, |x| f64::from(u8::from(s.is_open(x))), &mut patches);
         let mut out = Vec::with_capacity(8 * dim);
-        let mut patch = Vec::with_capacity(dim);
-        for &(dr, dc) in &DIRECTIONS {
-            match s.opened().offset(s.current(), dr, dc) {
-                Some(c) => {
-                    patch.clear();
-                    f.extract_local(s.hypotheses(), c, |x| f64::from(u8::from(s.is_open(x))), &mut patch);
-                    out.extend(patch.iter().map(|&v| v as f32));
-                }
+        let mut next = patches.chunks(dim);
+        for c in &on {
+            match c {
+                Some(_) => out.extend(next.next().expect("one patch per centre").iter().map(|&v| v as f32)),
                 None => out.extend(std::iter::repeat_n(f.padding as f32, dim)),
             }
         }
@@ -213,9 +216,11 @@ impl MinesweeperCore {
         self.cfg.seed
     }
 
-    /// Start an episode: drawn from `seed` (never a test trial), or the
-    /// test protocol's trial `trial` (its pose and start, as the Rust table
-    /// plays it). Returns the observation and the info dict.
+    /// Start an episode: drawn from `seed` (never a test trial; one the
+    /// start alone solves is redrawn), or the test protocol's trial `trial`
+    /// (its pose and start, as the Rust table plays it; `info["outcome"]`
+    /// is already `success` for a trial the start solves). Returns the
+    /// observation and the info dict.
     #[pyo3(signature = (seed, trial=None))]
     fn reset<'py>(
         &mut self,
@@ -224,7 +229,18 @@ impl MinesweeperCore {
         trial: Option<usize>,
     ) -> PyResult<(Bound<'py, PyArray1<f32>>, Bound<'py, PyDict>)> {
         match trial {
-            None => self.env.reset(seed),
+            // A start whose free opening alone names the pose (about 0.5% on
+            // the default board) is solved before any action: such an
+            // episode has nothing to decide, and Gymnasium's reset may not
+            // return a finished one, so it is redrawn (deterministically).
+            None => {
+                let mut k = 0;
+                self.env.reset(seed);
+                while self.env.outcome().is_some() && k < 1000 {
+                    k += 1;
+                    self.env.reset(derive(seed, "solved-at-start", k));
+                }
+            }
             Some(i) => {
                 let t = self.trials.get(i).ok_or_else(|| {
                     value_error(format!(
@@ -285,7 +301,7 @@ impl MinesweeperCore {
                 (false, self.cut, false)
             }
         };
-        let mut reward = -self.action_cost;
+        let mut reward = 0.0 - self.action_cost;
         match self.outcome() {
             Some(Outcome::Success) => reward += 1.0,
             Some(Outcome::Failure(_)) => reward -= self.failure_penalty,

@@ -80,34 +80,10 @@ def test_off_board_actions_run_out_the_budget():
     assert (steps, trunc, info["failure"], r) == (5, True, "budget", 0.0)
 
 
-SMALL_TOML = """name = "py"
-[board]
-rows = 8
-cols = 8
-max_actions = 30
-[protocol]
-poses = 3
-starts = 2
-[table]
-agents = ["HP"]
-experts = ["info-gain"]
-"""
-
-
-def test_the_protocol_trials_are_the_rust_tables(tmp_path):
+def test_the_protocol_trials_are_the_rust_tables(small_table):
     """Each trial, played by info-gain from Python, ends as the CLI's table
-    says (HYPODAGGER_BIN: the binary runs/tests/it/python.rs built)."""
-    import json
-    import os
-    import subprocess
-
-    binary = os.environ.get("HYPODAGGER_BIN")
-    assert binary, "HYPODAGGER_BIN must name the hypodagger binary (runs/tests/it/python.rs sets it)"
-    cfg = tmp_path / "c.toml"
-    cfg.write_text(SMALL_TOML)
-    out = tmp_path / "out"
-    subprocess.run([binary, "table", "--quiet", "--config", str(cfg), "--out", str(out)], check=True)
-    table = json.loads((out / "table.json").read_text())
+    of the same config records it."""
+    cfg, table = small_table
     rust = {
         (t["pose_index"], t["start_index"]): (t["success"], t["actions"])
         for t in table["trials"]
@@ -167,3 +143,12 @@ def test_render_ansi_draws_the_board():
     env.reset(seed=2)
     text = env.render()
     assert text.count("\n") == 8 and "@" in text
+
+
+def test_no_seeded_reset_returns_a_finished_episode():
+    env = gym.make("hypodagger/Minesweeper-v0").unwrapped
+    # About 0.5% of the default board's starts name the pose on their own.
+    for seed in range(600):
+        _, info = env.reset(seed=seed)
+        assert info["outcome"] is None, seed
+        assert info["hypotheses"] > 1
