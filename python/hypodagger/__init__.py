@@ -12,9 +12,10 @@ TOML the command line reads.
 import gymnasium
 
 from . import _hypodagger
+from .engine import dagger
 from .envs import MinesweeperEnv
 
-__all__ = ["MinesweeperEnv", "BUILD", "default_config"]
+__all__ = ["MinesweeperEnv", "BUILD", "dagger", "default_config"]
 
 #: The Rust build inside (crate version + a hash of its sources), as
 #: ``hypodagger --version`` prints it.

@@ -108,6 +108,11 @@ class MinesweeperEnv(gymnasium.Env):
         takes here; None when it declines. Only the oracle reads the truth."""
         return self._core.expert_action(name)
 
+    def expert_q(self, name: str = "optimal") -> np.ndarray:
+        """The cost-to-go of each of the 8 actions by expert ``name`` (NaN
+        where it prices none); ``optimal`` gives the exact Q*."""
+        return self._core.expert_q(name)
+
     def render(self):
         if self.render_mode == "ansi":
             return self._core.render_ansi()

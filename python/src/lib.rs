@@ -37,20 +37,74 @@ fn merge(base: &mut toml::Table, over: toml::Table) {
     }
 }
 
-/// The config: `toml` (the text of a config file; `None`: the embedded
-/// default, as `cargo run` uses) with `json` (an object, from Python
-/// keyword overrides) merged into it, validated as the CLI validates.
-fn config(toml_text: Option<&str>, json: Option<&str>, origin: &str) -> PyResult<RunConfig> {
-    let text = toml_text.unwrap_or(DEFAULT_TOML);
-    let Some(json) = json else {
-        return RunConfig::parse(text, origin).map_err(|e| value_error(e.0));
-    };
+/// Config text: `text` with `json` (an object, from Python keyword
+/// overrides) merged into it.
+fn merged(text: &str, json: Option<&str>, origin: &str) -> PyResult<String> {
+    let Some(json) = json else { return Ok(text.to_string()) };
     let mut base: toml::Table = toml::from_str(text).map_err(|e| value_error(format!("{origin}: {e}")))?;
     let over: toml::Table = serde_json::from_str(json)
         .map_err(|e| value_error(format!("{origin}: the overrides are not a config table: {e}")))?;
     merge(&mut base, over);
-    let merged = toml::to_string(&base).map_err(value_error)?;
-    RunConfig::parse(&merged, origin).map_err(|e| value_error(e.0))
+    toml::to_string(&base).map_err(value_error)
+}
+
+/// The table config: `toml` (the text of a config file; `None`: the
+/// embedded default, as `cargo run` uses) with `json` merged into it,
+/// validated as the CLI validates.
+fn config(toml_text: Option<&str>, json: Option<&str>, origin: &str) -> PyResult<RunConfig> {
+    let text = merged(toml_text.unwrap_or(DEFAULT_TOML), json, origin)?;
+    RunConfig::parse(&text, origin).map_err(|e| value_error(e.0))
+}
+
+/// An engine's error as a Python exception: bad input (the CLI's exit 2)
+/// a `ValueError`, anything else a `RuntimeError`; the CLI's one line.
+fn engine_error(e: anyhow::Error) -> PyErr {
+    let msg = hypodagger_runs::one_message(&e);
+    let bad = e.chain().any(|c| {
+        c.is::<hypodagger_runs::UsageError>()
+            || matches!(c.downcast_ref::<hypodagger::EnvError>(), Some(hypodagger::EnvError::Config(_)))
+    });
+    if bad {
+        PyValueError::new_err(msg)
+    } else {
+        pyo3::exceptions::PyRuntimeError::new_err(msg)
+    }
+}
+
+/// Run the DAgger loop of a config into the run folder `out`, as
+/// `hypodagger dagger --config … --out …` does (the same folder, byte for
+/// byte; `resume` continues an unfinished one). `toml`: the config's text
+/// (`None`: the embedded default); `overrides`: a JSON object merged into
+/// it. Runs without the GIL; returns whether the run was already finished.
+#[pyfunction]
+#[pyo3(signature = (out, toml=None, overrides=None, resume=false, threads=None, origin="the DAgger config"))]
+fn run_dagger(
+    py: Python<'_>,
+    out: std::path::PathBuf,
+    toml: Option<&str>,
+    overrides: Option<&str>,
+    resume: bool,
+    threads: Option<usize>,
+    origin: &str,
+) -> PyResult<bool> {
+    let default = hypodagger_runs::envs::minesweeper::dagger::DEFAULT_TOML;
+    let text = merged(toml.unwrap_or(default), overrides, origin)?;
+    let cfg = hypodagger_runs::envs::parse_dagger(&text, origin).map_err(|e| value_error(e.0))?;
+    if threads == Some(0) {
+        return Err(value_error("threads = 0: must be at least 1"));
+    }
+    hypodagger_runs::engine::outdir::check_replaceable(&out).map_err(|e| value_error(e.0))?;
+    let threads = threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let opts = hypodagger_runs::engine::dagger::Options {
+        out,
+        resume,
+        threads,
+        halt: Default::default(),
+        person: None,
+    };
+    let progress = hypodagger_runs::engine::progress::Progress::new(true);
+    let o = py.detach(|| hypodagger_runs::envs::run_dagger(&cfg, &opts, &progress)).map_err(engine_error)?;
+    Ok(o.already_finished)
 }
 
 /// The minesweeper of a config, as a Gymnasium env's core: observations are
@@ -331,6 +385,25 @@ impl MinesweeperCore {
         Ok(DIRECTIONS.iter().position(|&x| x == d))
     }
 
+    /// The cost-to-go `Q(s, a)` expert `name` gives each of the 8 actions
+    /// here (NaN where it prices none, as off the board); `optimal` gives
+    /// the exact `Q*` (E[actions] + F x P(mine), acting optimally after).
+    fn expert_q<'py>(&mut self, py: Python<'py>, name: &str) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        if !self.started || self.outcome().is_some() {
+            return Err(value_error("expert_q: no episode in progress (call reset())"));
+        }
+        let i = self.expert(name)?;
+        let costs = hypodagger::policy::query_costs(self.experts[i].1.as_mut(), &self.env)
+            .ok_or_else(|| value_error(format!("expert {name:?} gives no cost-to-go (optimal does)")))?;
+        let mut q = vec![f64::NAN; 8];
+        for (cell, v) in costs {
+            if let Some(a) = (0..8).find(|&a| self.target(a) == Some(cell)) {
+                q[a] = v;
+            }
+        }
+        Ok(q.into_pyarray(py))
+    }
+
     /// The board as text: `.` unopened, digits opened, `X` an opened mine,
     /// `@` the agent's cell.
     fn render_ansi(&self) -> String {
@@ -365,6 +438,7 @@ fn default_config() -> &'static str {
 fn _hypodagger(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<MinesweeperCore>()?;
     m.add_function(wrap_pyfunction!(default_config, m)?)?;
+    m.add_function(wrap_pyfunction!(run_dagger, m)?)?;
     m.add("BUILD", hypodagger_runs::engine::outdir::BUILD)?;
     Ok(())
 }

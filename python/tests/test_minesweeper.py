@@ -152,3 +152,21 @@ def test_no_seeded_reset_returns_a_finished_episode():
         _, info = env.reset(seed=seed)
         assert info["outcome"] is None, seed
         assert info["hypotheses"] > 1
+
+
+def test_the_optimal_experts_q_is_minimal_at_its_action():
+    env = gym.make("hypodagger/Minesweeper-v0", board={"rows": 6, "cols": 6, "max_actions": 30}).unwrapped
+    for seed in range(5):
+        env.reset(seed=seed)
+        while True:
+            q = env.expert_q("optimal")
+            a = env.expert_action("optimal")
+            mask = env.action_masks()
+            assert np.array_equal(~np.isnan(q), mask), "priced exactly on the board"
+            assert q[a] == np.nanmin(q)
+            _, _, term, trunc, _ = env.step(a)
+            if term or trunc:
+                break
+    with pytest.raises(ValueError, match="no cost-to-go"):
+        env.reset(seed=0)
+        env.expert_q("info-gain")

@@ -1,0 +1,27 @@
+"""The Rust engines from Python: the DAgger loop writes the same run folder
+as ``hypodagger dagger`` (curves, checkpoints, models, plots)."""
+
+from __future__ import annotations
+
+import json
+import os
+from typing import Any
+
+from . import _hypodagger
+from .envs import _config
+
+
+def dagger(out, config: Any = None, resume: bool = False, threads: int | None = None, **overrides: Any) -> dict:
+    """Run the DAgger config (a path, a dict of its tables, or None for the
+    embedded default; keyword arguments override tables) into the run folder
+    ``out``, as ``hypodagger dagger --config … --out …`` does, and return
+    its ``curve.json``. ``resume`` continues an unfinished run. Bad input is
+    a ``ValueError`` with the CLI's message; nothing is written then."""
+    if config is None:
+        text, origin = None, "the embedded default DAgger config"
+        over = json.dumps(overrides) if overrides else None
+    else:
+        text, over, origin = _config(config, overrides)
+    _hypodagger.run_dagger(os.fspath(out), text, over, bool(resume), threads, origin)
+    with open(os.path.join(os.fspath(out), "curve.json"), encoding="utf-8") as f:
+        return json.load(f)
