@@ -186,6 +186,10 @@ pub enum LearnError {
     HyperParameter(String),
     #[error("model file: {0}")]
     Format(String),
+    /// A learner from outside the crates failed (a Python learner's
+    /// exception, say); the message is its own.
+    #[error("{0}")]
+    Failed(String),
 }
 
 impl From<String> for LearnError {

@@ -13,6 +13,7 @@ pub mod svm;
 pub use decoders::{Decoder, DecoderKind, Decoding, LearnedPolicy};
 pub use svm::{SvmConfig, SvmLearner, SvmModel};
 pub mod csoaa;
+pub mod external;
 pub mod linear;
 pub mod memo;
 pub mod nn;

@@ -12,7 +12,7 @@ use hypodagger::{LearnError, Learner, Model};
 use serde::{Deserialize, Serialize};
 
 /// The learner type names a config may use.
-pub const LEARNER_TYPES: [&str; 6] = ["svm", "crammer-singer", "logistic", "mlp", "cnn", "csoaa"];
+pub const LEARNER_TYPES: [&str; 7] = ["svm", "crammer-singer", "logistic", "mlp", "cnn", "csoaa", "external"];
 
 /// An MLP over the template.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -79,6 +79,8 @@ pub enum LearnerSpec {
     Cnn(CnnSpec),
     /// Cost-sensitive one-against-all regressors (AggreVaTe's learner).
     Csoaa(CsoaaConfig),
+    /// A learner registered from outside the crates ([`crate::external`]).
+    External(crate::external::ExternalSpec),
 }
 
 impl LearnerSpec {
@@ -90,6 +92,7 @@ impl LearnerSpec {
             LearnerSpec::Mlp(_) => "mlp",
             LearnerSpec::Cnn(_) => "cnn",
             LearnerSpec::Csoaa(_) => "csoaa",
+            LearnerSpec::External(_) => "external",
         }
     }
 
@@ -116,6 +119,7 @@ impl LearnerSpec {
                 },
             }),
             LearnerSpec::Csoaa(c) => Box::new(CsoaaLearner { config: c.clone() }),
+            LearnerSpec::External(e) => e.build(),
             LearnerSpec::Cnn(c) => Box::new(NetLearner {
                 arch: Arch::Cnn {
                     channels: featurizer.channels(),
@@ -136,8 +140,12 @@ impl LearnerSpec {
 }
 
 /// Load any model saved by [`Model::to_bytes`]: the JSON models (SVMs,
-/// logistic, Crammer–Singer) or a safetensors net.
+/// logistic, Crammer–Singer), a safetensors net, or a registered external
+/// learner's ([`crate::external::frame`]).
 pub fn load_model(bytes: &[u8]) -> Result<Box<dyn Model>, LearnError> {
+    if let Some(m) = crate::external::load(bytes) {
+        return m;
+    }
     if bytes.first() == Some(&b'{') {
         let text = std::str::from_utf8(bytes).map_err(|e| LearnError::Format(e.to_string()))?;
         let v: serde_json::Value =

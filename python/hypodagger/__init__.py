@@ -12,10 +12,10 @@ TOML the command line reads.
 import gymnasium
 
 from . import _hypodagger
-from .engine import dagger
+from .engine import dagger, register_learner
 from .envs import MinesweeperEnv
 
-__all__ = ["MinesweeperEnv", "BUILD", "dagger", "default_config"]
+__all__ = ["MinesweeperEnv", "BUILD", "dagger", "default_config", "register_learner"]
 
 #: The Rust build inside (crate version + a hash of its sources), as
 #: ``hypodagger --version`` prints it.

@@ -8,6 +8,7 @@ import numpy.typing as npt
 BUILD: str
 
 def default_config() -> str: ...
+def register_learner(name: str, factory: Any) -> None: ...
 def run_dagger(
     out: str,
     toml: Optional[str] = None,

@@ -25,3 +25,16 @@ def dagger(out, config: Any = None, resume: bool = False, threads: int | None = 
     _hypodagger.run_dagger(os.fspath(out), text, over, bool(resume), threads, origin)
     with open(os.path.join(os.fspath(out), "curve.json"), encoding="utf-8") as f:
         return json.load(f)
+
+
+def register_learner(name: str, factory) -> None:
+    """Make a learner written in Python available to the Rust DAgger loop as
+    ``model = { type = "external", name = NAME }``. ``factory(seed)``
+    returns a fresh estimator with ``fit(X, y)`` and ``decision_function(X)``
+    or ``predict_proba(X)`` (scikit-learn's convention; ``classes_`` is
+    followed when present). Its models are pickled into the run folder and
+    its checkpoints. Fitting and scoring hold the GIL: one job at a time
+    runs Python."""
+    if not callable(factory):
+        raise TypeError(f"factory: a callable taking the seed, not {type(factory).__name__}")
+    _hypodagger.register_learner(name, factory)

@@ -8,6 +8,8 @@
 //! `PanicException`). Nothing here reads the hidden truth except an expert
 //! that declares it ([`hypodagger::policy::query`] decides).
 
+mod learner;
+
 use hypodagger::grid::{Cell, DIRECTIONS};
 use hypodagger::policy::query;
 use hypodagger::seed::derive;
@@ -428,6 +430,17 @@ impl MinesweeperCore {
     }
 }
 
+/// Register a learner written in Python as external learner `name`:
+/// `factory(seed)` returns a fresh estimator with `fit(X, y)` and
+/// `decision_function(X)` or `predict_proba(X)`. A DAgger config then names
+/// it as `model = { type = "external", name = NAME }`.
+#[pyfunction]
+fn register_learner(name: String, factory: Py<PyAny>) -> PyResult<()> {
+    hypodagger::check::file_name("learner name", &name).map_err(value_error)?;
+    learner::register(name, factory);
+    Ok(())
+}
+
 /// The embedded default config (TOML), as `cargo run` uses it.
 #[pyfunction]
 fn default_config() -> &'static str {
@@ -439,6 +452,7 @@ fn _hypodagger(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<MinesweeperCore>()?;
     m.add_function(wrap_pyfunction!(default_config, m)?)?;
     m.add_function(wrap_pyfunction!(run_dagger, m)?)?;
+    m.add_function(wrap_pyfunction!(register_learner, m)?)?;
     m.add("BUILD", hypodagger_runs::engine::outdir::BUILD)?;
     Ok(())
 }
