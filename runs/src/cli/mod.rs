@@ -47,9 +47,11 @@ enum Cmd {
     /// "all" (default), "margin" / "ensemble" (gated: the learner asks where
     /// it is unsure) or "takeover" (HG-DAgger). With expert = "human" you are
     /// the expert: the terminal shows each state to label, or the learner's
-    /// next move to let through (space) or take over (a move key; t keeps
-    /// control); q ends the run after its last finished round (--resume
-    /// continues).
+    /// next move to let through (space or Enter) or take over (a move key;
+    /// t switches who holds control, w lets the learner move on until any
+    /// key); every answer goes to person.jsonl; q ends the run after its
+    /// last finished round with exit code 130 (--resume continues; a new
+    /// run on that folder needs --resume or --restart).
     Dagger(DaggerArgs),
     /// Run a sweep: a base config x base seeds x a grid of overrides, one job folder each; resumable.
     ///
@@ -90,9 +92,11 @@ enum Cmd {
     Episode(EpisodeArgs),
     /// Play the modified minesweeper yourself in the terminal and record the
     /// finished episodes (JSON lines, the trace schema of `episode`) for
-    /// `[demos] file`. Keys: arrows, h j k l, y u b n, numpad 1-9; ? help,
-    /// p the belief panels, q or Ctrl-C quits (the episode in progress is not
-    /// recorded; the finished ones are, each appended atomically).
+    /// `[demos] file`. Keys: arrows, h j k l, y u b n, numpad 1-9; ? rules
+    /// and keys, p the belief panels, q or Ctrl-C quits, Esc asks first (the
+    /// episode in progress is not recorded; the finished ones are, each
+    /// appended atomically). Each episode's end shows the structure and
+    /// waits for a key; a session goes on after the boards --record holds.
     Play(PlayArgs),
     /// Export the demonstration datasets the agents are trained on, one file
     /// per agent kind: OUT with .mc, .be, .b8 before its extension.
@@ -183,8 +187,10 @@ pub(crate) struct DaggerArgs {
     #[arg(long, hide = true)]
     pub fail_after: Option<usize>,
     /// With expert = "human": read the person's keys from this string
-    /// instead of the terminal (as `play --script`; `.` or `space` lets
-    /// the learner move, `t` takes or gives back control).
+    /// instead of the terminal (as `play --script`; `.`, `space` or
+    /// `enter` lets the learner move, `t` switches who holds control, `w`
+    /// watches it move on, `_` or `wait` is one tick of watching with no
+    /// key).
     #[arg(long)]
     pub script: Option<String>,
 }
@@ -272,7 +278,8 @@ pub(crate) struct PlayArgs {
     #[arg(long)]
     pub start: Option<usize>,
     /// Play this key script instead of reading the terminal (no screen):
-    /// characters as the keys above, or the words up/down/left/right.
+    /// characters as the keys above, or the words up/down/left/right,
+    /// space/enter and esc.
     #[arg(long)]
     pub script: Option<String>,
 }
