@@ -43,7 +43,7 @@ impl LinearModel {
 }
 
 /// `s` replaced by its softmax, in place.
-pub(crate) fn softmax(s: &mut [f64]) {
+pub fn softmax(s: &mut [f64]) {
     let m = s.iter().copied().fold(f64::NEG_INFINITY, f64::max);
     let mut z = 0.0;
     for v in s.iter_mut() {

@@ -203,13 +203,7 @@ impl Model for NetModel {
     }
     fn probabilities(&self, x: &[f64], out: &mut [f64]) {
         self.scores(x, out);
-        let m = out.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-        let mut z = 0.0;
-        for v in out.iter_mut() {
-            *v = (*v - m).exp();
-            z += *v;
-        }
-        out.iter_mut().for_each(|v| *v /= z);
+        crate::linear::softmax(out);
     }
     fn to_bytes(&self) -> Result<Vec<u8>, LearnError> {
         let names: Vec<String> = self.arch.shapes().into_iter().map(|s| s.0).collect();

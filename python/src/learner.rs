@@ -165,14 +165,7 @@ impl Model for PyModel {
     fn probabilities(&self, x: &[f64], out: &mut [f64]) {
         self.outputs(x, 1, out);
         if self.decision {
-            // Softmax of the decision scores.
-            let m = out.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-            let mut s = 0.0;
-            for v in out.iter_mut() {
-                *v = (*v - m).exp();
-                s += *v;
-            }
-            out.iter_mut().for_each(|v| *v /= s);
+            hypodagger_policies::linear::softmax(out);
         }
     }
     fn to_bytes(&self) -> Result<Vec<u8>, LearnError> {
