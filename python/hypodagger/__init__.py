@@ -12,19 +12,29 @@ TOML the command line reads.
 import gymnasium
 
 from . import _hypodagger
-from .engine import dagger, register_learner
+from .engine import dagger, register_learner, report, sweep, table
 from .envs import MinesweeperEnv
 
-__all__ = ["MinesweeperEnv", "BUILD", "dagger", "default_config", "register_learner"]
+__all__ = [
+    "MinesweeperEnv",
+    "BUILD",
+    "dagger",
+    "default_config",
+    "register_learner",
+    "report",
+    "sweep",
+    "table",
+]
 
 #: The Rust build inside (crate version + a hash of its sources), as
 #: ``hypodagger --version`` prints it.
 BUILD = _hypodagger.BUILD
 
 
-def default_config() -> str:
-    """The embedded default config (TOML), as ``cargo run`` uses it."""
-    return _hypodagger.default_config()
+def default_config(env: str = "minesweeper", kind: str = "table") -> str:
+    """The embedded default config (TOML) of ``env``: the table's (as
+    ``cargo run`` plays it) or, with ``kind="dagger"``, the DAgger loop's."""
+    return _hypodagger.default_config(env, kind)
 
 
 if "hypodagger/Minesweeper-v0" not in gymnasium.registry:

@@ -19,7 +19,8 @@ use hypodagger_experts::minesweeper as experts;
 use hypodagger_runs::envs::minesweeper::board::{self, TrialSpec};
 use hypodagger_runs::envs::minesweeper::config::{RunConfig, DEFAULT_TOML};
 use numpy::{IntoPyArray, PyArray1};
-use pyo3::exceptions::PyValueError;
+use hypodagger_runs::engine::interrupt;
+use pyo3::exceptions::{PyKeyboardInterrupt, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
@@ -73,11 +74,53 @@ fn engine_error(e: anyhow::Error) -> PyErr {
     }
 }
 
+/// Run `job` without the GIL on a thread of its own while this thread
+/// watches for Ctrl-C (every 50 ms): a signal asks the engines to stop at
+/// their next safe point ([`interrupt`]: the DAgger loop after a finished,
+/// checkpointed round, a sweep before its next job) and, once they have,
+/// is raised here as `KeyboardInterrupt` with the engine's words on what is
+/// kept where. An error of the run is the engine's exception.
+fn interruptible<T: Send>(
+    py: Python<'_>,
+    job: impl FnOnce() -> anyhow::Result<T> + Send,
+) -> PyResult<Result<T, String>> {
+    interrupt::clear();
+    let mut signal: Option<PyErr> = None;
+    let joined = std::thread::scope(|s| {
+        let h = s.spawn(job);
+        while !h.is_finished() {
+            py.detach(|| std::thread::sleep(std::time::Duration::from_millis(50)));
+            if signal.is_none() {
+                if let Err(e) = py.check_signals() {
+                    interrupt::request();
+                    signal = Some(e);
+                }
+            }
+        }
+        h.join()
+    });
+    interrupt::clear();
+    // A panic inside the engine: PyO3 raises it as PanicException.
+    let r = joined.unwrap_or_else(|p| std::panic::resume_unwind(p));
+    match (r, signal) {
+        (Err(e), _) if e.chain().any(|c| c.is::<interrupt::Interrupted>()) => {
+            Err(PyKeyboardInterrupt::new_err(hypodagger_runs::one_message(&e)))
+        }
+        (Err(e), _) => Err(engine_error(e)),
+        (Ok(v), None) => Ok(Ok(v)),
+        // The run stopped on the request (or had just finished): the caller
+        // says what it left.
+        (Ok(_), Some(e)) => Ok(Err(e.value(py).to_string())),
+    }
+}
+
 /// Run the DAgger loop of a config into the run folder `out`, as
 /// `hypodagger dagger --config … --out …` does (the same folder, byte for
 /// byte; `resume` continues an unfinished one). `toml`: the config's text
 /// (`None`: the embedded default); `overrides`: a JSON object merged into
-/// it. Runs without the GIL; returns whether the run was already finished.
+/// it. Runs without the GIL; Ctrl-C stops it after the running rounds
+/// (checkpointed: `resume` continues it) with `KeyboardInterrupt`. Returns
+/// whether the run was already finished.
 #[pyfunction]
 #[pyo3(signature = (out, toml=None, overrides=None, resume=false, threads=None, origin="the DAgger config"))]
 fn run_dagger(
@@ -98,15 +141,84 @@ fn run_dagger(
     hypodagger_runs::engine::outdir::check_replaceable(&out).map_err(|e| value_error(e.0))?;
     let threads = threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
     let opts = hypodagger_runs::engine::dagger::Options {
-        out,
+        out: out.clone(),
         resume,
         threads,
         halt: Default::default(),
         person: None,
     };
-    let progress = hypodagger_runs::engine::progress::Progress::new(true);
-    let o = py.detach(|| hypodagger_runs::envs::run_dagger(&cfg, &opts, &progress)).map_err(engine_error)?;
-    Ok(o.already_finished)
+    let progress = hypodagger_runs::engine::progress::Progress::new(false);
+    match interruptible(py, || hypodagger_runs::envs::run_dagger(&cfg, &opts, &progress))? {
+        Ok(o) if !o.stopped => Ok(o.already_finished),
+        _ => {
+            let partial = hypodagger_runs::engine::outdir::partial_path(&out);
+            let done = hypodagger_runs::engine::dagger::checkpointed(&partial);
+            let rounds: Vec<String> =
+                done.iter().map(|(l, seed, m, r)| format!("{l} seed {seed} {}: {r}", m.as_str())).collect();
+            Err(PyKeyboardInterrupt::new_err(format!(
+                "interrupted: finished rounds are checkpointed in {} ({}); hypodagger.dagger(..., resume=True) continues the run",
+                partial.display(),
+                if rounds.is_empty() { "none yet".to_string() } else { rounds.join(", ") }
+            )))
+        }
+    }
+}
+
+/// Play a table config into the folder `out`, as `hypodagger table --env
+/// ENV --config … --out …` does, and print the table. `toml`: the config's
+/// text (`None`: the env's embedded default); `overrides`: a JSON object
+/// merged into it; files it names are read relative to `base`. Ctrl-C is
+/// raised once the table is played (it is not checkpointed: nothing is
+/// written then).
+#[pyfunction]
+#[pyo3(signature = (out, env="minesweeper", toml=None, overrides=None, base=None, origin="the table config"))]
+fn run_table(
+    py: Python<'_>,
+    out: Option<std::path::PathBuf>,
+    env: &str,
+    toml: Option<&str>,
+    overrides: Option<&str>,
+    base: Option<std::path::PathBuf>,
+    origin: &str,
+) -> PyResult<std::path::PathBuf> {
+    let entry = hypodagger_runs::envs::env_entry(env).map_err(|e| value_error(e.0))?;
+    let text = merged(toml.unwrap_or(entry.table_toml), overrides, origin)?;
+    let base = base.unwrap_or_else(|| ".".into());
+    let job = (entry.parse_table)(&text, origin, &base).map_err(|e| value_error(e.0))?;
+    let dir = out.unwrap_or_else(|| std::path::Path::new("runs/out").join(job.name()));
+    hypodagger_runs::engine::outdir::check_replaceable(&dir).map_err(|e| value_error(e.0))?;
+    let progress = hypodagger_runs::engine::progress::Progress::new(false);
+    let t0 = std::time::Instant::now();
+    let played = interruptible(py, || {
+        let result = job.run(&progress)?;
+        if interrupt::requested() {
+            anyhow::bail!(interrupt::Interrupted(format!(
+                "interrupted: the table was not written ({} is as it was)",
+                dir.display()
+            )));
+        }
+        Ok(result)
+    })?;
+    let result = played.map_err(|_| {
+        PyKeyboardInterrupt::new_err(format!("interrupted: the table was not written ({} is as it was)", dir.display()))
+    })?;
+    hypodagger_runs::cli::write_table(&result, &dir, t0).map_err(engine_error)?;
+    Ok(dir)
+}
+
+/// Run a command line of the `hypodagger` binary in this process (`args`
+/// without the program name), without the GIL; Ctrl-C asks it to stop at
+/// its next safe point (`KeyboardInterrupt`). The Python package runs
+/// `sweep` and `report` through it.
+#[pyfunction]
+fn run_command(py: Python<'_>, args: Vec<String>) -> PyResult<()> {
+    let argv: Vec<String> = std::iter::once("hypodagger".to_string()).chain(args).collect();
+    match interruptible(py, || hypodagger_runs::run_command(&argv))? {
+        Ok(()) => Ok(()),
+        Err(_) => Err(PyKeyboardInterrupt::new_err(
+            "interrupted: the command stopped at its next safe point; running it again continues it",
+        )),
+    }
 }
 
 /// The minesweeper of a config, as a Gymnasium env's core: observations are
@@ -441,10 +553,25 @@ fn register_learner(name: String, factory: Py<PyAny>) -> PyResult<()> {
     Ok(())
 }
 
-/// The embedded default config (TOML), as `cargo run` uses it.
+/// Where `hypodagger sweep SPEC` writes without `--out`:
+/// `runs/out/sweeps/<the spec's name>`.
 #[pyfunction]
-fn default_config() -> &'static str {
-    DEFAULT_TOML
+fn sweep_dir(spec: std::path::PathBuf) -> PyResult<std::path::PathBuf> {
+    let sw = hypodagger_runs::sweep::Sweep::load(&spec).map_err(|e| value_error(e.0))?;
+    Ok(std::path::Path::new("runs/out/sweeps").join(&sw.spec.name))
+}
+
+/// The embedded default config (TOML) of `env`: the table's (`kind =
+/// "table"`, as `cargo run` plays it) or the DAgger loop's (`"dagger"`).
+#[pyfunction]
+#[pyo3(signature = (env="minesweeper", kind="table"))]
+fn default_config(env: &str, kind: &str) -> PyResult<&'static str> {
+    let entry = hypodagger_runs::envs::env_entry(env).map_err(|e| value_error(e.0))?;
+    match kind {
+        "table" => Ok(entry.table_toml),
+        "dagger" => Ok(entry.dagger_toml),
+        _ => Err(value_error(format!("kind = {kind:?}: \"table\" or \"dagger\""))),
+    }
 }
 
 #[pymodule]
@@ -452,6 +579,9 @@ fn _hypodagger(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<MinesweeperCore>()?;
     m.add_function(wrap_pyfunction!(default_config, m)?)?;
     m.add_function(wrap_pyfunction!(run_dagger, m)?)?;
+    m.add_function(wrap_pyfunction!(run_table, m)?)?;
+    m.add_function(wrap_pyfunction!(run_command, m)?)?;
+    m.add_function(wrap_pyfunction!(sweep_dir, m)?)?;
     m.add_function(wrap_pyfunction!(register_learner, m)?)?;
     m.add("BUILD", hypodagger_runs::engine::outdir::BUILD)?;
     Ok(())

@@ -107,3 +107,112 @@ def test_a_python_learner_runs_in_the_rust_loop_with_checkpoints_and_curves(tmp_
             learners=[{"name": "X", "decoder": "MC", "model": {"type": "external", "name": "nobody"}}],
         )
     assert not (tmp_path / "none").exists()
+
+
+INTERRUPTED_RUN = """
+import sys, time
+import numpy as np
+import hypodagger
+
+class SlowCentroid:
+    # The nearest-centroid learner, a fifth of a second per fit (time.sleep
+    # lets the GIL go, as a torch fit would).
+    def __init__(self, seed):
+        self.seed = seed
+    def fit(self, X, y):
+        time.sleep(0.2)
+        self.classes_ = np.unique(y)
+        self.centres = np.stack([X[y == k].mean(axis=0) for k in self.classes_])
+        return self
+    def decision_function(self, X):
+        return -((X[:, None, :] - self.centres[None]) ** 2).sum(axis=2)
+
+hypodagger.register_learner("slow-centroid", SlowCentroid)
+learners = [{"name": "MC-slow", "decoder": "MC", "model": {"type": "external", "name": "slow-centroid"}}]
+hypodagger.dagger(sys.argv[1], config=sys.argv[2], learners=learners, threads=1, resume=sys.argv[3] == "resume")
+print("finished")
+"""
+
+
+def test_ctrl_c_stops_after_checkpointed_rounds_and_resume_gives_the_same_run(tmp_path):
+    import signal
+    import sys
+    import time
+
+    cfg = tmp_path / "d.toml"
+    cfg.write_text(DAGGER_TOML.split("[[learners]]")[0].replace("rounds = 3", "rounds = 6").replace("[1, 2]", "[1]"))
+    script = tmp_path / "run.py"
+    script.write_text(INTERRUPTED_RUN)
+    out = tmp_path / "run"
+    ckpt = tmp_path / "run.partial" / "checkpoints" / "MC-slow" / "seed1-dagger.ckpt"
+    p = subprocess.Popen(
+        [sys.executable, str(script), str(out), str(cfg), "new"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    deadline = time.monotonic() + 120
+    while not ckpt.exists() and p.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.02)
+    assert ckpt.exists(), "the first round was checkpointed"
+    p.send_signal(signal.SIGINT)
+    stdout, stderr = p.communicate(timeout=120)
+    assert p.returncode != 0 and "finished" not in stdout, stdout
+    assert "KeyboardInterrupt: interrupted: finished rounds are checkpointed in" in stderr, stderr
+    assert "resume=True" in stderr
+    # The CLI's interrupted folder: DIR.partial/ with the checkpoints, no DIR.
+    assert not out.exists() and ckpt.exists()
+    # Resumed (the Python learner's pickled models reload through the
+    # registry), the run equals one never interrupted, byte for byte.
+    r = subprocess.run([sys.executable, str(script), str(out), str(cfg), "resume"], capture_output=True, text=True)
+    assert r.returncode == 0 and "finished" in r.stdout, r.stderr
+    whole = tmp_path / "whole"
+    r = subprocess.run([sys.executable, str(script), str(whole), str(cfg), "new"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    for f in FILES:
+        if (whole / f).exists():
+            assert (out / f).read_bytes() == (whole / f).read_bytes(), f
+
+
+SWEEP_SPEC = """name = "py-sweep"
+command = "table"
+config = "c.toml"
+seeds = [1, 2]
+[grid]
+"features.size" = [3, 5]
+"""
+
+
+def test_table_sweep_and_report_from_python_are_the_clis(tmp_path, small_table):
+    import json
+
+    cfg, cli_table = small_table
+    # The table: the same numbers as `hypodagger table` on the same config.
+    # (Not byte for byte: the fits' seconds are in it.)
+    py = hypodagger.table(cfg, out=tmp_path / "t")
+    assert [(r["agent"], r["successes"], r["mean_actions"]) for r in py["rows"]] == [
+        (r["agent"], r["successes"], r["mean_actions"]) for r in cli_table["rows"]
+    ]
+    # A sweep and its report, into folders the CLI would write.
+    (tmp_path / "c.toml").write_text(cfg.read_text())
+    spec = tmp_path / "s.toml"
+    spec.write_text(SWEEP_SPEC)
+    s = hypodagger.sweep(spec, out=tmp_path / "sw", workers=2)
+    assert s["jobs"] == json.loads((tmp_path / "sw" / "jobs.json").read_text())
+    assert len(s["jobs"]["jobs"]) == 4, s["jobs"]
+    rep = hypodagger.report(tmp_path / "sw", reps=200)
+    assert (tmp_path / "sw" / "report.md").exists() and rep
+    subprocess.run(
+        [os.environ["HYPODAGGER_BIN"], "report", "--reps", "200", str(tmp_path / "sw")],
+        check=True,
+        stdout=subprocess.DEVNULL,
+    )
+    assert json.loads((tmp_path / "sw" / "report.json").read_text()) == rep
+    # Bad input: the CLI's message as a ValueError, nothing written.
+    with pytest.raises(ValueError, match="board.rows = 0"):
+        hypodagger.table(board={"rows": 0}, out=tmp_path / "bad")
+    with pytest.raises(ValueError, match="--workers"):
+        hypodagger.sweep(spec, out=tmp_path / "bad2", workers=0)
+    with pytest.raises(TypeError, match="workers"):
+        hypodagger.sweep(spec, out=tmp_path / "bad3", workers="2")
+    assert not (tmp_path / "bad").exists() and not (tmp_path / "bad2").exists()

@@ -14,7 +14,8 @@
 //! | `vision` | build or load the clutter classifier; `--confusion` measures it on held-out scenes |
 //! | `bench` | measure env steps, per-step cost by board size, SVM fits and the default table |
 //!
-//! Exit codes: 0 success, 2 bad input (config, argument, file), 1 anything else.
+//! Exit codes: 0 success, 2 bad input (config, argument, file), 130 a person
+//! quit or a stop was requested ([`engine::interrupt`]), 1 anything else.
 
 use std::ffi::OsString;
 
@@ -58,39 +59,55 @@ where
     I: IntoIterator<Item = T>,
     T: Into<OsString> + Clone,
 {
-    let cli = match cli::parse(args) {
-        Ok(c) => c,
-        Err(e) if e.use_stderr() => {
-            eprintln!("{}", clap_one_line(&e.render().to_string()));
-            return 2;
-        }
-        Err(e) => {
-            // --help and --version.
-            let _ = e.print();
-            return 0;
-        }
-    };
-    match cli::dispatch(cli) {
+    match run_command(args) {
         Ok(()) => 0,
-        Err(e) if e.is::<PersonQuit>() => 130,
+        Err(e) if e.is::<PersonQuit>() || e.chain().any(|c| c.is::<engine::interrupt::Interrupted>()) => {
+            if !e.is::<PersonQuit>() {
+                eprintln!("{}", one_message(&e));
+            }
+            130
+        }
         Err(e) => {
-            // Bad input: ours, and an env's setting that fails when used (a
-            // protocol scene no layout can be drawn for, say).
-            let bad_input = e.chain().any(|c| {
-                c.is::<UsageError>()
-                    || matches!(
-                        c.downcast_ref::<hypodagger::EnvError>(),
-                        Some(hypodagger::EnvError::Config(_))
-                    )
-            });
             eprintln!("error: {}", one_message(&e));
-            if bad_input {
+            if is_bad_input(&e) {
                 2
             } else {
                 1
             }
         }
     }
+}
+
+/// Run the command line `args` in this process (the Python package's way
+/// in): `--help` and `--version` print and succeed; a bad argument is a
+/// [`UsageError`] with clap's message on one line.
+pub fn run_command<I, T>(args: I) -> anyhow::Result<()>
+where
+    I: IntoIterator<Item = T>,
+    T: Into<OsString> + Clone,
+{
+    let cli = match cli::parse(args) {
+        Ok(c) => c,
+        Err(e) if e.use_stderr() => {
+            let line = clap_one_line(&e.render().to_string());
+            return Err(UsageError(line.strip_prefix("error: ").unwrap_or(&line).to_string()).into());
+        }
+        Err(e) => {
+            // --help and --version.
+            let _ = e.print();
+            return Ok(());
+        }
+    };
+    cli::dispatch(cli)
+}
+
+/// Whether an error is bad input (exit code 2): ours, and an env's setting
+/// that fails when used (a protocol scene no layout can be drawn for, say).
+pub fn is_bad_input(e: &anyhow::Error) -> bool {
+    e.chain().any(|c| {
+        c.is::<UsageError>()
+            || matches!(c.downcast_ref::<hypodagger::EnvError>(), Some(hypodagger::EnvError::Config(_)))
+    })
 }
 
 /// The error and its causes on one line, each cause once: a cause whose

@@ -493,7 +493,13 @@ fn table_cmd(
         return Ok(());
     }
     let result = job.run(&progress)?;
-    outdir::write_run(&dir, "table", |d| Ok(table::write(&result, d)?))?;
+    write_table(&result, &dir, t0)
+}
+
+/// Write a played table into `dir` (replaced as a whole) and print it, as
+/// `hypodagger table` does; `t0`: when the command began.
+pub fn write_table(result: &table::TableResult, dir: &Path, t0: std::time::Instant) -> anyhow::Result<()> {
+    outdir::write_run(dir, "table", |d| Ok(table::write(result, d)?))?;
     let mut stdout = std::io::stdout().lock();
     writeln!(stdout, "{}", table::terminal(&result, std::io::stdout().is_terminal()))?;
     for f in &result.fits {

@@ -13,12 +13,14 @@
 //! | [`outdir`] | output folders replaced only by runs that succeed |
 //! | [`plot`], [`canvas`] | figures (SVG, PNG with a bundled font) |
 //! | [`progress`] | progress bars and warnings |
+//! | [`interrupt`] | a request to stop (Ctrl-C from Python) at the next safe point |
 
 pub mod agents;
 pub mod canvas;
 pub mod config;
 pub mod dagger;
 pub mod entry;
+pub mod interrupt;
 pub mod outdir;
 pub mod plot;
 pub mod progress;

@@ -504,6 +504,14 @@ pub fn run(sweep: &Sweep, opts: &SweepOptions, progress: &Progress) -> anyhow::R
                 if i >= todo.len() || !errors.lock().expect("no poisoned lock").is_empty() {
                     break;
                 }
+                if crate::engine::interrupt::requested() {
+                    let e = crate::engine::interrupt::Interrupted(format!(
+                        "interrupted: finished jobs are kept in {}; running the sweep again continues it",
+                        dir.display()
+                    ));
+                    errors.lock().expect("no poisoned lock").push((todo[i], e.into()));
+                    break;
+                }
                 let j = todo[i];
                 if let Err(err) = run_job(sweep, j, &dir.join(&sweep.jobs[j].dir), opts.accept_other_builds) {
                     errors.lock().expect("no poisoned lock").push((j, err));
@@ -554,7 +562,17 @@ fn run_job(sweep: &Sweep, j: usize, dir: &Path, any_build: bool) -> anyhow::Resu
                 halt: Default::default(),
                 person: None,
             };
-            crate::envs::run_dagger(c, &opts, &quiet).map(|_| ())
+            let o = crate::envs::run_dagger(c, &opts, &quiet)?;
+            if o.stopped {
+                // Stopped on request: the job's finished rounds stay in its
+                // DIR.partial/, which the next run of the sweep resumes.
+                return Err(crate::engine::interrupt::Interrupted(format!(
+                    "interrupted: the job's finished rounds are checkpointed in {}; running the sweep again resumes it",
+                    outdir::partial_path(dir).display()
+                ))
+                .into());
+            }
+            Ok(())
         }
     }
 }
