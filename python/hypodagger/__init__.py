@@ -18,6 +18,7 @@ from .envs import MinesweeperEnv
 __all__ = [
     "MinesweeperEnv",
     "BUILD",
+    "bootstrap",
     "dagger",
     "default_config",
     "register_learner",
@@ -29,6 +30,15 @@ __all__ = [
 #: The Rust build inside (crate version + a hash of its sources), as
 #: ``hypodagger --version`` prints it.
 BUILD = _hypodagger.BUILD
+
+
+def bootstrap(scores, stat: str = "mean", reps: int = 50_000, confidence: float = 0.95, seed: int = 0):
+    """``stat`` ("mean" or "iqm") of ``scores`` — a list of tasks, each a list
+    of runs' scores — with its ``confidence`` percentile interval from
+    ``reps`` stratified bootstrap resamples (runs resampled within each
+    task), seeded: the statistics ``hypodagger report`` prints. Returns
+    ``(point, low, high)``."""
+    return _hypodagger.bootstrap([[float(x) for x in t] for t in scores], stat, reps, confidence, seed)
 
 
 def default_config(env: str = "minesweeper", kind: str = "table") -> str:

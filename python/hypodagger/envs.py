@@ -47,9 +47,15 @@ class MinesweeperEnv(gymnasium.Env):
     success, else 0, less ``action_cost`` per action and ``failure_penalty``
     on failure. ``reset(options={"trial": i})`` plays trial ``i`` of the
     config's test protocol, as the Rust table does.
+
+    ``obs="maps"``: whole-board channels ``(5, rows, cols)`` instead, for
+    CNN policies (``map_channels``: inverse distance, coverage, probability,
+    opened, agent). ``render_mode="rgb_array"``: the paper's Figure 1 (the
+    board, and the inverse distance transform; the hidden structure between
+    them only with ``render_truth=True``), ``"ansi"``: the board as text.
     """
 
-    metadata = {"render_modes": ["ansi"], "render_fps": 4}
+    metadata = {"render_modes": ["ansi", "rgb_array"], "render_fps": 4}
 
     def __init__(
         self,
@@ -57,19 +63,26 @@ class MinesweeperEnv(gymnasium.Env):
         render_mode: str | None = None,
         action_cost: float = 0.0,
         failure_penalty: float = 0.0,
+        obs: str = "templates",
+        render_truth: bool = False,
         **overrides: Any,
     ):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode = {render_mode!r}: one of {self.metadata['render_modes']} or None")
         text, over, origin = _config(config, overrides)
-        self._core = _hypodagger.MinesweeperCore(text, over, float(action_cost), float(failure_penalty), origin)
-        shape = self._core.obs_shape
-        pad = self._core.padding
+        if not isinstance(obs, str):
+            raise TypeError(f"obs: \"templates\" or \"maps\", not {obs!r}")
+        self._core = _hypodagger.MinesweeperCore(text, over, float(action_cost), float(failure_penalty), origin, obs)
+        shape = tuple(self._core.obs_shape)
+        pad = self._core.padding if obs == "templates" else 0.0
         self.observation_space = spaces.Box(
             low=min(0.0, pad), high=max(1.0, pad), shape=shape, dtype=np.float32
         )
-        self.action_space = spaces.Discrete(shape[0])
+        self.action_space = spaces.Discrete(8)
         self.render_mode = render_mode
+        self.render_truth = bool(render_truth)
+        #: The channels of ``obs="maps"`` (empty for the templates).
+        self.map_channels = list(self._core.map_channels)
 
     @property
     def n_trials(self) -> int:
@@ -86,7 +99,8 @@ class MinesweeperEnv(gymnasium.Env):
             raise ValueError(f"options trial = {trial!r}: a trial index, 0 to {self.n_trials - 1}")
         rust_seed = int(self.np_random.integers(0, 2**63 - 1))
         obs, info = self._core.reset(rust_seed, None if trial is None else int(trial))
-        return obs.reshape(self.observation_space.shape), info
+        self._last_obs = obs.reshape(self.observation_space.shape)
+        return self._last_obs, info
 
     def step(self, action):
         if isinstance(action, (bool, np.bool_)) or not isinstance(action, (int, np.integer)):
@@ -97,7 +111,8 @@ class MinesweeperEnv(gymnasium.Env):
             except (TypeError, ValueError):
                 raise TypeError(f"action: an integer 0 to 7, not {action!r}") from None
         obs, reward, terminated, truncated, info = self._core.step(int(action))
-        return obs.reshape(self.observation_space.shape), reward, terminated, truncated, info
+        self._last_obs = obs.reshape(self.observation_space.shape)
+        return self._last_obs, reward, terminated, truncated, info
 
     def action_masks(self) -> np.ndarray:
         """Which of the 8 actions stay on the board."""
@@ -113,7 +128,13 @@ class MinesweeperEnv(gymnasium.Env):
         where it prices none); ``optimal`` gives the exact Q*."""
         return self._core.expert_q(name)
 
+    def reads_truth(self, name: str = "info-gain") -> bool:
+        """Whether expert ``name`` reads the hidden truth (only the oracle)."""
+        return self._core.reads_truth(name)
+
     def render(self):
         if self.render_mode == "ansi":
             return self._core.render_ansi()
+        if self.render_mode == "rgb_array":
+            return self._core.render_rgb(self.render_truth)
         return None

@@ -10,16 +10,17 @@
 
 mod learner;
 
+use hypodagger::features::FeatureMaps;
 use hypodagger::grid::{Cell, DIRECTIONS};
 use hypodagger::policy::query;
 use hypodagger::seed::derive;
 use hypodagger::{Decision, Env, Expert, HypothesisSet, Outcome};
 use hypodagger_envs::minesweeper::{Minesweeper, MINE_OUTCOME};
 use hypodagger_experts::minesweeper as experts;
+use hypodagger_runs::engine::interrupt;
 use hypodagger_runs::envs::minesweeper::board::{self, TrialSpec};
 use hypodagger_runs::envs::minesweeper::config::{RunConfig, DEFAULT_TOML};
-use numpy::{IntoPyArray, PyArray1};
-use hypodagger_runs::engine::interrupt;
+use numpy::{IntoPyArray, PyArray1, PyArrayMethods};
 use pyo3::exceptions::{PyKeyboardInterrupt, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -200,7 +201,10 @@ fn run_table(
         Ok(result)
     })?;
     let result = played.map_err(|_| {
-        PyKeyboardInterrupt::new_err(format!("interrupted: the table was not written ({} is as it was)", dir.display()))
+        PyKeyboardInterrupt::new_err(format!(
+            "interrupted: the table was not written ({} is as it was)",
+            dir.display()
+        ))
     })?;
     hypodagger_runs::cli::write_table(&result, &dir, t0).map_err(engine_error)?;
     Ok(dir)
@@ -239,9 +243,43 @@ pub struct MinesweeperCore {
     cut: bool,
     action_cost: f64,
     failure_penalty: f64,
+    /// `obs = "maps"`: whole-board channels instead of the templates.
+    maps: Option<FeatureMaps>,
 }
 
+/// The whole-board channels of `obs = "maps"`, in this order.
+pub const MAP_CHANNELS: [&str; 5] = ["inverse_distance", "coverage", "probability", "opened", "agent"];
+
 impl MinesweeperCore {
+    /// `obs = "maps"`: `MAP_CHANNELS` over the whole board, row-major:
+    /// the inverse distance transform of the cells any consistent pose
+    /// covers, whether some pose covers the cell, the share of poses that
+    /// do, 1 on opened cells, 1 on the agent's cell. The agent's own belief
+    /// and what it saw: nothing of the hidden structure.
+    fn map_observation(&mut self) -> Vec<f32> {
+        let s = self.env.state();
+        let maps = self.maps.as_mut().expect("obs = maps");
+        maps.update(s.hypotheses(), true);
+        let cells = s.opened().rows() * s.opened().cols();
+        let mut out = Vec::with_capacity(MAP_CHANNELS.len() * cells);
+        out.extend(maps.idt.as_slice().iter().map(|&v| v as f32));
+        out.extend(maps.probability.as_slice().iter().map(|&p| if p > 0.0 { 1.0f32 } else { 0.0 }));
+        out.extend(maps.probability.as_slice().iter().map(|&p| p as f32));
+        out.extend(s.opened().as_slice().iter().map(|o| if o.is_some() { 1.0f32 } else { 0.0 }));
+        let agent = 4 * cells + s.opened().index(s.current());
+        out.resize(5 * cells, 0.0);
+        out[agent] = 1.0;
+        out
+    }
+
+    fn obs(&mut self) -> Vec<f32> {
+        if self.maps.is_some() {
+            self.map_observation()
+        } else {
+            self.observation()
+        }
+    }
+
     /// The 8 neighbour templates, row-major, each `channels x size x size`
     /// (off-board neighbours: the padding).
     fn observation(&self) -> Vec<f32> {
@@ -319,14 +357,18 @@ impl MinesweeperCore {
 #[pymethods]
 impl MinesweeperCore {
     #[new]
-    #[pyo3(signature = (toml=None, overrides=None, action_cost=0.0, failure_penalty=0.0, origin="the config"))]
+    #[pyo3(signature = (toml=None, overrides=None, action_cost=0.0, failure_penalty=0.0, origin="the config", obs="templates"))]
     fn new(
         toml: Option<&str>,
         overrides: Option<&str>,
         action_cost: f64,
         failure_penalty: f64,
         origin: &str,
+        obs: &str,
     ) -> PyResult<Self> {
+        if obs != "templates" && obs != "maps" {
+            return Err(value_error(format!("obs = {obs:?}: \"templates\" (the paper's local templates) or \"maps\" (whole-board channels)")));
+        }
         for (name, v) in [("action_cost", action_cost), ("failure_penalty", failure_penalty)] {
             if !v.is_finite() || v < 0.0 {
                 return Err(value_error(format!("{name} = {v}: must be finite and at least 0")));
@@ -335,6 +377,7 @@ impl MinesweeperCore {
         let cfg = config(toml, overrides, origin)?;
         let env = board::env(&cfg).map_err(value_error)?;
         let trials = board::protocol(&cfg, &env);
+        let (cfg_rows, cfg_cols) = (cfg.board.rows, cfg.board.cols);
         Ok(MinesweeperCore {
             cfg,
             env,
@@ -346,14 +389,29 @@ impl MinesweeperCore {
             cut: false,
             action_cost,
             failure_penalty,
+            maps: (obs == "maps").then(|| FeatureMaps::new(cfg_rows, cfg_cols)),
         })
     }
 
-    /// `(8, channels, size, size)`.
+    /// `(8, channels, size, size)` for the templates; `(5, rows, cols)`
+    /// for `obs = "maps"` (`MAP_CHANNELS`).
     #[getter]
-    fn obs_shape(&self) -> (usize, usize, usize, usize) {
+    fn obs_shape(&self) -> Vec<usize> {
+        if self.maps.is_some() {
+            return vec![MAP_CHANNELS.len(), self.cfg.board.rows, self.cfg.board.cols];
+        }
         let f = &self.cfg.features;
-        (8, f.channels(), f.size, f.size)
+        vec![8, f.channels(), f.size, f.size]
+    }
+
+    /// The channels of `obs = "maps"` by name (empty for the templates).
+    #[getter]
+    fn map_channels(&self) -> Vec<&'static str> {
+        if self.maps.is_some() {
+            MAP_CHANNELS.to_vec()
+        } else {
+            Vec::new()
+        }
     }
 
     /// The value of template cells off the board.
@@ -432,7 +490,7 @@ impl MinesweeperCore {
             info.set_item("pose_index", t.pose_index)?;
             info.set_item("start_index", t.start_index)?;
         }
-        Ok((self.observation().into_pyarray(py), info))
+        Ok((self.obs().into_pyarray(py), info))
     }
 
     /// Take action `action` (0-7: N, NE, E, SE, S, SW, W, NW). An action
@@ -477,7 +535,7 @@ impl MinesweeperCore {
         }
         let info = self.info(py)?;
         info.set_item("legal", legal)?;
-        Ok((self.observation().into_pyarray(py), reward, terminated, truncated, info))
+        Ok((self.obs().into_pyarray(py), reward, terminated, truncated, info))
     }
 
     /// Which of the 8 actions stay on the board (sb3-contrib's MaskablePPO
@@ -497,6 +555,13 @@ impl MinesweeperCore {
         let s = self.env.state();
         let d = (to.row as isize - s.current().row as isize, to.col as isize - s.current().col as isize);
         Ok(DIRECTIONS.iter().position(|&x| x == d))
+    }
+
+    /// Whether expert `name` reads the hidden truth (only the oracle does;
+    /// the Rust `query` hands it over, nothing else can).
+    fn reads_truth(&mut self, name: &str) -> PyResult<bool> {
+        let i = self.expert(name)?;
+        Ok(self.experts[i].1.reads_truth())
     }
 
     /// The cost-to-go `Q(s, a)` expert `name` gives each of the 8 actions
@@ -520,6 +585,19 @@ impl MinesweeperCore {
 
     /// The board as text: `.` unopened, digits opened, `X` an opened mine,
     /// `@` the agent's cell.
+    /// The paper's Figure 1 as an RGB array `(height, width, 3)`: the board
+    /// as the agent sees it and the inverse distance transform of its
+    /// hypothesis set, and — only with `truth` — the hidden structure
+    /// between them (a picture for people; no agent reads it).
+    fn render_rgb<'py>(&self, py: Python<'py>, truth: bool) -> PyResult<Bound<'py, numpy::PyArray3<u8>>> {
+        use hypodagger_runs::envs::minesweeper::render;
+        let mut maps = FeatureMaps::new(self.cfg.board.rows, self.cfg.board.cols);
+        let f = render::frame(&self.env, self.env.actions_taken(), &mut maps);
+        let cv = render::panels(&f, if truth { &[0, 1, 2] } else { &[0, 2] });
+        let flat = numpy::PyArray1::from_slice(py, cv.rgb());
+        flat.reshape([cv.height, cv.width, 3]).map_err(|e| value_error(format!("render: {e}")))
+    }
+
     fn render_ansi(&self) -> String {
         let s = self.env.state();
         let mut out = String::new();
@@ -553,6 +631,40 @@ fn register_learner(name: String, factory: Py<PyAny>) -> PyResult<()> {
     Ok(())
 }
 
+/// `stat` ("mean" or "iqm") of `scores` (tasks x runs) with its
+/// `confidence` percentile interval from `reps` stratified bootstrap
+/// resamples, seeded: the statistics `hypodagger report` prints
+/// ([`hypodagger::stats::stratified_bootstrap`]). Returns (point, low, high).
+#[pyfunction]
+#[pyo3(signature = (scores, stat="mean", reps=50_000, confidence=0.95, seed=0))]
+fn bootstrap(
+    scores: Vec<Vec<f64>>,
+    stat: &str,
+    reps: usize,
+    confidence: f64,
+    seed: u64,
+) -> PyResult<(f64, f64, f64)> {
+    if scores.is_empty() || scores.iter().any(|t| t.is_empty()) {
+        return Err(value_error("scores: every task needs at least one run"));
+    }
+    if scores.iter().flatten().any(|x| !x.is_finite()) {
+        return Err(value_error("scores: a score is not a finite number"));
+    }
+    if !(confidence > 0.0 && confidence < 1.0) {
+        return Err(value_error(format!("confidence = {confidence}: between 0 and 1")));
+    }
+    if reps == 0 {
+        return Err(value_error("reps = 0: must be at least 1"));
+    }
+    let f: fn(&hypodagger::stats::Scores) -> f64 = match stat {
+        "mean" => hypodagger::stats::mean,
+        "iqm" => hypodagger::stats::iqm,
+        _ => return Err(value_error(format!("stat = {stat:?}: \"mean\" or \"iqm\""))),
+    };
+    let i = hypodagger::stats::stratified_bootstrap(&scores, f, reps, confidence, seed);
+    Ok((i.point, i.low, i.high))
+}
+
 /// Where `hypodagger sweep SPEC` writes without `--out`:
 /// `runs/out/sweeps/<the spec's name>`.
 #[pyfunction]
@@ -582,6 +694,7 @@ fn _hypodagger(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(run_table, m)?)?;
     m.add_function(wrap_pyfunction!(run_command, m)?)?;
     m.add_function(wrap_pyfunction!(sweep_dir, m)?)?;
+    m.add_function(wrap_pyfunction!(bootstrap, m)?)?;
     m.add_function(wrap_pyfunction!(register_learner, m)?)?;
     m.add("BUILD", hypodagger_runs::engine::outdir::BUILD)?;
     Ok(())

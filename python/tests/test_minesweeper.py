@@ -170,3 +170,57 @@ def test_the_optimal_experts_q_is_minimal_at_its_action():
     with pytest.raises(ValueError, match="no cost-to-go"):
         env.reset(seed=0)
         env.expert_q("info-gain")
+
+
+DIRS = [(-1, 0), (-1, 1), (0, 1), (1, 1), (1, 0), (1, -1), (0, -1), (-1, -1)]
+
+
+def test_maps_pass_the_checker_and_hold_the_templates():
+    check_env(make(obs="maps").unwrapped, skip_render_check=True)
+    rows, cols = 8, 8
+    tm, mp = make(), make(obs="maps")
+    assert mp.observation_space.shape == (5, rows, cols)
+    assert mp.unwrapped.map_channels == ["inverse_distance", "coverage", "probability", "opened", "agent"]
+    rng = np.random.default_rng(5)
+    for seed in range(6):
+        (ot, _), (om, _) = tm.reset(seed=seed), mp.reset(seed=seed)
+        while True:
+            idt, cover, prob, opened, agent = om
+            # Channels against each other: one agent cell, opened; coverage
+            # is where some pose is (probability > 0), inverse distance 1 there.
+            assert agent.sum() == 1.0
+            r, c = np.argwhere(agent == 1.0)[0]
+            assert opened[r, c] == 1.0
+            assert np.array_equal(cover, (prob > 0).astype(np.float32))
+            assert np.all(idt[cover == 1.0] == 1.0) and np.all(idt[cover == 0.0] < 1.0)
+            # The paper's 3 x 3 template of each neighbour is the whole-board
+            # inverse-distance map read around it (padding off the board).
+            padded = np.pad(idt, 2, constant_values=0.0)
+            for k, (dr, dc) in enumerate(DIRS):
+                nr, nc = r + dr, c + dc
+                if 0 <= nr < rows and 0 <= nc < cols:
+                    np.testing.assert_allclose(ot[k, 0], padded[nr + 1 : nr + 4, nc + 1 : nc + 4], rtol=1e-6)
+            legal = np.flatnonzero(tm.unwrapped.action_masks())
+            a = int(legal[rng.integers(len(legal))])
+            ot, _, t1, u1, _ = tm.step(a)
+            om, _, t2, u2, _ = mp.step(a)
+            assert (t1, u1) == (t2, u2)
+            if t1 or u1:
+                break
+    with pytest.raises(ValueError, match='obs = "pixels"'):
+        make(obs="pixels")
+
+
+def test_rgb_array_is_figure_one_and_the_truth_only_when_asked():
+    env = make(render_mode="rgb_array")
+    env.reset(seed=2)
+    belief = env.render()
+    assert belief.dtype == np.uint8 and belief.ndim == 3 and belief.shape[2] == 3
+    truth = make(render_mode="rgb_array", render_truth=True)
+    truth.reset(seed=2)
+    full = truth.render()
+    # One more panel of 8 cells of 28 px and a 20 px gap; the same height.
+    assert full.shape[0] == belief.shape[0] and full.shape[1] - belief.shape[1] == 8 * 28 + 20
+    # The board panel is the same picture in both.
+    assert np.array_equal(full[:, : 20 + 8 * 28], belief[:, : 20 + 8 * 28])
+    check_env(env.unwrapped, skip_render_check=False)

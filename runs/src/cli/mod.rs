@@ -501,7 +501,7 @@ fn table_cmd(
 pub fn write_table(result: &table::TableResult, dir: &Path, t0: std::time::Instant) -> anyhow::Result<()> {
     outdir::write_run(dir, "table", |d| Ok(table::write(result, d)?))?;
     let mut stdout = std::io::stdout().lock();
-    writeln!(stdout, "{}", table::terminal(&result, std::io::stdout().is_terminal()))?;
+    writeln!(stdout, "{}", table::terminal(result, std::io::stdout().is_terminal()))?;
     for f in &result.fits {
         writeln!(
             stdout,

@@ -70,6 +70,11 @@ impl Canvas {
         }
     }
 
+    /// The pixels, row-major RGB (`height x width x 3` bytes).
+    pub fn rgb(&self) -> &[u8] {
+        &self.pixels
+    }
+
     /// Encode as PNG.
     pub fn png(&self) -> Vec<u8> {
         let mut out = Vec::new();

@@ -182,7 +182,9 @@ fn run_job<K: Task>(
             stream: method.as_str(),
         };
         while !dagger.done(&state) {
-            if ctx.halt.stop_after.is_some_and(|k| state.next_round > k) || crate::engine::interrupt::requested() {
+            if ctx.halt.stop_after.is_some_and(|k| state.next_round > k)
+                || crate::engine::interrupt::requested()
+            {
                 return Ok(None);
             }
             if let Some(k) = ctx.halt.fail_after.filter(|&k| state.next_round > k) {

@@ -76,11 +76,18 @@ fn panel_colour(f: &Frame, panel: usize, c: Cell) -> Rgb {
 
 /// The three panels as a PNG canvas.
 pub fn png(f: &Frame) -> Canvas {
+    panels(f, &[0, 1, 2])
+}
+
+/// The panels `which` (0: the board as the agent sees it, 1: the hidden
+/// structure, 2: the inverse distance transform), left to right.
+pub fn panels(f: &Frame, which: &[usize]) -> Canvas {
     let (rows, cols) = (f.opened.rows(), f.opened.cols());
     let pw = cols * CELL;
-    let mut cv = Canvas::new(3 * pw + 4 * GAP, rows * CELL + 2 * GAP, [255, 255, 255]);
-    for panel in 0..3 {
-        let x0 = GAP + panel * (pw + GAP);
+    let n = which.len();
+    let mut cv = Canvas::new(n * pw + (n + 1) * GAP, rows * CELL + 2 * GAP, [255, 255, 255]);
+    for (k, &panel) in which.iter().enumerate() {
+        let x0 = GAP + k * (pw + GAP);
         for r in 0..rows {
             for c in 0..cols {
                 let cell = Cell::new(r, c);
