@@ -1,9 +1,10 @@
-"""hypodagger from Python: the paper's minesweeper as a Gymnasium env, its
-experts asked in the env's state.
+"""hypodagger from Python: the paper's minesweeper and the clutter table
+search as Gymnasium envs, their experts asked in the env's state, the Rust
+engines (table, DAgger, sweep, report) as functions.
 
     import gymnasium as gym
     import hypodagger  # registers the envs
-    env = gym.make("hypodagger/Minesweeper-v0")
+    env = gym.make("hypodagger/Minesweeper-v0")      # or "hypodagger/Clutter-v0"
 
 The env runs in Rust (``hypodagger._hypodagger``); the config is the same
 TOML the command line reads.
@@ -13,9 +14,10 @@ import gymnasium
 
 from . import _hypodagger
 from .engine import dagger, register_learner, report, sweep, table
-from .envs import MinesweeperEnv
+from .envs import ClutterEnv, MinesweeperEnv
 
 __all__ = [
+    "ClutterEnv",
     "MinesweeperEnv",
     "BUILD",
     "bootstrap",
@@ -47,5 +49,6 @@ def default_config(env: str = "minesweeper", kind: str = "table") -> str:
     return _hypodagger.default_config(env, kind)
 
 
-if "hypodagger/Minesweeper-v0" not in gymnasium.registry:
-    gymnasium.register(id="hypodagger/Minesweeper-v0", entry_point="hypodagger.envs:MinesweeperEnv")
+for _id, _entry in (("Minesweeper-v0", "MinesweeperEnv"), ("Clutter-v0", "ClutterEnv")):
+    if f"hypodagger/{_id}" not in gymnasium.registry:
+        gymnasium.register(id=f"hypodagger/{_id}", entry_point=f"hypodagger.envs:{_entry}")

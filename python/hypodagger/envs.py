@@ -14,10 +14,12 @@ from gymnasium import spaces
 from . import _hypodagger
 
 
-def _config(config: Any, overrides: dict) -> tuple[str | None, str | None, str]:
+def _config(
+    config: Any, overrides: dict, default_origin: str = "the embedded default config"
+) -> tuple[str | None, str | None, str]:
     """(TOML text or None for the embedded default, JSON overrides, origin)."""
     if config is None:
-        text, origin = None, "the embedded default config"
+        text, origin = None, default_origin
     elif isinstance(config, dict):
         text, origin = "", "the config dict"
         overrides = {**config, **overrides}
@@ -34,7 +36,73 @@ def _config(config: Any, overrides: dict) -> tuple[str | None, str | None, str]:
     return text, (json.dumps(overrides) if overrides else None), origin
 
 
-class MinesweeperEnv(gymnasium.Env):
+class _RustEnv(gymnasium.Env):
+    """What both envs share: the native core ``self._core``, seeded resets
+    and protocol trials, the step's checks, masks, experts, rendering."""
+
+    metadata = {"render_modes": ["ansi", "rgb_array"], "render_fps": 4}
+
+    def _setup(self, render_mode, render_truth) -> None:
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode = {render_mode!r}: one of {self.metadata['render_modes']} or None")
+        self.render_mode = render_mode
+        self.render_truth = bool(render_truth)
+
+    @property
+    def n_trials(self) -> int:
+        """Trials of the config's test protocol."""
+        return self._core.n_trials
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        options = dict(options or {})
+        trial = options.pop("trial", None)
+        if options:
+            raise ValueError(f"options: unknown keys {sorted(options)} (known: trial)")
+        if trial is not None and (
+            isinstance(trial, (bool, np.bool_)) or not isinstance(trial, (int, np.integer)) or trial < 0
+        ):
+            raise ValueError(f"options trial = {trial!r}: a trial index, 0 to {self.n_trials - 1}")
+        rust_seed = int(self.np_random.integers(0, 2**63 - 1))
+        obs, info = self._core.reset(rust_seed, None if trial is None else int(trial))
+        self._last_obs = obs.reshape(self.observation_space.shape)
+        return self._last_obs, info
+
+    def step(self, action):
+        if isinstance(action, (bool, np.bool_)) or not isinstance(action, (int, np.integer)):
+            try:
+                if np.ndim(action) != 0:
+                    raise TypeError
+                action = int(action)
+            except (TypeError, ValueError):
+                raise TypeError(f"action: an integer 0 to {self.action_space.n - 1}, not {action!r}") from None
+        obs, reward, terminated, truncated, info = self._core.step(int(action))
+        self._last_obs = obs.reshape(self.observation_space.shape)
+        return self._last_obs, reward, terminated, truncated, info
+
+    def action_masks(self) -> np.ndarray:
+        """Which actions do something here (sb3-contrib's MaskablePPO convention)."""
+        return self._core.action_masks()
+
+    def expert_action(self, name: str = "info-gain") -> int | None:
+        """The action expert ``name`` takes in the current state; None when it
+        declines (or acts outside this env's action set). Only the oracle
+        reads the truth (``reads_truth``)."""
+        return self._core.expert_action(name)
+
+    def reads_truth(self, name: str = "info-gain") -> bool:
+        """Whether expert ``name`` reads the hidden truth (only the oracle)."""
+        return self._core.reads_truth(name)
+
+    def render(self):
+        if self.render_mode == "ansi":
+            return self._core.render_ansi()
+        if self.render_mode == "rgb_array":
+            return self._core.render_rgb(self.render_truth)
+        return None
+
+
+class MinesweeperEnv(_RustEnv):
     """The paper's modified minesweeper (``hypodagger/Minesweeper-v0``).
 
     ``config``: a path to a config file, a dict of its tables, or None (the
@@ -55,8 +123,6 @@ class MinesweeperEnv(gymnasium.Env):
     them only with ``render_truth=True``), ``"ansi"``: the board as text.
     """
 
-    metadata = {"render_modes": ["ansi", "rgb_array"], "render_fps": 4}
-
     def __init__(
         self,
         config: Any = None,
@@ -67,74 +133,73 @@ class MinesweeperEnv(gymnasium.Env):
         render_truth: bool = False,
         **overrides: Any,
     ):
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode = {render_mode!r}: one of {self.metadata['render_modes']} or None")
-        text, over, origin = _config(config, overrides)
+        self._setup(render_mode, render_truth)
         if not isinstance(obs, str):
             raise TypeError(f"obs: \"templates\" or \"maps\", not {obs!r}")
+        text, over, origin = _config(config, overrides)
         self._core = _hypodagger.MinesweeperCore(text, over, float(action_cost), float(failure_penalty), origin, obs)
         shape = tuple(self._core.obs_shape)
         pad = self._core.padding if obs == "templates" else 0.0
-        self.observation_space = spaces.Box(
-            low=min(0.0, pad), high=max(1.0, pad), shape=shape, dtype=np.float32
-        )
+        self.observation_space = spaces.Box(low=min(0.0, pad), high=max(1.0, pad), shape=shape, dtype=np.float32)
         self.action_space = spaces.Discrete(8)
-        self.render_mode = render_mode
-        self.render_truth = bool(render_truth)
         #: The channels of ``obs="maps"`` (empty for the templates).
         self.map_channels = list(self._core.map_channels)
-
-    @property
-    def n_trials(self) -> int:
-        """Trials of the config's test protocol."""
-        return self._core.n_trials
-
-    def reset(self, *, seed: int | None = None, options: dict | None = None):
-        super().reset(seed=seed)
-        options = dict(options or {})
-        trial = options.pop("trial", None)
-        if options:
-            raise ValueError(f"options: unknown keys {sorted(options)} (known: trial)")
-        if trial is not None and (not isinstance(trial, (int, np.integer)) or trial < 0):
-            raise ValueError(f"options trial = {trial!r}: a trial index, 0 to {self.n_trials - 1}")
-        rust_seed = int(self.np_random.integers(0, 2**63 - 1))
-        obs, info = self._core.reset(rust_seed, None if trial is None else int(trial))
-        self._last_obs = obs.reshape(self.observation_space.shape)
-        return self._last_obs, info
-
-    def step(self, action):
-        if isinstance(action, (bool, np.bool_)) or not isinstance(action, (int, np.integer)):
-            try:
-                if np.ndim(action) != 0:
-                    raise TypeError
-                action = int(action)
-            except (TypeError, ValueError):
-                raise TypeError(f"action: an integer 0 to 7, not {action!r}") from None
-        obs, reward, terminated, truncated, info = self._core.step(int(action))
-        self._last_obs = obs.reshape(self.observation_space.shape)
-        return self._last_obs, reward, terminated, truncated, info
-
-    def action_masks(self) -> np.ndarray:
-        """Which of the 8 actions stay on the board."""
-        return self._core.action_masks()
-
-    def expert_action(self, name: str = "info-gain") -> int | None:
-        """The action expert ``name`` (info-gain, oracle, heuristic, optimal)
-        takes here; None when it declines. Only the oracle reads the truth."""
-        return self._core.expert_action(name)
 
     def expert_q(self, name: str = "optimal") -> np.ndarray:
         """The cost-to-go of each of the 8 actions by expert ``name`` (NaN
         where it prices none); ``optimal`` gives the exact Q*."""
         return self._core.expert_q(name)
 
-    def reads_truth(self, name: str = "info-gain") -> bool:
-        """Whether expert ``name`` reads the hidden truth (only the oracle)."""
-        return self._core.reads_truth(name)
 
-    def render(self):
-        if self.render_mode == "ansi":
-            return self._core.render_ansi()
-        if self.render_mode == "rgb_array":
-            return self._core.render_rgb(self.render_truth)
-        return None
+class ClutterEnv(_RustEnv):
+    """Object search in tabletop clutter (``hypodagger/Clutter-v0``): the
+    dual-arm robot, rapier physics, the noisy depth camera, segmentation,
+    the view-based classifier and the hypotheses on the table plane of the
+    Rust ``clutter`` env.
+
+    ``config``: a clutter table config (a path, a dict of its tables, or
+    None: the embedded ``runs/configs/clutter.toml``); keyword arguments
+    override tables. The robot acts locally, as the paper's agents: the
+    ``objects`` detections nearest where it last acted are offered, each as
+    the ``(4, size, size)`` templates of the table-plane maps (hypothesis
+    mass, inverse distance, occupancy, height; ``[features]``), so the
+    observation is ``(objects, 4, size, size)`` float32 (zeros where fewer
+    are seen). Action: ``Discrete(objects x 5)``, slot ``a // 5`` and
+    primitive ``primitives[a % 5]`` (pick, four pushes), by the first arm
+    that can; ``action_masks()`` names the feasible ones, an infeasible
+    action spends one of the budget. Reward, ``terminated`` /
+    ``truncated`` and ``reset(options={"trial": i})`` (the test protocol's
+    placement and layout) as in ``Minesweeper-v0``. ``render_mode=
+    "rgb_array"``: the paper's Figure 3 (the simulator's scene from above
+    only with ``render_truth=True``); ``"ansi"``: the slots as text.
+
+    Building the env loads (or, the first time, builds and caches) the
+    classifier and its calibration (``HYPODAGGER_CACHE``).
+    """
+
+    def __init__(
+        self,
+        config: Any = None,
+        render_mode: str | None = None,
+        action_cost: float = 0.0,
+        failure_penalty: float = 0.0,
+        objects: int = 8,
+        render_truth: bool = False,
+        **overrides: Any,
+    ):
+        self._setup(render_mode, render_truth)
+        if isinstance(objects, bool) or not isinstance(objects, (int, np.integer)):
+            raise TypeError(f"objects: an integer, not {objects!r}")
+        text, over, origin = _config(config, overrides, default_origin="the embedded clutter config")
+        # Files a config names (objects_file) are relative to its folder.
+        base = None
+        if isinstance(config, (str, os.PathLike)):
+            base = os.path.dirname(os.fspath(config)) or "."
+        self._core = _hypodagger.ClutterCore(
+            text, over, float(action_cost), float(failure_penalty), origin, int(objects), base
+        )
+        shape = tuple(self._core.obs_shape)
+        self.observation_space = spaces.Box(low=0.0, high=1.0, shape=shape, dtype=np.float32)
+        self.action_space = spaces.Discrete(self._core.n_actions)
+        #: The primitives in an action's order within a slot.
+        self.primitives = list(self._core.primitives)

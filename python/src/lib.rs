@@ -8,6 +8,7 @@
 //! `PanicException`). Nothing here reads the hidden truth except an expert
 //! that declares it ([`hypodagger::policy::query`] decides).
 
+mod clutter;
 mod learner;
 
 use hypodagger::features::FeatureMaps;
@@ -25,7 +26,7 @@ use pyo3::exceptions::{PyKeyboardInterrupt, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-fn value_error(e: impl std::fmt::Display) -> PyErr {
+pub(crate) fn value_error(e: impl std::fmt::Display) -> PyErr {
     PyValueError::new_err(e.to_string())
 }
 
@@ -43,7 +44,7 @@ fn merge(base: &mut toml::Table, over: toml::Table) {
 
 /// Config text: `text` with `json` (an object, from Python keyword
 /// overrides) merged into it.
-fn merged(text: &str, json: Option<&str>, origin: &str) -> PyResult<String> {
+pub(crate) fn merged(text: &str, json: Option<&str>, origin: &str) -> PyResult<String> {
     let Some(json) = json else { return Ok(text.to_string()) };
     let mut base: toml::Table = toml::from_str(text).map_err(|e| value_error(format!("{origin}: {e}")))?;
     let over: toml::Table = serde_json::from_str(json)
@@ -689,6 +690,7 @@ fn default_config(env: &str, kind: &str) -> PyResult<&'static str> {
 #[pymodule]
 fn _hypodagger(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<MinesweeperCore>()?;
+    m.add_class::<clutter::ClutterCore>()?;
     m.add_function(wrap_pyfunction!(default_config, m)?)?;
     m.add_function(wrap_pyfunction!(run_dagger, m)?)?;
     m.add_function(wrap_pyfunction!(run_table, m)?)?;

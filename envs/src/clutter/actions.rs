@@ -106,7 +106,9 @@ impl ClutterActions {
         f(&coarse_maps(s, &self.features))
     }
 
-    fn template(&self, m: &CoarseMaps, x: f32, z: f32, out: &mut Vec<f64>) {
+    /// The channels' `size x size` templates around table point (x, z),
+    /// appended to `out` (hypothesis mass, inverse distance, occupancy, height).
+    pub fn template(&self, m: &CoarseMaps, x: f32, z: f32, out: &mut Vec<f64>) {
         let (rows, cols) = (m.idt.rows(), m.idt.cols());
         let at = Cell::new(
             ((z / self.features.cell).max(0.0) as usize).min(rows - 1),

@@ -38,15 +38,26 @@ fn draw_map(cv: &mut Canvas, i: usize, g: &Grid<f64>, max: f64) {
 
 /// One frame of the episode.
 pub fn frame(env: &Clutter, step: usize) -> Canvas {
+    frame_with(env, step, true)
+}
+
+/// One frame; without `truth`, only what the agent has: the scene from
+/// above (the simulator's) is left blank and the classifier's answers are
+/// not marked right or wrong (which needs the simulator's segmentation).
+pub fn frame_with(env: &Clutter, step: usize, truth: bool) -> Canvas {
     let rows = 2;
     let mut cv = Canvas::new(3 * (PW + 10) + 10, rows * (PH + TITLE + 10) + 10, [255, 255, 255]);
     let s = env.state();
     let t = env.truth();
     let table = env.cfg.scene.table;
     let titles = [
-        format!("scene from above, step {step}"),
+        if truth { format!("scene from above, step {step}") } else { format!("(hidden scene), step {step}") },
         "depth image".to_string(),
-        format!("classifier: {} clusters (framed, ?: wrong)", s.percept.detections.len()),
+        if truth {
+            format!("classifier: {} clusters (framed, ?: wrong)", s.percept.detections.len())
+        } else {
+            format!("classifier: {} clusters", s.percept.detections.len())
+        },
         format!(
             "hypothesis mass, |H| = {}, {} candidates",
             s.hypotheses.len(),
@@ -62,6 +73,9 @@ pub fn frame(env: &Clutter, step: usize) -> Canvas {
     // (a) Scene from above: a vertical ray per pixel into the physics world, each object
     // in its colour shaded by height (the target in red), the table in tan.
     let (ox, oy) = panel_origin(0);
+    if !truth {
+        cv.rect(ox, oy, PW, PH, [235, 235, 235]);
+    }
     let world = World::build(&env.db, &t.snapshot, table, &env.cfg.physics);
     let top = t
         .snapshot
@@ -69,7 +83,7 @@ pub fn frame(env: &Clutter, step: usize) -> Canvas {
         .iter()
         .filter(|o| !o.discarded)
         .fold(0.05f32, |m, o| m.max(o.translation[1] * 2.0));
-    for py in 0..PH {
+    for py in (0..PH).filter(|_| truth) {
         for px in 0..PW {
             let x = (px as f32 + 0.5) / PW as f32 * table[0];
             let z = (1.0 - (py as f32 + 0.5) / PH as f32) * table[1];
@@ -143,8 +157,8 @@ pub fn frame(env: &Clutter, step: usize) -> Canvas {
             *votes.entry(t.hit[p]).or_insert(0usize) += 1;
         }
         let owner = votes.iter().max_by_key(|(o, n)| (**n, std::cmp::Reverse(**o))).map(|(o, _)| *o);
-        let truth = owner.filter(|&o| o >= 0).map(|o| t.snapshot.objects[o as usize].model);
-        let wrong = truth != Some(d.class);
+        let owner_model = owner.filter(|&o| o >= 0).map(|o| t.snapshot.objects[o as usize].model);
+        let wrong = truth && owner_model != Some(d.class);
         let (mut x0, mut y0, mut x1, mut y1) = (usize::MAX, usize::MAX, 0, 0);
         for &p in &pix {
             let (u, v) = ((p % w) * PW / w, (p / w) * PH / h);

@@ -1,0 +1,359 @@
+//! `hypodagger/Clutter-v0`'s native core: the clutter table search (rapier
+//! physics, the noisy depth camera, segmentation, the view-based
+//! classifier, hypotheses on the table plane) as a Gymnasium env's core.
+//!
+//! The paper's agents act locally; here as on the minesweeper's 8
+//! neighbours, the env offers the `objects` detections nearest where the
+//! robot last acted (nearest the first detection before any action), each
+//! with the paper's `size x size` templates of the table-plane maps
+//! (hypothesis mass, inverse distance, occupancy, height: the clutter
+//! `[features]`), and an action is (one of those detections, a primitive:
+//! pick or one of four pushes), by the first arm that can. Absent slots are
+//! zeros; `action_masks()` names the feasible actions. Everything here is the
+//! robot's sensing and belief; only an expert that declares it reads the
+//! simulator's truth.
+
+use crate::value_error;
+use hypodagger::policy::query;
+use hypodagger::seed::derive;
+use hypodagger::{Decision, Env, Expert, HypothesisSet, Outcome};
+use hypodagger_envs::clutter::actions::{coarse_maps, ClutterActions};
+use hypodagger_envs::clutter::env::{ClutterAction, ClutterState};
+use hypodagger_envs::clutter::robot::Primitive;
+use hypodagger_envs::clutter::Clutter;
+use hypodagger_experts::clutter as experts;
+use hypodagger_runs::envs::clutter::config::{ClutterRunConfig, DEFAULT_TOML};
+use hypodagger_runs::envs::clutter::task::scenes;
+use numpy::{IntoPyArray, PyArray1, PyArrayMethods};
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+
+const PRIMITIVES: usize = Primitive::ALL.len();
+
+#[pyclass(module = "hypodagger._hypodagger", unsendable)]
+pub struct ClutterCore {
+    cfg: ClutterRunConfig,
+    env: Clutter,
+    space: ClutterActions,
+    trials: Vec<(u64, u64)>,
+    experts: Vec<(String, Box<dyn Expert<Clutter> + Send>)>,
+    /// Detection slots offered.
+    objects: usize,
+    started: bool,
+    idle: usize,
+    cut: bool,
+    action_cost: f64,
+    failure_penalty: f64,
+}
+
+impl ClutterCore {
+    /// The detections of the slots, nearest the last action's location first.
+    fn slots(&self) -> Vec<usize> {
+        let s = self.env.state();
+        let ds = &s.percept.detections;
+        if ds.is_empty() {
+            return Vec::new();
+        }
+        let (lx, lz) = s.last.unwrap_or((ds[0].x, ds[0].z));
+        let mut order: Vec<usize> = (0..ds.len()).collect();
+        let d = |i: usize| (ds[i].x - lx).powi(2) + (ds[i].z - lz).powi(2);
+        order.sort_by(|&a, &b| d(a).total_cmp(&d(b)).then(a.cmp(&b)));
+        order.truncate(self.objects);
+        order
+    }
+
+    /// The feasible action of slot action `a` (slot x primitive), if any.
+    fn action(&self, a: usize) -> Option<ClutterAction> {
+        let slots = self.slots();
+        let det = *slots.get(a / PRIMITIVES)?;
+        let p = Primitive::ALL[a % PRIMITIVES];
+        self.env.state().feasible.iter().find(|x| x.detection == det && x.primitive == p).copied()
+    }
+
+    fn dim(&self) -> usize {
+        4 * self.cfg.features.size * self.cfg.features.size
+    }
+
+    fn observation(&self) -> Vec<f32> {
+        let s: &ClutterState = self.env.state();
+        let maps = coarse_maps(s, &self.cfg.features);
+        let mut out = Vec::with_capacity(self.objects * self.dim());
+        let mut buf = Vec::with_capacity(self.dim());
+        let slots = self.slots();
+        for k in 0..self.objects {
+            match slots.get(k) {
+                Some(&i) => {
+                    buf.clear();
+                    let d = &s.percept.detections[i];
+                    self.space.template(&maps, d.x, d.z, &mut buf);
+                    out.extend(buf.iter().map(|&v| v as f32));
+                }
+                None => out.extend(std::iter::repeat_n(0.0f32, self.dim())),
+            }
+        }
+        out
+    }
+
+    fn outcome(&self) -> Option<Outcome> {
+        if self.cut {
+            return Some(Outcome::Failure(hypodagger::FailureReason::Budget));
+        }
+        self.env.outcome()
+    }
+
+    fn info<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let d = PyDict::new(py);
+        let s = self.env.state();
+        d.set_item("hypotheses", s.hypotheses.len())?;
+        d.set_item("detections", s.percept.detections.len())?;
+        d.set_item("actions", self.env.actions_taken() + self.idle)?;
+        let (outcome, failure) = match self.outcome() {
+            None => (None, None),
+            Some(Outcome::Success) => (Some("success"), None),
+            Some(Outcome::Failure(why)) => (Some("failure"), Some(why.as_str())),
+        };
+        d.set_item("outcome", outcome)?;
+        d.set_item("failure", failure)?;
+        let events = PyDict::new(py);
+        for (k, v) in self.env.events() {
+            events.set_item(k, v)?;
+        }
+        d.set_item("events", events)?;
+        Ok(d)
+    }
+
+    fn expert(&mut self, name: &str) -> PyResult<usize> {
+        if let Some(i) = self.experts.iter().position(|(n, _)| n == name) {
+            return Ok(i);
+        }
+        let x = experts::by_name(name, &self.env).ok_or_else(|| {
+            value_error(format!(
+                "expert {name:?}: not a clutter expert ({})",
+                experts::EXPERT_NAMES.join(", ")
+            ))
+        })?;
+        self.experts.push((name.to_string(), x));
+        Ok(self.experts.len() - 1)
+    }
+
+    fn max_actions(&self) -> usize {
+        self.cfg.clutter.max_actions
+    }
+}
+
+#[pymethods]
+impl ClutterCore {
+    #[new]
+    #[pyo3(signature = (toml=None, overrides=None, action_cost=0.0, failure_penalty=0.0, origin="the config", objects=8, base=None))]
+    fn new(
+        toml: Option<&str>,
+        overrides: Option<&str>,
+        action_cost: f64,
+        failure_penalty: f64,
+        origin: &str,
+        objects: usize,
+        base: Option<std::path::PathBuf>,
+    ) -> PyResult<Self> {
+        for (name, v) in [("action_cost", action_cost), ("failure_penalty", failure_penalty)] {
+            if !v.is_finite() || v < 0.0 {
+                return Err(value_error(format!("{name} = {v}: must be finite and at least 0")));
+            }
+        }
+        if !(1..=64).contains(&objects) {
+            return Err(value_error(format!("objects = {objects}: the detections offered, 1 to 64")));
+        }
+        let text = crate::merged(toml.unwrap_or(DEFAULT_TOML), overrides, origin)?;
+        let base = base.unwrap_or_else(|| ".".into());
+        let cfg = ClutterRunConfig::parse_in(&text, origin, &base).map_err(|e| value_error(e.0))?;
+        let env = Clutter::new(cfg.clutter.clone()).map_err(value_error)?;
+        let p = &cfg.protocol;
+        let trials = scenes(cfg.seed, "eval", p.placements, p.layouts);
+        Ok(ClutterCore {
+            space: ClutterActions::new(cfg.features.clone()),
+            cfg,
+            env,
+            trials,
+            experts: Vec::new(),
+            objects,
+            started: false,
+            idle: 0,
+            cut: false,
+            action_cost,
+            failure_penalty,
+        })
+    }
+
+    /// `(objects, 4, size, size)`.
+    #[getter]
+    fn obs_shape(&self) -> Vec<usize> {
+        let k = self.cfg.features.size;
+        vec![self.objects, 4, k, k]
+    }
+
+    #[getter]
+    fn n_actions(&self) -> usize {
+        self.objects * PRIMITIVES
+    }
+
+    /// The primitives in an action's order within a slot.
+    #[getter]
+    fn primitives(&self) -> Vec<String> {
+        Primitive::ALL.iter().map(|p| p.name()).collect()
+    }
+
+    #[getter]
+    fn n_trials(&self) -> usize {
+        self.trials.len()
+    }
+
+    #[getter]
+    fn budget(&self) -> usize {
+        self.max_actions()
+    }
+
+    /// Start an episode: the scene drawn from `seed` (a training scene; the
+    /// protocols' scenes come from their own seed streams), or the test
+    /// protocol's trial `trial` (its placement and layout, as the Rust
+    /// table plays it).
+    #[pyo3(signature = (seed, trial=None))]
+    fn reset<'py>(
+        &mut self,
+        py: Python<'py>,
+        seed: u64,
+        trial: Option<usize>,
+    ) -> PyResult<(Bound<'py, PyArray1<f32>>, Bound<'py, PyDict>)> {
+        match trial {
+            None => {
+                let mut ok = self.env.try_reset(seed).is_ok();
+                let mut k = 0;
+                while (!ok || self.env.outcome().is_some()) && k < 16 {
+                    k += 1;
+                    ok = self.env.try_reset(derive(seed, "retry", k)).is_ok();
+                }
+                if !ok {
+                    return Err(value_error(format!(
+                        "reset: no scene could be drawn for seed {seed}: the clutter config is (nearly) infeasible"
+                    )));
+                }
+            }
+            Some(i) => {
+                let &(ps, ls) = self.trials.get(i).ok_or_else(|| {
+                    value_error(format!(
+                        "options trial = {i}: the test protocol has {} trials (0 to {})",
+                        self.trials.len(),
+                        self.trials.len().saturating_sub(1)
+                    ))
+                })?;
+                self.env.try_reset_with(ps, ls).map_err(value_error)?;
+            }
+        }
+        self.started = true;
+        self.idle = 0;
+        self.cut = false;
+        for (_, x) in &mut self.experts {
+            x.reset(seed);
+        }
+        let info = self.info(py)?;
+        if let Some(i) = trial {
+            let p = &self.cfg.protocol;
+            info.set_item("placement_index", i / p.layouts)?;
+            info.set_item("layout_index", i % p.layouts)?;
+        }
+        Ok((self.observation().into_pyarray(py), info))
+    }
+
+    /// Take slot action `action` (slot x primitive). An infeasible one
+    /// changes nothing but spends one action of the budget (`info["legal"]`
+    /// false). Reward: 1 on success, else 0, less `action_cost` per action
+    /// and `failure_penalty` on failure.
+    #[allow(clippy::type_complexity)]
+    fn step<'py>(
+        &mut self,
+        py: Python<'py>,
+        action: i64,
+    ) -> PyResult<(Bound<'py, PyArray1<f32>>, f64, bool, bool, Bound<'py, PyDict>)> {
+        if !self.started {
+            return Err(value_error("step before reset: call reset() first"));
+        }
+        if self.outcome().is_some() {
+            return Err(value_error("the episode is over: call reset()"));
+        }
+        let n = self.objects * PRIMITIVES;
+        let a = usize::try_from(action)
+            .ok()
+            .filter(|&a| a < n)
+            .ok_or_else(|| value_error(format!("action {action}: must be 0 to {}", n - 1)))?;
+        let (terminated, truncated, legal) = match self.action(a) {
+            Some(x) => {
+                let st = self.env.step(x).map_err(value_error)?;
+                let over = st.outcome.is_none() && self.env.actions_taken() + self.idle >= self.max_actions();
+                self.cut = over;
+                (st.terminated, st.truncated || over, true)
+            }
+            None => {
+                self.idle += 1;
+                self.cut = self.env.actions_taken() + self.idle >= self.max_actions();
+                (false, self.cut, false)
+            }
+        };
+        let mut reward = 0.0 - self.action_cost;
+        match self.outcome() {
+            Some(Outcome::Success) => reward += 1.0,
+            Some(Outcome::Failure(_)) => reward -= self.failure_penalty,
+            None => {}
+        }
+        let info = self.info(py)?;
+        info.set_item("legal", legal)?;
+        Ok((self.observation().into_pyarray(py), reward, terminated, truncated, info))
+    }
+
+    fn action_masks<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<bool>> {
+        (0..self.objects * PRIMITIVES)
+            .map(|a| self.action(a).is_some())
+            .collect::<Vec<bool>>()
+            .into_pyarray(py)
+    }
+
+    /// The slot action expert `name` takes here; `None` where it declines
+    /// or acts on a detection beyond the offered slots.
+    fn expert_action(&mut self, name: &str) -> PyResult<Option<usize>> {
+        if !self.started || self.outcome().is_some() {
+            return Err(value_error("expert_action: no episode in progress (call reset())"));
+        }
+        let i = self.expert(name)?;
+        let Decision::Act(x) = query(self.experts[i].1.as_mut(), &self.env) else { return Ok(None) };
+        let slot = self.slots().iter().position(|&d| d == x.detection);
+        Ok(slot.map(|k| k * PRIMITIVES + x.primitive.index()))
+    }
+
+    fn reads_truth(&mut self, name: &str) -> PyResult<bool> {
+        let i = self.expert(name)?;
+        Ok(self.experts[i].1.reads_truth())
+    }
+
+    /// The paper's Figure 3 as an RGB array: depth image, clusters and the
+    /// classifier's answers, hypothesis mass, occupancy, inverse distance;
+    /// the scene from above (the simulator's) and the answers marked right
+    /// or wrong only with `truth`.
+    fn render_rgb<'py>(&self, py: Python<'py>, truth: bool) -> PyResult<Bound<'py, numpy::PyArray3<u8>>> {
+        let cv =
+            hypodagger_runs::envs::clutter::render::frame_with(&self.env, self.env.actions_taken(), truth);
+        let flat = numpy::PyArray1::from_slice(py, cv.rgb());
+        flat.reshape([cv.height, cv.width, 3]).map_err(|e| value_error(format!("render: {e}")))
+    }
+
+    fn render_ansi(&self) -> String {
+        let s = self.env.state();
+        let mut out = format!(
+            "{} detections, {} hypotheses, {} actions\n",
+            s.percept.detections.len(),
+            s.hypotheses.len(),
+            self.env.actions_taken() + self.idle
+        );
+        for (k, &i) in self.slots().iter().enumerate() {
+            let d = &s.percept.detections[i];
+            out.push_str(&format!("slot {k}: {} at x {:.2} z {:.2}\n", d.class_name, d.x, d.z));
+        }
+        out
+    }
+}

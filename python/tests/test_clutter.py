@@ -1,0 +1,126 @@
+"""hypodagger/Clutter-v0: Gymnasium's checker, seeded determinism, the
+protocol's trials against the Rust table, experts, masks, pictures."""
+
+import os
+import subprocess
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import hypodagger
+
+SMALL_TOML = """name = "py-clutter"
+[demos]
+episodes = 1
+[protocol]
+placements = 2
+layouts = 2
+[table]
+agents = []
+experts = ["info-gain"]
+"""
+
+
+@pytest.fixture(scope="module")
+def clutter_table(tmp_path_factory):
+    """(config path, table.json) of `hypodagger table --env clutter`."""
+    import json
+
+    d = tmp_path_factory.mktemp("clutter")
+    cfg = d / "c.toml"
+    cfg.write_text(SMALL_TOML)
+    out = d / "out"
+    subprocess.run(
+        [os.environ["HYPODAGGER_BIN"], "table", "--quiet", "--env", "clutter", "--config", str(cfg), "--out", str(out)],
+        check=True,
+        stdout=subprocess.DEVNULL,
+    )
+    return cfg, json.loads((out / "table.json").read_text())
+
+
+def test_gymnasium_checker_passes():
+    env = gym.make("hypodagger/Clutter-v0", render_mode="rgb_array", objects=4)
+    assert env.observation_space.shape == (4, 4, 3, 3) and env.action_space.n == 20
+    check_env(env.unwrapped, skip_render_check=False)
+
+
+def test_the_same_seed_gives_the_same_episode():
+    def play(seed):
+        env = gym.make("hypodagger/Clutter-v0")
+        obs, _ = env.reset(seed=seed)
+        trace = [obs]
+        while True:
+            a = int(np.flatnonzero(env.unwrapped.action_masks())[-1])
+            obs, r, term, trunc, info = env.step(a)
+            trace.append(obs)
+            if term or trunc:
+                return trace, r, info
+
+    a, ra, ia = play(4)
+    b, rb, ib = play(4)
+    assert len(a) == len(b) and all(np.array_equal(x, y) for x, y in zip(a, b)) and (ra, ia) == (rb, ib)
+
+
+def test_the_protocol_trials_are_the_rust_tables(clutter_table):
+    """info-gain, played from Python on each trial with every detection
+    offered, ends each trial as the CLI's table of the same config records."""
+    cfg, table = clutter_table
+    rust = {(t["pose_index"], t["start_index"]): (t["success"], t["actions"]) for t in table["trials"]}
+    env = gym.make("hypodagger/Clutter-v0", config=str(cfg), objects=64).unwrapped
+    assert env.n_trials == len(rust) == 4
+    assert not env.reads_truth("info-gain") and env.reads_truth("oracle")
+    mine = {}
+    for t in range(env.n_trials):
+        _, info = env.reset(options={"trial": t})
+        key = (info["placement_index"], info["layout_index"])
+        while True:
+            a = env.expert_action("info-gain")
+            assert a is not None, "with every detection offered, info-gain's action is in the space"
+            assert env.action_masks()[a], "the expert's action is feasible"
+            _, r, term, trunc, info = env.step(a)
+            if term or trunc:
+                mine[key] = (info["outcome"] == "success", info["actions"])
+                assert r == (1.0 if info["outcome"] == "success" else 0.0)
+                break
+    assert mine == rust
+
+
+def test_masks_slots_and_bad_input():
+    env = gym.make("hypodagger/Clutter-v0", objects=3).unwrapped
+    obs, info = env.reset(seed=2)
+    m = env.action_masks()
+    assert m.shape == (15,) and m.dtype == np.bool_ and m.any()
+    # Slots beyond the detections are zeros and masked out.
+    for k in range(min(3, info["detections"]), 3):
+        assert not obs[k].any() and not m[5 * k : 5 * k + 5].any()
+    if not m.all():
+        a = int(np.flatnonzero(~m)[0])
+        _, _, _, _, step = env.step(a)
+        assert not step["legal"] and step["actions"] == 1
+    with pytest.raises(ValueError, match="action 15"):
+        env.step(15)
+    with pytest.raises(ValueError, match="objects = 0"):
+        gym.make("hypodagger/Clutter-v0", objects=0)
+    with pytest.raises(ValueError, match="clutter.max_actions"):
+        gym.make("hypodagger/Clutter-v0", clutter={"max_actions": 0})
+    with pytest.raises(ValueError, match="not a clutter expert"):
+        env.expert_action("optimal")
+
+
+def test_rgb_array_hides_the_scene_unless_asked():
+    env = gym.make("hypodagger/Clutter-v0", render_mode="rgb_array")
+    env.reset(seed=3)
+    belief = env.render()
+    full = gym.make("hypodagger/Clutter-v0", render_mode="rgb_array", render_truth=True)
+    full.reset(seed=3)
+    truth = full.render()
+    assert belief.shape == truth.shape and belief.dtype == np.uint8
+    # The scene from above (top-left panel) is blank without the truth: only
+    # its grey and the robot's two bases (dark squares) are drawn there.
+    def colours(img):
+        return {tuple(c) for c in img[32:272, 10:330].reshape(-1, 3)}
+
+    assert colours(belief) <= {(235, 235, 235), (40, 40, 40)}
+    assert len(colours(truth)) > 10
