@@ -41,6 +41,8 @@ class _RustEnv(gymnasium.Env):
     and protocol trials, the step's checks, masks, experts, rendering."""
 
     metadata = {"render_modes": ["ansi", "rgb_array"], "render_fps": 4}
+    #: Whether ``reset(options={"episode": seed})`` plays the CLI's episode.
+    _episodes = False
 
     def _setup(self, render_mode, render_truth) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
@@ -57,14 +59,20 @@ class _RustEnv(gymnasium.Env):
         super().reset(seed=seed)
         options = dict(options or {})
         trial = options.pop("trial", None)
+        episode = options.pop("episode", None) if self._episodes else None
         if options:
-            raise ValueError(f"options: unknown keys {sorted(options)} (known: trial)")
-        if trial is not None and (
-            isinstance(trial, (bool, np.bool_)) or not isinstance(trial, (int, np.integer)) or trial < 0
-        ):
-            raise ValueError(f"options trial = {trial!r}: a trial index, 0 to {self.n_trials - 1}")
-        rust_seed = int(self.np_random.integers(0, 2**63 - 1))
-        obs, info = self._core.reset(rust_seed, None if trial is None else int(trial))
+            known = "trial, episode" if self._episodes else "trial"
+            raise ValueError(f"options: unknown keys {sorted(options)} (known: {known})")
+        if trial is not None and episode is not None:
+            raise ValueError("options: trial and episode name two different episodes; give one")
+        for key, v, what in (("trial", trial, f"a trial index, 0 to {self.n_trials - 1}"), ("episode", episode, "a seed")):
+            if v is not None and (isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, np.integer)) or v < 0):
+                raise ValueError(f"options {key} = {v!r}: {what}")
+        if episode is not None:
+            obs, info = self._core.reset(int(episode), None, True)
+        else:
+            rust_seed = int(self.np_random.integers(0, 2**63 - 1))
+            obs, info = self._core.reset(rust_seed, None if trial is None else int(trial))
         self._last_obs = obs.reshape(self.observation_space.shape)
         return self._last_obs, info
 
@@ -121,7 +129,11 @@ class MinesweeperEnv(_RustEnv):
     opened, agent). ``render_mode="rgb_array"``: the paper's Figure 1 (the
     board, and the inverse distance transform; the hidden structure between
     them only with ``render_truth=True``), ``"ansi"``: the board as text.
+    ``reset(options={"episode": s})`` plays the episode ``hypodagger
+    episode --seed s`` plays (``info["cell"]`` is where the agent is).
     """
+
+    _episodes = True
 
     def __init__(
         self,

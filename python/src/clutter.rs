@@ -37,6 +37,7 @@ pub struct ClutterCore {
     space: ClutterActions,
     trials: Vec<(u64, u64)>,
     experts: Vec<(String, Box<dyn Expert<Clutter> + Send>)>,
+    episode_seed: u64,
     /// Detection slots offered.
     objects: usize,
     started: bool,
@@ -126,12 +127,13 @@ impl ClutterCore {
         if let Some(i) = self.experts.iter().position(|(n, _)| n == name) {
             return Ok(i);
         }
-        let x = experts::by_name(name, &self.env).ok_or_else(|| {
+        let mut x = experts::by_name(name, &self.env).ok_or_else(|| {
             value_error(format!(
                 "expert {name:?}: not a clutter expert ({})",
                 experts::EXPERT_NAMES.join(", ")
             ))
         })?;
+        x.reset(self.episode_seed);
         self.experts.push((name.to_string(), x));
         Ok(self.experts.len() - 1)
     }
@@ -174,6 +176,7 @@ impl ClutterCore {
             env,
             trials,
             experts: Vec::new(),
+            episode_seed: 0,
             objects,
             started: false,
             idle: 0,
@@ -250,8 +253,10 @@ impl ClutterCore {
         self.started = true;
         self.idle = 0;
         self.cut = false;
+        // A protocol trial's experts get the seed the table gives them.
+        self.episode_seed = trial.map_or(seed, |i| derive(self.cfg.seed, "trial", i as u64));
         for (_, x) in &mut self.experts {
-            x.reset(seed);
+            x.reset(self.episode_seed);
         }
         let info = self.info(py)?;
         if let Some(i) = trial {

@@ -317,6 +317,8 @@ impl MinesweeperCore {
         let d = PyDict::new(py);
         d.set_item("hypotheses", self.env.state().hypotheses().len())?;
         d.set_item("actions", self.env.actions_taken() + self.idle)?;
+        let c = self.env.state().current();
+        d.set_item("cell", (c.row, c.col))?;
         let (outcome, failure) = match self.outcome() {
             None => (None, None),
             Some(Outcome::Success) => (Some("success"), None),
@@ -339,7 +341,9 @@ impl MinesweeperCore {
         if let Some(i) = self.experts.iter().position(|(n, _)| n == name) {
             return Ok(i);
         }
-        let seed = derive(self.cfg.seed, "python-expert", self.experts.len() as u64);
+        // The seed the table's players get, so an expert asked here moves
+        // as `hypodagger table` and `episode` play it.
+        let seed = derive(self.cfg.seed, "heuristic", 0);
         let mut x = experts::by_name_with(name, seed, &self.cfg.optimal).ok_or_else(|| {
             value_error(format!(
                 "expert {name:?}: not a minesweeper expert (info-gain, oracle, heuristic, optimal)"
@@ -448,14 +452,19 @@ impl MinesweeperCore {
     /// (its pose and start, as the Rust table plays it; `info["outcome"]`
     /// is already `success` for a trial the start solves). Returns the
     /// observation and the info dict.
-    #[pyo3(signature = (seed, trial=None))]
+    ///
+    /// `exact`: the episode `hypodagger episode --seed SEED` plays, as it
+    /// plays it (not redrawn when the start solves it).
+    #[pyo3(signature = (seed, trial=None, exact=false))]
     fn reset<'py>(
         &mut self,
         py: Python<'py>,
         seed: u64,
         trial: Option<usize>,
+        exact: bool,
     ) -> PyResult<(Bound<'py, PyArray1<f32>>, Bound<'py, PyDict>)> {
         match trial {
+            None if exact => self.env.reset(seed),
             // A start whose free opening alone names the pose (about 0.5% on
             // the default board) is solved before any action: such an
             // episode has nothing to decide, and Gymnasium's reset may not
@@ -479,12 +488,13 @@ impl MinesweeperCore {
                 self.env.reset_to(t.pose_id, t.start).map_err(value_error)?;
             }
         }
-        self.episode_seed = seed;
+        // A protocol trial's experts get the seed the table gives them.
+        self.episode_seed = trial.map_or(seed, |i| derive(self.cfg.seed, "trial", i as u64));
         self.started = true;
         self.idle = 0;
         self.cut = false;
         for (_, x) in &mut self.experts {
-            x.reset(seed);
+            x.reset(self.episode_seed);
         }
         let info = self.info(py)?;
         if let Some(t) = trial.map(|i| self.trials[i]) {

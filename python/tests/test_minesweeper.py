@@ -80,14 +80,15 @@ def test_off_board_actions_run_out_the_budget():
     assert (steps, trunc, info["failure"], r) == (5, True, "budget", 0.0)
 
 
-def test_the_protocol_trials_are_the_rust_tables(small_table):
-    """Each trial, played by info-gain from Python, ends as the CLI's table
-    of the same config records it."""
+@pytest.mark.parametrize("agent,expert", [("info-gain", "info-gain"), ("HP", "heuristic")])
+def test_the_protocol_trials_are_the_rust_tables(small_table, agent, expert):
+    """Each trial, played by the expert from Python, ends as the CLI's table
+    of the same config records it (HP is the heuristic expert)."""
     cfg, table = small_table
     rust = {
         (t["pose_index"], t["start_index"]): (t["success"], t["actions"])
         for t in table["trials"]
-        if t["agent"] == "info-gain"
+        if t["agent"] == agent
     }
     env = gym.make("hypodagger/Minesweeper-v0", config=str(cfg)).unwrapped
     assert env.n_trials == len(rust) == 6
@@ -96,7 +97,7 @@ def test_the_protocol_trials_are_the_rust_tables(small_table):
         _, start = env.reset(seed=0, options={"trial": t})
         key = (start["pose_index"], start["start_index"])
         while True:
-            a = env.expert_action("info-gain")
+            a = env.expert_action(expert)
             assert a is not None
             _, r, term, trunc, info = env.step(a)
             if term or trunc:
@@ -224,3 +225,35 @@ def test_rgb_array_is_figure_one_and_the_truth_only_when_asked():
     # The board panel is the same picture in both.
     assert np.array_equal(full[:, : 20 + 8 * 28], belief[:, : 20 + 8 * 28])
     check_env(env.unwrapped, skip_render_check=False)
+
+
+def test_experts_move_as_the_cli_traces_them(small_table):
+    """`hypodagger episode --agent E --seed s` and E asked from Python on
+    the same episode visit the same cells, step by step."""
+    import json
+    import os
+    import subprocess
+
+    cfg, _ = small_table
+    env = gym.make("hypodagger/Minesweeper-v0", config=str(cfg)).unwrapped
+    for agent in ["info-gain", "heuristic", "oracle"]:
+        for seed in range(4):
+            out = subprocess.run(
+                [os.environ["HYPODAGGER_BIN"], "episode", "--config", str(cfg), "--agent", agent, "--seed", str(seed)],
+                check=True,
+                capture_output=True,
+                text=True,
+            ).stdout
+            lines = [json.loads(x) for x in out.splitlines() if x.strip()]
+            cli = [(x["row"], x["col"]) for x in lines if x["type"] == "action"]
+            header = lines[0]
+            _, info = env.reset(options={"episode": seed})
+            assert info["cell"] == (header["start"]["row"], header["start"]["col"])
+            mine = []
+            while info["outcome"] is None:
+                a = env.expert_action(agent)
+                if a is None:
+                    break
+                _, _, _, _, info = env.step(a)
+                mine.append(info["cell"])
+            assert mine == cli, (agent, seed)
