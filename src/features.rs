@@ -63,15 +63,45 @@ pub struct TemplateFeaturizer {
     pub padding: f64,
     /// Add the probability channel after the inverse distance channel.
     pub mine_probability: bool,
-    /// Add the observed-cells channel (1 where opened) last.
+    /// Add the observed-cells channel (1 where opened).
     pub opened: bool,
+    /// Add a distance-delta channel: how much nearer the nearest covered
+    /// cell is from each template cell than from the agent's cell, `(d(agent)
+    /// - d(cell)) / R` clipped to [-1, 1] (`R` = [`TemplateFeaturizer::delta_range`]).
+    /// It keeps its size far from the structure, where the inverse
+    /// distance's differences vanish.
+    pub distance_delta: bool,
+    /// Add a log-distance channel: `ln(1 + d(cell)) / ln(1 + 1024)`, at most
+    /// 1 (how far the structure is, on a scale that does not saturate).
+    pub log_distance: bool,
 }
 
 impl Default for TemplateFeaturizer {
     fn default() -> Self {
-        TemplateFeaturizer { size: 3, padding: 0.0, mine_probability: false, opened: false }
+        TemplateFeaturizer {
+            size: 3,
+            padding: 0.0,
+            mine_probability: false,
+            opened: false,
+            distance_delta: false,
+            log_distance: false,
+        }
     }
 }
+
+/// The distance an inverse-distance value `1 / (1 + d)` stands for (0 where
+/// no cell is covered, where the map is 0). Read from the same bits in the
+/// local and the whole-board paths, so both give the same value.
+fn distance_of(idt: f64) -> f64 {
+    if idt > 0.0 {
+        1.0 / idt - 1.0
+    } else {
+        0.0
+    }
+}
+
+/// The distance at which the log-distance channel reaches 1.
+const LOG_DISTANCE_SCALE: f64 = 1024.0;
 
 impl TemplateFeaturizer {
     /// Check the settings; the message names the field.
@@ -89,8 +119,29 @@ impl TemplateFeaturizer {
         Ok(())
     }
 
+    /// Channels in order: inverse distance, then those switched on of
+    /// probability, opened, distance delta, log distance.
     pub fn channels(&self) -> usize {
-        1 + usize::from(self.mine_probability) + usize::from(self.opened)
+        1 + usize::from(self.mine_probability)
+            + usize::from(self.opened)
+            + usize::from(self.distance_delta)
+            + usize::from(self.log_distance)
+    }
+
+    /// The distance difference the delta channel scales to 1: the farthest a
+    /// cell of a template around a neighbour of the agent can be from the
+    /// agent (distances are 1-Lipschitz, so such cells never clip).
+    pub fn delta_range(&self) -> f64 {
+        std::f64::consts::SQRT_2 * (self.size / 2 + 1) as f64
+    }
+
+    fn delta(&self, origin_idt: f64, idt: f64) -> f64 {
+        let r = self.delta_range();
+        ((distance_of(origin_idt) - distance_of(idt)).clamp(-r, r)) / r
+    }
+
+    fn log_distance_value(idt: f64) -> f64 {
+        (distance_of(idt).ln_1p() / LOG_DISTANCE_SCALE.ln_1p()).min(1.0)
     }
 
     /// Length of one feature vector.
@@ -101,8 +152,9 @@ impl TemplateFeaturizer {
     /// Append the template around `at` to `out`, read from the belief
     /// directly: the inverse distance by [`inverse_distance_at`], the
     /// probability as the cell's cover over the set's size, and the observed
-    /// channel from `observed` (called only for on-grid cells). The same
-    /// values as [`TemplateFeaturizer::extract`] on maps updated from `h`.
+    /// channel from `observed` (called only for on-grid cells); the agent
+    /// is at `at`. The same values as [`TemplateFeaturizer::extract`] on
+    /// maps updated from `h`.
     pub fn extract_local<H: HypothesisSet + ?Sized>(
         &self,
         h: &H,
@@ -110,15 +162,17 @@ impl TemplateFeaturizer {
         observed: impl Fn(Cell) -> f64,
         out: &mut Vec<f64>,
     ) {
-        self.extract_local_many(h, &[at], observed, out);
+        self.extract_local_many(h, at, &[at], observed, out);
     }
 
     /// [`TemplateFeaturizer::extract_local`] for several centres in turn
-    /// (B8's 8 neighbours): the inverse distance is searched once per cell of
+    /// (B8's 8 neighbours), the agent at `origin` (what the distance delta
+    /// is measured from): the inverse distance is searched once per cell of
     /// the window the templates share, not once per template cell.
     pub fn extract_local_many<H: HypothesisSet + ?Sized>(
         &self,
         h: &H,
+        origin: Cell,
         centres: &[Cell],
         observed: impl Fn(Cell) -> f64,
         out: &mut Vec<f64>,
@@ -141,6 +195,7 @@ impl TemplateFeaturizer {
             }
         }
         let n = h.len().max(1) as f64;
+        let origin_idt = if self.distance_delta { inverse_distance_at(h, origin) } else { 0.0 };
         let half = half as isize;
         for &at in centres {
             let on_grid = |dr: isize, dc: isize| {
@@ -155,24 +210,46 @@ impl TemplateFeaturizer {
                     }
                 }
             };
-            patch(&|c| idt[(c.row - r0) * w + c.col - c0]);
+            let idt_at = |c: Cell| idt[(c.row - r0) * w + c.col - c0];
+            patch(&idt_at);
             if self.mine_probability {
                 patch(&|c| f64::from(h.cover(c.row * cols + c.col)) / n);
             }
             if self.opened {
                 patch(&observed);
             }
+            if self.distance_delta {
+                patch(&|c| self.delta(origin_idt, idt_at(c)));
+            }
+            if self.log_distance {
+                patch(&|c| Self::log_distance_value(idt_at(c)));
+            }
         }
     }
 
-    /// Append the template around `at` to `out`.
-    pub fn extract(&self, maps: &FeatureMaps, at: Cell, out: &mut Vec<f64>) {
+    /// Append the template around `at` to `out`, the agent at `origin`.
+    pub fn extract(&self, maps: &FeatureMaps, origin: Cell, at: Cell, out: &mut Vec<f64>) {
         read_patch(&maps.idt, at, self.size, self.padding, out);
         if self.mine_probability {
             read_patch(&maps.probability, at, self.size, self.padding, out);
         }
         if self.opened {
             read_patch(&maps.observed, at, self.size, self.padding, out);
+        }
+        let h = (self.size / 2) as isize;
+        let mut derived = |value: &dyn Fn(f64) -> f64| {
+            for dr in -h..=h {
+                for dc in -h..=h {
+                    out.push(maps.idt.offset(at, dr, dc).map_or(self.padding, |c| value(maps.idt[c])));
+                }
+            }
+        };
+        if self.distance_delta {
+            let o = maps.idt[origin];
+            derived(&|v| self.delta(o, v));
+        }
+        if self.log_distance {
+            derived(&Self::log_distance_value);
         }
     }
 }
@@ -274,7 +351,7 @@ mod tests {
             density in prop_oneof![Just(0u32), 1u32..4, 4u32..100],
             seed in any::<u64>(),
             size in prop_oneof![Just(1usize), Just(3), Just(5)],
-            flags in any::<(bool, bool)>(),
+            flags in any::<(bool, bool, bool, bool)>(),
         ) {
             use rand::{RngExt, SeedableRng};
             let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
@@ -283,7 +360,14 @@ mod tests {
                 .collect();
             let h = Cover(Grid::from_vec(rows, cols, cov).unwrap(), 1 + rng.random_range(0..9usize));
             let observed = |c: Cell| ((c.row * 7 + c.col) % 3) as f64;
-            let f = TemplateFeaturizer { size, padding: -0.5, mine_probability: flags.0, opened: flags.1 };
+            let f = TemplateFeaturizer {
+                size,
+                padding: -0.5,
+                mine_probability: flags.0,
+                opened: flags.1,
+                distance_delta: flags.2,
+                log_distance: flags.3,
+            };
             let mut maps = FeatureMaps::new(rows, cols);
             maps.update(&h, f.mine_probability);
             for (i, o) in maps.observed.as_mut_slice().iter_mut().enumerate() {
@@ -293,16 +377,16 @@ mod tests {
             for i in 0..rows * cols {
                 let at = Cell::new(i / cols, i % cols);
                 let (mut whole, mut local) = (Vec::new(), Vec::new());
-                f.extract(&maps, at, &mut whole);
+                f.extract(&maps, at, at, &mut whole);
                 f.extract_local(&h, at, observed, &mut local);
                 prop_assert_eq!(bits(&whole), bits(&local), "cell {:?}", at);
                 // Several centres at once (a cell's neighbours, as B8 reads them).
                 let centres: Vec<Cell> = maps.idt.neighbours(at).map(|(_, c)| c).collect();
                 let (mut whole, mut local) = (Vec::new(), Vec::new());
                 for &c in &centres {
-                    f.extract(&maps, c, &mut whole);
+                    f.extract(&maps, at, c, &mut whole);
                 }
-                f.extract_local_many(&h, &centres, observed, &mut local);
+                f.extract_local_many(&h, at, &centres, observed, &mut local);
                 prop_assert_eq!(bits(&whole), bits(&local), "neighbours of {:?}", at);
             }
         }

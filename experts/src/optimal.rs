@@ -481,12 +481,18 @@ impl Solver {
             }
         }
         let v = best.expect("a cell with two poses left has an undetermined cell somewhere reachable");
+        let mut memo = self.memo[shard].lock().unwrap_or_else(|e| e.into_inner());
+        // Another thread may have stored this state meanwhile: that is no
+        // new state, so it never counts against the bound (with threads, a
+        // board of exactly `bound` states would otherwise fail by chance).
+        if memo.contains_key(key) {
+            return Ok(v);
+        }
         if self.states() >= bound {
             return Err(TooManyStates::past(self.cfg.max_states));
         }
-        if self.memo[shard].lock().unwrap_or_else(|e| e.into_inner()).insert(Box::from(key), v).is_none() {
-            self.states.fetch_add(1, Ordering::Relaxed);
-        }
+        memo.insert(Box::from(key), v);
+        self.states.fetch_add(1, Ordering::Relaxed);
         Ok(v)
     }
 

@@ -96,7 +96,7 @@ fn per_step(n: usize, steps: usize, seed: u64, heuristic: bool) -> PerStep {
         let t = Instant::now();
         maps.update(s.hypotheses(), false);
         out.clear();
-        feat.extract(&maps, s.current(), &mut out);
+        feat.extract(&maps, s.current(), s.current(), &mut out);
         black_box(&out);
         t_whole += t.elapsed().as_secs_f64();
     }

@@ -478,6 +478,7 @@ impl LocalActionSpace<MineState> for MineActions {
                 let opened = s.opened();
                 self.featurizer.extract_local_many(
                     s.hypotheses(),
+                    s.current,
                     actions,
                     |c| f64::from(u8::from(opened[c].is_some())),
                     feats,
@@ -487,7 +488,7 @@ impl LocalActionSpace<MineState> for MineActions {
                 actions.extend(s.global_actions());
                 self.with_maps(s, |m| {
                     for &c in actions.iter() {
-                        self.featurizer.extract(m, c, feats);
+                        self.featurizer.extract(m, s.current, c, feats);
                     }
                 });
             }

@@ -160,13 +160,20 @@ proptest! {
         }
         // Local templates equal the whole-board maps', bit for bit, for every
         // channel.
-        let f = hypodagger::features::TemplateFeaturizer { size: 3, padding: 0.25, mine_probability: true, opened: true };
+        let f = hypodagger::features::TemplateFeaturizer {
+            size: 3,
+            padding: 0.25,
+            mine_probability: true,
+            opened: true,
+            distance_delta: true,
+            log_distance: true,
+        };
         let acts = MineActions::new(f.clone());
         for i in 0..n * n {
             let at = Cell::new(i / n, i % n);
             let (mut local, mut whole) = (Vec::new(), Vec::new());
             acts.local_template(e.state(), at, &mut local);
-            acts.with_maps(e.state(), |m| f.extract(m, at, &mut whole));
+            acts.with_maps(e.state(), |m| f.extract(m, at, at, &mut whole));
             let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
             prop_assert_eq!(bits(&local), bits(&whole), "cell {:?}", at);
         }
