@@ -66,10 +66,10 @@ pub struct TemplateFeaturizer {
     /// Add the observed-cells channel (1 where opened).
     pub opened: bool,
     /// Add a distance-delta channel: how much nearer the nearest covered
-    /// cell is from each template cell than from the agent's cell, `(d(agent)
-    /// - d(cell)) / R` clipped to [-1, 1] (`R` = [`TemplateFeaturizer::delta_range`]).
-    /// It keeps its size far from the structure, where the inverse
-    /// distance's differences vanish.
+    /// cell is from each template cell than from the agent's cell,
+    /// `(d(agent) - d(cell)) / R` clipped to [-1, 1] (`R` =
+    /// [`TemplateFeaturizer::delta_range`]). It keeps its size far from the
+    /// structure, where the inverse distance's differences vanish.
     pub distance_delta: bool,
     /// Add a log-distance channel: `ln(1 + d(cell)) / ln(1 + 1024)`, at most
     /// 1 (how far the structure is, on a scale that does not saturate).

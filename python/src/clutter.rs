@@ -13,6 +13,7 @@
 //! robot's sensing and belief; only an expert that declares it reads the
 //! simulator's truth.
 
+use crate::episode::Episode;
 use crate::value_error;
 use hypodagger::policy::query;
 use hypodagger::seed::derive;
@@ -40,11 +41,8 @@ pub struct ClutterCore {
     episode_seed: u64,
     /// Detection slots offered.
     objects: usize,
-    started: bool,
-    idle: usize,
-    cut: bool,
-    action_cost: f64,
-    failure_penalty: f64,
+    /// The episode's idle actions and the reward's terms.
+    ep: Episode,
 }
 
 impl ClutterCore {
@@ -96,10 +94,7 @@ impl ClutterCore {
     }
 
     fn outcome(&self) -> Option<Outcome> {
-        if self.cut {
-            return Some(Outcome::Failure(hypodagger::FailureReason::Budget));
-        }
-        self.env.outcome()
+        self.ep.outcome(self.env.outcome())
     }
 
     fn info<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
@@ -107,14 +102,7 @@ impl ClutterCore {
         let s = self.env.state();
         d.set_item("hypotheses", s.hypotheses.len())?;
         d.set_item("detections", s.percept.detections.len())?;
-        d.set_item("actions", self.env.actions_taken() + self.idle)?;
-        let (outcome, failure) = match self.outcome() {
-            None => (None, None),
-            Some(Outcome::Success) => (Some("success"), None),
-            Some(Outcome::Failure(why)) => (Some("failure"), Some(why.as_str())),
-        };
-        d.set_item("outcome", outcome)?;
-        d.set_item("failure", failure)?;
+        self.ep.fill_info(&d, self.env.actions_taken(), self.env.outcome())?;
         let events = PyDict::new(py);
         for (k, v) in self.env.events() {
             events.set_item(k, v)?;
@@ -156,11 +144,7 @@ impl ClutterCore {
         objects: usize,
         base: Option<std::path::PathBuf>,
     ) -> PyResult<Self> {
-        for (name, v) in [("action_cost", action_cost), ("failure_penalty", failure_penalty)] {
-            if !v.is_finite() || v < 0.0 {
-                return Err(value_error(format!("{name} = {v}: must be finite and at least 0")));
-            }
-        }
+        let ep = Episode::new(action_cost, failure_penalty)?;
         if !(1..=64).contains(&objects) {
             return Err(value_error(format!("objects = {objects}: the detections offered, 1 to 64")));
         }
@@ -178,11 +162,7 @@ impl ClutterCore {
             experts: Vec::new(),
             episode_seed: 0,
             objects,
-            started: false,
-            idle: 0,
-            cut: false,
-            action_cost,
-            failure_penalty,
+            ep,
         })
     }
 
@@ -250,9 +230,7 @@ impl ClutterCore {
                 self.env.try_reset_with(ps, ls).map_err(value_error)?;
             }
         }
-        self.started = true;
-        self.idle = 0;
-        self.cut = false;
+        self.ep.start();
         // A protocol trial's experts get the seed the table gives them.
         self.episode_seed = trial.map_or(seed, |i| derive(self.cfg.seed, "trial", i as u64));
         for (_, x) in &mut self.experts {
@@ -277,36 +255,21 @@ impl ClutterCore {
         py: Python<'py>,
         action: i64,
     ) -> PyResult<(Bound<'py, PyArray1<f32>>, f64, bool, bool, Bound<'py, PyDict>)> {
-        if !self.started {
-            return Err(value_error("step before reset: call reset() first"));
-        }
-        if self.outcome().is_some() {
-            return Err(value_error("the episode is over: call reset()"));
-        }
+        self.ep.check_running("step", self.env.outcome())?;
         let n = self.objects * PRIMITIVES;
         let a = usize::try_from(action)
             .ok()
             .filter(|&a| a < n)
             .ok_or_else(|| value_error(format!("action {action}: must be 0 to {}", n - 1)))?;
-        let (terminated, truncated, legal) = match self.action(a) {
+        let budget = self.max_actions();
+        let ((terminated, truncated), legal) = match self.action(a) {
             Some(x) => {
                 let st = self.env.step(x).map_err(value_error)?;
-                let over = st.outcome.is_none() && self.env.actions_taken() + self.idle >= self.max_actions();
-                self.cut = over;
-                (st.terminated, st.truncated || over, true)
+                (self.ep.acted(st, self.env.actions_taken(), budget), true)
             }
-            None => {
-                self.idle += 1;
-                self.cut = self.env.actions_taken() + self.idle >= self.max_actions();
-                (false, self.cut, false)
-            }
+            None => (self.ep.idled(self.env.actions_taken(), budget), false),
         };
-        let mut reward = 0.0 - self.action_cost;
-        match self.outcome() {
-            Some(Outcome::Success) => reward += 1.0,
-            Some(Outcome::Failure(_)) => reward -= self.failure_penalty,
-            None => {}
-        }
+        let reward = self.ep.reward(self.outcome());
         let info = self.info(py)?;
         info.set_item("legal", legal)?;
         Ok((self.observation().into_pyarray(py), reward, terminated, truncated, info))
@@ -322,9 +285,7 @@ impl ClutterCore {
     /// The slot action expert `name` takes here; `None` where it declines
     /// or acts on a detection beyond the offered slots.
     fn expert_action(&mut self, name: &str) -> PyResult<Option<usize>> {
-        if !self.started || self.outcome().is_some() {
-            return Err(value_error("expert_action: no episode in progress (call reset())"));
-        }
+        self.ep.check_running("expert_action", self.env.outcome())?;
         let i = self.expert(name)?;
         let Decision::Act(x) = query(self.experts[i].1.as_mut(), &self.env) else { return Ok(None) };
         let slot = self.slots().iter().position(|&d| d == x.detection);
@@ -353,7 +314,7 @@ impl ClutterCore {
             "{} detections, {} hypotheses, {} actions\n",
             s.percept.detections.len(),
             s.hypotheses.len(),
-            self.env.actions_taken() + self.idle
+            self.ep.actions(self.env.actions_taken())
         );
         for (k, &i) in self.slots().iter().enumerate() {
             let d = &s.percept.detections[i];

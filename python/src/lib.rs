@@ -9,8 +9,10 @@
 //! that declares it ([`hypodagger::policy::query`] decides).
 
 mod clutter;
+mod episode;
 mod learner;
 
+use episode::Episode;
 use hypodagger::features::FeatureMaps;
 use hypodagger::grid::{Cell, DIRECTIONS};
 use hypodagger::policy::query;
@@ -236,14 +238,8 @@ pub struct MinesweeperCore {
     trials: Vec<TrialSpec>,
     experts: Vec<(String, Box<dyn Expert<Minesweeper> + Send>)>,
     episode_seed: u64,
-    started: bool,
-    /// Actions that would have left the board this episode: nothing moves,
-    /// but each spends one of the budget.
-    idle: usize,
-    /// The episode ran out of budget on idle actions.
-    cut: bool,
-    action_cost: f64,
-    failure_penalty: f64,
+    /// The episode's idle actions and the reward's terms.
+    ep: Episode,
     /// `obs = "maps"`: whole-board channels instead of the templates.
     maps: Option<FeatureMaps>,
 }
@@ -293,7 +289,13 @@ impl MinesweeperCore {
         // One pass for the templates of every neighbour on the board (they
         // share a 5 x 5 window), then the padding of those off it.
         let mut patches = Vec::with_capacity(centres.len() * dim);
-        f.extract_local_many(s.hypotheses(), s.current(), &centres, |x| f64::from(u8::from(s.is_open(x))), &mut patches);
+        f.extract_local_many(
+            s.hypotheses(),
+            s.current(),
+            &centres,
+            |x| f64::from(u8::from(s.is_open(x))),
+            &mut patches,
+        );
         let mut out = Vec::with_capacity(8 * dim);
         let mut next = patches.chunks(dim);
         for c in &on {
@@ -307,25 +309,15 @@ impl MinesweeperCore {
 
     /// How the episode ended (`None`: it goes on).
     fn outcome(&self) -> Option<Outcome> {
-        if self.cut {
-            return Some(Outcome::Failure(hypodagger::FailureReason::Budget));
-        }
-        self.env.outcome()
+        self.ep.outcome(self.env.outcome())
     }
 
     fn info<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let d = PyDict::new(py);
         d.set_item("hypotheses", self.env.state().hypotheses().len())?;
-        d.set_item("actions", self.env.actions_taken() + self.idle)?;
+        self.ep.fill_info(&d, self.env.actions_taken(), self.env.outcome())?;
         let c = self.env.state().current();
         d.set_item("cell", (c.row, c.col))?;
-        let (outcome, failure) = match self.outcome() {
-            None => (None, None),
-            Some(Outcome::Success) => (Some("success"), None),
-            Some(Outcome::Failure(why)) => (Some("failure"), Some(why.as_str())),
-        };
-        d.set_item("outcome", outcome)?;
-        d.set_item("failure", failure)?;
         Ok(d)
     }
 
@@ -374,11 +366,7 @@ impl MinesweeperCore {
         if obs != "templates" && obs != "maps" {
             return Err(value_error(format!("obs = {obs:?}: \"templates\" (the paper's local templates) or \"maps\" (whole-board channels)")));
         }
-        for (name, v) in [("action_cost", action_cost), ("failure_penalty", failure_penalty)] {
-            if !v.is_finite() || v < 0.0 {
-                return Err(value_error(format!("{name} = {v}: must be finite and at least 0")));
-            }
-        }
+        let ep = Episode::new(action_cost, failure_penalty)?;
         let cfg = config(toml, overrides, origin)?;
         let env = board::env(&cfg).map_err(value_error)?;
         let trials = board::protocol(&cfg, &env);
@@ -389,11 +377,7 @@ impl MinesweeperCore {
             trials,
             experts: Vec::new(),
             episode_seed: 0,
-            started: false,
-            idle: 0,
-            cut: false,
-            action_cost,
-            failure_penalty,
+            ep,
             maps: (obs == "maps").then(|| FeatureMaps::new(cfg_rows, cfg_cols)),
         })
     }
@@ -490,9 +474,7 @@ impl MinesweeperCore {
         }
         // A protocol trial's experts get the seed the table gives them.
         self.episode_seed = trial.map_or(seed, |i| derive(self.cfg.seed, "trial", i as u64));
-        self.started = true;
-        self.idle = 0;
-        self.cut = false;
+        self.ep.start();
         for (_, x) in &mut self.experts {
             x.reset(self.episode_seed);
         }
@@ -515,35 +497,19 @@ impl MinesweeperCore {
         py: Python<'py>,
         action: i64,
     ) -> PyResult<(Bound<'py, PyArray1<f32>>, f64, bool, bool, Bound<'py, PyDict>)> {
-        if !self.started {
-            return Err(value_error("step before reset: call reset() first"));
-        }
-        if self.outcome().is_some() {
-            return Err(value_error("the episode is over: call reset()"));
-        }
+        self.ep.check_running("step", self.env.outcome())?;
         let a = usize::try_from(action).ok().filter(|&a| a < 8).ok_or_else(|| {
             value_error(format!("action {action}: must be 0 to 7 (N, NE, E, SE, S, SW, W, NW)"))
         })?;
-        let (terminated, truncated, legal) = match self.target(a) {
+        let budget = self.cfg.board.max_actions;
+        let ((terminated, truncated), legal) = match self.target(a) {
             Some(to) => {
                 let st = self.env.step(to).map_err(value_error)?;
-                let over_budget = st.outcome.is_none()
-                    && self.env.actions_taken() + self.idle >= self.cfg.board.max_actions;
-                self.cut = over_budget;
-                (st.terminated, st.truncated || over_budget, true)
+                (self.ep.acted(st, self.env.actions_taken(), budget), true)
             }
-            None => {
-                self.idle += 1;
-                self.cut = self.env.actions_taken() + self.idle >= self.cfg.board.max_actions;
-                (false, self.cut, false)
-            }
+            None => (self.ep.idled(self.env.actions_taken(), budget), false),
         };
-        let mut reward = 0.0 - self.action_cost;
-        match self.outcome() {
-            Some(Outcome::Success) => reward += 1.0,
-            Some(Outcome::Failure(_)) => reward -= self.failure_penalty,
-            None => {}
-        }
+        let reward = self.ep.reward(self.outcome());
         let info = self.info(py)?;
         info.set_item("legal", legal)?;
         Ok((self.obs().into_pyarray(py), reward, terminated, truncated, info))
@@ -558,9 +524,7 @@ impl MinesweeperCore {
     /// The action expert `name` takes in the current state (`None`: it
     /// declines). Only an expert that declares it reads the truth.
     fn expert_action(&mut self, name: &str) -> PyResult<Option<usize>> {
-        if !self.started || self.outcome().is_some() {
-            return Err(value_error("expert_action: no episode in progress (call reset())"));
-        }
+        self.ep.check_running("expert_action", self.env.outcome())?;
         let i = self.expert(name)?;
         let Decision::Act(to) = query(self.experts[i].1.as_mut(), &self.env) else { return Ok(None) };
         let s = self.env.state();
@@ -579,9 +543,7 @@ impl MinesweeperCore {
     /// here (NaN where it prices none, as off the board); `optimal` gives
     /// the exact `Q*` (E[actions] + F x P(mine), acting optimally after).
     fn expert_q<'py>(&mut self, py: Python<'py>, name: &str) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        if !self.started || self.outcome().is_some() {
-            return Err(value_error("expert_q: no episode in progress (call reset())"));
-        }
+        self.ep.check_running("expert_q", self.env.outcome())?;
         let i = self.expert(name)?;
         let costs = hypodagger::policy::query_costs(self.experts[i].1.as_mut(), &self.env)
             .ok_or_else(|| value_error(format!("expert {name:?} gives no cost-to-go (optimal does)")))?;

@@ -43,37 +43,10 @@ import sys
 import tempfile
 import time
 
-try:
-    import tomllib
-except ImportError:  # Python < 3.11
-    import tomli as tomllib  # type: ignore[no-redef]
-
-import gymnasium as gym
 import numpy as np
 
 import hypodagger
-
-
-def die(msg: str) -> None:
-    print(f"error: {msg}", file=sys.stderr)
-    sys.exit(2)
-
-
-def write_atomic(path: str, data: bytes) -> None:
-    d = os.path.dirname(path) or "."
-    fd, tmp = tempfile.mkstemp(dir=d, prefix=".tmp-")
-    with os.fdopen(fd, "wb") as f:
-        f.write(data)
-    os.replace(tmp, path)
-
-
-def env_config(cfg: dict) -> dict:
-    """The table config whose env and test protocol are the DAgger config's."""
-    return {"seed": cfg["seed"], "board": cfg["board"], "features": cfg["features"], "protocol": cfg["protocol"]}
-
-
-def make_env(cfg: dict):
-    return gym.make("hypodagger/Minesweeper-v0", config=env_config(cfg))
+from compare_common import die, load_config, make_env, save_figure, write_atomic
 
 
 def evaluate(policy, cfg: dict, envs: list) -> dict:
@@ -268,10 +241,7 @@ def plot(rows: list[dict], path: str) -> None:
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7)
     fig.tight_layout()
-    fd, tmp = tempfile.mkstemp(dir=os.path.dirname(path), prefix=".tmp-", suffix=".png")
-    os.close(fd)
-    fig.savefig(tmp, dpi=120)
-    os.replace(tmp, path)
+    save_figure(fig, path)
 
 
 def main() -> None:
@@ -284,13 +254,7 @@ def main() -> None:
     a = ap.parse_args()
     if a.seeds < 1:
         die(f"--seeds {a.seeds}: at least 1")
-    try:
-        with open(a.config, "rb") as f:
-            cfg = tomllib.load(f)
-    except OSError as e:
-        die(f"--config {a.config}: cannot read: {e.strerror}")
-    except tomllib.TOMLDecodeError as e:
-        die(f"--config {a.config}: {e}")
+    cfg = load_config(a.config)
     by_name = {x["name"]: x for x in cfg.get("learners", [])}
     wanted = [s for s in a.learners.split(",") if s]
     for w in wanted:
@@ -338,10 +302,11 @@ def main() -> None:
         "config": a.config, "seeds": seeds, "expert": expert, "expert_success": expert_success,
         "hypodagger": hypodagger.BUILD, "python": sys.version.split()[0],
     }
+    import gymnasium
     import imitation
     import torch
 
-    meta.update({"imitation": imitation.__version__, "torch": torch.__version__, "gymnasium": gym.__version__})
+    meta.update({"imitation": imitation.__version__, "torch": torch.__version__, "gymnasium": gymnasium.__version__})
     write_atomic(os.path.join(a.out, "summary.md"), summarise(rows, rounds, expert_success).encode())
     plot(rows, os.path.join(a.out, "curves.png"))
     write_atomic(os.path.join(a.out, "results.json"), json.dumps({"meta": meta, "rows": rows}, indent=1).encode())

@@ -21,36 +21,12 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import sys
-import tempfile
 import time
 
-try:
-    import tomllib
-except ImportError:  # Python < 3.11
-    import tomli as tomllib  # type: ignore[no-redef]
-
-import gymnasium as gym
 import numpy as np
 
 import hypodagger
-
-
-def die(msg: str) -> None:
-    print(f"error: {msg}", file=sys.stderr)
-    sys.exit(2)
-
-
-def write_atomic(path: str, data: bytes) -> None:
-    fd, tmp = tempfile.mkstemp(dir=os.path.dirname(path) or ".", prefix=".tmp-")
-    with os.fdopen(fd, "wb") as f:
-        f.write(data)
-    os.replace(tmp, path)
-
-
-def make_env(cfg: dict):
-    c = {"seed": cfg["seed"], "board": cfg["board"], "features": cfg["features"], "protocol": cfg["protocol"]}
-    return gym.make("hypodagger/Minesweeper-v0", config=c)
+from compare_common import die, load_config, make_env, save_figure, write_atomic
 
 
 def evaluate(model, envs: list) -> float:
@@ -84,11 +60,7 @@ def main() -> None:
     for flag, v in (("--seeds", a.seeds), ("--steps", a.steps), ("--eval-every", a.eval_every)):
         if v < 1:
             die(f"{flag} {v}: at least 1")
-    try:
-        with open(a.config, "rb") as f:
-            cfg = tomllib.load(f)
-    except (OSError, tomllib.TOMLDecodeError) as e:
-        die(f"--config {a.config}: {e}")
+    cfg = load_config(a.config)
     compare = None
     if a.compare:
         try:
@@ -172,10 +144,7 @@ def main() -> None:
         ax2.grid(alpha=0.3)
         ax2.legend(fontsize=7)
     fig.tight_layout()
-    fd, tmp = tempfile.mkstemp(dir=a.out, prefix=".tmp-", suffix=".png")
-    os.close(fd)
-    fig.savefig(tmp, dpi=120)
-    os.replace(tmp, os.path.join(a.out, "ppo.png"))
+    save_figure(fig, os.path.join(a.out, "ppo.png"))
     print(text)
 
 
