@@ -82,12 +82,13 @@ fn engine_error(e: anyhow::Error) -> PyErr {
 /// watches for Ctrl-C (every 50 ms): a signal asks the engines to stop at
 /// their next safe point ([`interrupt`]: the DAgger loop after a finished,
 /// checkpointed round, a sweep before its next job) and, once they have,
-/// is raised here as `KeyboardInterrupt` with the engine's words on what is
-/// kept where. An error of the run is the engine's exception.
+/// is raised as `KeyboardInterrupt` with the engine's words on what is kept
+/// where. An error of the run is the engine's exception. Returns the run's
+/// value and whether a signal came.
 fn interruptible<T: Send>(
     py: Python<'_>,
     job: impl FnOnce() -> anyhow::Result<T> + Send,
-) -> PyResult<Result<T, String>> {
+) -> PyResult<(T, bool)> {
     interrupt::clear();
     let mut signal: Option<PyErr> = None;
     let joined = std::thread::scope(|s| {
@@ -111,10 +112,9 @@ fn interruptible<T: Send>(
             Err(PyKeyboardInterrupt::new_err(hypodagger_runs::one_message(&e)))
         }
         (Err(e), _) => Err(engine_error(e)),
-        (Ok(v), None) => Ok(Ok(v)),
-        // The run stopped on the request (or had just finished): the caller
-        // says what it left.
-        (Ok(_), Some(e)) => Ok(Err(e.value(py).to_string())),
+        // Whether a signal came (the run stopped on the request, or had
+        // just finished): the caller says what it left.
+        (Ok(v), signal) => Ok((v, signal.is_some())),
     }
 }
 
@@ -153,7 +153,11 @@ fn run_dagger(
     };
     let progress = hypodagger_runs::engine::progress::Progress::new(false);
     match interruptible(py, || hypodagger_runs::envs::run_dagger(&cfg, &opts, &progress))? {
-        Ok(o) if !o.stopped => Ok(o.already_finished),
+        (o, false) if !o.stopped => Ok(o.already_finished),
+        (o, true) if !o.stopped => Err(PyKeyboardInterrupt::new_err(format!(
+            "interrupted as the run finished: {} is complete",
+            out.display()
+        ))),
         _ => {
             let partial = hypodagger_runs::engine::outdir::partial_path(&out);
             let done = hypodagger_runs::engine::dagger::checkpointed(&partial);
@@ -193,22 +197,13 @@ fn run_table(
     hypodagger_runs::engine::outdir::check_replaceable(&dir).map_err(|e| value_error(e.0))?;
     let progress = hypodagger_runs::engine::progress::Progress::new(false);
     let t0 = std::time::Instant::now();
-    let played = interruptible(py, || {
-        let result = job.run(&progress)?;
-        if interrupt::requested() {
-            anyhow::bail!(interrupt::Interrupted(format!(
-                "interrupted: the table was not written ({} is as it was)",
-                dir.display()
-            )));
-        }
-        Ok(result)
-    })?;
-    let result = played.map_err(|_| {
-        PyKeyboardInterrupt::new_err(format!(
+    let (result, interrupted) = interruptible(py, || job.run(&progress))?;
+    if interrupted {
+        return Err(PyKeyboardInterrupt::new_err(format!(
             "interrupted: the table was not written ({} is as it was)",
             dir.display()
-        ))
-    })?;
+        )));
+    }
     hypodagger_runs::cli::write_table(&result, &dir, t0).map_err(engine_error)?;
     Ok(dir)
 }
@@ -221,10 +216,11 @@ fn run_table(
 fn run_command(py: Python<'_>, args: Vec<String>) -> PyResult<()> {
     let argv: Vec<String> = std::iter::once("hypodagger".to_string()).chain(args).collect();
     match interruptible(py, || hypodagger_runs::run_command(&argv))? {
-        Ok(()) => Ok(()),
-        Err(_) => Err(PyKeyboardInterrupt::new_err(
-            "interrupted: the command stopped at its next safe point; running it again continues it",
-        )),
+        ((), false) => Ok(()),
+        // A stop the command honoured is its Interrupted error, raised above.
+        ((), true) => {
+            Err(PyKeyboardInterrupt::new_err("interrupted as the command finished: its output is complete"))
+        }
     }
 }
 
