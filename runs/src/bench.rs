@@ -43,6 +43,8 @@ struct PerStep {
     /// MC's state template and B8's 8 candidate templates, read locally
     /// through the decoders' action space.
     local: f64,
+    /// The same with the distance-delta channel added (`features.distance_delta`).
+    delta: f64,
     /// HP's decision (coverage and inverse distance at the 8 neighbours);
     /// 0 for the random walk.
     hp: f64,
@@ -60,9 +62,10 @@ fn per_step(n: usize, steps: usize, seed: u64, heuristic: bool) -> PerStep {
     let mut hp = Heuristic::new(seed);
     let feat = TemplateFeaturizer::default();
     let actions = MineActions::new(feat.clone());
+    let with_delta = MineActions::new(TemplateFeaturizer { distance_delta: true, ..feat.clone() });
     let mut maps = FeatureMaps::new(n, n);
     let (mut cands, mut out) = (Vec::with_capacity(8), Vec::with_capacity(9 * 9));
-    let (mut t_env, mut t_local, mut t_hp, mut t_whole) = (0.0, 0.0, 0.0, 0.0);
+    let (mut t_env, mut t_local, mut t_delta, mut t_hp, mut t_whole) = (0.0, 0.0, 0.0, 0.0, 0.0);
     let mut episode = 0u64;
     env.reset(seed);
     hp.reset(seed);
@@ -94,6 +97,12 @@ fn per_step(n: usize, steps: usize, seed: u64, heuristic: bool) -> PerStep {
         black_box(&out);
         t_local += t.elapsed().as_secs_f64();
         let t = Instant::now();
+        out.clear();
+        with_delta.state_features(s, &mut out);
+        with_delta.candidates(s, Scope::Local, &mut cands, &mut out);
+        black_box(&out);
+        t_delta += t.elapsed().as_secs_f64();
+        let t = Instant::now();
         maps.update(s.hypotheses(), false);
         out.clear();
         feat.extract(&maps, s.current(), s.current(), &mut out);
@@ -101,7 +110,14 @@ fn per_step(n: usize, steps: usize, seed: u64, heuristic: bool) -> PerStep {
         t_whole += t.elapsed().as_secs_f64();
     }
     let k = steps as f64;
-    PerStep { env: t_env / k, local: t_local / k, hp: t_hp / k, whole: t_whole / k, poses: env.table().len() }
+    PerStep {
+        env: t_env / k,
+        local: t_local / k,
+        delta: t_delta / k,
+        hp: t_hp / k,
+        whole: t_whole / k,
+        poses: env.table().len(),
+    }
 }
 
 /// The per-step cost on boards of 10 x 10 to 160 x 160 (the scale claim's
@@ -114,24 +130,29 @@ fn per_step_table(quick: bool, progress: &Progress) {
     );
     println!(
         "| board | poses | env step + hypothesis update (µs) | MC's + B8's 9 templates (µs) \
-         | local agent's step (µs) | × 10 x 10 | HP's decision (µs) | whole-board maps: EDT + 1 template (µs) |"
+         | local agent's step (µs) | × 10 x 10 | with distance delta (µs) | × 10 x 10 \
+         | HP's decision (µs) | whole-board maps: EDT + 1 template (µs) |"
     );
-    println!("|---|---|---|---|---|---|---|---|");
-    let mut base = None;
+    println!("|---|---|---|---|---|---|---|---|---|---|");
+    let (mut base, mut base_delta) = (None, None);
     for n in [10usize, 20, 40, 80, 160] {
         let steps = if quick { 5_000 } else { 40_000 };
         let runs: Vec<PerStep> = (0..reps).map(|r| per_step(n, steps, 100 + r as u64, true)).collect();
         let m = |f: fn(&PerStep) -> f64| median(runs.iter().map(f).collect());
         let step = m(|r| r.env + r.local);
+        let step_delta = m(|r| r.env + r.delta);
         let base = *base.get_or_insert(step);
+        let base_delta = *base_delta.get_or_insert(step_delta);
         progress.line(&format!("board {n} x {n} done"));
         println!(
-            "| {n} x {n} | {} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} |",
+            "| {n} x {n} | {} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} |",
             runs[0].poses,
             m(|r| r.env) * 1e6,
             m(|r| r.local) * 1e6,
             step * 1e6,
             step / base,
+            step_delta * 1e6,
+            step_delta / base_delta,
             m(|r| r.hp) * 1e6,
             m(|r| r.whole) * 1e6
         );
