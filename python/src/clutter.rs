@@ -61,9 +61,9 @@ impl ClutterCore {
         order
     }
 
-    /// The feasible action of slot action `a` (slot x primitive), if any.
-    fn action(&self, a: usize) -> Option<ClutterAction> {
-        let slots = self.slots();
+    /// The feasible action of slot action `a` (slot x primitive) among
+    /// `slots` ([`ClutterCore::slots`]), if any.
+    fn action(&self, slots: &[usize], a: usize) -> Option<ClutterAction> {
         let det = *slots.get(a / PRIMITIVES)?;
         let p = Primitive::ALL[a % PRIMITIVES];
         self.env.state().feasible.iter().find(|x| x.detection == det && x.primitive == p).copied()
@@ -262,7 +262,7 @@ impl ClutterCore {
             .filter(|&a| a < n)
             .ok_or_else(|| value_error(format!("action {action}: must be 0 to {}", n - 1)))?;
         let budget = self.max_actions();
-        let ((terminated, truncated), legal) = match self.action(a) {
+        let ((terminated, truncated), legal) = match self.action(&self.slots(), a) {
             Some(x) => {
                 let st = self.env.step(x).map_err(value_error)?;
                 (self.ep.acted(st, self.env.actions_taken(), budget), true)
@@ -276,8 +276,10 @@ impl ClutterCore {
     }
 
     fn action_masks<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<bool>> {
+        // The slots once for every action, not once per action.
+        let slots = self.slots();
         (0..self.objects * PRIMITIVES)
-            .map(|a| self.action(a).is_some())
+            .map(|a| self.action(&slots, a).is_some())
             .collect::<Vec<bool>>()
             .into_pyarray(py)
     }
