@@ -7,7 +7,8 @@
 //!   every candidate in the whole world is scored and the best one is taken.
 //! * **B8**: the same kind of binary model over the local candidates only; the
 //!   best one it calls actionable (score > 0) is taken, and if it calls none
-//!   actionable the policy declines ([`Decision::NoAction`]), as in the paper.
+//!   actionable the policy declines ([`Decision::NoAction`]), as in the paper
+//!   (or, with [`Decoder::declines`] off, takes the best-scoring one anyway).
 //!
 //! A decoder also turns an expert's choice in a state into training samples,
 //! so the same code labels behaviour-cloning demonstrations and DAgger's
@@ -63,11 +64,15 @@ pub struct Decoder {
     /// BE only: extra negatives per state, sampled from the global candidates
     /// that are neither local nor the expert's choice.
     pub extra_negatives: usize,
+    /// B8 only: decline ([`Decision::NoAction`]) when no local candidate
+    /// scores above zero, as in the paper (`true`, the default); `false`
+    /// takes the best-scoring local candidate anyway.
+    pub declines: bool,
 }
 
 impl Decoder {
     pub fn new(kind: DecoderKind) -> Self {
-        Decoder { kind, extra_negatives: 0 }
+        Decoder { kind, extra_negatives: 0, declines: true }
     }
 
     /// Classes of the model this decoder reads.
@@ -222,7 +227,7 @@ impl Decoder {
                     } else if margin > second {
                         second = margin;
                     }
-                    if self.kind == DecoderKind::B8 && margin <= 0.0 {
+                    if self.kind == DecoderKind::B8 && self.declines && margin <= 0.0 {
                         continue;
                     }
                     if best.is_none_or(|(m, _)| margin > m) {
@@ -281,5 +286,83 @@ where
     }
     fn decide(&mut self, state: &E::State) -> Decision<E::Action> {
         self.decoding.decoder.decide(&self.decoding.space, self.model.as_ref(), state)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use hypodagger::learn::LearnError;
+
+    /// Three local candidates whose one feature is their score.
+    struct Line([f64; 3]);
+    impl LocalActionSpace<()> for Line {
+        type Action = usize;
+        fn n_classes(&self) -> usize {
+            3
+        }
+        fn state_dim(&self) -> usize {
+            1
+        }
+        fn candidate_dim(&self) -> usize {
+            1
+        }
+        fn class_action(&self, _: &(), k: usize) -> Option<usize> {
+            Some(k)
+        }
+        fn action_class(&self, _: &(), a: usize) -> Option<usize> {
+            Some(a)
+        }
+        fn state_features(&self, _: &(), out: &mut Vec<f64>) {
+            out.push(0.0);
+        }
+        fn candidates(&self, _: &(), _: Scope, actions: &mut Vec<usize>, feats: &mut Vec<f64>) {
+            actions.extend(0..3);
+            feats.extend(self.0);
+        }
+    }
+
+    /// A binary model whose score is the feature itself.
+    #[derive(Clone)]
+    struct Identity;
+    impl Model for Identity {
+        fn describe(&self) -> String {
+            "identity".into()
+        }
+        fn n_classes(&self) -> usize {
+            2
+        }
+        fn dim(&self) -> usize {
+            1
+        }
+        fn scores(&self, x: &[f64], out: &mut [f64]) {
+            out.copy_from_slice(&[-x[0], x[0]]);
+        }
+        fn probabilities(&self, _: &[f64], out: &mut [f64]) {
+            out.fill(0.5);
+        }
+        fn to_bytes(&self) -> Result<Vec<u8>, LearnError> {
+            Ok(Vec::new())
+        }
+        fn clone_box(&self) -> Box<dyn Model> {
+            Box::new(self.clone())
+        }
+        fn as_any(&self) -> &dyn std::any::Any {
+            self
+        }
+    }
+
+    #[test]
+    fn b8_declines_only_when_told_to_and_otherwise_takes_its_best_candidate() {
+        let none_positive = Line([-0.5, -0.2, -0.9]);
+        let paper = Decoder::new(DecoderKind::B8);
+        assert_eq!(paper.decide(&none_positive, &Identity, &()), Decision::NoAction);
+        let always = Decoder { declines: false, ..paper };
+        assert_eq!(always.decide(&none_positive, &Identity, &()), Decision::Act(1));
+        // With a positive candidate both take the best one; BE never declines.
+        let one_positive = Line([-0.5, 0.3, 0.1]);
+        assert_eq!(paper.decide(&one_positive, &Identity, &()), Decision::Act(1));
+        assert_eq!(always.decide(&one_positive, &Identity, &()), Decision::Act(1));
+        assert_eq!(Decoder::new(DecoderKind::Be).decide(&none_positive, &Identity, &()), Decision::Act(1));
     }
 }

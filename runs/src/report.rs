@@ -476,67 +476,156 @@ fn transfer_section(
         }
         b["rows"].as_array()?.iter().find(|row| row["agent"] == agent)?[key].as_f64()
     };
+    let grouped = jobs.tasks > 1;
+    let last = boards.last().expect("boards is not empty").clone();
     let _ = writeln!(
         md,
         "\n## Transfer: trained on the training board, played on larger ones\n\n\
          Per board: success rate and actions × {reference} (the row's actions over the trials it and \
-         {reference} both solved, divided by {reference}'s), each the mean over the {} jobs with its \
-         {:.0}% bootstrap interval; a job where the row solved no trial {reference} solved has no ratio.\n",
-        jobs.jobs.len(),
-        r.confidence * 100.0
+         {reference} both solved, divided by {reference}'s), each the mean over the {} with its \
+         {:.0}% bootstrap interval; a job where the row solved no trial {reference} solved has no ratio.{}\n",
+        if grouped {
+            format!("{} jobs of a task", jobs.seeds.len())
+        } else {
+            format!("{} jobs", jobs.jobs.len())
+        },
+        r.confidence * 100.0,
+        if grouped {
+            format!(
+                " One row per agent and task (the tasks' overrides are listed above); the last column: \
+                 the row's failures on {last} by reason, summed over the task's jobs."
+            )
+        } else {
+            String::new()
+        }
     );
-    let mut head = "| agent |".to_string();
-    let mut rule = "|---|".to_string();
+    let mut head = if grouped { "| agent | task |" } else { "| agent |" }.to_string();
+    let mut rule = if grouped { "|---|---|" } else { "|---|" }.to_string();
     for b in &boards {
         let _ = write!(head, " {b}: success | × {reference} |");
         rule.push_str("---|---|");
+    }
+    if grouped {
+        let _ = write!(head, " failures on {last} |");
+        rule.push_str("---|");
     }
     let _ = writeln!(md, "{head}\n{rule}");
     let mut out = Vec::new();
     let mut series = Vec::new();
     let side = |b: &str| b.split(" x ").next().and_then(|x| x.trim().parse::<f64>().ok()).unwrap_or(0.0);
+    let groups: Vec<Option<usize>> = if grouped { (0..jobs.tasks).map(Some).collect() } else { vec![None] };
     for (ai, (a, role)) in agents.iter().enumerate() {
         let name = if role == "expert" { format!("*{a}* (expert)") } else { a.clone() };
-        let _ = write!(md, "| {name} |");
-        let mut points = Vec::new();
-        let mut per_board = Vec::new();
-        for (bi, b) in boards.iter().enumerate() {
-            let seed = derive(0x7f4, a, bi as u64);
-            let col = |key: &str| -> RunScores {
-                by_task(jobs, tables.iter().map(|t| value(t, bi, a, key)))
-                    .into_iter()
-                    .map(|t| t.into_iter().flatten().collect())
-                    .collect()
-            };
-            let interval = |v: &RunScores, stream: &str| {
-                v.iter().all(|t| !t.is_empty()).then(|| {
-                    stats::stratified_bootstrap(v, stats::mean, r.reps, r.confidence, derive(seed, stream, 0))
-                })
-            };
-            let (success, ratio) = (col("success_rate"), col("actions_ratio"));
-            let (si, ri) = (interval(&success, "success"), interval(&ratio, "ratio"));
-            let cell = |i: &Option<Interval>, pct: bool| match i {
-                Some(i) if pct => format!("{:.2} ({:.2}–{:.2})", i.point, i.low, i.high),
-                Some(i) => format!("{:.2}× ({:.2}–{:.2})", i.point, i.low, i.high),
-                None => "–".into(),
-            };
-            let _ = write!(md, " {} | {} |", cell(&si, true), cell(&ri, false));
-            if let Some(i) = &si {
-                points.push((side(b), i.point, i.low, i.high));
+        // (task, success per board, points) per row; a row every task repeats is drawn once.
+        type Drawn = (Option<usize>, Vec<RunScores>, Vec<(f64, f64, f64, f64)>);
+        let mut drawn: Vec<Drawn> = Vec::new();
+        for &g in &groups {
+            match g {
+                Some(t) => {
+                    let _ = write!(md, "| {name} | {t} |");
+                }
+                None => {
+                    let _ = write!(md, "| {name} |");
+                }
             }
-            per_board.push(json!({ "board": b, "success": si, "actions_ratio": ri,
-                "per_run_success": success, "per_run_ratio": ratio }));
+            let mut points = Vec::new();
+            let mut per_board = Vec::new();
+            let mut successes = Vec::new();
+            for (bi, b) in boards.iter().enumerate() {
+                let seed = match g {
+                    None => derive(0x7f4, a, bi as u64),
+                    Some(t) => derive(derive(0x7f4, a, bi as u64), "task", t as u64),
+                };
+                let col = |key: &str| -> RunScores {
+                    let all: RunScores = by_task(jobs, tables.iter().map(|t| value(t, bi, a, key)))
+                        .into_iter()
+                        .map(|t| t.into_iter().flatten().collect())
+                        .collect();
+                    match g {
+                        None => all,
+                        Some(t) => vec![all[t].clone()],
+                    }
+                };
+                let interval = |v: &RunScores, stream: &str| {
+                    v.iter().all(|t| !t.is_empty()).then(|| {
+                        stats::stratified_bootstrap(
+                            v,
+                            stats::mean,
+                            r.reps,
+                            r.confidence,
+                            derive(seed, stream, 0),
+                        )
+                    })
+                };
+                let (success, ratio) = (col("success_rate"), col("actions_ratio"));
+                let (si, ri) = (interval(&success, "success"), interval(&ratio, "ratio"));
+                let cell = |i: &Option<Interval>, pct: bool| match i {
+                    Some(i) if pct => format!("{:.2} ({:.2}–{:.2})", i.point, i.low, i.high),
+                    Some(i) => format!("{:.2}× ({:.2}–{:.2})", i.point, i.low, i.high),
+                    None => "–".into(),
+                };
+                let _ = write!(md, " {} | {} |", cell(&si, true), cell(&ri, false));
+                if let Some(i) = &si {
+                    points.push((side(b), i.point, i.low, i.high));
+                }
+                successes.push(success.clone());
+                per_board.push(json!({ "board": b, "success": si, "actions_ratio": ri,
+                    "per_run_success": success, "per_run_ratio": ratio }));
+            }
+            let mut row = json!({ "agent": a, "role": role, "boards": per_board });
+            if let Some(t) = g {
+                let mut failures: BTreeMap<String, u64> = BTreeMap::new();
+                let bi = boards.len() - 1;
+                for (tab, _) in tables.iter().zip(&jobs.jobs).filter(|(_, j)| j.task == t) {
+                    let found = tab["transfer"][bi]["rows"]
+                        .as_array()
+                        .and_then(|rows| rows.iter().find(|row| row["agent"] == a.as_str()));
+                    if let Some(m) = found.and_then(|row| row["failures_by_reason"].as_object()) {
+                        for (why, n) in m {
+                            *failures.entry(why.clone()).or_insert(0) += n.as_u64().unwrap_or(0);
+                        }
+                    }
+                }
+                let text = if failures.is_empty() {
+                    "–".to_string()
+                } else {
+                    failures.iter().map(|(k, v)| format!("{k} {v}")).collect::<Vec<_>>().join(", ")
+                };
+                let _ = write!(md, " {text} |");
+                row["task"] = json!(t);
+                row["failures_on_largest"] = json!(failures);
+            }
+            md.push('\n');
+            drawn.push((g, successes, points));
+            out.push(row);
         }
-        md.push('\n');
-        series.push(Series { name: a.clone(), color: plot::palette(ai), dashed: role == "expert", points });
-        out.push(json!({ "agent": a, "role": role, "boards": per_board }));
+        let same = drawn.windows(2).all(|w| w[0].1 == w[1].1);
+        if same {
+            drawn.truncate(1);
+        }
+        for (g, _, points) in drawn {
+            let label = match g {
+                Some(t) if !same => format!("{a} (task {t})"),
+                _ => a.clone(),
+            };
+            series.push(Series {
+                name: label,
+                color: plot::palette(if grouped { series.len() } else { ai }),
+                dashed: role == "expert",
+                points,
+            });
+        }
     }
     let fig = Figure {
         title: format!(
-            "{}: success on larger boards (mean, {:.0}% CI over {} jobs)",
+            "{}: success on larger boards (mean, {:.0}% CI over {})",
             jobs.name,
             r.confidence * 100.0,
-            jobs.jobs.len()
+            if grouped {
+                format!("{} jobs per task", jobs.seeds.len())
+            } else {
+                format!("{} jobs", jobs.jobs.len())
+            }
         ),
         columns: 1,
         panels: vec![Panel {

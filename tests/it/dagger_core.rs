@@ -40,10 +40,8 @@ fn drive(
     query: Query,
 ) -> (DaggerState, Result<(), DaggerError>) {
     let mut env = Minesweeper::new(MinesweeperConfig::default()).unwrap();
-    let decode = Decoding {
-        space: MineActions::new(Default::default()),
-        decoder: Decoder { kind: DecoderKind::Mc, extra_negatives: 0 },
-    };
+    let decode =
+        Decoding { space: MineActions::new(Default::default()), decoder: Decoder::new(DecoderKind::Mc) };
     let settings = DaggerSettings {
         rounds: 3,
         episodes_per_round: episodes,

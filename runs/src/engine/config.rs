@@ -56,6 +56,28 @@ pub struct ProtocolConfig {
     /// longer side, rounded up (a walk across the board costs a side).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub budget_per_side: Option<f64>,
+    /// Which trials a table plays (tables only): `"test"` (the default), or
+    /// `"validation"`: as many trials again from the `validation` streams,
+    /// never a test trial, on every board — for choosing settings (features,
+    /// a learner) without reading the test protocol. Demonstrations then
+    /// start on neither split's trials.
+    #[serde(skip_serializing_if = "Split::is_test")]
+    pub split: Split,
+}
+
+/// The table's split of trials: see [`ProtocolConfig::split`].
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Split {
+    #[default]
+    Test,
+    Validation,
+}
+
+impl Split {
+    pub fn is_test(&self) -> bool {
+        *self == Split::Test
+    }
 }
 
 impl ProtocolConfig {
@@ -79,6 +101,7 @@ impl Default for ProtocolConfig {
             boards: Vec::new(),
             budget_per_cell: None,
             budget_per_side: None,
+            split: Split::Test,
         }
     }
 }

@@ -15,6 +15,7 @@ pub fn paper_decoders<E, Sp>(
     kinds: [hypodagger_policies::DecoderKind; 3],
     space: impl Fn() -> Sp,
     be_negatives: usize,
+    b8_declines: bool,
 ) -> Vec<(String, hypodagger::task::DynDecode<E>)>
 where
     E: hypodagger::Env,
@@ -23,7 +24,8 @@ where
     kinds
         .into_iter()
         .map(|k| {
-            let d: hypodagger::task::DynDecode<E> = Box::new(paper_decoding(space(), k, be_negatives));
+            let d: hypodagger::task::DynDecode<E> =
+                Box::new(paper_decoding(space(), k, be_negatives, b8_declines));
             (k.as_str().to_string(), d)
         })
         .collect()
@@ -34,9 +36,11 @@ pub fn paper_decoding<Sp>(
     space: Sp,
     kind: hypodagger_policies::DecoderKind,
     be_negatives: usize,
+    b8_declines: bool,
 ) -> hypodagger_policies::Decoding<Sp> {
     let extra_negatives = if kind == hypodagger_policies::DecoderKind::Be { be_negatives } else { 0 };
-    hypodagger_policies::Decoding { space, decoder: hypodagger_policies::Decoder { kind, extra_negatives } }
+    let decoder = hypodagger_policies::Decoder { kind, extra_negatives, declines: b8_declines };
+    hypodagger_policies::Decoding { space, decoder }
 }
 
 /// The learned player of a table row named after a decoder (`MC`, `BE`,

@@ -28,6 +28,36 @@ fn table_demonstrations_never_start_on_a_test_trial() {
 }
 
 #[test]
+fn a_validation_table_plays_no_test_trial_and_trains_on_neither() {
+    use hypodagger_runs::engine::config::Split;
+    use hypodagger_runs::envs::minesweeper::board;
+    let mut cfg = RunConfig::default_config();
+    let pairs = |c: &RunConfig, env: &hypodagger_envs::minesweeper::Minesweeper| -> HashSet<_> {
+        board::protocol(c, env).iter().map(|t| (t.pose_id, t.start)).collect()
+    };
+    let test = pairs(&cfg, &board::env(&cfg).unwrap());
+    cfg.protocol.split = Split::Validation;
+    let env = board::env(&cfg).unwrap();
+    let validation = pairs(&cfg, &env);
+    assert_eq!(validation.len(), cfg.protocol.poses * cfg.protocol.starts, "distinct validation pairs");
+    assert!(test.is_disjoint(&validation), "{} shared pairs", test.intersection(&validation).count());
+    let both: HashSet<_> = test.union(&validation).copied().collect();
+    assert_eq!(env.reserved(), &both, "demonstrations start on neither split");
+    for i in 0..5000 {
+        let pair = env.draw(hypodagger::seed::derive(cfg.seed, "train", i));
+        assert!(!both.contains(&pair), "training seed {i} drew protocol pair {pair:?}");
+    }
+    // On a transfer board the validation trials avoid that board's test trials.
+    let mut big = cfg.clone();
+    big.board.rows = 20;
+    big.board.cols = 20;
+    let benv = hypodagger_envs::minesweeper::Minesweeper::new(big.board.clone()).unwrap();
+    let v20 = pairs(&big, &benv);
+    big.protocol.split = Split::Test;
+    assert!(v20.is_disjoint(&pairs(&big, &benv)));
+}
+
+#[test]
 fn the_exhaustive_protocol_is_half_the_pairs_and_demonstrations_start_in_the_other() {
     let mut cfg = RunConfig::default_config();
     cfg.board.rows = 7;

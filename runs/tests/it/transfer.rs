@@ -198,3 +198,81 @@ model = { type = "svm", c = 1.0, gamma = 2.0, class_weight = "balanced" }
         assert!(m["eval"]["mean_actions"].as_f64().is_none_or(|a| a <= 144.0));
     }
 }
+
+/// The trials of a table's board `b` (`None`: the training protocol) as
+/// (pose, start) pairs.
+fn pairs(v: &Value, b: Option<usize>) -> std::collections::HashSet<String> {
+    let trials = match b {
+        None => &v["trials"],
+        Some(i) => &v["transfer"][i]["trials"],
+    };
+    trials.as_array().unwrap().iter().map(|t| format!("{} {}", t["pose"], t["start"])).collect()
+}
+
+#[test]
+fn a_validation_table_plays_other_trials_on_every_board() {
+    let test = table(&dir("split-test"), SMALL);
+    let text = SMALL.replace("budget_per_cell = 1.0", "budget_per_cell = 1.0\nsplit = \"validation\"");
+    let d = dir("split-validation");
+    let v = table(&d, &text);
+    for b in [None, Some(0), Some(1)] {
+        let (t, val) = (pairs(&test, b), pairs(&v, b));
+        assert_eq!((t.len(), val.len()), (12, 12), "board {b:?}");
+        assert!(t.is_disjoint(&val), "board {b:?}: the validation table replays a test trial");
+    }
+    let md = std::fs::read_to_string(d.join("out").join("table.md")).unwrap();
+    assert!(md.contains("modified minesweeper, validation trials"), "{md}");
+}
+
+/// A transfer sweep over a grid reports every task on its own: each row's
+/// point is the mean over that task's jobs of their own tables' success
+/// on the board (recomputed here from the jobs' table.json).
+#[test]
+fn a_transfer_sweep_reports_each_task_on_its_own() {
+    let d = dir("sweep");
+    std::fs::write(d.join("base.toml"), SMALL).unwrap();
+    let spec = "name = \"tr\"\ncommand = \"table\"\nconfig = \"base.toml\"\nseeds = \"1..3\"\n\
+                [grid]\n\"features.distance_delta\" = [false, true]\n\"table.agents\" = [[\"MC\"]]\n\
+                \"table.experts\" = [[\"info-gain\"]]\n[report]\nreps = 1000\n";
+    std::fs::write(d.join("spec.toml"), spec).unwrap();
+    let out = d.join("out");
+    let o = util::bin()
+        .args(["sweep", "--quiet"])
+        .arg(d.join("spec.toml"))
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
+    let o = util::bin().arg("report").arg(&out).output().unwrap();
+    assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
+    let jobs: Value = serde_json::from_str(&std::fs::read_to_string(out.join("jobs.json")).unwrap()).unwrap();
+    let report: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    let rows = report["transfer"]["rows"].as_array().unwrap();
+    assert_eq!(rows.len(), 4, "MC and info-gain, each per task");
+    for row in rows {
+        let (agent, task) = (row["agent"].as_str().unwrap(), row["task"].as_u64().unwrap());
+        for (bi, b) in row["boards"].as_array().unwrap().iter().enumerate() {
+            let mut v = Vec::new();
+            for j in jobs["jobs"].as_array().unwrap().iter().filter(|j| j["task"] == task) {
+                let t: Value = serde_json::from_str(
+                    &std::fs::read_to_string(out.join(j["dir"].as_str().unwrap()).join("table.json"))
+                        .unwrap(),
+                )
+                .unwrap();
+                let r = t["transfer"][bi]["rows"].as_array().unwrap().iter().find(|r| r["agent"] == agent);
+                v.push(r.unwrap()["success_rate"].as_f64().unwrap());
+            }
+            assert_eq!(v.len(), 3);
+            let mean = v.iter().sum::<f64>() / 3.0;
+            let point = b["success"]["point"].as_f64().unwrap();
+            assert!((point - mean).abs() < 1e-12, "{agent} task {task} board {bi}: {point} vs {mean}");
+        }
+    }
+    let md = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(
+        md.contains("| MC | 0 |") && md.contains("| MC | 1 |") && md.contains("failures on 12 x 12"),
+        "{md}"
+    );
+}

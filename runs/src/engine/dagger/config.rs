@@ -220,6 +220,12 @@ impl DaggerConfig {
                     "{what}.exhaustive = true: the exhaustive protocol is for `table` configs; a DAgger run evaluates every round on sampled trials"
                 ));
             }
+            if !p.split.is_test() {
+                return Err(format!(
+                    "{what}.split = \"validation\": a DAgger run plays its test protocol in [protocol] and its \
+                     validation protocol in [validation]; split is for `table` configs"
+                ));
+            }
             if p.poses == 0 || p.starts == 0 {
                 return Err(format!(
                     "{what}.poses x {what}.starts = {} x {}: needs at least one trial",

@@ -120,6 +120,7 @@ impl TableTask for ClutterTable<'_> {
             [DecoderKind::Be, DecoderKind::B8, DecoderKind::Mc],
             || ClutterActions::new(self.0.features.clone()),
             self.0.demos.be_negatives,
+            true,
         )
     }
     fn rows(&self) -> (Vec<String>, Vec<String>) {
@@ -177,6 +178,7 @@ impl ClutterTable<'_> {
             ClutterActions::new(self.0.features.clone()),
             kind,
             self.0.demos.be_negatives,
+            true,
         )
     }
 }

@@ -5,6 +5,7 @@
 
 use super::config::RunConfig;
 use crate::engine::agents;
+use crate::engine::config::Split;
 use hypodagger::grid::Cell;
 use hypodagger::rollout::EpisodeResult;
 use hypodagger::seed::derive;
@@ -16,12 +17,17 @@ use rand::{RngExt, SeedableRng};
 use serde::Serialize;
 
 /// Build the env of a config with the test protocol's (pose, start) pairs
-/// reserved ([`Minesweeper::reserve`]): demonstrations never start on a test
-/// trial. Fails (bad input) when the protocol would take over half the pairs.
+/// reserved ([`Minesweeper::reserve`]), and with `protocol.split =
+/// "validation"` the validation trials too: demonstrations never start on a
+/// protocol trial. Fails (bad input) when the protocol would take over half
+/// the pairs.
 pub fn env(cfg: &RunConfig) -> Result<Minesweeper, hypodagger::EnvError> {
     let mut env = Minesweeper::new(cfg.board.clone())?;
-    let test = protocol(cfg, &env);
-    env.reserve(test.iter().map(|t| (t.pose_id, t.start)))?;
+    let mut keep = test_trials(cfg, &env);
+    if cfg.protocol.split == Split::Validation {
+        keep.extend(protocol(cfg, &env));
+    }
+    env.reserve(keep.iter().map(|t| (t.pose_id, t.start)))?;
     Ok(env)
 }
 
@@ -38,7 +44,23 @@ pub struct TrialSpec {
 /// distinct random safe start cells (fewer if the board has fewer), all drawn
 /// from the `eval` streams of the base seed; with `protocol.exhaustive`,
 /// every pair of [`exhaustive_half`].
+///
+/// With `protocol.split = "validation"` these are the validation trials
+/// instead: as many from the `validation` streams, never a test trial (the
+/// streams and the exclusion of a DAgger run's validation protocol).
 pub fn protocol(cfg: &RunConfig, env: &Minesweeper) -> Vec<TrialSpec> {
+    let test = test_trials(cfg, env);
+    match cfg.protocol.split {
+        Split::Test => test,
+        Split::Validation => {
+            let taken = test.iter().map(|t| (t.pose_id, t.start)).collect();
+            trials(env, cfg.seed, cfg.protocol.poses, cfg.protocol.starts, "validation", &taken)
+        }
+    }
+}
+
+/// The test protocol's trials, whichever split the table plays.
+fn test_trials(cfg: &RunConfig, env: &Minesweeper) -> Vec<TrialSpec> {
     if cfg.protocol.exhaustive {
         return exhaustive_half(env, cfg.seed);
     }

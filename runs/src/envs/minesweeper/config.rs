@@ -70,6 +70,15 @@ fn one_or_many<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Vec<String>, D:
 pub struct TableConfig {
     pub agents: Vec<String>,
     pub experts: Vec<String>,
+    /// B8 declines (fails `no-action`) when it calls no neighbour
+    /// actionable, as in the paper (`true`); `false`: it takes the
+    /// best-scoring neighbour anyway.
+    #[serde(skip_serializing_if = "is_true")]
+    pub b8_declines: bool,
+}
+
+fn is_true(b: &bool) -> bool {
+    *b
 }
 
 /// A whole run config.
@@ -107,6 +116,7 @@ impl Default for TableConfig {
         TableConfig {
             agents: AGENT_NAMES.iter().map(|s| s.to_string()).collect(),
             experts: vec!["info-gain".into(), "oracle".into()],
+            b8_declines: true,
         }
     }
 }
@@ -185,6 +195,11 @@ impl RunConfig {
         if self.protocol.starts == 0 {
             return Err("protocol.starts = 0: the protocol needs at least one trial".into());
         }
+        if self.protocol.exhaustive && !self.protocol.split.is_test() {
+            return Err("protocol.split = \"validation\" with protocol.exhaustive = true: the exhaustive \
+                 protocol's other half is the training's, so there is no validation half; drop one of them"
+                .into());
+        }
         for a in &self.table.agents {
             if !AGENT_NAMES.contains(&a.as_str()) {
                 return Err(format!(
@@ -250,5 +265,7 @@ mod tests {
         assert!(e("boards = [[2, 20]]\nbudget_per_cell = 1").contains("[2, 20]"));
         assert!(e("boards = [[8, 8], [8, 8]]\nbudget_per_cell = 1").contains("twice"));
         assert!(e("boards = [[8, 8]]\nbudget_per_cell = 1\nexhaustive = true").contains("exhaustive"));
+        assert!(e("exhaustive = true\nsplit = \"validation\"").contains("protocol.split"));
+        assert!(e("split = \"train\"").contains("split"));
     }
 }

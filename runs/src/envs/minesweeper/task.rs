@@ -6,6 +6,7 @@ use super::boards::Boards;
 use super::config::RunConfig;
 use super::dagger::MineSection;
 use crate::engine::agents::{self, Demos};
+use crate::engine::config::Split;
 use crate::engine::dagger::{DaggerConfig, LearnerEntry, Plugged};
 use crate::engine::progress::plural;
 use hypodagger::seed::derive;
@@ -205,6 +206,7 @@ impl TableTask for MineTable<'_> {
             [DecoderKind::Mc, DecoderKind::Be, DecoderKind::B8],
             || MineActions::new(self.0.features.clone()),
             self.0.demos.be_negatives,
+            self.0.table.b8_declines,
         )
     }
     fn rows(&self) -> (Vec<String>, Vec<String>) {
@@ -254,7 +256,10 @@ impl TableTask for MineTable<'_> {
             })
             .collect();
         let layout = TableLayout {
-            env: "modified minesweeper".into(),
+            env: match self.0.protocol.split {
+                Split::Test => "modified minesweeper".into(),
+                Split::Validation => "modified minesweeper, validation trials".into(),
+            },
             column_name: "pose".into(),
             row_name: "start".into(),
             columns,
@@ -299,6 +304,7 @@ impl MineTable<'_> {
             MineActions::new(self.0.features.clone()),
             kind,
             self.0.demos.be_negatives,
+            self.0.table.b8_declines,
         )
     }
 }
