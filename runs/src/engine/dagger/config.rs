@@ -41,10 +41,18 @@ pub struct LoopConfig {
     pub selection: Selection,
     pub baseline: bool,
     pub be_negatives: usize,
+    /// B8 declines when it calls no neighbour actionable, as in the paper
+    /// (`true`); `false`: it takes the best-scoring neighbour anyway.
+    #[serde(skip_serializing_if = "is_true")]
+    pub b8_declines: bool,
     /// Which visited states are labelled (default: all, plain DAgger);
     /// a learner's own `query` overrides it.
     #[serde(skip_serializing_if = "is_all")]
     pub query: Query,
+}
+
+fn is_true(b: &bool) -> bool {
+    *b
 }
 
 fn is_all(q: &Query) -> bool {
@@ -62,6 +70,7 @@ impl Default for LoopConfig {
             selection: Selection::BestValidation,
             baseline: true,
             be_negatives: 8,
+            b8_declines: true,
             query: Query::All,
         }
     }
@@ -339,6 +348,11 @@ mod tests {
         assert!(e("[dagger]\nquery = { kind = \"sometimes\" }").contains("sometimes"));
         assert!(e("[protocol]\nboards = [[20, 20], [30, 30]]\nbudget_per_cell = 1").contains("one board"));
         assert!(e("[validation]\nboards = [[20, 20]]\nbudget_per_cell = 1").contains("validation.boards"));
+        assert!(e("[protocol]\nsplit = \"validation\"").contains("protocol.split"));
+        assert!(e("[validation]\nsplit = \"validation\"").contains("validation.split"));
+        let b8 = parse("name = \"x\"\n[dagger]\nb8_declines = false").unwrap();
+        assert!(!b8.dagger.b8_declines && b8.to_toml().contains("b8_declines = false"));
+        assert!(!DaggerConfig::default().to_toml().contains("b8_declines"));
         // The default query is not written out (old configs keep their bytes).
         assert!(!DaggerConfig::default().to_toml().contains("query"));
     }

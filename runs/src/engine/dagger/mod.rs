@@ -132,7 +132,7 @@ fn run_job<K: Task>(
         decoder: Decoder {
             kind,
             extra_negatives: if kind == DecoderKind::Be { cfg.dagger.be_negatives } else { 0 },
-            declines: true,
+            declines: cfg.dagger.b8_declines,
         },
     };
     let learner = entry.learner.as_ref();
