@@ -13,7 +13,6 @@ use hypodagger::{Env, EnvError, FailureReason, HypothesisSet, Observe, Outcome, 
 use rand::rngs::StdRng;
 use rand::SeedableRng;
 use serde::{Deserialize, Serialize};
-use std::collections::HashMap;
 use std::sync::Arc;
 
 /// Everything about the clutter env (the `[clutter]` table of a config).
@@ -260,17 +259,7 @@ pub struct Clutter {
     last_exec: Option<Executed>,
     /// Picks tried and failed in this episode.
     grasps: (usize, usize),
-    /// Scenes drawn before, by (placement, layout, scene and physics
-    /// settings): the settled snapshot, its first render and the layouts it
-    /// took. Drawing is deterministic, so a table's agents and a DAgger
-    /// run's rounds, which replay the same protocol scenes, settle each once
-    /// per env; a hit restores exactly what a fresh draw would.
-    scenes: HashMap<(u64, u64, u64), (Snapshot, Render, usize)>,
 }
-
-/// The scene cache's budget, bytes of renders (about 70 scenes at
-/// 640 x 480, 680 at the default 128 x 96); when full it starts again.
-const SCENE_CACHE_BYTES: usize = 64 << 20;
 
 impl Clutter {
     /// Build (validating every setting, [`ClutterConfig::validate_with`]),
@@ -342,7 +331,6 @@ impl Clutter {
             outcome: None,
             last_exec: None,
             grasps: (0, 0),
-            scenes: HashMap::new(),
         };
         env.try_reset(0)?;
         Ok(env)
@@ -362,51 +350,15 @@ impl Clutter {
     /// [`ClutterTruth::draws`] counts the layouts drawn.
     pub fn try_reset_with(&mut self, placement: u64, layout: u64) -> Result<(), EnvError> {
         let seed = derive(placement, "episode", layout);
-        let settings = format!("{:?} {:?} {:?}", self.cfg.scene, self.cfg.physics, self.camera.cfg);
-        let key = (placement, layout, hypodagger::io::fnv1a(settings.as_bytes()));
-        let (snap, img, draws) = match self.scenes.get(&key) {
-            Some(hit) => hit.clone(),
-            None => {
-                let drawn = self.draw_scene(placement, layout, seed)?;
-                let bytes = 8 * drawn.1.hit.len().max(1);
-                if (self.scenes.len() + 1) * bytes > SCENE_CACHE_BYTES {
-                    self.scenes.clear();
-                }
-                self.scenes.insert(key, drawn.clone());
-                drawn
-            }
-        };
-        self.truth.draws = draws;
-        self.episode_seed = seed;
-        self.actions = 0;
-        self.outcome = None;
-        self.last_exec = None;
-        self.grasps = (0, 0);
-        self.state.last = None;
-        self.observe(snap, img);
-        if self.state.hypotheses.recognised {
-            // Confident from the start: declared (with `require_hidden`, wrongly).
-            self.outcome = Some(self.declaration());
-        }
-        Ok(())
-    }
-
-    /// The settled scene of [`Clutter::try_reset_with`], its first render
-    /// and the layouts drawn for it.
-    fn draw_scene(
-        &self,
-        placement: u64,
-        layout: u64,
-        seed: u64,
-    ) -> Result<(Snapshot, Render, usize), EnvError> {
-        let s = &self.cfg.scene;
+        let s = self.cfg.scene.clone();
         let tries = s.placement_tries.max(1);
         for attempt in 0..tries {
             let t_attempt = if attempt < tries / 2 { 0 } else { attempt as u64 };
             let mut trng = StdRng::seed_from_u64(derive(placement, "target", t_attempt));
             let mut rng = StdRng::seed_from_u64(derive(layout, "layout", attempt as u64));
             let clutter = &self.clutter_models;
-            let Some(snap) = draw_layout(&self.db, s, self.target_model, clutter, &mut trng, &mut rng) else {
+            let Some(snap) = draw_layout(&self.db, &s, self.target_model, clutter, &mut trng, &mut rng)
+            else {
                 continue;
             };
             let mut w = World::build(&self.db, &snap, s.table, &self.cfg.physics);
@@ -436,7 +388,19 @@ impl Clutter {
             if s.require_hidden && tp > 0 {
                 continue;
             }
-            return Ok((snap, img, attempt + 1));
+            self.truth.draws = attempt + 1;
+            self.episode_seed = seed;
+            self.actions = 0;
+            self.outcome = None;
+            self.last_exec = None;
+            self.grasps = (0, 0);
+            self.state.last = None;
+            self.observe(snap, img);
+            if self.state.hypotheses.recognised {
+                // Confident from the start: declared (with `require_hidden`, wrongly).
+                self.outcome = Some(self.declaration());
+            }
+            return Ok(());
         }
         Err(EnvError::Config(format!(
             "clutter.scene: no layout of {} objects{} found in {} tries; use fewer objects, a larger table or more tries",

@@ -325,43 +325,6 @@ fn same_seed_same_episode() {
     assert_eq!(run(), run());
 }
 
-/// A scene replayed from the env's scene cache is the scene a fresh env
-/// draws: the same truth, depth, detections, hypotheses and feasible
-/// actions, and the same episode after it — also after other scenes and
-/// steps in between.
-#[test]
-fn a_cached_scene_is_the_scene_drawn_afresh() {
-    let view = |env: &Clutter| {
-        let (s, t) = (env.state(), env.truth());
-        (
-            t.snapshot.clone(),
-            t.hit.clone(),
-            t.draws,
-            s.depth.clone(),
-            format!("{:?}", s.percept.detections),
-            s.hypotheses.len(),
-            s.feasible.clone(),
-            env.outcome(),
-        )
-    };
-    let mut warm = Clutter::new(ClutterConfig::default()).unwrap();
-    for (p, l) in [(3u64, 4u64), (5, 6), (3, 4), (5, 6), (3, 4)] {
-        warm.try_reset_with(p, l).unwrap();
-        let mut fresh = Clutter::new(ClutterConfig::default()).unwrap();
-        fresh.try_reset_with(p, l).unwrap();
-        assert_eq!(view(&warm), view(&fresh), "scene ({p}, {l}) at reset");
-        for i in 0..2 {
-            if warm.outcome().is_some() {
-                break;
-            }
-            let a = warm.state().feasible[i * 3 % warm.state().feasible.len()];
-            warm.step(a).unwrap();
-            fresh.step(a).unwrap();
-            assert_eq!(view(&warm), view(&fresh), "scene ({p}, {l}) after step {i}");
-        }
-    }
-}
-
 /// A can lying on its side, set rolling at 10 cm/s on the bare table, slows
 /// down and comes to rest (by the settle criterion) within two seconds, as a
 /// real one does by rolling resistance. Rapier's exact cylinder fails this:
