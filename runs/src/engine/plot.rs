@@ -171,8 +171,9 @@ pub fn svg(f: &Figure) -> String {
     let _ = writeln!(s, r#"<rect width="{w}" height="{h}" fill="white"/>"#);
     let _ = writeln!(
         s,
-        r#"<text x="{}" y="22" font-size="16" text-anchor="middle">{}</text>"#,
+        r#"<text x="{}" y="22" font-size="{}" text-anchor="middle">{}</text>"#,
         w / 2.0,
+        fitting_px(&f.title, 16.0, w - TITLE_MARGIN),
         esc(&f.title)
     );
     for (p, fr) in f.panels.iter().zip(frames(f)) {
@@ -325,6 +326,20 @@ fn line(
     *phase += len;
 }
 
+/// The font size, `px` or smaller (to a tenth, not below 9), at which `s`
+/// is at most `max` pixels wide: a long figure title shrinks instead of
+/// running off the canvas.
+pub fn fitting_px(s: &str, px: f32, max: f64) -> f32 {
+    let font = FontRef::try_from_slice(FONT).expect("the bundled font parses");
+    let scaled = font.as_scaled(PxScale::from(px));
+    let width: f32 = s.chars().map(|ch| scaled.h_advance(font.glyph_id(ch))).sum();
+    if f64::from(width) <= max {
+        px
+    } else {
+        ((px * max as f32 / width * 10.0).floor() / 10.0).max(9.0)
+    }
+}
+
 /// Text with its left edge at `x` and baseline at `y`; `anchor` 0 left, 0.5 centre, 1 right.
 pub fn text(cv: &mut Canvas, s: &str, x: f64, y: f64, px: f32, anchor: f64, c: Rgb) {
     let font = FontRef::try_from_slice(FONT).expect("the bundled font parses");
@@ -344,12 +359,15 @@ pub fn text(cv: &mut Canvas, s: &str, x: f64, y: f64, px: f32, anchor: f64, c: R
     }
 }
 
+/// Pixels of the figure's width its title leaves free, both sides together.
+const TITLE_MARGIN: f64 = 16.0;
+
 /// The figure as a PNG canvas.
 pub fn png(f: &Figure) -> Canvas {
     let (w, h, rows) = size(f);
     let mut cv = Canvas::new(w as usize, h as usize, [255, 255, 255]);
     let black = [30, 30, 30];
-    text(&mut cv, &f.title, w / 2.0, 22.0, 16.0, 0.5, black);
+    text(&mut cv, &f.title, w / 2.0, 22.0, fitting_px(&f.title, 16.0, w - TITLE_MARGIN), 0.5, black);
     for (p, fr) in f.panels.iter().zip(frames(f)) {
         let (l, r, t, b) = (fr.ox + ML, fr.ox + PW - MR, fr.oy + MT, fr.oy + PH - MB);
         text(&mut cv, &p.title, (l + r) / 2.0, fr.oy + 18.0, 13.0, 0.5, black);
@@ -458,5 +476,22 @@ mod tests {
         assert!(blue > 50, "{blue}");
         let s = svg(&fig());
         assert!(s.contains("stroke-dasharray") && s.contains("MC-SVM bc") && s.contains("<polygon"));
+        assert!(s.contains(r#"y="22" font-size="16""#), "a short title keeps its size");
+    }
+
+    #[test]
+    fn a_long_title_shrinks_to_fit_the_canvas() {
+        let mut f = fig();
+        f.columns = 1;
+        f.title =
+            "a sweep with a long name: success on larger boards (mean, 95% CI over 20 jobs per task)".into();
+        let cv = png(&f);
+        // No title ink in the outermost columns; the title is still drawn.
+        let ink = |x: usize| (4..28).any(|y| cv.pixel(x, y)[0] < 100);
+        assert!((0..4).chain(cv.width - 4..cv.width).all(|x| !ink(x)), "the title runs off the canvas");
+        assert!((0..cv.width).filter(|&x| ink(x)).count() > 100);
+        let px = fitting_px(&f.title, 16.0, cv.width as f64 - TITLE_MARGIN);
+        assert!((9.0..16.0).contains(&px), "{px}");
+        assert!(svg(&f).contains(&format!(r#"font-size="{px}""#)));
     }
 }

@@ -148,7 +148,11 @@ impl TableTask for MineTable<'_> {
             let seeds = (0..rec.len()).map(|i| derive(c.seed, "train", i as u64));
             let left = match c.demos.left_out {
                 0 => String::new(),
-                k => format!("; {} left out: they start on a test trial", plural(k, "episode")),
+                k => format!(
+                    "; {} left out: they start on a {} trial",
+                    plural(k, "episode"),
+                    if c.protocol.split.is_test() { "test" } else { "test or validation" }
+                ),
             };
             let name = format!(
                 "recorded ({} from {}: {} distinct, {} repeated{left})",
