@@ -265,7 +265,13 @@ mod tests {
         assert!(e("boards = [[2, 20]]\nbudget_per_cell = 1").contains("[2, 20]"));
         assert!(e("boards = [[8, 8], [8, 8]]\nbudget_per_cell = 1").contains("twice"));
         assert!(e("boards = [[8, 8]]\nbudget_per_cell = 1\nexhaustive = true").contains("exhaustive"));
-        assert!(e("exhaustive = true\nsplit = \"validation\"").contains("protocol.split"));
-        assert!(e("split = \"train\"").contains("split"));
+        // The default config names the split; replace it.
+        let split = |line: &str| {
+            let text = DEFAULT_TOML.replace("split = \"test\"", line);
+            assert_ne!(text, DEFAULT_TOML, "the default config names protocol.split");
+            RunConfig::parse(&text, "cfg").unwrap_err().0
+        };
+        assert!(split("exhaustive = true\nsplit = \"validation\"").contains("protocol.split"));
+        assert!(split("split = \"train\"").contains("split"));
     }
 }
