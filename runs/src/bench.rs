@@ -90,18 +90,17 @@ fn per_step(n: usize, steps: usize, seed: u64, heuristic: bool) -> PerStep {
         black_box(env.step(a).expect("legal"));
         t_env += t.elapsed().as_secs_f64();
         let s = env.state();
-        let t = Instant::now();
-        out.clear();
-        actions.state_features(s, &mut out);
-        actions.candidates(s, Scope::Local, &mut cands, &mut out);
-        black_box(&out);
-        t_local += t.elapsed().as_secs_f64();
-        let t = Instant::now();
-        out.clear();
-        with_delta.state_features(s, &mut out);
-        with_delta.candidates(s, Scope::Local, &mut cands, &mut out);
-        black_box(&out);
-        t_delta += t.elapsed().as_secs_f64();
+        // One local step's features (MC's state, B8's candidates) under `space`, timed.
+        let mut local = |space: &MineActions| {
+            let t = Instant::now();
+            out.clear();
+            space.state_features(s, &mut out);
+            space.candidates(s, Scope::Local, &mut cands, &mut out);
+            black_box(&out);
+            t.elapsed().as_secs_f64()
+        };
+        t_local += local(&actions);
+        t_delta += local(&with_delta);
         let t = Instant::now();
         maps.update(s.hypotheses(), false);
         out.clear();

@@ -74,6 +74,11 @@ pub enum Split {
     Validation,
 }
 
+/// For `skip_serializing_if` on switches that default to on.
+pub fn is_true(b: &bool) -> bool {
+    *b
+}
+
 impl Split {
     pub fn is_test(&self) -> bool {
         *self == Split::Test

@@ -43,16 +43,12 @@ pub struct LoopConfig {
     pub be_negatives: usize,
     /// B8 declines when it calls no neighbour actionable, as in the paper
     /// (`true`); `false`: it takes the best-scoring neighbour anyway.
-    #[serde(skip_serializing_if = "is_true")]
+    #[serde(skip_serializing_if = "crate::engine::config::is_true")]
     pub b8_declines: bool,
     /// Which visited states are labelled (default: all, plain DAgger);
     /// a learner's own `query` overrides it.
     #[serde(skip_serializing_if = "is_all")]
     pub query: Query,
-}
-
-fn is_true(b: &bool) -> bool {
-    *b
 }
 
 fn is_all(q: &Query) -> bool {

@@ -73,12 +73,8 @@ pub struct TableConfig {
     /// B8 declines (fails `no-action`) when it calls no neighbour
     /// actionable, as in the paper (`true`); `false`: it takes the
     /// best-scoring neighbour anyway.
-    #[serde(skip_serializing_if = "is_true")]
+    #[serde(skip_serializing_if = "crate::engine::config::is_true")]
     pub b8_declines: bool,
-}
-
-fn is_true(b: &bool) -> bool {
-    *b
 }
 
 /// A whole run config.
