@@ -10,6 +10,15 @@
 //! finds the nearest covered cell by a search outward from the cell, exact as
 //! the whole-board EDT is, and [`TemplateFeaturizer::extract_local`] reads a
 //! template that way, so its cost is what the neighbourhood costs.
+//!
+//! Far from the structure every inverse-distance template is the same
+//! constant; the optional channels keep saying something there: the
+//! distance delta and log distance, the coverage pyramid (the share of the
+//! hypotheses' cover in the aligned blocks of `2^l` cells around the agent's
+//! block at levels `l = 1..=pyramid`, read through
+//! [`HypothesisSet::block_cover`]), and the agent's memory of its own
+//! episode ([`Memory`]: visits of each cell, actions since the set last
+//! shrank).
 
 use crate::edt::DistanceTransform;
 use crate::grid::{Cell, Grid};
@@ -26,6 +35,17 @@ pub struct FeatureMaps {
     /// What the agent has observed where, filled by the env's action space
     /// (minesweeper: 1 on opened cells) when the `opened` channel is on.
     pub observed: Grid<f64>,
+    /// How many times the agent stood on each cell, filled by the env when
+    /// the `visits` channel is on.
+    pub visits: Grid<f64>,
+    /// Actions since the hypothesis set last shrank, set by the env when
+    /// the `since_shrink` channel is on.
+    pub since_shrink: usize,
+    /// The coverage pyramid rebuilt from scratch ([`FeatureMaps::update_pyramid`]):
+    /// entry `l - 1` sums the coverage over blocks of `2^l x 2^l` cells.
+    pub pyramid: Vec<Grid<u64>>,
+    /// The coverage summed over the board, with the pyramid.
+    pub cover_total: u64,
     support: Grid<bool>,
     dt: DistanceTransform,
 }
@@ -36,6 +56,10 @@ impl FeatureMaps {
             idt: Grid::filled(rows, cols, 0.0),
             probability: Grid::filled(rows, cols, 0.0),
             observed: Grid::filled(rows, cols, 0.0),
+            visits: Grid::filled(rows, cols, 0.0),
+            since_shrink: 0,
+            pyramid: Vec::new(),
+            cover_total: 0,
             support: Grid::filled(rows, cols, false),
             dt: DistanceTransform::new(),
         }
@@ -48,6 +72,61 @@ impl FeatureMaps {
         if with_probability {
             h.probability(&mut self.probability);
         }
+    }
+
+    /// Rebuild the coverage pyramid's `levels` levels from `h`'s whole-board
+    /// coverage map, each level summing 2 x 2 blocks of the one below.
+    pub fn update_pyramid<H: HypothesisSet + ?Sized>(&mut self, h: &H, levels: usize) {
+        let cov = h.coverage();
+        self.cover_total = cov.as_slice().iter().map(|&c| u64::from(c)).sum();
+        self.pyramid = build_pyramid(cov, levels);
+    }
+}
+
+/// The coverage summed over aligned `2^l x 2^l` blocks for `l = 1..=levels`
+/// (entry `l - 1`; a block at the board's edge sums its on-grid part), each
+/// level from 2 x 2 blocks of the one below.
+pub fn build_pyramid(coverage: &Grid<u32>, levels: usize) -> Vec<Grid<u64>> {
+    let mut below = Grid::from_vec(
+        coverage.rows(),
+        coverage.cols(),
+        coverage.as_slice().iter().map(|&c| u64::from(c)).collect(),
+    )
+    .expect("rows x cols values");
+    let mut out = Vec::with_capacity(levels);
+    for _ in 0..levels {
+        let (rows, cols) = (below.rows().div_ceil(2), below.cols().div_ceil(2));
+        let mut g = Grid::filled(rows, cols, 0u64);
+        for r in 0..below.rows() {
+            for c in 0..below.cols() {
+                g[Cell::new(r / 2, c / 2)] += below[Cell::new(r, c)];
+            }
+        }
+        out.push(g.clone());
+        below = g;
+    }
+    out
+}
+
+/// What the agent remembers of its own episode (never the hidden state),
+/// read by the `opened`, `visits` and `since_shrink` channels. A closure
+/// `Fn(Cell) -> f64` is a memory of observations alone.
+pub trait Memory {
+    /// What the agent observed at `c` (minesweeper: 1 where opened).
+    fn observed(&self, c: Cell) -> f64;
+    /// How many times the agent stood on `c`.
+    fn visits(&self, _c: Cell) -> u32 {
+        0
+    }
+    /// Actions since the hypothesis set last shrank.
+    fn since_shrink(&self) -> usize {
+        0
+    }
+}
+
+impl<F: Fn(Cell) -> f64> Memory for F {
+    fn observed(&self, c: Cell) -> f64 {
+        self(c)
     }
 }
 
@@ -74,6 +153,31 @@ pub struct TemplateFeaturizer {
     /// Add a log-distance channel: `ln(1 + d(cell)) / ln(1 + 1024)`, at most
     /// 1 (how far the structure is, on a scale that does not saturate).
     pub log_distance: bool,
+    /// Levels of the coverage pyramid to read (0: none). Level `l` is a
+    /// `size x size` template of aligned `2^l x 2^l` blocks around the
+    /// block holding the cell, each the share of the hypotheses' cover
+    /// that falls in it, rounded to sixteenths (off-grid blocks: the
+    /// padding). It points towards the hypothesis mass from any distance at
+    /// a constant cost.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub pyramid: usize,
+    /// Add a visits channel: how often the agent stood on each template
+    /// cell, `ln(1 + v) / ln(1 + 64)`, at most 1 (memory against loops).
+    #[serde(skip_serializing_if = "is_false")]
+    pub visits: bool,
+    /// Add a since-shrink channel: the actions since the hypothesis set
+    /// last shrank, `ln(1 + a) / ln(1 + 1024)`, at most 1, the same in every
+    /// entry of its template (a number, not a map).
+    #[serde(skip_serializing_if = "is_false")]
+    pub since_shrink: bool,
+}
+
+fn is_zero(v: &usize) -> bool {
+    *v == 0
+}
+
+fn is_false(v: &bool) -> bool {
+    !*v
 }
 
 impl Default for TemplateFeaturizer {
@@ -85,6 +189,9 @@ impl Default for TemplateFeaturizer {
             opened: false,
             distance_delta: false,
             log_distance: false,
+            pyramid: 0,
+            visits: false,
+            since_shrink: false,
         }
     }
 }
@@ -102,6 +209,18 @@ fn distance_of(idt: f64) -> f64 {
 
 /// The distance at which the log-distance channel reaches 1.
 const LOG_DISTANCE_SCALE: f64 = 1024.0;
+/// The visit count at which the visits channel reaches 1.
+const VISITS_SCALE: f64 = 64.0;
+/// The actions without a shrink at which the since-shrink channel reaches 1.
+const SINCE_SHRINK_SCALE: f64 = 1024.0;
+/// The pyramid's shares are rounded to multiples of 1 / this.
+const PYRAMID_STEPS: f64 = 16.0;
+/// The most pyramid levels (blocks of 2^16 cells a side).
+pub const MAX_PYRAMID: usize = 16;
+
+fn log_scaled(v: f64, scale: f64) -> f64 {
+    (v.ln_1p() / scale.ln_1p()).min(1.0)
+}
 
 impl TemplateFeaturizer {
     /// Check the settings; the message names the field.
@@ -113,6 +232,7 @@ impl TemplateFeaturizer {
             ));
         }
         crate::check::count("features.size", self.size, 1, crate::check::limits::TEMPLATE)?;
+        crate::check::count("features.pyramid", self.pyramid, 0, MAX_PYRAMID)?;
         if !self.padding.is_finite() {
             return Err(format!("features.padding = {}: must be a finite number", self.padding));
         }
@@ -120,12 +240,16 @@ impl TemplateFeaturizer {
     }
 
     /// Channels in order: inverse distance, then those switched on of
-    /// probability, opened, distance delta, log distance.
+    /// probability, opened, distance delta, log distance, visits, since
+    /// shrink, then the pyramid's levels (finest first).
     pub fn channels(&self) -> usize {
         1 + usize::from(self.mine_probability)
             + usize::from(self.opened)
             + usize::from(self.distance_delta)
             + usize::from(self.log_distance)
+            + self.pyramid
+            + usize::from(self.visits)
+            + usize::from(self.since_shrink)
     }
 
     /// The distance difference the delta channel scales to 1: the farthest a
@@ -141,7 +265,53 @@ impl TemplateFeaturizer {
     }
 
     fn log_distance_value(idt: f64) -> f64 {
-        (distance_of(idt).ln_1p() / LOG_DISTANCE_SCALE.ln_1p()).min(1.0)
+        log_scaled(distance_of(idt), LOG_DISTANCE_SCALE)
+    }
+
+    /// A block's share of the cover, rounded to 1/[`PYRAMID_STEPS`]: a few
+    /// distinct values, as the other channels take, so equal templates
+    /// repeat (the learners merge and memoise them) and noise in the last
+    /// digits is not a feature.
+    fn share_value(block: u64, total: u64) -> f64 {
+        (block as f64 / total as f64 * PYRAMID_STEPS).round() / PYRAMID_STEPS
+    }
+
+    fn visits_value(v: u32) -> f64 {
+        log_scaled(f64::from(v), VISITS_SCALE)
+    }
+
+    fn since_shrink_value(a: usize) -> f64 {
+        log_scaled(a as f64, SINCE_SHRINK_SCALE)
+    }
+
+    /// The pyramid's templates around `at` on a `rows x cols` board, block
+    /// cover read by `block(level, br, bc)` and shared out of `total`.
+    fn pyramid_patches(
+        &self,
+        rows: usize,
+        cols: usize,
+        at: Cell,
+        total: u64,
+        block: impl Fn(u32, usize, usize) -> u64,
+        out: &mut Vec<f64>,
+    ) {
+        let h = (self.size / 2) as isize;
+        for l in 1..=self.pyramid as u32 {
+            let (brows, bcols) = (rows.div_ceil(1 << l) as isize, cols.div_ceil(1 << l) as isize);
+            let (br, bc) = ((at.row >> l) as isize, (at.col >> l) as isize);
+            for dr in -h..=h {
+                for dc in -h..=h {
+                    let (r, c) = (br + dr, bc + dc);
+                    out.push(if r < 0 || c < 0 || r >= brows || c >= bcols {
+                        self.padding
+                    } else if total == 0 {
+                        0.0
+                    } else {
+                        Self::share_value(block(l, r as usize, c as usize), total)
+                    });
+                }
+            }
+        }
     }
 
     /// Length of one feature vector.
@@ -151,30 +321,31 @@ impl TemplateFeaturizer {
 
     /// Append the template around `at` to `out`, read from the belief
     /// directly: the inverse distance by [`inverse_distance_at`], the
-    /// probability as the cell's cover over the set's size, and the observed
-    /// channel from `observed` (called only for on-grid cells); the agent
-    /// is at `at`. The same values as [`TemplateFeaturizer::extract`] on
-    /// maps updated from `h`.
-    pub fn extract_local<H: HypothesisSet + ?Sized>(
+    /// probability as the cell's cover over the set's size, the pyramid by
+    /// [`HypothesisSet::block_cover`], and the memory channels from
+    /// `memory` (read only at on-grid cells); the agent is at `at`. The
+    /// same values as [`TemplateFeaturizer::extract`] on maps updated from
+    /// `h` and the same memory.
+    pub fn extract_local<H: HypothesisSet + ?Sized, M: Memory + ?Sized>(
         &self,
         h: &H,
         at: Cell,
-        observed: impl Fn(Cell) -> f64,
+        memory: &M,
         out: &mut Vec<f64>,
     ) {
-        self.extract_local_many(h, at, &[at], observed, out);
+        self.extract_local_many(h, at, &[at], memory, out);
     }
 
     /// [`TemplateFeaturizer::extract_local`] for several centres in turn
     /// (B8's 8 neighbours), the agent at `origin` (what the distance delta
     /// is measured from): the inverse distance is searched once per cell of
     /// the window the templates share, not once per template cell.
-    pub fn extract_local_many<H: HypothesisSet + ?Sized>(
+    pub fn extract_local_many<H: HypothesisSet + ?Sized, M: Memory + ?Sized>(
         &self,
         h: &H,
         origin: Cell,
         centres: &[Cell],
-        observed: impl Fn(Cell) -> f64,
+        memory: &M,
         out: &mut Vec<f64>,
     ) {
         let Some(first) = centres.first() else { return };
@@ -196,6 +367,8 @@ impl TemplateFeaturizer {
         }
         let n = h.len().max(1) as f64;
         let origin_idt = if self.distance_delta { inverse_distance_at(h, origin) } else { 0.0 };
+        let total = if self.pyramid > 0 { h.cover_total() } else { 0 };
+        let since = Self::since_shrink_value(if self.since_shrink { memory.since_shrink() } else { 0 });
         let half = half as isize;
         for &at in centres {
             let on_grid = |dr: isize, dc: isize| {
@@ -216,7 +389,7 @@ impl TemplateFeaturizer {
                 patch(&|c| f64::from(h.cover(c.row * cols + c.col)) / n);
             }
             if self.opened {
-                patch(&observed);
+                patch(&|c| memory.observed(c));
             }
             if self.distance_delta {
                 patch(&|c| self.delta(origin_idt, idt_at(c)));
@@ -224,6 +397,13 @@ impl TemplateFeaturizer {
             if self.log_distance {
                 patch(&|c| Self::log_distance_value(idt_at(c)));
             }
+            if self.visits {
+                patch(&|c| Self::visits_value(memory.visits(c)));
+            }
+            if self.since_shrink {
+                out.extend(std::iter::repeat_n(since, self.size * self.size));
+            }
+            self.pyramid_patches(rows, cols, at, total, |l, r, c| h.block_cover(l, r, c), out);
         }
     }
 
@@ -251,6 +431,39 @@ impl TemplateFeaturizer {
         if self.log_distance {
             derived(&Self::log_distance_value);
         }
+        if self.visits {
+            for dr in -h..=h {
+                for dc in -h..=h {
+                    out.push(
+                        maps.visits
+                            .offset(at, dr, dc)
+                            .map_or(self.padding, |c| Self::visits_value(maps.visits[c] as u32)),
+                    );
+                }
+            }
+        }
+        if self.since_shrink {
+            out.extend(std::iter::repeat_n(
+                Self::since_shrink_value(maps.since_shrink),
+                self.size * self.size,
+            ));
+        }
+        let (rows, cols) = (maps.idt.rows(), maps.idt.cols());
+        let levels = &maps.pyramid;
+        assert!(
+            levels.len() >= self.pyramid,
+            "the maps hold {} pyramid levels, the features read {}",
+            levels.len(),
+            self.pyramid
+        );
+        self.pyramid_patches(
+            rows,
+            cols,
+            at,
+            maps.cover_total,
+            |l, r, c| levels[l as usize - 1][Cell::new(r, c)],
+            out,
+        );
     }
 }
 
@@ -340,6 +553,22 @@ mod tests {
         }
     }
 
+    /// A memory made up from the cell's coordinates.
+    struct Recalled {
+        since: usize,
+    }
+    impl Memory for Recalled {
+        fn observed(&self, c: Cell) -> f64 {
+            ((c.row * 7 + c.col) % 3) as f64
+        }
+        fn visits(&self, c: Cell) -> u32 {
+            ((c.row * 5 + c.col * 3) % 90) as u32
+        }
+        fn since_shrink(&self) -> usize {
+            self.since
+        }
+    }
+
     proptest! {
         #![proptest_config(ProptestConfig::with_cases(256))]
         /// The local search reads the same template, bit for bit, as the
@@ -352,6 +581,9 @@ mod tests {
             seed in any::<u64>(),
             size in prop_oneof![Just(1usize), Just(3), Just(5)],
             flags in any::<(bool, bool, bool, bool)>(),
+            memory in any::<(bool, bool)>(),
+            pyramid in 0usize..7,
+            since in 0usize..3000,
         ) {
             use rand::{RngExt, SeedableRng};
             let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
@@ -359,7 +591,7 @@ mod tests {
                 .map(|_| if rng.random_range(0..100u32) < density { rng.random_range(1..5u32) } else { 0 })
                 .collect();
             let h = Cover(Grid::from_vec(rows, cols, cov).unwrap(), 1 + rng.random_range(0..9usize));
-            let observed = |c: Cell| ((c.row * 7 + c.col) % 3) as f64;
+            let observed = Recalled { since };
             let f = TemplateFeaturizer {
                 size,
                 padding: -0.5,
@@ -367,18 +599,25 @@ mod tests {
                 opened: flags.1,
                 distance_delta: flags.2,
                 log_distance: flags.3,
+                pyramid,
+                visits: memory.0,
+                since_shrink: memory.1,
             };
             let mut maps = FeatureMaps::new(rows, cols);
             maps.update(&h, f.mine_probability);
-            for (i, o) in maps.observed.as_mut_slice().iter_mut().enumerate() {
-                *o = observed(Cell::new(i / cols, i % cols));
+            maps.update_pyramid(&h, pyramid);
+            maps.since_shrink = since;
+            for (i, (o, v)) in maps.observed.as_mut_slice().iter_mut().zip(maps.visits.as_mut_slice()).enumerate() {
+                *o = observed.observed(Cell::new(i / cols, i % cols));
+                *v = f64::from(observed.visits(Cell::new(i / cols, i % cols)));
             }
             let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
             for i in 0..rows * cols {
                 let at = Cell::new(i / cols, i % cols);
                 let (mut whole, mut local) = (Vec::new(), Vec::new());
                 f.extract(&maps, at, at, &mut whole);
-                f.extract_local(&h, at, observed, &mut local);
+                f.extract_local(&h, at, &observed, &mut local);
+                prop_assert_eq!(local.len(), f.dim());
                 prop_assert_eq!(bits(&whole), bits(&local), "cell {:?}", at);
                 // Several centres at once (a cell's neighbours, as B8 reads them).
                 let centres: Vec<Cell> = maps.idt.neighbours(at).map(|(_, c)| c).collect();
@@ -386,10 +625,32 @@ mod tests {
                 for &c in &centres {
                     f.extract(&maps, at, c, &mut whole);
                 }
-                f.extract_local_many(&h, at, &centres, observed, &mut local);
+                f.extract_local_many(&h, at, &centres, &observed, &mut local);
                 prop_assert_eq!(bits(&whole), bits(&local), "neighbours of {:?}", at);
             }
         }
+    }
+
+    /// The pyramid's sums against a direct count, and its shares: the
+    /// agent's level-`l` block and its neighbours, normalised by the total.
+    #[test]
+    fn pyramid_sums_blocks_and_shares_the_total() {
+        let cov = Grid::from_vec(3, 5, (0..15u32).collect()).unwrap();
+        let p = build_pyramid(&cov, 2);
+        assert_eq!((p[0].rows(), p[0].cols(), p[1].rows(), p[1].cols()), (2, 3, 1, 2));
+        // Level 1: blocks of 2 x 2 (rows 0-1, cols 0-1: 0 + 1 + 5 + 6).
+        assert_eq!(p[0].as_slice(), &[12, 20, 13, 21, 25, 14]);
+        assert_eq!(p[1].as_slice(), &[12 + 20 + 21 + 25, 13 + 14]);
+        let h = Cover(cov, 1);
+        assert_eq!(h.block_cover(2, 0, 1), 27);
+        assert_eq!(h.cover_total(), 105);
+        let f = TemplateFeaturizer { size: 3, padding: -1.0, pyramid: 2, ..Default::default() };
+        let mut out = Vec::new();
+        f.extract_local(&h, Cell::new(2, 4), &|_: Cell| 0.0, &mut out);
+        assert_eq!(out.len(), f.dim());
+        let level2 = &out[18..27];
+        // Shares in sixteenths: 78 / 105 = 11.9 / 16, 27 / 105 = 4.1 / 16.
+        assert_eq!(level2, &[-1.0, -1.0, -1.0, 12.0 / 16.0, 4.0 / 16.0, -1.0, -1.0, -1.0, -1.0]);
     }
 
     #[test]
@@ -404,6 +665,8 @@ mod tests {
     fn validation_names_the_field() {
         let f = TemplateFeaturizer { size: 4, ..Default::default() };
         assert!(f.validate().unwrap_err().contains("features.size = 4"));
+        let f = TemplateFeaturizer { pyramid: MAX_PYRAMID + 1, ..Default::default() };
+        assert!(f.validate().unwrap_err().contains("features.pyramid = 17"));
         assert_eq!(TemplateFeaturizer { mine_probability: true, ..Default::default() }.dim(), 18);
     }
 }

@@ -38,6 +38,21 @@ pub trait HypothesisSet {
         let (rows, cols) = self.dims();
         crate::features::nearest_site_sq(rows, cols, at, |i| self.cover(i) > 0)
     }
+    /// The sum of [`HypothesisSet::cover`] over the aligned block of
+    /// `2^level x 2^level` cells whose top-left cell is `(br << level,
+    /// bc << level)` (its on-grid part; level 0 is the cell): one entry of
+    /// the coverage pyramid the multi-scale features read. By default
+    /// summed cell by cell, the whole-board reference; a set that keeps the
+    /// pyramid as its coverage changes answers in constant time.
+    fn block_cover(&self, level: u32, br: usize, bc: usize) -> u64 {
+        summed_block_cover(self, level, br, bc)
+    }
+    /// The sum of [`HypothesisSet::cover`] over the board (each pose counted
+    /// once per cell it covers). By default summed cell by cell.
+    fn cover_total(&self) -> u64 {
+        let (rows, cols) = self.dims();
+        (0..rows * cols).map(|i| u64::from(self.cover(i))).sum()
+    }
     /// Per cell: the share of poses that cover it (the mine probability in
     /// minesweeper).
     fn probability(&self, out: &mut Grid<f64>) {
@@ -60,6 +75,15 @@ pub trait HypothesisSet {
             *o = c > 0;
         }
     }
+}
+
+/// [`HypothesisSet::block_cover`] summed cell by cell (its default, and the
+/// reference a kept pyramid is tested against).
+pub fn summed_block_cover<H: HypothesisSet + ?Sized>(h: &H, level: u32, br: usize, bc: usize) -> u64 {
+    let (rows, cols) = h.dims();
+    let (r0, c0) = (br << level, bc << level);
+    let (r1, c1) = (((br + 1) << level).min(rows), ((bc + 1) << level).min(cols));
+    (r0..r1).flat_map(|r| (c0..c1).map(move |c| r * cols + c)).map(|i| u64::from(h.cover(i))).sum()
 }
 
 /// Updating a hypothesis set from an observation of type `O`.

@@ -101,6 +101,22 @@ pub trait TableTask {
     /// Start demonstration episode `i`; returns a key of its initial
     /// situation (a pose and start), so distinct ones can be counted.
     fn start_demo(&self, env: &mut Self::E, i: usize) -> Result<u64, EnvError>;
+    /// A mixture of boards for the demonstrations: how many envs besides
+    /// [`TableTask::make_env`]'s the episodes are drawn on. Default: none.
+    fn demo_boards(&self) -> usize {
+        0
+    }
+    /// A fresh env of extra demonstration board `k` (`k <` [`TableTask::demo_boards`]),
+    /// its episodes never test trials, as [`TableTask::make_env`]'s.
+    fn make_demo_env(&self, k: usize) -> Result<Self::E, EnvError> {
+        Err(EnvError::Config(format!("no demonstration board {k}")))
+    }
+    /// Which env demonstration episode `i` plays on: `None` the one of
+    /// [`TableTask::make_env`], `Some(k)` extra board `k`. A function of
+    /// `i` alone, so the datasets do not depend on the threads.
+    fn demo_board(&self, _i: usize) -> Option<usize> {
+        None
+    }
     /// Every decoder demonstrations are labelled for, in a fixed order, by
     /// name (`MC`, `BE`, `B8`).
     fn decoders(&self) -> Vec<(String, DynDecode<Self::E>)>;

@@ -285,13 +285,7 @@ impl MinesweeperCore {
         // One pass for the templates of every neighbour on the board (they
         // share a 5 x 5 window), then the padding of those off it.
         let mut patches = Vec::with_capacity(centres.len() * dim);
-        f.extract_local_many(
-            s.hypotheses(),
-            s.current(),
-            &centres,
-            |x| f64::from(u8::from(s.is_open(x))),
-            &mut patches,
-        );
+        f.extract_local_many(s.hypotheses(), s.current(), &centres, s, &mut patches);
         let mut out = Vec::with_capacity(8 * dim);
         let mut next = patches.chunks(dim);
         for c in &on {

@@ -145,11 +145,16 @@ def test_ctrl_c_stops_after_checkpointed_rounds_and_resume_gives_the_same_run(tm
     script.write_text(INTERRUPTED_RUN)
     out = tmp_path / "run"
     ckpt = tmp_path / "run.partial" / "checkpoints" / "MC-slow" / "seed1-dagger.ckpt"
+    # The run gets Ctrl-C's default disposition whatever this process
+    # inherited: started in the background of a non-interactive shell (a CI
+    # runner's `cmd &`), SIGINT arrives ignored, Python then installs no
+    # handler, and the signal would never reach the run.
     p = subprocess.Popen(
         [sys.executable, str(script), str(out), str(cfg), "new"],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     deadline = time.monotonic() + 120
     while not ckpt.exists() and p.poll() is None and time.monotonic() < deadline:

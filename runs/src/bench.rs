@@ -19,7 +19,7 @@ use crate::envs::minesweeper::config::RunConfig;
 use hypodagger::features::{FeatureMaps, TemplateFeaturizer};
 use hypodagger::seed::derive;
 use hypodagger::{Env, Expert, LocalActionSpace, Scope};
-use hypodagger_envs::minesweeper::{MineActions, Minesweeper, MinesweeperConfig};
+use hypodagger_envs::minesweeper::{MineActions, MineState, Minesweeper, MinesweeperConfig};
 use hypodagger_experts::minesweeper::Heuristic;
 use hypodagger_policies::DecoderKind;
 use rand::rngs::StdRng;
@@ -40,11 +40,13 @@ fn median(mut v: Vec<f64>) -> f64 {
 struct PerStep {
     /// The env step with its hypothesis update.
     env: f64,
+    /// The same step of an env that keeps the coverage pyramid (what the
+    /// pyramid's feature sets pay).
+    env_pyramid: f64,
     /// MC's state template and B8's 8 candidate templates, read locally
-    /// through the decoders' action space.
-    local: f64,
-    /// The same with the distance-delta channel added (`features.distance_delta`).
-    delta: f64,
+    /// through the decoders' action space, per feature set of
+    /// [`local_feature_sets`].
+    local: Vec<f64>,
     /// HP's decision (coverage and inverse distance at the 8 neighbours);
     /// 0 for the random walk.
     hp: f64,
@@ -54,6 +56,28 @@ struct PerStep {
     poses: usize,
 }
 
+/// The feature sets whose local step the scale bench times: the paper's
+/// template, then each size-agnostic option, then all of them.
+fn local_feature_sets() -> Vec<(&'static str, TemplateFeaturizer)> {
+    let paper = TemplateFeaturizer::default();
+    vec![
+        ("paper template", paper.clone()),
+        ("+ distance delta", TemplateFeaturizer { distance_delta: true, ..paper.clone() }),
+        ("+ pyramid (6 levels)", TemplateFeaturizer { pyramid: 6, ..paper.clone() }),
+        ("+ visits + since shrink", TemplateFeaturizer { visits: true, since_shrink: true, ..paper.clone() }),
+        (
+            "all of them",
+            TemplateFeaturizer {
+                distance_delta: true,
+                pyramid: 6,
+                visits: true,
+                since_shrink: true,
+                ..paper
+            },
+        ),
+    ]
+}
+
 fn per_step(n: usize, steps: usize, seed: u64, heuristic: bool) -> PerStep {
     let mut env =
         Minesweeper::new(MinesweeperConfig { rows: n, cols: n, max_actions: 10 * n, ..Default::default() })
@@ -61,19 +85,24 @@ fn per_step(n: usize, steps: usize, seed: u64, heuristic: bool) -> PerStep {
     let mut rng = StdRng::seed_from_u64(seed);
     let mut hp = Heuristic::new(seed);
     let feat = TemplateFeaturizer::default();
-    let actions = MineActions::new(feat.clone());
-    let with_delta = MineActions::new(TemplateFeaturizer { distance_delta: true, ..feat.clone() });
+    let spaces: Vec<MineActions> =
+        local_feature_sets().into_iter().map(|(_, f)| MineActions::new(f)).collect();
     let mut maps = FeatureMaps::new(n, n);
     let (mut cands, mut out) = (Vec::with_capacity(8), Vec::with_capacity(9 * 9));
-    let (mut t_env, mut t_local, mut t_delta, mut t_hp, mut t_whole) = (0.0, 0.0, 0.0, 0.0, 0.0);
+    let (mut t_env, mut t_hp, mut t_whole) = (0.0, 0.0, 0.0);
+    let mut t_local = vec![0.0; spaces.len()];
     let mut episode = 0u64;
     env.reset(seed);
     hp.reset(seed);
+    let mut kept = env.clone();
+    kept.keep_pyramid(true);
+    let mut t_kept = 0.0;
     let mut nbrs = Vec::with_capacity(8);
     for _ in 0..steps {
         while env.outcome().is_some() {
             episode += 1;
             env.reset(seed ^ episode);
+            kept.reset(seed ^ episode);
             hp.reset(seed ^ episode);
         }
         let a = if heuristic {
@@ -89,9 +118,12 @@ fn per_step(n: usize, steps: usize, seed: u64, heuristic: bool) -> PerStep {
         let t = Instant::now();
         black_box(env.step(a).expect("legal"));
         t_env += t.elapsed().as_secs_f64();
+        let t = Instant::now();
+        black_box(kept.step(a).expect("the same episode"));
+        t_kept += t.elapsed().as_secs_f64();
         let s = env.state();
         // One local step's features (MC's state, B8's candidates) under `space`, timed.
-        let mut local = |space: &MineActions| {
+        let mut local = |space: &MineActions, s: &MineState| {
             let t = Instant::now();
             out.clear();
             space.state_features(s, &mut out);
@@ -99,8 +131,9 @@ fn per_step(n: usize, steps: usize, seed: u64, heuristic: bool) -> PerStep {
             black_box(&out);
             t.elapsed().as_secs_f64()
         };
-        t_local += local(&actions);
-        t_delta += local(&with_delta);
+        for (t, space) in t_local.iter_mut().zip(&spaces) {
+            *t += local(space, if space.featurizer().pyramid > 0 { kept.state() } else { s });
+        }
         let t = Instant::now();
         maps.update(s.hypotheses(), false);
         out.clear();
@@ -111,8 +144,8 @@ fn per_step(n: usize, steps: usize, seed: u64, heuristic: bool) -> PerStep {
     let k = steps as f64;
     PerStep {
         env: t_env / k,
-        local: t_local / k,
-        delta: t_delta / k,
+        env_pyramid: t_kept / k,
+        local: t_local.iter().map(|t| t / k).collect(),
         hp: t_hp / k,
         whole: t_whole / k,
         poses: env.table().len(),
@@ -128,32 +161,40 @@ fn per_step_table(quick: bool, progress: &Progress) {
          with its hypothesis update + MC's and B8's templates (read locally).\n"
     );
     println!(
-        "| board | poses | env step + hypothesis update (µs) | MC's + B8's 9 templates (µs) \
-         | local agent's step (µs) | × 10 x 10 | with distance delta (µs) | × 10 x 10 \
-         | HP's decision (µs) | whole-board maps: EDT + 1 template (µs) |"
+        "Each feature set's column: the local agent's step (µs) = env step + MC's and B8's 9 templates \
+         with those channels, and in brackets its cost against the same set on 10 x 10.\n"
     );
-    println!("|---|---|---|---|---|---|---|---|---|---|");
-    let (mut base, mut base_delta) = (None, None);
+    let sets = local_feature_sets();
+    let names: Vec<&str> = sets.iter().map(|(name, _)| *name).collect();
+    println!(
+        "| board | poses | env step + hypothesis update (µs) | the same, keeping the pyramid (µs) | {} \
+         | HP's decision (µs) | whole-board maps: EDT + 1 template (µs) |",
+        names.join(" | ")
+    );
+    println!("|---|---|---|---|{}---|---|", "---|".repeat(names.len()));
+    let mut base: Option<Vec<f64>> = None;
     for n in [10usize, 20, 40, 80, 160] {
         let steps = if quick { 5_000 } else { 40_000 };
         let runs: Vec<PerStep> = (0..reps).map(|r| per_step(n, steps, 100 + r as u64, true)).collect();
-        let m = |f: fn(&PerStep) -> f64| median(runs.iter().map(f).collect());
-        let step = m(|r| r.env + r.local);
-        let step_delta = m(|r| r.env + r.delta);
-        let base = *base.get_or_insert(step);
-        let base_delta = *base_delta.get_or_insert(step_delta);
+        let m = |f: &dyn Fn(&PerStep) -> f64| median(runs.iter().map(f).collect());
+        let steps: Vec<f64> = (0..names.len())
+            .map(|i| {
+                let kept = sets[i].1.pyramid > 0;
+                m(&|r| if kept { r.env_pyramid } else { r.env } + r.local[i])
+            })
+            .collect();
+        let base = base.get_or_insert_with(|| steps.clone());
         progress.line(&format!("board {n} x {n} done"));
+        let cells: Vec<String> =
+            steps.iter().zip(base.iter()).map(|(s, b)| format!("{:.2} ({:.2} x)", s * 1e6, s / b)).collect();
         println!(
-            "| {n} x {n} | {} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} |",
+            "| {n} x {n} | {} | {:.2} | {:.2} | {} | {:.2} | {:.2} |",
             runs[0].poses,
-            m(|r| r.env) * 1e6,
-            m(|r| r.local) * 1e6,
-            step * 1e6,
-            step / base,
-            step_delta * 1e6,
-            step_delta / base_delta,
-            m(|r| r.hp) * 1e6,
-            m(|r| r.whole) * 1e6
+            m(&|r| r.env) * 1e6,
+            m(&|r| r.env_pyramid) * 1e6,
+            cells.join(" | "),
+            m(&|r| r.hp) * 1e6,
+            m(&|r| r.whole) * 1e6
         );
     }
 }

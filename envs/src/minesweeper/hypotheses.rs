@@ -236,6 +236,14 @@ pub struct Opened {
 /// map and the ascending list of alive ids are built only when asked for
 /// ([`HypothesisSet::coverage`], [`MineHypotheses::alive`]), and kept until
 /// the next observation.
+///
+/// The coverage pyramid (the cover summed over aligned `2^l x 2^l` blocks,
+/// [`HypothesisSet::block_cover`]) is kept, once asked for
+/// ([`MineHypotheses::keep_pyramid`]), the same way as the coverage: every
+/// footprint change updates one block per level, stamped per epoch, so a
+/// query costs O(1) whatever the board's size. It is off by default (it
+/// costs each footprint change one write per level); off, a query sums
+/// the block's cells.
 #[derive(Clone, Debug)]
 pub struct MineHypotheses {
     table: Arc<PoseTable>,
@@ -255,13 +263,43 @@ pub struct MineHypotheses {
     coverage_map: OnceLock<Grid<u32>>,
     /// The covered cells, ascending, while `listed` (built on first use).
     support_cells: OnceLock<Vec<u32>>,
+    /// Whether the pyramid is kept.
+    pyr_on: bool,
+    /// Where each level's blocks start in the flat pyramid, and its columns.
+    pyr_layout: Arc<Vec<(usize, usize)>>,
+    /// Per block: the block's cover where `pyr_mark == epoch`.
+    pyr: Vec<u32>,
+    pyr_mark: Vec<u32>,
+    /// The full table's block cover, shared.
+    pyr_full: Arc<Vec<u32>>,
+}
+
+/// Levels of the pyramid a `rows x cols` board keeps: up to the first whose
+/// one block covers the board.
+fn pyramid_levels(rows: usize, cols: usize) -> usize {
+    let side = rows.max(cols);
+    (1..).find(|&l| (1usize << l) >= side).expect("a level covers any board")
 }
 
 impl MineHypotheses {
     /// Every pose of the table.
     pub fn full(table: Arc<PoseTable>) -> Self {
         let n = table.rows * table.cols;
-        let full_cov = Arc::new((0..n).map(|i| table.covering(i).len() as u32).collect());
+        let full_cov: Arc<Vec<u32>> = Arc::new((0..n).map(|i| table.covering(i).len() as u32).collect());
+        let mut layout = Vec::new();
+        let mut blocks = 0;
+        for l in 1..=pyramid_levels(table.rows, table.cols) {
+            let bcols = table.cols.div_ceil(1 << l);
+            layout.push((blocks, bcols));
+            blocks += table.rows.div_ceil(1 << l) * bcols;
+        }
+        let mut pyr_full = vec![0u32; blocks];
+        for (i, &c) in full_cov.iter().enumerate() {
+            let (r, col) = (i / table.cols, i % table.cols);
+            for (l, &(start, bcols)) in layout.iter().enumerate() {
+                pyr_full[start + (r >> (l + 1)) * bcols + (col >> (l + 1))] += c;
+            }
+        }
         MineHypotheses {
             len: table.len(),
             listed: false,
@@ -274,6 +312,11 @@ impl MineHypotheses {
             alive_ids: OnceLock::new(),
             coverage_map: OnceLock::new(),
             support_cells: OnceLock::new(),
+            pyr_on: false,
+            pyr_layout: Arc::new(layout),
+            pyr: vec![0; blocks],
+            pyr_mark: vec![0; blocks],
+            pyr_full: Arc::new(pyr_full),
             table,
         }
     }
@@ -292,6 +335,7 @@ impl MineHypotheses {
         if self.epoch == 0 {
             self.mark.fill(0);
             self.cov_mark.fill(0);
+            self.pyr_mark.fill(0);
             self.epoch = 1;
         }
         self.forget();
@@ -306,6 +350,33 @@ impl MineHypotheses {
 
     pub fn table(&self) -> &Arc<PoseTable> {
         &self.table
+    }
+
+    /// Keep the coverage pyramid from now on (rebuilt here from the current
+    /// coverage), or stop keeping it. The multi-scale features turn it on.
+    pub fn keep_pyramid(&mut self, on: bool) {
+        if on && !self.pyr_on {
+            let cols = self.table.cols;
+            let layout = self.pyr_layout.clone();
+            for (l, &(start, _)) in layout.iter().enumerate() {
+                let end = layout.get(l + 1).map_or(self.pyr.len(), |n| n.0);
+                self.pyr[start..end].fill(0);
+                self.pyr_mark[start..end].fill(self.epoch);
+            }
+            for i in 0..self.table.rows * cols {
+                let v = self.cover_at(i);
+                let (r, c) = (i / cols, i % cols);
+                for (l, &(start, bcols)) in layout.iter().enumerate() {
+                    self.pyr[start + (r >> (l + 1)) * bcols + (c >> (l + 1))] += v;
+                }
+            }
+        }
+        self.pyr_on = on;
+    }
+
+    /// Whether the coverage pyramid is kept.
+    pub fn keeps_pyramid(&self) -> bool {
+        self.pyr_on
     }
 
     /// Ids of the poses still consistent, ascending (built on first call
@@ -334,12 +405,43 @@ impl MineHypotheses {
         }
     }
 
+    /// The cover of flat pyramid block `b`, in constant time.
+    #[inline]
+    fn pyramid_at(&self, b: usize) -> u32 {
+        if self.pyr_mark[b] == self.epoch {
+            self.pyr[b]
+        } else if self.listed {
+            0
+        } else {
+            self.pyr_full[b]
+        }
+    }
+
     fn add_footprint(&mut self, id: usize, up: bool) {
         for &f in self.table.footprint(id) {
             let f = f as usize;
             let v = self.cover_at(f);
             self.cov[f] = if up { v + 1 } else { v - 1 };
             self.cov_mark[f] = self.epoch;
+        }
+        if self.pyr_on {
+            self.add_footprint_blocks(id, up);
+        }
+    }
+
+    /// The pyramid's side of [`MineHypotheses::add_footprint`].
+    fn add_footprint_blocks(&mut self, id: usize, up: bool) {
+        let cols = self.table.cols;
+        let layout = self.pyr_layout.clone();
+        for &f in self.table.footprint(id) {
+            let f = f as usize;
+            let (r, c) = (f / cols, f % cols);
+            for (l, &(start, bcols)) in layout.iter().enumerate() {
+                let b = start + (r >> (l + 1)) * bcols + (c >> (l + 1));
+                let v = self.pyramid_at(b);
+                self.pyr[b] = if up { v + 1 } else { v - 1 };
+                self.pyr_mark[b] = self.epoch;
+            }
         }
     }
 
@@ -426,6 +528,30 @@ impl HypothesisSet for MineHypotheses {
 
     fn cover(&self, i: usize) -> u32 {
         self.cover_at(i)
+    }
+
+    /// From the pyramid kept with the coverage (summed cell by cell when it
+    /// is not kept); above its top level the one block holds the board.
+    fn block_cover(&self, level: u32, br: usize, bc: usize) -> u64 {
+        let (rows, cols) = (self.table.rows, self.table.cols);
+        if !self.pyr_on {
+            return hypodagger::hypothesis::summed_block_cover(self, level, br, bc);
+        }
+        if level == 0 {
+            return u64::from(self.cover_at(br * cols + bc));
+        }
+        let l = level as usize;
+        if l > self.pyr_layout.len() {
+            return if br == 0 && bc == 0 { self.cover_total() } else { 0 };
+        }
+        debug_assert!(br < rows.div_ceil(1 << l) && bc < cols.div_ceil(1 << l));
+        let (start, bcols) = self.pyr_layout[l - 1];
+        u64::from(self.pyramid_at(start + br * bcols + bc))
+    }
+
+    /// Every pose covers as many cells as the shape has mines.
+    fn cover_total(&self) -> u64 {
+        (self.len * self.table.shape_len()) as u64
     }
 
     /// In the list form the support is a few footprints: scan its cells

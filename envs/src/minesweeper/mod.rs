@@ -16,7 +16,7 @@ mod shape;
 pub use hypotheses::{MineHypotheses, Opened, Pose, PoseTable, Reveal, MINE_OUTCOME};
 pub use shape::Shape;
 
-use hypodagger::features::{FeatureMaps, TemplateFeaturizer};
+use hypodagger::features::{FeatureMaps, Memory, TemplateFeaturizer};
 use hypodagger::grid::{Cell, Grid, DIRECTIONS};
 use hypodagger::{
     Env, EnvError, FailureReason, HypothesisSet, LocalActionSpace, Observe, Outcome, Scope, Step,
@@ -109,12 +109,15 @@ impl MinesweeperConfig {
 }
 
 /// What an agent sees: the opened cells with their numbers, where it is, and
-/// the hypothesis set built from them.
+/// the hypothesis set built from them; and what it remembers of its own
+/// episode (how often it stood on each cell, actions since the set shrank).
 #[derive(Clone, Debug)]
 pub struct MineState {
     opened: Grid<Option<u8>>,
     current: Cell,
     hypotheses: MineHypotheses,
+    visits: Grid<u32>,
+    since_shrink: usize,
 }
 
 impl MineState {
@@ -138,6 +141,15 @@ impl MineState {
     pub fn hypotheses(&self) -> &MineHypotheses {
         &self.hypotheses
     }
+    /// How many times the agent has stood on `c` this episode (the start
+    /// counts once).
+    pub fn visits(&self, c: Cell) -> u32 {
+        self.visits[c]
+    }
+    /// Actions since the hypothesis set last shrank.
+    pub fn since_shrink(&self) -> usize {
+        self.since_shrink
+    }
     /// Local actions: the on-board 8-neighbours of the current cell, by direction.
     pub fn local_actions(&self) -> impl Iterator<Item = (usize, Cell)> + '_ {
         self.opened.neighbours(self.current)
@@ -153,6 +165,20 @@ impl MineState {
     /// Whether `a` is legal in either action set.
     pub fn is_legal(&self, a: Cell) -> bool {
         a.row < self.rows() && a.col < self.cols() && (self.is_local(a) || !self.is_open(a))
+    }
+}
+
+/// The agent's memory for the feature channels: opened cells, visits, and
+/// actions since the last shrink.
+impl Memory for MineState {
+    fn observed(&self, c: Cell) -> f64 {
+        f64::from(u8::from(self.is_open(c)))
+    }
+    fn visits(&self, c: Cell) -> u32 {
+        self.visits[c]
+    }
+    fn since_shrink(&self) -> usize {
+        self.since_shrink
     }
 }
 
@@ -200,6 +226,8 @@ impl Minesweeper {
                 opened: Grid::filled(cfg.rows, cfg.cols, None),
                 current: Cell::new(0, 0),
                 hypotheses: hyp,
+                visits: Grid::filled(cfg.rows, cfg.cols, 0),
+                since_shrink: 0,
             },
             truth: dummy,
             cfg,
@@ -246,6 +274,12 @@ impl Minesweeper {
     }
     pub fn table(&self) -> &Arc<PoseTable> {
         &self.table
+    }
+    /// Keep the hypothesis set's coverage pyramid (what the `pyramid`
+    /// feature channels read in constant time; see
+    /// [`MineHypotheses::keep_pyramid`]).
+    pub fn keep_pyramid(&mut self, on: bool) {
+        self.state.hypotheses.keep_pyramid(on);
     }
     /// What the last action revealed (`None` after re-entering an open cell).
     pub fn last_opened(&self) -> Option<Opened> {
@@ -297,6 +331,9 @@ impl Minesweeper {
         self.state.opened.fill(None);
         self.state.hypotheses.reset();
         self.state.current = start;
+        self.state.visits.fill(0);
+        self.state.visits[start] = 1;
+        self.state.since_shrink = 0;
         self.actions = 0;
         self.outcome = None;
         self.last = None;
@@ -364,12 +401,16 @@ impl Env for Minesweeper {
         }
         self.actions += 1;
         self.state.current = a;
+        self.state.visits[a] += 1;
+        let before = self.state.hypotheses.len();
         if self.state.is_open(a) {
             self.last = None;
         } else if self.open(a) == Reveal::Mine {
             self.outcome = Some(Outcome::Failure(FailureReason::Mine));
             return Ok(Step { terminated: true, truncated: false, outcome: self.outcome });
         }
+        self.state.since_shrink =
+            if self.state.hypotheses.len() < before { 0 } else { self.state.since_shrink + 1 };
         if self.state.hypotheses.len() == 1 {
             self.outcome = Some(Outcome::Success);
             return Ok(Step { terminated: true, truncated: false, outcome: self.outcome });
@@ -415,8 +456,7 @@ impl MineActions {
     /// ([`TemplateFeaturizer::extract_local`]: the same values as the
     /// whole-board maps, at the cost of the neighbourhood).
     pub fn local_template(&self, s: &MineState, at: Cell, out: &mut Vec<f64>) {
-        let opened = s.opened();
-        self.featurizer.extract_local(s.hypotheses(), at, |c| f64::from(u8::from(opened[c].is_some())), out);
+        self.featurizer.extract_local(s.hypotheses(), at, s, out);
     }
 
     /// Compute the whole-board feature maps of `s` and run `f` on them (the
@@ -432,6 +472,15 @@ impl MineActions {
             for (o, c) in maps.observed.as_mut_slice().iter_mut().zip(s.opened().as_slice()) {
                 *o = f64::from(u8::from(c.is_some()));
             }
+        }
+        if self.featurizer.visits {
+            for (o, &v) in maps.visits.as_mut_slice().iter_mut().zip(s.visits.as_slice()) {
+                *o = f64::from(v);
+            }
+        }
+        maps.since_shrink = s.since_shrink;
+        if self.featurizer.pyramid > 0 {
+            maps.update_pyramid(s.hypotheses(), self.featurizer.pyramid);
         }
         f(maps)
     }
@@ -475,14 +524,7 @@ impl LocalActionSpace<MineState> for MineActions {
         match scope {
             Scope::Local => {
                 actions.extend(s.local_actions().map(|(_, c)| c));
-                let opened = s.opened();
-                self.featurizer.extract_local_many(
-                    s.hypotheses(),
-                    s.current,
-                    actions,
-                    |c| f64::from(u8::from(opened[c].is_some())),
-                    feats,
-                );
+                self.featurizer.extract_local_many(s.hypotheses(), s.current, actions, s, feats);
             }
             Scope::Global => {
                 actions.extend(s.global_actions());

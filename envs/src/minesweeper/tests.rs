@@ -101,6 +101,11 @@ fn config_errors_name_the_field() {
 
 fn random_history(e: &mut Minesweeper, seed: u64, choices: &[u16], global: bool) -> Vec<usize> {
     e.reset(seed);
+    play(e, choices, global)
+}
+
+/// Play on from where the episode is; the set's sizes along the way.
+fn play(e: &mut Minesweeper, choices: &[u16], global: bool) -> Vec<usize> {
     let mut sizes = vec![e.state().hypotheses().len()];
     let mut legal = Vec::new();
     for &ch in choices {
@@ -133,8 +138,13 @@ proptest! {
     ) {
         let mut e = env(n, n, rot);
         // A first episode on the same env, so the second starts from a reset
-        // set (stale stamps of every kind) rather than a fresh one.
-        random_history(&mut e, seed ^ 1, &choices, !global);
+        // set (stale stamps of every kind) rather than a fresh one; the
+        // pyramid kept from the start of it or from its middle.
+        let (first, then) = choices.split_at(choices.len() / 2);
+        e.keep_pyramid(seed % 2 == 0);
+        random_history(&mut e, seed ^ 1, first, !global);
+        e.keep_pyramid(true);
+        play(&mut e, then, !global);
         let sizes = random_history(&mut e, seed, &choices, global);
         prop_assert!(sizes.windows(2).all(|w| w[1] <= w[0]), "set grew: {sizes:?}");
         let h = e.state().hypotheses();
@@ -151,6 +161,22 @@ proptest! {
             for &f in h.table().footprint(id as usize) { cov[f as usize] += 1; }
         }
         prop_assert_eq!(h.coverage().as_slice(), cov.as_slice());
+        // The pyramid kept incrementally through both episodes equals one
+        // rebuilt from scratch from those footprints, at every level and
+        // above the top one.
+        let rebuilt = hypodagger::features::build_pyramid(&Grid::from_vec(n, n, cov.clone()).unwrap(), 6);
+        for (l, level) in rebuilt.iter().enumerate() {
+            for i in 0..level.len() {
+                let (br, bc) = (i / level.cols(), i % level.cols());
+                prop_assert_eq!(h.block_cover(l as u32 + 1, br, bc), level.as_slice()[i], "level {} block {:?}", l + 1, (br, bc));
+            }
+        }
+        prop_assert!(h.keeps_pyramid());
+        prop_assert_eq!(h.cover_total(), cov.iter().map(|&c| u64::from(c)).sum::<u64>());
+        // The memory: every action and the start is one visit.
+        let visits: u32 = (0..n * n).map(|i| e.state().visits(Cell::new(i / n, i % n))).sum();
+        prop_assert_eq!(visits as usize, e.actions_taken() + 1);
+        prop_assert!(e.state().since_shrink() <= e.actions_taken());
         // The per-cell histograms read from the poses near each cell equal
         // the whole-board pass over the set.
         let mut hist = Vec::new();
@@ -167,6 +193,9 @@ proptest! {
             opened: true,
             distance_delta: true,
             log_distance: true,
+            pyramid: 5,
+            visits: true,
+            since_shrink: true,
         };
         let acts = MineActions::new(f.clone());
         for i in 0..n * n {

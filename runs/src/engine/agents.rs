@@ -74,18 +74,41 @@ pub fn demonstrations<K: TableTask + Sync>(
     let next = AtomicUsize::new(0);
     let finished = AtomicUsize::new(0);
     let progress = Mutex::new(progress);
-    // Per episode: its samples per decoder, the states it acted in, whether it won, its start key.
-    type Episode = (Vec<Dataset>, usize, bool, u64);
+    // Per episode: its samples per decoder, the states it acted in, whether
+    // it won, its board and start key.
+    type Episode = (Vec<Dataset>, usize, bool, (Option<usize>, u64));
     let slots: Vec<Mutex<Option<Episode>>> = (0..n).map(|_| Mutex::new(None)).collect();
-    let worker = |env: &mut K::E| -> Result<(), EnvError> {
+    let worker = |first: &mut K::E| -> Result<(), EnvError> {
         let decs = task.decoders();
-        let (_, mut expert) = task.demonstrator(env);
+        let (_, mut first_expert) = task.demonstrator(first);
+        // The mixture's other boards, each env with its own expert, made on first use.
+        type Board<E> = Option<(E, Box<dyn Expert<E> + Send>)>;
+        let mut others: Vec<Board<K::E>> = (0..task.demo_boards()).map(|_| None).collect();
         loop {
             let i = next.fetch_add(1, Ordering::Relaxed);
             if i >= n {
                 return Ok(());
             }
-            let key = task.start_demo(env, i)?;
+            let board = task.demo_board(i);
+            let (env, expert) = match board {
+                None => (&mut *first, &mut first_expert),
+                Some(k) => {
+                    let slot = others.get_mut(k).ok_or_else(|| {
+                        EnvError::Config(format!(
+                            "demonstration {i} names board {k} of {}",
+                            task.demo_boards()
+                        ))
+                    })?;
+                    if slot.is_none() {
+                        let e = task.make_demo_env(k)?;
+                        let (_, x) = task.demonstrator(&e);
+                        *slot = Some((e, x));
+                    }
+                    let (e, x) = slot.as_mut().expect("made above");
+                    (e, x)
+                }
+            };
+            let key = (board, task.start_demo(env, i)?);
             expert.reset(derive(task.seed(), "train", i as u64));
             let mut rng = StdRng::seed_from_u64(derive(task.seed(), "be-negatives", i as u64));
             let mut sets: Vec<Dataset> = decs.iter().map(|(_, d)| d.empty_dataset()).collect();

@@ -127,6 +127,11 @@ where
     K::E: Sync,
 {
     let mut env = task.make_env()?;
+    // Every board of a demonstration mixture, made once here so a bad one
+    // is refused before any work.
+    for k in 0..task.demo_boards() {
+        task.make_demo_env(k)?;
+    }
     let (agent_rows, expert_rows) = task.rows();
     let learned = agent_rows
         .iter()

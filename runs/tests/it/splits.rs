@@ -27,6 +27,61 @@ fn table_demonstrations_never_start_on_a_test_trial() {
     }
 }
 
+/// A mixture of boards (`demos.boards`): episodes are drawn on every board,
+/// by a rule of the episode's index alone, and on a board that is also a
+/// transfer board they never start on that board's test trials.
+#[test]
+fn a_mixture_of_boards_draws_on_each_and_never_on_its_test_trials() {
+    use hypodagger::task::TableTask;
+    use hypodagger_runs::envs::minesweeper::task::MineTable;
+    let mut cfg = RunConfig::default_config();
+    cfg.demos.boards = vec![[14, 14], [20, 12]];
+    cfg.protocol.boards = vec![[14, 14]];
+    cfg.protocol.budget_per_cell = Some(1.0);
+    cfg.validate().unwrap();
+    let task = MineTable(&cfg);
+    assert_eq!(task.demo_boards(), 2);
+    let mut transfer = task.transfer_env(0).unwrap();
+    let test14: HashSet<_> = task
+        .test_protocol(&mut transfer)
+        .unwrap()
+        .trials
+        .iter()
+        .map(|k| (k.detail["pose"].to_string(), k.detail["start"].to_string()))
+        .collect();
+    assert_eq!(test14.len(), 100);
+    let mut envs: Vec<_> = (0..2).map(|k| task.make_demo_env(k).unwrap()).collect();
+    let ids: HashSet<_> = hypodagger_runs::envs::minesweeper::board::protocol(&cfg, &transfer)
+        .iter()
+        .map(|t| (t.pose_id, t.start))
+        .collect();
+    assert_eq!(envs[0].reserved(), &ids, "the 14 x 14 demonstration board reserves its test trials");
+    let mut main = task.make_env().unwrap();
+    let mut per_board = [0usize; 3];
+    for i in 0..3000 {
+        let b = task.demo_board(i);
+        assert_eq!(b, task.demo_board(i), "a function of the index");
+        per_board[b.map_or(0, |k| k + 1)] += 1;
+        let env = match b {
+            None => &mut main,
+            Some(k) => &mut envs[k],
+        };
+        task.start_demo(env, i).unwrap();
+        let s = env.state();
+        assert_eq!((s.rows(), s.cols()), [(10, 10), (14, 14), (20, 12)][b.map_or(0, |k| k + 1)]);
+        if b == Some(0) {
+            let pose = serde_json::to_value(env.table().pose(env.truth().pose_id)).unwrap().to_string();
+            let start = serde_json::to_value(s.current()).unwrap().to_string();
+            assert!(!test14.contains(&(pose, start)), "demonstration {i} starts on a 14 x 14 test trial");
+        }
+    }
+    // Uniform over three boards: each within 5 standard deviations of 1000.
+    for (k, &n) in per_board.iter().enumerate() {
+        assert!(n.abs_diff(1000) < 130, "board {k}: {n} of 3000 episodes");
+    }
+    assert_eq!(envs[1].config().max_actions, 240, "the budget per cell of [board]");
+}
+
 #[test]
 fn a_validation_table_plays_no_test_trial_and_trains_on_neither() {
     use hypodagger_runs::engine::config::Split;

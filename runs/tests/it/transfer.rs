@@ -108,6 +108,28 @@ fn the_thread_count_changes_no_byte() {
     assert_eq!(bytes[0], bytes[1], "the clutter table.json differs with the thread count");
 }
 
+/// Trained on a mixture of 8 x 8 and 12 x 12 with every size-agnostic
+/// channel on: the table names the mixture and its bytes do not depend on
+/// the thread count (which board each episode is drawn on: `splits.rs`).
+#[test]
+fn a_mixture_of_boards_with_the_new_channels_plays_and_repeats() {
+    use std::sync::atomic::Ordering;
+    let text = SMALL.replace("episodes = 30", "episodes = 30\nboards = [[12, 12]]")
+        + "[features]\ndistance_delta = true\npyramid = 3\nvisits = true\nsince_shrink = true\n\
+           [table]\nagents = [\"MC\", \"B8\"]\nexperts = [\"info-gain\"]\n";
+    let mut bytes = Vec::new();
+    for threads in [1, 2] {
+        hypodagger_runs::engine::table::PLAY_THREADS.store(threads, Ordering::Relaxed);
+        let d = dir(&format!("mixture{threads}"));
+        let v = table(&d, &text);
+        assert_eq!(v["demonstrations"]["expert"], "info-gain on 8 x 8, 12 x 12, drawn per episode");
+        assert_eq!(v["demonstrations"]["episodes"], 30);
+        bytes.push(std::fs::read(d.join("out").join("table.json")).unwrap());
+    }
+    hypodagger_runs::engine::table::PLAY_THREADS.store(0, Ordering::Relaxed);
+    assert_eq!(bytes[0], bytes[1], "table.json differs with the thread count");
+}
+
 #[test]
 fn bad_transfer_settings_are_refused_before_any_file() {
     let d = dir("bad");
@@ -136,6 +158,25 @@ fn bad_transfer_settings_are_refused_before_any_file() {
         let e = hypodagger_runs::envs::minesweeper::config::RunConfig::parse(&text, "c").unwrap_err().0;
         assert!(e.contains(needle), "{e}");
     }
+}
+
+/// A mixture board too small for the protocol's reserve: one line naming
+/// the entry, exit 2, nothing written.
+#[test]
+fn a_mixture_board_the_protocol_would_fill_is_refused_before_any_file() {
+    let d = dir("bad-mixture");
+    let cfg = d.join("c.toml");
+    std::fs::write(&cfg, SMALL.replace("episodes = 30", "episodes = 30\nboards = [[3, 4]]")).unwrap();
+    let out = d.join("never");
+    let o = util::bin()
+        .args(["table", "--quiet", "--config", cfg.to_str().unwrap(), "--out", out.to_str().unwrap()])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("demos.boards entry [3, 4]") && err.contains("reserve"), "{err}");
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    assert!(!out.exists(), "nothing written");
 }
 
 #[test]

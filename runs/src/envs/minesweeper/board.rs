@@ -22,7 +22,18 @@ use serde::Serialize;
 /// protocol trial. Fails (bad input) when the protocol would take over half
 /// the pairs.
 pub fn env(cfg: &RunConfig) -> Result<Minesweeper, hypodagger::EnvError> {
-    let mut env = Minesweeper::new(cfg.board.clone())?;
+    env_of(cfg, cfg.board.clone())
+}
+
+/// [`env`] on another board (a `demos.boards` entry): the trials the
+/// protocol would play there are reserved the same way, so a mixture's
+/// demonstrations never start on a trial of a test board of that size.
+pub fn env_of(
+    cfg: &RunConfig,
+    board: hypodagger_envs::minesweeper::MinesweeperConfig,
+) -> Result<Minesweeper, hypodagger::EnvError> {
+    let mut env = Minesweeper::new(board)?;
+    env.keep_pyramid(cfg.features.pyramid > 0);
     let mut keep = test_trials(cfg, &env);
     if cfg.protocol.split == Split::Validation {
         keep.extend(protocol(cfg, &env));

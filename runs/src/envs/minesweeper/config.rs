@@ -25,6 +25,12 @@ pub struct DemosConfig {
     /// `expert` are then not); a file from another board or shape is refused.
     #[serde(default, skip_serializing_if = "Vec::is_empty", deserialize_with = "one_or_many")]
     pub file: Vec<String>,
+    /// A mixture of board sizes, `[rows, cols]` each: every episode is
+    /// drawn on `[board]` or one of these, uniformly (the `demo-board`
+    /// stream), with `[board]`'s shape and its budget per cell. Each board
+    /// keeps the protocol's trials it would have as a test board reserved.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub boards: Vec<[usize; 2]>,
     /// The episodes of `file`, read and checked when the config is loaded.
     #[serde(skip)]
     pub recorded: std::sync::Arc<Vec<Recorded>>,
@@ -100,6 +106,7 @@ impl Default for DemosConfig {
             episodes: 200,
             be_negatives: 8,
             file: Vec::new(),
+            boards: Vec::new(),
             recorded: Default::default(),
             left_out: 0,
             repeated: 0,
@@ -213,10 +220,50 @@ impl RunConfig {
             }
         }
         self.protocol.validate_boards(&self.board)?;
+        self.validate_demo_boards()?;
         if self.table.agents.is_empty() && self.table.experts.is_empty() {
             return Err("table.agents and table.experts are both empty: nothing to evaluate".into());
         }
         Ok(())
+    }
+
+    /// `demos.boards`: each a valid board of `[board]`'s shape, none twice
+    /// nor `[board]`'s own size, not with a recording.
+    fn validate_demo_boards(&self) -> Result<(), String> {
+        let b = &self.demos.boards;
+        if b.is_empty() {
+            return Ok(());
+        }
+        if !self.demos.file.is_empty() {
+            return Err(format!(
+                "demos.boards = {b:?} with demos.file: a recording has its own board; drop one of them"
+            ));
+        }
+        for (i, &[rows, cols]) in b.iter().enumerate() {
+            if (rows, cols) == (self.board.rows, self.board.cols) {
+                return Err(format!(
+                    "demos.boards contains [{rows}, {cols}], the size of [board]: it is in the mixture already"
+                ));
+            }
+            if b[..i].contains(&[rows, cols]) {
+                return Err(format!("demos.boards contains [{rows}, {cols}] twice"));
+            }
+            self.demo_board(i).validate().map_err(|e| format!("demos.boards entry [{rows}, {cols}]: {e}"))?;
+        }
+        Ok(())
+    }
+
+    /// Board `i` of `demos.boards`: `[board]` at that size with its budget
+    /// per cell (rounded up).
+    pub fn demo_board(&self, i: usize) -> MinesweeperConfig {
+        let [rows, cols] = self.demos.boards[i];
+        let (r0, c0) = (self.board.rows, self.board.cols);
+        MinesweeperConfig {
+            rows,
+            cols,
+            max_actions: (self.board.max_actions * rows * cols).div_ceil(r0 * c0),
+            ..self.board.clone()
+        }
     }
 
     /// The config as TOML (for the run folder).
@@ -242,6 +289,24 @@ mod tests {
         let t = DEFAULT_TOML.replace("[protocol]", "[protocol]\ntrials = 3");
         let e = RunConfig::parse(&t, "cfg").unwrap_err().0;
         assert!(e.contains("trials"), "{e}");
+    }
+
+    #[test]
+    fn demo_boards_are_checked_and_budgeted() {
+        // The default config names demos.boards (empty); replace that line.
+        assert_eq!(DEFAULT_TOML.matches("\nboards = []\n").count(), 1);
+        let with = |extra: &str| DEFAULT_TOML.replace("\nboards = []\n", &format!("\n{extra}\n"));
+        let e = |extra: &str| RunConfig::parse(&with(extra), "cfg").unwrap_err().0;
+        let c = RunConfig::parse(&with("boards = [[15, 15], [20, 30]]"), "x").unwrap();
+        assert_eq!(c.demo_board(1).max_actions, 600);
+        assert_eq!(c.demo_board(0).max_actions, 225);
+        assert_eq!(c.demo_board(0).shape, c.board.shape);
+        assert_eq!(RunConfig::parse(&c.to_toml(), "x").unwrap(), c);
+        assert!(!RunConfig::default().to_toml().contains("boards"));
+        assert!(e("boards = [[10, 10]]").contains("the size of [board]"));
+        assert!(e("boards = [[12, 12], [12, 12]]").contains("twice"));
+        assert!(e("boards = [[2, 12]]").contains("[2, 12]"));
+        assert!(e("boards = [[12, 12]]\nfile = \"x.jsonl\"").contains("demos.file"));
     }
 
     #[test]

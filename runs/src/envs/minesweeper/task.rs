@@ -53,6 +53,7 @@ impl Task for MineTask<'_> {
     /// roll-in episodes, so only the validation trials are reserved.)
     fn make_env(&self) -> Result<Minesweeper, EnvError> {
         let mut env = Minesweeper::new(self.sec.board.clone())?;
+        env.keep_pyramid(self.reads_pyramid());
         if self.cfg.expert == "optimal" {
             optimal_preflight(&env, &self.sec.optimal)?;
         }
@@ -62,7 +63,11 @@ impl Task for MineTask<'_> {
         Ok(env)
     }
     fn make_eval_env(&self) -> Result<Option<Minesweeper>, EnvError> {
-        self.eval_board().map(Minesweeper::new).transpose()
+        let mut env = self.eval_board().map(Minesweeper::new).transpose()?;
+        if let Some(e) = env.as_mut() {
+            e.keep_pyramid(self.reads_pyramid());
+        }
+        Ok(env)
     }
     fn make_expert(&self, _env: &Minesweeper, seed: u64) -> Box<dyn Expert<Minesweeper> + Send> {
         experts::by_name_with(&self.cfg.expert, seed, &self.sec.optimal).expect("validated expert")
@@ -74,6 +79,12 @@ impl Task for MineTask<'_> {
 }
 
 impl MineTask<'_> {
+    /// Whether some learner's features read the coverage pyramid (its envs
+    /// then keep it).
+    fn reads_pyramid(&self) -> bool {
+        self.cfg.learners.iter().any(|l| self.sec.featurizer(l).pyramid > 0)
+    }
+
     /// The evaluation board of `[protocol] boards`, with its budget.
     pub fn eval_board(&self) -> Option<hypodagger_envs::minesweeper::MinesweeperConfig> {
         let p = &self.cfg.protocol;
@@ -165,7 +176,35 @@ impl TableTask for MineTable<'_> {
         }
         let e = experts::by_name_with(&c.demos.expert, derive(c.seed, "demo-expert", 0), &c.optimal)
             .expect("validated expert");
-        (c.demos.expert.clone(), e)
+        if c.demos.boards.is_empty() {
+            return (c.demos.expert.clone(), e);
+        }
+        let sizes: Vec<String> = std::iter::once([c.board.rows, c.board.cols])
+            .chain(c.demos.boards.iter().copied())
+            .map(|[r, k]| format!("{r} x {k}"))
+            .collect();
+        (format!("{} on {}, drawn per episode", c.demos.expert, sizes.join(", ")), e)
+    }
+    fn demo_boards(&self) -> usize {
+        self.0.demos.boards.len()
+    }
+    fn make_demo_env(&self, k: usize) -> Result<Minesweeper, EnvError> {
+        let [rows, cols] = self.0.demos.boards[k];
+        super::board::env_of(self.0, self.0.demo_board(k)).map_err(|e| {
+            let why = match e {
+                EnvError::Config(m) => m,
+                e => e.to_string(),
+            };
+            EnvError::Config(format!("demos.boards entry [{rows}, {cols}]: {why}"))
+        })
+    }
+    /// Uniform over `[board]` and `demos.boards`, from the `demo-board` stream.
+    fn demo_board(&self, i: usize) -> Option<usize> {
+        let k = self.0.demos.boards.len() as u64;
+        (k > 0)
+            .then(|| derive(self.0.seed, "demo-board", i as u64) % (k + 1))
+            .and_then(|b| b.checked_sub(1))
+            .map(|b| b as usize)
     }
     fn demo_warnings(&self) -> Vec<String> {
         let c = self.0;
@@ -281,7 +320,8 @@ impl TableTask for MineTable<'_> {
     /// trials, which that env reserves).
     fn transfer_env(&self, i: usize) -> Result<Minesweeper, EnvError> {
         let c = self.0;
-        let env = Minesweeper::new(c.protocol.eval_board(&c.board, i))?;
+        let mut env = Minesweeper::new(c.protocol.eval_board(&c.board, i))?;
+        env.keep_pyramid(c.features.pyramid > 0);
         if c.table.experts.iter().any(|e| e == "optimal") {
             optimal_preflight(&env, &c.optimal)?;
         }
