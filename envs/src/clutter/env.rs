@@ -615,9 +615,16 @@ impl Env for Clutter {
     fn outcome(&self) -> Option<Outcome> {
         self.outcome
     }
-    /// Grasps tried and grasps that failed (the object stayed).
+    /// Grasps tried, grasps that failed (the object stayed), and objects
+    /// the episode's actions put off the table (none is off it at a reset:
+    /// those that fell while the heap settled were cleared away; a picked
+    /// object is discarded, not off the table).
     fn events(&self) -> Vec<(&'static str, usize)> {
-        vec![("grasps", self.grasps.0), ("grasps-failed", self.grasps.1)]
+        vec![
+            ("grasps", self.grasps.0),
+            ("grasps-failed", self.grasps.1),
+            ("off-table", self.truth.fallen.len()),
+        ]
     }
 }
 

@@ -259,11 +259,16 @@ proptest! {
                 prop_assert!(o.translation.iter().chain(&o.rotation).all(|v| v.is_finite()), "NaN in {o:?}");
             }
             prop_assert!(s.depth.iter().all(|d| !d.is_nan()));
+            let mut off = 0;
             for (i, o) in t.snapshot.objects.iter().enumerate() {
                 let on = o.translation[1] > -0.01 && o.translation[0] >= 0.0 && o.translation[2] >= 0.0
                     && o.translation[0] <= 0.8 && o.translation[2] <= 0.6;
                 prop_assert!(on || o.discarded || t.fallen.contains(&i), "object {i} left the table unreported");
+                off += usize::from(!on && !o.discarded);
             }
+            // Every object off the table (not picked) is counted in the tables' events.
+            let events = env.events();
+            prop_assert_eq!(events.iter().find(|e| e.0 == "off-table").map(|e| e.1), Some(off));
             let target = &t.snapshot.objects[t.snapshot.target];
             if !target_moved && !s.hypotheses.recognised && lies_flat(target.rotation) {
                 let p = env.true_pose().expect("the target is on the table");

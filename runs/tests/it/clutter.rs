@@ -39,14 +39,16 @@ fn clutter_table_oracle_beats_the_heuristic_and_rows_add_up() {
         assert_eq!(fails + r["successes"].as_u64().unwrap(), r["trials"].as_u64().unwrap(), "{}", r["agent"]);
         let event = |k: &str| r["events"][k].as_u64().unwrap_or(0);
         assert!(event("grasps-failed") <= event("grasps"), "{}", r["agent"]);
-        let from_trials: u64 = v["trials"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .filter(|t| t["agent"] == r["agent"])
-            .map(|t| t["events"]["grasps"].as_u64().unwrap_or(0))
-            .sum();
-        assert_eq!(from_trials, event("grasps"), "{}", r["agent"]);
+        for k in ["grasps", "off-table"] {
+            let from_trials: u64 = v["trials"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .filter(|t| t["agent"] == r["agent"])
+                .map(|t| t["events"][k].as_u64().unwrap_or(0))
+                .sum();
+            assert_eq!(from_trials, event(k), "{} {k}", r["agent"]);
+        }
     }
     // Every trial is one of the scenes, the same for every agent.
     let trials = v["trials"].as_array().unwrap();
