@@ -13,7 +13,9 @@ use serde::{Deserialize, Serialize};
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct RobotConfig {
-    /// Arm bases on the table plane (x, z), left then right.
+    /// Arm bases on the table plane (x, z): the robot's right arm, then its
+    /// left (it faces +z with y up, so +x is on its left: the default puts
+    /// arm 0 at the smaller x).
     pub bases: [[f32; 2]; 2],
     /// Horizontal reach of each arm from its base, metres.
     pub reach: f32,

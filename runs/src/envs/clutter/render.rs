@@ -22,13 +22,15 @@ fn panel_origin(i: usize) -> (usize, usize) {
     ((i % 3) * (PW + 10) + 10, (i / 3) * (PH + TITLE + 10) + TITLE + 10)
 }
 
-/// Draw a grid map (rows = table depth, cols = width) into a panel, with the
-/// far side of the table at the top.
+/// Draw a grid map (rows = table depth, cols = width) into a panel as seen
+/// from above by the robot: its side at the bottom, the far side at the top,
+/// +x on the left (the robot faces +z with y up, so +x is its left; the
+/// camera, beside it, sees +x on the left of its image too).
 fn draw_map(cv: &mut Canvas, i: usize, g: &Grid<f64>, max: f64) {
     let (ox, oy) = panel_origin(i);
     for py in 0..PH {
         for px in 0..PW {
-            let c = px * g.cols() / PW;
+            let c = (PW - 1 - px) * g.cols() / PW;
             let r = (PH - 1 - py) * g.rows() / PH;
             let v = g.as_slice()[r * g.cols() + c] / max.max(1e-12);
             cv.rect(ox + px, oy + py, 1, 1, viridis(v));
@@ -71,7 +73,8 @@ pub fn frame_with(env: &Clutter, step: usize, truth: bool) -> Canvas {
         text(&mut cv, title, ox as f64, (oy - 6) as f64, 13.0, 0.0, [30, 30, 30]);
     }
     // (a) Scene from above: a vertical ray per pixel into the physics world, each object
-    // in its colour shaded by height (the target in red), the table in tan.
+    // in its colour shaded by height (the target in red), the table in tan; oriented
+    // as `draw_map`'s panels (+x on the left, as in the camera's image).
     let (ox, oy) = panel_origin(0);
     if !truth {
         cv.rect(ox, oy, PW, PH, [235, 235, 235]);
@@ -85,7 +88,7 @@ pub fn frame_with(env: &Clutter, step: usize, truth: bool) -> Canvas {
         .fold(0.05f32, |m, o| m.max(o.translation[1] * 2.0));
     for py in (0..PH).filter(|_| truth) {
         for px in 0..PW {
-            let x = (px as f32 + 0.5) / PW as f32 * table[0];
+            let x = (1.0 - (px as f32 + 0.5) / PW as f32) * table[0];
             let z = (1.0 - (py as f32 + 0.5) / PH as f32) * table[1];
             let color: Rgb = match world.look_down(x, z) {
                 Some((k, y)) => {
@@ -100,7 +103,7 @@ pub fn frame_with(env: &Clutter, step: usize, truth: bool) -> Canvas {
     }
     let to_px = |x: f32, z: f32| -> (f64, f64) {
         (
-            ox as f64 + f64::from(x / table[0]) * PW as f64,
+            ox as f64 + (1.0 - f64::from(x / table[0])) * PW as f64,
             oy as f64 + (1.0 - f64::from(z / table[1])) * PH as f64,
         )
     };
