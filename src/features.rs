@@ -87,23 +87,22 @@ impl FeatureMaps {
 /// (entry `l - 1`; a block at the board's edge sums its on-grid part), each
 /// level from 2 x 2 blocks of the one below.
 pub fn build_pyramid(coverage: &Grid<u32>, levels: usize) -> Vec<Grid<u64>> {
-    let mut below = Grid::from_vec(
+    let cells = Grid::from_vec(
         coverage.rows(),
         coverage.cols(),
         coverage.as_slice().iter().map(|&c| u64::from(c)).collect(),
     )
     .expect("rows x cols values");
-    let mut out = Vec::with_capacity(levels);
+    let mut out: Vec<Grid<u64>> = Vec::with_capacity(levels);
     for _ in 0..levels {
-        let (rows, cols) = (below.rows().div_ceil(2), below.cols().div_ceil(2));
-        let mut g = Grid::filled(rows, cols, 0u64);
+        let below = out.last().unwrap_or(&cells);
+        let mut g = Grid::filled(below.rows().div_ceil(2), below.cols().div_ceil(2), 0u64);
         for r in 0..below.rows() {
             for c in 0..below.cols() {
                 g[Cell::new(r / 2, c / 2)] += below[Cell::new(r, c)];
             }
         }
-        out.push(g.clone());
-        below = g;
+        out.push(g);
     }
     out
 }

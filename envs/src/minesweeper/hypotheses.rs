@@ -274,6 +274,14 @@ pub struct MineHypotheses {
     pyr_full: Arc<Vec<u32>>,
 }
 
+/// The flat index of the level `l + 1` block holding cell `(r, c)`, by the
+/// pyramid's layout (each level's start and columns).
+#[inline]
+fn pyramid_block(layout: &[(usize, usize)], l: usize, r: usize, c: usize) -> usize {
+    let (start, bcols) = layout[l];
+    start + (r >> (l + 1)) * bcols + (c >> (l + 1))
+}
+
 /// Levels of the pyramid a `rows x cols` board keeps: up to the first whose
 /// one block covers the board.
 fn pyramid_levels(rows: usize, cols: usize) -> usize {
@@ -296,8 +304,8 @@ impl MineHypotheses {
         let mut pyr_full = vec![0u32; blocks];
         for (i, &c) in full_cov.iter().enumerate() {
             let (r, col) = (i / table.cols, i % table.cols);
-            for (l, &(start, bcols)) in layout.iter().enumerate() {
-                pyr_full[start + (r >> (l + 1)) * bcols + (col >> (l + 1))] += c;
+            for l in 0..layout.len() {
+                pyr_full[pyramid_block(&layout, l, r, col)] += c;
             }
         }
         MineHypotheses {
@@ -366,8 +374,8 @@ impl MineHypotheses {
             for i in 0..self.table.rows * cols {
                 let v = self.cover_at(i);
                 let (r, c) = (i / cols, i % cols);
-                for (l, &(start, bcols)) in layout.iter().enumerate() {
-                    self.pyr[start + (r >> (l + 1)) * bcols + (c >> (l + 1))] += v;
+                for l in 0..layout.len() {
+                    self.pyr[pyramid_block(&layout, l, r, c)] += v;
                 }
             }
         }
@@ -436,8 +444,8 @@ impl MineHypotheses {
         for &f in self.table.footprint(id) {
             let f = f as usize;
             let (r, c) = (f / cols, f % cols);
-            for (l, &(start, bcols)) in layout.iter().enumerate() {
-                let b = start + (r >> (l + 1)) * bcols + (c >> (l + 1));
+            for l in 0..layout.len() {
+                let b = pyramid_block(&layout, l, r, c);
                 let v = self.pyramid_at(b);
                 self.pyr[b] = if up { v + 1 } else { v - 1 };
                 self.pyr_mark[b] = self.epoch;

@@ -141,15 +141,6 @@ impl MineState {
     pub fn hypotheses(&self) -> &MineHypotheses {
         &self.hypotheses
     }
-    /// How many times the agent has stood on `c` this episode (the start
-    /// counts once).
-    pub fn visits(&self, c: Cell) -> u32 {
-        self.visits[c]
-    }
-    /// Actions since the hypothesis set last shrank.
-    pub fn since_shrink(&self) -> usize {
-        self.since_shrink
-    }
     /// Local actions: the on-board 8-neighbours of the current cell, by direction.
     pub fn local_actions(&self) -> impl Iterator<Item = (usize, Cell)> + '_ {
         self.opened.neighbours(self.current)
@@ -168,8 +159,9 @@ impl MineState {
     }
 }
 
-/// The agent's memory for the feature channels: opened cells, visits, and
-/// actions since the last shrink.
+/// The agent's memory for the feature channels: opened cells, how many
+/// times the agent stood on each cell this episode (the start counts once),
+/// and actions since the hypothesis set last shrank.
 impl Memory for MineState {
     fn observed(&self, c: Cell) -> f64 {
         f64::from(u8::from(self.is_open(c)))
