@@ -4,10 +4,10 @@ use hypodagger::{Decision, Expert, HypothesisSet};
 use hypodagger_envs::clutter::calibration::Calibration;
 use hypodagger_envs::clutter::camera::Camera;
 use hypodagger_envs::clutter::env::{
-    simulate, Clutter, ClutterAction, ClutterConfig, ClutterState, ClutterTruth,
+    names_target, simulate, Clutter, ClutterAction, ClutterConfig, ClutterState, ClutterTruth, Success,
 };
 use hypodagger_envs::clutter::objects::ObjectDb;
-use hypodagger_envs::clutter::perception::{perceive, Classify};
+use hypodagger_envs::clutter::perception::{Classify, Perceiver};
 use hypodagger_envs::clutter::robot::Primitive;
 use std::collections::HashMap;
 use std::sync::Arc;
@@ -113,45 +113,39 @@ impl Oracle {
             if best.is_some_and(|b| b.2.detection == a.detection && b.2.primitive == a.primitive) {
                 continue; // the other arm does the same
             }
-            let (snap, w, _) = simulate(
-                &self.cfg,
-                &self.db,
-                &truth.snapshot,
-                &s.percept.detections[a.detection],
-                a.primitive,
-            );
+            let (snap, w, _) = simulate(&self.cfg, &self.db, &truth.snapshot, s, &a);
             let tt = snap.objects[snap.target];
-            let tb = self.cfg.scene.table;
-            if tt.discarded
-                || tt.translation[1] < -0.01
-                || tt.translation[0] < 0.0
-                || tt.translation[2] < 0.0
-                || tt.translation[0] > tb[0]
-                || tt.translation[2] > tb[1]
-            {
+            // Carried out: in hand, unless only declaring counts (then lost).
+            let in_hand = tt.discarded && self.cfg.success == Success::Retrieve;
+            if !in_hand && (tt.discarded || !self.cfg.scene.workspace().contains(tt.translation)) {
                 continue;
             }
             let r = self.camera.render(&w, 0);
             let seen = r.hit.iter().filter(|&&hh| hh == snap.target as i32).count();
             // Still hidden: nothing to recognise, no perception to run.
-            let found = seen > 0 && {
-                let p = perceive(
-                    &r.image,
-                    &self.camera,
-                    &self.db,
-                    self.classifier.as_ref(),
-                    self.target_model,
-                    &self.cfg.perception,
-                    0,
-                );
-                // Recognised where it is: what the env will count as found.
-                let tol = self.cfg.perception.declare_tolerance;
+            let found = !in_hand && seen > 0 && {
+                let p = Perceiver {
+                    camera: &self.camera,
+                    db: &self.db,
+                    classifier: self.classifier.as_ref(),
+                    target_model: self.target_model,
+                    cfg: &self.cfg.perception,
+                    workspace: self.cfg.scene.workspace(),
+                }
+                .perceive(&r.image, 0);
+                // Recognised as itself: what the env declares (or retrieves).
                 self.calibration
                     .declared(&p, self.cfg.belief.confidence)
-                    .map(|i| &p.detections[i])
-                    .is_some_and(|d| (d.x - tt.translation[0]).hypot(d.z - tt.translation[2]) <= tol)
+                    .is_some_and(|i| names_target(&self.cfg, &p, i, &r.hit, &snap))
             };
-            let px = seen + if found { 1_000_000 } else { 0 };
+            let px = seen
+                + if in_hand {
+                    2_000_000
+                } else if found {
+                    1_000_000
+                } else {
+                    0
+                };
             let cost = a.primitive.cost();
             let better = match best {
                 None => true,

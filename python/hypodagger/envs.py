@@ -173,9 +173,9 @@ class ClutterEnv(_RustEnv):
     None: the embedded ``runs/configs/clutter.toml``); keyword arguments
     override tables. The robot acts locally, as the paper's agents: the
     ``objects`` detections nearest where it last acted are offered, each as
-    the ``(4, size, size)`` templates of the table-plane maps (hypothesis
-    mass, inverse distance, occupancy, height; ``[features]``), so the
-    observation is ``(objects, 4, size, size)`` float32 (zeros where fewer
+    the ``(5, size, size)`` templates of the table-plane maps (hypothesis
+    mass, inverse distance, occupancy, height, nearness to the bin's edge;
+    ``[features]``), so the observation is ``(objects, 5, size, size)`` float32 (zeros where fewer
     are seen). Action: ``Discrete(objects x 5)``, slot ``a // 5`` and
     primitive ``primitives[a % 5]`` (pick, four pushes), by the first arm
     that can; ``action_masks()`` names the feasible ones, an infeasible

@@ -6,7 +6,7 @@
 //! neighbours, the env offers the `objects` detections nearest where the
 //! robot last acted (nearest the first detection before any action), each
 //! with the paper's `size x size` templates of the table-plane maps
-//! (hypothesis mass, inverse distance, occupancy, height: the clutter
+//! (hypothesis mass, inverse distance, occupancy, height, edge: the clutter
 //! `[features]`), and an action is (one of those detections, a primitive:
 //! pick or one of four pushes), by the first arm that can. Absent slots are
 //! zeros; `action_masks()` names the feasible actions. Everything here is the
@@ -18,7 +18,7 @@ use crate::value_error;
 use hypodagger::policy::query;
 use hypodagger::seed::derive;
 use hypodagger::{Decision, Env, Expert, HypothesisSet, Outcome};
-use hypodagger_envs::clutter::actions::{coarse_maps, ClutterActions};
+use hypodagger_envs::clutter::actions::{coarse_maps, ClutterActions, CHANNELS};
 use hypodagger_envs::clutter::env::{ClutterAction, ClutterState};
 use hypodagger_envs::clutter::robot::Primitive;
 use hypodagger_envs::clutter::Clutter;
@@ -70,7 +70,7 @@ impl ClutterCore {
     }
 
     fn dim(&self) -> usize {
-        4 * self.cfg.features.size * self.cfg.features.size
+        CHANNELS * self.cfg.features.size * self.cfg.features.size
     }
 
     fn observation(&self) -> Vec<f32> {
@@ -166,11 +166,11 @@ impl ClutterCore {
         })
     }
 
-    /// `(objects, 4, size, size)`.
+    /// `(objects, CHANNELS, size, size)`.
     #[getter]
     fn obs_shape(&self) -> Vec<usize> {
         let k = self.cfg.features.size;
-        vec![self.objects, 4, k, k]
+        vec![self.objects, CHANNELS, k, k]
     }
 
     #[getter]

@@ -42,7 +42,7 @@ def clutter_table(tmp_path_factory):
 
 def test_gymnasium_checker_passes():
     env = gym.make("hypodagger/Clutter-v0", render_mode="rgb_array", objects=4)
-    assert env.observation_space.shape == (4, 4, 3, 3) and env.action_space.n == 20
+    assert env.observation_space.shape == (4, 5, 3, 3) and env.action_space.n == 20
     check_env(env.unwrapped, skip_render_check=False)
 
 

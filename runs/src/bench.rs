@@ -512,7 +512,7 @@ pub fn clutter_bench(quick: bool, with_table: bool) -> anyhow::Result<()> {
     use hypodagger::{LocalActionSpace, Observe, Scope};
     use hypodagger_envs::clutter::actions::{ClutterActions, ClutterFeatures};
     use hypodagger_envs::clutter::belief::{ClutterHypotheses, ClutterObservation};
-    use hypodagger_envs::clutter::perception::{perceive, ShapeMatch};
+    use hypodagger_envs::clutter::perception::{Perceiver, ShapeMatch};
     use hypodagger_envs::clutter::{Clutter, ClutterConfig};
     let cfg = ClutterConfig::default();
     let db = cfg.object_db().map_err(anyhow::Error::msg)?;
@@ -566,7 +566,7 @@ pub fn clutter_bench(quick: bool, with_table: bool) -> anyhow::Result<()> {
             let img = env.camera.render(&w, 0).image;
             t[1].push(clock.elapsed().as_secs_f64());
             let clock = Instant::now();
-            let bare = perceive(&img, &env.camera, &env.db, &shape, env.target_model, &env.cfg.perception, 0);
+            let bare = Perceiver { classifier: &shape, ..env.perceiver() }.perceive(&img, 0);
             t[2].push(clock.elapsed().as_secs_f64());
             black_box(bare.detections.len());
             let clock = Instant::now();

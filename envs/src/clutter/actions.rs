@@ -2,9 +2,11 @@
 //!
 //! Features are read from coarse table-plane maps (default 5 cm cells): the
 //! hypotheses' probability mass (scaled to a peak of 1; see
-//! [`super::belief`]), the inverse distance transform of its support, occupancy and height, as
-//! a 3 x 3 template around the object an action acts on, followed by the
-//! primitive (one-hot) and the arm. BE scores every feasible action; the B8
+//! [`super::belief`]), the inverse distance transform of its support,
+//! occupancy, height and the workspace's edge (`1 / (1 + d / cell)` at
+//! distance d from the nearest edge, 1 beyond it), as a 3 x 3 template
+//! around the object an action acts on, followed by the primitive (one-hot)
+//! and the arm. BE scores every feasible action; the B8
 //! analogue only those on objects near the last manipulated location; MC
 //! picks a primitive for the object nearest that location.
 
@@ -50,6 +52,9 @@ impl ClutterFeatures {
     }
 }
 
+/// Channels of a template: hypothesis mass, inverse distance, occupancy, height, edge.
+pub const CHANNELS: usize = 5;
+
 /// The coarse maps of one state.
 #[derive(Clone, Debug)]
 pub struct CoarseMaps {
@@ -57,6 +62,8 @@ pub struct CoarseMaps {
     pub idt: Grid<f64>,
     pub occupancy: Grid<f64>,
     pub height: Grid<f64>,
+    /// Nearness to the workspace's edge: `1 / (1 + d / cell)` at distance d of the cell's centre.
+    pub edge: Grid<f64>,
 }
 
 /// Compute the coarse maps of a state.
@@ -86,7 +93,17 @@ pub fn coarse_maps(s: &ClutterState, f: &ClutterFeatures) -> CoarseMaps {
         Grid::from_vec(rows, cols, hyp.as_slice().iter().map(|&v| v > 0.0).collect()).expect("same shape");
     let mut idt = Grid::filled(rows, cols, 0.0);
     DistanceTransform::new().inverse(&support, &mut idt);
-    CoarseMaps { hypotheses: hyp, idt, occupancy: occ, height: hgt }
+    let cell = f64::from(f.cell);
+    let (w, d) = (f64::from(g.table[0]), f64::from(g.table[1]));
+    let mut edge = Grid::filled(rows, cols, 0.0);
+    for r in 0..rows {
+        for c in 0..cols {
+            let (x, z) = ((c as f64 + 0.5) * cell, (r as f64 + 0.5) * cell);
+            let dist = x.min(w - x).min(z).min(d - z).max(0.0);
+            edge[Cell::new(r, c)] = 1.0 / (1.0 + dist / cell);
+        }
+    }
+    CoarseMaps { hypotheses: hyp, idt, occupancy: occ, height: hgt, edge }
 }
 
 /// The clutter action space.
@@ -107,7 +124,8 @@ impl ClutterActions {
     }
 
     /// The channels' `size x size` templates around table point (x, z),
-    /// appended to `out` (hypothesis mass, inverse distance, occupancy, height).
+    /// appended to `out` (hypothesis mass, inverse distance, occupancy,
+    /// height, edge; beyond the table every channel reads 0 but the edge, 1).
     pub fn template(&self, m: &CoarseMaps, x: f32, z: f32, out: &mut Vec<f64>) {
         let (rows, cols) = (m.idt.rows(), m.idt.cols());
         let at = Cell::new(
@@ -117,6 +135,7 @@ impl ClutterActions {
         for map in [&m.hypotheses, &m.idt, &m.occupancy, &m.height] {
             read_patch(map, at, self.features.size, 0.0, out);
         }
+        read_patch(&m.edge, at, self.features.size, 1.0, out);
     }
 
     /// The detection nearest the last manipulated location (the first if none).
@@ -150,7 +169,7 @@ impl LocalActionSpace<ClutterState> for ClutterActions {
         Primitive::ALL.len()
     }
     fn state_dim(&self) -> usize {
-        4 * self.features.size * self.features.size
+        CHANNELS * self.features.size * self.features.size
     }
     fn candidate_dim(&self) -> usize {
         self.state_dim() + Primitive::ALL.len() + 1

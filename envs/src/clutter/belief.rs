@@ -197,10 +197,17 @@ impl PoseGrid {
     }
 }
 
+/// Occupancy of a cell no ray told anything about (occluded, outside the
+/// image, or between pixels).
+pub const UNKNOWN: f64 = 0.5;
+
 /// The table-plane maps perception gives, on the hypothesis grid.
 #[derive(Clone, Debug)]
 pub struct PlaneMaps {
-    /// 1 where object points stand over the cell.
+    /// 1 where object points stand over the cell; 0 where the camera saw
+    /// it free (a ray passed through the space just above it, lower than
+    /// any object perception counts, to the table or beyond); [`UNKNOWN`]
+    /// elsewhere.
     pub occupancy: Grid<f64>,
     /// Highest observed point over the cell, metres.
     pub height: Grid<f64>,
@@ -354,6 +361,60 @@ impl ClutterHypotheses {
     }
 }
 
+/// Mark free (0) every cell of `occupancy` that a pixel's ray passes
+/// through lower than `free` above the table plane before it returns, where
+/// `free` is the least height perception takes for an object (1.5 x
+/// `plane_threshold`: nothing taller stands there). Walking the rays, not
+/// only their end points, covers the far table, where the pixels' end points
+/// are sparser than the cells.
+fn free_space(obs: &ClutterObservation, g: &PoseGrid, occupancy: &mut Grid<f64>) {
+    let [a, b, c] = obs.percept.plane;
+    let free = obs.percept.min_height;
+    let norm = (a * a + b * b + 1.0).sqrt();
+    let above = |p: V3| (p.y - (a * p.x + b * p.z + c)) / norm;
+    let eye = obs.camera.origin;
+    let h0 = above(eye);
+    let cell = g.cfg.cell;
+    let step = cell / 2.0;
+    let (cols, rows) = (g.cols, g.rows);
+    let occ = occupancy.as_mut_slice();
+    for (i, &d) in obs.image.depth.iter().enumerate() {
+        if !d.is_finite() {
+            continue;
+        }
+        let r = obs.camera.ray(i);
+        let end = eye + r * d;
+        let (h1, dh) = (above(end), above(eye + r) - h0);
+        if dh >= 0.0 {
+            continue; // the ray does not descend towards the table
+        }
+        // The stretch of the ray lower than `free` above the plane, up to
+        // where it returned (short of it if it met an object there).
+        let t0 = ((free - h0) / dh).max(0.0);
+        if h1 > free {
+            continue; // it returned from an object before coming that low
+        }
+        // No further than the plane: past it the ray is under the table
+        // (seen past its edge), which says nothing of the top.
+        let t1 = d.min(-h0 / dh);
+        if t1 <= t0 {
+            continue;
+        }
+        let horizontal = (r.x * r.x + r.z * r.z).sqrt().max(1e-6);
+        let n = (((t1 - t0) * horizontal / step).ceil() as usize).max(1);
+        for k in 0..=n {
+            let p = eye + r * (t0 + (t1 - t0) * k as f32 / n as f32);
+            if p.x < 0.0 || p.z < 0.0 {
+                continue;
+            }
+            let (col, row) = ((p.x / cell) as usize, (p.z / cell) as usize);
+            if col < cols && row < rows {
+                occ[row * cols + col] = 0.0;
+            }
+        }
+    }
+}
+
 impl HypothesisSet for ClutterHypotheses {
     fn len(&self) -> usize {
         self.alive.len()
@@ -370,19 +431,55 @@ impl<'a> Observe<ClutterObservation<'a>> for ClutterHypotheses {
     fn observe(&mut self, obs: &ClutterObservation<'a>) -> usize {
         let g = self.grid.clone();
         let g = &g;
-        // Table-plane maps from the object points.
-        self.maps.occupancy.fill(0.0);
+        // Table-plane maps: free space from the rays, then the object points.
+        self.maps.occupancy.fill(UNKNOWN);
         self.maps.height.fill(0.0);
-        for q in &obs.percept.points {
-            if q.p.x < 0.0 || q.p.z < 0.0 {
-                continue;
+        free_space(obs, g, &mut self.maps.occupancy);
+        // Each object point, and the surface between it and its right and lower
+        // neighbours in the image where both are within 2 cm, or 5 cm in one
+        // cluster (sampled every half cell): pixel rows are sparser than the cells on the
+        // far table, and a surface is not free between its samples.
+        let width = obs.image.width;
+        let pts = &obs.percept.points;
+        let mut of_pixel = vec![usize::MAX; obs.image.depth.len()];
+        for (i, q) in pts.iter().enumerate() {
+            of_pixel[q.pixel] = i;
+        }
+        let (cell, cols, rows) = (g.cfg.cell, g.cols, g.rows);
+        let maps = &mut self.maps;
+        let mut mark = |p: V3, h: f32| {
+            if p.x < 0.0 || p.z < 0.0 {
+                return;
             }
-            let (col, row) = ((q.p.x / g.cfg.cell) as usize, (q.p.z / g.cfg.cell) as usize);
-            if col < g.cols && row < g.rows {
-                let i = row * g.cols + col;
-                self.maps.occupancy.as_mut_slice()[i] = 1.0;
-                let h = &mut self.maps.height.as_mut_slice()[i];
-                *h = h.max(f64::from(q.height));
+            let (col, row) = ((p.x / cell) as usize, (p.z / cell) as usize);
+            if col < cols && row < rows {
+                let i = row * cols + col;
+                maps.occupancy.as_mut_slice()[i] = 1.0;
+                let m = &mut maps.height.as_mut_slice()[i];
+                *m = m.max(f64::from(h));
+            }
+        };
+        for (i, q) in pts.iter().enumerate() {
+            mark(q.p, q.height);
+            let cl = obs.percept.cluster_of.get(i).copied().unwrap_or(usize::MAX);
+            let (px, py) = (q.pixel % width, q.pixel / width);
+            let right = (px + 1 < width).then(|| q.pixel + 1);
+            let below = (py + 1 < obs.image.height).then(|| q.pixel + width);
+            for j in [right, below].into_iter().flatten().map(|pix| of_pixel[pix]) {
+                if j == usize::MAX {
+                    continue;
+                }
+                let o = &pts[j];
+                let gap = (o.p - q.p).length();
+                let one = cl != usize::MAX && obs.percept.cluster_of.get(j) == Some(&cl);
+                if gap > if one { 0.05 } else { 0.02 } {
+                    continue;
+                }
+                let n = ((gap / (cell / 2.0)).ceil() as usize).max(1);
+                for k in 1..n {
+                    let t = k as f32 / n as f32;
+                    mark(q.p.lerp(o.p, t), q.height + (o.height - q.height) * t);
+                }
             }
         }
         self.recognised = false;
@@ -438,6 +535,7 @@ mod tests {
         let (w, h) = (camera.cfg.width, camera.cfg.height);
         let percept = Percept {
             plane: [0.0; 3],
+            min_height: 0.012,
             points: Vec::new(),
             cluster_of: Vec::new(),
             detections: vec![detection(0.2, 0.3), detection(0.6, 0.3)],

@@ -3,13 +3,14 @@
 use super::belief::{BeliefConfig, ClutterHypotheses, ClutterObservation, PoseGrid, TargetPose};
 use super::calibration::Calibration;
 use super::camera::{Camera, CameraConfig, Render};
+use super::grasp::{self, GraspPlan, GraspView};
 use super::objects::ObjectDb;
-use super::perception::{perceive, Classify, Detection, Percept, PerceptionConfig, ShapeMatch};
+use super::perception::{Classify, Detection, Perceiver, Percept, PerceptionConfig, ShapeMatch};
 use super::robot::{self, Executed, Primitive, RobotConfig};
-use super::scene::{draw_layout, Layout, PhysicsConfig, SceneConfig, Snapshot, World, V3};
+use super::scene::{draw_layout, Layout, PhysicsConfig, SceneConfig, Snapshot, Workspace, World, V3};
 use super::vision::{CacheEvent, VisionConfig, Vpt};
 use hypodagger::seed::derive;
-use hypodagger::{Env, EnvError, FailureReason, HypothesisSet, Observe, Outcome, Step};
+use hypodagger::{Env, EnvError, FailureReason, Observe, Outcome, Step};
 use rand::rngs::StdRng;
 use rand::SeedableRng;
 use serde::{Deserialize, Serialize};
@@ -26,8 +27,10 @@ pub struct ClutterConfig {
     pub belief: BeliefConfig,
     pub robot: RobotConfig,
     pub physics: PhysicsConfig,
-    /// Actions before the episode is truncated.
+    /// Actions before the episode is truncated (retrievals count).
     pub max_actions: usize,
+    /// When an episode succeeds.
+    pub success: Success,
     /// The object database (TOML text); default: the embedded one.
     #[serde(skip)]
     pub objects: Option<String>,
@@ -44,6 +47,7 @@ impl Default for ClutterConfig {
             robot: RobotConfig::default(),
             physics: PhysicsConfig::default(),
             max_actions: 10,
+            success: Success::default(),
             objects: None,
         }
     }
@@ -89,6 +93,7 @@ impl ClutterConfig {
         if s.objects.lo() > s.objects.hi() {
             return Err(format!("clutter.scene.objects = {}: the range is empty (lo > hi)", s.objects));
         }
+        check::within("clutter.scene.walls", s.walls, 0.0, 1.0).map_err(|e| format!("{e} (metres)"))?;
         check::within("clutter.scene.heap_radius", s.heap_radius, 0.01, 10.0)
             .map_err(|e| format!("{e} (metres)"))?;
         check::count("clutter.scene.placement_tries", s.placement_tries, 1, 100_000)?;
@@ -147,7 +152,11 @@ impl ClutterConfig {
         check::count("clutter.perception.min_cluster_points", p.min_cluster_points, 1, limits::PIXELS)?;
         check::count("clutter.perception.min_target_points", p.min_target_points, 1, limits::PIXELS)?;
         check::within("clutter.perception.declare_tolerance", p.declare_tolerance, 1e-3, 1.0)?;
+        check::within("clutter.perception.declare_yaw_tolerance", p.declare_yaw_tolerance, 0.0, 90.0)
+            .map_err(|e| format!("{e} (degrees)"))?;
         check::within("clutter.perception.size_margin", p.size_margin, 0.0, 1.0)?;
+        check::within("clutter.perception.crop_margin", p.crop_margin, 0.0, (side / 4.0).into())
+            .map_err(|e| format!("{e} (metres)"))?;
         if !["convex", "euclidean"].contains(&p.segmentation.as_str()) {
             return Err(format!(
                 "clutter.perception.segmentation = {:?}: known: convex, euclidean",
@@ -200,6 +209,27 @@ impl ClutterConfig {
     }
 }
 
+/// When a clutter episode succeeds.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Success {
+    /// The target in hand: once perception is confident it sees the target,
+    /// the robot grasps the declared cluster (the planned grasp, by the first
+    /// arm that reaches it; a retrieval, counted as an action) and carries
+    /// it out of the workspace. Success when the target is carried out, by
+    /// a retrieval or by any pick; another object carried out by a retrieval
+    /// is a wrong target; a retrieval that holds nothing leaves the episode
+    /// going (the next confident step tries again).
+    #[default]
+    Retrieve,
+    /// The weaker option: declaring is enough, when most of the declared
+    /// cluster's pixels are the target (by the simulator's segmentation), its
+    /// centre is within `perception.declare_tolerance` of the target's and its
+    /// yaw within `perception.declare_yaw_tolerance` (modulo a half turn).
+    /// A picked target is lost.
+    Declare,
+}
+
 /// An action: a primitive on a detected object, by one arm.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
 pub struct ClutterAction {
@@ -223,6 +253,9 @@ pub struct ClutterState {
     pub last: Option<(f32, f32)>,
     /// Every feasible action now.
     pub feasible: Vec<ClutterAction>,
+    /// Per detection, the top grasp planned on its cluster from perception
+    /// ([`super::grasp::plan`]), or why there is none.
+    pub grasps: Vec<Result<GraspPlan, String>>,
 }
 
 /// The hidden part.
@@ -257,8 +290,12 @@ pub struct Clutter {
     actions: usize,
     outcome: Option<Outcome>,
     last_exec: Option<Executed>,
-    /// Picks tried and failed in this episode.
+    /// The retrieval after the last action (or at the reset), if there was one.
+    last_retrieval: Option<Executed>,
+    /// Picks tried and failed in this episode (retrievals included).
     grasps: (usize, usize),
+    /// Retrievals tried in this episode.
+    retrievals: usize,
 }
 
 impl Clutter {
@@ -301,6 +338,7 @@ impl Clutter {
                 height: camera.cfg.height,
                 percept: Percept {
                     plane: [0.0; 3],
+                    min_height: 0.0,
                     points: Vec::new(),
                     cluster_of: Vec::new(),
                     detections: Vec::new(),
@@ -310,6 +348,7 @@ impl Clutter {
                 hypotheses: ClutterHypotheses::new(grid.clone()),
                 last: None,
                 feasible: Vec::new(),
+                grasps: Vec::new(),
             },
             truth: ClutterTruth {
                 snapshot: empty,
@@ -330,7 +369,9 @@ impl Clutter {
             actions: 0,
             outcome: None,
             last_exec: None,
+            last_retrieval: None,
             grasps: (0, 0),
+            retrievals: 0,
         };
         env.try_reset(0)?;
         Ok(env)
@@ -361,7 +402,7 @@ impl Clutter {
             else {
                 continue;
             };
-            let mut w = World::build(&self.db, &snap, s.table, &self.cfg.physics);
+            let mut w = World::build(&self.db, &snap, s.workspace(), &self.cfg.physics);
             w.settle(self.cfg.physics.settle_steps);
             let snap = w.snapshot(&snap);
             // Objects that fell off the table are cleared away; a layout whose target fell, or
@@ -380,7 +421,7 @@ impl Clutter {
                     target: keep.iter().position(|&i| i == target).expect("the target is kept"),
                     objects: keep.iter().map(|&i| snap.objects[i]).collect(),
                 };
-                let w = World::build(&self.db, &kept, s.table, &self.cfg.physics);
+                let w = World::build(&self.db, &kept, s.workspace(), &self.cfg.physics);
                 (kept, w)
             };
             let img = self.camera.render(&w, derive(seed, "depth", 0));
@@ -393,13 +434,13 @@ impl Clutter {
             self.actions = 0;
             self.outcome = None;
             self.last_exec = None;
+            self.last_retrieval = None;
             self.grasps = (0, 0);
+            self.retrievals = 0;
             self.state.last = None;
             self.observe(snap, img);
-            if self.state.hypotheses.recognised {
-                // Confident from the start: declared (with `require_hidden`, wrongly).
-                self.outcome = Some(self.declaration());
-            }
+            // Confident from the start (with `require_hidden`, wrongly): declared or retrieved.
+            self.outcome = self.judge();
             return Ok(());
         }
         Err(EnvError::Config(format!(
@@ -410,30 +451,95 @@ impl Clutter {
         )))
     }
 
-    /// The outcome of declaring the recognised detection the target: a
-    /// success only within `perception.declare_tolerance` of the true target.
-    fn declaration(&self) -> Outcome {
-        let t = self.truth.snapshot.objects[self.truth.snapshot.target].translation;
-        let p = &self.state.percept;
-        match self.calibration.declared(p, self.cfg.belief.confidence).map(|i| &p.detections[i]) {
-            Some(d) if (d.x - t[0]).hypot(d.z - t[2]) <= self.cfg.perception.declare_tolerance => {
+    /// Whether declaring detection `i` names the target, as
+    /// [`Success::Declare`] judges it: most of its cluster's pixels are the
+    /// target's, its centre within `declare_tolerance` and its yaw within
+    /// `declare_yaw_tolerance` of the target's.
+    pub fn names_target(&self, i: usize) -> bool {
+        names_target(&self.cfg, &self.state.percept, i, &self.truth.hit, &self.truth.snapshot)
+    }
+
+    /// The outcome after an observation (of a reset or an agent's action):
+    /// the target carried out or lost,
+    /// a declaration judged, or — under [`Success::Retrieve`] — once
+    /// perception is confident, a retrieval (which may end the episode);
+    /// `None` while the episode goes on (the budget is the caller's).
+    fn judge(&mut self) -> Option<Outcome> {
+        let target = self.truth.snapshot.objects[self.truth.snapshot.target];
+        let retrieve = self.cfg.success == Success::Retrieve;
+        if target.discarded {
+            // Picked and carried out: in hand (retrieve), or lost (declare).
+            return Some(if retrieve {
                 Outcome::Success
-            }
-            _ => Outcome::Failure(FailureReason::WrongTarget),
+            } else {
+                Outcome::Failure(FailureReason::TargetLost)
+            });
+        }
+        if !self.on_table(target.translation) {
+            return Some(Outcome::Failure(FailureReason::TargetLost));
+        }
+        if !self.state.hypotheses.recognised {
+            return None;
+        }
+        let declared = self.calibration.declared(&self.state.percept, self.cfg.belief.confidence)?;
+        if !retrieve {
+            return Some(if self.names_target(declared) {
+                Outcome::Success
+            } else {
+                Outcome::Failure(FailureReason::WrongTarget)
+            });
+        }
+        if self.actions >= self.cfg.max_actions {
+            return None;
+        }
+        let arm = (0..2u8).find(|&arm| {
+            self.infeasible(&ClutterAction { detection: declared, primitive: Primitive::Pick, arm }).is_none()
+        })?;
+        let a = ClutterAction { detection: declared, primitive: Primitive::Pick, arm };
+        let d = &self.state.percept.detections[declared];
+        let at = (d.x, d.z);
+        let (snap, w, exec) = self.simulate(&a);
+        self.actions += 1;
+        self.retrievals += 1;
+        self.grasps.0 += 1;
+        self.grasps.1 += usize::from(exec.grasp != Some(robot::Grasp::Held));
+        let img = self.camera.render(&w, derive(self.episode_seed, "depth", self.actions as u64));
+        self.observe(snap, img);
+        self.state.last = Some(at);
+        let carried_out = exec.grasp == Some(robot::Grasp::Held);
+        self.last_retrieval = Some(exec);
+        let target = self.truth.snapshot.objects[self.truth.snapshot.target];
+        if target.discarded {
+            Some(Outcome::Success)
+        } else if !self.on_table(target.translation) {
+            Some(Outcome::Failure(FailureReason::TargetLost))
+        } else if carried_out {
+            Some(Outcome::Failure(FailureReason::WrongTarget))
+        } else {
+            None
+        }
+    }
+
+    /// What this env's perception is given besides the image.
+    pub fn perceiver(&self) -> Perceiver<'_> {
+        Perceiver {
+            camera: &self.camera,
+            db: &self.db,
+            classifier: self.classifier.as_ref(),
+            target_model: self.target_model,
+            cfg: &self.cfg.perception,
+            workspace: self.workspace(),
         }
     }
 
     /// Perception on a depth image of this env's camera (seeded RANSAC).
     pub fn perceive(&self, img: &super::camera::DepthImage, seed: u64) -> Percept {
-        perceive(
-            img,
-            &self.camera,
-            &self.db,
-            self.classifier.as_ref(),
-            self.target_model,
-            &self.cfg.perception,
-            seed,
-        )
+        self.perceiver().perceive(img, seed)
+    }
+
+    /// The workspace (the table and the bin's walls).
+    pub fn workspace(&self) -> Workspace {
+        self.cfg.scene.workspace()
     }
 
     fn observe(&mut self, snap: Snapshot, r: Render) {
@@ -457,44 +563,67 @@ impl Clutter {
         self.truth.fallen = fallen;
         self.truth.snapshot = snap;
         self.state.depth = img.depth;
+        let cell = self.grid.cfg.cell;
+        let maps = &self.state.hypotheses.maps;
+        self.state.grasps = (0..percept.detections.len())
+            .map(|i| grasp::plan(&GraspView::of(&percept, i, maps, cell), &self.cfg.robot))
+            .collect();
         self.state.percept = percept;
         self.state.feasible = self.feasible_actions();
     }
 
     fn on_table(&self, p: [f32; 3]) -> bool {
-        let t = self.cfg.scene.table;
-        p[1] > -0.01 && p[0] >= 0.0 && p[2] >= 0.0 && p[0] <= t[0] && p[2] <= t[1]
+        self.workspace().contains(p)
     }
 
-    /// Why `a` cannot be executed now, if it cannot.
+    /// Why `a` cannot be executed now, if it cannot: [`Clutter::infeasible_on`],
+    /// and for a pick, no grasp planned on the cluster.
     pub fn infeasible(&self, a: &ClutterAction) -> Option<String> {
         let d = self.state.percept.detections.get(a.detection)?;
+        if a.primitive == Primitive::Pick {
+            match self.state.grasps.get(a.detection) {
+                Some(Ok(g)) => {
+                    let grip = Detection { x: g.x, z: g.z, ..d.clone() };
+                    return self.infeasible_on(&grip, a.primitive, a.arm);
+                }
+                Some(Err(why)) => return Some(format!("no grasp: {why}")),
+                None => return Some("no grasp planned".into()),
+            }
+        }
+        self.infeasible_on(d, a.primitive, a.arm)
+    }
+
+    /// Why `primitive` by `arm` on an object seen at `d` cannot be executed,
+    /// if it cannot: out of the arm's reach, or a push that would drive the
+    /// object past the workspace's edge. From the detection and the robot's
+    /// own geometry only.
+    pub fn infeasible_on(&self, d: &Detection, primitive: Primitive, arm: u8) -> Option<String> {
         let r = &self.cfg.robot;
-        let base = r.bases.get(a.arm as usize).map(|b| (b[0], b[1]));
-        let Some((bx, bz)) = base else { return Some(format!("arm {} does not exist", a.arm)) };
+        let base = r.bases.get(arm as usize).map(|b| (b[0], b[1]));
+        let Some((bx, bz)) = base else { return Some(format!("arm {arm} does not exist")) };
         let reach = |x: f32, z: f32| ((x - bx).powi(2) + (z - bz).powi(2)).sqrt() <= r.reach;
-        match a.primitive {
+        match primitive {
             Primitive::Pick => {
                 if !reach(d.x, d.z) {
-                    return Some(format!(
-                        "object at ({:.2}, {:.2}) is out of arm {}'s reach",
-                        d.x, d.z, a.arm
-                    ));
-                }
-                if d.extent.1 > r.gripper_width {
-                    return Some(format!(
-                        "object is {:.3} m wide, the gripper opens {:.3} m",
-                        d.extent.1, r.gripper_width
-                    ));
+                    return Some(format!("object at ({:.2}, {:.2}) is out of arm {arm}'s reach", d.x, d.z));
                 }
                 None
             }
             Primitive::Push(_) => {
-                let (dx, dz) = a.primitive.direction().expect("a push has a direction");
+                let (dx, dz) = primitive.direction().expect("a push has a direction");
                 let back = d.extent.0 / 2.0 + 0.04;
                 let (sx, sz) = (d.x - dx * back, d.z - dz * back);
                 if !reach(sx, sz) {
-                    return Some(format!("push start ({sx:.2}, {sz:.2}) is out of arm {}'s reach", a.arm));
+                    return Some(format!("push start ({sx:.2}, {sz:.2}) is out of arm {arm}'s reach"));
+                }
+                // The object's leading side, pushed `push_distance` on: past the
+                // table's edge it would fall off (or, in a bin, be crushed into its wall).
+                let lead = d.extent.0 / 2.0 + r.push_distance;
+                let (ex, ez) = (d.x + dx * lead, d.z + dz * lead);
+                if !self.workspace().inside(ex, ez, 0.0) {
+                    return Some(format!(
+                        "the push would drive the object to ({ex:.2}, {ez:.2}), past the table's edge"
+                    ));
                 }
                 None
             }
@@ -519,13 +648,7 @@ impl Clutter {
     /// Run `a` on a world built from the current snapshot; the settled
     /// snapshot after it (for the env's step and the oracle's look-ahead).
     pub fn simulate(&self, a: &ClutterAction) -> (Snapshot, World, Executed) {
-        simulate(
-            &self.cfg,
-            &self.db,
-            &self.truth.snapshot,
-            &self.state.percept.detections[a.detection],
-            a.primitive,
-        )
+        simulate(&self.cfg, &self.db, &self.truth.snapshot, &self.state, a)
     }
 
     /// The target pose snapped to the hypothesis grid (where it is on the table).
@@ -536,6 +659,10 @@ impl Clutter {
 
     pub fn last_executed(&self) -> Option<&Executed> {
         self.last_exec.as_ref()
+    }
+    /// The retrieval after the last action (or at the reset), if there was one.
+    pub fn last_retrieval(&self) -> Option<&Executed> {
+        self.last_retrieval.as_ref()
     }
     pub fn grid(&self) -> &PoseGrid {
         &self.grid
@@ -589,22 +716,17 @@ impl Env for Clutter {
         self.actions += 1;
         if let Some(g) = exec.grasp {
             self.grasps.0 += 1;
-            self.grasps.1 += usize::from(g == robot::Grasp::Failed);
+            self.grasps.1 += usize::from(g != robot::Grasp::Held);
         }
-        self.last_exec = Some(exec);
         let img = self.camera.render(&w, derive(self.episode_seed, "depth", self.actions as u64));
         self.observe(snap, img);
         self.state.last = Some(at);
-        let target = self.truth.snapshot.objects[self.truth.snapshot.target];
-        self.outcome = if target.discarded || !self.on_table(target.translation) {
-            Some(Outcome::Failure(FailureReason::TargetLost))
-        } else if self.state.hypotheses.recognised && self.state.hypotheses.len() == 1 {
-            Some(self.declaration())
-        } else if self.actions >= self.cfg.max_actions {
-            Some(Outcome::Failure(FailureReason::Budget))
-        } else {
-            None
-        };
+        self.last_retrieval = None;
+        self.outcome = self.judge();
+        self.last_exec = Some(exec);
+        if self.outcome.is_none() && self.actions >= self.cfg.max_actions {
+            self.outcome = Some(Outcome::Failure(FailureReason::Budget));
+        }
         let truncated = self.outcome == Some(Outcome::Failure(FailureReason::Budget));
         Ok(Step { terminated: self.outcome.is_some() && !truncated, truncated, outcome: self.outcome })
     }
@@ -623,24 +745,72 @@ impl Env for Clutter {
         vec![
             ("grasps", self.grasps.0),
             ("grasps-failed", self.grasps.1),
+            ("retrievals", self.retrievals),
             ("off-table", self.truth.fallen.len()),
         ]
     }
 }
 
-/// Execute `primitive` on the object seen as `d`, in a world built from
-/// `snap`, and settle it. The env steps with this; the clairvoyant oracle
-/// looks ahead with it, so its predictions are exactly the env's physics.
+/// Whether declaring detection `i` of `p` names the target (see
+/// [`Success::Declare`]); `hit` is the simulator's segmentation of the image
+/// `p` was perceived on, `snap` the scene.
+pub fn names_target(cfg: &ClutterConfig, p: &Percept, i: usize, hit: &[i32], snap: &Snapshot) -> bool {
+    let Some(d) = p.detections.get(i) else { return false };
+    let target = &snap.objects[snap.target];
+    let (mut on, mut all) = (0, 0);
+    for (q, _) in p.points.iter().zip(&p.cluster_of).filter(|(_, &c)| c == i) {
+        all += 1;
+        on += usize::from(hit.get(q.pixel) == Some(&(snap.target as i32)));
+    }
+    let t = target.translation;
+    let half = std::f32::consts::PI;
+    let dyaw = (d.yaw - target.yaw()).rem_euclid(half);
+    let dyaw = dyaw.min(half - dyaw);
+    2 * on > all
+        && (d.x - t[0]).hypot(d.z - t[2]) <= cfg.perception.declare_tolerance
+        && dyaw <= cfg.perception.declare_yaw_tolerance.to_radians()
+}
+
+/// Execute action `a` of state `s` (the agent's: its detections and grasp
+/// plans) in a world built from `snap`, and settle it. The env steps with
+/// this; the clairvoyant oracle looks ahead with it, so its predictions are
+/// exactly the env's physics. A pick needs a plan in `s.grasps`.
 pub fn simulate(
     cfg: &ClutterConfig,
     db: &ObjectDb,
     snap: &Snapshot,
-    d: &Detection,
-    primitive: Primitive,
+    s: &ClutterState,
+    a: &ClutterAction,
 ) -> (Snapshot, World, Executed) {
-    let mut w = World::build(db, snap, cfg.scene.table, &cfg.physics);
+    let grasp = s.grasps.get(a.detection).and_then(|g| g.as_ref().ok());
+    execute(cfg, db, snap, &s.percept.detections[a.detection], grasp, a.primitive, a.arm)
+}
+
+/// Where arm `arm` lets go of what it carries: off the table on the robot's
+/// side, in front of its base (x, z).
+pub fn discard_area(cfg: &ClutterConfig, arm: u8) -> (f32, f32) {
+    let b = cfg.robot.bases[arm as usize % 2];
+    (b[0], -0.06)
+}
+
+/// Execute `primitive` by `arm` on the object seen as `d` (a pick by the
+/// plan `grasp`; without one it does nothing), in a world built from `snap`,
+/// and settle it.
+pub fn execute(
+    cfg: &ClutterConfig,
+    db: &ObjectDb,
+    snap: &Snapshot,
+    d: &Detection,
+    grasp: Option<&GraspPlan>,
+    primitive: Primitive,
+    arm: u8,
+) -> (Snapshot, World, Executed) {
+    let mut w = World::build(db, snap, cfg.scene.workspace(), &cfg.physics);
     let exec = match primitive {
-        Primitive::Pick => robot::pick(&mut w, d.x, d.z, d.axis, &cfg.robot),
+        Primitive::Pick => match grasp {
+            Some(g) => robot::pick(&mut w, snap, g, discard_area(cfg, arm), &cfg.robot),
+            None => Executed { object: None, steps: 0, grasp: None, lifted: None },
+        },
         Primitive::Push(_) => {
             let dir = primitive.direction().expect("push");
             let back = d.extent.0 / 2.0 + 0.04;

@@ -5,6 +5,7 @@ pub mod belief;
 pub mod calibration;
 pub mod camera;
 pub mod env;
+pub mod grasp;
 pub mod objects;
 pub mod perception;
 pub mod robot;

@@ -14,7 +14,7 @@
 
 use super::camera::{Camera, DepthImage};
 use super::objects::ObjectDb;
-use super::scene::V3;
+use super::scene::{Workspace, V3};
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
 use serde::{Deserialize, Serialize};
@@ -28,7 +28,10 @@ pub struct PerceptionConfig {
     pub plane_threshold: f32,
     /// RANSAC iterations of the plane fit.
     pub ransac_iterations: usize,
-    /// The table top is within this of its nominal height (y = 0), metres.
+    /// The table top is within this of its nominal height (y = 0), metres:
+    /// the plane is fitted to points in this band (an object's flat top
+    /// above it, which in a bin may show more points than the table, is
+    /// never taken for the table).
     pub table_band: f32,
     /// Points closer than this join a cluster, metres.
     pub cluster_radius: f32,
@@ -51,19 +54,24 @@ pub struct PerceptionConfig {
     /// Which classifier names the clusters: `vpt` (the Viewpoint Pose
     /// Tree) or `shape` (extent and height against the database).
     pub classifier: String,
-    /// A declared target counts as found within this of the true one, metres.
+    /// `success = "declare"`: a declared target counts as found within this of the true one, metres.
     pub declare_tolerance: f32,
+    /// `success = "declare"`: and with its yaw within this of the true one, degrees.
+    pub declare_yaw_tolerance: f32,
     /// A cluster is taken for the target only if no larger than its model
     /// by more than this (extent and height), metres.
     pub size_margin: f32,
+    /// Points within this of the workspace's edge are the bin's walls (or
+    /// off the table), not objects, metres.
+    pub crop_margin: f32,
 }
 
 impl Default for PerceptionConfig {
     fn default() -> Self {
         PerceptionConfig {
             plane_threshold: 0.008,
-            ransac_iterations: 64,
-            table_band: 0.3,
+            ransac_iterations: 256,
+            table_band: 0.02,
             cluster_radius: 0.035,
             segmentation: "convex".into(),
             neighbour_gap: 0.015,
@@ -73,7 +81,9 @@ impl Default for PerceptionConfig {
             min_target_points: 8,
             classifier: "vpt".into(),
             declare_tolerance: 0.04,
+            declare_yaw_tolerance: 20.0,
             size_margin: 0.01,
+            crop_margin: 0.008,
         }
     }
 }
@@ -162,6 +172,8 @@ impl Classify for ShapeMatch {
 pub struct Percept {
     /// The plane `y = a x + b z + c`.
     pub plane: [f32; 3],
+    /// Points at least this high above the plane are objects, metres.
+    pub min_height: f32,
     pub points: Vec<Point>,
     /// Cluster of each point (`usize::MAX`: in no kept cluster).
     pub cluster_of: Vec<usize>,
@@ -353,20 +365,35 @@ fn convex_segments(
     })
 }
 
-/// Run perception on `img` seen by `cam` (seeded: RANSAC's samples); the
-/// target (model `target_model`, which the robot is told to look for) counts
-/// as recognised when a cluster of at least `min_target_points` points, no
-/// larger than the target's model by more than `size_margin`, is classified
-/// as it; of several, the one with the highest score.
-pub fn perceive(
-    img: &DepthImage,
-    cam: &Camera,
-    db: &ObjectDb,
-    classifier: &dyn Classify,
-    target_model: usize,
-    cfg: &PerceptionConfig,
-    seed: u64,
-) -> Percept {
+/// What perception is given besides the image: the camera's calibration,
+/// the object database and classifier, the target's model (which the robot
+/// is told to look for), its settings, and the workspace it works in (the
+/// robot knows its own bin). Nothing here holds the scene's state.
+pub struct Perceiver<'a> {
+    pub camera: &'a Camera,
+    pub db: &'a ObjectDb,
+    pub classifier: &'a dyn Classify,
+    pub target_model: usize,
+    pub cfg: &'a PerceptionConfig,
+    pub workspace: Workspace,
+}
+
+impl Perceiver<'_> {
+    /// Run perception on `img` (see [`perceive`]).
+    pub fn perceive(&self, img: &DepthImage, seed: u64) -> Percept {
+        perceive(img, self, seed)
+    }
+}
+
+/// Run perception on `img` seen by `p.camera` (seeded: RANSAC's samples).
+/// Points above the table plane and inside the workspace (further than
+/// `crop_margin` from its edge: the walls are not objects) are segmented;
+/// the target counts as recognised when a cluster of at least
+/// `min_target_points` points, no larger than the target's model by more
+/// than `size_margin`, is classified as it; of several, the one with the
+/// highest score.
+pub fn perceive(img: &DepthImage, p: &Perceiver, seed: u64) -> Percept {
+    let Perceiver { camera: cam, db, classifier, target_model, cfg, workspace } = *p;
     let mut rng = StdRng::seed_from_u64(seed);
     let cloud: Vec<(V3, usize)> = (0..img.depth.len())
         .filter(|&i| img.depth[i].is_finite())
@@ -393,20 +420,30 @@ pub fn perceive(
             }
         }
     }
+    // Local optimisation (Chum et al., LO-RANSAC): refit on the inliers and
+    // take the inliers again, a few times, the last at half the threshold; a
+    // sample of three close points fits the noise, and the refit corrects it.
     let plane = best
-        .and_then(|(pl, _)| {
-            let inl: Vec<V3> = cloud
-                .iter()
-                .filter(|(p, _)| height(&pl, *p).abs() < cfg.plane_threshold)
-                .map(|c| c.0)
-                .collect();
-            fit_plane(&inl)
+        .map(|(mut pl, _)| {
+            for band in [1.0, 1.0, 0.5] {
+                let inl: Vec<V3> = cloud
+                    .iter()
+                    .filter(|(p, _)| height(&pl, *p).abs() < cfg.plane_threshold * band)
+                    .map(|c| c.0)
+                    .collect();
+                match fit_plane(&inl) {
+                    Some(next) if next[0].abs() <= 0.2 && next[1].abs() <= 0.2 => pl = next,
+                    _ => break,
+                }
+            }
+            pl
         })
         .unwrap_or([0.0, 0.0, 0.0]);
+    let min_height = cfg.plane_threshold * 1.5;
     let points: Vec<Point> = cloud
         .iter()
         .map(|&(p, pixel)| Point { p, height: height(&plane, p), pixel })
-        .filter(|q| q.height > cfg.plane_threshold * 1.5)
+        .filter(|q| q.height > min_height && workspace.inside(q.p.x, q.p.z, cfg.crop_margin))
         .collect();
     let clusters = if cfg.segmentation == "euclidean" {
         euclidean(&points, cfg.cluster_radius)
@@ -479,5 +516,13 @@ pub fn perceive(
     }
     // Surest first; ties by order of the first pixel.
     candidates.sort_by(|&a, &b| detections[b].score.total_cmp(&detections[a].score).then(a.cmp(&b)));
-    Percept { plane, points, cluster_of, detections, target: candidates.first().copied(), candidates }
+    Percept {
+        plane,
+        min_height,
+        points,
+        cluster_of,
+        detections,
+        target: candidates.first().copied(),
+        candidates,
+    }
 }

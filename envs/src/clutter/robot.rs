@@ -1,11 +1,14 @@
 //! The dual-arm robot: two arms at the robot's side of the table with reach
 //! limits, and two action primitives executed in the physics engine — a top
-//! grasp by a parallel-jaw gripper (two finger bodies on force-limited
-//! prismatic joints) that lifts an object by friction and, if it holds,
-//! drops it in a discard area off the table; and a push with a kinematic
-//! finger.
+//! grasp planned from perception ([`super::grasp`]) by a parallel-jaw
+//! gripper (a kinematic palm that collides and two finger bodies on
+//! force-limited prismatic joints) that lifts an object by friction and, if
+//! it holds, carries it over the wall to a discard area off the table; and
+//! a push with a kinematic finger.
 
-use super::scene::{World, V3};
+use super::grasp::GraspPlan;
+use super::objects::ObjectDb;
+use super::scene::{PhysicsConfig, Quat, Snapshot, Workspace, World, CONTACT_ONLY, V3};
 use rapier3d::prelude::*;
 use serde::{Deserialize, Serialize};
 
@@ -104,8 +107,10 @@ impl Primitive {
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Grasp {
-    /// The object rose with the gripper and was discarded.
+    /// The object rose with the gripper and was carried out of the workspace.
     Held,
+    /// The object rose with the gripper but slipped out on the way, back into the workspace.
+    Dropped,
     /// The fingers closed but the object stayed (pinned, too heavy, slipped
     /// out, or the fingers met something else); the gripper let go.
     Failed,
@@ -120,6 +125,57 @@ pub struct Executed {
     /// A pick's outcome (`None`: a push, or nothing under the gripper).
     #[serde(default)]
     pub grasp: Option<Grasp>,
+    /// A pick that lifted an object: the scene at the top of the lift, the object in the gripper.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lifted: Option<Lifted>,
+}
+
+/// The scene at the top of a lift, with the gripper and the object it holds.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Lifted {
+    /// Every object's pose then (the held one in the gripper).
+    pub snapshot: Snapshot,
+    /// The held object.
+    pub object: usize,
+    /// Poses (translation, quaternion x y z w) of the palm and the two fingers.
+    pub palm: ([f32; 3], [f32; 4]),
+    pub fingers: [([f32; 3], [f32; 4]); 2],
+    /// The grasp's planned opening, metres.
+    pub opening: f32,
+}
+
+impl Lifted {
+    /// The gripper's boxes: (centre, rotation, half extents) of the palm and the fingers.
+    pub fn boxes(&self, cfg: &RobotConfig) -> Vec<(V3, Quat, V3)> {
+        let [t, fw, fl] = cfg.finger_size;
+        let open = self.opening / 2.0 + t / 2.0;
+        let rot = |q: [f32; 4]| rapier3d::math::Rotation::from_array(q);
+        let palm_rot = rot(self.palm.1);
+        let mut v = vec![(
+            V3::from_array(self.palm.0) + palm_rot * V3::new(0.0, 0.01, 0.0),
+            palm_rot,
+            V3::new(open + t / 2.0, 0.01, fw / 2.0),
+        )];
+        for f in &self.fingers {
+            v.push((V3::from_array(f.0), rot(f.1), V3::new(t / 2.0, fl / 2.0, fw / 2.0)));
+        }
+        v
+    }
+
+    /// The world at that moment: the objects as they were and the gripper's
+    /// boxes as fixed bodies (which cameras see, and no object).
+    pub fn world(&self, db: &ObjectDb, ws: Workspace, phys: &PhysicsConfig, cfg: &RobotConfig) -> World {
+        let mut w = World::build(db, &self.snapshot, ws, phys);
+        for (centre, rot, half) in self.boxes(cfg) {
+            let b = w
+                .physics
+                .insert_body(RigidBodyBuilder::fixed().pose(rapier3d::math::Pose::from_parts(centre, rot)));
+            w.physics.insert_collider(ColliderBuilder::cuboid(half.x, half.y, half.z).user_data(0), Some(b));
+        }
+        // Into the broad phase, for the camera's rays.
+        w.physics.step();
+        w
+    }
 }
 
 fn step_kinematic(w: &mut World, h: RigidBodyHandle, to: V3) {
@@ -127,28 +183,54 @@ fn step_kinematic(w: &mut World, h: RigidBodyHandle, to: V3) {
     w.physics.step();
 }
 
-/// Grasp whatever is under (x, z) from the top with the parallel-jaw
-/// gripper, closing across `axis` (the long axis seen on the table plane,
-/// radians from +x towards +z): the open fingers descend to `grasp_depth`
-/// below the top seen there, close with `grip_force` each, and lift by
-/// `lift_height`. Whatever the fingers meet on the way reacts as the
-/// physics says. If the object rose with them it is taken off to the
-/// discard area (removed from the world); else the gripper opens and
-/// withdraws, and the grasp is reported [`Grasp::Failed`].
-pub fn pick(w: &mut World, x: f32, z: f32, axis: f32, cfg: &RobotConfig) -> Executed {
+/// A held object is carried this much higher than it was lifted, clear of the heap, metres.
+pub const CARRY_CLEARANCE: f32 = 0.2;
+/// Average speed of the carry, metres per second.
+pub const CARRY_SPEED: f32 = 0.6;
+
+/// The object a collider belongs to (`None`: the table, a wall, the robot).
+fn object_of(ud: u128) -> Option<usize> {
+    let i = ud & !CONTACT_ONLY;
+    (i > 0).then(|| (i - 1) as usize)
+}
+
+/// Execute a planned top grasp ([`super::grasp::plan`]) with the
+/// parallel-jaw gripper: the palm (a kinematic box that collides) comes down
+/// with the fingers open to `g.opening` across `g.closing`, until the
+/// fingertips are at `g.tip`; the fingers close with `grip_force` each and
+/// the gripper lifts by `lift_height`. Whatever the palm and fingers meet
+/// on the way reacts as the physics says; nothing here looks at the scene.
+/// If an object rose with the gripper it is carried, still held by
+/// friction, over the wall to `discard` (x, z, off the table) and let go:
+/// once it lands outside the workspace it is out of play (removed from the
+/// world); should it not land there (it met something on the way) it stays
+/// where it falls ([`Grasp::Dropped`]). If nothing rose the gripper opens and withdraws
+/// ([`Grasp::Failed`]). `before` is the snapshot `w` was built from (for
+/// [`Executed::lifted`]).
+pub fn pick(
+    w: &mut World,
+    before: &Snapshot,
+    g: &GraspPlan,
+    discard: (f32, f32),
+    cfg: &RobotConfig,
+) -> Executed {
     use rapier3d::dynamics::{JointAxis, PrismaticJointBuilder};
-    let none = Executed { object: None, steps: 0, grasp: None };
-    let Some((k, top)) = w.look_down(x, z) else { return none };
-    let Some(h) = w.bodies[k] else { return none };
     let [t, fw, fl] = cfg.finger_size;
-    let close = V3::new(-axis.sin(), 0.0, axis.cos());
+    let close = V3::new(g.closing.cos(), 0.0, g.closing.sin());
     let rot = rapier3d::math::Rotation::from_rotation_arc(V3::X, close);
-    let open = cfg.gripper_width / 2.0 + t / 2.0 + 0.002;
-    let tip = (top - cfg.grasp_depth).max(0.004);
-    let above = V3::new(x, top + 0.05 + fl, z);
-    let down = V3::new(x, tip + fl, z);
+    let open = g.opening / 2.0 + t / 2.0;
+    let above = V3::new(g.x, g.top.max(w.workspace.walls) + 0.05 + fl, g.z);
+    let down = V3::new(g.x, g.tip + fl, g.z);
     let palm = w.physics.insert_body(
         RigidBodyBuilder::kinematic_position_based().pose(rapier3d::math::Pose::from_parts(above, rot)),
+    );
+    // The palm: a plate over both fingers, from the fingers' tops up 2 cm.
+    w.physics.insert_collider(
+        ColliderBuilder::cuboid(open + t / 2.0, 0.01, fw / 2.0)
+            .translation(V3::new(0.0, 0.01, 0.0))
+            .friction(0.5)
+            .user_data(0),
+        Some(palm),
     );
     // A stiff position servo (N/m, N s/m) whose force the motor caps at `grip_force`.
     let (stiffness, damping) = (5000.0, 50.0);
@@ -162,7 +244,7 @@ pub fn pick(w: &mut World, x: f32, z: f32, axis: f32, cfg: &RobotConfig) -> Exec
                 .can_sleep(false)
                 .ccd_enabled(true),
         );
-        w.physics.insert_collider(
+        let c = w.physics.insert_collider(
             ColliderBuilder::cuboid(t / 2.0, fl / 2.0, fw / 2.0)
                 .mass(0.05)
                 .friction(cfg.finger_friction)
@@ -175,24 +257,29 @@ pub fn pick(w: &mut World, x: f32, z: f32, axis: f32, cfg: &RobotConfig) -> Exec
             .limits([-open - 0.01, open + 0.01])
             .motor_model(rapier3d::dynamics::MotorModel::ForceBased)
             .motor_position(side * open, stiffness, damping)
-            .motor_max_force(cfg.grip_force);
+            .motor_max_force(cfg.grip_force)
+            .contacts_enabled(false);
         let j = w.physics.insert_impulse_joint(palm, f, joint);
-        fingers.push((f, j, side));
+        fingers.push((f, c, j, side));
     }
-    let start_y = w.physics.bodies[h].translation().y;
+    let start: Vec<Option<f32>> =
+        w.bodies.iter().map(|h| h.map(|h| w.physics.bodies[h].translation().y)).collect();
     let mut steps = 0;
+    // A straight move at `speed` on average, easing in and out (a smoothstep
+    // profile: what is held is not jerked off the fingers).
     let move_palm = |w: &mut World, to: V3, speed: f32, steps: &mut usize| {
         let from = w.physics.bodies[palm].translation();
         let dt = w.physics.integration_parameters.dt;
         let n = (((to - from).length() / (speed * dt)).ceil() as usize).max(1);
         for i in 1..=n {
-            w.physics.bodies[palm].set_next_kinematic_translation(from.lerp(to, i as f32 / n as f32));
+            let s = i as f32 / n as f32;
+            w.physics.bodies[palm].set_next_kinematic_translation(from.lerp(to, s * s * (3.0 - 2.0 * s)));
             w.physics.step();
         }
         *steps += n;
     };
     let set_fingers = |w: &mut World, closed: bool| {
-        for &(_, j, side) in &fingers {
+        for &(_, _, j, side) in &fingers {
             let target = if closed { 0.0 } else { side * open };
             if let Some(joint) = w.physics.impulse_joints.get_mut(j, true) {
                 joint.data.set_motor_position(JointAxis::LinX, target, stiffness, damping);
@@ -204,26 +291,86 @@ pub fn pick(w: &mut World, x: f32, z: f32, axis: f32, cfg: &RobotConfig) -> Exec
     for _ in 0..40 {
         w.physics.step();
     }
-
     steps += 40;
-    move_palm(w, down + V3::new(0.0, cfg.lift_height, 0.0), 0.3, &mut steps);
-    let held = w.physics.bodies[h].translation().y > start_y + cfg.lift_height * 0.7;
-
-    if held {
-        w.physics.remove_body(h);
-        w.bodies[k] = None;
-    } else {
-        set_fingers(w, false);
-        for _ in 0..20 {
-            w.physics.step();
+    // What the fingers touch once closed.
+    let touched = fingers.iter().find_map(|&(_, c, _, _)| {
+        w.physics.contact_pairs_with(c).filter(|p| p.has_any_active_contact()).find_map(|p| {
+            let other = if p.collider1 == c { p.collider2 } else { p.collider1 };
+            object_of(w.physics.colliders[other].user_data)
+        })
+    });
+    let top = down + V3::new(0.0, cfg.lift_height, 0.0);
+    move_palm(w, top, 0.3, &mut steps);
+    // Held: the object that rose most with the gripper, by at least 70% of the lift.
+    let rise = |w: &World, k: usize| {
+        let (Some(h), Some(y0)) = (w.bodies[k], start[k]) else { return f32::MIN };
+        w.physics.bodies[h].translation().y - y0
+    };
+    let held = (0..w.bodies.len())
+        .filter(|&k| rise(w, k) > cfg.lift_height * 0.7)
+        .max_by(|&a, &b| rise(w, a).total_cmp(&rise(w, b)));
+    let pose = |w: &World, h: RigidBodyHandle| {
+        let b = &w.physics.bodies[h];
+        (b.translation().to_array(), b.rotation().normalize().to_array())
+    };
+    let lifted = held.map(|k| Lifted {
+        snapshot: w.snapshot(before),
+        object: k,
+        palm: pose(w, palm),
+        fingers: [pose(w, fingers[0].0), pose(w, fingers[1].0)],
+        opening: g.opening,
+    });
+    let grasp = match held {
+        Some(k) => {
+            // Over the wall and out to the discard area, then let go.
+            // Held by friction, it is from here on fixed to the palm (a grasp
+            // constraint, as simulators attach a secured grasp: the solver's
+            // friction creeps over seconds), and carried up clear of the heap,
+            // over the wall and out, pushing what it meets.
+            let h = w.bodies[k].expect("a held object is in the world");
+            let rel = w.physics.bodies[palm].position().inverse() * *w.physics.bodies[h].position();
+            let fix = w.physics.insert_impulse_joint(
+                palm,
+                h,
+                rapier3d::dynamics::FixedJointBuilder::new()
+                    .local_frame1(rel)
+                    .local_frame2(rapier3d::math::Pose::IDENTITY)
+                    .contacts_enabled(false),
+            );
+            let carry = top.y.max(w.workspace.walls + cfg.lift_height + fl) + CARRY_CLEARANCE;
+            move_palm(w, V3::new(top.x, carry, top.z), CARRY_SPEED, &mut steps);
+            move_palm(w, V3::new(discard.0, carry, discard.1), CARRY_SPEED, &mut steps);
+            w.physics.remove_impulse_joint(fix);
+            set_fingers(w, false);
+            for _ in 0..60 {
+                w.physics.step();
+            }
+            steps += 60;
+            let h = w.bodies[k].expect("a held object is in the world");
+            let p = w.physics.bodies[h].translation();
+            let [tw, td] = w.workspace.table;
+            if p.x < 0.0 || p.z < 0.0 || p.x > tw || p.z > td {
+                w.physics.remove_body(h);
+                w.bodies[k] = None;
+                Grasp::Held
+            } else {
+                Grasp::Dropped
+            }
         }
-        steps += 20;
-    }
-    for (f, _, _) in fingers {
+        None => {
+            set_fingers(w, false);
+            for _ in 0..20 {
+                w.physics.step();
+            }
+            steps += 20;
+            Grasp::Failed
+        }
+    };
+    for (f, _, _, _) in fingers {
         w.physics.remove_body(f);
     }
     w.physics.remove_body(palm);
-    Executed { object: Some(k), steps, grasp: Some(if held { Grasp::Held } else { Grasp::Failed }) }
+    Executed { object: held.or(touched), steps, grasp: Some(grasp), lifted }
 }
 
 /// A straight finger stroke on the table plane.
@@ -262,5 +409,5 @@ pub fn push(w: &mut World, s: Stroke, cfg: &RobotConfig) -> Executed {
         step_kinematic(w, finger, start.lerp(end, i as f32 / n as f32));
     }
     w.physics.remove_body(finger);
-    Executed { object: first, steps: n, grasp: None }
+    Executed { object: first, steps: n, grasp: None, lifted: None }
 }

@@ -1,6 +1,7 @@
-//! The physical scene: a table, clutter objects and the target in a rapier3d
-//! world (y up, the table top at y = 0 spanning x in [0, width] and z in
-//! [0, depth]; the robot and camera stand at z < 0).
+//! The physical scene: a table (by default the floor of a bin: low walls
+//! around its edge), clutter objects and the target in a rapier3d world (y
+//! up, the table top at y = 0 spanning x in [0, width] and z in [0, depth];
+//! the robot and camera stand at z < 0).
 //!
 //! A scene's state between actions is a [`Snapshot`] of every object's pose.
 //! Each action builds the physics world from the snapshot, runs it and
@@ -80,12 +81,47 @@ impl Snapshot {
     }
 }
 
+/// Thickness of the bin's walls, metres.
+pub const WALL_THICKNESS: f32 = 0.01;
+
+/// Where the objects are in play: the table top, and the height of the
+/// bin's walls around its edge (0: a bare table, whose edge objects can be
+/// pushed over). The robot knows its workspace: perception crops to it and
+/// pushes that would drive an object past its edge are masked.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Workspace {
+    /// Width (x) and depth (z), metres.
+    pub table: [f32; 2],
+    /// Wall height above the table top, metres (0: no walls).
+    pub walls: f32,
+}
+
+impl Workspace {
+    /// A bare table of `table` (no walls).
+    pub fn table(table: [f32; 2]) -> Workspace {
+        Workspace { table, walls: 0.0 }
+    }
+
+    /// Whether a body's centre at `p` is still in the workspace (on the
+    /// table top, within its edges), not fallen off it.
+    pub fn contains(&self, p: [f32; 3]) -> bool {
+        let t = self.table;
+        p[1] > -0.01 && p[0] >= 0.0 && p[2] >= 0.0 && p[0] <= t[0] && p[2] <= t[1]
+    }
+
+    /// Whether table point (x, z) is at least `margin` inside the edges.
+    pub fn inside(&self, x: f32, z: f32, margin: f32) -> bool {
+        x >= margin && z >= margin && x <= self.table[0] - margin && z <= self.table[1] - margin
+    }
+}
+
 /// A built physics world and the handles of its objects.
 pub struct World {
     pub physics: PhysicsWorld,
     /// Body of each object (`None` once discarded).
     pub bodies: Vec<Option<RigidBodyHandle>>,
     pub models: Vec<usize>,
+    pub workspace: Workspace,
 }
 
 /// The collider of a model.
@@ -108,8 +144,11 @@ pub fn sensed(_: ColliderHandle, c: &Collider) -> bool {
 pub const OFF_TABLE: f32 = -0.05;
 
 impl World {
-    /// Build the world of `snap` on a `width x depth` table.
-    pub fn build(db: &ObjectDb, snap: &Snapshot, table: [f32; 2], phys: &PhysicsConfig) -> World {
+    /// Build the world of `snap` in workspace `ws`: its table, its walls
+    /// (fixed cuboids outside the table's edges, inner faces at the edges)
+    /// and a floor below.
+    pub fn build(db: &ObjectDb, snap: &Snapshot, ws: Workspace, phys: &PhysicsConfig) -> World {
+        let table = ws.table;
         let mut w = PhysicsWorld::new();
         w.gravity = V3::new(0.0, -9.81, 0.0);
         w.integration_parameters.dt = phys.dt;
@@ -126,6 +165,23 @@ impl World {
                 .user_data(0),
             Some(table_body),
         );
+        if ws.walls > 0.0 {
+            let (t, h) = (WALL_THICKNESS / 2.0, (ws.walls + 0.04) / 2.0);
+            let y = ws.walls - h;
+            let [tw, td] = table;
+            for (centre, half) in [
+                (V3::new(-t, y, td / 2.0), V3::new(t, h, td / 2.0 + 2.0 * t)),
+                (V3::new(tw + t, y, td / 2.0), V3::new(t, h, td / 2.0 + 2.0 * t)),
+                (V3::new(tw / 2.0, y, -t), V3::new(tw / 2.0, h, t)),
+                (V3::new(tw / 2.0, y, td + t), V3::new(tw / 2.0, h, t)),
+            ] {
+                let wall = w.insert_body(RigidBodyBuilder::fixed().translation(centre));
+                w.insert_collider(
+                    ColliderBuilder::cuboid(half.x, half.y, half.z).friction(phys.friction).user_data(0),
+                    Some(wall),
+                );
+            }
+        }
         let floor = w.insert_body(RigidBodyBuilder::fixed().translation(V3::new(
             table[0] / 2.0,
             -0.80,
@@ -166,7 +222,7 @@ impl World {
         // (`detect_collisions` would, but it also keeps new bodies out of the
         // solver's islands). The objects are at rest, so nothing moves.
         w.step();
-        World { physics: w, bodies, models: snap.objects.iter().map(|o| o.model).collect() }
+        World { physics: w, bodies, models: snap.objects.iter().map(|o| o.model).collect(), workspace: ws }
     }
 
     /// Step until every dynamic body on the table (its centre above
@@ -270,6 +326,8 @@ impl std::fmt::Display for Count {
 pub struct SceneConfig {
     /// Table width (x) and depth (z), metres.
     pub table: [f32; 2],
+    /// Height of the bin's walls around the table, metres (0: a bare table).
+    pub walls: f32,
     /// Clutter objects besides the target.
     pub objects: Count,
     pub target: String,
@@ -291,6 +349,7 @@ impl Default for SceneConfig {
     fn default() -> Self {
         SceneConfig {
             table: [0.8, 0.6],
+            walls: 0.06,
             objects: Count::Range([8, 20]),
             target: "keys".into(),
             clutter: Vec::new(),
@@ -300,6 +359,13 @@ impl Default for SceneConfig {
             layout: Layout::Heap,
             heap_radius: 0.22,
         }
+    }
+}
+
+impl SceneConfig {
+    /// The workspace these settings describe.
+    pub fn workspace(&self) -> Workspace {
+        Workspace { table: self.table, walls: self.walls }
     }
 }
 

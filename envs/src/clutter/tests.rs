@@ -37,7 +37,7 @@ fn heaps_start_apart_and_settle_leaning_lying_and_stacked() {
                 }
             }
         }
-        let mut w = World::build(&db, &snap, cfg.table, &PhysicsConfig::default());
+        let mut w = World::build(&db, &snap, cfg.workspace(), &PhysicsConfig::default());
         w.settle(480);
         let s = w.snapshot(&snap);
         for (o, h) in s.objects.iter().zip(&w.bodies) {
@@ -71,7 +71,7 @@ fn a_push_moves_a_box() {
         }],
         target: 0,
     };
-    let mut w = World::build(&db, &snap, [0.8, 0.6], &PhysicsConfig::default());
+    let mut w = World::build(&db, &snap, Workspace::table([0.8, 0.6]), &PhysicsConfig::default());
     w.settle(200);
     let before = w.snapshot(&snap).objects[0].translation;
     push(
@@ -110,10 +110,23 @@ fn grasp_scene(db: &ObjectDb, pinned: bool) -> (World, Snapshot) {
         objects.push(up(db.index_of("slab").unwrap(), 0.52, 0.111));
     }
     let snap = Snapshot { objects, target: 0 };
-    let mut w = World::build(db, &snap, [0.8, 0.6], &PhysicsConfig::default());
+    let mut w = World::build(db, &snap, Workspace::table([0.8, 0.6]), &PhysicsConfig::default());
     w.settle(300);
     let snap = w.snapshot(&snap);
     (w, snap)
+}
+
+/// A top grasp closing across z at `x` on a box of `width` (z) and `height`.
+fn grasp_at(x: f32, width: f32, height: f32) -> super::grasp::GraspPlan {
+    super::grasp::GraspPlan {
+        x,
+        z: 0.3,
+        closing: std::f32::consts::FRAC_PI_2,
+        opening: width + 2.0 * super::grasp::CLEARANCE,
+        tip: height - super::robot::RobotConfig::default().grasp_depth,
+        top: height,
+        quality: 1.0,
+    }
 }
 
 #[test]
@@ -121,15 +134,17 @@ fn a_grasp_lifts_a_free_box_and_fails_on_a_pinned_one() {
     use super::robot::*;
     let db = db_with_slab();
     let cfg = RobotConfig::default();
-    // Free: the gripper closes across the box's long (x) axis and it comes away.
-    let (mut w, _) = grasp_scene(&db, false);
-    let e = pick(&mut w, 0.35, 0.3, 0.0, &cfg);
+    let g = grasp_at(0.35, 0.08, 0.10);
+    let discard = (0.22, -0.06);
+    // Free: the gripper closes across the box and it comes away, carried out of the workspace.
+    let (mut w, snap0) = grasp_scene(&db, false);
+    let e = pick(&mut w, &snap0, &g, discard, &cfg);
     assert_eq!((e.object, e.grasp), (Some(0), Some(Grasp::Held)), "{e:?}");
-    assert!(w.bodies[0].is_none(), "a held object is discarded");
+    assert!(w.bodies[0].is_none(), "a held object is carried out and out of play");
     // Pinned: the same grasp at the uncovered end, but the slab presses on the box with
     // about half its 49 N, more than two fingers at 10 N with friction below 1 can lift.
     let (mut w, snap) = grasp_scene(&db, true);
-    let e = pick(&mut w, 0.35, 0.3, 0.0, &cfg);
+    let e = pick(&mut w, &snap, &g, discard, &cfg);
     assert_eq!((e.object, e.grasp), (Some(0), Some(Grasp::Failed)), "{e:?}");
     w.settle(300);
     let after = w.snapshot(&snap);
@@ -137,9 +152,96 @@ fn a_grasp_lifts_a_free_box_and_fails_on_a_pinned_one() {
     // A box too heavy for the grip slips out whole.
     let mut heavy = cfg.clone();
     heavy.grip_force = 0.3;
-    let (mut w, _) = grasp_scene(&db, false);
-    let e = pick(&mut w, 0.35, 0.3, 0.0, &heavy);
+    let (mut w, snap0) = grasp_scene(&db, false);
+    let e = pick(&mut w, &snap0, &g, discard, &heavy);
     assert_eq!(e.grasp, Some(Grasp::Failed), "0.3 N cannot hold 0.2 kg: {e:?}");
+    // The palm collides: a plan whose fingertips would go below the top of what is
+    // under the palm (a plan made as if the box were 4 cm lower) cannot push the box
+    // into the table; the palm stops on it and nothing is held.
+    let (mut w, snap) = grasp_scene(&db, false);
+    let snap0 = snap.clone();
+    let low = super::grasp::GraspPlan { tip: 0.0, top: 0.03, ..grasp_at(0.4, 0.08, 0.10) };
+    let e = pick(&mut w, &snap0, &low, discard, &cfg);
+    assert_ne!(e.grasp, Some(Grasp::Held), "{e:?}");
+    w.settle(300);
+    let after = w.snapshot(&snap);
+    assert!(w.bodies[0].is_some() && after.objects[0].translation[1] > 0.03, "the box is not in the table");
+}
+
+/// What perception and the planner make of a rendered world: the
+/// detections, each with its planned grasp (from the depth image and the
+/// maps the belief builds on it, nothing else).
+fn plans_seen(
+    w: &World,
+    db: &ObjectDb,
+) -> Vec<(super::perception::Detection, Result<super::grasp::GraspPlan, String>)> {
+    use super::belief::{BeliefConfig, ClutterHypotheses, ClutterObservation, PoseGrid};
+    use super::grasp::{plan, GraspView};
+    use super::perception::{Perceiver, PerceptionConfig, ShapeMatch};
+    use hypodagger::Observe;
+    let cam = Camera::new(CameraConfig::default()).unwrap();
+    let image = cam.render(w, 1).image;
+    let shape = ShapeMatch(db.clone());
+    let pcfg = PerceptionConfig::default();
+    let p = Perceiver {
+        camera: &cam,
+        db,
+        classifier: &shape,
+        target_model: 0,
+        cfg: &pcfg,
+        workspace: Workspace::table([0.8, 0.6]),
+    }
+    .perceive(&image, 0);
+    let grid = PoseGrid::new(BeliefConfig::default(), [0.8, 0.6], [0.06, 0.03, 0.02]).unwrap();
+    let cell = grid.cfg.cell;
+    let mut h = ClutterHypotheses::new(grid);
+    h.observe(&ClutterObservation {
+        image: &image,
+        camera: &cam,
+        percept: &p,
+        declare: None,
+        candidates: vec![],
+    });
+    let r = super::robot::RobotConfig::default();
+    (0..p.detections.len())
+        .map(|i| (p.detections[i].clone(), plan(&GraspView::of(&p, i, &h.maps, cell), &r)))
+        .collect()
+}
+
+/// Must-show (issue 25): grasps are planned from perception only (the
+/// planner's input, [`super::grasp::GraspView`], holds a cluster's points
+/// and the agent's maps: nothing of the simulator), and they fail honestly.
+/// The free box is planned on and carried out. Under the slab its top is
+/// hidden: the plan, made on what the camera sees of it, either refuses or
+/// comes down where the physics then holds nothing.
+#[test]
+fn grasps_planned_from_perception_lift_a_free_box_and_fail_honestly_under_a_slab() {
+    use super::robot::{pick, Grasp, RobotConfig};
+    let db = db_with_slab();
+    let near_box = |v: &[(super::perception::Detection, Result<super::grasp::GraspPlan, String>)]| {
+        v.iter()
+            .filter(|(d, _)| (d.x - 0.4).hypot(d.z - 0.3) < 0.06 && d.top < 0.105)
+            .min_by(|a, b| (a.0.x - 0.4).hypot(a.0.z - 0.3).total_cmp(&(b.0.x - 0.4).hypot(b.0.z - 0.3)))
+            .cloned()
+    };
+    let (mut w, snap0) = grasp_scene(&db, false);
+    let seen = plans_seen(&w, &db);
+    let (d, g) = near_box(&seen).expect("the free box is seen");
+    let g = g.unwrap_or_else(|why| panic!("no grasp on the free box ({d:?}): {why}"));
+    assert!((g.top - 0.10).abs() < 0.01, "the perceived top is the box's: {g:?}");
+    let e = pick(&mut w, &snap0, &g, (0.22, -0.06), &RobotConfig::default());
+    assert_eq!((e.object, e.grasp), (Some(0), Some(Grasp::Held)), "{g:?}: {e:?}");
+    // Under the slab: whatever the planner makes of the box's visible part, it is not held.
+    let (mut w, snap0) = grasp_scene(&db, true);
+    let seen = plans_seen(&w, &db);
+    match near_box(&seen) {
+        None => {} // not even seen as a cluster of its own: nothing to plan on
+        Some((_, Err(why))) => assert!(!why.is_empty()),
+        Some((d, Ok(g))) => {
+            let e = pick(&mut w, &snap0, &g, (0.22, -0.06), &RobotConfig::default());
+            assert_ne!(e.grasp, Some(Grasp::Held), "a pinned box was lifted from {d:?} by {g:?}");
+        }
+    }
 }
 
 #[test]
@@ -285,7 +387,7 @@ proptest! {
                 // the margin covers depth noise scattering side points into nearby cells) and
                 // the table seen beyond its top is in plain sight, on the table and raised alike.
                 let g = &s.hypotheses.grid;
-                let w = World::build(&env.db, &t.snapshot, env.cfg.scene.table, &env.cfg.physics);
+                let w = World::build(&env.db, &t.snapshot, env.workspace(), &env.cfg.physics);
                 let candidate = |id: u32| s.hypotheses.candidates.iter().any(|c| c.0 == id);
                 for &id in s.hypotheses.alive().iter().filter(|&&id| !candidate(id)) {
                     let (x, z, _) = g.centre(g.pose(id as usize));
@@ -294,6 +396,26 @@ proptest! {
                         (-2..=2).all(|j| w.look_down(x + i as f32 * 0.01, z + j as f32 * 0.01).is_none())
                     });
                     prop_assert!(!(bare && camera_sees_free(&env, top)), "pose {:?} is in plain sight", g.pose(id as usize));
+                }
+            }
+            // Occupancy reads free only where a ray saw free space: never a cell whose
+            // 1 cm neighbourhood is solid from the table up (by the simulator: an object
+            // within 5 mm of the table top, and one at least 2 cm high looking down; an
+            // object leaning over a cell may leave the space under it free and seen so,
+            // and one lower than perception's least object height is table to it).
+            let w = World::build(&env.db, &t.snapshot, env.workspace(), &env.cfg.physics);
+            let occ = &s.hypotheses.maps.occupancy;
+            let q = w.sensing();
+            let tall = |x: f32, z: f32| {
+                let up = rapier3d::prelude::Ray::new(V3::new(x, 0.0005, z), V3::Y);
+                q.cast_ray(&up, 0.005, true).is_some_and(|(h, _)| w.physics.colliders[h].user_data > 0)
+                    && w.look_down(x, z).is_some_and(|(_, top)| top > 0.02)
+            };
+            for r in 0..occ.rows() {
+                for c in 0..occ.cols() {
+                    let (x, z) = ((c as f32 + 0.5) * 0.01, (r as f32 + 0.5) * 0.01);
+                    let covered = (-1..=1).all(|i| (-1..=1).all(|j| tall(x + i as f32 * 0.01, z + j as f32 * 0.01)));
+                    prop_assert!(!(covered && occ.as_slice()[r * occ.cols() + c] == 0.0), "cell ({r}, {c}) under an object reads free");
                 }
             }
             // No feasible action left: an agent would decline (`no-action`).
@@ -341,7 +463,7 @@ fn a_rolling_can_comes_to_rest() {
     let r = db.models[m].radius();
     let lying = Quat::from_rotation_z(std::f32::consts::FRAC_PI_2);
     let snap = Snapshot::single(m, V3::new(0.4, r + 0.001, 0.2), lying);
-    let mut w = World::build(&db, &snap, [0.8, 0.6], &PhysicsConfig::default());
+    let mut w = World::build(&db, &snap, Workspace::table([0.8, 0.6]), &PhysicsConfig::default());
     let h = w.bodies[0].expect("the can is in the world");
     w.physics.bodies[h].set_linvel(V3::new(0.0, 0.0, 0.1), true);
     let mut fastest_late = 0.0f32;
@@ -359,4 +481,71 @@ fn a_rolling_can_comes_to_rest() {
         b.linvel().length()
     );
     assert!(w.settle(20) < 20, "settle waits for a can at rest");
+}
+
+/// The keys 4 cm from the table's right edge (+x), seen exactly (a detection
+/// made from their true pose, so only the action and the physics are tested).
+fn keys_at_the_edge(env: &Clutter) -> (Snapshot, super::perception::Detection) {
+    let keys = env.db.index_of("keys").unwrap();
+    let m = &env.db.models[keys];
+    let [w, _] = env.cfg.scene.table;
+    let (x, z) = (w - 0.04, 0.35);
+    let snap = Snapshot::single(keys, V3::new(x, m.height() / 2.0 + 0.001, z), Quat::IDENTITY);
+    let (long, short) = m.footprint();
+    let d = super::perception::Detection {
+        class: keys,
+        class_name: "keys".into(),
+        x,
+        z,
+        yaw: 0.0,
+        axis: 0.0,
+        top: m.height(),
+        extent: (long, short),
+        points: 50,
+        score: 1.0,
+    };
+    (snap, d)
+}
+
+/// Must-show (issue 25): a push that would drive the keys over the table's
+/// edge is masked, and were it executed the bin's wall would stop them; on
+/// a bare table the same push puts them on the floor (so the wall, not the
+/// push's length, keeps them).
+#[test]
+fn a_push_over_the_edge_is_masked_and_the_wall_stops_the_keys() {
+    use super::env::execute;
+    use super::robot::Primitive;
+    let env = Clutter::new(ClutterConfig::default()).unwrap();
+    assert!(env.cfg.scene.walls > 0.0, "the default workspace is a bin");
+    let (snap, d) = keys_at_the_edge(&env);
+    let towards_edge = Primitive::Push(0); // +x
+                                           // Arm 1 (the robot's left, on the +x side) reaches the push; only the edge rules it out.
+    let why = env.infeasible_on(&d, towards_edge, 1);
+    assert!(why.as_deref().is_some_and(|w| w.contains("past the table's edge")), "{why:?}");
+    assert_eq!(env.infeasible_on(&d, Primitive::Push(2), 1), None, "pushing it away from the edge");
+    // Executed all the same, in the bin: the keys stay in the workspace.
+    let ws = env.workspace();
+    let (after, _, _) = execute(&env.cfg, &env.db, &snap, &d, None, towards_edge, 1);
+    let k = after.objects[0].translation;
+    assert!(ws.contains(k), "the wall let the keys through: {k:?}");
+    // On a bare table the same push drives them off.
+    let mut bare = env.cfg.clone();
+    bare.scene.walls = 0.0;
+    let (after, _, _) = execute(&bare, &env.db, &snap, &d, None, towards_edge, 1);
+    let k = after.objects[0].translation;
+    assert!(!bare.scene.workspace().contains(k), "the keys stayed on a bare table: {k:?}");
+}
+
+/// The table plane RANSAC fits is the true one (y = 0) within the depth
+/// noise, on heaps in the bin whose clutter hides most of the table: a tilt
+/// under 0.3 degrees (0.005 of slope; 3 mm over the table's 0.6 m depth,
+/// below `plane_threshold`) and an offset under 3 mm.
+#[test]
+fn the_table_plane_is_found_under_a_heap() {
+    let mut env = Clutter::new(ClutterConfig::default()).unwrap();
+    for seed in 0..12 {
+        env.try_reset(seed).unwrap();
+        let [a, b, c] = env.state().percept.plane;
+        assert!(a.abs() < 0.005 && b.abs() < 0.005 && c.abs() < 0.003, "seed {seed}: plane {:?}", [a, b, c]);
+    }
 }

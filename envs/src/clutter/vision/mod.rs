@@ -18,7 +18,7 @@ pub mod vocab;
 use super::camera::{Camera, CameraConfig};
 use super::objects::{ObjectDb, ObjectModel};
 use super::perception::{Classify, Cluster, Guess};
-use super::scene::{PhysicsConfig, Quat as V3Quat, Snapshot, World, V3};
+use super::scene::{PhysicsConfig, Quat as V3Quat, Snapshot, Workspace, World, V3};
 use fpfh::{Cloud, Descriptor, DIM};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -222,7 +222,7 @@ pub fn render_views(
         let low = model.shape().compute_aabb(&rapier3d::math::Pose::from_parts(V3::ZERO, rot)).mins.y;
         let centre = V3::new(0.6, -low + 0.001, 0.6);
         let snap = Snapshot::single(m, centre, rot);
-        let world = World::build(db, &snap, [1.2, 1.2], &PhysicsConfig::default());
+        let world = World::build(db, &snap, Workspace::table([1.2, 1.2]), &PhysicsConfig::default());
         let azimuths = if pose == 0 { cfg.azimuths } else { cfg.rest_azimuths };
         for (ei, &e) in cfg.elevations_deg.iter().enumerate() {
             for ai in 0..azimuths {
@@ -598,7 +598,7 @@ mod tests {
             let centre = V3::new(0.4, db.models[m].height() / 2.0, 0.35);
             let rot = Quat::from_axis_angle(V3::Y, yaw);
             let snap = Snapshot::single(m, centre, rot);
-            let world = World::build(&db, &snap, [0.8, 0.6], &PhysicsConfig::default());
+            let world = World::build(&db, &snap, Workspace::table([0.8, 0.6]), &PhysicsConfig::default());
             let cam = Camera::new(camera()).unwrap();
             let img = cam.render(&world, 5).image;
             let pts: Vec<V3> = (0..img.depth.len())

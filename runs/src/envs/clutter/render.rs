@@ -10,8 +10,9 @@ use hypodagger::edt::DistanceTransform;
 use hypodagger::grid::Grid;
 use hypodagger::rollout::run_episode;
 use hypodagger::{Env, HypothesisSet};
-use hypodagger_envs::clutter::scene::World;
-use hypodagger_envs::clutter::Clutter;
+use hypodagger_envs::clutter::robot::Lifted;
+use hypodagger_envs::clutter::scene::{Quat, World, V3};
+use hypodagger_envs::clutter::{Clutter, ClutterState, ClutterTruth};
 use std::path::Path;
 
 const PW: usize = 320;
@@ -47,13 +48,44 @@ pub fn frame(env: &Clutter, step: usize) -> Canvas {
 /// above (the simulator's) is left blank and the classifier's answers are
 /// not marked right or wrong (which needs the simulator's segmentation).
 pub fn frame_with(env: &Clutter, step: usize, truth: bool) -> Canvas {
+    let title =
+        if truth { format!("scene from above, step {step}") } else { format!("(hidden scene), step {step}") };
+    draw(env, env.state(), env.truth(), &title, truth, None)
+}
+
+/// The frame of the moment a pick has the target in the gripper, at the top
+/// of its lift: the scene then, the gripper drawn in grey, as the camera
+/// saw it (rendered and perceived again for this picture; the belief is the
+/// step's).
+pub fn in_hand_frame(env: &Clutter, lifted: &Lifted) -> Canvas {
+    let world = lifted.world(&env.db, env.workspace(), &env.cfg.physics, &env.cfg.robot);
+    let boxes = lifted.boxes(&env.cfg.robot);
+    let r = env.camera.render(&world, 0);
+    let mut s = env.state().clone();
+    s.percept = env.perceive(&r.image, 0);
+    s.depth = r.image.depth;
+    let mut t = env.truth().clone();
+    t.snapshot = lifted.snapshot.clone();
+    t.hit = r.hit;
+    let name = &env.db.models[lifted.snapshot.objects[lifted.object].model].name;
+    draw(env, &s, &t, &format!("{name} in the gripper, lifted"), true, Some(&boxes))
+}
+
+type Boxes = [(V3, Quat, V3)];
+
+fn draw(
+    env: &Clutter,
+    s: &ClutterState,
+    t: &ClutterTruth,
+    title: &str,
+    truth: bool,
+    gripper: Option<&Boxes>,
+) -> Canvas {
     let rows = 2;
     let mut cv = Canvas::new(3 * (PW + 10) + 10, rows * (PH + TITLE + 10) + 10, [255, 255, 255]);
-    let s = env.state();
-    let t = env.truth();
     let table = env.cfg.scene.table;
     let titles = [
-        if truth { format!("scene from above, step {step}") } else { format!("(hidden scene), step {step}") },
+        title.to_string(),
         "depth image".to_string(),
         if truth {
             format!("classifier: {} clusters (framed, ?: wrong)", s.percept.detections.len())
@@ -79,7 +111,7 @@ pub fn frame_with(env: &Clutter, step: usize, truth: bool) -> Canvas {
     if !truth {
         cv.rect(ox, oy, PW, PH, [235, 235, 235]);
     }
-    let world = World::build(&env.db, &t.snapshot, table, &env.cfg.physics);
+    let world = World::build(&env.db, &t.snapshot, env.workspace(), &env.cfg.physics);
     let top = t
         .snapshot
         .objects
@@ -107,6 +139,20 @@ pub fn frame_with(env: &Clutter, step: usize, truth: bool) -> Canvas {
             oy as f64 + (1.0 - f64::from(z / table[1])) * PH as f64,
         )
     };
+    // The gripper's boxes over what it holds, seen from above.
+    for py in (0..PH).filter(|_| gripper.is_some()) {
+        for px in 0..PW {
+            let x = (1.0 - (px as f32 + 0.5) / PW as f32) * table[0];
+            let z = (1.0 - (py as f32 + 0.5) / PH as f32) * table[1];
+            let on = gripper.into_iter().flatten().any(|&(c, rot, half)| {
+                let l = rot.inverse() * (V3::new(x, c.y, z) - c);
+                l.x.abs() <= half.x && l.z.abs() <= half.z
+            });
+            if on {
+                cv.rect(ox + px, oy + py, 1, 1, [90, 90, 90]);
+            }
+        }
+    }
     for b in env.cfg.robot.bases {
         let (x, y) = to_px(b[0], b[1].max(0.0));
         cv.rect((x as usize).saturating_sub(4), (y as usize).saturating_sub(8), 8, 8, [40, 40, 40]);
@@ -199,7 +245,21 @@ pub fn run(cfg: &ClutterRunConfig, agent: &str, seed: u64, dir: &Path) -> anyhow
     let mut env = cfg.env();
     env.try_reset_with(seed, seed)?;
     let mut frames = vec![frame(&env, 0)];
-    run_episode(&mut env, |e| a.act(e), |e, _, _| frames.push(frame(e, frames.len())))?;
+    let target = env.truth().snapshot.target;
+    let in_hand = |e: &Clutter| {
+        [e.last_retrieval(), e.last_executed()]
+            .into_iter()
+            .flatten()
+            .find_map(|x| x.lifted.as_ref().filter(|l| l.object == target))
+            .map(|l| in_hand_frame(e, l))
+    };
+    let r = run_episode(&mut env, |e| a.act(e), |e, _, _| frames.push(frame(e, frames.len())))?;
+    // A success ends with the target carried out: its last frame is the moment it was in hand.
+    if r.outcome == hypodagger::Outcome::Success {
+        if let Some(f) = in_hand(&env) {
+            frames.push(f);
+        }
+    }
     crate::engine::outdir::write_run(dir, "render", |dir| {
         for (i, f) in frames.iter().enumerate() {
             f.save_png(&dir.join(format!("clutter_step_{i:03}.png")))?;

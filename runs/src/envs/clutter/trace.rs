@@ -56,8 +56,10 @@ pub fn trace(cfg: &ClutterRunConfig, name: &str, seed: u64) -> anyhow::Result<St
         },
         |e, _, _| {
             let t = e.truth();
+            let retrieval = e.last_retrieval().map(|x| json!({ "object": x.object, "grasp": x.grasp }));
             after.push(json!({ "moved_object": e.last_executed().and_then(|x| x.object),
-                               "grasp": e.last_executed().and_then(|x| x.grasp), "hypotheses": e.state().hypotheses.len(),
+                               "grasp": e.last_executed().and_then(|x| x.grasp), "retrieval": retrieval,
+                               "hypotheses": e.state().hypotheses.len(),
                                "target_visible_points": t.target_pixels, "recognised": e.state().hypotheses.recognised,
                                "fell": t.fallen }));
         },

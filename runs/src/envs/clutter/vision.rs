@@ -102,7 +102,7 @@ pub fn confusion(
             for (j, x) in alone.objects.iter_mut().enumerate() {
                 x.discarded |= j != o;
             }
-            let w = World::build(&env.db, &alone, cfg.clutter.scene.table, &cfg.clutter.physics);
+            let w = World::build(&env.db, &alone, env.workspace(), &cfg.clutter.physics);
             let full = env.camera.render(&w, 0).hit.iter().filter(|&&h| h == o as i32).count().max(seen);
             let predicted = owner_of.get(&o).map_or(n, |&cl| s.percept.detections[cl].class);
             counts[obj.model][predicted] += 1;
