@@ -88,6 +88,10 @@ impl Default for PerceptionConfig {
     }
 }
 
+/// A cluster whose long extent is at least this times its short one has a
+/// yaw from its principal axis.
+pub const ELONGATED: f32 = 1.3;
+
 /// A point above the table.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Point {
@@ -103,7 +107,8 @@ pub struct Detection {
     /// Index into the object database.
     pub class: usize,
     pub class_name: String,
-    /// Estimated centre on the table plane (x, z) and yaw, radians.
+    /// Estimated centre on the table plane (x, z), and yaw, radians (as
+    /// `ObjState::yaw`; modulo a half turn where the cluster is elongated).
     pub x: f32,
     pub z: f32,
     pub yaw: f32,
@@ -490,12 +495,25 @@ pub fn perceive(img: &DepthImage, p: &Perceiver, seed: u64) -> Percept {
         let pts: Vec<V3> = c.iter().map(|&i| points[i].p).collect();
         let g = classifier.classify(&Cluster { points: &pts, viewpoint: cam.origin, extent, top });
         let class = g.class;
+        // The yaw (about +y, as `ObjState::yaw`: the model's x axis at (cos, -sin)
+        // on the (x, z) plane, so the opposite sense to `angle`): of an
+        // elongated cluster, its long axis as the named model's long side (good
+        // to a few degrees on the keys in plain view, where the classifier's
+        // best view is often far off); else the classifier's, if it has one.
+        let [mw, md, _] = db.models[class].box_size();
+        let long_side = if mw >= md { 0.0 } else { std::f32::consts::FRAC_PI_2 };
+        let axis_yaw = (long_side - angle).rem_euclid(std::f32::consts::PI);
+        let elongated = extent.0 >= ELONGATED * extent.1;
+        let yaw = match g.yaw {
+            Some(y) if !elongated => y,
+            _ => axis_yaw,
+        };
         let d = Detection {
             class,
             class_name: db.models[class].name.clone(),
             x: mx,
             z: mz,
-            yaw: g.yaw.unwrap_or(angle),
+            yaw,
             axis: angle,
             top,
             extent,

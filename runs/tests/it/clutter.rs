@@ -150,34 +150,47 @@ fn the_true_pose_survives_every_fully_hidden_start() {
 #[test]
 fn a_target_in_plain_view_is_found_within_one_step() {
     use hypodagger::Env;
+    use hypodagger_envs::clutter::env::Success;
     use hypodagger_envs::clutter::{Clutter, ClutterConfig};
     let mut cfg = ClutterConfig::default();
     cfg.scene.require_hidden = false;
     cfg.scene.layout = hypodagger_envs::clutter::scene::Layout::Spread;
     cfg.scene.objects = hypodagger_envs::clutter::scene::Count::Exactly(4);
-    let mut env = Clutter::new(cfg).unwrap();
-    let mut oracle = hypodagger_experts::clutter::by_name("oracle", &env).unwrap();
-    let (mut tried, mut found) = (0, 0);
-    for seed in 0..60u64 {
-        env.reset(seed);
-        // In plain view: at least 30 of the keys' pixels show (about half of
-        // the 60 an unoccluded view gives at these distances; with fewer, the
-        // 8 mm or so above the table's band leaves the classifier a dozen
-        // points).
-        if env.truth().target_pixels < 30 {
-            continue;
+    // The scenes a reset shows (the same in both modes; a retrieval at the
+    // reset would carry the keys off before the count, so it is made without).
+    cfg.success = Success::Declare;
+    let mut screen = Clutter::new(cfg.clone()).unwrap();
+    // Retrieved (grasped and carried out of the bin), or, the weaker option, declared.
+    for success in [Success::Retrieve, Success::Declare] {
+        cfg.success = success;
+        let mut env = Clutter::new(cfg.clone()).unwrap();
+        let mut oracle = hypodagger_experts::clutter::by_name("oracle", &env).unwrap();
+        let (mut tried, mut found) = (0, 0);
+        for seed in 0..60u64 {
+            screen.reset(seed);
+            // In plain view: at least 30 of the keys' pixels show (about half of
+            // the 60 an unoccluded view gives at these distances; with fewer, the
+            // 8 mm or so above the table's band leaves the classifier a dozen
+            // points).
+            if screen.truth().target_pixels < 30 {
+                continue;
+            }
+            env.reset(seed);
+            tried += 1;
+            let mut steps = 0;
+            while env.outcome().is_none() && steps < 1 {
+                let hypodagger::Decision::Act(a) = hypodagger::policy::query(oracle.as_mut(), &env) else {
+                    break;
+                };
+                env.step(a).unwrap();
+                steps += 1;
+            }
+            found += usize::from(env.outcome() == Some(hypodagger::Outcome::Success));
         }
-        tried += 1;
-        let mut steps = 0;
-        while env.outcome().is_none() && steps < 1 {
-            let hypodagger::Decision::Act(a) = hypodagger::policy::query(oracle.as_mut(), &env) else {
-                break;
-            };
-            env.step(a).unwrap();
-            steps += 1;
-        }
-        found += usize::from(env.outcome() == Some(hypodagger::Outcome::Success));
+        assert!(tried >= 10, "{success:?}: only {tried} scenes had the target in plain view");
+        assert!(
+            found * 5 >= tried * 4,
+            "{success:?}: found within one step in {found} of {tried} plain-view scenes"
+        );
     }
-    assert!(tried >= 10, "only {tried} scenes had the target in plain view");
-    assert!(found * 5 >= tried * 4, "found within one step in {found} of {tried} plain-view scenes");
 }
