@@ -496,16 +496,8 @@ impl Clutter {
             self.infeasible(&ClutterAction { detection: declared, primitive: Primitive::Pick, arm }).is_none()
         })?;
         let a = ClutterAction { detection: declared, primitive: Primitive::Pick, arm };
-        let d = &self.state.percept.detections[declared];
-        let at = (d.x, d.z);
-        let (snap, w, exec) = self.simulate(&a);
-        self.actions += 1;
+        let exec = self.act(&a);
         self.retrievals += 1;
-        self.grasps.0 += 1;
-        self.grasps.1 += usize::from(exec.grasp != Some(robot::Grasp::Held));
-        let img = self.camera.render(&w, derive(self.episode_seed, "depth", self.actions as u64));
-        self.observe(snap, img);
-        self.state.last = Some(at);
         let carried_out = exec.grasp == Some(robot::Grasp::Held);
         self.last_retrieval = Some(exec);
         let target = self.truth.snapshot.objects[self.truth.snapshot.target];
@@ -535,6 +527,24 @@ impl Clutter {
     /// Perception on a depth image of this env's camera (seeded RANSAC).
     pub fn perceive(&self, img: &super::camera::DepthImage, seed: u64) -> Percept {
         self.perceiver().perceive(img, seed)
+    }
+
+    /// Execute `a` (feasible) in the physics, count it (an action; a grasp,
+    /// and a failed one unless it carried something out), and observe the
+    /// scene after it. The agents' steps and the retrievals both act so.
+    fn act(&mut self, a: &ClutterAction) -> Executed {
+        let d = &self.state.percept.detections[a.detection];
+        let at = (d.x, d.z);
+        let (snap, w, exec) = self.simulate(a);
+        self.actions += 1;
+        if let Some(g) = exec.grasp {
+            self.grasps.0 += 1;
+            self.grasps.1 += usize::from(g != robot::Grasp::Held);
+        }
+        let img = self.camera.render(&w, derive(self.episode_seed, "depth", self.actions as u64));
+        self.observe(snap, img);
+        self.state.last = Some(at);
+        exec
     }
 
     /// The workspace (the table and the bin's walls).
@@ -582,10 +592,7 @@ impl Clutter {
         let d = self.state.percept.detections.get(a.detection)?;
         if a.primitive == Primitive::Pick {
             match self.state.grasps.get(a.detection) {
-                Some(Ok(g)) => {
-                    let grip = Detection { x: g.x, z: g.z, ..d.clone() };
-                    return self.infeasible_on(&grip, a.primitive, a.arm);
-                }
+                Some(Ok(g)) => return self.out_of_reach(a.arm, g.x, g.z, "the grasp at"),
                 Some(Err(why)) => return Some(format!("no grasp: {why}")),
                 None => return Some("no grasp planned".into()),
             }
@@ -598,27 +605,17 @@ impl Clutter {
     /// object past the workspace's edge. From the detection and the robot's
     /// own geometry only.
     pub fn infeasible_on(&self, d: &Detection, primitive: Primitive, arm: u8) -> Option<String> {
-        let r = &self.cfg.robot;
-        let base = r.bases.get(arm as usize).map(|b| (b[0], b[1]));
-        let Some((bx, bz)) = base else { return Some(format!("arm {arm} does not exist")) };
-        let reach = |x: f32, z: f32| ((x - bx).powi(2) + (z - bz).powi(2)).sqrt() <= r.reach;
         match primitive {
-            Primitive::Pick => {
-                if !reach(d.x, d.z) {
-                    return Some(format!("object at ({:.2}, {:.2}) is out of arm {arm}'s reach", d.x, d.z));
-                }
-                None
-            }
+            Primitive::Pick => self.out_of_reach(arm, d.x, d.z, "object at"),
             Primitive::Push(_) => {
                 let (dx, dz) = primitive.direction().expect("a push has a direction");
                 let back = d.extent.0 / 2.0 + 0.04;
-                let (sx, sz) = (d.x - dx * back, d.z - dz * back);
-                if !reach(sx, sz) {
-                    return Some(format!("push start ({sx:.2}, {sz:.2}) is out of arm {arm}'s reach"));
+                if let Some(why) = self.out_of_reach(arm, d.x - dx * back, d.z - dz * back, "push start") {
+                    return Some(why);
                 }
                 // The object's leading side, pushed `push_distance` on: past the
                 // table's edge it would fall off (or, in a bin, be crushed into its wall).
-                let lead = d.extent.0 / 2.0 + r.push_distance;
+                let lead = d.extent.0 / 2.0 + self.cfg.robot.push_distance;
                 let (ex, ez) = (d.x + dx * lead, d.z + dz * lead);
                 if !self.workspace().inside(ex, ez, 0.0) {
                     return Some(format!(
@@ -628,6 +625,14 @@ impl Clutter {
                 None
             }
         }
+    }
+
+    /// Why arm `arm` cannot reach table point (x, z) (`what` names it), if it cannot.
+    fn out_of_reach(&self, arm: u8, x: f32, z: f32, what: &str) -> Option<String> {
+        let r = &self.cfg.robot;
+        let Some(b) = r.bases.get(arm as usize) else { return Some(format!("arm {arm} does not exist")) };
+        (((x - b[0]).powi(2) + (z - b[1]).powi(2)).sqrt() > r.reach)
+            .then(|| format!("{what} ({x:.2}, {z:.2}) is out of arm {arm}'s reach"))
     }
 
     fn feasible_actions(&self) -> Vec<ClutterAction> {
@@ -710,17 +715,7 @@ impl Env for Clutter {
                 why,
             });
         }
-        let d = &self.state.percept.detections[a.detection];
-        let at = (d.x, d.z);
-        let (snap, w, exec) = self.simulate(&a);
-        self.actions += 1;
-        if let Some(g) = exec.grasp {
-            self.grasps.0 += 1;
-            self.grasps.1 += usize::from(g != robot::Grasp::Held);
-        }
-        let img = self.camera.render(&w, derive(self.episode_seed, "depth", self.actions as u64));
-        self.observe(snap, img);
-        self.state.last = Some(at);
+        let exec = self.act(&a);
         self.last_retrieval = None;
         self.outcome = self.judge();
         self.last_exec = Some(exec);

@@ -258,6 +258,10 @@ fn bad_configs_are_named() {
     assert!(err(|c| c.camera.width = 5000).contains("clutter.camera.width = 5000"));
     assert!(err(|c| c.belief.yaw_bins = 0).contains("clutter.belief.yaw_bins = 0"));
     assert!(err(|c| c.physics.settle_steps = 0).contains("clutter.physics.settle_steps = 0"));
+    assert!(err(|c| c.scene.walls = -0.1).contains("clutter.scene.walls = -0.1"));
+    assert!(err(|c| c.perception.crop_margin = f32::NAN).contains("clutter.perception.crop_margin = NaN"));
+    assert!(err(|c| c.perception.declare_yaw_tolerance = 100.0)
+        .contains("clutter.perception.declare_yaw_tolerance = 100"));
     assert!(err(|c| {
         c.scene.layout = Layout::Spread;
         c.scene.objects = Count::Exactly(60);
