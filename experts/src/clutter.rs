@@ -1,11 +1,13 @@
 //! Experts for object search in clutter.
 
 use hypodagger::{Decision, Expert, HypothesisSet};
+use hypodagger_envs::clutter::belief::{plane_maps, ClutterObservation};
 use hypodagger_envs::clutter::calibration::Calibration;
 use hypodagger_envs::clutter::camera::Camera;
 use hypodagger_envs::clutter::env::{
     names_target, simulate, Clutter, ClutterAction, ClutterConfig, ClutterState, ClutterTruth, Success,
 };
+use hypodagger_envs::clutter::grasp::{plan, GraspView};
 use hypodagger_envs::clutter::objects::ObjectDb;
 use hypodagger_envs::clutter::perception::{Classify, Perceiver};
 use hypodagger_envs::clutter::robot::Primitive;
@@ -61,8 +63,12 @@ fn occluders(
 
 /// The clairvoyant oracle: knows where the target is, tries every reachable
 /// action on the objects in front of it in the env's own physics, and takes
-/// the one that uncovers most of the target (pixels the camera then sees,
-/// checked by ray casting), preferring cheaper actions (pushes over picks).
+/// the first of: one that carries the target out; one after which the
+/// target is declared as itself and (when success is the target in hand) a
+/// grasp the agent would plan on it is reachable; one after which it is
+/// declared; then the one that uncovers most of the target (pixels the
+/// camera then sees, checked by ray casting); ties to cheaper actions
+/// (pushes over picks).
 pub struct Oracle {
     cfg: ClutterConfig,
     db: ObjectDb,
@@ -123,7 +129,9 @@ impl Oracle {
             let r = self.camera.render(&w, 0);
             let seen = r.hit.iter().filter(|&&hh| hh == snap.target as i32).count();
             // Still hidden: nothing to recognise, no perception to run.
-            let found = !in_hand && seen > 0 && {
+            let (found, graspable) = if in_hand || seen == 0 {
+                (false, false)
+            } else {
                 let p = Perceiver {
                     camera: &self.camera,
                     db: &self.db,
@@ -134,12 +142,33 @@ impl Oracle {
                 }
                 .perceive(&r.image, 0);
                 // Recognised as itself: what the env declares (or retrieves).
-                self.calibration
+                let declared = self
+                    .calibration
                     .declared(&p, self.cfg.belief.confidence)
-                    .is_some_and(|i| names_target(&self.cfg, &p, i, &r.hit, &snap))
+                    .filter(|&i| names_target(&self.cfg, &p, i, &r.hit, &snap));
+                // And, to retrieve it, a grasp planned on it (on the maps the
+                // agent would have after the action) that an arm reaches.
+                let graspable = declared.is_some_and(|i| {
+                    let obs = ClutterObservation {
+                        image: &r.image,
+                        camera: &self.camera,
+                        percept: &p,
+                        declare: Some(i),
+                        candidates: Vec::new(),
+                    };
+                    let grid = &s.hypotheses.grid;
+                    let maps = plane_maps(grid, &obs);
+                    plan(&GraspView::of(&p, i, &maps, grid.cfg.cell), &self.cfg.robot).is_ok_and(|g| {
+                        (0..2).any(|arm| self.cfg.robot.out_of_reach(arm, g.x, g.z, "").is_none())
+                    })
+                });
+                (declared.is_some(), graspable)
             };
+            let retrieve = self.cfg.success == Success::Retrieve;
             let px = seen
                 + if in_hand {
+                    3_000_000
+                } else if graspable && retrieve {
                     2_000_000
                 } else if found {
                     1_000_000

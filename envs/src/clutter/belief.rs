@@ -26,7 +26,7 @@
 //! observation each step (`H_t = φ(Z_t, O)`, as in the paper), not filtered
 //! from the previous one.
 
-use super::camera::{Camera, DepthImage};
+use super::camera::{Camera, RgbdImage};
 use super::perception::Percept;
 use super::scene::V3;
 use hypodagger::grid::Grid;
@@ -50,7 +50,10 @@ pub struct BeliefConfig {
     /// at least this probability (its score's measured precision, see
     /// [`super::calibration`]).
     pub confidence: f32,
-    /// Held-out scenes the precision is measured on, and their seed.
+    /// The precision is measured on held-out scenes until this many target
+    /// candidates are seen (50 per score bin at 250)...
+    pub calibration_candidates: usize,
+    /// ...or this many scenes; and their seed.
     pub calibration_scenes: usize,
     pub calibration_seed: u64,
 }
@@ -62,7 +65,8 @@ impl Default for BeliefConfig {
             yaw_bins: 4,
             visibility_margin: 0.01,
             confidence: 0.5,
-            calibration_scenes: 120,
+            calibration_candidates: 250,
+            calibration_scenes: 1500,
             calibration_seed: 11,
         }
     }
@@ -231,7 +235,7 @@ pub struct ClutterHypotheses {
 
 /// One observation: the depth image and what perception made of it.
 pub struct ClutterObservation<'a> {
-    pub image: &'a DepthImage,
+    pub image: &'a RgbdImage,
     pub camera: &'a Camera,
     pub percept: &'a Percept,
     /// The detection confident enough to declare the target, if any.
@@ -425,63 +429,73 @@ impl HypothesisSet for ClutterHypotheses {
     }
 }
 
+/// The table-plane maps of one observation on `g`'s grid: free space from
+/// the rays, then the object points (see [`PlaneMaps`]). The belief rebuilds
+/// them so each step; what else may act on one image (an expert's
+/// look-ahead) gets the same maps.
+pub fn plane_maps(g: &PoseGrid, obs: &ClutterObservation) -> PlaneMaps {
+    // Table-plane maps: free space from the rays, then the object points.
+    let mut maps = PlaneMaps {
+        occupancy: Grid::filled(g.rows, g.cols, UNKNOWN),
+        height: Grid::filled(g.rows, g.cols, 0.0),
+    };
+    free_space(obs, g, &mut maps.occupancy);
+    // Each object point, and the surface between it and its right and lower
+    // neighbours in the image where both are within 2 cm, or 5 cm in one
+    // cluster (sampled every half cell): pixel rows are sparser than the cells on the
+    // far table, and a surface is not free between its samples.
+    let width = obs.image.width;
+    let pts = &obs.percept.points;
+    let mut of_pixel = vec![usize::MAX; obs.image.depth.len()];
+    for (i, q) in pts.iter().enumerate() {
+        of_pixel[q.pixel] = i;
+    }
+    let (cell, cols, rows) = (g.cfg.cell, g.cols, g.rows);
+    let mut mark = |p: V3, h: f32| {
+        if p.x < 0.0 || p.z < 0.0 {
+            return;
+        }
+        let (col, row) = ((p.x / cell) as usize, (p.z / cell) as usize);
+        if col < cols && row < rows {
+            let i = row * cols + col;
+            maps.occupancy.as_mut_slice()[i] = 1.0;
+            let m = &mut maps.height.as_mut_slice()[i];
+            *m = m.max(f64::from(h));
+        }
+    };
+    for (i, q) in pts.iter().enumerate() {
+        mark(q.p, q.height);
+        let cl = obs.percept.cluster_of.get(i).copied().unwrap_or(usize::MAX);
+        let (px, py) = (q.pixel % width, q.pixel / width);
+        let right = (px + 1 < width).then(|| q.pixel + 1);
+        let below = (py + 1 < obs.image.height).then(|| q.pixel + width);
+        for j in [right, below].into_iter().flatten().map(|pix| of_pixel[pix]) {
+            if j == usize::MAX {
+                continue;
+            }
+            let o = &pts[j];
+            let gap = (o.p - q.p).length();
+            let one = cl != usize::MAX && obs.percept.cluster_of.get(j) == Some(&cl);
+            if gap > if one { 0.05 } else { 0.02 } {
+                continue;
+            }
+            let n = ((gap / (cell / 2.0)).ceil() as usize).max(1);
+            for k in 1..n {
+                let t = k as f32 / n as f32;
+                mark(q.p.lerp(o.p, t), q.height + (o.height - q.height) * t);
+            }
+        }
+    }
+    maps
+}
+
 impl<'a> Observe<ClutterObservation<'a>> for ClutterHypotheses {
     /// Rebuild the set from one observation (see the module docs); returns
     /// how many poses of the full grid are inconsistent.
     fn observe(&mut self, obs: &ClutterObservation<'a>) -> usize {
         let g = self.grid.clone();
         let g = &g;
-        // Table-plane maps: free space from the rays, then the object points.
-        self.maps.occupancy.fill(UNKNOWN);
-        self.maps.height.fill(0.0);
-        free_space(obs, g, &mut self.maps.occupancy);
-        // Each object point, and the surface between it and its right and lower
-        // neighbours in the image where both are within 2 cm, or 5 cm in one
-        // cluster (sampled every half cell): pixel rows are sparser than the cells on the
-        // far table, and a surface is not free between its samples.
-        let width = obs.image.width;
-        let pts = &obs.percept.points;
-        let mut of_pixel = vec![usize::MAX; obs.image.depth.len()];
-        for (i, q) in pts.iter().enumerate() {
-            of_pixel[q.pixel] = i;
-        }
-        let (cell, cols, rows) = (g.cfg.cell, g.cols, g.rows);
-        let maps = &mut self.maps;
-        let mut mark = |p: V3, h: f32| {
-            if p.x < 0.0 || p.z < 0.0 {
-                return;
-            }
-            let (col, row) = ((p.x / cell) as usize, (p.z / cell) as usize);
-            if col < cols && row < rows {
-                let i = row * cols + col;
-                maps.occupancy.as_mut_slice()[i] = 1.0;
-                let m = &mut maps.height.as_mut_slice()[i];
-                *m = m.max(f64::from(h));
-            }
-        };
-        for (i, q) in pts.iter().enumerate() {
-            mark(q.p, q.height);
-            let cl = obs.percept.cluster_of.get(i).copied().unwrap_or(usize::MAX);
-            let (px, py) = (q.pixel % width, q.pixel / width);
-            let right = (px + 1 < width).then(|| q.pixel + 1);
-            let below = (py + 1 < obs.image.height).then(|| q.pixel + width);
-            for j in [right, below].into_iter().flatten().map(|pix| of_pixel[pix]) {
-                if j == usize::MAX {
-                    continue;
-                }
-                let o = &pts[j];
-                let gap = (o.p - q.p).length();
-                let one = cl != usize::MAX && obs.percept.cluster_of.get(j) == Some(&cl);
-                if gap > if one { 0.05 } else { 0.02 } {
-                    continue;
-                }
-                let n = ((gap / (cell / 2.0)).ceil() as usize).max(1);
-                for k in 1..n {
-                    let t = k as f32 / n as f32;
-                    mark(q.p.lerp(o.p, t), q.height + (o.height - q.height) * t);
-                }
-            }
-        }
+        self.maps = plane_maps(g, obs);
         self.recognised = false;
         if let Some(d) = obs.declare.map(|t| &obs.percept.detections[t]) {
             if let Some(p) = g.snap(d.x, d.z, d.yaw) {
@@ -547,7 +561,8 @@ mod tests {
             h.mass().as_slice()[h.grid.id(p) / h.grid.cfg.yaw_bins]
         };
         // Nothing returned: every pose may be hidden. Odds 1 and 3: masses 1/5 and 3/5.
-        let blank = DepthImage { width: w, height: h, depth: vec![f32::NAN; w * h] };
+        let blank =
+            RgbdImage { width: w, height: h, depth: vec![f32::NAN; w * h], colour: vec![[0.0; 3]; w * h] };
         let obs = |image, declare| ClutterObservation {
             image,
             camera: &camera,
@@ -563,7 +578,8 @@ mod tests {
         assert!((mass_at(&hs, 0.2, 0.3) - (0.2 + hidden_share)).abs() < 1e-9);
         assert!((hs.mass().as_slice().iter().sum::<f64>() - 1.0).abs() < 1e-9);
         // Everything seen a metre past every pose: no pose hidden; the candidates share it all.
-        let seen = DepthImage { width: w, height: h, depth: vec![100.0; w * h] };
+        let seen =
+            RgbdImage { width: w, height: h, depth: vec![100.0; w * h], colour: vec![[0.0; 3]; w * h] };
         hs.observe(&obs(&seen, None));
         assert_eq!(hs.len(), 2, "only the candidates are left");
         assert!((mass_at(&hs, 0.6, 0.3) - 0.75).abs() < 1e-9);

@@ -8,7 +8,11 @@
 //! measurement reads: was most of the cluster the target? Binned by the
 //! classifier's score, this gives `P(the candidate is the target | score)`,
 //! the observation model the env's belief uses to decide when it is
-//! confident enough to declare ([`BeliefConfig::confidence`]).
+//! confident enough to declare ([`BeliefConfig::confidence`]). Heaps are
+//! measured until `belief.calibration_candidates` candidates are seen (or
+//! `belief.calibration_scenes` heaps), and the bins split the candidates'
+//! scores at quantiles, so that each bin holds as many (at least 50 at the
+//! defaults).
 //!
 //! Measured once per config and cached beside the classifier
 //! ([`super::vision::cache_dir`], `calibration-KEY.json`, written
@@ -46,10 +50,6 @@ pub struct Calibration {
     pub bins: Vec<ScoreBin>,
 }
 
-fn bin_of(score: f32) -> usize {
-    ((score.clamp(0.0, 1.0) * BINS as f32) as usize).min(BINS - 1)
-}
-
 impl Calibration {
     /// No data: every candidate is the target with probability 1/2.
     pub fn uninformed() -> Calibration {
@@ -66,6 +66,39 @@ impl Calibration {
         }
     }
 
+    /// The bin `score` falls in: the last whose `lo` it reaches.
+    fn bin_of(&self, score: f32) -> usize {
+        self.bins.iter().rposition(|b| score >= b.lo).unwrap_or(0)
+    }
+
+    /// Bins of `seen` (score, was the target): at the quantiles of the
+    /// scores, [`BINS`] bins of (nearly) equal counts, cut halfway between
+    /// neighbouring scores (equal scores stay in one bin), the first from 0,
+    /// the last to 1; fewer than [`BINS`] candidates keep the equal-width
+    /// bins of [`Calibration::uninformed`].
+    pub fn from_candidates(scenes: usize, mut seen: Vec<(f32, bool)>) -> Calibration {
+        let mut c = Calibration::uninformed();
+        c.scenes = scenes;
+        seen.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        if seen.len() >= BINS {
+            let mut edges = vec![0.0f32];
+            for k in 1..BINS {
+                let i = k * seen.len() / BINS;
+                edges.push((seen[i - 1].0 + seen[i].0) / 2.0);
+            }
+            edges.push(1.0);
+            edges.dedup();
+            c.bins =
+                edges.windows(2).map(|w| ScoreBin { lo: w[0], hi: w[1], answers: 0, correct: 0 }).collect();
+        }
+        for (score, right) in seen {
+            let b = c.bin_of(score);
+            c.bins[b].answers += 1;
+            c.bins[b].correct += usize::from(right);
+        }
+        c
+    }
+
     /// The precision of all candidates together, `(correct + 1) / (answers +
     /// 2)` over every bin (1/2 without data).
     pub fn pooled(&self) -> f32 {
@@ -78,7 +111,7 @@ impl Calibration {
     /// pseudo-candidates (a Beta prior centred on `p`): a bin with no data
     /// says `p`, not 1/2, so a rare score is not declared on no evidence.
     pub fn precision(&self, score: f32) -> f32 {
-        let b = &self.bins[bin_of(score)];
+        let b = &self.bins[self.bin_of(score)];
         (b.correct as f32 + 2.0 * self.pooled()) / (b.answers as f32 + 2.0)
     }
 
@@ -94,12 +127,22 @@ impl Calibration {
         (self.precision(p.detections[t].score) >= threshold).then_some(t)
     }
 
-    /// Measure on `scenes` scenes of `env` (its config should let the target
-    /// show: `scene.require_hidden = false`), drawn from `seed`.
-    pub fn measure(env: &mut Clutter, scenes: usize, seed: u64) -> Result<Calibration, EnvError> {
-        let mut c = Calibration::uninformed();
-        c.scenes = scenes;
+    /// Measure on scenes of `env` (its config should let the target show:
+    /// `scene.require_hidden = false`), drawn from `seed`, until `candidates`
+    /// target candidates are seen or `scenes` scenes.
+    pub fn measure(
+        env: &mut Clutter,
+        candidates: usize,
+        scenes: usize,
+        seed: u64,
+    ) -> Result<Calibration, EnvError> {
+        let mut seen: Vec<(f32, bool)> = Vec::new();
+        let mut measured = 0;
         for i in 0..scenes as u64 {
+            if seen.len() >= candidates {
+                break;
+            }
+            measured += 1;
             env.try_reset_with(
                 derive(seed, "calibration-placement", i),
                 derive(seed, "calibration-layout", i),
@@ -114,12 +157,10 @@ impl Calibration {
             for &d in &s.percept.candidates {
                 let owner =
                     votes[d].iter().max_by_key(|&(o, n)| (*n, std::cmp::Reverse(*o))).map(|(o, _)| *o);
-                let b = &mut c.bins[bin_of(s.percept.detections[d].score)];
-                b.answers += 1;
-                b.correct += usize::from(owner == Some(t.snapshot.target as i32));
+                seen.push((s.percept.detections[d].score, owner == Some(t.snapshot.target as i32)));
             }
         }
-        Ok(c)
+        Ok(Calibration::from_candidates(measured, seen))
     }
 
     /// The calibration of `cfg` with `classifier`: from this process's
@@ -133,12 +174,15 @@ impl Calibration {
         static MEMORY: Mutex<Vec<(u64, Arc<Calibration>)>> = Mutex::new(Vec::new());
         let mut c = cfg.clone();
         c.scene.require_hidden = false;
+        // Perception on the heap as it settled: a declaration at the reset
+        // retrieves nothing (a retrieval would change the scene measured).
+        c.success = super::env::Success::Declare;
         // What does not change the scenes or perception does not change the key.
         c.belief.confidence = 0.0;
         c.max_actions = 1;
         c.robot = Default::default();
         let key =
-            hypodagger::io::fnv1a(format!("calibration v1 {} {c:?}", super::objects::SHAPES).as_bytes());
+            hypodagger::io::fnv1a(format!("calibration v2 {} {c:?}", super::objects::SHAPES).as_bytes());
         let mut mem = MEMORY.lock().unwrap_or_else(|p| p.into_inner());
         if let Some((_, v)) = mem.iter().find(|(k, _)| *k == key) {
             return Ok((v.clone(), CacheEvent::Memory));
@@ -146,12 +190,17 @@ impl Calibration {
         let path = dir.join(format!("calibration-{key:016x}.json"));
         let read = std::fs::read(&path);
         let (calib, event) = match read.as_ref().map(|b| serde_json::from_slice::<Calibration>(b)) {
-            Ok(Ok(v)) if v.bins.len() == BINS => (v, CacheEvent::Loaded(path)),
+            Ok(Ok(v)) if !v.bins.is_empty() && v.bins.len() <= BINS => (v, CacheEvent::Loaded(path)),
             other => {
                 let mut env =
                     Clutter::with_parts(c.clone(), classifier, Arc::new(Calibration::uninformed()))?;
-                let v =
-                    Calibration::measure(&mut env, c.belief.calibration_scenes, c.belief.calibration_seed)?;
+                let b = &c.belief;
+                let v = Calibration::measure(
+                    &mut env,
+                    b.calibration_candidates,
+                    b.calibration_scenes,
+                    b.calibration_seed,
+                )?;
                 let _ = std::fs::create_dir_all(dir);
                 let text = serde_json::to_vec_pretty(&v).expect("a calibration serialises");
                 let event = match other {
@@ -178,16 +227,40 @@ mod tests {
     fn precision_follows_the_counts_shrunk_to_the_pooled_rate() {
         let mut c = Calibration::uninformed();
         assert_eq!(c.precision(0.3), 0.5);
-        c.bins[bin_of(0.9)].answers = 8;
-        c.bins[bin_of(0.9)].correct = 8;
-        c.bins[bin_of(0.5)].answers = 10;
-        c.bins[bin_of(0.5)].correct = 0;
+        let (hi, mid) = (c.bin_of(0.9), c.bin_of(0.5));
+        c.bins[hi].answers = 8;
+        c.bins[hi].correct = 8;
+        c.bins[mid].answers = 10;
+        c.bins[mid].correct = 0;
         // Pooled: (8 + 1) / (18 + 2) = 0.45.
         assert!((c.pooled() - 0.45).abs() < 1e-6);
         assert!((c.precision(0.95) - (8.0 + 0.9) / 10.0).abs() < 1e-6);
         assert!((c.precision(0.5) - 0.9 / 12.0).abs() < 1e-6);
         assert!((c.precision(0.1) - 0.45).abs() < 1e-6, "a bin without data says the pooled rate");
-        assert_eq!(bin_of(1.0), BINS - 1);
-        assert_eq!(bin_of(-1.0), 0);
+        assert_eq!(c.bin_of(1.0), BINS - 1);
+        assert_eq!(c.bin_of(-1.0), 0);
+    }
+
+    /// Quantile bins hold equal shares of the candidates, cover [0, 1] and
+    /// put every candidate in the bin its score falls in.
+    #[test]
+    fn quantile_bins_split_the_candidates_evenly() {
+        let seen: Vec<(f32, bool)> = (0..103).map(|i| ((i as f32 * 0.37).fract(), i % 3 == 0)).collect();
+        let c = Calibration::from_candidates(40, seen.clone());
+        assert_eq!(c.bins.len(), BINS);
+        assert_eq!((c.bins[0].lo, c.bins[BINS - 1].hi), (0.0, 1.0));
+        assert!(c.bins.windows(2).all(|w| w[0].hi == w[1].lo && w[0].lo < w[0].hi));
+        let n: Vec<usize> = c.bins.iter().map(|b| b.answers).collect();
+        assert_eq!(n.iter().sum::<usize>(), 103);
+        assert!(n.iter().all(|&k| k == 103 / BINS || k == 103 / BINS + 1), "{n:?}");
+        assert_eq!(c.bins.iter().map(|b| b.correct).sum::<usize>(), seen.iter().filter(|s| s.1).count());
+        for &(s, _) in &seen {
+            let b = &c.bins[c.bin_of(s)];
+            assert!(s >= b.lo && (s < b.hi || b.hi == 1.0), "{s} in {b:?}");
+        }
+        // Too few to split: the equal-width bins.
+        let few = Calibration::from_candidates(3, vec![(0.9, true), (0.1, false)]);
+        assert_eq!(few.bins.len(), BINS);
+        assert_eq!((few.bins[few.bin_of(0.9)].correct, few.bins[few.bin_of(0.1)].answers), (1, 1));
     }
 }

@@ -1,6 +1,6 @@
-//! A fixed pinhole depth camera that renders by ray casting against the
+//! A fixed pinhole RGB-D camera that renders by ray casting against the
 //! colliders of the physics world, with the noise of a structured-light
-//! sensor.
+//! depth sensor and of a colour sensor.
 //!
 //! **Noise model** ([`DepthNoise`]): the axial model Nguyen, Izadi & Lovell
 //! measured for the Kinect (*Modeling Kinect Sensor Noise for Improved 3D
@@ -11,7 +11,14 @@
 //! `θ` exceeds `max_incidence_deg` (the projector's pattern is lost at
 //! grazing angles). Lateral noise and quantisation are not modelled.
 //!
-//! A render gives a [`DepthImage`] (what the sensor measures, all perception
+//! **Colour** ([`shade`]): each surface's albedo (an object's model colour,
+//! the table's, the walls', the floor's) lit by one fixed distant light
+//! ([`LIGHT`]) with Lambert's cosine law and an ambient part, plus Gaussian
+//! noise of `colour_noise` per channel, registered to the depth pixels. No
+//! shadows, no specular highlights, no texture. Drawn from its own stream, so
+//! the depth image is the same whether or not colour is used.
+//!
+//! A render gives a [`RgbdImage`] (what the sensor measures, all perception
 //! ever receives) and, separately, the object each pixel sees — the
 //! simulator's bookkeeping for the truth and for drawings, never handed to
 //! perception.
@@ -90,6 +97,8 @@ pub struct CameraConfig {
     /// Rays longer than this see nothing, metres.
     pub max_range: f32,
     pub noise: DepthNoise,
+    /// σ of the Gaussian noise on each colour channel (in [0, 1] units).
+    pub colour_noise: f32,
 }
 
 impl Default for CameraConfig {
@@ -98,27 +107,47 @@ impl Default for CameraConfig {
             position: [0.4, 0.55, -0.30],
             look_at: [0.4, 0.0, 0.33],
             fov_deg: 70.0,
-            width: 128,
-            height: 96,
+            width: 192,
+            height: 144,
             max_range: 3.0,
             noise: DepthNoise::default(),
+            colour_noise: 0.02,
         }
     }
 }
 
-/// A depth image, as the sensor gives it: per pixel the measured distance
-/// along the ray (`INFINITY` where nothing returned). It holds nothing else,
-/// so nothing that takes one can learn what the pixels belong to:
+/// An RGB-D image, as the sensor gives it: per pixel the measured distance
+/// along the ray (`INFINITY` where nothing returned) and the measured colour
+/// (linear RGB in [0, 1]; black where the ray met nothing within range). It
+/// holds nothing else, so nothing that takes one can learn what the pixels
+/// belong to:
 ///
 /// ```compile_fail
-/// # use hypodagger_envs::clutter::camera::DepthImage;
-/// fn leak(img: &DepthImage) -> &Vec<i32> { &img.hit } // no such field
+/// # use hypodagger_envs::clutter::camera::RgbdImage;
+/// fn leak(img: &RgbdImage) -> &Vec<i32> { &img.hit } // no such field
 /// ```
 #[derive(Clone, Debug, PartialEq)]
-pub struct DepthImage {
+pub struct RgbdImage {
     pub width: usize,
     pub height: usize,
     pub depth: Vec<f32>,
+    pub colour: Vec<[f32; 3]>,
+}
+
+/// The direction towards the scene's one light (from above, behind the camera).
+pub const LIGHT: [f32; 3] = [0.18, 0.93, -0.32];
+/// The share of light that reaches every surface whatever its normal.
+pub const AMBIENT: f32 = 0.35;
+/// Albedos of what is not an object.
+pub const TABLE_COLOUR: [f32; 3] = [0.62, 0.50, 0.36];
+pub const WALL_COLOUR: [f32; 3] = [0.45, 0.45, 0.48];
+pub const FLOOR_COLOUR: [f32; 3] = [0.25, 0.25, 0.25];
+
+/// The colour a surface of `albedo` with unit `normal` shows, without noise.
+pub fn shade(albedo: [f32; 3], normal: V3) -> [f32; 3] {
+    let l = V3::from_array(LIGHT).normalize();
+    let lit = AMBIENT + (1.0 - AMBIENT) * normal.dot(l).max(0.0);
+    albedo.map(|a| a * lit)
 }
 
 /// One render: the sensor's image and the simulator's record of what each
@@ -127,7 +156,7 @@ pub struct DepthImage {
 /// drawings only.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Render {
-    pub image: DepthImage,
+    pub image: RgbdImage,
     pub hit: Vec<i32>,
 }
 
@@ -200,16 +229,33 @@ impl Camera {
     pub fn render(&self, world: &World, seed: u64) -> Render {
         let n = self.rays.len();
         let mut depth = vec![f32::INFINITY; n];
+        let mut colour = vec![[0f32; 3]; n];
         let mut hit = vec![-1; n];
         let q = world.sensing();
         let noise = &self.cfg.noise;
         let max_theta = noise.max_incidence_deg.to_radians();
         let mut rng = StdRng::seed_from_u64(seed);
+        // The colour's noise from its own stream: the depth noise stays as it was without it.
+        let mut crng = StdRng::seed_from_u64(hypodagger::seed::derive(seed, "colour", 0));
         for (i, dir) in self.rays.iter().enumerate() {
             let ray = parry3d::query::Ray::new(self.origin, *dir);
             let Some((h, x)) = q.cast_ray_and_get_normal(&ray, self.cfg.max_range, true) else { continue };
             let ud = world.physics.colliders[h].user_data;
             hit[i] = if ud == 0 { -1 } else { (ud - 1) as i32 };
+            let at = self.origin + *dir * x.time_of_impact;
+            let albedo = match hit[i] {
+                k if k >= 0 => world.colours[k as usize],
+                _ if at.y < -0.05 => FLOOR_COLOUR,
+                _ if world.workspace.inside(at.x, at.z, 0.0) && at.y < 0.001 => TABLE_COLOUR,
+                _ => WALL_COLOUR,
+            };
+            let lit = shade(albedo, x.normal.normalize_or_zero());
+            let sigma = self.cfg.colour_noise;
+            colour[i] = lit.map(|c| {
+                let (u1, u2): (f32, f32) = (crng.random(), crng.random());
+                let g = (-2.0 * (1.0 - u1).ln()).sqrt() * (std::f32::consts::TAU * u2).cos();
+                (c + sigma * g).clamp(0.0, 1.0)
+            });
             // Two uniforms per pixel whatever happens, so one pixel's fate
             // does not shift every later pixel's noise.
             let (u1, u2): (f32, f32) = (rng.random(), rng.random());
@@ -223,6 +269,6 @@ impl Camera {
             let g = (-2.0 * (1.0 - u1).ln()).sqrt() * (std::f32::consts::TAU * u2).cos();
             depth[i] = x.time_of_impact + g * noise.sigma(z, theta) / cos_axis;
         }
-        Render { image: DepthImage { width: self.cfg.width, height: self.cfg.height, depth }, hit }
+        Render { image: RgbdImage { width: self.cfg.width, height: self.cfg.height, depth, colour }, hit }
     }
 }

@@ -140,6 +140,7 @@ impl ClutterConfig {
         check::count("clutter.camera.height", c.height, 1, 4096)?;
         check::product("clutter.camera.width x clutter.camera.height", &[c.width, c.height], limits::PIXELS)?;
         check::within("clutter.camera.max_range", c.max_range, 0.01, 100.0)?;
+        check::within("clutter.camera.colour_noise", c.colour_noise, 0.0, 1.0)?;
         let camera = Camera::new(c.clone()).map_err(|e| format!("clutter.{e}"))?;
         if camera.project(V3::new(s.table[0] / 2.0, 0.0, s.table[1] / 2.0)).is_none() {
             return Err("clutter.camera does not see the centre of the table".into());
@@ -164,6 +165,7 @@ impl ClutterConfig {
             ));
         }
         check::within("clutter.perception.neighbour_gap", p.neighbour_gap, 1e-4, 1.0)?;
+        check::within("clutter.perception.colour_gap", p.colour_gap, 0.0, 2.0)?;
         check::within("clutter.perception.smooth_angle", p.smooth_angle, 0.0, 90.0)
             .map_err(|e| format!("{e} (degrees)"))?;
         check::count("clutter.perception.normal_window", p.normal_window, 1, 10)?;
@@ -177,7 +179,8 @@ impl ClutterConfig {
         check::count("clutter.belief.yaw_bins", b.yaw_bins, 1, 360)?;
         check::within("clutter.belief.visibility_margin", b.visibility_margin, 0.0, 1.0)?;
         check::within("clutter.belief.confidence", b.confidence, 0.0, 1.0)?;
-        check::count("clutter.belief.calibration_scenes", b.calibration_scenes, 0, 10_000)?;
+        check::count("clutter.belief.calibration_scenes", b.calibration_scenes, 0, 100_000)?;
+        check::count("clutter.belief.calibration_candidates", b.calibration_candidates, 0, 100_000)?;
         let cells = |len: f32| (len / b.cell).round() as usize;
         check::product(
             "hypothesis poses (table / clutter.belief.cell, twice, x clutter.belief.yaw_bins)",
@@ -188,7 +191,19 @@ impl ClutterConfig {
         for (i, v) in r.bases.iter().flatten().enumerate() {
             check::within(&format!("clutter.robot.bases[{}][{}]", i / 2, i % 2), *v, -10.0, 10.0)?;
         }
-        check::within("clutter.robot.reach", r.reach, 0.01, 10.0)?;
+        for (i, l) in r.links.iter().enumerate() {
+            check::within(&format!("clutter.robot.links[{i}]"), *l, 0.01, 10.0)
+                .map_err(|e| format!("{e} (metres)"))?;
+        }
+        for (name, range) in [("shoulder_deg", r.shoulder_deg), ("elbow_deg", r.elbow_deg)] {
+            for (i, a) in range.iter().enumerate() {
+                check::within(&format!("clutter.robot.{name}[{i}]"), *a, -180.0, 180.0)
+                    .map_err(|e| format!("{e} (degrees)"))?;
+            }
+            if range[0] >= range[1] {
+                return Err(format!("clutter.robot.{name} = {range:?}: the range is empty (lo >= hi)"));
+            }
+        }
         check::within("clutter.robot.gripper_width", r.gripper_width, 0.001, 1.0)?;
         check::within("clutter.robot.push_distance", r.push_distance, 0.001, 1.0)?;
         check::within("clutter.robot.finger_radius", r.finger_radius, 0.001, 0.1)?;
@@ -294,8 +309,12 @@ pub struct Clutter {
     last_retrieval: Option<Executed>,
     /// Picks tried and failed in this episode (retrievals included).
     grasps: (usize, usize),
-    /// Retrievals tried in this episode.
+    /// Retrievals in this episode: tried; refused (a confident declaration
+    /// with no feasible pick: no plan, or out of reach); tried and nothing
+    /// carried out.
     retrievals: usize,
+    retrievals_refused: usize,
+    retrievals_empty: usize,
 }
 
 impl Clutter {
@@ -372,6 +391,8 @@ impl Clutter {
             last_retrieval: None,
             grasps: (0, 0),
             retrievals: 0,
+            retrievals_refused: 0,
+            retrievals_empty: 0,
         };
         env.try_reset(0)?;
         Ok(env)
@@ -437,6 +458,8 @@ impl Clutter {
             self.last_retrieval = None;
             self.grasps = (0, 0);
             self.retrievals = 0;
+            self.retrievals_refused = 0;
+            self.retrievals_empty = 0;
             self.state.last = None;
             self.observe(snap, img);
             // Confident from the start (with `require_hidden`, wrongly): declared or retrieved.
@@ -492,13 +515,17 @@ impl Clutter {
         if self.actions >= self.cfg.max_actions {
             return None;
         }
-        let arm = (0..2u8).find(|&arm| {
+        let Some(arm) = (0..2u8).find(|&arm| {
             self.infeasible(&ClutterAction { detection: declared, primitive: Primitive::Pick, arm }).is_none()
-        })?;
+        }) else {
+            self.retrievals_refused += 1;
+            return None;
+        };
         let a = ClutterAction { detection: declared, primitive: Primitive::Pick, arm };
         let exec = self.act(&a);
         self.retrievals += 1;
         let carried_out = exec.grasp == Some(robot::Grasp::Held);
+        self.retrievals_empty += usize::from(!carried_out);
         self.last_retrieval = Some(exec);
         let target = self.truth.snapshot.objects[self.truth.snapshot.target];
         if target.discarded {
@@ -525,7 +552,7 @@ impl Clutter {
     }
 
     /// Perception on a depth image of this env's camera (seeded RANSAC).
-    pub fn perceive(&self, img: &super::camera::DepthImage, seed: u64) -> Percept {
+    pub fn perceive(&self, img: &super::camera::RgbdImage, seed: u64) -> Percept {
         self.perceiver().perceive(img, seed)
     }
 
@@ -629,10 +656,7 @@ impl Clutter {
 
     /// Why arm `arm` cannot reach table point (x, z) (`what` names it), if it cannot.
     fn out_of_reach(&self, arm: u8, x: f32, z: f32, what: &str) -> Option<String> {
-        let r = &self.cfg.robot;
-        let Some(b) = r.bases.get(arm as usize) else { return Some(format!("arm {arm} does not exist")) };
-        (((x - b[0]).powi(2) + (z - b[1]).powi(2)).sqrt() > r.reach)
-            .then(|| format!("{what} ({x:.2}, {z:.2}) is out of arm {arm}'s reach"))
+        self.cfg.robot.out_of_reach(arm, x, z, what)
     }
 
     fn feasible_actions(&self) -> Vec<ClutterAction> {
@@ -732,7 +756,8 @@ impl Env for Clutter {
     fn outcome(&self) -> Option<Outcome> {
         self.outcome
     }
-    /// Grasps tried, grasps that failed (the object stayed), and objects
+    /// Grasps tried, grasps that failed (the object stayed), retrievals
+    /// (tried, refused, tried and nothing carried out), and objects
     /// the episode's actions put off the table (none is off it at a reset:
     /// those that fell while the heap settled were cleared away; a picked
     /// object is discarded, not off the table).
@@ -741,6 +766,8 @@ impl Env for Clutter {
             ("grasps", self.grasps.0),
             ("grasps-failed", self.grasps.1),
             ("retrievals", self.retrievals),
+            ("retrievals-refused", self.retrievals_refused),
+            ("retrievals-empty", self.retrievals_empty),
             ("off-table", self.truth.fallen.len()),
         ]
     }

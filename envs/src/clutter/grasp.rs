@@ -4,7 +4,7 @@
 //! the depth image) and the agent's own table-plane maps (occupancy and the
 //! highest point seen over each cell): a [`GraspView`], built from a
 //! [`Percept`] and the belief's [`PlaneMaps`], neither of which can hold
-//! simulator state (as [`super::camera::DepthImage`] holds distances only).
+//! simulator state (as [`super::camera::RgbdImage`] holds distances and colours only).
 //! It tries closing directions every 15 degrees and three finger lines
 //! across each; for each it takes the cluster's points under the finger
 //! pads' line (the band), and
@@ -13,8 +13,11 @@
 //!   maps show something in the way) narrower in 1 cm steps down to the
 //!   band's extent along the closing direction plus [`CLEARANCE`] on each
 //!   side: the object's unseen part may stand out further than its seen one;
-//! - the **height**: the fingertips go `grasp_depth` below the highest
-//!   point seen in the band (never into the table);
+//! - the **height**: the fingertips go `grasp_depth` below the lower of
+//!   the band's two sides' tops (never into the table), but no lower than
+//!   the surfaces seen under the pads allow ([`PAD_CLEARANCE`] above them:
+//!   keys lying on a box close with the pads just above the box's top), and
+//!   the pads must still overlap the sides by [`MIN_CONTACT`];
 //! - the **approach**, checked in the agent's own maps: no cell under a
 //!   finger pad may have a surface seen higher than the fingertips, nor any
 //!   cell under the palm one higher than the palm;
@@ -22,7 +25,9 @@
 //!   faces (the band's points within 8 mm of either end, trimmed of its outermost 2.5%) should run across
 //!   the closing direction; a face's direction is its points' principal
 //!   axis on the table plane — times how well the band is seen, times the
-//!   room the open pads leave beside the seen sides (full at 2 cm).
+//!   room the open pads leave beside the seen sides (full at 2 cm), times
+//!   how near the finger line passes the cluster's centre (half at a pad's
+//!   width off: a grasp off the centre turns the object as the pads close).
 //!
 //! The best collision-free candidate is the plan. Whatever the plan, the
 //! physics decides what the fingers meet: a plan made on a cluster whose top
@@ -43,6 +48,10 @@ const COLLISION_MARGIN: f32 = 0.005;
 const FACE: f32 = 0.008;
 /// Openings tried, from the gripper's widest down, this far apart, metres.
 const OPENING_STEP: f32 = 0.01;
+/// Where a surface is seen under a pad, the tips stop this far above it, metres.
+pub const PAD_CLEARANCE: f32 = 0.003;
+/// The pads overlap the lower side's seen top by at least this, metres.
+pub const MIN_CONTACT: f32 = 0.008;
 /// Room between a pad and the seen side for full confidence, metres.
 const FULL_ROOM: f32 = 0.02;
 /// Band points for full confidence in a candidate.
@@ -194,28 +203,28 @@ pub fn plan(view: &GraspView, robot: &RobotConfig) -> Result<GraspPlan, String> 
             let top = band.iter().map(|q| q.2).fold(0.0, f32::max);
             let side_top =
                 |end: f32| band.iter().filter(|q| (q.0 - end).abs() <= FACE).map(|q| q.2).fold(0.0, f32::max);
-            let tip = (side_top(lo).min(side_top(hi)) - robot.grasp_depth)
-                .max(top - fl + COLLISION_MARGIN)
-                .max(0.004);
+            let low_side = side_top(lo).min(side_top(hi));
+            let deepest = (low_side - robot.grasp_depth).max(top - fl + COLLISION_MARGIN).max(0.004);
             let mid = (lo + hi) / 2.0;
             let (x, z) = (cx + mid * u.0 - line * u.1, cz + mid * u.1 + line * u.0);
             // As wide open as the maps allow (what is not seen of the object may
             // stand out further than what is): the pads come down on either side,
-            // the palm above them.
-            let free = |opening: f32| {
+            // as deep as the surfaces seen under them allow, the palm above them.
+            let tip_at = |opening: f32| -> Option<f32> {
                 let pad = opening / 2.0 + t / 2.0;
                 let pads = [-pad, pad]
                     .iter()
                     .map(|&s| view.highest(x + s * u.0, z + s * u.1, u, t / 2.0, fw / 2.0, &own))
                     .fold(0.0, f32::max);
+                let tip = deepest.max(pads + PAD_CLEARANCE);
                 let palm = view.highest(x, z, u, pad + t / 2.0, fw / 2.0, &own);
-                pads <= tip + COLLISION_MARGIN && palm <= tip + fl + COLLISION_MARGIN
+                (tip <= low_side - MIN_CONTACT && palm <= tip + fl + COLLISION_MARGIN).then_some(tip)
             };
             let steps = ((robot.gripper_width - least) / OPENING_STEP).floor() as usize;
-            let Some(opening) = (0..=steps)
+            let Some((opening, tip)) = (0..=steps)
                 .map(|k| robot.gripper_width - k as f32 * OPENING_STEP)
                 .chain(std::iter::once(least))
-                .find(|&o| free(o))
+                .find_map(|o| tip_at(o).map(|tip| (o, tip)))
             else {
                 why = "every candidate's fingers or palm would come down on a surface seen higher";
                 continue;
@@ -228,7 +237,11 @@ pub fn plan(view: &GraspView, robot: &RobotConfig) -> Result<GraspPlan, String> 
             };
             // And the room the pads leave on each side, up to 2 cm.
             let room = ((opening - (hi - lo)) / 2.0 / FULL_ROOM).min(1.0);
-            let quality = (face(lo) * face(hi)).sqrt() * (band.len() as f32 / FULL_BAND).min(1.0) * room;
+            // And the line through the cluster's centre: a grasp off it turns
+            // the object between the pads as they close (half at a pad's width off).
+            let centred = (1.0 - 0.5 * line.abs() / (fw / 2.0)).max(0.0);
+            let quality =
+                (face(lo) * face(hi)).sqrt() * (band.len() as f32 / FULL_BAND).min(1.0) * room * centred;
             if best.is_none_or(|b| quality > b.quality) {
                 best = Some(GraspPlan { x, z, closing, opening, tip, top, quality });
             }
@@ -244,7 +257,7 @@ mod tests {
     use hypodagger::grid::Grid;
 
     fn point(x: f32, z: f32, h: f32) -> Point {
-        Point { p: V3::new(x, h, z), height: h, pixel: 0 }
+        Point { p: V3::new(x, h, z), height: h, pixel: 0, colour: [0.5; 3] }
     }
 
     fn maps(points: &[Point], cell: f32) -> PlaneMaps {
@@ -317,5 +330,29 @@ mod tests {
         let m = maps(&all, 0.01);
         let view = GraspView { points: boxed.iter().collect(), maps: &m, cell: 0.01 };
         assert!(plan(&view, &r).unwrap_err().contains("come down on a surface"));
+    }
+
+    /// Keys (6 x 3 cm, 2 cm tall) lying on a box top 10 cm up: the pads come
+    /// down just above the box's top, not `grasp_depth` below the keys' top
+    /// (which would be into the box), and still overlap the keys' sides.
+    #[test]
+    fn keys_on_a_box_are_grasped_above_its_top() {
+        let r = RobotConfig::default();
+        let keys = top_face(0.4, 0.3, (0.06, 0.03), 0.12);
+        let mut all = keys.clone();
+        all.extend(top_face(0.4, 0.3, (0.22, 0.15), 0.10));
+        let m = maps(&all, 0.01);
+        // The keys' cells show their own top; the box shows around them.
+        let view = GraspView { points: keys.iter().collect(), maps: &m, cell: 0.01 };
+        let g = plan(&view, &r).unwrap();
+        assert!(r.grasp_depth > 0.02, "the keys are less deep than a grasp goes");
+        assert!((g.tip - (0.10 + PAD_CLEARANCE)).abs() < 1e-4, "tip at {}", g.tip);
+        assert!(g.tip <= 0.12 - MIN_CONTACT);
+        // A box top only 5 mm under the keys' top leaves the pads no contact: refused.
+        let mut high = keys.clone();
+        high.extend(top_face(0.4, 0.3, (0.22, 0.15), 0.115));
+        let m = maps(&high, 0.01);
+        let view = GraspView { points: keys.iter().collect(), maps: &m, cell: 0.01 };
+        assert!(plan(&view, &r).is_err());
     }
 }

@@ -47,18 +47,50 @@ pub fn cylinder_shape(radius: f32, height: f32) -> SharedShape {
     SharedShape::round_convex_hull(&pts, b).expect("a prism has a volume")
 }
 
-/// The geometry of a model.
+/// The colour of a model that names none: a mid grey.
+fn grey() -> [f32; 3] {
+    [0.5, 0.5, 0.5]
+}
+
+/// The geometry of a model, and its colour: the albedo (linear RGB, each in
+/// [0, 1]) the camera sees its whole surface in (one colour per model, no
+/// texture).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "shape", rename_all = "kebab-case", deny_unknown_fields)]
 pub enum Geometry {
     /// Width (x), depth (horizontal, z in the model frame) and height (y), in metres.
-    Box { name: String, size: [f32; 3], mass: f32 },
+    Box {
+        name: String,
+        size: [f32; 3],
+        mass: f32,
+        #[serde(default = "grey")]
+        colour: [f32; 3],
+    },
     /// An upright cylinder.
-    Cylinder { name: String, radius: f32, height: f32, mass: f32 },
+    Cylinder {
+        name: String,
+        radius: f32,
+        height: f32,
+        mass: f32,
+        #[serde(default = "grey")]
+        colour: [f32; 3],
+    },
     /// Parts fused into one rigid body.
-    Compound { name: String, parts: Vec<Part>, mass: f32 },
+    Compound {
+        name: String,
+        parts: Vec<Part>,
+        mass: f32,
+        #[serde(default = "grey")]
+        colour: [f32; 3],
+    },
     /// The convex hull of points (x, y up, z), metres.
-    Hull { name: String, points: Vec<[f32; 3]>, mass: f32 },
+    Hull {
+        name: String,
+        points: Vec<[f32; 3]>,
+        mass: f32,
+        #[serde(default = "grey")]
+        colour: [f32; 3],
+    },
 }
 
 /// One part of a compound, centred at `at` (model frame, y up).
@@ -117,6 +149,8 @@ pub struct ObjectModel {
     pub radius: f32,
     /// Radius of the bounding sphere about the origin.
     pub sphere: f32,
+    /// The albedo, linear RGB in [0, 1].
+    pub colour: [f32; 3],
 }
 
 impl ObjectModel {
@@ -210,13 +244,16 @@ impl ObjectModel {
                 Err(format!("coordinate {d} must be finite"))
             }
         };
-        let (name, mass) = match &geometry {
-            Geometry::Box { name, mass, .. }
-            | Geometry::Cylinder { name, mass, .. }
-            | Geometry::Compound { name, mass, .. }
-            | Geometry::Hull { name, mass, .. } => (name.clone(), *mass),
+        let (name, mass, colour) = match &geometry {
+            Geometry::Box { name, mass, colour, .. }
+            | Geometry::Cylinder { name, mass, colour, .. }
+            | Geometry::Compound { name, mass, colour, .. }
+            | Geometry::Hull { name, mass, colour, .. } => (name.clone(), *mass, *colour),
         };
         positive("mass", mass)?;
+        if colour.iter().any(|c| !(0.0..=1.0).contains(c)) {
+            return Err(format!("colour {colour:?} must have each channel in [0, 1]"));
+        }
         let (lo, hi, geometry) = match geometry {
             Geometry::Box { size, .. } => {
                 for d in size {
@@ -230,7 +267,7 @@ impl ObjectModel {
                 positive("size", height)?;
                 ([-radius, -height / 2.0, -radius], [radius, height / 2.0, radius], geometry)
             }
-            Geometry::Compound { name, parts, mass } => {
+            Geometry::Compound { name, parts, mass, colour } => {
                 if parts.is_empty() {
                     return Err("a compound needs at least one part".into());
                 }
@@ -249,9 +286,9 @@ impl ObjectModel {
                 let c = [0, 1, 2].map(|k| (lo[k] + hi[k]) / 2.0);
                 let parts = parts.iter().map(|p| p.shifted(c)).collect();
                 let h = [0, 1, 2].map(|k| (hi[k] - lo[k]) / 2.0);
-                ([-h[0], -h[1], -h[2]], h, Geometry::Compound { name, parts, mass })
+                ([-h[0], -h[1], -h[2]], h, Geometry::Compound { name, parts, mass, colour })
             }
-            Geometry::Hull { name, points, mass } => {
+            Geometry::Hull { name, points, mass, colour } => {
                 points.iter().flatten().try_for_each(|&a| finite(a))?;
                 let (mut lo, mut hi) = ([f32::MAX; 3], [f32::MIN; 3]);
                 for p in &points {
@@ -272,7 +309,7 @@ impl ObjectModel {
                     ));
                 }
                 let h = [0, 1, 2].map(|k| (hi[k] - lo[k]) / 2.0 + HULL_BORDER);
-                ([-h[0], -h[1], -h[2]], h, Geometry::Hull { name, points, mass })
+                ([-h[0], -h[1], -h[2]], h, Geometry::Hull { name, points, mass, colour })
             }
         };
         let extent = [0, 1, 2].map(|k| hi[k] - lo[k]);
@@ -300,7 +337,7 @@ impl ObjectModel {
                 (r + HULL_BORDER, s + HULL_BORDER)
             }
         };
-        Ok(ObjectModel { name, geometry, extent, radius, sphere })
+        Ok(ObjectModel { name, geometry, extent, radius, sphere, colour })
     }
 }
 
@@ -360,6 +397,9 @@ mod tests {
         assert!(ObjectDb::parse(&bad).unwrap_err().contains("mass -1 must be positive"));
         let bad = DEFAULT_OBJECTS.replace("radius = 0.04,", "radius = 0.0,");
         assert!(ObjectDb::parse(&bad).unwrap_err().contains("(mug): size 0 must be positive"));
+        let bad = DEFAULT_OBJECTS.replacen("colour = [0.85, ", "colour = [1.5, ", 1);
+        let e = ObjectDb::parse(&bad).unwrap_err();
+        assert!(e.contains("(cereal-box): colour [1.5, "), "{e}");
         let flat = "[[objects]]\nname = \"flat\"\nshape = \"hull\"\nmass = 1.0\n\
                     points = [[0, 0, 0], [1, 0, 0], [0, 0, 1], [1, 0, 1]]";
         assert!(ObjectDb::parse(flat)

@@ -1,18 +1,18 @@
-//! Perception on the depth image alone, as on the robot: back-projection to a
+//! Perception on the RGB-D image alone, as on the robot: back-projection to a
 //! point cloud, a RANSAC fit of the table plane, segmentation of the points
 //! above it into objects (by default region growing over the image that cuts
-//! concave junctions, so touching objects of a heap come apart; or plain
-//! Euclidean clustering), and an object classifier ([`Classify`]) that names each
+//! concave junctions and colour edges, so touching objects of a heap come
+//! apart; or plain Euclidean clustering), and an object classifier ([`Classify`]) that names each
 //! cluster and estimates its yaw: by default the Viewpoint Pose Tree
 //! ([`super::vision`]), or matching the cluster's extent and height against
 //! the database ([`ShapeMatch`]).
 //!
 //! [`perceive`] takes the depth image and the camera and nothing else from
-//! the scene ([`DepthImage`] holds distances only), so no ground truth can
+//! the scene ([`RgbdImage`] holds distances and colours only), so no ground truth can
 //! reach a detection: the target can be missed, confused with a similar
 //! object, or reported where it is not.
 
-use super::camera::{Camera, DepthImage};
+use super::camera::{Camera, RgbdImage};
 use super::objects::ObjectDb;
 use super::scene::{Workspace, V3};
 use rand::rngs::StdRng;
@@ -47,6 +47,11 @@ pub struct PerceptionConfig {
     pub smooth_angle: f32,
     /// `convex`: normals from the image gradients over this many pixels (and 2 cm).
     pub normal_window: usize,
+    /// `convex`: neighbouring pixels whose chromaticities (`rgb / (r + g +
+    /// b)`, each smoothed over its 3 x 3 neighbours on the same surface)
+    /// differ by more than this do not join (a colour edge). `0`: segment on
+    /// depth alone.
+    pub colour_gap: f32,
     /// Clusters with fewer points are dropped.
     pub min_cluster_points: usize,
     /// The target is recognised only from this many visible points.
@@ -77,6 +82,7 @@ impl Default for PerceptionConfig {
             neighbour_gap: 0.015,
             smooth_angle: 20.0,
             normal_window: 2,
+            colour_gap: 0.06,
             min_cluster_points: 10,
             min_target_points: 8,
             classifier: "vpt".into(),
@@ -99,6 +105,8 @@ pub struct Point {
     /// Height above the fitted plane.
     pub height: f32,
     pub pixel: usize,
+    /// The pixel's measured colour (linear RGB).
+    pub colour: [f32; 3],
 }
 
 /// One classified cluster.
@@ -135,10 +143,11 @@ pub struct Guess {
     pub score: f32,
 }
 
-/// A cluster as the classifier sees it: its points (world frame, metres)
-/// and where the camera is.
+/// A cluster as the classifier sees it: its points (world frame, metres),
+/// their colours and where the camera is.
 pub struct Cluster<'a> {
     pub points: &'a [V3],
+    pub colours: &'a [[f32; 3]],
     pub viewpoint: V3,
     /// Extent along the principal axes (long, short) and the highest point.
     pub extent: (f32, f32),
@@ -324,10 +333,51 @@ fn normals(
         .collect()
 }
 
+/// Pixels darker than this (the sum of the channels) have no chromaticity
+/// worth comparing: their noise is too large a share of them.
+const DARK: f32 = 0.15;
+
+/// Each point's chromaticity `rgb / (r + g + b)`, averaged over the 3 x 3
+/// pixels around it whose points are within `gap` of it (one surface), with
+/// the noise a third of one pixel's; `None` where that surface is too dark.
+fn chromaticities(
+    points: &[Point],
+    of_pixel: &[usize],
+    width: usize,
+    height: usize,
+    gap: f32,
+) -> Vec<Option<V3>> {
+    points
+        .iter()
+        .map(|q| {
+            let (px, py) = ((q.pixel % width) as isize, (q.pixel / width) as isize);
+            let (mut sum, mut n) = (V3::ZERO, 0.0);
+            for dy in -1..=1isize {
+                for dx in -1..=1isize {
+                    let (x, y) = (px + dx, py + dy);
+                    if x < 0 || y < 0 || x >= width as isize || y >= height as isize {
+                        continue;
+                    }
+                    let j = of_pixel[y as usize * width + x as usize];
+                    if j == usize::MAX || (points[j].p - q.p).length() > gap {
+                        continue;
+                    }
+                    sum += V3::from_array(points[j].colour);
+                    n += 1.0;
+                }
+            }
+            let c = sum / n;
+            let total = c.x + c.y + c.z;
+            (total >= DARK).then(|| c / total)
+        })
+        .collect()
+}
+
 /// Region growing over the image: 4-neighbour pixels join when their points
 /// are within `neighbour_gap` and the surface between them is smooth
-/// (normals within `smooth_angle`) or convex (`(n_i - n_j) . (p_i - p_j) > 0`);
-/// the concave junctions where objects touch or rest on one another cut.
+/// (normals within `smooth_angle`) or convex (`(n_i - n_j) . (p_i - p_j) > 0`),
+/// and their colours alike (`colour_gap`); the concave junctions where objects
+/// touch or rest on one another cut, and so do colour edges.
 fn convex_segments(
     points: &[Point],
     width: usize,
@@ -340,11 +390,21 @@ fn convex_segments(
         of_pixel[q.pixel] = i;
     }
     let n = normals(points, &of_pixel, width, height, eye, cfg.normal_window);
+    let chroma = if cfg.colour_gap > 0.0 {
+        chromaticities(points, &of_pixel, width, height, cfg.neighbour_gap)
+    } else {
+        Vec::new()
+    };
     let smooth = cfg.smooth_angle.to_radians().cos();
     let joins = |i: usize, j: usize| -> bool {
         let d = points[i].p - points[j].p;
         if d.length() > cfg.neighbour_gap {
             return false;
+        }
+        if let (Some(Some(a)), Some(Some(b))) = (chroma.get(i), chroma.get(j)) {
+            if (*a - *b).length() > cfg.colour_gap {
+                return false;
+            }
         }
         match (n[i], n[j]) {
             (Some(a), Some(b)) => a.dot(b) >= smooth || (a - b).dot(d) > 0.0,
@@ -385,7 +445,7 @@ pub struct Perceiver<'a> {
 
 impl Perceiver<'_> {
     /// Run perception on `img` (see [`perceive`]).
-    pub fn perceive(&self, img: &DepthImage, seed: u64) -> Percept {
+    pub fn perceive(&self, img: &RgbdImage, seed: u64) -> Percept {
         perceive(img, self, seed)
     }
 }
@@ -397,7 +457,7 @@ impl Perceiver<'_> {
 /// `min_target_points` points, no larger than the target's model by more
 /// than `size_margin`, is classified as it; of several, the one with the
 /// highest score.
-pub fn perceive(img: &DepthImage, p: &Perceiver, seed: u64) -> Percept {
+pub fn perceive(img: &RgbdImage, p: &Perceiver, seed: u64) -> Percept {
     let Perceiver { camera: cam, db, classifier, target_model, cfg, workspace } = *p;
     let mut rng = StdRng::seed_from_u64(seed);
     let cloud: Vec<(V3, usize)> = (0..img.depth.len())
@@ -447,7 +507,7 @@ pub fn perceive(img: &DepthImage, p: &Perceiver, seed: u64) -> Percept {
     let min_height = cfg.plane_threshold * 1.5;
     let points: Vec<Point> = cloud
         .iter()
-        .map(|&(p, pixel)| Point { p, height: height(&plane, p), pixel })
+        .map(|&(p, pixel)| Point { p, height: height(&plane, p), pixel, colour: img.colour[pixel] })
         .filter(|q| q.height > min_height && workspace.inside(q.p.x, q.p.z, cfg.crop_margin))
         .collect();
     let clusters = if cfg.segmentation == "euclidean" {
@@ -493,7 +553,14 @@ pub fn perceive(img: &DepthImage, p: &Perceiver, seed: u64) -> Percept {
         let extent = (e1.max(e2), e1.min(e2));
         let top = c.iter().map(|&i| points[i].height).fold(0.0, f32::max);
         let pts: Vec<V3> = c.iter().map(|&i| points[i].p).collect();
-        let g = classifier.classify(&Cluster { points: &pts, viewpoint: cam.origin, extent, top });
+        let colours: Vec<[f32; 3]> = c.iter().map(|&i| points[i].colour).collect();
+        let g = classifier.classify(&Cluster {
+            points: &pts,
+            colours: &colours,
+            viewpoint: cam.origin,
+            extent,
+            top,
+        });
         let class = g.class;
         // The yaw (about +y, as `ObjState::yaw`: the model's x axis at (cos, -sin)
         // on the (x, z) plane, so the opposite sense to `angle`): of an

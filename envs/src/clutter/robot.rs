@@ -20,8 +20,15 @@ pub struct RobotConfig {
     /// left (it faces +z with y up, so +x is on its left: the default puts
     /// arm 0 at the smaller x).
     pub bases: [[f32; 2]; 2],
-    /// Horizontal reach of each arm from its base, metres.
-    pub reach: f32,
+    /// Each arm is a planar two-link chain about the vertical (a SCARA: the
+    /// gripper's height is its own prismatic axis): upper arm and forearm
+    /// lengths, metres.
+    pub links: [f32; 2],
+    /// The shoulder's range, degrees from +z (straight over the table),
+    /// positive towards +x.
+    pub shoulder_deg: [f32; 2],
+    /// The elbow's range, degrees (0: the forearm straight on).
+    pub elbow_deg: [f32; 2],
     /// Widest object the gripper closes on, metres.
     pub gripper_width: f32,
     /// How far past its first contact the finger pushes, metres.
@@ -40,11 +47,62 @@ pub struct RobotConfig {
     pub lift_height: f32,
 }
 
+impl RobotConfig {
+    /// Inverse kinematics of arm `arm` for its wrist over table point (x, z):
+    /// the (shoulder, elbow) angles in radians, within the joints' limits,
+    /// of the two solutions (elbow either way) the one with the smaller
+    /// elbow bend; `None` when no solution is within them.
+    pub fn ik(&self, arm: u8, x: f32, z: f32) -> Option<[f32; 2]> {
+        let b = self.bases.get(arm as usize)?;
+        let (dx, dz) = (x - b[0], z - b[1]);
+        let [l1, l2] = self.links;
+        let d2 = dx * dx + dz * dz;
+        let c = (d2 - l1 * l1 - l2 * l2) / (2.0 * l1 * l2);
+        if !(-1.0..=1.0).contains(&c) {
+            return None;
+        }
+        let within = |a: f32, r: [f32; 2]| a >= r[0].to_radians() - 1e-6 && a <= r[1].to_radians() + 1e-6;
+        let bearing = dx.atan2(dz);
+        let mut best: Option<[f32; 2]> = None;
+        for elbow in [c.acos(), -c.acos()] {
+            let shoulder = bearing - (l2 * elbow.sin()).atan2(l1 + l2 * elbow.cos());
+            let shoulder = super::vision::wrap(shoulder);
+            if within(shoulder, self.shoulder_deg)
+                && within(elbow, self.elbow_deg)
+                && best.is_none_or(|b| elbow.abs() < b[1].abs())
+            {
+                best = Some([shoulder, elbow]);
+            }
+        }
+        best
+    }
+
+    /// Where the wrist of arm `arm` is at joint angles `q` (forward kinematics).
+    pub fn wrist(&self, arm: u8, q: [f32; 2]) -> Option<(f32, f32)> {
+        let b = self.bases.get(arm as usize)?;
+        let [l1, l2] = self.links;
+        let (a1, a2) = (q[0], q[0] + q[1]);
+        Some((b[0] + l1 * a1.sin() + l2 * a2.sin(), b[1] + l1 * a1.cos() + l2 * a2.cos()))
+    }
+
+    /// Why arm `arm` cannot reach table point (x, z) (`what` names it), if it cannot.
+    pub fn out_of_reach(&self, arm: u8, x: f32, z: f32, what: &str) -> Option<String> {
+        if self.bases.get(arm as usize).is_none() {
+            return Some(format!("arm {arm} does not exist"));
+        }
+        self.ik(arm, x, z).is_none().then(|| {
+            format!("{what} ({x:.2}, {z:.2}) is out of arm {arm}'s reach (no joint angles within its limits)")
+        })
+    }
+}
+
 impl Default for RobotConfig {
     fn default() -> Self {
         RobotConfig {
             bases: [[0.22, -0.12], [0.58, -0.12]],
-            reach: 0.62,
+            links: [0.42, 0.38],
+            shoulder_deg: [-110.0, 110.0],
+            elbow_deg: [-150.0, 150.0],
             gripper_width: 0.10,
             push_distance: 0.10,
             finger_radius: 0.01,
@@ -187,6 +245,12 @@ fn step_kinematic(w: &mut World, h: RigidBodyHandle, to: V3) {
 pub const CARRY_CLEARANCE: f32 = 0.2;
 /// Average speed of the carry, metres per second.
 pub const CARRY_SPEED: f32 = 0.6;
+/// Solver iterations while the gripper holds or closes (see [`pick`]).
+pub const GRASP_SOLVER_ITERATIONS: usize = 12;
+/// How fast each finger's servo target closes, m/s (a gripper's closing
+/// speed: released at once, the motors slam the fingers shut at metres a
+/// second, and a light object between them is knocked out).
+pub const CLOSE_SPEED: f32 = 0.1;
 
 /// The object a collider belongs to (`None`: the table, a wall, the robot).
 fn object_of(ud: u128) -> Option<usize> {
@@ -278,20 +342,32 @@ pub fn pick(
         }
         *steps += n;
     };
-    let set_fingers = |w: &mut World, closed: bool| {
+    // The fingers' servo targets at `shut` of the way from open (0) to closed (1).
+    let set_fingers = |w: &mut World, shut: f32| {
         for &(_, _, j, side) in &fingers {
-            let target = if closed { 0.0 } else { side * open };
+            let target = side * open * (1.0 - shut);
             if let Some(joint) = w.physics.impulse_joints.get_mut(j, true) {
                 joint.data.set_motor_position(JointAxis::LinX, target, stiffness, damping);
             }
         }
     };
     move_palm(w, down, 0.5, &mut steps);
-    set_fingers(w, true);
+    // A squeeze between two servoed fingers needs more of the solver than
+    // resting contact: at rapier's default 4 iterations, 50 g keys gripped
+    // with 10 N were squeezed out of the fingers in 8 of 12 grasps
+    // (`keys_in_the_open_are_planned_on_and_carried_out`); at 12, none.
+    let iterations = w.physics.integration_parameters.num_solver_iterations;
+    w.physics.integration_parameters.num_solver_iterations = GRASP_SOLVER_ITERATIONS;
+    let dt = w.physics.integration_parameters.dt;
+    let n = ((open / (CLOSE_SPEED * dt)).ceil() as usize).max(1);
+    for i in 1..=n {
+        set_fingers(w, i as f32 / n as f32);
+        w.physics.step();
+    }
     for _ in 0..40 {
         w.physics.step();
     }
-    steps += 40;
+    steps += n + 40;
     // What the fingers touch once closed.
     let touched = fingers.iter().find_map(|&(_, c, _, _)| {
         w.physics.contact_pairs_with(c).filter(|p| p.has_any_active_contact()).find_map(|p| {
@@ -341,7 +417,7 @@ pub fn pick(
             move_palm(w, V3::new(top.x, carry, top.z), CARRY_SPEED, &mut steps);
             move_palm(w, V3::new(discard.0, carry, discard.1), CARRY_SPEED, &mut steps);
             w.physics.remove_impulse_joint(fix);
-            set_fingers(w, false);
+            set_fingers(w, 0.0);
             for _ in 0..60 {
                 w.physics.step();
             }
@@ -358,7 +434,7 @@ pub fn pick(
             }
         }
         None => {
-            set_fingers(w, false);
+            set_fingers(w, 0.0);
             for _ in 0..20 {
                 w.physics.step();
             }
@@ -370,6 +446,7 @@ pub fn pick(
         w.physics.remove_body(f);
     }
     w.physics.remove_body(palm);
+    w.physics.integration_parameters.num_solver_iterations = iterations;
     Executed { object: held.or(touched), steps, grasp: Some(grasp), lifted }
 }
 
@@ -410,4 +487,49 @@ pub fn push(w: &mut World, s: Stroke, cfg: &RobotConfig) -> Executed {
     }
     w.physics.remove_body(finger);
     Executed { object: first, steps: n, grasp: None, lifted: None }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The arm's inverse kinematics solves what its forward kinematics
+    /// reaches: joint angles within the limits put the wrist back on the
+    /// point; points past the chain's length, or behind the shoulder's
+    /// range, have no solution; and every point of the default bin is
+    /// within one arm's reach.
+    #[test]
+    fn inverse_kinematics_inverts_the_chain_within_its_limits() {
+        let r = RobotConfig::default();
+        let mut solved = 0;
+        for i in 0..41 {
+            for j in 0..31 {
+                let (x, z) = (i as f32 * 0.02, j as f32 * 0.02);
+                let mut any = false;
+                for arm in 0..2u8 {
+                    if let Some(q) = r.ik(arm, x, z) {
+                        let (wx, wz) = r.wrist(arm, q).unwrap();
+                        assert!(
+                            (wx - x).abs() < 1e-4 && (wz - z).abs() < 1e-4,
+                            "arm {arm} at ({x}, {z}): {q:?}"
+                        );
+                        assert!(q[0].to_degrees() >= r.shoulder_deg[0] - 1e-3);
+                        assert!(q[0].to_degrees() <= r.shoulder_deg[1] + 1e-3);
+                        assert!(q[1].to_degrees().abs() <= 150.0 + 1e-3);
+                        any = true;
+                        solved += 1;
+                    }
+                }
+                assert!(any, "({x}, {z}) in the bin is out of both arms' reach");
+            }
+        }
+        assert!(solved > 41 * 31, "both arms reach much of the bin");
+        let b = r.bases[0];
+        let long = r.links[0] + r.links[1];
+        assert!(r.ik(0, b[0], b[1] + long - 0.001).is_some());
+        assert!(r.ik(0, b[0], b[1] + long + 0.001).is_none(), "past the chain's length");
+        assert!(r.ik(0, b[0], b[1] - 0.3).is_none(), "behind the shoulder's range");
+        assert!(r.out_of_reach(0, b[0], b[1] - 0.3, "x").unwrap().contains("out of arm 0's reach"));
+        assert!(r.out_of_reach(2, 0.4, 0.3, "x").unwrap().contains("does not exist"));
+    }
 }

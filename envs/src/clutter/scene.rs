@@ -121,6 +121,8 @@ pub struct World {
     /// Body of each object (`None` once discarded).
     pub bodies: Vec<Option<RigidBodyHandle>>,
     pub models: Vec<usize>,
+    /// Albedo of each object (its model's), for the camera's colour.
+    pub colours: Vec<[f32; 3]>,
     pub workspace: Workspace,
 }
 
@@ -222,7 +224,13 @@ impl World {
         // (`detect_collisions` would, but it also keeps new bodies out of the
         // solver's islands). The objects are at rest, so nothing moves.
         w.step();
-        World { physics: w, bodies, models: snap.objects.iter().map(|o| o.model).collect(), workspace: ws }
+        World {
+            physics: w,
+            bodies,
+            models: snap.objects.iter().map(|o| o.model).collect(),
+            colours: snap.objects.iter().map(|o| db.models[o.model].colour).collect(),
+            workspace: ws,
+        }
     }
 
     /// Step until every dynamic body on the table (its centre above

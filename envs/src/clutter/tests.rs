@@ -269,6 +269,14 @@ fn bad_configs_are_named() {
     .contains("do not fit"));
     assert!(err(|c| c.scene.objects = Count::Range([9, 8])).contains("clutter.scene.objects = [9, 8]"));
     assert!(err(|c| c.scene.heap_radius = 0.0).contains("clutter.scene.heap_radius = 0"));
+    assert!(err(|c| c.camera.colour_noise = -0.1).contains("clutter.camera.colour_noise = -0.1"));
+    assert!(err(|c| c.perception.colour_gap = 3.0).contains("clutter.perception.colour_gap = 3"));
+    assert!(err(|c| c.vision.colour = f32::NAN).contains("clutter.vision.colour = NaN"));
+    assert!(err(|c| c.robot.links = [0.4, 0.0]).contains("clutter.robot.links[1] = 0"));
+    assert!(err(|c| c.robot.elbow_deg = [10.0, -10.0]).contains("clutter.robot.elbow_deg = [10.0, -10.0]"));
+    assert!(err(|c| c.robot.shoulder_deg = [-200.0, 10.0]).contains("clutter.robot.shoulder_deg[0] = -200"));
+    assert!(err(|c| c.belief.calibration_candidates = 1_000_000)
+        .contains("clutter.belief.calibration_candidates = 1000000"));
     assert!(err(|c| c.camera.look_at = [0.4, 2.0, -5.0]).contains("does not see"));
     assert!(err(|c| c.objects = Some(super::objects::DEFAULT_OBJECTS.replace("mass = 0.05", "mass = 0.0")))
         .contains("mass 0 must be positive"));
@@ -404,16 +412,22 @@ proptest! {
             }
             // Occupancy reads free only where a ray saw free space: never a cell whose
             // 1 cm neighbourhood is solid from the table up (by the simulator: an object
-            // within 5 mm of the table top, and one at least 2 cm high looking down; an
+            // within 5 mm of the table top, and the point 2 cm up inside an object; an
             // object leaning over a cell may leave the space under it free and seen so,
-            // and one lower than perception's least object height is table to it).
+            // and one lower than perception's least object height is table to it — as
+            // the thin edge of the cheese wedge under a leaning box was, seed 508, which
+            // the test's earlier "something 2 cm high looking down" took for solid).
             let w = World::build(&env.db, &t.snapshot, env.workspace(), &env.cfg.physics);
             let occ = &s.hypotheses.maps.occupancy;
             let q = w.sensing();
+            // Solid: an object reaches within 5 mm of the table there, and the
+            // point 2 cm up is inside one (a solid ray cast from it meets it at once).
             let tall = |x: f32, z: f32| {
                 let up = rapier3d::prelude::Ray::new(V3::new(x, 0.0005, z), V3::Y);
-                q.cast_ray(&up, 0.005, true).is_some_and(|(h, _)| w.physics.colliders[h].user_data > 0)
-                    && w.look_down(x, z).is_some_and(|(_, top)| top > 0.02)
+                let inside = rapier3d::prelude::Ray::new(V3::new(x, 0.02, z), V3::Y);
+                let object = |h: rapier3d::prelude::ColliderHandle| w.physics.colliders[h].user_data > 0;
+                q.cast_ray(&up, 0.005, true).is_some_and(|(h, _)| object(h))
+                    && q.cast_ray(&inside, 0.001, true).is_some_and(|(h, t)| object(h) && t == 0.0)
             };
             for r in 0..occ.rows() {
                 for c in 0..occ.cols() {
@@ -552,4 +566,124 @@ fn the_table_plane_is_found_under_a_heap() {
         let [a, b, c] = env.state().percept.plane;
         assert!(a.abs() < 0.005 && b.abs() < 0.005 && c.abs() < 0.003, "seed {seed}: plane {:?}", [a, b, c]);
     }
+}
+
+/// Two boxes of one size in two colours, side by side with their faces
+/// touching, as in a packed bin: their tops are one flat surface.
+fn two_boxes() -> (ObjectDb, World) {
+    let text = "[[objects]]\nname = \"red\"\nshape = \"box\"\nsize = [0.10, 0.08, 0.06]\nmass = 0.3\ncolour = [0.75, 0.12, 0.12]\n\
+                [[objects]]\nname = \"blue\"\nshape = \"box\"\nsize = [0.10, 0.08, 0.06]\nmass = 0.3\ncolour = [0.15, 0.25, 0.60]\n";
+    let db = ObjectDb::parse(text).unwrap();
+    let at = |model: usize, x: f32| ObjState {
+        model,
+        translation: [x, 0.03, 0.3],
+        rotation: Quat::IDENTITY.to_array(),
+        discarded: false,
+    };
+    let snap = Snapshot { objects: vec![at(0, 0.35), at(1, 0.45)], target: 0 };
+    let w = World::build(&db, &snap, Workspace::table([0.8, 0.6]), &PhysicsConfig::default());
+    (db, w)
+}
+
+/// The camera shows each surface in its albedo, shaded: the red box's
+/// pixels are red, the blue's blue, the table's its tan; and the colour's
+/// noise comes from its own stream, so the depth image does not change
+/// with it.
+#[test]
+fn the_camera_sees_each_surface_in_its_colour() {
+    use super::camera::{shade, TABLE_COLOUR};
+    let (_, w) = two_boxes();
+    let cam = Camera::new(CameraConfig::default()).unwrap();
+    let r = cam.render(&w, 4);
+    // Pixels of object `who`, or (-1) of the table top (not the floor beyond it).
+    let on_table = |i: usize| {
+        let p = cam.origin + cam.ray(i) * r.image.depth[i];
+        p.y.abs() < 0.01 && Workspace::table([0.8, 0.6]).inside(p.x, p.z, 0.01)
+    };
+    let mean = |who: i32| {
+        let px: Vec<[f32; 3]> = (0..r.hit.len())
+            .filter(|&i| r.hit[i] == who && r.image.depth[i].is_finite() && (who >= 0 || on_table(i)))
+            .map(|i| r.image.colour[i])
+            .collect();
+        assert!(px.len() > 20, "{who}: {} pixels", px.len());
+        px.iter().fold(V3::ZERO, |a, c| a + V3::from_array(*c)) / px.len() as f32
+    };
+    let (red, blue) = (mean(0), mean(1));
+    assert!(red.x > 2.0 * red.y && red.x > 2.0 * red.z, "{red:?}");
+    assert!(blue.z > 1.5 * blue.x && blue.z > 1.5 * blue.y, "{blue:?}");
+    // The table, lit from above: its albedo shaded by the light on a level surface.
+    let table = mean(-1);
+    let want = V3::from_array(shade(TABLE_COLOUR, V3::Y));
+    assert!((table - want).length() < 0.05, "{table:?} against {want:?}");
+    let quiet = Camera::new(CameraConfig { colour_noise: 0.0, ..CameraConfig::default() }).unwrap();
+    let q = quiet.render(&w, 4);
+    assert_eq!(q.image.depth, r.image.depth, "the depth noise does not depend on the colour's");
+    assert_ne!(q.image.colour, r.image.colour);
+}
+
+/// Colour cuts what depth cannot: the two boxes' tops are one smooth flat
+/// surface, so region growing on depth alone joins them into one cluster;
+/// with the colour edge, each box is its own cluster.
+#[test]
+fn a_colour_edge_splits_two_flush_boxes() {
+    use super::perception::{Perceiver, PerceptionConfig, ShapeMatch};
+    let (db, w) = two_boxes();
+    let cam = Camera::new(CameraConfig::default()).unwrap();
+    let r = cam.render(&w, 4);
+    let shape = ShapeMatch(db.clone());
+    let clusters = |colour_gap: f32| {
+        let cfg = PerceptionConfig { colour_gap, ..PerceptionConfig::default() };
+        let p = Perceiver {
+            camera: &cam,
+            db: &db,
+            classifier: &shape,
+            target_model: 0,
+            cfg: &cfg,
+            workspace: Workspace::table([0.8, 0.6]),
+        }
+        .perceive(&r.image, 0);
+        // Each kept cluster's points by the box they are.
+        let mut owners = vec![[0usize; 2]; p.detections.len()];
+        for (q, &c) in p.points.iter().zip(&p.cluster_of) {
+            if c != usize::MAX && r.hit[q.pixel] >= 0 {
+                owners[c][r.hit[q.pixel] as usize] += 1;
+            }
+        }
+        owners
+    };
+    let depth_only = clusters(0.0);
+    assert!(
+        depth_only.iter().any(|o| o[0] > 20 && o[1] > 20),
+        "on depth alone the flush tops join: {depth_only:?}"
+    );
+    let coloured = clusters(PerceptionConfig::default().colour_gap);
+    assert!(coloured.iter().all(|o| o[0].min(o[1]) * 20 <= o[0] + o[1]), "mixed: {coloured:?}");
+    for b in 0..2 {
+        assert!(coloured.iter().any(|o| o[b] > 20), "box {b} has its own cluster: {coloured:?}");
+    }
+}
+
+/// The keys lying flat in the open, at 12 yaws: the grasp planned on what
+/// the camera sees of them lifts and carries them out. (Before the grasp's
+/// solver iterations, the slow close and the centred finger line, 0 of 4
+/// held: the keys were knocked or squeezed out.)
+#[test]
+fn keys_in_the_open_are_planned_on_and_carried_out() {
+    use super::robot::{pick, Grasp, RobotConfig};
+    let db = ObjectDb::default_db();
+    let keys = db.index_of("keys").unwrap();
+    let mut held = 0;
+    let yaws: Vec<f32> = (0..12).map(|k| k as f32 * 0.26 + 0.05).collect();
+    for &yaw in &yaws {
+        let snap = Snapshot::single(keys, V3::new(0.4, 0.01, 0.3), Quat::from_axis_angle(V3::Y, yaw));
+        let mut w = World::build(&db, &snap, Workspace::table([0.8, 0.6]), &PhysicsConfig::default());
+        w.settle(200);
+        let snap = w.snapshot(&snap);
+        let seen = plans_seen(&w, &db);
+        let (d, g) = seen.into_iter().max_by_key(|(d, _)| d.points).expect("the keys are seen");
+        let g = g.unwrap_or_else(|why| panic!("yaw {yaw}: no grasp on the keys ({d:?}): {why}"));
+        let e = pick(&mut w, &snap, &g, (0.22, -0.06), &RobotConfig::default());
+        held += usize::from(e.grasp == Some(Grasp::Held));
+    }
+    assert_eq!(held, yaws.len(), "every free keys grasp holds");
 }

@@ -109,12 +109,15 @@ enum Cmd {
     Render(RenderArgs),
     /// Build or load the clutter classifier; --confusion measures it on held-out scenes.
     ///
-    /// The classifier is the Viewpoint Pose Tree; it is cached on disk
-    /// ($HYPODAGGER_CACHE, else the system's temporary folder), keyed by the
-    /// models, camera and settings. With --confusion,
-    /// measure it on held-out scenes: DIR/confusion.csv/json/png (true x
-    /// predicted class, `missed` when no cluster is mostly the object) and
-    /// recognition.csv/svg/png (rate against the object's visible fraction).
+    /// The classifier is the Viewpoint Pose Tree on colour-augmented FPFH
+    /// descriptors; it is cached on disk ($HYPODAGGER_CACHE, else the
+    /// system's temporary folder), keyed by the models, camera and settings.
+    /// With --confusion, measure perception and classifier on held-out heaps:
+    /// DIR/confusion.csv/json/png (true x predicted class, `missed` when no
+    /// cluster is mostly the object), recognition.csv (rate against the
+    /// object's visible fraction), summary.txt; when the config uses colour,
+    /// DIR/depth-only/ holds the same for the config with colour off, measured
+    /// on the same heaps, and recognition.svg/png draws both.
     Vision(VisionArgs),
     /// The exact optimum of a minesweeper board: the policy minimising
     /// E[actions] + F x P(opening a mine) with local moves, solved by
@@ -323,6 +326,10 @@ pub(crate) struct VisionArgs {
     /// Measure the confusion matrix on this many held-out scenes (default 100).
     #[arg(long, num_args = 0..=1, default_missing_value = "100", value_parser = at_least_one)]
     pub confusion: Option<usize>,
+    /// Which held-out heaps --confusion measures on: `validation` (choose
+    /// settings there) or `test` (report those), disjoint seed streams.
+    #[arg(long, value_enum, default_value = "test")]
+    pub split: clutter::vision::Split,
     /// Output folder of --confusion, replaced as a whole when it is done.
     #[arg(long, default_value = "runs/out/vision")]
     pub out: PathBuf,
@@ -408,7 +415,7 @@ pub(crate) fn dispatch(cli: Cli) -> anyhow::Result<()> {
         }
         Some(Cmd::Vision(a)) => {
             let cfg = clutter::load(a.config.as_deref())?;
-            clutter::vision::run(&cfg, a.confusion, &a.out, &progress)
+            clutter::vision::run(&cfg, a.confusion, a.split, &a.out, &progress)
         }
         Some(Cmd::Optimal(a)) => minesweeper::optimal::run(&load(&a.config)?, &a.out, &progress).map(|_| ()),
         Some(Cmd::Bench(a)) => match a.only.as_deref() {

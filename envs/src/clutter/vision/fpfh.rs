@@ -12,13 +12,56 @@
 //! its FPFH adds its neighbours' SPFHs weighted by the inverse distance,
 //! `FPFH(p) = SPFH(p) + 1/k Σ SPFH(q_k)/|p − q_k|`, and each of the three
 //! sub-histograms is normalised to sum 1.
+//!
+//! A descriptor has room for a fourth histogram of [`BINS`] bins, the
+//! colours of the neighbourhood ([`colour_histogram`]), as the colour
+//! variant of the authors' classifier appends colour to its PFH (PCL's
+//! PFHRGB); left at zero it changes no distance, so a descriptor without
+//! colour is the plain FPFH.
 
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 
 /// Bins per angular feature.
 pub const BINS: usize = 11;
-/// Length of a descriptor.
-pub const DIM: usize = 3 * BINS;
+/// Length of a descriptor: three angular histograms and one of colour.
+pub const DIM: usize = 4 * BINS;
+/// Where the colour histogram starts.
+pub const COLOUR_AT: usize = 3 * BINS;
+
+/// Hue bins of the colour histogram; the rest are grey levels.
+pub const HUES: usize = 8;
+
+/// The colour histogram of `colours` (linear RGB), [`BINS`] bins summing
+/// to 1 (all zero without colours): each colour adds its HSV saturation `s`
+/// to its hue's bin (of [`HUES`] over the circle) and `1 − s` to its grey
+/// level's (by value, of the `BINS − HUES` others). Hue and saturation do
+/// not change with the light's intensity, so a face turned from the light
+/// keeps its hue.
+pub fn colour_histogram(colours: impl IntoIterator<Item = [f32; 3]>) -> [f32; BINS] {
+    let mut h = [0f32; BINS];
+    let mut n = 0.0;
+    for [r, g, b] in colours {
+        let (max, min) = (r.max(g).max(b), r.min(g).min(b));
+        let s = if max > 1e-3 { (max - min) / max } else { 0.0 };
+        if max - min > 1e-6 {
+            let hue = if max == r {
+                ((g - b) / (max - min)).rem_euclid(6.0)
+            } else if max == g {
+                (b - r) / (max - min) + 2.0
+            } else {
+                (r - g) / (max - min) + 4.0
+            };
+            h[((hue / 6.0 * HUES as f32) as usize).min(HUES - 1)] += s;
+        }
+        let greys = BINS - HUES;
+        h[HUES + ((max * greys as f32) as usize).min(greys - 1)] += 1.0 - s;
+        n += 1.0;
+    }
+    if n > 0.0 {
+        h.iter_mut().for_each(|x| *x /= n);
+    }
+    h
+}
 
 /// A descriptor.
 pub type Descriptor = [f32; DIM];
@@ -118,17 +161,28 @@ impl Cloud {
     /// The centroid of the points in each occupied voxel of side `voxel`, in
     /// voxel order (a uniform-density cloud, whatever the distance it was seen from).
     pub fn downsample(points: &[P], voxel: f32) -> Vec<P> {
-        let mut cells: std::collections::BTreeMap<(i32, i32, i32), ([f64; 3], u32)> = Default::default();
-        for p in points {
+        let none = vec![[0.0; 3]; points.len()];
+        Cloud::downsample_coloured(points, &none, voxel).0
+    }
+
+    /// [`Cloud::downsample`], and the mean colour of each voxel's points.
+    pub fn downsample_coloured(points: &[P], colours: &[[f32; 3]], voxel: f32) -> (Vec<P>, Vec<[f32; 3]>) {
+        type Cell = ([f64; 3], [f64; 3], u32);
+        let mut cells: std::collections::BTreeMap<(i32, i32, i32), Cell> = Default::default();
+        for (p, c) in points.iter().zip(colours) {
             let key =
                 ((p[0] / voxel).floor() as i32, (p[1] / voxel).floor() as i32, (p[2] / voxel).floor() as i32);
-            let e = cells.entry(key).or_insert(([0.0; 3], 0));
+            let e = cells.entry(key).or_insert(([0.0; 3], [0.0; 3], 0));
             for (s, x) in e.0.iter_mut().zip(p) {
                 *s += f64::from(*x);
             }
-            e.1 += 1;
+            for (s, x) in e.1.iter_mut().zip(c) {
+                *s += f64::from(*x);
+            }
+            e.2 += 1;
         }
-        cells.values().map(|(s, n)| s.map(|x| (x / f64::from(*n)) as f32)).collect()
+        let mean = |s: &[f64; 3], n: u32| s.map(|x| (x / f64::from(n)) as f32);
+        cells.values().map(|(p, c, n)| (mean(p, *n), mean(c, *n))).unzip()
     }
 
     /// One point per occupied voxel of side `voxel`: the point nearest the
@@ -213,7 +267,7 @@ impl Cloud {
             for (x, a) in f.iter_mut().zip(acc) {
                 *x += a / count as f32;
             }
-            for h in f.chunks_mut(BINS) {
+            for h in f[..COLOUR_AT].chunks_mut(BINS) {
                 let s: f32 = h.iter().sum();
                 if s > 0.0 {
                     h.iter_mut().for_each(|x| *x /= s);
@@ -328,13 +382,33 @@ mod tests {
         let ds = round.fpfh(&ns, &keys_s, 0.03);
         assert!(!df.is_empty() && !ds.is_empty());
         for (_, d) in df.iter().chain(&ds) {
-            for h in d.chunks(BINS) {
+            for h in d[..COLOUR_AT].chunks(BINS) {
                 assert!((h.iter().sum::<f32>() - 1.0).abs() < 1e-4);
             }
+            assert!(d[COLOUR_AT..].iter().all(|&x| x == 0.0), "no colour asked for, none given");
         }
         // On a plane every pair has α = φ = θ = 0: all mass in the middle bins.
         let mid = BINS / 2;
         assert!(df.iter().all(|(_, d)| d[mid] > 0.99 && d[BINS + mid] > 0.99));
         assert!(ds.iter().all(|(_, d)| d[mid] < 0.9));
+    }
+
+    /// Hue and saturation do not change with the light: one albedo lit at
+    /// any intensity fills the same hue bin; a grey fills grey bins only.
+    #[test]
+    fn colour_histograms_keep_hue_under_shading() {
+        let red = [0.75, 0.12, 0.12];
+        for lit in [0.35f32, 0.6, 1.0] {
+            let h = colour_histogram([red.map(|c| c * lit)]);
+            assert!((h.iter().sum::<f32>() - 1.0).abs() < 1e-5, "{h:?}");
+            assert!(h[0] > 0.8, "red's hue bin at light {lit}: {h:?}");
+        }
+        let blue = colour_histogram([[0.15, 0.25, 0.6]]);
+        assert_eq!(blue.iter().take(HUES).enumerate().max_by(|a, b| a.1.total_cmp(b.1)).unwrap().0, 5);
+        let grey = colour_histogram([[0.5, 0.5, 0.5], [0.2, 0.2, 0.2]]);
+        assert!(
+            grey[..HUES].iter().all(|&x| x == 0.0) && (grey[HUES..].iter().sum::<f32>() - 1.0).abs() < 1e-5
+        );
+        assert_eq!(colour_histogram(std::iter::empty()), [0.0; BINS]);
     }
 }

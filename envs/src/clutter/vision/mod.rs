@@ -5,7 +5,8 @@
 //! (`rest_poses`) lying on each other face of its bounding box, as objects
 //! end up in a heap; each view's points above the
 //! table get PCA normals and FPFH descriptors at uniformly sampled keypoints
-//! ([`fpfh`]); a vocabulary tree with TF-IDF weights indexes the views
+//! ([`fpfh`]), each with the colour histogram of its neighbourhood appended
+//! (weighted by `colour`; 0 gives the depth-only classifier); a vocabulary tree with TF-IDF weights indexes the views
 //! ([`vocab`]). A query cluster is described the same way and scored against
 //! every view; the best views vote for the class, and the best view of that
 //! class gives the yaw (its azimuth, turned by the bearing from the object
@@ -57,6 +58,9 @@ pub struct VisionConfig {
     pub rest_poses: bool,
     /// Camera azimuths per elevation for those lying poses.
     pub rest_azimuths: usize,
+    /// Weight of the colour histogram appended to each descriptor (the
+    /// angular histograms weigh 1 each); 0: depth only, plain FPFH.
+    pub colour: f32,
 }
 
 impl Default for VisionConfig {
@@ -76,6 +80,7 @@ impl Default for VisionConfig {
             seed: 7,
             rest_poses: true,
             rest_azimuths: 8,
+            colour: 2.0,
         }
     }
 }
@@ -109,6 +114,7 @@ impl VisionConfig {
         )?;
         check::count("clutter.vision.kmeans_iterations", self.kmeans_iterations, 1, 1000)?;
         check::count("clutter.vision.top_views", self.top_views, 1, 1000)?;
+        check::within("clutter.vision.colour", self.colour, 0.0, 100.0)?;
         Ok(())
     }
 }
@@ -138,13 +144,15 @@ pub struct Vpt {
     pub descriptors: Vec<u32>,
 }
 
-/// The descriptors of a cloud seen from `viewpoint` (shared by training views and queries).
-pub fn describe(points: &[V3], viewpoint: V3, cfg: &VisionConfig) -> Vec<Descriptor> {
+/// The descriptors of a cloud and its colours seen from `viewpoint` (shared
+/// by training views and queries).
+pub fn describe(points: &[V3], colours: &[[f32; 3]], viewpoint: V3, cfg: &VisionConfig) -> Vec<Descriptor> {
     if points.len() < 3 {
         return Vec::new();
     }
     let raw: Vec<[f32; 3]> = points.iter().map(|p| p.to_array()).collect();
-    let cloud = Cloud::new(Cloud::downsample(&raw, cfg.downsample));
+    let (down, down_colours) = Cloud::downsample_coloured(&raw, colours, cfg.downsample);
+    let cloud = Cloud::new(down);
     // One radius query per point serves the normals and the descriptors.
     let r = cfg.feature_radius.max(cfg.normal_radius);
     let nb: Vec<Vec<usize>> = cloud.points.iter().map(|&p| cloud.within(p, r)).collect();
@@ -152,12 +160,35 @@ pub fn describe(points: &[V3], viewpoint: V3, cfg: &VisionConfig) -> Vec<Descrip
     let valid: Vec<bool> = normals.iter().map(Option::is_some).collect();
     let keys = cloud.keypoints(cfg.keypoint_voxel, &valid);
     let fr = cfg.feature_radius;
+    // The colours of each keypoint's neighbours within the feature radius.
+    let colour_of = |k: usize| -> [f32; fpfh::BINS] {
+        let around = nb[k].iter().filter(|&&q| {
+            let d = V3::from_array(cloud.points[q]) - V3::from_array(cloud.points[k]);
+            d.length() <= fr
+        });
+        fpfh::colour_histogram(around.map(|&q| down_colours[q])).map(|x| x * cfg.colour)
+    };
+    let mut hist: Vec<Option<[f32; fpfh::BINS]>> = vec![None; cloud.points.len()];
+    if cfg.colour > 0.0 {
+        for &k in &keys {
+            hist[k] = Some(colour_of(k));
+        }
+    }
     let known = if fr >= cfg.normal_radius {
         nb.into_iter().map(Some).collect()
     } else {
         vec![None; cloud.points.len()]
     };
-    cloud.fpfh_with(&normals, &keys, fr, known).into_iter().map(|(_, d)| d).collect()
+    cloud
+        .fpfh_with(&normals, &keys, fr, known)
+        .into_iter()
+        .map(|(k, mut d)| {
+            if let Some(h) = hist[k] {
+                d[fpfh::COLOUR_AT..].copy_from_slice(&h);
+            }
+            d
+        })
+        .collect()
 }
 
 /// The rest poses views are rendered in: as modelled, lying turned 90°
@@ -204,9 +235,16 @@ fn bearing(object: V3, camera: V3) -> f32 {
     (camera.x - object.x).atan2(-(camera.z - object.z))
 }
 
+/// One rendered view: its points above the table, their colours, and the camera position.
+pub struct ViewCloud {
+    pub view: View,
+    pub points: Vec<V3>,
+    pub colours: Vec<[f32; 3]>,
+    pub eye: V3,
+}
+
 /// Render model `m` alone on a table from every viewpoint of `cfg` (the
-/// azimuths turned by `phase` of a step: 0 for the training views); per view
-/// its points above the table and the camera position.
+/// azimuths turned by `phase` of a step: 0 for the training views).
 pub fn render_views(
     db: &ObjectDb,
     m: usize,
@@ -214,7 +252,7 @@ pub fn render_views(
     cfg: &VisionConfig,
     min_height: f32,
     phase: f32,
-) -> Vec<(View, Vec<V3>, V3)> {
+) -> Vec<ViewCloud> {
     let model: &ObjectModel = &db.models[m];
     let mut out = Vec::new();
     for pose in model_poses(model, cfg.rest_poses) {
@@ -241,12 +279,13 @@ pub fn render_views(
                 let id = if pose == 0 { (m * 10_000 + ei * 1000 + ai) as u64 } else { id };
                 let seed = hypodagger::seed::derive(cfg.seed, "view", id);
                 let img = cam.render(&world, seed).image;
-                let pts: Vec<V3> = (0..img.depth.len())
+                let (points, colours): (Vec<V3>, Vec<[f32; 3]>) = (0..img.depth.len())
                     .filter(|&i| img.depth[i].is_finite())
-                    .map(|i| cam.origin + cam.ray(i) * img.depth[i])
-                    .filter(|p| p.y > min_height)
-                    .collect();
-                out.push((View { model: m as u32, pose, azimuth: az, elevation: el }, pts, cam.origin));
+                    .map(|i| (cam.origin + cam.ray(i) * img.depth[i], img.colour[i]))
+                    .filter(|(p, _)| p.y > min_height)
+                    .unzip();
+                let view = View { model: m as u32, pose, azimuth: az, elevation: el };
+                out.push(ViewCloud { view, points, colours, eye: cam.origin });
             }
         }
     }
@@ -259,9 +298,9 @@ impl Vpt {
         let mut views = Vec::new();
         let mut docs = Vec::new();
         for m in 0..db.models.len() {
-            for (v, pts, eye) in render_views(db, m, camera, cfg, min_height, 0.0) {
-                views.push(v);
-                docs.push(describe(&pts, eye, cfg));
+            for v in render_views(db, m, camera, cfg, min_height, 0.0) {
+                docs.push(describe(&v.points, &v.colours, v.eye, cfg));
+                views.push(v.view);
             }
         }
         let shape =
@@ -285,10 +324,10 @@ impl Vpt {
         v
     }
 
-    /// Class, yaw and score of a cloud seen from `viewpoint`; `None` when it
-    /// yields no descriptor.
-    pub fn query(&self, points: &[V3], viewpoint: V3) -> Option<Guess> {
-        let descs = describe(points, viewpoint, &self.cfg);
+    /// Class, yaw and score of a cloud and its colours seen from
+    /// `viewpoint`; `None` when it yields no descriptor.
+    pub fn query(&self, points: &[V3], colours: &[[f32; 3]], viewpoint: V3) -> Option<Guess> {
+        let descs = describe(points, colours, viewpoint, &self.cfg);
         if descs.is_empty() {
             return None;
         }
@@ -321,13 +360,13 @@ pub fn wrap(a: f32) -> f32 {
 
 impl Classify for Vpt {
     fn classify(&self, c: &Cluster) -> Guess {
-        self.query(c.points, c.viewpoint).unwrap_or(Guess { class: 0, yaw: None, score: 0.0 })
+        self.query(c.points, c.colours, c.viewpoint).unwrap_or(Guess { class: 0, yaw: None, score: 0.0 })
     }
 }
 
 // ---- the cache --------------------------------------------------------------
 
-const MAGIC: &[u8; 8] = b"HDVPT\x00\x00\x02";
+const MAGIC: &[u8; 8] = b"HDVPT\x00\x00\x03";
 
 /// What [`Vpt::cached`] did.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -354,13 +393,14 @@ pub fn cache_dir() -> PathBuf {
 /// and noise, the settings and the height threshold.
 pub fn cache_key(db: &ObjectDb, camera: &CameraConfig, cfg: &VisionConfig, min_height: f32) -> u64 {
     let text = format!(
-        "{:?}|{}|{} {} {} {:?}|{:?}|{}",
+        "{:?}|{}|{} {} {} {:?} {}|{:?}|{}",
         db.models,
         super::objects::SHAPES,
         camera.fov_deg,
         camera.width,
         camera.height,
         camera.noise,
+        camera.colour_noise,
         cfg,
         min_height
     );
@@ -573,9 +613,9 @@ mod tests {
         };
         let mut per = vec![(0usize, 0usize); db.models.len()];
         for (m, p) in per.iter_mut().enumerate() {
-            for (_, pts, eye) in render_views(&db, m, &camera(), &test, vpt.min_height, 0.25) {
+            for v in render_views(&db, m, &camera(), &test, vpt.min_height, 0.25) {
                 p.1 += 1;
-                p.0 += usize::from(vpt.query(&pts, eye).map(|g| g.class) == Some(m));
+                p.0 += usize::from(vpt.query(&v.points, &v.colours, v.eye).map(|g| g.class) == Some(m));
             }
         }
         let (ok, n) = per.iter().fold((0, 0), |a, p| (a.0 + p.0, a.1 + p.1));
@@ -601,12 +641,12 @@ mod tests {
             let world = World::build(&db, &snap, Workspace::table([0.8, 0.6]), &PhysicsConfig::default());
             let cam = Camera::new(camera()).unwrap();
             let img = cam.render(&world, 5).image;
-            let pts: Vec<V3> = (0..img.depth.len())
+            let (pts, colours): (Vec<V3>, Vec<[f32; 3]>) = (0..img.depth.len())
                 .filter(|&i| img.depth[i].is_finite())
-                .map(|i| cam.origin + cam.ray(i) * img.depth[i])
-                .filter(|p| p.y > vpt.min_height)
-                .collect();
-            let g = vpt.query(&pts, cam.origin).expect("a box in view has descriptors");
+                .map(|i| (cam.origin + cam.ray(i) * img.depth[i], img.colour[i]))
+                .filter(|(p, _)| p.y > vpt.min_height)
+                .unzip();
+            let g = vpt.query(&pts, &colours, cam.origin).expect("a box in view has descriptors");
             assert!((snap.objects[0].yaw() - yaw).abs() < 1e-4, "the yaw convention of ObjState");
             if g.class != m {
                 continue;

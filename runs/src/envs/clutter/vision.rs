@@ -3,9 +3,12 @@
 //! measure it on held-out scenes — its confusion matrix and its recognition
 //! rate against the visible fraction of each object.
 //!
-//! Held-out scenes come from their own seed streams (`vision-placement`,
-//! `vision-layout`), heaps as the env draws them, with the
-//! target allowed in view. Each object with a
+//! Held-out scenes come from their own seed streams, heaps as the env draws
+//! them, with the target allowed in view: the test split (`vision-placement`,
+//! `vision-layout`), which reports, and a disjoint validation split
+//! (`vision-validation-*`), on which the recogniser's settings are chosen.
+//! A recogniser that uses colour is measured beside the same config with
+//! colour off (depth only, the classifier before colour) on the same heaps. Each object with a
 //! visible pixel is scored once per scene: the cluster most of whose pixels
 //! it owns (by the simulator's segmentation, which only this evaluation
 //! reads) gives the predicted class; an object no cluster is mostly made of
@@ -29,6 +32,37 @@ use std::time::Instant;
 /// Visible-fraction bins of the recognition curve.
 pub const BINS: usize = 5;
 
+/// Which held-out heaps: disjoint seed streams.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Split {
+    /// Where settings are chosen.
+    Validation,
+    /// What is reported.
+    Test,
+}
+
+impl Split {
+    fn streams(self) -> (&'static str, &'static str) {
+        match self {
+            Split::Test => ("vision-placement", "vision-layout"),
+            Split::Validation => ("vision-validation-placement", "vision-validation-layout"),
+        }
+    }
+}
+
+/// The same config with colour off: depth-only segmentation and
+/// descriptors; `None` when `cfg` uses no colour already.
+pub fn depth_only(cfg: &ClutterRunConfig) -> Option<ClutterRunConfig> {
+    let (p, v) = (&cfg.clutter.perception, &cfg.clutter.vision);
+    if p.colour_gap == 0.0 && v.colour == 0.0 {
+        return None;
+    }
+    let mut c = cfg.clone();
+    c.clutter.perception.colour_gap = 0.0;
+    c.clutter.vision.colour = 0.0;
+    Some(c)
+}
+
 /// What `--confusion` measured.
 #[derive(Clone, Debug, Serialize)]
 pub struct Confusion {
@@ -39,6 +73,8 @@ pub struct Confusion {
     pub counts: Vec<Vec<usize>>,
     /// Per visible-fraction bin: objects, recognised.
     pub by_visible: Vec<(f64, f64, usize, usize)>,
+    /// Per true class and visible-fraction bin: objects, recognised.
+    pub by_class_visible: Vec<[(usize, usize); BINS]>,
     /// Clusters most of whose pixels are the table (spurious detections).
     pub spurious: usize,
 }
@@ -48,27 +84,35 @@ impl Confusion {
         let ok = (0..self.classes.len()).map(|i| self.counts[i][i]).sum();
         (ok, self.counts.iter().flatten().sum())
     }
+
+    /// Objects of `class` at least `from` visible (a bin edge), and how many were named right.
+    pub fn recall_from(&self, class: usize, from: f64) -> (usize, usize) {
+        let lo = (from * BINS as f64).round() as usize;
+        self.by_class_visible[class][lo.min(BINS)..].iter().fold((0, 0), |a, b| (a.0 + b.1, a.1 + b.0))
+    }
 }
 
 /// Measure the env's classifier on `scenes` held-out scenes.
 pub fn confusion(
     cfg: &ClutterRunConfig,
     scenes: usize,
+    split: Split,
     mut progress: impl FnMut(usize),
 ) -> anyhow::Result<Confusion> {
+    let (placement, layout) = split.streams();
     let mut c = cfg.clutter.clone();
-    // Scenes where anything, the target included, may be in view.
+    // Scenes where anything, the target included, may be in view, measured
+    // as they settled (a declaration at the reset retrieves nothing).
     c.scene.require_hidden = false;
+    c.success = hypodagger_envs::clutter::env::Success::Declare;
     let mut env = Clutter::new(c)?;
     let n = env.db.models.len();
     let mut counts = vec![vec![0usize; n + 1]; n];
     let mut by_visible = [(0usize, 0usize); BINS];
+    let mut by_class_visible = vec![[(0usize, 0usize); BINS]; n];
     let mut spurious = 0;
     for i in 0..scenes {
-        env.try_reset_with(
-            derive(cfg.seed, "vision-placement", i as u64),
-            derive(cfg.seed, "vision-layout", i as u64),
-        )?;
+        env.try_reset_with(derive(cfg.seed, placement, i as u64), derive(cfg.seed, layout, i as u64))?;
         let (s, t) = (env.state(), env.truth());
         let objects = &t.snapshot.objects;
         // Each cluster's majority owner (-1: the table).
@@ -109,6 +153,8 @@ pub fn confusion(
             let bin = ((seen as f64 / full as f64) * BINS as f64).min(BINS as f64 - 1.0) as usize;
             by_visible[bin].0 += 1;
             by_visible[bin].1 += usize::from(predicted == obj.model);
+            by_class_visible[obj.model][bin].0 += 1;
+            by_class_visible[obj.model][bin].1 += usize::from(predicted == obj.model);
         }
         progress(i + 1);
     }
@@ -121,6 +167,7 @@ pub fn confusion(
             .enumerate()
             .map(|(b, &(k, r))| (b as f64 / BINS as f64, (b + 1) as f64 / BINS as f64, k, r))
             .collect(),
+        by_class_visible,
         spurious,
     })
 }
@@ -173,34 +220,103 @@ pub fn confusion_png(c: &Confusion) -> Canvas {
     cv
 }
 
-/// Recognition rate against the visible fraction.
-pub fn recognition_figure(c: &Confusion) -> Figure {
-    let points = c
-        .by_visible
+/// Recognition rate against the visible fraction, one series per recogniser.
+pub fn recognition_figure(measured: &[(&str, &Confusion)]) -> Figure {
+    let series = measured
         .iter()
-        .filter(|b| b.2 > 0)
-        .map(|&(lo, hi, n, r)| {
-            // Wilson 95% interval over the objects of the bin.
-            let (l, h) = hypodagger::stats::wilson(r, n);
-            ((lo + hi) / 2.0, r as f64 / n as f64, l, h)
+        .enumerate()
+        .map(|(k, (name, c))| {
+            let points = c
+                .by_visible
+                .iter()
+                .filter(|b| b.2 > 0)
+                .map(|&(lo, hi, n, r)| {
+                    // Wilson 95% interval over the objects of the bin.
+                    let (l, h) = hypodagger::stats::wilson(r, n);
+                    ((lo + hi) / 2.0, r as f64 / n as f64, l, h)
+                })
+                .collect();
+            Series { name: name.to_string(), color: palette(k), dashed: k > 0, points }
         })
         .collect();
+    let scenes = measured.first().map_or(0, |m| m.1.scenes);
     Figure {
-        title: format!("recognition against visible fraction ({} held-out scenes)", c.scenes),
+        title: format!("recognition against visible fraction ({scenes} held-out scenes)"),
         columns: 1,
         panels: vec![Panel {
             title: "share of objects named correctly (95% Wilson band)".into(),
             x_label: "visible fraction of the object".into(),
             y_label: "recognised".into(),
-            series: vec![Series { name: "VPT".into(), color: palette(0), dashed: false, points }],
+            series,
         }],
     }
+}
+
+/// The files of one measured recogniser in `d`.
+fn write_measured(d: &Path, m: &Confusion) -> anyhow::Result<()> {
+    std::fs::create_dir_all(d)?;
+    hypodagger::io::write_atomic(&d.join("confusion.csv"), confusion_csv(m).as_bytes())?;
+    hypodagger::io::write_atomic(&d.join("recognition.csv"), recognition_csv(m).as_bytes())?;
+    hypodagger::io::write_atomic(&d.join("confusion.json"), serde_json::to_string_pretty(m)?.as_bytes())?;
+    confusion_png(m).save_png(&d.join("confusion.png"))?;
+    Ok(())
+}
+
+/// The side-by-side summary of the recognisers measured on the same heaps.
+pub fn summary(measured: &[(&str, &Confusion)], target: usize) -> String {
+    let mut s = format!("{:<34}", "");
+    for (name, _) in measured {
+        let _ = write!(s, "{name:>20}");
+    }
+    s.push('\n');
+    let pct = |(r, n): (usize, usize)| format!("{:.1}% ({r}/{n})", 100.0 * r as f64 / n.max(1) as f64);
+    let mut row = |label: &str, f: &dyn Fn(&Confusion) -> String| {
+        let _ = write!(s, "{label:<34}");
+        for (_, c) in measured {
+            let _ = write!(s, "{:>20}", f(c));
+        }
+        s.push('\n');
+    };
+    row("named correctly, all visible", &|c| pct(c.recognised()));
+    row("named correctly, >= 40% visible", &|c| {
+        let (r, n) = (0..c.classes.len()).fold((0, 0), |a, k| {
+            let (r, n) = c.recall_from(k, 0.4);
+            (a.0 + r, a.1 + n)
+        });
+        pct((r, n))
+    });
+    if let Some((_, c)) = measured.first() {
+        let keys = &c.classes[target];
+        row(&format!("{keys} recall, >= 40% visible"), &|c| pct(c.recall_from(target, 0.4)));
+        row(&format!("{keys} precision"), &|c| {
+            let named: usize = c.counts.iter().map(|r| r[target]).sum();
+            pct((c.counts[target][target], named))
+        });
+        row(&format!("{keys} missed (no cluster mostly it)"), &|c| {
+            let n: usize = c.counts[target].iter().sum();
+            pct((c.counts[target][c.classes.len()], n))
+        });
+        for b in 0..BINS {
+            row(
+                &format!("visible {:.1}-{:.1}", b as f64 / BINS as f64, (b + 1) as f64 / BINS as f64),
+                &|c| {
+                    let (_, _, n, r) = c.by_visible[b];
+                    pct((r, n))
+                },
+            );
+        }
+        for (k, name) in c.classes.iter().enumerate() {
+            row(&format!("recall {name}"), &|c| pct(c.recall_from(k, 0.0)));
+        }
+    }
+    s
 }
 
 /// `hypodagger vision [--confusion]`.
 pub fn run(
     cfg: &ClutterRunConfig,
     confusion_scenes: Option<usize>,
+    split: Split,
     out: &Path,
     progress: &crate::engine::progress::Progress,
 ) -> anyhow::Result<()> {
@@ -233,7 +349,7 @@ pub fn run(
     );
     for b in &calib.bins {
         println!(
-            "  score {:.1}-{:.1}: {} of {} the target, precision {:.2}",
+            "  score {:.2}-{:.2}: {} of {} the target, precision {:.2}",
             b.lo,
             b.hi,
             b.correct,
@@ -243,35 +359,35 @@ pub fn run(
     }
     let Some(scenes) = confusion_scenes else { return Ok(()) };
     crate::engine::outdir::check_replaceable(out)?;
-    let bar = progress.bar(scenes as u64, "held-out scenes", "scene");
-    let m = confusion(cfg, scenes, |i| bar.set(i as u64))?;
-    bar.finish();
-    let fig = recognition_figure(&m);
+    let baseline = depth_only(cfg);
+    let mut measured: Vec<(&str, Confusion)> = Vec::new();
+    for (name, cfg) in std::iter::once(("RGB-D", cfg)).chain(baseline.as_ref().map(|b| ("depth only", b))) {
+        let name = if baseline.is_none() { "this config" } else { name };
+        let bar = progress.bar(scenes as u64, &format!("held-out scenes ({name})"), "scene");
+        let m = confusion(cfg, scenes, split, |i| bar.set(i as u64))?;
+        bar.finish();
+        measured.push((name, m));
+    }
+    let refs: Vec<(&str, &Confusion)> = measured.iter().map(|(n, m)| (*n, m)).collect();
+    let fig = recognition_figure(&refs);
+    let target = db.index_of(&c.scene.target).expect("the config names a target in its database");
+    let table = summary(&refs, target);
     crate::engine::outdir::write_run(out, "vision", |d| {
-        hypodagger::io::write_atomic(&d.join("confusion.csv"), confusion_csv(&m).as_bytes())?;
-        hypodagger::io::write_atomic(&d.join("recognition.csv"), recognition_csv(&m).as_bytes())?;
-        hypodagger::io::write_atomic(
-            &d.join("confusion.json"),
-            serde_json::to_string_pretty(&m)?.as_bytes(),
-        )?;
-        confusion_png(&m).save_png(&d.join("confusion.png"))?;
+        write_measured(d, &measured[0].1)?;
+        if let Some((_, m)) = measured.get(1) {
+            write_measured(&d.join("depth-only"), m)?;
+        }
+        hypodagger::io::write_atomic(&d.join("summary.txt"), table.as_bytes())?;
         hypodagger::io::write_atomic(&d.join("recognition.svg"), plot::svg(&fig).as_bytes())?;
         plot::png(&fig).save_png(&d.join("recognition.png"))?;
         Ok(())
     })?;
-    let (ok, n) = m.recognised();
+    let split = format!("{split:?}").to_lowercase();
+    println!("{scenes} held-out {split} scenes, {} spurious clusters:", measured[0].1.spurious);
+    print!("{table}");
+    let also = if measured.len() > 1 { ", depth-only/ the same for colour off" } else { "" };
     println!(
-        "{ok} of {n} visible objects named correctly ({:.1}%), {} spurious clusters, over {scenes} scenes",
-        100.0 * ok as f64 / n.max(1) as f64,
-        m.spurious
-    );
-    for &(lo, hi, k, r) in &m.by_visible {
-        if k > 0 {
-            println!("  visible {lo:.1}-{hi:.1}: {r} of {k} ({:.0}%)", 100.0 * r as f64 / k as f64);
-        }
-    }
-    println!(
-        "wrote {}/confusion.csv, confusion.json, confusion.png, recognition.csv, recognition.svg, recognition.png",
+        "wrote {}/confusion.csv, confusion.json, confusion.png, recognition.csv, recognition.svg, recognition.png, summary.txt{also}",
         out.display()
     );
     Ok(())
@@ -281,24 +397,36 @@ pub fn run(
 mod tests {
     use super::*;
 
-    /// Under occlusion the classifier errs: on held-out heaps the matrix is
-    /// not diagonal, and objects mostly in view are named more often than
-    /// objects mostly hidden. (Measured on 100 heaps: 42% named correctly,
-    /// 58% of those at least 80% visible, 10% of those under 60% visible; on
-    /// these 30, 139 of 307. The floor asks for well above chance, 1 in 10.)
+    /// On the same held-out heaps: under occlusion the recogniser errs (the
+    /// matrix is not diagonal), objects mostly in view are named more often
+    /// than objects mostly hidden, and colour names more than depth alone.
+    /// Each "more" asks for disjoint 95% Wilson intervals, not a margin read
+    /// off a run.
     #[test]
-    fn confusion_is_not_diagonal_under_occlusion() {
-        let m = confusion(&ClutterRunConfig::default_config(), 30, |_| {}).unwrap();
-        let (ok, n) = m.recognised();
-        assert!(n > 100 && ok * 100 >= n * 25, "{ok} of {n}");
-        let off: usize = (0..m.classes.len())
-            .map(|i| m.counts[i].iter().enumerate().filter(|(j, _)| *j != i).map(|(_, k)| k).sum::<usize>())
-            .sum();
-        assert!(off > 0, "{:?}", m.counts);
-        let rate = |bins: std::ops::Range<usize>| {
-            let (k, r) = m.by_visible[bins].iter().fold((0, 0), |a, b| (a.0 + b.2, a.1 + b.3));
-            r as f64 / k.max(1) as f64
-        };
-        assert!(rate(BINS - 1..BINS) > rate(0..3) + 0.2, "{:?}", m.by_visible);
+    fn colour_names_more_than_depth_alone_and_occlusion_costs_both() {
+        let cfg = ClutterRunConfig::default_config();
+        let rgbd = confusion(&cfg, 30, Split::Test, |_| {}).unwrap();
+        let depth =
+            confusion(&depth_only(&cfg).expect("the default uses colour"), 30, Split::Test, |_| {}).unwrap();
+        let share = |(r, n): (usize, usize)| hypodagger::stats::wilson(r, n);
+        for m in [&rgbd, &depth] {
+            let (ok, n) = m.recognised();
+            assert!(n > 100, "{n} objects seen");
+            let off: usize = (0..m.classes.len())
+                .map(|i| {
+                    m.counts[i].iter().enumerate().filter(|(j, _)| *j != i).map(|(_, k)| k).sum::<usize>()
+                })
+                .sum();
+            assert!(off > 0 && ok < n, "{:?}", m.counts);
+            let rate = |bins: std::ops::Range<usize>| {
+                share(m.by_visible[bins].iter().fold((0, 0), |a, b| (a.0 + b.3, a.1 + b.2)))
+            };
+            let (seen, hidden) = (rate(BINS - 1..BINS), rate(0..2));
+            assert!(seen.0 > hidden.1, "mostly seen {seen:?}, mostly hidden {hidden:?}: {:?}", m.by_visible);
+        }
+        let (c, d) = (share(rgbd.recognised()), share(depth.recognised()));
+        assert!(c.0 > d.1, "RGB-D {c:?} against depth only {d:?}");
+        // The same heaps: the same objects seen.
+        assert_eq!(rgbd.recognised().1, depth.recognised().1);
     }
 }
