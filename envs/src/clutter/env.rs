@@ -333,6 +333,17 @@ impl Clutter {
         Clutter::with_parts(cfg, classifier, calibration)
     }
 
+    /// Check `cfg` as [`Clutter::new`] would, without building its
+    /// classifier or measuring its calibration (minutes for settings not yet
+    /// cached, and neither can fail on settings that pass): every setting,
+    /// and that its first scene can be drawn (with the shape classifier).
+    pub fn check(cfg: &ClutterConfig) -> Result<(), EnvError> {
+        let db = cfg.object_db().map_err(EnvError::Config)?;
+        cfg.validate_with(&db).map_err(EnvError::Config)?;
+        let shape: Arc<dyn Classify> = Arc::new(ShapeMatch(db));
+        Clutter::with_parts(cfg.clone(), shape, Arc::new(Calibration::uninformed())).map(|_| ())
+    }
+
     /// Build with a given classifier and calibration, and reset to seed 0.
     pub fn with_parts(
         cfg: ClutterConfig,

@@ -168,8 +168,9 @@ impl ClutterRunConfig {
         if self.table.agents.is_empty() && self.table.experts.is_empty() {
             return Err("table.agents and table.experts are both empty: nothing to evaluate".into());
         }
-        // Last: builds the env and draws its first scene.
-        Clutter::new(self.clutter.clone()).map_err(|e| e.to_string())?;
+        // Last: the env's settings, and its first scene drawn (its classifier
+        // and calibration are built when the env is).
+        Clutter::check(&self.clutter).map_err(|e| e.to_string())?;
         Ok(())
     }
 

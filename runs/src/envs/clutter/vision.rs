@@ -324,8 +324,7 @@ pub fn run(
     let db = c.object_db().map_err(crate::UsageError)?;
     let t = Instant::now();
     let min_height = c.perception.plane_threshold * 1.5;
-    // Loading the config built (or read) the classifier already; this is
-    // the same one, from memory.
+    // Built here, or read from the cache (or this process's memory).
     let (vpt, _) = Vpt::cached(&cache_dir(), &db, &c.camera, &c.vision, min_height);
     let key = hypodagger_envs::clutter::vision::cache_key(&db, &c.camera, &c.vision, min_height);
     println!(
