@@ -159,7 +159,8 @@ impl Oracle {
                     let grid = &s.hypotheses.grid;
                     let maps = plane_maps(grid, &obs);
                     plan(&GraspView::of(&p, i, &maps, grid.cfg.cell), &self.cfg.robot).is_ok_and(|g| {
-                        (0..2).any(|arm| self.cfg.robot.out_of_reach(arm, g.x, g.z, "").is_none())
+                        (0..self.cfg.robot.bases.len() as u8)
+                            .any(|arm| self.cfg.robot.ik(arm, g.x, g.z).is_some())
                     })
                 });
                 (declared.is_some(), graspable)

@@ -145,8 +145,12 @@ pub const FLOOR_COLOUR: [f32; 3] = [0.25, 0.25, 0.25];
 
 /// The colour a surface of `albedo` with unit `normal` shows, without noise.
 pub fn shade(albedo: [f32; 3], normal: V3) -> [f32; 3] {
-    let l = V3::from_array(LIGHT).normalize();
-    let lit = AMBIENT + (1.0 - AMBIENT) * normal.dot(l).max(0.0);
+    shade_towards(albedo, normal, V3::from_array(LIGHT).normalize())
+}
+
+/// [`shade`] with the light's unit direction given (a render normalises it once).
+fn shade_towards(albedo: [f32; 3], normal: V3, light: V3) -> [f32; 3] {
+    let lit = AMBIENT + (1.0 - AMBIENT) * normal.dot(light).max(0.0);
     albedo.map(|a| a * lit)
 }
 
@@ -237,6 +241,8 @@ impl Camera {
         let mut rng = StdRng::seed_from_u64(seed);
         // The colour's noise from its own stream: the depth noise stays as it was without it.
         let mut crng = StdRng::seed_from_u64(hypodagger::seed::derive(seed, "colour", 0));
+        let light = V3::from_array(LIGHT).normalize();
+        let sigma = self.cfg.colour_noise;
         for (i, dir) in self.rays.iter().enumerate() {
             let ray = parry3d::query::Ray::new(self.origin, *dir);
             let Some((h, x)) = q.cast_ray_and_get_normal(&ray, self.cfg.max_range, true) else { continue };
@@ -249,8 +255,7 @@ impl Camera {
                 _ if world.workspace.inside(at.x, at.z, 0.0) && at.y < 0.001 => TABLE_COLOUR,
                 _ => WALL_COLOUR,
             };
-            let lit = shade(albedo, x.normal.normalize_or_zero());
-            let sigma = self.cfg.colour_noise;
+            let lit = shade_towards(albedo, x.normal.normalize_or_zero(), light);
             colour[i] = lit.map(|c| {
                 let (u1, u2): (f32, f32) = (crng.random(), crng.random());
                 let g = (-2.0 * (1.0 - u1).ln()).sqrt() * (std::f32::consts::TAU * u2).cos();

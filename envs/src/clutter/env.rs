@@ -338,9 +338,8 @@ impl Clutter {
     /// cached, and neither can fail on settings that pass): every setting,
     /// and that its first scene can be drawn (with the shape classifier).
     pub fn check(cfg: &ClutterConfig) -> Result<(), EnvError> {
-        let db = cfg.object_db().map_err(EnvError::Config)?;
-        cfg.validate_with(&db).map_err(EnvError::Config)?;
-        let shape: Arc<dyn Classify> = Arc::new(ShapeMatch(db));
+        // `with_parts` validates every setting.
+        let shape: Arc<dyn Classify> = Arc::new(ShapeMatch(cfg.object_db().map_err(EnvError::Config)?));
         Clutter::with_parts(cfg.clone(), shape, Arc::new(Calibration::uninformed())).map(|_| ())
     }
 

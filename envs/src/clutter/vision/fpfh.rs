@@ -159,13 +159,8 @@ impl Cloud {
     }
 
     /// The centroid of the points in each occupied voxel of side `voxel`, in
-    /// voxel order (a uniform-density cloud, whatever the distance it was seen from).
-    pub fn downsample(points: &[P], voxel: f32) -> Vec<P> {
-        let none = vec![[0.0; 3]; points.len()];
-        Cloud::downsample_coloured(points, &none, voxel).0
-    }
-
-    /// [`Cloud::downsample`], and the mean colour of each voxel's points.
+    /// voxel order (a uniform-density cloud, whatever the distance it was
+    /// seen from), and the mean colour of each voxel's points.
     pub fn downsample_coloured(points: &[P], colours: &[[f32; 3]], voxel: f32) -> (Vec<P>, Vec<[f32; 3]>) {
         type Cell = ([f64; 3], [f64; 3], u32);
         let mut cells: std::collections::BTreeMap<(i32, i32, i32), Cell> = Default::default();

@@ -619,10 +619,11 @@ mod tests {
             }
         }
         let (ok, n) = per.iter().fold((0, 0), |a, p| (a.0 + p.0, a.1 + p.1));
-        // Measured: 779 of 888 (88%) at the defaults (128 x 96 camera, the
-        // lying poses included), every model 62/96 (the juice box) or better;
-        // the juice box and the tea box, two boxes of similar proportions, are
-        // the ones confused. The bounds leave a wide margin.
+        // Measured: 888 of 888 at the defaults (192 x 144, colour histograms
+        // in the descriptors, the lying poses included); on depth alone at
+        // 128 x 96, 779 of 888 (88%), every model 62/96 (the juice box) or
+        // better, the juice box and the tea box (two boxes of similar
+        // proportions) the ones confused. The bounds leave a wide margin.
         assert!(ok * 100 >= n * 65, "recognised {ok} of {n}: {per:?}");
         assert!(per.iter().all(|p| p.0 * 100 >= p.1 * 30), "{per:?}");
     }
@@ -657,10 +658,12 @@ mod tests {
             good += usize::from(err < 0.35);
             named += 1;
         }
-        // Measured (with the lying views in the database): 12 of 12 named the
-        // cereal box, 6 of them within 20° of the yaw (mod 180°) and 4 matched
-        // to a view of it lying on its side (no yaw), where chance would put
-        // 40/180 of the 12 (2.7) within 20°. Retrieval alone confuses a box's
+        // Measured (with the lying views in the database, depth only at
+        // 128 x 96): 12 of 12 named the cereal box, 6 of them within 20° of
+        // the yaw (mod 180°) and 4 matched to a view of it lying on its side
+        // (no yaw), where chance would put 40/180 of the 12 (2.7) within 20°.
+        // At the defaults now (192 x 144, colour): 11 named, 4 within 20°, at
+        // the bound: colour does not tell a box's mirror-image views apart. Retrieval alone confuses a box's
         // mirror-image views; the paper refines the pose afterwards, which is
         // not done here. The bound asks for more than chance.
         assert!(named >= 8, "{named} of {} named the cereal box", yaws.len());

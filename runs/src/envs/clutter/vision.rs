@@ -108,7 +108,6 @@ pub fn confusion(
     let mut env = Clutter::new(c)?;
     let n = env.db.models.len();
     let mut counts = vec![vec![0usize; n + 1]; n];
-    let mut by_visible = [(0usize, 0usize); BINS];
     let mut by_class_visible = vec![[(0usize, 0usize); BINS]; n];
     let mut spurious = 0;
     for i in 0..scenes {
@@ -151,8 +150,6 @@ pub fn confusion(
             let predicted = owner_of.get(&o).map_or(n, |&cl| s.percept.detections[cl].class);
             counts[obj.model][predicted] += 1;
             let bin = ((seen as f64 / full as f64) * BINS as f64).min(BINS as f64 - 1.0) as usize;
-            by_visible[bin].0 += 1;
-            by_visible[bin].1 += usize::from(predicted == obj.model);
             by_class_visible[obj.model][bin].0 += 1;
             by_class_visible[obj.model][bin].1 += usize::from(predicted == obj.model);
         }
@@ -162,10 +159,12 @@ pub fn confusion(
         scenes,
         classes: env.db.models.iter().map(|m| m.name.clone()).collect(),
         counts,
-        by_visible: by_visible
-            .iter()
-            .enumerate()
-            .map(|(b, &(k, r))| (b as f64 / BINS as f64, (b + 1) as f64 / BINS as f64, k, r))
+        // Over all classes, per bin.
+        by_visible: (0..BINS)
+            .map(|b| {
+                let (k, r) = by_class_visible.iter().fold((0, 0), |a, c| (a.0 + c[b].0, a.1 + c[b].1));
+                (b as f64 / BINS as f64, (b + 1) as f64 / BINS as f64, k, r)
+            })
             .collect(),
         by_class_visible,
         spurious,
