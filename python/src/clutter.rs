@@ -18,7 +18,7 @@ use crate::value_error;
 use hypodagger::policy::query;
 use hypodagger::seed::derive;
 use hypodagger::{Decision, Env, Expert, HypothesisSet, Outcome};
-use hypodagger_envs::clutter::actions::{coarse_maps, ClutterActions, CHANNELS};
+use hypodagger_envs::clutter::actions::{coarse_maps, ClutterActions};
 use hypodagger_envs::clutter::env::{ClutterAction, ClutterState};
 use hypodagger_envs::clutter::robot::Primitive;
 use hypodagger_envs::clutter::Clutter;
@@ -70,7 +70,7 @@ impl ClutterCore {
     }
 
     fn dim(&self) -> usize {
-        CHANNELS * self.cfg.features.size * self.cfg.features.size
+        self.cfg.features.channels() * self.cfg.features.size * self.cfg.features.size
     }
 
     fn observation(&self) -> Vec<f32> {
@@ -166,11 +166,11 @@ impl ClutterCore {
         })
     }
 
-    /// `(objects, CHANNELS, size, size)`.
+    /// `(objects, channels, size, size)` (`features.channels()`; in the table's frame).
     #[getter]
     fn obs_shape(&self) -> Vec<usize> {
         let k = self.cfg.features.size;
-        vec![self.objects, CHANNELS, k, k]
+        vec![self.objects, self.cfg.features.channels(), k, k]
     }
 
     #[getter]

@@ -507,14 +507,19 @@ fn python_brute(script: &Path, n: usize) -> Result<(f64, f64), String> {
     }
 }
 
-/// The cost of one clutter action, by stage, and of the clutter table.
-pub fn clutter_bench(quick: bool, with_table: bool) -> anyhow::Result<()> {
+/// The cost of one clutter action under `run` (its clutter section), by
+/// stage, and of its clutter table.
+pub fn clutter_bench(
+    run: &crate::envs::clutter::config::ClutterRunConfig,
+    quick: bool,
+    with_table: bool,
+) -> anyhow::Result<()> {
     use hypodagger::{LocalActionSpace, Observe, Scope};
     use hypodagger_envs::clutter::actions::{ClutterActions, ClutterFeatures};
     use hypodagger_envs::clutter::belief::{ClutterHypotheses, ClutterObservation};
     use hypodagger_envs::clutter::perception::{Perceiver, ShapeMatch};
     use hypodagger_envs::clutter::{Clutter, ClutterConfig};
-    let cfg = ClutterConfig::default();
+    let cfg: ClutterConfig = run.clutter.clone();
     let db = cfg.object_db().map_err(anyhow::Error::msg)?;
     let t = Instant::now();
     let vpt = hypodagger_envs::clutter::vision::Vpt::build(
@@ -618,9 +623,8 @@ pub fn clutter_bench(quick: bool, with_table: bool) -> anyhow::Result<()> {
     );
 
     if with_table {
-        let cfg = crate::envs::clutter::config::ClutterRunConfig::default_config();
         let t = Instant::now();
-        crate::engine::entry::TableRun::run(&cfg, &Progress::new(true))?;
+        crate::engine::entry::TableRun::run(run, &Progress::new(true))?;
         println!(
             "\nclutter table (40 oracle demonstrations, 2 fits, 5 rows x 100 scenes): {:.2} s",
             t.elapsed().as_secs_f64()
@@ -629,7 +633,13 @@ pub fn clutter_bench(quick: bool, with_table: bool) -> anyhow::Result<()> {
     Ok(())
 }
 
-pub fn run(quick: bool, with_table: bool, with_dagger: bool, progress: Progress) -> anyhow::Result<()> {
+pub fn run(
+    clutter: &crate::envs::clutter::config::ClutterRunConfig,
+    quick: bool,
+    with_table: bool,
+    with_dagger: bool,
+    progress: Progress,
+) -> anyhow::Result<()> {
     let reps = if quick { 1 } else { 5 };
     println!("## hypodagger bench ({} repetitions, medians, one thread; whole tables on every core)\n", reps);
 
@@ -691,7 +701,7 @@ pub fn run(quick: bool, with_table: bool, with_dagger: bool, progress: Progress)
         scale_tables(quick)?;
     }
     optimal_bench(quick)?;
-    clutter_bench(quick, with_table)?;
+    clutter_bench(clutter, quick, with_table)?;
     if with_dagger {
         dagger_rounds(quick)?;
     }

@@ -9,6 +9,12 @@
 //! and the arm. BE scores every feasible action; the B8
 //! analogue only those on objects near the last manipulated location; MC
 //! picks a primitive for the object nearest that location.
+//!
+//! Two options: `aligned` reads a push's template turned into the push's
+//! own frame (what lies ahead of the push is one feature whichever way it
+//! goes, as the push-grasping literature turns its height maps), with the
+//! primitive marked pick or push only; `grasp_channel` adds a sixth
+//! channel, 1 at the cells of detections a pick is feasible on.
 
 use super::belief::PlaneMaps;
 use super::env::{ClutterAction, ClutterState};
@@ -29,11 +35,20 @@ pub struct ClutterFeatures {
     pub size: usize,
     /// Objects within this of the last manipulated location are local, metres.
     pub local_radius: f32,
+    /// Read a push's templates in the push's own frame (rotated so it
+    /// pushes along +x: "ahead" is the same feature whatever the
+    /// direction), and mark the primitive pick or push only; `false`: the
+    /// table's frame and a one-hot of the five primitives.
+    pub aligned: bool,
+    /// A sixth channel: where the detections are that a grasp is planned on
+    /// and an arm reaches (1 at their cells, 0 elsewhere), from the same
+    /// perception the picks are made feasible on.
+    pub grasp_channel: bool,
 }
 
 impl Default for ClutterFeatures {
     fn default() -> Self {
-        ClutterFeatures { cell: 0.05, size: 3, local_radius: 0.15 }
+        ClutterFeatures { cell: 0.05, size: 3, local_radius: 0.15, aligned: false, grasp_channel: false }
     }
 }
 
@@ -50,9 +65,35 @@ impl ClutterFeatures {
         check::within(&format!("{prefix}.local_radius"), self.local_radius, 0.0, 10.0)?;
         Ok(())
     }
+
+    /// Channels of a template: hypothesis mass, inverse distance,
+    /// occupancy, height, edge (and graspable, with `grasp_channel`).
+    pub fn channels(&self) -> usize {
+        CHANNELS + usize::from(self.grasp_channel)
+    }
+
+    /// Names of the channels, in their order.
+    pub fn channel_names(&self) -> Vec<&'static str> {
+        let mut v = vec!["hypotheses", "inverse_distance", "occupancy", "height", "edge"];
+        if self.grasp_channel {
+            v.push("graspable");
+        }
+        v
+    }
+
+    /// Primitive features after the template: the five primitives one-hot,
+    /// or (aligned) pick and push.
+    fn primitive_dim(&self) -> usize {
+        if self.aligned {
+            2
+        } else {
+            Primitive::ALL.len()
+        }
+    }
 }
 
-/// Channels of a template: hypothesis mass, inverse distance, occupancy, height, edge.
+/// Channels of the paper's template: hypothesis mass, inverse distance, occupancy, height, edge
+/// ([`ClutterFeatures::channels`] counts the optional one).
 pub const CHANNELS: usize = 5;
 
 /// The coarse maps of one state.
@@ -64,6 +105,8 @@ pub struct CoarseMaps {
     pub height: Grid<f64>,
     /// Nearness to the workspace's edge: `1 / (1 + d / cell)` at distance d of the cell's centre.
     pub edge: Grid<f64>,
+    /// 1 where a detection a pick is feasible on has its centre (`grasp_channel`).
+    pub graspable: Option<Grid<f64>>,
 }
 
 /// Compute the coarse maps of a state.
@@ -103,7 +146,19 @@ pub fn coarse_maps(s: &ClutterState, f: &ClutterFeatures) -> CoarseMaps {
             edge[Cell::new(r, c)] = 1.0 / (1.0 + dist / cell);
         }
     }
-    CoarseMaps { hypotheses: hyp, idt, occupancy: occ, height: hgt, edge }
+    let graspable = f.grasp_channel.then(|| {
+        let mut m = Grid::filled(rows, cols, 0.0);
+        for a in s.feasible.iter().filter(|a| a.primitive == Primitive::Pick) {
+            let d = &s.percept.detections[a.detection];
+            let at = Cell::new(
+                ((d.z / f.cell).max(0.0) as usize).min(rows - 1),
+                ((d.x / f.cell).max(0.0) as usize).min(cols - 1),
+            );
+            m[at] = 1.0;
+        }
+        m
+    });
+    CoarseMaps { hypotheses: hyp, idt, occupancy: occ, height: hgt, edge, graspable }
 }
 
 /// The clutter action space.
@@ -125,17 +180,48 @@ impl ClutterActions {
 
     /// The channels' `size x size` templates around table point (x, z),
     /// appended to `out` (hypothesis mass, inverse distance, occupancy,
-    /// height, edge; beyond the table every channel reads 0 but the edge, 1).
+    /// height, edge, graspable if on; beyond the table every channel reads 0
+    /// but the edge, 1), in the table's frame.
     pub fn template(&self, m: &CoarseMaps, x: f32, z: f32, out: &mut Vec<f64>) {
+        self.template_facing(m, x, z, 0, out);
+    }
+
+    /// [`ClutterActions::template`] turned so that table direction `facing`
+    /// (a push's: 0 +x, 1 +z, 2 −x, 3 −z) reads as +x: offset (f, s) of the
+    /// turned template (f ahead, s to the side) is table offset (x, z) =
+    /// (f, s), (−s, f), (−f, −s), (s, −f) — rotations, never a mirror.
+    pub fn template_facing(&self, m: &CoarseMaps, x: f32, z: f32, facing: u8, out: &mut Vec<f64>) {
         let (rows, cols) = (m.idt.rows(), m.idt.cols());
         let at = Cell::new(
             ((z / self.features.cell).max(0.0) as usize).min(rows - 1),
             ((x / self.features.cell).max(0.0) as usize).min(cols - 1),
         );
+        let k = self.features.size;
+        let h = (k / 2) as isize;
+        let mut patch = Vec::with_capacity(k * k);
+        let mut read = |map: &Grid<f64>, pad: f64, out: &mut Vec<f64>| {
+            patch.clear();
+            read_patch(map, at, k, pad, &mut patch);
+            // Row s (side), column f (ahead) of the turned template, from the patch's (z, x) offsets.
+            for s in -h..=h {
+                for f in -h..=h {
+                    let (dx, dz) = match facing % 4 {
+                        0 => (f, s),
+                        1 => (-s, f),
+                        2 => (-f, -s),
+                        _ => (s, -f),
+                    };
+                    out.push(patch[((dz + h) * k as isize + dx + h) as usize]);
+                }
+            }
+        };
         for map in [&m.hypotheses, &m.idt, &m.occupancy, &m.height] {
-            read_patch(map, at, self.features.size, 0.0, out);
+            read(map, 0.0, out);
         }
-        read_patch(&m.edge, at, self.features.size, 1.0, out);
+        read(&m.edge, 1.0, out);
+        if let Some(g) = &m.graspable {
+            read(g, 0.0, out);
+        }
     }
 
     /// The detection nearest the last manipulated location (the first if none).
@@ -169,10 +255,10 @@ impl LocalActionSpace<ClutterState> for ClutterActions {
         Primitive::ALL.len()
     }
     fn state_dim(&self) -> usize {
-        CHANNELS * self.features.size * self.features.size
+        self.features.channels() * self.features.size * self.features.size
     }
     fn candidate_dim(&self) -> usize {
-        self.state_dim() + Primitive::ALL.len() + 1
+        self.state_dim() + self.features.primitive_dim() + 1
     }
 
     fn class_action(&self, s: &ClutterState, k: usize) -> Option<ClutterAction> {
@@ -211,9 +297,19 @@ impl LocalActionSpace<ClutterState> for ClutterActions {
         self.with_maps(s, |m| {
             for a in actions.iter() {
                 let d = &s.percept.detections[a.detection];
-                self.template(m, d.x, d.z, feats);
-                for p in Primitive::ALL {
-                    feats.push(f64::from(u8::from(p == a.primitive)));
+                if self.features.aligned {
+                    let facing = match a.primitive {
+                        Primitive::Push(k) => k,
+                        Primitive::Pick => 0,
+                    };
+                    self.template_facing(m, d.x, d.z, facing, feats);
+                    feats.push(f64::from(u8::from(a.primitive == Primitive::Pick)));
+                    feats.push(f64::from(u8::from(a.primitive != Primitive::Pick)));
+                } else {
+                    self.template(m, d.x, d.z, feats);
+                    for p in Primitive::ALL {
+                        feats.push(f64::from(u8::from(p == a.primitive)));
+                    }
                 }
                 feats.push(f64::from(a.arm));
             }

@@ -23,10 +23,13 @@
 //! simulator's bookkeeping for the truth and for drawings, never handed to
 //! perception.
 
-use super::scene::{World, V3};
+use super::scene::{sensed, World, V3};
+use parry3d::bounding_volume::{Aabb, BoundingVolume};
+use parry3d::query::{Ray, RayIntersection};
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
 use serde::{Deserialize, Serialize};
+use std::sync::{Arc, Mutex};
 
 /// The sensor's noise (see the module docs); all zeros and 90°: exact depth.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -164,6 +167,18 @@ pub struct Render {
     pub hit: Vec<i32>,
 }
 
+/// What a pixel's ray meets first: the collider's `user_data` and the
+/// intersection (its normal in world space); `None`: nothing within range.
+pub type Hit = Option<(u128, RayIntersection)>;
+
+/// What every pixel's ray meets among the fixed colliders alone (the table,
+/// the walls, the floor), and the colliders it was traced on.
+#[derive(Debug)]
+struct FixedHits {
+    key: Vec<u32>,
+    hits: Vec<Hit>,
+}
+
 /// The camera: its pose and per-pixel ray directions.
 #[derive(Clone, Debug)]
 pub struct Camera {
@@ -174,6 +189,8 @@ pub struct Camera {
     /// Focal length in pixels.
     pub focal: f32,
     rays: Vec<V3>,
+    /// The fixed colliders' hits of the last world traced (see [`Camera::trace`]).
+    fixed: Arc<Mutex<Option<Arc<FixedHits>>>>,
 }
 
 impl Camera {
@@ -206,7 +223,7 @@ impl Camera {
                 rays.push((fwd * focal + right * px + up * py).normalize());
             }
         }
-        Ok(Camera { cfg, origin, axes: [right, up, fwd], focal, rays })
+        Ok(Camera { cfg, origin, axes: [right, up, fwd], focal, rays, fixed: Default::default() })
     }
 
     /// The ray direction of pixel index `i`.
@@ -229,13 +246,105 @@ impl Camera {
         Some((v as usize * self.cfg.width + u as usize, d.length()))
     }
 
+    /// What each pixel's ray meets first among the colliders sensors see:
+    /// exactly the query pipeline's answer ([`World::sensing`]), with most
+    /// rays spared the search. A pixel no moving collider can show (outside
+    /// the projection of every such collider's box in the pipeline's own
+    /// tree, loosened by a millimetre and a pixel) sees what it would see of
+    /// the fixed colliders alone, and those are traced once and kept while
+    /// they stay as they are (the same shapes, poses and data: a bin is
+    /// built the same for every action); the other pixels ask the pipeline.
+    /// On such a pixel the pipeline's search never reaches a moving
+    /// collider's leaf (the ray misses its box), so it makes the fixed-only
+    /// search's choices; a test holds the two to the same bits on many heaps.
+    pub fn trace(&self, world: &World) -> Vec<Hit> {
+        let (colliders, bodies) = (&world.physics.colliders, &world.physics.bodies);
+        let fixed = |c: &rapier3d::geometry::Collider| c.parent().is_none_or(|b| bodies[b].is_fixed());
+        let q = world.sensing();
+        let cast = |q: &rapier3d::pipeline::QueryPipeline, i: usize| -> Hit {
+            let ray = Ray::new(self.origin, self.rays[i]);
+            q.cast_ray_and_get_normal(&ray, self.cfg.max_range, true)
+                .map(|(h, x)| (colliders[h].user_data, x))
+        };
+        let mut key = Vec::new();
+        for (h, c) in colliders.iter().filter(|&(h, c)| sensed(h, c) && fixed(c)) {
+            let (aabb, pose) = (c.compute_aabb(), c.position());
+            key.push(h.into_raw_parts().0);
+            key.extend([(c.user_data as u64) as u32, (c.user_data >> 64) as u32]);
+            let floats = pose.translation.to_array().into_iter().chain(pose.rotation.to_array());
+            key.extend(floats.chain(aabb.mins.to_array()).chain(aabb.maxs.to_array()).map(f32::to_bits));
+        }
+        let kept = self.fixed.lock().expect("the lock is never held across a panic").clone();
+        let statics = match kept {
+            Some(f) if f.key == key => f,
+            _ => {
+                let only = |h: rapier3d::geometry::ColliderHandle, c: &rapier3d::geometry::Collider| {
+                    sensed(h, c) && fixed(c)
+                };
+                let fq = world
+                    .physics
+                    .query_pipeline_with_filter(rapier3d::pipeline::QueryFilter::new().predicate(&only));
+                let f =
+                    Arc::new(FixedHits { key, hits: (0..self.rays.len()).map(|i| cast(&fq, i)).collect() });
+                *self.fixed.lock().expect("the lock is never held across a panic") = Some(f.clone());
+                f
+            }
+        };
+        let (w, n) = (self.cfg.width, self.rays.len());
+        let mut moving = vec![false; n];
+        for (h, _) in colliders.iter().filter(|&(h, c)| sensed(h, c) && !fixed(c)) {
+            let Some(leaf) = q.bvh.leaf_node(h.into_raw_parts().0) else { continue };
+            let Some((u0, u1, v0, v1)) = self.covers(&leaf.aabb().loosened(1e-3)) else { continue };
+            for v in v0..=v1 {
+                moving[v * w + u0..=v * w + u1].iter_mut().for_each(|m| *m = true);
+            }
+        }
+        (0..n).map(|i| if moving[i] { cast(&q, i) } else { statics.hits[i] }).collect()
+    }
+
+    /// The pixel rectangle (columns u0..=u1, rows v0..=v1) holding every
+    /// pixel whose ray can meet `aabb`, a pixel's margin round it; `None`
+    /// when none can.
+    fn covers(&self, aabb: &Aabb) -> Option<(usize, usize, usize, usize)> {
+        let (w, h) = (self.cfg.width as f32, self.cfg.height as f32);
+        let (mut lo, mut hi) = ([f32::INFINITY; 2], [f32::NEG_INFINITY; 2]);
+        for k in 0..8 {
+            let p = V3::new(
+                if k & 1 == 0 { aabb.mins.x } else { aabb.maxs.x },
+                if k & 2 == 0 { aabb.mins.y } else { aabb.maxs.y },
+                if k & 4 == 0 { aabb.mins.z } else { aabb.maxs.z },
+            );
+            let d = p - self.origin;
+            let z = d.dot(self.axes[2]);
+            if z <= 1e-3 {
+                // A corner behind (or at) the camera: the box may show anywhere.
+                return Some((0, self.cfg.width - 1, 0, self.cfg.height - 1));
+            }
+            // A convex box projects within the hull of its corners' projections.
+            let uv = [
+                d.dot(self.axes[0]) / z * self.focal + w / 2.0,
+                h / 2.0 - d.dot(self.axes[1]) / z * self.focal,
+            ];
+            for a in 0..2 {
+                lo[a] = lo[a].min(uv[a]);
+                hi[a] = hi[a].max(uv[a]);
+            }
+        }
+        if hi[0] < -1.0 || hi[1] < -1.0 || lo[0] > w + 1.0 || lo[1] > h + 1.0 {
+            return None;
+        }
+        // Pixel u's ray passes through u + 0.5: u from lo - 0.5 to hi - 0.5, and a pixel more each way.
+        let first = |x: f32| (x - 1.5).floor().max(0.0) as usize;
+        let last = |x: f32, n: f32| (x + 0.5).ceil().clamp(0.0, n - 1.0) as usize;
+        Some((first(lo[0]), last(hi[0], w), first(lo[1]), last(hi[1], h)))
+    }
+
     /// Render the world with the configured noise, drawn from `seed`.
     pub fn render(&self, world: &World, seed: u64) -> Render {
         let n = self.rays.len();
         let mut depth = vec![f32::INFINITY; n];
         let mut colour = vec![[0f32; 3]; n];
         let mut hit = vec![-1; n];
-        let q = world.sensing();
         let noise = &self.cfg.noise;
         let max_theta = noise.max_incidence_deg.to_radians();
         let mut rng = StdRng::seed_from_u64(seed);
@@ -243,10 +352,8 @@ impl Camera {
         let mut crng = StdRng::seed_from_u64(hypodagger::seed::derive(seed, "colour", 0));
         let light = V3::from_array(LIGHT).normalize();
         let sigma = self.cfg.colour_noise;
-        for (i, dir) in self.rays.iter().enumerate() {
-            let ray = parry3d::query::Ray::new(self.origin, *dir);
-            let Some((h, x)) = q.cast_ray_and_get_normal(&ray, self.cfg.max_range, true) else { continue };
-            let ud = world.physics.colliders[h].user_data;
+        for (i, (dir, first)) in self.rays.iter().zip(self.trace(world)).enumerate() {
+            let Some((ud, x)) = first else { continue };
             hit[i] = if ud == 0 { -1 } else { (ud - 1) as i32 };
             let at = self.origin + *dir * x.time_of_impact;
             let albedo = match hit[i] {

@@ -687,3 +687,116 @@ fn keys_in_the_open_are_planned_on_and_carried_out() {
     }
     assert_eq!(held, yaws.len(), "every free keys grasp holds");
 }
+
+/// The camera's trace is the query pipeline's, bit for bit: the same
+/// collider and the same intersection at every pixel, on settled heaps and
+/// on the worlds actions leave (the gripper in view, objects moving), with
+/// the fixed colliders' hits kept from world to world; and a world of
+/// other fixed colliders (a bare table after the bin) is traced anew.
+#[test]
+fn the_camera_traces_what_the_query_pipeline_casts() {
+    let mut env = Clutter::new(ClutterConfig::default()).unwrap();
+    let bits = |h: &super::camera::Hit| {
+        h.map(|(ud, x)| (ud, x.time_of_impact.to_bits(), x.normal.to_array().map(f32::to_bits)))
+    };
+    let same = |cam: &Camera, w: &World, what: &str| {
+        let q = w.sensing();
+        for (i, got) in cam.trace(w).iter().enumerate() {
+            let ray = parry3d::query::Ray::new(cam.origin, cam.ray(i));
+            let want = q
+                .cast_ray_and_get_normal(&ray, cam.cfg.max_range, true)
+                .map(|(h, x)| (w.physics.colliders[h].user_data, x));
+            assert_eq!(bits(got), bits(&want), "{what}, pixel {i}");
+        }
+    };
+    let mut worlds = 0;
+    for seed in 0..4 {
+        env.reset(seed);
+        let acts = env.state().feasible.clone();
+        for a in acts.iter().step_by(acts.len().div_ceil(6).max(1)) {
+            let (_, w, _) = env.simulate(a);
+            same(&env.camera, &w, &format!("seed {seed}, {a:?}"));
+            worlds += 1;
+        }
+    }
+    assert!(worlds >= 20, "{worlds} worlds");
+    // No walls: the bin's kept hits would show walls that are not there.
+    let (_, bare) = two_boxes();
+    same(&env.camera, &bare, "the bare table");
+    let cam = &env.camera;
+    let above = |w: &World| {
+        let hits = cam.trace(w);
+        (0..hits.len())
+            .filter(|&i| {
+                hits[i]
+                    .is_some_and(|(ud, x)| ud == 0 && (cam.origin + cam.ray(i) * x.time_of_impact).y > 0.005)
+            })
+            .count()
+    };
+    let (_, w, _) = env.simulate(&env.state().feasible[0]);
+    assert!(above(&w) > 1000, "the bin's walls are in view");
+    assert_eq!(above(&bare), 0, "a bare table has no fixed surface above its top");
+}
+
+/// An aligned template reads every push in its own frame: a cell one step
+/// ahead of the object in the push's direction lands at the same place of
+/// the template (the middle row, one column right of the centre), and one a
+/// quarter turn from it (the side) at another, whichever of the four
+/// directions it is, in every channel: turned, never mirrored.
+#[test]
+fn aligned_templates_put_what_is_ahead_of_a_push_in_one_place() {
+    use super::actions::{ClutterActions, ClutterFeatures, CoarseMaps};
+    use hypodagger::grid::{Cell, Grid};
+    let f = ClutterFeatures { aligned: true, grasp_channel: true, ..ClutterFeatures::default() };
+    let space = ClutterActions::new(f.clone());
+    let (k, rows, cols) = (f.size, 12, 16);
+    let at = Cell::new(5, 7);
+    let (x, z) = ((at.col as f32 + 0.5) * f.cell, (at.row as f32 + 0.5) * f.cell);
+    for (facing, (dc, dr)) in [(1isize, 0isize), (0, 1), (-1, 0), (0, -1)].into_iter().enumerate() {
+        let mut hot = Grid::filled(rows, cols, 0.0);
+        hot[Cell::new((at.row as isize + dr) as usize, (at.col as isize + dc) as usize)] = 1.0;
+        // The direction turned a quarter towards +z from +x: (x, z) -> (-z, x).
+        hot[Cell::new((at.row as isize + dc) as usize, (at.col as isize - dr) as usize)] = 2.0;
+        let m = CoarseMaps {
+            hypotheses: hot.clone(),
+            idt: hot.clone(),
+            occupancy: hot.clone(),
+            height: hot.clone(),
+            edge: hot.clone(),
+            graspable: Some(hot),
+        };
+        let mut out = Vec::new();
+        space.template_facing(&m, x, z, facing as u8, &mut out);
+        assert_eq!(out.len(), f.channels() * k * k);
+        for (c, t) in out.chunks(k * k).enumerate() {
+            let (ahead, side) = ((k / 2) * k + k / 2 + 1, (k / 2 + 1) * k + k / 2);
+            let want: Vec<f64> = (0..k * k)
+                .map(|i| {
+                    if i == ahead {
+                        1.0
+                    } else if i == side {
+                        2.0
+                    } else {
+                        0.0
+                    }
+                })
+                .collect();
+            assert_eq!(t, &want[..], "facing {facing}, channel {c}");
+        }
+    }
+    // Facing +x is the table's frame: the plain template.
+    let m = CoarseMaps {
+        hypotheses: Grid::from_vec(rows, cols, (0..rows * cols).map(|i| i as f64).collect()).unwrap(),
+        idt: Grid::filled(rows, cols, 0.5),
+        occupancy: Grid::filled(rows, cols, 0.25),
+        height: Grid::filled(rows, cols, 0.125),
+        edge: Grid::filled(rows, cols, 1.0),
+        graspable: None,
+    };
+    let (mut a, mut b) = (Vec::new(), Vec::new());
+    space.template(&m, x, z, &mut a);
+    space.template_facing(&m, x, z, 0, &mut b);
+    assert_eq!(a, b);
+    // Row-major over z then x: cell (5, 7) of a 16-column map is value 87.
+    assert_eq!(a[..k * k], [70.0, 71.0, 72.0, 86.0, 87.0, 88.0, 102.0, 103.0, 104.0]);
+}

@@ -366,6 +366,12 @@ pub(crate) struct BenchArgs {
     /// beside scikit-learn's libsvm and liblinear on a continuous 25k x 9 set).
     #[arg(long, value_parser = ["clutter", "optimal", "scale", "svm"])]
     pub only: Option<String>,
+    /// The clutter part times this clutter config (TOML, as `table --env
+    /// clutter --config`) in place of the embedded one: another camera
+    /// resolution, say. Its classifier and calibration are built first if
+    /// not cached (minutes at 640 x 480).
+    #[arg(long)]
+    pub clutter_config: Option<PathBuf>,
 }
 
 fn load(config: &Option<PathBuf>) -> Result<RunConfig, UsageError> {
@@ -419,11 +425,19 @@ pub(crate) fn dispatch(cli: Cli) -> anyhow::Result<()> {
         }
         Some(Cmd::Optimal(a)) => minesweeper::optimal::run(&load(&a.config)?, &a.out, &progress).map(|_| ()),
         Some(Cmd::Bench(a)) => match a.only.as_deref() {
-            Some("clutter") => bench::clutter_bench(a.quick, !a.no_table),
+            Some("clutter") => {
+                bench::clutter_bench(&clutter::load(a.clutter_config.as_deref())?, a.quick, !a.no_table)
+            }
             Some("scale") => bench::scale_bench(a.quick, !a.no_table, &progress),
             Some("svm") => bench::svm_bench(a.quick),
             Some(_) => bench::optimal_bench(a.quick),
-            None => bench::run(a.quick, !a.no_table, !a.no_dagger, progress),
+            None => bench::run(
+                &clutter::load(a.clutter_config.as_deref())?,
+                a.quick,
+                !a.no_table,
+                !a.no_dagger,
+                progress,
+            ),
         },
     }
 }
