@@ -44,11 +44,23 @@ pub struct ClutterFeatures {
     /// and an arm reaches (1 at their cells, 0 elsewhere), from the same
     /// perception the picks are made feasible on.
     pub grasp_channel: bool,
+    /// Two features of what the last action did: whether the candidate acts
+    /// on the object the last push moved (the detection within
+    /// `memory_radius` of where that push should have left it), and whether
+    /// it pushes that object straight back.
+    pub memory: bool,
 }
 
 impl Default for ClutterFeatures {
     fn default() -> Self {
-        ClutterFeatures { cell: 0.05, size: 3, local_radius: 0.15, aligned: false, grasp_channel: false }
+        ClutterFeatures {
+            cell: 0.05,
+            size: 3,
+            local_radius: 0.15,
+            aligned: true,
+            grasp_channel: false,
+            memory: true,
+        }
     }
 }
 
@@ -91,6 +103,9 @@ impl ClutterFeatures {
         }
     }
 }
+
+/// `memory`: the pushed object is looked for this near where the push should have left it, metres.
+pub const MEMORY_RADIUS: f32 = 0.06;
 
 /// Channels of the paper's template: hypothesis mass, inverse distance, occupancy, height, edge
 /// ([`ClutterFeatures::channels`] counts the optional one).
@@ -237,6 +252,19 @@ impl ClutterActions {
         })
     }
 
+    /// Whether `a` acts on the object the last push moved (the detection
+    /// nearest where that push should have left it, within
+    /// [`MEMORY_RADIUS`]), and whether it pushes it straight back.
+    pub fn after_push(&self, s: &ClutterState, a: &ClutterAction) -> (bool, bool) {
+        let Some((x, z, k)) = s.last_push else { return (false, false) };
+        let ds = &s.percept.detections;
+        let d2 = |i: usize| (ds[i].x - x).powi(2) + (ds[i].z - z).powi(2);
+        let moved =
+            (0..ds.len()).min_by(|&i, &j| d2(i).total_cmp(&d2(j))).filter(|&i| d2(i).sqrt() <= MEMORY_RADIUS);
+        let again = moved == Some(a.detection);
+        (again, again && a.primitive == Primitive::Push((k + 2) % 4))
+    }
+
     fn local(&self, s: &ClutterState, a: &ClutterAction) -> bool {
         match s.last {
             None => true,
@@ -258,7 +286,7 @@ impl LocalActionSpace<ClutterState> for ClutterActions {
         self.features.channels() * self.features.size * self.features.size
     }
     fn candidate_dim(&self) -> usize {
-        self.state_dim() + self.features.primitive_dim() + 1
+        self.state_dim() + self.features.primitive_dim() + 1 + 2 * usize::from(self.features.memory)
     }
 
     fn class_action(&self, s: &ClutterState, k: usize) -> Option<ClutterAction> {
@@ -312,6 +340,11 @@ impl LocalActionSpace<ClutterState> for ClutterActions {
                     }
                 }
                 feats.push(f64::from(a.arm));
+                if self.features.memory {
+                    let (again, back) = self.after_push(s, a);
+                    feats.push(f64::from(u8::from(again)));
+                    feats.push(f64::from(u8::from(back)));
+                }
             }
         });
     }

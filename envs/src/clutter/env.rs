@@ -266,6 +266,10 @@ pub struct ClutterState {
     pub hypotheses: ClutterHypotheses,
     /// Where the last action acted (x, z).
     pub last: Option<(f32, f32)>,
+    /// The last action's push, if it was one: where it should have left the
+    /// object it pushed (its detection's centre moved `push_distance` on;
+    /// the robot's own plan, nothing observed) and its direction (0..4).
+    pub last_push: Option<(f32, f32, u8)>,
     /// Every feasible action now.
     pub feasible: Vec<ClutterAction>,
     /// Per detection, the top grasp planned on its cluster from perception
@@ -376,6 +380,7 @@ impl Clutter {
                 },
                 hypotheses: ClutterHypotheses::new(grid.clone()),
                 last: None,
+                last_push: None,
                 feasible: Vec::new(),
                 grasps: Vec::new(),
             },
@@ -471,6 +476,7 @@ impl Clutter {
             self.retrievals_refused = 0;
             self.retrievals_empty = 0;
             self.state.last = None;
+            self.state.last_push = None;
             self.observe(snap, img);
             // Confident from the start (with `require_hidden`, wrongly): declared or retrieved.
             self.outcome = self.judge();
@@ -581,6 +587,14 @@ impl Clutter {
         let img = self.camera.render(&w, derive(self.episode_seed, "depth", self.actions as u64));
         self.observe(snap, img);
         self.state.last = Some(at);
+        self.state.last_push = match a.primitive {
+            Primitive::Push(k) => {
+                let (dx, dz) = a.primitive.direction().expect("a push has a direction");
+                let on = self.cfg.robot.push_distance;
+                Some((at.0 + dx * on, at.1 + dz * on, k))
+            }
+            Primitive::Pick => None,
+        };
         exec
     }
 
