@@ -10,10 +10,12 @@
 //! analogue only those on objects near the last manipulated location; MC
 //! picks a primitive for the object nearest that location.
 //!
-//! Two options: `aligned` reads a push's template turned into the push's
-//! own frame (what lies ahead of the push is one feature whichever way it
-//! goes, as the push-grasping literature turns its height maps), with the
-//! primitive marked pick or push only; `grasp_channel` adds a sixth
+//! Three options: `aligned` (on by default) reads a push's template turned
+//! into the push's own frame (what lies ahead of the push is one feature
+//! whichever way it goes, as the push-grasping literature turns its height
+//! maps), with the primitive marked pick or push only; `memory` (on) adds
+//! whether the candidate acts on the object the last push moved and
+//! whether it pushes it straight back; `grasp_channel` (off) adds a sixth
 //! channel, 1 at the cells of detections a pick is feasible on.
 
 use super::belief::PlaneMaps;
@@ -46,8 +48,8 @@ pub struct ClutterFeatures {
     pub grasp_channel: bool,
     /// Two features of what the last action did: whether the candidate acts
     /// on the object the last push moved (the detection within
-    /// `memory_radius` of where that push should have left it), and whether
-    /// it pushes that object straight back.
+    /// [`MEMORY_RADIUS`] of where that push should have left it), and
+    /// whether it pushes that object straight back.
     pub memory: bool,
 }
 
