@@ -425,6 +425,10 @@ pub(crate) fn dispatch(cli: Cli) -> anyhow::Result<()> {
         }
         Some(Cmd::Optimal(a)) => minesweeper::optimal::run(&load(&a.config)?, &a.out, &progress).map(|_| ()),
         Some(Cmd::Bench(a)) => match a.only.as_deref() {
+            Some(part @ ("scale" | "svm" | "optimal")) if a.clutter_config.is_some() => {
+                Err(UsageError(format!("--clutter-config times the clutter part: not with --only {part}"))
+                    .into())
+            }
             Some("clutter") => {
                 bench::clutter_bench(&clutter::load(a.clutter_config.as_deref())?, a.quick, !a.no_table)
             }

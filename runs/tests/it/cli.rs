@@ -242,3 +242,23 @@ fn the_quick_bench_runs() {
     assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(String::from_utf8_lossy(&o.stdout).contains("env step + hypothesis update"));
 }
+
+/// `bench --clutter-config` names what is wrong with its file, or that it
+/// has no clutter part to time, before anything runs.
+#[test]
+fn the_bench_refuses_a_clutter_config_it_cannot_use() {
+    let run = |args: &[&str]| {
+        let o = bin().arg("bench").args(args).output().unwrap();
+        (o.status.code(), String::from_utf8_lossy(&o.stderr).into_owned())
+    };
+    let good = concat!(env!("CARGO_MANIFEST_DIR"), "/configs/clutter.toml");
+    let (code, err) = run(&["--only", "svm", "--clutter-config", good]);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(err.contains("not with --only svm"), "{err}");
+    let bad = std::env::temp_dir().join(format!("hd-bench-bad-{}.toml", std::process::id()));
+    std::fs::write(&bad, "[features]\naligned = 3\n").unwrap();
+    let (code, err) = run(&["--only", "clutter", "--clutter-config", bad.to_str().unwrap()]);
+    std::fs::remove_file(&bad).unwrap();
+    assert_eq!(code, Some(2), "{err}");
+    assert!(err.contains("aligned = 3"), "{err}");
+}
