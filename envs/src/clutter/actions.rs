@@ -86,15 +86,6 @@ impl ClutterFeatures {
         CHANNELS + usize::from(self.grasp_channel)
     }
 
-    /// Names of the channels, in their order.
-    pub fn channel_names(&self) -> Vec<&'static str> {
-        let mut v = vec!["hypotheses", "inverse_distance", "occupancy", "height", "edge"];
-        if self.grasp_channel {
-            v.push("graspable");
-        }
-        v
-    }
-
     /// Primitive features after the template: the five primitives one-hot,
     /// or (aligned) pick and push.
     fn primitive_dim(&self) -> usize {
@@ -124,6 +115,12 @@ pub struct CoarseMaps {
     pub edge: Grid<f64>,
     /// 1 where a detection a pick is feasible on has its centre (`grasp_channel`).
     pub graspable: Option<Grid<f64>>,
+}
+
+/// The coarse cell of table point (x, z) on maps of `rows` x `cols` cells
+/// of side `cell` (points off the table read the nearest edge cell).
+fn coarse_cell(x: f32, z: f32, cell: f32, rows: usize, cols: usize) -> Cell {
+    Cell::new(((z / cell).max(0.0) as usize).min(rows - 1), ((x / cell).max(0.0) as usize).min(cols - 1))
 }
 
 /// Compute the coarse maps of a state.
@@ -167,11 +164,7 @@ pub fn coarse_maps(s: &ClutterState, f: &ClutterFeatures) -> CoarseMaps {
         let mut m = Grid::filled(rows, cols, 0.0);
         for a in s.feasible.iter().filter(|a| a.primitive == Primitive::Pick) {
             let d = &s.percept.detections[a.detection];
-            let at = Cell::new(
-                ((d.z / f.cell).max(0.0) as usize).min(rows - 1),
-                ((d.x / f.cell).max(0.0) as usize).min(cols - 1),
-            );
-            m[at] = 1.0;
+            m[coarse_cell(d.x, d.z, f.cell, rows, cols)] = 1.0;
         }
         m
     });
@@ -208,15 +201,16 @@ impl ClutterActions {
     /// turned template (f ahead, s to the side) is table offset (x, z) =
     /// (f, s), (−s, f), (−f, −s), (s, −f) — rotations, never a mirror.
     pub fn template_facing(&self, m: &CoarseMaps, x: f32, z: f32, facing: u8, out: &mut Vec<f64>) {
-        let (rows, cols) = (m.idt.rows(), m.idt.cols());
-        let at = Cell::new(
-            ((z / self.features.cell).max(0.0) as usize).min(rows - 1),
-            ((x / self.features.cell).max(0.0) as usize).min(cols - 1),
-        );
+        let at = coarse_cell(x, z, self.features.cell, m.idt.rows(), m.idt.cols());
         let k = self.features.size;
         let h = (k / 2) as isize;
-        let mut patch = Vec::with_capacity(k * k);
+        let mut patch = Vec::new();
         let mut read = |map: &Grid<f64>, pad: f64, out: &mut Vec<f64>| {
+            if facing.is_multiple_of(4) {
+                // The table's own frame: the patch as it is read.
+                read_patch(map, at, k, pad, out);
+                return;
+            }
             patch.clear();
             read_patch(map, at, k, pad, &mut patch);
             // Row s (side), column f (ahead) of the turned template, from the patch's (z, x) offsets.
@@ -254,17 +248,24 @@ impl ClutterActions {
         })
     }
 
-    /// Whether `a` acts on the object the last push moved (the detection
-    /// nearest where that push should have left it, within
-    /// [`MEMORY_RADIUS`]), and whether it pushes it straight back.
-    pub fn after_push(&self, s: &ClutterState, a: &ClutterAction) -> (bool, bool) {
-        let Some((x, z, k)) = s.last_push else { return (false, false) };
+    /// The object the last push moved: the detection nearest where that
+    /// push should have left it, within [`MEMORY_RADIUS`], and the push's
+    /// direction.
+    pub fn pushed(s: &ClutterState) -> Option<(usize, u8)> {
+        let (x, z, k) = s.last_push?;
         let ds = &s.percept.detections;
         let d2 = |i: usize| (ds[i].x - x).powi(2) + (ds[i].z - z).powi(2);
-        let moved =
-            (0..ds.len()).min_by(|&i, &j| d2(i).total_cmp(&d2(j))).filter(|&i| d2(i).sqrt() <= MEMORY_RADIUS);
-        let again = moved == Some(a.detection);
-        (again, again && a.primitive == Primitive::Push((k + 2) % 4))
+        let moved = (0..ds.len()).min_by(|&i, &j| d2(i).total_cmp(&d2(j)))?;
+        (d2(moved).sqrt() <= MEMORY_RADIUS).then_some((moved, k))
+    }
+
+    /// Whether `a` acts on the object the last push moved ([`Self::pushed`]),
+    /// and whether it pushes it straight back.
+    pub fn after_push(pushed: Option<(usize, u8)>, a: &ClutterAction) -> (bool, bool) {
+        match pushed {
+            Some((d, k)) if d == a.detection => (true, a.primitive == Primitive::Push((k + 2) % 4)),
+            _ => (false, false),
+        }
     }
 
     fn local(&self, s: &ClutterState, a: &ClutterAction) -> bool {
@@ -324,6 +325,7 @@ impl LocalActionSpace<ClutterState> for ClutterActions {
             Scope::Local if local.is_empty() => actions.extend_from_slice(&s.feasible),
             Scope::Local => actions.extend(local),
         }
+        let pushed = Self::pushed(s);
         self.with_maps(s, |m| {
             for a in actions.iter() {
                 let d = &s.percept.detections[a.detection];
@@ -343,7 +345,7 @@ impl LocalActionSpace<ClutterState> for ClutterActions {
                 }
                 feats.push(f64::from(a.arm));
                 if self.features.memory {
-                    let (again, back) = self.after_push(s, a);
+                    let (again, back) = Self::after_push(pushed, a);
                     feats.push(f64::from(u8::from(again)));
                     feats.push(f64::from(u8::from(back)));
                 }

@@ -231,19 +231,27 @@ impl Camera {
         self.rays[i]
     }
 
-    /// The pixel a world point projects to, and its distance from the camera.
-    pub fn project(&self, p: V3) -> Option<(usize, f32)> {
+    /// Where a world point falls on the image plane (u, v in pixels, not
+    /// clamped to the image) and its depth along the axis; `None` unless the
+    /// point is more than `near` in front of the camera.
+    fn image_plane(&self, p: V3, near: f32) -> Option<(f32, f32, f32)> {
         let d = p - self.origin;
         let z = d.dot(self.axes[2]);
-        if z <= 1e-4 {
+        if z <= near {
             return None;
         }
         let u = d.dot(self.axes[0]) / z * self.focal + self.cfg.width as f32 / 2.0;
         let v = self.cfg.height as f32 / 2.0 - d.dot(self.axes[1]) / z * self.focal;
+        Some((u, v, z))
+    }
+
+    /// The pixel a world point projects to, and its distance from the camera.
+    pub fn project(&self, p: V3) -> Option<(usize, f32)> {
+        let (u, v, _) = self.image_plane(p, 1e-4)?;
         if u < 0.0 || v < 0.0 || u >= self.cfg.width as f32 || v >= self.cfg.height as f32 {
             return None;
         }
-        Some((v as usize * self.cfg.width + u as usize, d.length()))
+        Some((v as usize * self.cfg.width + u as usize, (p - self.origin).length()))
     }
 
     /// What each pixel's ray meets first among the colliders sensors see:
@@ -314,17 +322,12 @@ impl Camera {
                 if k & 2 == 0 { aabb.mins.y } else { aabb.maxs.y },
                 if k & 4 == 0 { aabb.mins.z } else { aabb.maxs.z },
             );
-            let d = p - self.origin;
-            let z = d.dot(self.axes[2]);
-            if z <= 1e-3 {
-                // A corner behind (or at) the camera: the box may show anywhere.
+            // A corner behind (or at) the camera: the box may show anywhere.
+            let Some((u, v, _)) = self.image_plane(p, 1e-3) else {
                 return Some((0, self.cfg.width - 1, 0, self.cfg.height - 1));
-            }
+            };
             // A convex box projects within the hull of its corners' projections.
-            let uv = [
-                d.dot(self.axes[0]) / z * self.focal + w / 2.0,
-                h / 2.0 - d.dot(self.axes[1]) / z * self.focal,
-            ];
+            let uv = [u, v];
             for a in 0..2 {
                 lo[a] = lo[a].min(uv[a]);
                 hi[a] = hi[a].max(uv[a]);

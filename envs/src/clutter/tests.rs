@@ -807,29 +807,47 @@ fn aligned_templates_put_what_is_ahead_of_a_push_in_one_place() {
 /// a last push nothing is.
 #[test]
 fn memory_features_name_the_pushed_object_and_the_push_back() {
-    use super::actions::{ClutterActions, ClutterFeatures, MEMORY_RADIUS};
+    use super::actions::{ClutterActions, MEMORY_RADIUS};
     use super::env::ClutterAction;
     use super::robot::Primitive;
     let mut env = Clutter::new(ClutterConfig::default()).unwrap();
     env.reset(3);
     let mut s = env.state().clone();
-    let space = ClutterActions::new(ClutterFeatures { memory: true, ..ClutterFeatures::default() });
     let d = &s.percept.detections;
     assert!(d.len() >= 2);
     let act = |detection: usize, primitive: Primitive| ClutterAction { detection, primitive, arm: 0 };
-    assert_eq!(space.after_push(&s, &act(0, Primitive::Push(2))), (false, false), "no last push");
+    assert_eq!(
+        ClutterActions::after_push(ClutterActions::pushed(&s), &act(0, Primitive::Push(2))),
+        (false, false),
+        "no last push"
+    );
     // The last push (+z) left object 0 just short of where its detection is now.
     s.last_push = Some((d[0].x, d[0].z - 0.01, 1));
-    assert_eq!(space.after_push(&s, &act(0, Primitive::Push(3))), (true, true));
-    assert_eq!(space.after_push(&s, &act(0, Primitive::Push(1))), (true, false));
-    assert_eq!(space.after_push(&s, &act(0, Primitive::Pick)), (true, false));
+    assert_eq!(
+        ClutterActions::after_push(ClutterActions::pushed(&s), &act(0, Primitive::Push(3))),
+        (true, true)
+    );
+    assert_eq!(
+        ClutterActions::after_push(ClutterActions::pushed(&s), &act(0, Primitive::Push(1))),
+        (true, false)
+    );
+    assert_eq!(
+        ClutterActions::after_push(ClutterActions::pushed(&s), &act(0, Primitive::Pick)),
+        (true, false)
+    );
     let far = (1..d.len()).find(|&i| ((d[i].x - d[0].x).powi(2) + (d[i].z - d[0].z).powi(2)).sqrt() > 0.02);
     if let Some(i) = far {
-        assert_eq!(space.after_push(&s, &act(i, Primitive::Push(3))), (false, false));
+        assert_eq!(
+            ClutterActions::after_push(ClutterActions::pushed(&s), &act(i, Primitive::Push(3))),
+            (false, false)
+        );
     }
     // Nothing within the radius of where the object should be: no object is "again".
     s.last_push = Some((d[0].x + 10.0 * MEMORY_RADIUS, -1.0, 1));
-    assert_eq!(space.after_push(&s, &act(0, Primitive::Push(3))), (false, false));
+    assert_eq!(
+        ClutterActions::after_push(ClutterActions::pushed(&s), &act(0, Primitive::Push(3))),
+        (false, false)
+    );
     // The env keeps the push it made: the detection's centre moved on by push_distance.
     let push = *env.state().feasible.iter().find(|a| matches!(a.primitive, Primitive::Push(_))).unwrap();
     let (from, k) = (&env.state().percept.detections[push.detection], push.primitive.index() as u8 - 1);
