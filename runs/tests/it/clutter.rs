@@ -71,13 +71,19 @@ fn clutter_table_oracle_beats_the_heuristic_and_rows_add_up() {
 #[test]
 fn dagger_on_clutter_runs_matched_against_bc() {
     let dir = util::tmp("e2e-dagger-clutter");
-    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/configs/dagger-clutter.toml"))
-        .unwrap()
-        .replace("seeds = [1, 2]", "seeds = [1]")
-        .replace("rounds = 5", "rounds = 2")
-        .replace("episodes_per_round = 16", "episodes_per_round = 4")
-        .replace("poses = 10\nstarts = 10", "poses = 3\nstarts = 2")
-        .replace("poses = 4\nstarts = 3", "poses = 2\nstarts = 2");
+    let mut text =
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/configs/dagger-clutter.toml")).unwrap();
+    // Each setting must be found, or the test would silently run the full config.
+    for (from, to) in [
+        ("rounds = 4", "rounds = 2"),
+        ("episodes_per_round = 12", "episodes_per_round = 4"),
+        ("poses = 5\nstarts = 10", "poses = 3\nstarts = 2"),
+        ("poses = 4\nstarts = 3", "poses = 2\nstarts = 2"),
+    ] {
+        assert!(text.contains(from), "dagger-clutter.toml no longer says {from:?}");
+        text = text.replacen(from, to, 1);
+    }
+    assert!(text.contains("\nseeds = [1]\n"), "one run per config");
     let cfg = dir.join("cfg.toml");
     std::fs::write(&cfg, &text).unwrap();
     let out = dir.join("run");
