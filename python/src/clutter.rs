@@ -320,7 +320,8 @@ impl ClutterCore {
         );
         for (k, &i) in self.slots().iter().enumerate() {
             let d = &s.percept.detections[i];
-            out.push_str(&format!("slot {k}: {} at x {:.2} z {:.2}\n", d.class_name, d.x, d.z));
+            let name = self.env.class_name(&s.percept, i);
+            out.push_str(&format!("slot {k}: {name} at x {:.2} z {:.2}\n", d.x, d.z));
         }
         out
     }

@@ -553,7 +553,7 @@ pub fn clutter_bench(
     let space = ClutterActions::new(ClutterFeatures::default());
     let n = if quick { 20 } else { 120 };
     // Per stage, one time per action.
-    let mut t: [Vec<f64>; 7] = Default::default();
+    let mut t: [Vec<f64>; 8] = Default::default();
     let mut done = 0;
     let mut seed = 0u64;
     let mut rng = StdRng::seed_from_u64(1);
@@ -577,6 +577,10 @@ pub fn clutter_bench(
             let clock = Instant::now();
             let p = env.perceive(&img, 0);
             t[3].push(clock.elapsed().as_secs_f64());
+            // What naming every cluster costs on top (only traces and renders do).
+            let clock = Instant::now();
+            black_box((0..p.detections.len()).map(|d| env.class_of(&p, d)).sum::<usize>());
+            t[7].push(clock.elapsed().as_secs_f64());
             let clock = Instant::now();
             let mut h = ClutterHypotheses::new(env.grid().clone());
             let declare = env.calibration.declared(&p, env.cfg.belief.confidence);
@@ -612,7 +616,8 @@ pub fn clutter_bench(
     row("physics: execute the primitive and settle", &t[0]);
     row(&format!("depth image ({} x {} ray casts with noise)", c.camera.width, c.camera.height), &t[1]);
     row("perception without the classifier: plane fit, clustering", &t[2]);
-    row("the VPT classifier on every cluster (the rest of perception)", &classify);
+    row("the VPT classifier on the clusters that could be the target (the rest of perception)", &classify);
+    row("(naming the other clusters too, as traces and renders do)", &t[7]);
     row("hypothesis set", &t[4]);
     row("features of every candidate action", &t[5]);
     row("the whole env step", &t[6]);

@@ -527,8 +527,7 @@ mod tests {
 
     fn detection(x: f32, z: f32) -> Detection {
         Detection {
-            class: 0,
-            class_name: "keys".into(),
+            class: Some(0),
             x,
             z,
             yaw: 0.0,
@@ -552,6 +551,7 @@ mod tests {
             min_height: 0.012,
             points: Vec::new(),
             cluster_of: Vec::new(),
+            clusters: Vec::new(),
             detections: vec![detection(0.2, 0.3), detection(0.6, 0.3)],
             target: Some(1),
             candidates: vec![1, 0],

@@ -374,6 +374,7 @@ impl Clutter {
                     min_height: 0.0,
                     points: Vec::new(),
                     cluster_of: Vec::new(),
+                    clusters: Vec::new(),
                     detections: Vec::new(),
                     target: None,
                     candidates: Vec::new(),
@@ -570,6 +571,18 @@ impl Clutter {
     /// Perception on a depth image of this env's camera (seeded RANSAC).
     pub fn perceive(&self, img: &super::camera::RgbdImage, seed: u64) -> Percept {
         self.perceiver().perceive(img, seed)
+    }
+
+    /// The class of detection `d` of `percept` (seen by this env's camera),
+    /// named on demand where perception left it unnamed ([`Percept::name`]):
+    /// for traces, renders and evaluation.
+    pub fn class_of(&self, percept: &Percept, d: usize) -> usize {
+        percept.name(d, self.classifier.as_ref(), self.camera.origin)
+    }
+
+    /// [`Clutter::class_of`]'s model name.
+    pub fn class_name(&self, percept: &Percept, d: usize) -> &str {
+        &self.db.models[self.class_of(percept, d)].name
     }
 
     /// Execute `a` (feasible) in the physics, count it (an action; a grasp,

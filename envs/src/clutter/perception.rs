@@ -2,10 +2,14 @@
 //! point cloud, a RANSAC fit of the table plane, segmentation of the points
 //! above it into objects (by default region growing over the image that cuts
 //! concave junctions and colour edges, so touching objects of a heap come
-//! apart; or plain Euclidean clustering), and an object classifier ([`Classify`]) that names each
-//! cluster and estimates its yaw: by default the Viewpoint Pose Tree
-//! ([`super::vision`]), or matching the cluster's extent and height against
-//! the database ([`ShapeMatch`]).
+//! apart; or plain Euclidean clustering), and an object classifier ([`Classify`]) that names
+//! the clusters that could be the target and estimates their yaw: by
+//! default the Viewpoint Pose Tree ([`super::vision`]), or matching the
+//! cluster's extent and height against the database ([`ShapeMatch`]). A
+//! cluster with too few points for the target, or larger than its model,
+//! can never be taken for it, so perception leaves it unnamed (nothing the
+//! robot decides reads its class; [`Percept::name`] names it on demand for
+//! traces, renders and `vision --confusion`, the same answer).
 //!
 //! [`perceive`] takes the depth image and the camera and nothing else from
 //! the scene ([`RgbdImage`] holds distances and colours only), so no ground truth can
@@ -109,14 +113,18 @@ pub struct Point {
     pub colour: [f32; 3],
 }
 
-/// One classified cluster.
+/// One cluster, named when it could be the target.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Detection {
-    /// Index into the object database.
-    pub class: usize,
-    pub class_name: String,
+    /// Index into the object database; `None` for a cluster that cannot be
+    /// the target (too few points, or larger than the target's model), which
+    /// perception does not name: nothing the robot decides reads its class.
+    /// [`Percept::name`] names it on demand (traces and renders), the same
+    /// answer the classifier would have given here.
+    pub class: Option<usize>,
     /// Estimated centre on the table plane (x, z), and yaw, radians (as
-    /// `ObjState::yaw`; modulo a half turn where the cluster is elongated).
+    /// `ObjState::yaw`; modulo a half turn where the cluster is elongated;
+    /// an unnamed cluster's is its principal axis).
     pub x: f32,
     pub z: f32,
     pub yaw: f32,
@@ -129,7 +137,7 @@ pub struct Detection {
     /// Extent along the principal axes (long, short), metres.
     pub extent: (f32, f32),
     pub points: usize,
-    /// The classifier's confidence in `class`, in [0, 1].
+    /// The classifier's confidence in `class`, in [0, 1] (0 when unnamed).
     pub score: f32,
 }
 
@@ -191,6 +199,9 @@ pub struct Percept {
     pub points: Vec<Point>,
     /// Cluster of each point (`usize::MAX`: in no kept cluster).
     pub cluster_of: Vec<usize>,
+    /// Each detection's points (indices into `points`), in the order
+    /// segmentation reached them (the order the classifier reads them in).
+    pub clusters: Vec<Vec<usize>>,
     pub detections: Vec<Detection>,
     /// Index of the detection recognised as the target (see [`perceive`]):
     /// the first of `candidates`.
@@ -198,6 +209,31 @@ pub struct Percept {
     /// Every detection that may be the target (named so, enough points, no
     /// larger than its model allows), surest first.
     pub candidates: Vec<usize>,
+}
+
+impl Percept {
+    /// The class of detection `d`: perception's, or for a cluster it left
+    /// unnamed what `classifier` makes of the cluster's points and colours
+    /// seen from `viewpoint` (the camera's origin) — the answer perception
+    /// would have given. For displays and evaluation; the robot's decisions
+    /// never need it.
+    pub fn name(&self, d: usize, classifier: &dyn Classify, viewpoint: V3) -> usize {
+        let det = &self.detections[d];
+        if let Some(c) = det.class {
+            return c;
+        }
+        let (pts, colours): (Vec<V3>, Vec<[f32; 3]>) =
+            self.clusters[d].iter().map(|&i| (self.points[i].p, self.points[i].colour)).unzip();
+        classifier
+            .classify(&Cluster {
+                points: &pts,
+                colours: &colours,
+                viewpoint,
+                extent: det.extent,
+                top: det.top,
+            })
+            .class
+    }
 }
 
 /// Least-squares plane `y = a x + b z + c` through `pts`.
@@ -552,32 +588,44 @@ pub fn perceive(img: &RgbdImage, p: &Perceiver, seed: u64) -> Percept {
         let (e1, e2) = (hi1 - lo1, hi2 - lo2);
         let extent = (e1.max(e2), e1.min(e2));
         let top = c.iter().map(|&i| points[i].height).fold(0.0, f32::max);
-        let pts: Vec<V3> = c.iter().map(|&i| points[i].p).collect();
-        let colours: Vec<[f32; 3]> = c.iter().map(|&i| points[i].colour).collect();
-        let g = classifier.classify(&Cluster {
-            points: &pts,
-            colours: &colours,
-            viewpoint: cam.origin,
-            extent,
-            top,
+        // Only a cluster that could be the target is named (a target
+        // matcher, as in Mechanical Search): seen by enough points and no
+        // larger than the target's model allows. Whatever the classifier
+        // would call any other cluster, it could not be a candidate.
+        let (long, short) = db.models[target_model].footprint();
+        let could_be_target = c.len() >= cfg.min_target_points
+            && extent.0 <= long + cfg.size_margin
+            && extent.1 <= short + cfg.size_margin
+            && top <= db.models[target_model].height() + cfg.size_margin;
+        let g = could_be_target.then(|| {
+            let pts: Vec<V3> = c.iter().map(|&i| points[i].p).collect();
+            let colours: Vec<[f32; 3]> = c.iter().map(|&i| points[i].colour).collect();
+            classifier.classify(&Cluster {
+                points: &pts,
+                colours: &colours,
+                viewpoint: cam.origin,
+                extent,
+                top,
+            })
         });
-        let class = g.class;
+        let class = g.map(|g| g.class);
         // The yaw (about +y, as `ObjState::yaw`: the model's x axis at (cos, -sin)
         // on the (x, z) plane, so the opposite sense to `angle`): of an
         // elongated cluster, its long axis as the named model's long side (good
         // to a few degrees on the keys in plain view, where the classifier's
         // best view is often far off); else the classifier's, if it has one.
-        let [mw, md, _] = db.models[class].box_size();
-        let long_side = if mw >= md { 0.0 } else { std::f32::consts::FRAC_PI_2 };
+        let long_side = match class.map(|k| db.models[k].box_size()) {
+            Some([mw, md, _]) if mw < md => std::f32::consts::FRAC_PI_2,
+            _ => 0.0,
+        };
         let axis_yaw = (long_side - angle).rem_euclid(std::f32::consts::PI);
         let elongated = extent.0 >= ELONGATED * extent.1;
-        let yaw = match g.yaw {
+        let yaw = match g.and_then(|g| g.yaw) {
             Some(y) if !elongated => y,
             _ => axis_yaw,
         };
         let d = Detection {
             class,
-            class_name: db.models[class].name.clone(),
             x: mx,
             z: mz,
             yaw,
@@ -585,16 +633,11 @@ pub fn perceive(img: &RgbdImage, p: &Perceiver, seed: u64) -> Percept {
             top,
             extent,
             points: c.len(),
-            score: g.score,
+            score: g.map_or(0.0, |g| g.score),
         };
-        // The target: named so, seen by enough points, no larger than its
-        // model allows, and of all such clusters the one the classifier is
-        // surest of.
-        let (long, short) = db.models[target_model].footprint();
-        let fits = extent.0 <= long + cfg.size_margin
-            && extent.1 <= short + cfg.size_margin
-            && top <= db.models[target_model].height() + cfg.size_margin;
-        if class == target_model && c.len() >= cfg.min_target_points && fits {
+        // The target: of the clusters that could be it and are named so,
+        // the one the classifier is surest of.
+        if class == Some(target_model) {
             candidates.push(detections.len());
         }
         detections.push(d);
@@ -606,6 +649,7 @@ pub fn perceive(img: &RgbdImage, p: &Perceiver, seed: u64) -> Percept {
         min_height,
         points,
         cluster_of,
+        clusters: kept,
         detections,
         target: candidates.first().copied(),
         candidates,

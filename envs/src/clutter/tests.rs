@@ -511,8 +511,7 @@ fn keys_at_the_edge(env: &Clutter) -> (Snapshot, super::perception::Detection) {
     let snap = Snapshot::single(keys, V3::new(x, m.height() / 2.0 + 0.001, z), Quat::IDENTITY);
     let (long, short) = m.footprint();
     let d = super::perception::Detection {
-        class: keys,
-        class_name: "keys".into(),
+        class: Some(keys),
         x,
         z,
         yaw: 0.0,
@@ -855,4 +854,54 @@ fn memory_features_name_the_pushed_object_and_the_push_back() {
     let want = (from.x + dx * env.cfg.robot.push_distance, from.z + dz * env.cfg.robot.push_distance, k);
     env.step(push).unwrap();
     assert_eq!(env.state().last_push, Some(want));
+}
+
+/// Perception names only the clusters that could be the target (a target
+/// matcher): on heaps with the keys allowed in view, the candidates are
+/// exactly those the rule "named the target by the classifier, enough
+/// points, no larger than its model" picks when every cluster is named, in
+/// the same order, and no cluster left unnamed passes the size rule.
+#[test]
+fn only_clusters_that_could_be_the_target_are_named() {
+    let mut cfg = ClutterConfig::default();
+    cfg.scene.require_hidden = false;
+    cfg.success = super::env::Success::Declare;
+    let mut env = Clutter::new(cfg).unwrap();
+    let keys = env.target_model;
+    let (long, short) = env.db.models[keys].footprint();
+    let p = &env.cfg.perception;
+    let (margin, min_points, height) = (p.size_margin, p.min_target_points, env.db.models[keys].height());
+    let (mut named, mut unnamed, mut with_candidates) = (0, 0, 0);
+    for seed in 0..16u64 {
+        env.try_reset_with(1000 + seed, 2000 + seed).unwrap();
+        let pc = &env.state().percept;
+        let sized = |d: &super::perception::Detection| {
+            d.points >= min_points
+                && d.extent.0 <= long + margin
+                && d.extent.1 <= short + margin
+                && d.top <= height + margin
+        };
+        let mut eager: Vec<usize> = (0..pc.detections.len())
+            .filter(|&d| env.class_of(pc, d) == keys && sized(&pc.detections[d]))
+            .collect();
+        eager.sort_by(|&a, &b| pc.detections[b].score.total_cmp(&pc.detections[a].score).then(a.cmp(&b)));
+        assert_eq!(pc.candidates, eager, "seed {seed}");
+        assert_eq!(pc.target, eager.first().copied());
+        for (d, det) in pc.detections.iter().enumerate() {
+            assert_eq!(det.class.is_some(), sized(det), "seed {seed}, detection {d}");
+            assert_eq!(pc.clusters[d].len(), det.points);
+            assert!(pc.clusters[d].iter().all(|&i| pc.cluster_of[i] == d));
+            if let Some(c) = det.class {
+                assert_eq!(env.class_of(pc, d), c, "a named detection keeps its class");
+                named += 1;
+            } else {
+                assert_eq!(det.score, 0.0);
+                unnamed += 1;
+            }
+        }
+        with_candidates += usize::from(!pc.candidates.is_empty());
+    }
+    // The test means something only if both kinds occur and the keys are found.
+    assert!(named > 0 && unnamed > named, "named {named}, unnamed {unnamed}");
+    assert!(with_candidates >= 3, "{with_candidates} of 16 heaps with a candidate");
 }

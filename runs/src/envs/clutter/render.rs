@@ -162,6 +162,8 @@ fn draw(
     let finite: Vec<f32> = s.depth.iter().copied().filter(|d| d.is_finite()).collect();
     let (lo, hi) =
         (finite.iter().copied().fold(f32::MAX, f32::min), finite.iter().copied().fold(0.0, f32::max));
+    // Every cluster's class, the unnamed ones named for the drawing.
+    let classes: Vec<usize> = (0..s.percept.detections.len()).map(|k| env.class_of(&s.percept, k)).collect();
     let mut cluster_px = vec![usize::MAX; w * h];
     for (i, q) in s.percept.points.iter().enumerate() {
         cluster_px[q.pixel] = s.percept.cluster_of[i];
@@ -176,7 +178,7 @@ fn draw(
                     if d.is_finite() { (255.0 * (1.0 - (d - lo) / (hi - lo).max(1e-6))) as u8 } else { 0 };
                 let c = match cluster_px[i] {
                     k if panel && k != usize::MAX => {
-                        let class = s.percept.detections[k].class;
+                        let class = classes[k];
                         if class == env.target_model {
                             [220, 30, 30]
                         } else {
@@ -192,22 +194,15 @@ fn draw(
     // Each cluster's answer at its centre; a wrong one (by the simulator's
     // segmentation, which only this drawing reads) framed in yellow.
     let (ox, oy) = panel_origin(2);
-    for (k, d) in s.percept.detections.iter().enumerate() {
-        let pix: Vec<usize> = s
-            .percept
-            .points
-            .iter()
-            .zip(&s.percept.cluster_of)
-            .filter(|(_, &c)| c == k)
-            .map(|(q, _)| q.pixel)
-            .collect();
+    for (k, &class) in classes.iter().enumerate() {
+        let pix: Vec<usize> = s.percept.clusters[k].iter().map(|&i| s.percept.points[i].pixel).collect();
         let mut votes = std::collections::BTreeMap::new();
         for &p in &pix {
             *votes.entry(t.hit[p]).or_insert(0usize) += 1;
         }
         let owner = votes.iter().max_by_key(|(o, n)| (**n, std::cmp::Reverse(**o))).map(|(o, _)| *o);
         let owner_model = owner.filter(|&o| o >= 0).map(|o| t.snapshot.objects[o as usize].model);
-        let wrong = truth && owner_model != Some(d.class);
+        let wrong = truth && owner_model != Some(class);
         let (mut x0, mut y0, mut x1, mut y1) = (usize::MAX, usize::MAX, 0, 0);
         for &p in &pix {
             let (u, v) = ((p % w) * PW / w, (p / w) * PH / h);
@@ -219,7 +214,8 @@ fn draw(
         if wrong {
             cv.frame(ox + x0, oy + y0, (x1 - x0).max(2) + 1, (y1 - y0).max(2) + 1, 2, [255, 190, 0]);
         }
-        let label = if wrong { format!("{}?", d.class_name) } else { d.class_name.clone() };
+        let name = &env.db.models[class].name;
+        let label = if wrong { format!("{name}?") } else { name.clone() };
         let (cx, cy) = ((ox + (x0 + x1) / 2) as f64, (oy + (y0 + y1) / 2) as f64);
         text(&mut cv, &label, cx + 1.0, cy + 1.0, 11.0, 0.5, [255, 255, 255]);
         text(&mut cv, &label, cx, cy, 11.0, 0.5, if wrong { [200, 0, 0] } else { [0, 0, 0] });

@@ -48,7 +48,7 @@ pub fn trace(cfg: &ClutterRunConfig, name: &str, seed: u64) -> anyhow::Result<St
                 acts.push(json!({
                     "type": "action", "step": acts.len() + 1, "primitive": act.primitive.name(),
                     "arm": if act.arm == 0 { "right" } else { "left" },
-                    "detection": act.detection, "object_class": det.class_name, "at": [det.x, det.z],
+                    "detection": act.detection, "object_class": e.class_name(&e.state().percept, act.detection), "at": [det.x, det.z],
                     "feasible": e.infeasible(&act).is_none(), "feasible_actions": e.state().feasible.len(),
                 }));
             }

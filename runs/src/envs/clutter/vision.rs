@@ -147,7 +147,7 @@ pub fn confusion(
             }
             let w = World::build(&env.db, &alone, env.workspace(), &cfg.clutter.physics);
             let full = env.camera.render(&w, 0).hit.iter().filter(|&&h| h == o as i32).count().max(seen);
-            let predicted = owner_of.get(&o).map_or(n, |&cl| s.percept.detections[cl].class);
+            let predicted = owner_of.get(&o).map_or(n, |&cl| env.class_of(&s.percept, cl));
             counts[obj.model][predicted] += 1;
             let bin = ((seen as f64 / full as f64) * BINS as f64).min(BINS as f64 - 1.0) as usize;
             by_class_visible[obj.model][bin].0 += 1;
