@@ -2,6 +2,7 @@
 protocol's trials against the Rust table, experts, masks, pictures."""
 
 import os
+import re
 import subprocess
 
 import gymnasium as gym
@@ -124,3 +125,17 @@ def test_rgb_array_hides_the_scene_unless_asked():
 
     assert colours(belief) <= {(235, 235, 235), (40, 40, 40)}
     assert len(colours(truth)) > 10
+
+
+def test_render_ansi_names_every_slot():
+    env = gym.make("hypodagger/Clutter-v0", render_mode="ansi", objects=4)
+    _, info = env.reset(seed=1)
+    head, *slots = env.render().splitlines()
+    assert head.startswith(f"{info['detections']} detections, ")
+    assert len(slots) == min(4, info["detections"]) > 0
+    # Every slot is named, the clusters perception left unnamed (those that
+    # cannot be the keys) included: one of the models in envs/assets/objects.toml.
+    models = {"cereal-box", "juice-box", "book", "tea-box", "mug", "cheese", "soap", "can", "bottle", "keys"}
+    for k, line in enumerate(slots):
+        m = re.fullmatch(rf"slot {k}: (\S+) at x (-?\d+\.\d\d) z (-?\d+\.\d\d)", line)
+        assert m and m.group(1) in models, line

@@ -553,7 +553,7 @@ pub fn clutter_bench(
     let space = ClutterActions::new(ClutterFeatures::default());
     let n = if quick { 20 } else { 120 };
     // Per stage, one time per action.
-    let mut t: [Vec<f64>; 8] = Default::default();
+    let mut t: [Vec<f64>; 9] = Default::default();
     let mut done = 0;
     let mut seed = 0u64;
     let mut rng = StdRng::seed_from_u64(1);
@@ -581,6 +581,15 @@ pub fn clutter_bench(
             let clock = Instant::now();
             black_box((0..p.detections.len()).map(|d| env.class_of(&p, d)).sum::<usize>());
             t[7].push(clock.elapsed().as_secs_f64());
+            // What ICP costs per target candidate (`perception.icp`, off by default).
+            let clock = Instant::now();
+            let target = &env.db.models[env.target_model];
+            for &d in &p.candidates {
+                black_box(p.refine(d, target, &img.depth, &env.camera, &env.cfg.perception.icp));
+            }
+            if !p.candidates.is_empty() {
+                t[8].push(clock.elapsed().as_secs_f64() / p.candidates.len() as f64);
+            }
             let clock = Instant::now();
             let mut h = ClutterHypotheses::new(env.grid().clone());
             let declare = env.calibration.declared(&p, env.cfg.belief.confidence);
@@ -618,6 +627,14 @@ pub fn clutter_bench(
     row("perception without the classifier: plane fit, clustering", &t[2]);
     row("the VPT classifier on the clusters that could be the target (the rest of perception)", &classify);
     row("(naming the other clusters too, as traces and renders do)", &t[7]);
+    if t[8].is_empty() {
+        println!("| (ICP, per target candidate: no candidate was seen) | – | – |");
+    } else {
+        row(
+            &format!("(ICP, per target candidate, {} seen; `perception.icp`, off by default)", t[8].len()),
+            &t[8],
+        );
+    }
     row("hypothesis set", &t[4]);
     row("features of every candidate action", &t[5]);
     row("the whole env step", &t[6]);

@@ -181,6 +181,8 @@ impl Calibration {
         c.belief.confidence = 0.0;
         c.max_actions = 1;
         c.robot = Default::default();
+        // ICP moves candidates' poses, never which clusters are candidates.
+        c.perception.icp = Default::default();
         let key =
             hypodagger::io::fnv1a(format!("calibration v2 {} {c:?}", super::objects::SHAPES).as_bytes());
         let mut mem = MEMORY.lock().unwrap_or_else(|p| p.into_inner());

@@ -169,6 +169,17 @@ impl ClutterConfig {
         check::within("clutter.perception.smooth_angle", p.smooth_angle, 0.0, 90.0)
             .map_err(|e| format!("{e} (degrees)"))?;
         check::count("clutter.perception.normal_window", p.normal_window, 1, 10)?;
+        if !["table", "cluster"].contains(&p.target_height.as_str()) {
+            return Err(format!(
+                "clutter.perception.target_height = {:?}: known: table, cluster",
+                p.target_height
+            ));
+        }
+        check::count("clutter.perception.icp.iterations", p.icp.iterations, 1, 1000)?;
+        for (name, v) in [("reject", p.icp.reject), ("free_space", p.icp.free_space)] {
+            check::within(&format!("clutter.perception.icp.{name}"), v, 1e-4, 0.1)
+                .map_err(|e| format!("{e} (metres)"))?;
+        }
         if !["vpt", "shape"].contains(&p.classifier.as_str()) {
             return Err(format!("clutter.perception.classifier = {:?}: known: vpt, shape", p.classifier));
         }

@@ -6,6 +6,7 @@ pub mod calibration;
 pub mod camera;
 pub mod env;
 pub mod grasp;
+pub mod icp;
 pub mod objects;
 pub mod perception;
 pub mod robot;

@@ -17,6 +17,7 @@
 //! object, or reported where it is not.
 
 use super::camera::{Camera, RgbdImage};
+use super::icp::{self, IcpConfig, IcpInput, PlanarPose, Refined};
 use super::objects::ObjectDb;
 use super::scene::{Workspace, V3};
 use rand::rngs::StdRng;
@@ -73,6 +74,13 @@ pub struct PerceptionConfig {
     /// Points within this of the workspace's edge are the bin's walls (or
     /// off the table), not objects, metres.
     pub crop_margin: f32,
+    /// What the size rule's height is: `table`, the cluster's highest point
+    /// above the table; `cluster`, its highest above its own lowest point
+    /// (so the target lying on another object can be a candidate).
+    pub target_height: String,
+    /// Pose refinement of target candidates by ICP against the target's
+    /// model ([`super::icp`]; off by default).
+    pub icp: IcpConfig,
 }
 
 impl Default for PerceptionConfig {
@@ -94,6 +102,8 @@ impl Default for PerceptionConfig {
             declare_yaw_tolerance: 20.0,
             size_margin: 0.01,
             crop_margin: 0.008,
+            target_height: "table".into(),
+            icp: IcpConfig::default(),
         }
     }
 }
@@ -219,21 +229,42 @@ impl Percept {
     /// never need it.
     pub fn name(&self, d: usize, classifier: &dyn Classify, viewpoint: V3) -> usize {
         let det = &self.detections[d];
-        if let Some(c) = det.class {
-            return c;
-        }
-        let (pts, colours): (Vec<V3>, Vec<[f32; 3]>) =
-            self.clusters[d].iter().map(|&i| (self.points[i].p, self.points[i].colour)).unzip();
-        classifier
-            .classify(&Cluster {
-                points: &pts,
-                colours: &colours,
-                viewpoint,
-                extent: det.extent,
-                top: det.top,
-            })
-            .class
+        det.class.unwrap_or_else(|| {
+            classify_points(classifier, &self.points, &self.clusters[d], viewpoint, det.extent, det.top).class
+        })
     }
+
+    /// Detection `d`'s pose refined by ICP against `model` (see
+    /// [`super::icp`]), from the pose perception gave it; `depth` and
+    /// `camera` are the image the percept came from.
+    pub fn refine(
+        &self,
+        d: usize,
+        model: &super::objects::ObjectModel,
+        depth: &[f32],
+        camera: &Camera,
+        cfg: &IcpConfig,
+    ) -> Refined {
+        let det = &self.detections[d];
+        let points: Vec<V3> = self.clusters[d].iter().map(|&i| self.points[i].p).collect();
+        let input = IcpInput { points: &points, plane: self.plane, depth, camera };
+        icp::refine(&input, model, PlanarPose { x: det.x, z: det.z, yaw: det.yaw }, cfg)
+    }
+}
+
+/// What `classifier` makes of the points `of` (indices into `points`, in
+/// segmentation order) seen from `viewpoint`, with their extent and top.
+fn classify_points(
+    classifier: &dyn Classify,
+    points: &[Point],
+    of: &[usize],
+    viewpoint: V3,
+    extent: (f32, f32),
+    top: f32,
+) -> Guess {
+    let (pts, colours): (Vec<V3>, Vec<[f32; 3]>) =
+        of.iter().map(|&i| (points[i].p, points[i].colour)).unzip();
+    classifier.classify(&Cluster { points: &pts, colours: &colours, viewpoint, extent, top })
 }
 
 /// Least-squares plane `y = a x + b z + c` through `pts`.
@@ -491,8 +522,11 @@ impl Perceiver<'_> {
 /// `crop_margin` from its edge: the walls are not objects) are segmented;
 /// the target counts as recognised when a cluster of at least
 /// `min_target_points` points, no larger than the target's model by more
-/// than `size_margin`, is classified as it; of several, the one with the
-/// highest score.
+/// than `size_margin` (its height: its top above the table, or with
+/// `target_height = "cluster"` above its own lowest point), is classified
+/// as it; of several, the one with the highest score. With `icp.enabled`,
+/// each candidate's centre and yaw are then refined against the target's
+/// model ([`super::icp`]).
 pub fn perceive(img: &RgbdImage, p: &Perceiver, seed: u64) -> Percept {
     let Perceiver { camera: cam, db, classifier, target_model, cfg, workspace } = *p;
     let mut rng = StdRng::seed_from_u64(seed);
@@ -588,6 +622,11 @@ pub fn perceive(img: &RgbdImage, p: &Perceiver, seed: u64) -> Percept {
         let (e1, e2) = (hi1 - lo1, hi2 - lo2);
         let extent = (e1.max(e2), e1.min(e2));
         let top = c.iter().map(|&i| points[i].height).fold(0.0, f32::max);
+        let tall = if cfg.target_height == "cluster" {
+            top - c.iter().map(|&i| points[i].height).fold(top, f32::min)
+        } else {
+            top
+        };
         // Only a cluster that could be the target is named (a target
         // matcher, as in Mechanical Search): seen by enough points and no
         // larger than the target's model allows. Whatever the classifier
@@ -596,18 +635,8 @@ pub fn perceive(img: &RgbdImage, p: &Perceiver, seed: u64) -> Percept {
         let could_be_target = c.len() >= cfg.min_target_points
             && extent.0 <= long + cfg.size_margin
             && extent.1 <= short + cfg.size_margin
-            && top <= db.models[target_model].height() + cfg.size_margin;
-        let g = could_be_target.then(|| {
-            let pts: Vec<V3> = c.iter().map(|&i| points[i].p).collect();
-            let colours: Vec<[f32; 3]> = c.iter().map(|&i| points[i].colour).collect();
-            classifier.classify(&Cluster {
-                points: &pts,
-                colours: &colours,
-                viewpoint: cam.origin,
-                extent,
-                top,
-            })
-        });
+            && tall <= db.models[target_model].height() + cfg.size_margin;
+        let g = could_be_target.then(|| classify_points(classifier, &points, c, cam.origin, extent, top));
         let class = g.map(|g| g.class);
         // The yaw (about +y, as `ObjState::yaw`: the model's x axis at (cos, -sin)
         // on the (x, z) plane, so the opposite sense to `angle`): of an
@@ -644,7 +673,7 @@ pub fn perceive(img: &RgbdImage, p: &Perceiver, seed: u64) -> Percept {
     }
     // Surest first; ties by order of the first pixel.
     candidates.sort_by(|&a, &b| detections[b].score.total_cmp(&detections[a].score).then(a.cmp(&b)));
-    Percept {
+    let mut percept = Percept {
         plane,
         min_height,
         points,
@@ -653,5 +682,15 @@ pub fn perceive(img: &RgbdImage, p: &Perceiver, seed: u64) -> Percept {
         detections,
         target: candidates.first().copied(),
         candidates,
+    };
+    // Pose refinement of the target candidates against the target's model.
+    if cfg.icp.enabled {
+        for i in 0..percept.candidates.len() {
+            let d = percept.candidates[i];
+            let r = percept.refine(d, &db.models[target_model], &img.depth, cam, &cfg.icp);
+            let det = &mut percept.detections[d];
+            (det.x, det.z, det.yaw) = (r.pose.x, r.pose.z, r.pose.yaw);
+        }
     }
+    percept
 }

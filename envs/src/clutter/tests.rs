@@ -272,6 +272,12 @@ fn bad_configs_are_named() {
     assert!(err(|c| c.camera.colour_noise = -0.1).contains("clutter.camera.colour_noise = -0.1"));
     assert!(err(|c| c.perception.colour_gap = 3.0).contains("clutter.perception.colour_gap = 3"));
     assert!(err(|c| c.vision.colour = f32::NAN).contains("clutter.vision.colour = NaN"));
+    assert!(err(|c| c.perception.target_height = "top".into())
+        .contains("clutter.perception.target_height = \"top\": known: table, cluster"));
+    assert!(err(|c| c.perception.icp.iterations = 0).contains("clutter.perception.icp.iterations = 0"));
+    assert!(
+        err(|c| c.perception.icp.free_space = f32::NAN).contains("clutter.perception.icp.free_space = NaN")
+    );
     assert!(err(|c| c.robot.links = [0.4, 0.0]).contains("clutter.robot.links[1] = 0"));
     assert!(err(|c| c.robot.elbow_deg = [10.0, -10.0]).contains("clutter.robot.elbow_deg = [10.0, -10.0]"));
     assert!(err(|c| c.robot.shoulder_deg = [-200.0, 10.0]).contains("clutter.robot.shoulder_deg[0] = -200"));
@@ -904,4 +910,71 @@ fn only_clusters_that_could_be_the_target_are_named() {
     // The test means something only if both kinds occur and the keys are found.
     assert!(named > 0 && unnamed > named, "named {named}, unnamed {unnamed}");
     assert!(with_candidates >= 3, "{with_candidates} of 16 heaps with a candidate");
+}
+
+#[test]
+fn icp_moves_only_the_candidates_poses() {
+    let mut cfg = ClutterConfig::default();
+    cfg.scene.require_hidden = false;
+    cfg.success = super::env::Success::Declare;
+    let mut refined = cfg.clone();
+    refined.perception.icp.enabled = true;
+    let (mut env, mut with_icp) = (Clutter::new(cfg).unwrap(), Clutter::new(refined).unwrap());
+    let mut moved = 0;
+    for seed in 0..24u64 {
+        env.try_reset_with(1000 + seed, 2000 + seed).unwrap();
+        with_icp.try_reset_with(1000 + seed, 2000 + seed).unwrap();
+        let (a, b) = (&env.state().percept, &with_icp.state().percept);
+        assert_eq!(
+            (&a.candidates, &a.clusters, &a.target),
+            (&b.candidates, &b.clusters, &b.target),
+            "seed {seed}"
+        );
+        for (d, (x, y)) in a.detections.iter().zip(&b.detections).enumerate() {
+            if a.candidates.contains(&d) {
+                // What the option does is `Percept::refine` from perception's pose.
+                let r = a.refine(
+                    d,
+                    &env.db.models[env.target_model],
+                    &env.state().depth,
+                    &env.camera,
+                    &with_icp.cfg.perception.icp,
+                );
+                assert_eq!((y.x, y.z, y.yaw), (r.pose.x, r.pose.z, r.pose.yaw), "seed {seed}");
+                assert_eq!((x.class, x.score, x.points, x.top), (y.class, y.score, y.points, y.top));
+                moved += usize::from((x.x, x.z) != (y.x, y.z));
+            } else {
+                assert_eq!(x, y, "seed {seed}: detection {d} is no candidate");
+            }
+        }
+    }
+    // The test means something only if some candidates were refined.
+    assert!(moved >= 3, "{moved} candidates moved on 24 heaps");
+}
+
+#[test]
+fn keys_on_a_book_are_a_candidate_only_by_their_own_height() {
+    let env = Clutter::new(ClutterConfig::default()).unwrap();
+    let (keys, book) = (env.target_model, env.db.index_of("book").unwrap());
+    let (kh, bh) = (env.db.models[keys].height(), env.db.models[book].height());
+    let at = |model: usize, y: f32, yaw: f32| ObjState {
+        model,
+        translation: [0.4, y, 0.3],
+        rotation: Quat::from_rotation_y(yaw).to_array(),
+        discarded: false,
+    };
+    // The keys lie on a book, in plain view: their top is 5.5 cm above the
+    // table, 2 cm above what they lie on.
+    let snap = Snapshot { objects: vec![at(book, bh / 2.0, 0.0), at(keys, bh + kh / 2.0, 0.4)], target: 1 };
+    let world = World::build(&env.db, &snap, env.workspace(), &env.cfg.physics);
+    let img = env.camera.render(&world, 0).image;
+    let near_keys = |p: &super::perception::Percept| {
+        p.candidates.iter().any(|&d| (p.detections[d].x - 0.4).hypot(p.detections[d].z - 0.3) < 0.02)
+    };
+    let by_table = env.perceiver().perceive(&img, 0);
+    assert!(by_table.candidates.is_empty(), "the size rule's height is above the table by default");
+    let mut cfg = env.cfg.perception.clone();
+    cfg.target_height = "cluster".into();
+    let by_cluster = super::perception::Perceiver { cfg: &cfg, ..env.perceiver() }.perceive(&img, 0);
+    assert!(near_keys(&by_cluster), "{:?}", by_cluster.detections);
 }

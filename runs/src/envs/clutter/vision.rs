@@ -77,6 +77,37 @@ pub struct Confusion {
     pub by_class_visible: Vec<[(usize, usize); BINS]>,
     /// Clusters most of whose pixels are the table (spurious detections).
     pub spurious: usize,
+    /// Every target candidate that is mostly the target: the pose
+    /// perception gave it and the pose ICP refines it to, against the truth.
+    pub poses: Vec<PoseError>,
+    /// Targets whose cluster the classifier names the target but that are
+    /// no candidates: too few points, wider or longer than the model allows,
+    /// or higher above the table than it allows (the size rule,
+    /// `min_target_points` and `size_margin`).
+    pub not_candidates: [usize; 3],
+    /// Of `poses`, those within `success = "declare"`'s tolerances
+    /// (`perception.declare_tolerance` and `declare_yaw_tolerance`):
+    /// perception's pose, ICP's.
+    pub within_declare: [usize; 2],
+}
+
+/// A target candidate's pose errors: perception's pose (`[0]`) and refined
+/// by ICP against the target's model (`[1]`).
+#[derive(Clone, Debug, Serialize)]
+pub struct PoseError {
+    /// The target's visible fraction.
+    pub visible: f64,
+    pub points: usize,
+    /// Distance of the centre on the table plane from the true one, metres.
+    pub centre: [f64; 2],
+    /// Yaw error modulo a half turn, degrees.
+    pub yaw_deg: [f64; 2],
+}
+
+/// Half-turn-symmetric difference of two yaws, degrees.
+fn yaw_error_deg(a: f32, b: f32) -> f64 {
+    let d = f64::from(a - b).rem_euclid(std::f64::consts::PI);
+    d.min(std::f64::consts::PI - d).to_degrees()
 }
 
 impl Confusion {
@@ -105,7 +136,12 @@ pub fn confusion(
     // as they settled (a declaration at the reset retrieves nothing).
     c.scene.require_hidden = false;
     c.success = hypodagger_envs::clutter::env::Success::Declare;
+    // Perception's own poses; both are measured below whatever `enabled` says.
+    let icp = c.perception.icp.clone();
+    c.perception.icp.enabled = false;
     let mut env = Clutter::new(c)?;
+    let mut poses = Vec::new();
+    let mut not_candidates = [0usize; 3];
     let n = env.db.models.len();
     let mut counts = vec![vec![0usize; n + 1]; n];
     let mut by_class_visible = vec![[(0usize, 0usize); BINS]; n];
@@ -148,6 +184,35 @@ pub fn confusion(
             let w = World::build(&env.db, &alone, env.workspace(), &cfg.clutter.physics);
             let full = env.camera.render(&w, 0).hit.iter().filter(|&&h| h == o as i32).count().max(seen);
             let predicted = owner_of.get(&o).map_or(n, |&cl| env.class_of(&s.percept, cl));
+            if let Some(&cl) = owner_of.get(&o).filter(|&&cl| {
+                o == t.snapshot.target && predicted == obj.model && !s.percept.candidates.contains(&cl)
+            }) {
+                let (det, m, p) =
+                    (&s.percept.detections[cl], &env.db.models[obj.model], &cfg.clutter.perception);
+                let (long, short) = m.footprint();
+                let reason = if det.points < p.min_target_points {
+                    0
+                } else if det.extent.0 > long + p.size_margin || det.extent.1 > short + p.size_margin {
+                    1
+                } else {
+                    2
+                };
+                not_candidates[reason] += 1;
+            }
+            if let Some(&cl) =
+                owner_of.get(&o).filter(|&&cl| o == t.snapshot.target && s.percept.candidates.contains(&cl))
+            {
+                let det = &s.percept.detections[cl];
+                let r = s.percept.refine(cl, &env.db.models[obj.model], &s.depth, &env.camera, &icp);
+                let truth = obj.pos();
+                let off = |x: f32, z: f32| f64::from((x - truth.x).hypot(z - truth.z));
+                poses.push(PoseError {
+                    visible: seen as f64 / full as f64,
+                    points: det.points,
+                    centre: [off(det.x, det.z), off(r.pose.x, r.pose.z)],
+                    yaw_deg: [yaw_error_deg(det.yaw, obj.yaw()), yaw_error_deg(r.pose.yaw, obj.yaw())],
+                });
+            }
             counts[obj.model][predicted] += 1;
             let bin = ((seen as f64 / full as f64) * BINS as f64).min(BINS as f64 - 1.0) as usize;
             by_class_visible[obj.model][bin].0 += 1;
@@ -168,6 +233,18 @@ pub fn confusion(
             .collect(),
         by_class_visible,
         spurious,
+        within_declare: [0, 1].map(|k| {
+            let p = &cfg.clutter.perception;
+            poses
+                .iter()
+                .filter(|e| {
+                    e.centre[k] <= f64::from(p.declare_tolerance)
+                        && e.yaw_deg[k] <= f64::from(p.declare_yaw_tolerance)
+                })
+                .count()
+        }),
+        poses,
+        not_candidates,
     })
 }
 
@@ -307,6 +384,52 @@ pub fn summary(measured: &[(&str, &Confusion)], target: usize) -> String {
         for (k, name) in c.classes.iter().enumerate() {
             row(&format!("recall {name}"), &|c| pct(c.recall_from(k, 0.0)));
         }
+        row(&format!("{keys} named, no candidate: points/size/height"), &|c| {
+            let [a, b, h] = c.not_candidates;
+            format!("{a} / {b} / {h}")
+        });
+        // The candidates' poses, perception's -> refined by ICP.
+        row(&format!("{keys} candidates, poses measured"), &|c| c.poses.len().to_string());
+        let median = |mut v: Vec<f64>| {
+            v.sort_by(f64::total_cmp);
+            v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
+        };
+        let share = |c: &Confusion, k: usize, ok: &dyn Fn(&PoseError, usize) -> bool| {
+            let n = c.poses.iter().filter(|p| ok(p, k)).count();
+            100.0 * n as f64 / c.poses.len().max(1) as f64
+        };
+        row("  centre error, median (mm)", &|c| {
+            let m = |k: usize| median(c.poses.iter().map(|p| 1000.0 * p.centre[k]).collect());
+            format!("{:.1} -> {:.1}", m(0), m(1))
+        });
+        row("  centre within 1 cm", &|c| {
+            format!(
+                "{:.0}% -> {:.0}%",
+                share(c, 0, &|p, k| p.centre[k] <= 0.01),
+                share(c, 1, &|p, k| p.centre[k] <= 0.01)
+            )
+        });
+        row("  yaw error, median (degrees)", &|c| {
+            let m = |k: usize| median(c.poses.iter().map(|p| p.yaw_deg[k]).collect());
+            format!("{:.1} -> {:.1}", m(0), m(1))
+        });
+        row("  yaw within 10 degrees", &|c| {
+            format!(
+                "{:.0}% -> {:.0}%",
+                share(c, 0, &|p, k| p.yaw_deg[k] <= 10.0),
+                share(c, 1, &|p, k| p.yaw_deg[k] <= 10.0)
+            )
+        });
+        row("  within the declare tolerances", &|c| {
+            let [a, b] = c.within_declare;
+            format!("{a} -> {b}")
+        });
+        row("  under 60% visible: centre (mm)", &|c| {
+            let m = |k: usize| {
+                median(c.poses.iter().filter(|p| p.visible < 0.6).map(|p| 1000.0 * p.centre[k]).collect())
+            };
+            format!("{:.1} -> {:.1}", m(0), m(1))
+        });
     }
     s
 }
