@@ -169,10 +169,10 @@ impl ClutterConfig {
         check::within("clutter.perception.smooth_angle", p.smooth_angle, 0.0, 90.0)
             .map_err(|e| format!("{e} (degrees)"))?;
         check::count("clutter.perception.normal_window", p.normal_window, 1, 10)?;
-        if !["table", "cluster"].contains(&p.target_height.as_str()) {
+        if !["table", "cluster", "box"].contains(&p.size_rule.as_str()) {
             return Err(format!(
-                "clutter.perception.target_height = {:?}: known: table, cluster",
-                p.target_height
+                "clutter.perception.size_rule = {:?}: known: table, cluster, box",
+                p.size_rule
             ));
         }
         check::count("clutter.perception.icp.iterations", p.icp.iterations, 1, 1000)?;

@@ -74,10 +74,14 @@ pub struct PerceptionConfig {
     /// Points within this of the workspace's edge are the bin's walls (or
     /// off the table), not objects, metres.
     pub crop_margin: f32,
-    /// What the size rule's height is: `table`, the cluster's highest point
-    /// above the table; `cluster`, its highest above its own lowest point
-    /// (so the target lying on another object can be a candidate).
-    pub target_height: String,
+    /// The size rule a target candidate meets: `table`, its extent on the
+    /// table plane within the model's footprint and its highest point above
+    /// the table within the model's height (the model lying flat on the
+    /// table); `cluster`, the height above the cluster's own lowest point
+    /// instead (it may lie on another object); `box`, its extents along its
+    /// three principal axes within the model's box dimensions, both sorted
+    /// (in any pose: on another object, leaning or on its side).
+    pub size_rule: String,
     /// Pose refinement of target candidates by ICP against the target's
     /// model ([`super::icp`]; off by default).
     pub icp: IcpConfig,
@@ -102,7 +106,7 @@ impl Default for PerceptionConfig {
             declare_yaw_tolerance: 20.0,
             size_margin: 0.01,
             crop_margin: 0.008,
-            target_height: "table".into(),
+            size_rule: "table".into(),
             icp: IcpConfig::default(),
         }
     }
@@ -265,6 +269,31 @@ fn classify_points(
     let (pts, colours): (Vec<V3>, Vec<[f32; 3]>) =
         of.iter().map(|&i| (points[i].p, points[i].colour)).unzip();
     classifier.classify(&Cluster { points: &pts, colours: &colours, viewpoint, extent, top })
+}
+
+/// The extents of `pts` along their three principal axes, longest first.
+fn principal_extents(pts: impl Iterator<Item = V3> + Clone) -> [f32; 3] {
+    let n = pts.clone().count().max(1) as f64;
+    let mean = pts.clone().fold(nalgebra::Vector3::zeros(), |m, p| {
+        m + nalgebra::Vector3::new(f64::from(p.x), f64::from(p.y), f64::from(p.z)) / n
+    });
+    let mut cov = nalgebra::Matrix3::<f64>::zeros();
+    for p in pts.clone() {
+        let d = nalgebra::Vector3::new(f64::from(p.x), f64::from(p.y), f64::from(p.z)) - mean;
+        cov += d * d.transpose() / n;
+    }
+    let axes = cov.symmetric_eigen().eigenvectors;
+    let mut e = [0f32; 3];
+    for (k, ek) in e.iter_mut().enumerate() {
+        let a = axes.column(k);
+        let (lo, hi) = pts.clone().fold((f64::MAX, f64::MIN), |(lo, hi), p| {
+            let t = a.dot(&(nalgebra::Vector3::new(f64::from(p.x), f64::from(p.y), f64::from(p.z)) - mean));
+            (lo.min(t), hi.max(t))
+        });
+        *ek = (hi - lo) as f32;
+    }
+    e.sort_by(|a, b| b.total_cmp(a));
+    e
 }
 
 /// Least-squares plane `y = a x + b z + c` through `pts`.
@@ -522,8 +551,8 @@ impl Perceiver<'_> {
 /// `crop_margin` from its edge: the walls are not objects) are segmented;
 /// the target counts as recognised when a cluster of at least
 /// `min_target_points` points, no larger than the target's model by more
-/// than `size_margin` (its height: its top above the table, or with
-/// `target_height = "cluster"` above its own lowest point), is classified
+/// than `size_margin` (by `size_rule`: lying flat on the table by default),
+/// is classified
 /// as it; of several, the one with the highest score. With `icp.enabled`,
 /// each candidate's centre and yaw are then refined against the target's
 /// model ([`super::icp`]).
@@ -622,20 +651,33 @@ pub fn perceive(img: &RgbdImage, p: &Perceiver, seed: u64) -> Percept {
         let (e1, e2) = (hi1 - lo1, hi2 - lo2);
         let extent = (e1.max(e2), e1.min(e2));
         let top = c.iter().map(|&i| points[i].height).fold(0.0, f32::max);
-        let tall = if cfg.target_height == "cluster" {
-            top - c.iter().map(|&i| points[i].height).fold(top, f32::min)
-        } else {
-            top
-        };
+
         // Only a cluster that could be the target is named (a target
         // matcher, as in Mechanical Search): seen by enough points and no
         // larger than the target's model allows. Whatever the classifier
         // would call any other cluster, it could not be a candidate.
-        let (long, short) = db.models[target_model].footprint();
+        let model = &db.models[target_model];
+        let (long, short) = model.footprint();
+        let fits = |e: f32, m: f32| e <= m + cfg.size_margin;
         let could_be_target = c.len() >= cfg.min_target_points
-            && extent.0 <= long + cfg.size_margin
-            && extent.1 <= short + cfg.size_margin
-            && tall <= db.models[target_model].height() + cfg.size_margin;
+            && match cfg.size_rule.as_str() {
+                "box" => {
+                    let mut dims = model.box_size();
+                    dims.sort_by(|a, b| b.total_cmp(a));
+                    principal_extents(c.iter().map(|&i| points[i].p))
+                        .iter()
+                        .zip(dims)
+                        .all(|(&e, m)| fits(e, m))
+                }
+                rule => {
+                    let floor = if rule == "cluster" {
+                        c.iter().map(|&i| points[i].height).fold(top, f32::min)
+                    } else {
+                        0.0
+                    };
+                    fits(extent.0, long) && fits(extent.1, short) && fits(top - floor, model.height())
+                }
+            };
         let g = could_be_target.then(|| classify_points(classifier, &points, c, cam.origin, extent, top));
         let class = g.map(|g| g.class);
         // The yaw (about +y, as `ObjState::yaw`: the model's x axis at (cos, -sin)
@@ -693,4 +735,38 @@ pub fn perceive(img: &RgbdImage, p: &Perceiver, seed: u64) -> Percept {
         }
     }
     percept
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::clutter::scene::Quat;
+
+    /// Points on the faces of a box of `dims` turned by `rot`: its extents
+    /// along its principal axes are its dimensions, longest first, whatever
+    /// the turn.
+    #[test]
+    fn principal_extents_are_a_turned_boxs_dimensions() {
+        let dims = [0.06f32, 0.03, 0.02];
+        let mut pts = Vec::new();
+        let steps = 12;
+        for i in 0..=steps {
+            for j in 0..=steps {
+                let (u, v) = (i as f32 / steps as f32 - 0.5, j as f32 / steps as f32 - 0.5);
+                for s in [-0.5f32, 0.5] {
+                    pts.push(V3::new(s * dims[0], u * dims[1], v * dims[2]));
+                    pts.push(V3::new(u * dims[0], s * dims[1], v * dims[2]));
+                    pts.push(V3::new(u * dims[0], v * dims[1], s * dims[2]));
+                }
+            }
+        }
+        let turned = Quat::from_rotation_y(2.3) * Quat::from_rotation_x(0.7) * Quat::from_rotation_z(-1.1);
+        for (k, rot) in [Quat::IDENTITY, turned].into_iter().enumerate() {
+            let turned: Vec<V3> = pts.iter().map(|&p| rot * p + V3::new(0.4, 0.1, 0.3)).collect();
+            let e = principal_extents(turned.iter().copied());
+            for (got, want) in e.iter().zip(dims) {
+                assert!((got - want).abs() < 1e-4, "case {k}: {e:?} against {dims:?}");
+            }
+        }
+    }
 }

@@ -272,8 +272,8 @@ fn bad_configs_are_named() {
     assert!(err(|c| c.camera.colour_noise = -0.1).contains("clutter.camera.colour_noise = -0.1"));
     assert!(err(|c| c.perception.colour_gap = 3.0).contains("clutter.perception.colour_gap = 3"));
     assert!(err(|c| c.vision.colour = f32::NAN).contains("clutter.vision.colour = NaN"));
-    assert!(err(|c| c.perception.target_height = "top".into())
-        .contains("clutter.perception.target_height = \"top\": known: table, cluster"));
+    assert!(err(|c| c.perception.size_rule = "top".into())
+        .contains("clutter.perception.size_rule = \"top\": known: table, cluster, box"));
     assert!(err(|c| c.perception.icp.iterations = 0).contains("clutter.perception.icp.iterations = 0"));
     assert!(
         err(|c| c.perception.icp.free_space = f32::NAN).contains("clutter.perception.icp.free_space = NaN")
@@ -953,7 +953,7 @@ fn icp_moves_only_the_candidates_poses() {
 }
 
 #[test]
-fn keys_on_a_book_are_a_candidate_only_by_their_own_height() {
+fn keys_on_a_book_are_a_candidate_by_their_own_height_or_box() {
     let env = Clutter::new(ClutterConfig::default()).unwrap();
     let (keys, book) = (env.target_model, env.db.index_of("book").unwrap());
     let (kh, bh) = (env.db.models[keys].height(), env.db.models[book].height());
@@ -973,8 +973,10 @@ fn keys_on_a_book_are_a_candidate_only_by_their_own_height() {
     };
     let by_table = env.perceiver().perceive(&img, 0);
     assert!(by_table.candidates.is_empty(), "the size rule's height is above the table by default");
-    let mut cfg = env.cfg.perception.clone();
-    cfg.target_height = "cluster".into();
-    let by_cluster = super::perception::Perceiver { cfg: &cfg, ..env.perceiver() }.perceive(&img, 0);
-    assert!(near_keys(&by_cluster), "{:?}", by_cluster.detections);
+    for rule in ["cluster", "box"] {
+        let mut cfg = env.cfg.perception.clone();
+        cfg.size_rule = rule.into();
+        let p = super::perception::Perceiver { cfg: &cfg, ..env.perceiver() }.perceive(&img, 0);
+        assert!(near_keys(&p), "size_rule = {rule}: {:?}", p.detections);
+    }
 }

@@ -81,9 +81,9 @@ pub struct Confusion {
     /// perception gave it and the pose ICP refines it to, against the truth.
     pub poses: Vec<PoseError>,
     /// Targets whose cluster the classifier names the target but that are
-    /// no candidates: too few points, wider or longer than the model allows,
-    /// or higher above the table than it allows (the size rule,
-    /// `min_target_points` and `size_margin`).
+    /// no candidates: too few points, wider or longer than the model allows
+    /// (with `size_rule = "box"`: any extent), or higher than it allows
+    /// (`min_target_points`, `size_rule` and `size_margin`).
     pub not_candidates: [usize; 3],
     /// Of `poses`, those within `success = "declare"`'s tolerances
     /// (`perception.declare_tolerance` and `declare_yaw_tolerance`):
@@ -192,7 +192,10 @@ pub fn confusion(
                 let (long, short) = m.footprint();
                 let reason = if det.points < p.min_target_points {
                     0
-                } else if det.extent.0 > long + p.size_margin || det.extent.1 > short + p.size_margin {
+                } else if p.size_rule == "box"
+                    || det.extent.0 > long + p.size_margin
+                    || det.extent.1 > short + p.size_margin
+                {
                     1
                 } else {
                     2
