@@ -397,32 +397,23 @@ pub fn summary(measured: &[(&str, &Confusion)], target: usize) -> String {
             v.sort_by(f64::total_cmp);
             v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
         };
-        let share = |c: &Confusion, k: usize, ok: &dyn Fn(&PoseError, usize) -> bool| {
-            let n = c.poses.iter().filter(|p| ok(p, k)).count();
-            100.0 * n as f64 / c.poses.len().max(1) as f64
+        // The share of poses `ok` takes, perception's -> ICP's.
+        let shares = |c: &Confusion, ok: &dyn Fn(&PoseError, usize) -> bool| {
+            let share = |k: usize| {
+                100.0 * c.poses.iter().filter(|p| ok(p, k)).count() as f64 / c.poses.len().max(1) as f64
+            };
+            format!("{:.0}% -> {:.0}%", share(0), share(1))
         };
         row("  centre error, median (mm)", &|c| {
             let m = |k: usize| median(c.poses.iter().map(|p| 1000.0 * p.centre[k]).collect());
             format!("{:.1} -> {:.1}", m(0), m(1))
         });
-        row("  centre within 1 cm", &|c| {
-            format!(
-                "{:.0}% -> {:.0}%",
-                share(c, 0, &|p, k| p.centre[k] <= 0.01),
-                share(c, 1, &|p, k| p.centre[k] <= 0.01)
-            )
-        });
+        row("  centre within 1 cm", &|c| shares(c, &|p, k| p.centre[k] <= 0.01));
         row("  yaw error, median (degrees)", &|c| {
             let m = |k: usize| median(c.poses.iter().map(|p| p.yaw_deg[k]).collect());
             format!("{:.1} -> {:.1}", m(0), m(1))
         });
-        row("  yaw within 10 degrees", &|c| {
-            format!(
-                "{:.0}% -> {:.0}%",
-                share(c, 0, &|p, k| p.yaw_deg[k] <= 10.0),
-                share(c, 1, &|p, k| p.yaw_deg[k] <= 10.0)
-            )
-        });
+        row("  yaw within 10 degrees", &|c| shares(c, &|p, k| p.yaw_deg[k] <= 10.0));
         row("  within the declare tolerances", &|c| {
             let [a, b] = c.within_declare;
             format!("{a} -> {b}")
