@@ -89,6 +89,9 @@ pub struct Confusion {
     /// (`perception.declare_tolerance` and `declare_yaw_tolerance`):
     /// perception's pose, ICP's.
     pub within_declare: [usize; 2],
+    /// Every target candidate by the class of the object most of its pixels
+    /// are (`classes.len()`: the table), secondary fragments included.
+    pub candidates_by_owner: Vec<usize>,
 }
 
 /// A target candidate's pose errors: perception's pose (`[0]`) and refined
@@ -143,6 +146,7 @@ pub fn confusion(
     let mut poses = Vec::new();
     let mut not_candidates = [0usize; 3];
     let n = env.db.models.len();
+    let mut candidates_by_owner = vec![0usize; n + 1];
     let mut counts = vec![vec![0usize; n + 1]; n];
     let mut by_class_visible = vec![[(0usize, 0usize); BINS]; n];
     let mut spurious = 0;
@@ -161,6 +165,9 @@ pub fn confusion(
         for (cl, v) in votes.iter().enumerate() {
             let (&o, _) =
                 v.iter().max_by_key(|&(o, n)| (*n, std::cmp::Reverse(*o))).expect("a cluster has points");
+            if s.percept.candidates.contains(&cl) {
+                candidates_by_owner[if o < 0 { n } else { objects[o as usize].model }] += 1;
+            }
             if o < 0 {
                 spurious += 1;
             } else {
@@ -248,6 +255,7 @@ pub fn confusion(
         }),
         poses,
         not_candidates,
+        candidates_by_owner,
     })
 }
 
@@ -390,6 +398,18 @@ pub fn summary(measured: &[(&str, &Confusion)], target: usize) -> String {
         row(&format!("{keys} named, no candidate: points/size/height"), &|c| {
             let [a, b, h] = c.not_candidates;
             format!("{a} / {b} / {h}")
+        });
+        row(&format!("{keys} candidates, mostly {keys}"), &|c| {
+            let all: usize = c.candidates_by_owner.iter().sum();
+            pct((c.candidates_by_owner[target], all))
+        });
+        row("  the others, mostly", &|c| {
+            let mut by: Vec<(usize, &str)> = (0..c.candidates_by_owner.len())
+                .filter(|&k| k != target && c.candidates_by_owner[k] > 0)
+                .map(|k| (c.candidates_by_owner[k], c.classes.get(k).map_or("table", String::as_str)))
+                .collect();
+            by.sort_by(|a, b| b.0.cmp(&a.0).then(a.1.cmp(b.1)));
+            by.iter().take(2).map(|(k, name)| format!("{name} {k}")).collect::<Vec<_>>().join(", ")
         });
         // The candidates' poses, perception's -> refined by ICP.
         row(&format!("{keys} candidates, poses measured"), &|c| c.poses.len().to_string());
