@@ -2,8 +2,9 @@
 //! ICP (Besl & McKay 1992, point to point, with trimmed correspondences)
 //! with a free-space term.
 //!
-//! The model rests on the table plane, its top at the cluster's highest
-//! point, and only its centre on the plane and its yaw move (the hypotheses
+//! The model rests on the table plane, its top at the cluster's top face
+//! (the median height of the points near the highest), and only its centre
+//! on the plane and its yaw move (the hypotheses
 //! live on the table plane too). Each iteration pairs
 //!
 //! - every cluster point with the closest point of the model's surface
@@ -27,6 +28,7 @@
 use super::camera::Camera;
 use super::objects::ObjectModel;
 use super::scene::V3;
+use rapier3d::prelude::SharedShape;
 use serde::{Deserialize, Serialize};
 
 /// ICP settings (`[clutter.perception.icp]`).
@@ -114,10 +116,16 @@ struct Pairs {
     seen_past: f32,
 }
 
+/// The model as the refinement uses it: its shape (built once), height and box.
+struct Model {
+    shape: SharedShape,
+    height: f32,
+    box_size: [f32; 3],
+}
+
 /// The pairs of the model at `pose`, its top face at `face` above the plane.
-fn pairs(pose: PlanarPose, face: f32, input: &IcpInput, model: &ObjectModel, cfg: &IcpConfig) -> Pairs {
-    let shape = model.shape();
-    let height = model.height();
+fn pairs(pose: PlanarPose, face: f32, input: &IcpInput, model: &Model, cfg: &IcpConfig) -> Pairs {
+    let (shape, height) = (&model.shape, model.height);
     let (centre, ux, uz) = placement(pose, input, face, height);
     let mut out = Vec::with_capacity(input.points.len());
     let mut d2 = Vec::with_capacity(input.points.len());
@@ -135,7 +143,7 @@ fn pairs(pose: PlanarPose, face: f32, input: &IcpInput, model: &ObjectModel, cfg
     // top face inside its footprint (its box on the plane), where the
     // camera should have seen the top; seen past when the pixel's depth
     // exceeds the distance along its ray to the face.
-    let [w, _, d] = model.box_size();
+    let [w, _, d] = model.box_size;
     let top = centre.y + height / 2.0;
     let corners = [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)].map(|(a, b): (f32, f32)| {
         input.camera.project(to_world(V3::new(a * w / 2.0, height / 2.0, b * d / 2.0), centre, ux, uz))
@@ -196,8 +204,12 @@ fn top_face(input: &IcpInput) -> f32 {
 /// Points this close below the highest are on the top face, metres.
 const TOP_BAND: f32 = 0.006;
 
-/// Refine `init` (perception's pose) against `model` on `input`.
+/// Refine `init` (perception's pose) against `model` on `input`. The yaw
+/// comes back modulo a half turn, as perception gives an elongated
+/// cluster's: a box looks the same turned by one.
 pub fn refine(input: &IcpInput, model: &ObjectModel, init: PlanarPose, cfg: &IcpConfig) -> Refined {
+    let model = Model { shape: model.shape(), height: model.height(), box_size: model.box_size() };
+    let model = &model;
     let face = top_face(input);
     let mut pose = init;
     let mut iterations = 0;
@@ -297,7 +309,12 @@ mod tests {
             let yerr = yaw_error(r.pose.yaw, yaw);
             // Within a pixel's footprint of the centre, and the yaw better
             // than the start and than a pixel at each end of the long side
-            // would allow (atan(2 f / l)).
+            // would allow (atan(2 f / l)). At the right pose the points lie on
+            // the surface up to the depth noise (sigma about 1.5 mm at this
+            // range: 5 mm is over 3 sigma), and a pixel is seen past only
+            // where the noise exceeds the 6 mm margin (4 sigma) or a pose
+            // error within the footprint moves the face's edge: a fifth of
+            // the face is far more than either.
             assert!(err <= f, "yaw {yaw}: centre {err} m off (a pixel is {f} m)");
             assert!(
                 yerr < 0.21 && yerr <= (2.0 * f / model.box_size()[0]).atan(),

@@ -272,26 +272,17 @@ fn classify_points(
 }
 
 /// The extents of `pts` along their three principal axes, longest first.
-fn principal_extents(pts: impl Iterator<Item = V3> + Clone) -> [f32; 3] {
-    let n = pts.clone().count().max(1) as f64;
-    let mean = pts.clone().fold(nalgebra::Vector3::zeros(), |m, p| {
-        m + nalgebra::Vector3::new(f64::from(p.x), f64::from(p.y), f64::from(p.z)) / n
-    });
-    let mut cov = nalgebra::Matrix3::<f64>::zeros();
-    for p in pts.clone() {
-        let d = nalgebra::Vector3::new(f64::from(p.x), f64::from(p.y), f64::from(p.z)) - mean;
-        cov += d * d.transpose() / n;
-    }
+fn principal_extents(pts: impl Iterator<Item = V3>) -> [f32; 3] {
+    let pts: Vec<nalgebra::Vector3<f64>> =
+        pts.map(|p| nalgebra::Vector3::new(f64::from(p.x), f64::from(p.y), f64::from(p.z))).collect();
+    let n = pts.len().max(1) as f64;
+    let mean = pts.iter().sum::<nalgebra::Vector3<f64>>() / n;
+    let cov = pts.iter().map(|p| (p - mean) * (p - mean).transpose()).sum::<nalgebra::Matrix3<f64>>() / n;
     let axes = cov.symmetric_eigen().eigenvectors;
-    let mut e = [0f32; 3];
-    for (k, ek) in e.iter_mut().enumerate() {
-        let a = axes.column(k);
-        let (lo, hi) = pts.clone().fold((f64::MAX, f64::MIN), |(lo, hi), p| {
-            let t = a.dot(&(nalgebra::Vector3::new(f64::from(p.x), f64::from(p.y), f64::from(p.z)) - mean));
-            (lo.min(t), hi.max(t))
-        });
-        *ek = (hi - lo) as f32;
-    }
+    let mut e = [0, 1, 2].map(|k| {
+        let t = pts.iter().map(|p| axes.column(k).dot(&(p - mean)));
+        (t.clone().fold(f64::MIN, f64::max) - t.fold(f64::MAX, f64::min)) as f32
+    });
     e.sort_by(|a, b| b.total_cmp(a));
     e
 }
@@ -552,8 +543,7 @@ impl Perceiver<'_> {
 /// the target counts as recognised when a cluster of at least
 /// `min_target_points` points, no larger than the target's model by more
 /// than `size_margin` (by `size_rule`: lying flat on the table by default),
-/// is classified
-/// as it; of several, the one with the highest score. With `icp.enabled`,
+/// is classified as it; of several, the one with the highest score. With `icp.enabled`,
 /// each candidate's centre and yaw are then refined against the target's
 /// model ([`super::icp`]).
 pub fn perceive(img: &RgbdImage, p: &Perceiver, seed: u64) -> Percept {
@@ -651,7 +641,6 @@ pub fn perceive(img: &RgbdImage, p: &Perceiver, seed: u64) -> Percept {
         let (e1, e2) = (hi1 - lo1, hi2 - lo2);
         let extent = (e1.max(e2), e1.min(e2));
         let top = c.iter().map(|&i| points[i].height).fold(0.0, f32::max);
-
         // Only a cluster that could be the target is named (a target
         // matcher, as in Mechanical Search): seen by enough points and no
         // larger than the target's model allows. Whatever the classifier
