@@ -554,6 +554,9 @@ pub fn clutter_bench(
     let n = if quick { 20 } else { 120 };
     // Per stage, one time per action.
     let mut t: [Vec<f64>; 9] = Default::default();
+    // Perception's first stages alone: no classifier, no ICP.
+    let mut no_icp = env.cfg.perception.clone();
+    no_icp.icp.enabled = false;
     let mut done = 0;
     let mut seed = 0u64;
     let mut rng = StdRng::seed_from_u64(1);
@@ -571,7 +574,7 @@ pub fn clutter_bench(
             let img = env.camera.render(&w, 0).image;
             t[1].push(clock.elapsed().as_secs_f64());
             let clock = Instant::now();
-            let bare = Perceiver { classifier: &shape, ..env.perceiver() }.perceive(&img, 0);
+            let bare = Perceiver { classifier: &shape, cfg: &no_icp, ..env.perceiver() }.perceive(&img, 0);
             t[2].push(clock.elapsed().as_secs_f64());
             black_box(bare.detections.len());
             let clock = Instant::now();
@@ -581,7 +584,7 @@ pub fn clutter_bench(
             let clock = Instant::now();
             black_box((0..p.detections.len()).map(|d| env.class_of(&p, d)).sum::<usize>());
             t[7].push(clock.elapsed().as_secs_f64());
-            // What ICP costs per target candidate (`perception.icp`, off by default).
+            // What ICP costs per target candidate (`perception.icp`; inside perception's time when enabled).
             let clock = Instant::now();
             let target = &env.db.models[env.target_model];
             for &d in &p.candidates {
@@ -625,15 +628,15 @@ pub fn clutter_bench(
     row("physics: execute the primitive and settle", &t[0]);
     row(&format!("depth image ({} x {} ray casts with noise)", c.camera.width, c.camera.height), &t[1]);
     row("perception without the classifier: plane fit, clustering", &t[2]);
-    row("the VPT classifier on the clusters that could be the target (the rest of perception)", &classify);
+    row(
+        "the VPT classifier on the clusters that could be the target, ICP on its candidates (the rest of perception)",
+        &classify,
+    );
     row("(naming the other clusters too, as traces and renders do)", &t[7]);
     if t[8].is_empty() {
         println!("| (ICP, per target candidate: no candidate was seen) | – | – |");
     } else {
-        row(
-            &format!("(ICP, per target candidate, {} seen; `perception.icp`, off by default)", t[8].len()),
-            &t[8],
-        );
+        row(&format!("(ICP alone, per target candidate, {} seen; `perception.icp`)", t[8].len()), &t[8]);
     }
     row("hypothesis set", &t[4]);
     row("features of every candidate action", &t[5]);

@@ -175,6 +175,7 @@ impl ClutterConfig {
                 p.size_rule
             ));
         }
+        check::within("clutter.perception.appearance_tolerance", p.appearance_tolerance, 0.0, 1.0)?;
         check::count("clutter.perception.icp.iterations", p.icp.iterations, 1, 1000)?;
         for (name, v) in [("reject", p.icp.reject), ("free_space", p.icp.free_space)] {
             check::within(&format!("clutter.perception.icp.{name}"), v, 1e-4, 0.1)

@@ -50,7 +50,7 @@ pub struct IcpConfig {
 
 impl Default for IcpConfig {
     fn default() -> Self {
-        IcpConfig { enabled: false, iterations: 50, reject: 0.015, free_space: 0.006 }
+        IcpConfig { enabled: true, iterations: 50, reject: 0.015, free_space: 0.006 }
     }
 }
 

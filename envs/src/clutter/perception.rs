@@ -6,19 +6,20 @@
 //! the clusters that could be the target and estimates their yaw: by
 //! default the Viewpoint Pose Tree ([`super::vision`]), or matching the
 //! cluster's extent and height against the database ([`ShapeMatch`]). A
-//! cluster with too few points for the target, or larger than its model,
-//! can never be taken for it, so perception leaves it unnamed (nothing the
-//! robot decides reads its class; [`Percept::name`] names it on demand for
-//! traces, renders and `vision --confusion`, the same answer).
+//! cluster with too few points for the target, larger than its model, or
+//! unlike it in colour, can never be taken for it, so perception leaves it
+//! unnamed (nothing the robot decides reads its class; [`Percept::name`]
+//! names it on demand for traces, renders and `vision --confusion`, the
+//! same answer).
 //!
 //! [`perceive`] takes the depth image and the camera and nothing else from
 //! the scene ([`RgbdImage`] holds distances and colours only), so no ground truth can
 //! reach a detection: the target can be missed, confused with a similar
 //! object, or reported where it is not.
 
-use super::camera::{Camera, RgbdImage};
+use super::camera::{shade, Camera, RgbdImage};
 use super::icp::{self, IcpConfig, IcpInput, PlanarPose, Refined};
-use super::objects::ObjectDb;
+use super::objects::{ObjectDb, ObjectModel};
 use super::scene::{Workspace, V3};
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
@@ -80,10 +81,16 @@ pub struct PerceptionConfig {
     /// table); `cluster`, the height above the cluster's own lowest point
     /// instead (it may lie on another object); `box`, its extents along its
     /// three principal axes within the model's box dimensions, both sorted
-    /// (in any pose: on another object, leaning or on its side).
+    /// (in any pose: on another object, leaning or on its side; the default).
     pub size_rule: String,
+    /// A target candidate's colours must be the target's: the median over
+    /// its points of the largest channel's difference between the colour
+    /// measured and the target model's albedo lit by the scene's light at
+    /// the normal the depth gives ([`appearance_residual`]) at most this.
+    /// `0`: no such check.
+    pub appearance_tolerance: f32,
     /// Pose refinement of target candidates by ICP against the target's
-    /// model ([`super::icp`]; off by default).
+    /// model ([`super::icp`]).
     pub icp: IcpConfig,
 }
 
@@ -106,7 +113,8 @@ impl Default for PerceptionConfig {
             declare_yaw_tolerance: 20.0,
             size_margin: 0.01,
             crop_margin: 0.008,
-            size_rule: "table".into(),
+            size_rule: "box".into(),
+            appearance_tolerance: 0.1,
             icp: IcpConfig::default(),
         }
     }
@@ -238,13 +246,25 @@ impl Percept {
         })
     }
 
+    /// Whether detection `d` meets `cfg`'s size rule for `model` (see [`perceive`]).
+    pub fn fits_size(&self, d: usize, model: &ObjectModel, cfg: &PerceptionConfig) -> bool {
+        let det = &self.detections[d];
+        fits_size(&self.points, &self.clusters[d], det.extent, det.top, model, cfg)
+    }
+
+    /// [`appearance_residual`] of detection `d` against `albedo`, seen by `camera`.
+    pub fn appearance(&self, d: usize, albedo: [f32; 3], camera: &Camera, window: usize) -> Option<f32> {
+        let of_pixel = pixel_index(&self.points, camera.cfg.width * camera.cfg.height);
+        appearance_residual(&self.points, &self.clusters[d], &of_pixel, albedo, camera, window)
+    }
+
     /// Detection `d`'s pose refined by ICP against `model` (see
     /// [`super::icp`]), from the pose perception gave it; `depth` and
     /// `camera` are the image the percept came from.
     pub fn refine(
         &self,
         d: usize,
-        model: &super::objects::ObjectModel,
+        model: &ObjectModel,
         depth: &[f32],
         camera: &Camera,
         cfg: &IcpConfig,
@@ -269,6 +289,76 @@ fn classify_points(
     let (pts, colours): (Vec<V3>, Vec<[f32; 3]>) =
         of.iter().map(|&i| (points[i].p, points[i].colour)).unzip();
     classifier.classify(&Cluster { points: &pts, colours: &colours, viewpoint, extent, top })
+}
+
+/// Whether the points `of`, of `extent` and `top`, are no larger than
+/// `model` by more than `cfg.size_margin`, by `cfg.size_rule`.
+fn fits_size(
+    points: &[Point],
+    of: &[usize],
+    extent: (f32, f32),
+    top: f32,
+    model: &ObjectModel,
+    cfg: &PerceptionConfig,
+) -> bool {
+    let fits = |e: f32, m: f32| e <= m + cfg.size_margin;
+    match cfg.size_rule.as_str() {
+        "box" => {
+            let mut dims = model.box_size();
+            dims.sort_by(|a, b| b.total_cmp(a));
+            principal_extents(of.iter().map(|&i| points[i].p)).iter().zip(dims).all(|(&e, m)| fits(e, m))
+        }
+        rule => {
+            let floor = if rule == "cluster" {
+                of.iter().map(|&i| points[i].height).fold(top, f32::min)
+            } else {
+                0.0
+            };
+            let (long, short) = model.footprint();
+            fits(extent.0, long) && fits(extent.1, short) && fits(top - floor, model.height())
+        }
+    }
+}
+
+/// Each pixel's point (`usize::MAX`: none) of an image of `pixels` pixels.
+fn pixel_index(points: &[Point], pixels: usize) -> Vec<usize> {
+    let mut of_pixel = vec![usize::MAX; pixels];
+    for (i, q) in points.iter().enumerate() {
+        of_pixel[q.pixel] = i;
+    }
+    of_pixel
+}
+
+/// How unlike a surface of `albedo` the points `of` look: for each with a
+/// normal (from the depth, as segmentation's over `window` pixels), the
+/// largest channel's difference between its measured colour and the albedo
+/// lit by the scene's one light at that normal ([`shade`]: the light the
+/// classifier's database was rendered under, which the robot knows as it
+/// knows its camera); the median of those. `None` when fewer than half of
+/// the points have a normal.
+pub fn appearance_residual(
+    points: &[Point],
+    of: &[usize],
+    of_pixel: &[usize],
+    albedo: [f32; 3],
+    camera: &Camera,
+    window: usize,
+) -> Option<f32> {
+    let (w, h) = (camera.cfg.width, camera.cfg.height);
+    let n = normals(of.iter().map(|&i| &points[i]), points, of_pixel, w, h, camera.origin, window);
+    let mut r: Vec<f32> = of
+        .iter()
+        .zip(n)
+        .filter_map(|(&i, n)| {
+            let want = shade(albedo, n?);
+            Some((0..3).map(|c| (points[i].colour[c] - want[c]).abs()).fold(0.0, f32::max))
+        })
+        .collect();
+    if 2 * r.len() < of.len() || r.is_empty() {
+        return None;
+    }
+    let mid = r.len() / 2;
+    Some(*r.select_nth_unstable_by(mid, f32::total_cmp).1)
 }
 
 /// The extents of `pts` along their three principal axes, longest first.
@@ -373,8 +463,10 @@ fn flood(n: usize, mut neighbours: impl FnMut(usize, &mut Vec<usize>)) -> Vec<Ve
 /// to `window` along the row (one-sided at the surface's border), the same
 /// along the column, crossed; neighbours more than 2 cm away (across a depth
 /// jump) are left out. Turned towards
-/// the camera; `None` where a direction has no valid pair.
-fn normals(
+/// the camera; `None` where a direction has no valid pair. Of the points
+/// `of` (their neighbours are looked up among all `points`).
+fn normals<'a>(
+    of: impl Iterator<Item = &'a Point>,
     points: &[Point],
     of_pixel: &[usize],
     width: usize,
@@ -389,35 +481,33 @@ fn normals(
         let j = of_pixel[y as usize * width + x as usize];
         (j != usize::MAX).then(|| points[j].p)
     };
-    points
-        .iter()
-        .map(|q| {
-            let (px, py) = ((q.pixel % width) as isize, (q.pixel / width) as isize);
-            // Central differences where both sides are on the surface, one-sided at its border.
-            let grad = |dx: isize, dy: isize| -> Option<V3> {
-                let near = |p: Option<V3>| p.filter(|p| (*p - q.p).length() < 0.02);
-                let mut sum = V3::ZERO;
-                let mut n = 0.0;
-                for k in 1..=window as isize {
-                    let (a, b) = (near(at(px + k * dx, py + k * dy)), near(at(px - k * dx, py - k * dy)));
-                    let d = match (a, b) {
-                        (Some(a), Some(b)) => (a - b) / (2 * k) as f32,
-                        (Some(a), None) => (a - q.p) / k as f32,
-                        (None, Some(b)) => (q.p - b) / k as f32,
-                        (None, None) => continue,
-                    };
-                    sum += d;
-                    n += 1.0;
-                }
-                (n > 0.0).then(|| sum / n)
-            };
-            let n = grad(1, 0)?.cross(grad(0, 1)?).normalize_or_zero();
-            if n == V3::ZERO {
-                return None;
+    of.map(|q| {
+        let (px, py) = ((q.pixel % width) as isize, (q.pixel / width) as isize);
+        // Central differences where both sides are on the surface, one-sided at its border.
+        let grad = |dx: isize, dy: isize| -> Option<V3> {
+            let near = |p: Option<V3>| p.filter(|p| (*p - q.p).length() < 0.02);
+            let mut sum = V3::ZERO;
+            let mut n = 0.0;
+            for k in 1..=window as isize {
+                let (a, b) = (near(at(px + k * dx, py + k * dy)), near(at(px - k * dx, py - k * dy)));
+                let d = match (a, b) {
+                    (Some(a), Some(b)) => (a - b) / (2 * k) as f32,
+                    (Some(a), None) => (a - q.p) / k as f32,
+                    (None, Some(b)) => (q.p - b) / k as f32,
+                    (None, None) => continue,
+                };
+                sum += d;
+                n += 1.0;
             }
-            Some(if n.dot(eye - q.p) < 0.0 { -n } else { n })
-        })
-        .collect()
+            (n > 0.0).then(|| sum / n)
+        };
+        let n = grad(1, 0)?.cross(grad(0, 1)?).normalize_or_zero();
+        if n == V3::ZERO {
+            return None;
+        }
+        Some(if n.dot(eye - q.p) < 0.0 { -n } else { n })
+    })
+    .collect()
 }
 
 /// Pixels darker than this (the sum of the channels) have no chromaticity
@@ -472,11 +562,8 @@ fn convex_segments(
     eye: V3,
     cfg: &PerceptionConfig,
 ) -> Vec<Vec<usize>> {
-    let mut of_pixel = vec![usize::MAX; width * height];
-    for (i, q) in points.iter().enumerate() {
-        of_pixel[q.pixel] = i;
-    }
-    let n = normals(points, &of_pixel, width, height, eye, cfg.normal_window);
+    let of_pixel = pixel_index(points, width * height);
+    let n = normals(points.iter(), points, &of_pixel, width, height, eye, cfg.normal_window);
     let chroma = if cfg.colour_gap > 0.0 {
         chromaticities(points, &of_pixel, width, height, cfg.neighbour_gap)
     } else {
@@ -542,8 +629,9 @@ impl Perceiver<'_> {
 /// `crop_margin` from its edge: the walls are not objects) are segmented;
 /// the target counts as recognised when a cluster of at least
 /// `min_target_points` points, no larger than the target's model by more
-/// than `size_margin` (by `size_rule`: lying flat on the table by default),
-/// is classified as it; of several, the one with the highest score. With `icp.enabled`,
+/// than `size_margin` (by `size_rule`: in any pose by default) and like it
+/// in colour (`appearance_tolerance`), is classified as it; of several, the
+/// one with the highest score. With `icp.enabled` (the default),
 /// each candidate's centre and yaw are then refined against the target's
 /// model ([`super::icp`]).
 pub fn perceive(img: &RgbdImage, p: &Perceiver, seed: u64) -> Percept {
@@ -608,6 +696,8 @@ pub fn perceive(img: &RgbdImage, p: &Perceiver, seed: u64) -> Percept {
     let mut kept: Vec<Vec<usize>> =
         clusters.into_iter().filter(|c| c.len() >= cfg.min_cluster_points).collect();
     kept.sort_by_key(|c| c.iter().map(|&i| points[i].pixel).min());
+    let of_pixel =
+        if cfg.appearance_tolerance > 0.0 { pixel_index(&points, img.depth.len()) } else { Vec::new() };
     let mut cluster_of = vec![usize::MAX; points.len()];
     let mut detections: Vec<Detection> = Vec::new();
     let mut candidates: Vec<usize> = Vec::new();
@@ -646,27 +736,13 @@ pub fn perceive(img: &RgbdImage, p: &Perceiver, seed: u64) -> Percept {
         // larger than the target's model allows. Whatever the classifier
         // would call any other cluster, it could not be a candidate.
         let model = &db.models[target_model];
-        let (long, short) = model.footprint();
-        let fits = |e: f32, m: f32| e <= m + cfg.size_margin;
-        let could_be_target = c.len() >= cfg.min_target_points
-            && match cfg.size_rule.as_str() {
-                "box" => {
-                    let mut dims = model.box_size();
-                    dims.sort_by(|a, b| b.total_cmp(a));
-                    principal_extents(c.iter().map(|&i| points[i].p))
-                        .iter()
-                        .zip(dims)
-                        .all(|(&e, m)| fits(e, m))
-                }
-                rule => {
-                    let floor = if rule == "cluster" {
-                        c.iter().map(|&i| points[i].height).fold(top, f32::min)
-                    } else {
-                        0.0
-                    };
-                    fits(extent.0, long) && fits(extent.1, short) && fits(top - floor, model.height())
-                }
-            };
+        let could_be_target =
+            c.len() >= cfg.min_target_points && fits_size(&points, c, extent, top, model, cfg);
+        // And look like it.
+        let could_be_target = could_be_target
+            && (cfg.appearance_tolerance <= 0.0
+                || appearance_residual(&points, c, &of_pixel, model.colour, cam, cfg.normal_window)
+                    .is_some_and(|r| r <= cfg.appearance_tolerance));
         let g = could_be_target.then(|| classify_points(classifier, &points, c, cam.origin, extent, top));
         let class = g.map(|g| g.class);
         // The yaw (about +y, as `ObjState::yaw`: the model's x axis at (cos, -sin)

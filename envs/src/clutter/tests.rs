@@ -274,6 +274,8 @@ fn bad_configs_are_named() {
     assert!(err(|c| c.vision.colour = f32::NAN).contains("clutter.vision.colour = NaN"));
     assert!(err(|c| c.perception.size_rule = "top".into())
         .contains("clutter.perception.size_rule = \"top\": known: table, cluster, box"));
+    assert!(err(|c| c.perception.appearance_tolerance = -0.1)
+        .contains("clutter.perception.appearance_tolerance = -0.1"));
     assert!(err(|c| c.perception.icp.iterations = 0).contains("clutter.perception.icp.iterations = 0"));
     assert!(
         err(|c| c.perception.icp.free_space = f32::NAN).contains("clutter.perception.icp.free_space = NaN")
@@ -870,6 +872,9 @@ fn memory_features_name_the_pushed_object_and_the_push_back() {
 #[test]
 fn only_clusters_that_could_be_the_target_are_named() {
     let mut cfg = ClutterConfig::default();
+    // The size rule of the model lying flat, written out below; the box
+    // rule and the appearance check have tests of their own.
+    (cfg.perception.size_rule, cfg.perception.appearance_tolerance) = ("table".into(), 0.0);
     cfg.scene.require_hidden = false;
     cfg.success = super::env::Success::Declare;
     let mut env = Clutter::new(cfg).unwrap();
@@ -917,6 +922,7 @@ fn icp_moves_only_the_candidates_poses() {
     let mut cfg = ClutterConfig::default();
     cfg.scene.require_hidden = false;
     cfg.success = super::env::Success::Declare;
+    cfg.perception.icp.enabled = false;
     let mut refined = cfg.clone();
     refined.perception.icp.enabled = true;
     let (mut env, mut with_icp) = (Clutter::new(cfg).unwrap(), Clutter::new(refined).unwrap());
@@ -971,12 +977,80 @@ fn keys_on_a_book_are_a_candidate_by_their_own_height_or_box() {
     let near_keys = |p: &super::perception::Percept| {
         p.candidates.iter().any(|&d| (p.detections[d].x - 0.4).hypot(p.detections[d].z - 0.3) < 0.02)
     };
-    let by_table = env.perceiver().perceive(&img, 0);
-    assert!(by_table.candidates.is_empty(), "the size rule's height is above the table by default");
+    let flat =
+        super::perception::PerceptionConfig { size_rule: "table".into(), ..env.cfg.perception.clone() };
+    let by_table = super::perception::Perceiver { cfg: &flat, ..env.perceiver() }.perceive(&img, 0);
+    assert!(by_table.candidates.is_empty(), "size_rule = table: the height is above the table");
     for rule in ["cluster", "box"] {
         let mut cfg = env.cfg.perception.clone();
         cfg.size_rule = rule.into();
         let p = super::perception::Perceiver { cfg: &cfg, ..env.perceiver() }.perceive(&img, 0);
         assert!(near_keys(&p), "size_rule = {rule}: {:?}", p.detections);
+    }
+}
+
+/// A classifier that names every cluster the same class.
+struct Names(usize);
+
+impl super::perception::Classify for Names {
+    fn classify(&self, _: &super::perception::Cluster) -> super::perception::Guess {
+        super::perception::Guess { class: self.0, yaw: None, score: 1.0 }
+    }
+}
+
+/// The keys, and a bar of the keys' shape in the mug's albedo (as grey as the
+/// keys to the eye, brighter: 0.88 against 0.60), each alone in plain view,
+/// flat and tilted by 20 degrees, named the keys by a classifier that names
+/// everything so: only the appearance check tells them apart.
+#[test]
+fn a_bar_of_the_keys_shape_in_the_mugs_grey_is_no_candidate_by_its_appearance() {
+    let text = format!(
+        "{}\n[[objects]]\nname = \"bar\"\nshape = \"box\"\nsize = [0.06, 0.03, 0.02]\nmass = 0.05\ncolour = [0.88, 0.88, 0.85]\n",
+        super::objects::DEFAULT_OBJECTS
+    );
+    let with_bar = ObjectDb::parse(&text).unwrap();
+    let env = Clutter::new(ClutterConfig::default()).unwrap();
+    let (keys, bar) = (env.target_model, with_bar.index_of("bar").unwrap());
+    let albedo = env.db.models[keys].colour;
+    let tolerance = 0.1;
+    let mut cfg = env.cfg.perception.clone();
+    cfg.size_rule = "box".into();
+    for (k, tilt) in [0.0f32, 0.35].into_iter().enumerate() {
+        for model in [keys, bar] {
+            let h = with_bar.models[model].height();
+            let at = ObjState {
+                model,
+                translation: [0.4, h / 2.0 + 0.02 * tilt, 0.3],
+                rotation: (Quat::from_rotation_y(0.4) * Quat::from_rotation_x(tilt)).to_array(),
+                discarded: false,
+            };
+            let snap = Snapshot { objects: vec![at], target: 0 };
+            let world = World::build(&with_bar, &snap, env.workspace(), &env.cfg.physics);
+            let img = env.camera.render(&world, 0).image;
+            let name = &with_bar.models[model].name;
+            let mut seen = |tol: f32| {
+                cfg.appearance_tolerance = tol;
+                let p =
+                    super::perception::Perceiver { cfg: &cfg, classifier: &Names(keys), ..env.perceiver() }
+                        .perceive(&img, 0);
+                assert_eq!(p.detections.len(), 1, "case {k}, {name}: {:?}", p.detections);
+                (p.appearance(0, albedo, &env.camera, cfg.normal_window).unwrap(), p.candidates.len())
+            };
+            let (r, without) = seen(0.0);
+            let (_, with) = seen(tolerance);
+            // The keys against their own albedo differ by the colour noise
+            // (0.02 a channel: the largest of three has its median at 0.025)
+            // and the normals' error; the bar by 0.28 times the light: 0.27
+            // on a face turned up, and at least its ambient share (0.35 of
+            // it, 0.098) on any face.
+            assert_eq!(without, 1, "case {k}: {name} is a candidate without the check");
+            if model == keys {
+                assert!(r < tolerance, "case {k}: the keys' residual {r}");
+                assert_eq!(with, 1, "case {k}: the keys are a candidate with the check");
+            } else {
+                assert!(r > tolerance, "case {k}: the bar's residual {r}");
+                assert_eq!(with, 0, "case {k}: the bar is no candidate by its appearance");
+            }
+        }
     }
 }

@@ -50,15 +50,17 @@ impl Split {
     }
 }
 
-/// The same config with colour off: depth-only segmentation and
-/// descriptors; `None` when `cfg` uses no colour already.
+/// The same config with colour off: depth-only segmentation, descriptors
+/// and candidates (no appearance check); `None` when `cfg` uses no colour
+/// already.
 pub fn depth_only(cfg: &ClutterRunConfig) -> Option<ClutterRunConfig> {
     let (p, v) = (&cfg.clutter.perception, &cfg.clutter.vision);
-    if p.colour_gap == 0.0 && v.colour == 0.0 {
+    if p.colour_gap == 0.0 && v.colour == 0.0 && p.appearance_tolerance == 0.0 {
         return None;
     }
     let mut c = cfg.clone();
     c.clutter.perception.colour_gap = 0.0;
+    c.clutter.perception.appearance_tolerance = 0.0;
     c.clutter.vision.colour = 0.0;
     Some(c)
 }
@@ -82,9 +84,16 @@ pub struct Confusion {
     pub poses: Vec<PoseError>,
     /// Targets whose cluster the classifier names the target but that are
     /// no candidates: too few points, wider or longer than the model allows
-    /// (with `size_rule = "box"`: any extent), or higher than it allows
-    /// (`min_target_points`, `size_rule` and `size_margin`).
-    pub not_candidates: [usize; 3],
+    /// (with `size_rule = "box"`: any extent), higher than it allows
+    /// (`min_target_points`, `size_rule` and `size_margin`), or unlike it
+    /// in colour (`appearance_tolerance`).
+    pub not_candidates: [usize; 4],
+    /// Every cluster that meets the size rule, has the points and is named
+    /// the target (a candidate but for `appearance_tolerance`): its
+    /// appearance residual against the target's albedo
+    /// (`perception::appearance_residual`; `None`: too few normals), and
+    /// whether most of its pixels are the target.
+    pub appearance: Vec<(Option<f32>, bool)>,
     /// Of `poses`, those within `success = "declare"`'s tolerances
     /// (`perception.declare_tolerance` and `declare_yaw_tolerance`):
     /// perception's pose, ICP's.
@@ -142,9 +151,12 @@ pub fn confusion(
     // Perception's own poses; both are measured below whatever `enabled` says.
     let icp = c.perception.icp.clone();
     c.perception.icp.enabled = false;
+    let perception = c.perception.clone();
     let mut env = Clutter::new(c)?;
     let mut poses = Vec::new();
-    let mut not_candidates = [0usize; 3];
+    let mut not_candidates = [0usize; 4];
+    let mut appearance = Vec::new();
+    let target_model = env.db.models[env.target_model].clone();
     let n = env.db.models.len();
     let mut candidates_by_owner = vec![0usize; n + 1];
     let mut counts = vec![vec![0usize; n + 1]; n];
@@ -167,6 +179,14 @@ pub fn confusion(
                 v.iter().max_by_key(|&(o, n)| (*n, std::cmp::Reverse(*o))).expect("a cluster has points");
             if s.percept.candidates.contains(&cl) {
                 candidates_by_owner[if o < 0 { n } else { objects[o as usize].model }] += 1;
+            }
+            let d = &s.percept.detections[cl];
+            if d.points >= perception.min_target_points
+                && s.percept.fits_size(cl, &target_model, &perception)
+                && env.class_of(&s.percept, cl) == env.target_model
+            {
+                let r = s.percept.appearance(cl, target_model.colour, &env.camera, perception.normal_window);
+                appearance.push((r, o >= 0 && o as usize == t.snapshot.target));
             }
             if o < 0 {
                 spurious += 1;
@@ -199,6 +219,8 @@ pub fn confusion(
                 let (long, short) = m.footprint();
                 let reason = if det.points < p.min_target_points {
                     0
+                } else if s.percept.fits_size(cl, m, p) {
+                    3
                 } else if p.size_rule == "box"
                     || det.extent.0 > long + p.size_margin
                     || det.extent.1 > short + p.size_margin
@@ -255,6 +277,7 @@ pub fn confusion(
         }),
         poses,
         not_candidates,
+        appearance,
         candidates_by_owner,
     })
 }
@@ -396,8 +419,24 @@ pub fn summary(measured: &[(&str, &Confusion)], target: usize) -> String {
             row(&format!("recall {name}"), &|c| pct(c.recall_from(k, 0.0)));
         }
         row(&format!("{keys} named, no candidate: points/size/height"), &|c| {
-            let [a, b, h] = c.not_candidates;
+            let [a, b, h, _] = c.not_candidates;
             format!("{a} / {b} / {h}")
+        });
+        row("  and by appearance", &|c| c.not_candidates[3].to_string());
+        // Appearance residuals of the clusters that meet the size rule and
+        // are named the target: the target's median and 90th percentile, the
+        // others' 10th and median (a tolerance between the two tells them apart).
+        let quantile = |c: &Confusion, of_target: bool, q: f64| {
+            let mut v: Vec<f32> =
+                c.appearance.iter().filter(|a| a.1 == of_target).filter_map(|a| a.0).collect();
+            v.sort_by(f32::total_cmp);
+            v.get(((v.len() as f64 - 1.0) * q).round() as usize).map_or("-".into(), |r| format!("{r:.3}"))
+        };
+        row(&format!("appearance residual, {keys}: median/90%"), &|c| {
+            format!("{} / {}", quantile(c, true, 0.5), quantile(c, true, 0.9))
+        });
+        row("  the others: 10%/median", &|c| {
+            format!("{} / {}", quantile(c, false, 0.1), quantile(c, false, 0.5))
         });
         row(&format!("{keys} candidates, mostly {keys}"), &|c| {
             let all: usize = c.candidates_by_owner.iter().sum();
