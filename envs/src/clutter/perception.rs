@@ -252,10 +252,14 @@ impl Percept {
         fits_size(&self.points, &self.clusters[d], det.extent, det.top, model, cfg)
     }
 
-    /// [`appearance_residual`] of detection `d` against `albedo`, seen by `camera`.
+    /// [`appearance_residual`] of detection `d` against `albedo`, seen by
+    /// `camera`, with normals over `window` pixels (as perception's).
     pub fn appearance(&self, d: usize, albedo: [f32; 3], camera: &Camera, window: usize) -> Option<f32> {
         let of_pixel = pixel_index(&self.points, camera.cfg.width * camera.cfg.height);
-        appearance_residual(&self.points, &self.clusters[d], &of_pixel, albedo, camera, window)
+        let (w, h) = (camera.cfg.width, camera.cfg.height);
+        let of = self.clusters[d].iter().map(|&i| &self.points[i]);
+        let n = normals(of.clone(), &self.points, &of_pixel, w, h, camera.origin, window);
+        appearance_residual(of.map(|q| q.colour).zip(n), albedo)
     }
 
     /// Detection `d`'s pose refined by ICP against `model` (see
@@ -329,32 +333,26 @@ fn pixel_index(points: &[Point], pixels: usize) -> Vec<usize> {
     of_pixel
 }
 
-/// How unlike a surface of `albedo` the points `of` look: for each with a
-/// normal (from the depth, as segmentation's over `window` pixels), the
-/// largest channel's difference between its measured colour and the albedo
-/// lit by the scene's one light at that normal ([`shade`]: the light the
-/// classifier's database was rendered under, which the robot knows as it
-/// knows its camera); the median of those. `None` when fewer than half of
-/// the points have a normal.
+/// How unlike a surface of `albedo` points of these measured colours and
+/// normals (from the depth, as segmentation's) look: for each with a
+/// normal, the largest channel's difference between its colour and the
+/// albedo lit by the scene's one light at that normal ([`shade`]: the light
+/// the classifier's database was rendered under, which the robot knows as
+/// it knows its camera); the median of those. `None` when fewer than half
+/// of the points have a normal.
 pub fn appearance_residual(
-    points: &[Point],
-    of: &[usize],
-    of_pixel: &[usize],
+    points: impl Iterator<Item = ([f32; 3], Option<V3>)>,
     albedo: [f32; 3],
-    camera: &Camera,
-    window: usize,
 ) -> Option<f32> {
-    let (w, h) = (camera.cfg.width, camera.cfg.height);
-    let n = normals(of.iter().map(|&i| &points[i]), points, of_pixel, w, h, camera.origin, window);
-    let mut r: Vec<f32> = of
-        .iter()
-        .zip(n)
-        .filter_map(|(&i, n)| {
+    let mut all = 0;
+    let mut r: Vec<f32> = points
+        .filter_map(|(colour, n)| {
+            all += 1;
             let want = shade(albedo, n?);
-            Some((0..3).map(|c| (points[i].colour[c] - want[c]).abs()).fold(0.0, f32::max))
+            Some((0..3).map(|c| (colour[c] - want[c]).abs()).fold(0.0, f32::max))
         })
         .collect();
-    if 2 * r.len() < of.len() || r.is_empty() {
+    if 2 * r.len() < all || r.is_empty() {
         return None;
     }
     let mid = r.len() / 2;
@@ -555,17 +553,17 @@ fn chromaticities(
 /// (normals within `smooth_angle`) or convex (`(n_i - n_j) . (p_i - p_j) > 0`),
 /// and their colours alike (`colour_gap`); the concave junctions where objects
 /// touch or rest on one another cut, and so do colour edges.
+/// `of_pixel` is [`pixel_index`]'s, `n` every point's normal.
 fn convex_segments(
     points: &[Point],
+    of_pixel: &[usize],
+    n: &[Option<V3>],
     width: usize,
     height: usize,
-    eye: V3,
     cfg: &PerceptionConfig,
 ) -> Vec<Vec<usize>> {
-    let of_pixel = pixel_index(points, width * height);
-    let n = normals(points.iter(), points, &of_pixel, width, height, eye, cfg.normal_window);
     let chroma = if cfg.colour_gap > 0.0 {
-        chromaticities(points, &of_pixel, width, height, cfg.neighbour_gap)
+        chromaticities(points, of_pixel, width, height, cfg.neighbour_gap)
     } else {
         Vec::new()
     };
@@ -687,17 +685,25 @@ pub fn perceive(img: &RgbdImage, p: &Perceiver, seed: u64) -> Percept {
         .map(|&(p, pixel)| Point { p, height: height(&plane, p), pixel, colour: img.colour[pixel] })
         .filter(|q| q.height > min_height && workspace.inside(q.p.x, q.p.z, cfg.crop_margin))
         .collect();
-    let clusters = if cfg.segmentation == "euclidean" {
-        euclidean(&points, cfg.cluster_radius)
+    // Each point's normal, once: segmentation and the appearance check read them.
+    let convex = cfg.segmentation != "euclidean";
+    let (of_pixel, normal_of) = if convex || cfg.appearance_tolerance > 0.0 {
+        let of_pixel = pixel_index(&points, img.depth.len());
+        let n =
+            normals(points.iter(), &points, &of_pixel, img.width, img.height, cam.origin, cfg.normal_window);
+        (of_pixel, n)
     } else {
-        convex_segments(&points, img.width, img.height, cam.origin, cfg)
+        (Vec::new(), Vec::new())
+    };
+    let clusters = if convex {
+        convex_segments(&points, &of_pixel, &normal_of, img.width, img.height, cfg)
+    } else {
+        euclidean(&points, cfg.cluster_radius)
     };
     // Keep clusters with enough points, in order of their first pixel.
     let mut kept: Vec<Vec<usize>> =
         clusters.into_iter().filter(|c| c.len() >= cfg.min_cluster_points).collect();
     kept.sort_by_key(|c| c.iter().map(|&i| points[i].pixel).min());
-    let of_pixel =
-        if cfg.appearance_tolerance > 0.0 { pixel_index(&points, img.depth.len()) } else { Vec::new() };
     let mut cluster_of = vec![usize::MAX; points.len()];
     let mut detections: Vec<Detection> = Vec::new();
     let mut candidates: Vec<usize> = Vec::new();
@@ -741,7 +747,7 @@ pub fn perceive(img: &RgbdImage, p: &Perceiver, seed: u64) -> Percept {
         // And look like it.
         let could_be_target = could_be_target
             && (cfg.appearance_tolerance <= 0.0
-                || appearance_residual(&points, c, &of_pixel, model.colour, cam, cfg.normal_window)
+                || appearance_residual(c.iter().map(|&i| (points[i].colour, normal_of[i])), model.colour)
                     .is_some_and(|r| r <= cfg.appearance_tolerance));
         let g = could_be_target.then(|| classify_points(classifier, &points, c, cam.origin, extent, top));
         let class = g.map(|g| g.class);
