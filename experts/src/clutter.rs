@@ -158,7 +158,18 @@ impl Oracle {
                     };
                     let grid = &s.hypotheses.grid;
                     let maps = plane_maps(grid, &obs);
-                    plan(&GraspView::of(&p, i, &maps, grid.cfg.cell), &self.cfg.robot).is_ok_and(|g| {
+                    plan(
+                        &GraspView::of(
+                            &p,
+                            i,
+                            &maps,
+                            grid.cfg.cell,
+                            self.cfg.scene.workspace(),
+                            self.db.models[self.target_model].footprint(),
+                        ),
+                        &self.cfg.robot,
+                    )
+                    .is_ok_and(|g| {
                         (0..self.cfg.robot.bases.len() as u8)
                             .any(|arm| self.cfg.robot.ik(arm, g.x, g.z).is_some())
                     })

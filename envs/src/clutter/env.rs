@@ -331,6 +331,10 @@ pub struct Clutter {
     retrievals: usize,
     retrievals_refused: usize,
     retrievals_empty: usize,
+    /// Pushes a retrieval made to singulate a target it had no grasp on.
+    singulations: usize,
+    /// The singulating push after the last action (or at the reset), if there was one.
+    last_singulation: Option<ClutterAction>,
 }
 
 impl Clutter {
@@ -421,6 +425,8 @@ impl Clutter {
             retrievals: 0,
             retrievals_refused: 0,
             retrievals_empty: 0,
+            singulations: 0,
+            last_singulation: None,
         };
         env.try_reset(0)?;
         Ok(env)
@@ -488,6 +494,8 @@ impl Clutter {
             self.retrievals = 0;
             self.retrievals_refused = 0;
             self.retrievals_empty = 0;
+            self.singulations = 0;
+            self.last_singulation = None;
             self.state.last = None;
             self.state.last_push = None;
             self.observe(snap, img);
@@ -517,6 +525,13 @@ impl Clutter {
     /// perception is confident, a retrieval (which may end the episode);
     /// `None` while the episode goes on (the budget is the caller's).
     fn judge(&mut self) -> Option<Outcome> {
+        self.judge_singulating(self.cfg.robot.singulate)
+    }
+
+    /// [`Clutter::judge`]; `singulate`: a confident declaration with no
+    /// grasp on it may push the target once ([`Clutter::singulation`], an
+    /// action) and be judged again.
+    fn judge_singulating(&mut self, singulate: bool) -> Option<Outcome> {
         let target = self.truth.snapshot.objects[self.truth.snapshot.target];
         let retrieve = self.cfg.success == Success::Retrieve;
         if target.discarded {
@@ -547,6 +562,12 @@ impl Clutter {
         let Some(arm) = (0..2u8).find(|&arm| {
             self.infeasible(&ClutterAction { detection: declared, primitive: Primitive::Pick, arm }).is_none()
         }) else {
+            if let Some(push) = singulate.then(|| self.singulation(declared)).flatten() {
+                self.singulations += 1;
+                self.last_singulation = Some(push);
+                self.act(&push);
+                return self.judge_singulating(false);
+            }
             self.retrievals_refused += 1;
             return None;
         };
@@ -566,6 +587,26 @@ impl Clutter {
         } else {
             None
         }
+    }
+
+    /// The push that singulates detection `d` (a target declared with no
+    /// grasp on it), by an arm that can make it ([`grasp::singulation`] on
+    /// the agent's own maps; no push past the workspace's edge).
+    fn singulation(&self, d: usize) -> Option<ClutterAction> {
+        let p = &self.state.percept;
+        let det = &p.detections[d];
+        let pushes: Vec<((f32, f32), ClutterAction)> = Primitive::ALL
+            .into_iter()
+            .filter_map(|primitive| {
+                let dir = primitive.direction()?;
+                let arm = (0..2u8).find(|&arm| self.infeasible_on(det, primitive, arm).is_none())?;
+                Some((dir, ClutterAction { detection: d, primitive, arm }))
+            })
+            .collect();
+        let footprint = self.db.models[self.target_model].footprint();
+        let view =
+            GraspView::of(p, d, &self.state.hypotheses.maps, self.grid.cfg.cell, self.workspace(), footprint);
+        grasp::singulation(&view, (det.x, det.z), det.extent.0 / 2.0, self.cfg.robot.push_distance, &pushes)
     }
 
     /// What this env's perception is given besides the image.
@@ -651,8 +692,14 @@ impl Clutter {
         self.state.depth = img.depth;
         let cell = self.grid.cfg.cell;
         let maps = &self.state.hypotheses.maps;
+        let footprint = self.db.models[self.target_model].footprint();
         self.state.grasps = (0..percept.detections.len())
-            .map(|i| grasp::plan(&GraspView::of(&percept, i, maps, cell), &self.cfg.robot))
+            .map(|i| {
+                grasp::plan(
+                    &GraspView::of(&percept, i, maps, cell, self.workspace(), footprint),
+                    &self.cfg.robot,
+                )
+            })
             .collect();
         self.state.percept = percept;
         self.state.feasible = self.feasible_actions();
@@ -742,6 +789,12 @@ impl Clutter {
     pub fn last_retrieval(&self) -> Option<&Executed> {
         self.last_retrieval.as_ref()
     }
+
+    /// The push a retrieval made after the last action (or at the reset) to
+    /// singulate a target it had no grasp on, if it made one.
+    pub fn last_singulation(&self) -> Option<ClutterAction> {
+        self.last_singulation
+    }
     pub fn grid(&self) -> &PoseGrid {
         &self.grid
     }
@@ -790,6 +843,7 @@ impl Env for Clutter {
         }
         let exec = self.act(&a);
         self.last_retrieval = None;
+        self.last_singulation = None;
         self.outcome = self.judge();
         self.last_exec = Some(exec);
         if self.outcome.is_none() && self.actions >= self.cfg.max_actions {
@@ -806,7 +860,7 @@ impl Env for Clutter {
         self.outcome
     }
     /// Grasps tried, grasps that failed (the object stayed), retrievals
-    /// (tried, refused, tried and nothing carried out), and objects
+    /// (tried, refused, tried and nothing carried out), singulating pushes, and objects
     /// the episode's actions put off the table (none is off it at a reset:
     /// those that fell while the heap settled were cleared away; a picked
     /// object is discarded, not off the table).
@@ -817,6 +871,7 @@ impl Env for Clutter {
             ("retrievals", self.retrievals),
             ("retrievals-refused", self.retrievals_refused),
             ("retrievals-empty", self.retrievals_empty),
+            ("singulations", self.singulations),
             ("off-table", self.truth.fallen.len()),
         ]
     }

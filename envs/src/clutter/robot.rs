@@ -45,6 +45,11 @@ pub struct RobotConfig {
     pub grasp_depth: f32,
     /// A grasp holds if the object rises with the gripper this high, metres.
     pub lift_height: f32,
+    /// A confident declaration with no grasp planned on it (the target
+    /// boxed in by its neighbours): the retrieval first pushes the target
+    /// once, `push_distance`, the way the agent's maps show freest
+    /// ([`super::env::Clutter`]'s singulation), and plans again.
+    pub singulate: bool,
 }
 
 impl RobotConfig {
@@ -112,6 +117,7 @@ impl Default for RobotConfig {
             finger_friction: 1.0,
             grasp_depth: 0.03,
             lift_height: 0.12,
+            singulate: true,
         }
     }
 }

@@ -204,7 +204,22 @@ fn plans_seen(
     });
     let r = super::robot::RobotConfig::default();
     (0..p.detections.len())
-        .map(|i| (p.detections[i].clone(), plan(&GraspView::of(&p, i, &h.maps, cell), &r)))
+        .map(|i| {
+            (
+                p.detections[i].clone(),
+                plan(
+                    &GraspView::of(
+                        &p,
+                        i,
+                        &h.maps,
+                        cell,
+                        Workspace::table([0.8, 0.6]),
+                        db.models[0].footprint(),
+                    ),
+                    &r,
+                ),
+            )
+        })
         .collect()
 }
 

@@ -57,8 +57,9 @@ pub fn trace(cfg: &ClutterRunConfig, name: &str, seed: u64) -> anyhow::Result<St
         |e, _, _| {
             let t = e.truth();
             let retrieval = e.last_retrieval().map(|x| json!({ "object": x.object, "grasp": x.grasp }));
+            let singulation = e.last_singulation().map(|x| x.primitive.name());
             after.push(json!({ "moved_object": e.last_executed().and_then(|x| x.object),
-                               "grasp": e.last_executed().and_then(|x| x.grasp), "retrieval": retrieval,
+                               "grasp": e.last_executed().and_then(|x| x.grasp), "retrieval": retrieval, "singulation": singulation,
                                "hypotheses": e.state().hypotheses.len(),
                                "target_visible_points": t.target_pixels, "recognised": e.state().hypotheses.recognised,
                                "fell": t.fallen }));
