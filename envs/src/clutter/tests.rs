@@ -1069,3 +1069,38 @@ fn a_bar_of_the_keys_shape_in_the_mugs_grey_is_no_candidate_by_its_appearance() 
         }
     }
 }
+
+/// A confident declaration with no grasp on it: without `robot.singulate`
+/// the retrieval is refused and nothing is done; with it, on the same
+/// scene, the retrieval pushes the target (one action, a push) instead of
+/// being refused, and judges the scene after it once more, without a
+/// second push.
+#[test]
+fn a_declared_target_with_no_grasp_is_pushed_instead_of_refused() {
+    use super::robot::Primitive;
+    let event = |env: &Clutter, name: &str| env.events().iter().find(|e| e.0 == name).map_or(0, |e| e.1);
+    let mut cfg = ClutterConfig::default();
+    cfg.scene.require_hidden = false;
+    cfg.robot.singulate = false;
+    let mut plain = Clutter::new(cfg.clone()).unwrap();
+    cfg.robot.singulate = true;
+    let mut pushing = Clutter::new(cfg).unwrap();
+    let seed = (0..60u64)
+        .find(|&s| {
+            plain.reset(s);
+            event(&plain, "retrievals-refused") == 1
+        })
+        .expect("in 60 heaps with the keys in view, one where they are declared with no grasp on them");
+    assert_eq!(
+        (plain.actions_taken(), plain.last_singulation()),
+        (0, None),
+        "seed {seed}: refused, nothing done"
+    );
+    pushing.reset(seed);
+    let push = pushing.last_singulation().expect("a singulating push");
+    assert!(matches!(push.primitive, Primitive::Push(_)), "{push:?}");
+    assert_eq!(event(&pushing, "singulations"), 1);
+    // Then, seen anew, the keys are grasped, refused or (no longer confident) left: once at most.
+    assert!(event(&pushing, "retrievals-refused") + event(&pushing, "retrievals") <= 1);
+    assert_eq!(pushing.actions_taken(), 1 + event(&pushing, "retrievals"), "the push is an action");
+}
