@@ -517,6 +517,7 @@ pub fn clutter_bench(
     use hypodagger::{LocalActionSpace, Observe, Scope};
     use hypodagger_envs::clutter::actions::{ClutterActions, ClutterFeatures};
     use hypodagger_envs::clutter::belief::{ClutterHypotheses, ClutterObservation};
+    use hypodagger_envs::clutter::grasp::{plan, GraspView};
     use hypodagger_envs::clutter::perception::{Perceiver, ShapeMatch};
     use hypodagger_envs::clutter::{Clutter, ClutterConfig};
     let cfg: ClutterConfig = run.clutter.clone();
@@ -553,7 +554,7 @@ pub fn clutter_bench(
     let space = ClutterActions::new(ClutterFeatures::default());
     let n = if quick { 20 } else { 120 };
     // Per stage, one time per action.
-    let mut t: [Vec<f64>; 9] = Default::default();
+    let mut t: [Vec<f64>; 10] = Default::default();
     // Perception's first stages alone: no classifier, no ICP.
     let mut no_icp = env.cfg.perception.clone();
     no_icp.icp.enabled = false;
@@ -606,6 +607,17 @@ pub fn clutter_bench(
             });
             t[4].push(clock.elapsed().as_secs_f64());
             black_box(h.alive().len());
+            // A top grasp planned on every cluster, as each step does (`envs/src/clutter/grasp.rs`).
+            let clock = Instant::now();
+            let footprint = env.db.models[env.target_model].footprint();
+            let cell = env.grid().cfg.cell;
+            for d in 0..p.detections.len() {
+                black_box(
+                    plan(&GraspView::of(&p, d, &h.maps, cell, env.workspace(), footprint), &env.cfg.robot)
+                        .ok(),
+                );
+            }
+            t[9].push(clock.elapsed().as_secs_f64());
             let clock = Instant::now();
             let (mut acts, mut feats) = (Vec::new(), Vec::new());
             space.candidates(env.state(), Scope::Global, &mut acts, &mut feats);
@@ -639,6 +651,7 @@ pub fn clutter_bench(
         row(&format!("(ICP alone, per target candidate, {} seen; `perception.icp`)", t[8].len()), &t[8]);
     }
     row("hypothesis set", &t[4]);
+    row("a top grasp planned on every cluster", &t[9]);
     row("features of every candidate action", &t[5]);
     row("the whole env step", &t[6]);
     println!(
