@@ -517,7 +517,6 @@ pub fn clutter_bench(
     use hypodagger::{LocalActionSpace, Observe, Scope};
     use hypodagger_envs::clutter::actions::{ClutterActions, ClutterFeatures};
     use hypodagger_envs::clutter::belief::{ClutterHypotheses, ClutterObservation};
-    use hypodagger_envs::clutter::grasp::{plan, GraspView};
     use hypodagger_envs::clutter::perception::{Perceiver, ShapeMatch};
     use hypodagger_envs::clutter::{Clutter, ClutterConfig};
     let cfg: ClutterConfig = run.clutter.clone();
@@ -609,14 +608,7 @@ pub fn clutter_bench(
             black_box(h.alive().len());
             // A top grasp planned on every cluster, as each step does (`envs/src/clutter/grasp.rs`).
             let clock = Instant::now();
-            let footprint = env.db.models[env.target_model].footprint();
-            let cell = env.grid().cfg.cell;
-            for d in 0..p.detections.len() {
-                black_box(
-                    plan(&GraspView::of(&p, d, &h.maps, cell, env.workspace(), footprint), &env.cfg.robot)
-                        .ok(),
-                );
-            }
+            black_box(env.plan_grasps(&p, &h.maps));
             t[9].push(clock.elapsed().as_secs_f64());
             let clock = Instant::now();
             let (mut acts, mut feats) = (Vec::new(), Vec::new());

@@ -1,6 +1,6 @@
 //! The clutter search environment.
 
-use super::belief::{BeliefConfig, ClutterHypotheses, ClutterObservation, PoseGrid, TargetPose};
+use super::belief::{BeliefConfig, ClutterHypotheses, ClutterObservation, PlaneMaps, PoseGrid, TargetPose};
 use super::calibration::Calibration;
 use super::camera::{Camera, CameraConfig, Render};
 use super::grasp::{self, GraspPlan, GraspView};
@@ -690,19 +690,23 @@ impl Clutter {
         self.truth.fallen = fallen;
         self.truth.snapshot = snap;
         self.state.depth = img.depth;
-        let cell = self.grid.cfg.cell;
-        let maps = &self.state.hypotheses.maps;
-        let footprint = self.db.models[self.target_model].footprint();
-        self.state.grasps = (0..percept.detections.len())
+        self.state.grasps = self.plan_grasps(&percept, &self.state.hypotheses.maps);
+        self.state.percept = percept;
+        self.state.feasible = self.feasible_actions();
+    }
+
+    /// A top grasp planned on every detection of `percept` with the agent's
+    /// `maps` ([`grasp::plan`]), or why there is none: what each step does.
+    pub fn plan_grasps(&self, percept: &Percept, maps: &PlaneMaps) -> Vec<Result<GraspPlan, String>> {
+        let (cell, footprint) = (self.grid.cfg.cell, self.db.models[self.target_model].footprint());
+        (0..percept.detections.len())
             .map(|i| {
                 grasp::plan(
-                    &GraspView::of(&percept, i, maps, cell, self.workspace(), footprint),
+                    &GraspView::of(percept, i, maps, cell, self.workspace(), footprint),
                     &self.cfg.robot,
                 )
             })
-            .collect();
-        self.state.percept = percept;
-        self.state.feasible = self.feasible_actions();
+            .collect()
     }
 
     fn on_table(&self, p: [f32; 3]) -> bool {
