@@ -16,7 +16,10 @@
 //! maps), with the primitive marked pick or push only; `memory` (on) adds
 //! whether the candidate acts on the object the last push moved and
 //! whether it pushes it straight back; `grasp_channel` (off) adds a sixth
-//! channel, 1 at the cells of detections a pick is feasible on.
+//! channel, 1 at the cells of detections a pick is feasible on; `centre`
+//! adds how near the candidate's object is to the centre of everything seen
+//! on the table (the heap's middle, where a heap's hidden target tends to
+//! lie: a context the 3 x 3 template cannot see).
 
 use super::belief::PlaneMaps;
 use super::env::{ClutterAction, ClutterState};
@@ -51,6 +54,10 @@ pub struct ClutterFeatures {
     /// [`MEMORY_RADIUS`] of where that push should have left it), and
     /// whether it pushes that object straight back.
     pub memory: bool,
+    /// One feature: how near the candidate's object is to the centroid of
+    /// the table cells seen occupied, `1 / (1 + d / cell)` at distance d
+    /// (0 when nothing is seen occupied).
+    pub centre: bool,
 }
 
 impl Default for ClutterFeatures {
@@ -62,6 +69,7 @@ impl Default for ClutterFeatures {
             aligned: true,
             grasp_channel: false,
             memory: true,
+            centre: false,
         }
     }
 }
@@ -115,6 +123,8 @@ pub struct CoarseMaps {
     pub edge: Grid<f64>,
     /// 1 where a detection a pick is feasible on has its centre (`grasp_channel`).
     pub graspable: Option<Grid<f64>>,
+    /// The centroid (x, z) of the fine cells seen occupied, metres; `None` if none is.
+    pub centroid: Option<(f64, f64)>,
 }
 
 /// The coarse cell of table point (x, z) on maps of `rows` x `cols` cells
@@ -133,6 +143,7 @@ pub fn coarse_maps(s: &ClutterState, f: &ClutterFeatures) -> CoarseMaps {
     let mut hgt = Grid::filled(rows, cols, 0.0f64);
     let mass = s.hypotheses.mass();
     let PlaneMaps { occupancy, height } = &s.hypotheses.maps;
+    let (mut seen, mut sx, mut sz) = (0usize, 0.0f64, 0.0f64);
     for r in 0..g.rows {
         for c in 0..g.cols {
             let cc = Cell::new(r / k, c / k);
@@ -140,8 +151,15 @@ pub fn coarse_maps(s: &ClutterState, f: &ClutterFeatures) -> CoarseMaps {
             hyp[cc] += mass[fine];
             occ[cc] += occupancy[fine] / (k * k) as f64;
             hgt[cc] = hgt[cc].max(height[fine]);
+            if occupancy[fine] == 1.0 {
+                seen += 1;
+                sx += c as f64 + 0.5;
+                sz += r as f64 + 0.5;
+            }
         }
     }
+    let fine_cell = f64::from(g.cfg.cell);
+    let centroid = (seen > 0).then(|| (sx / seen as f64 * fine_cell, sz / seen as f64 * fine_cell));
     let max = hyp.as_slice().iter().copied().fold(0.0, f64::max);
     let max = if max > 0.0 { max } else { 1.0 };
     hyp.as_mut_slice().iter_mut().for_each(|v| *v /= max);
@@ -168,7 +186,16 @@ pub fn coarse_maps(s: &ClutterState, f: &ClutterFeatures) -> CoarseMaps {
         }
         m
     });
-    CoarseMaps { hypotheses: hyp, idt, occupancy: occ, height: hgt, edge, graspable }
+    CoarseMaps { hypotheses: hyp, idt, occupancy: occ, height: hgt, edge, graspable, centroid }
+}
+
+/// `centre`: `1 / (1 + d / cell)` at distance d of (x, z) from the maps'
+/// centroid of occupied cells; 0 without one.
+pub fn centre_nearness(m: &CoarseMaps, x: f32, z: f32, cell: f32) -> f64 {
+    m.centroid.map_or(0.0, |(cx, cz)| {
+        let d = (f64::from(x) - cx).hypot(f64::from(z) - cz);
+        1.0 / (1.0 + d / f64::from(cell))
+    })
 }
 
 /// The clutter action space.
@@ -289,7 +316,11 @@ impl LocalActionSpace<ClutterState> for ClutterActions {
         self.features.channels() * self.features.size * self.features.size
     }
     fn candidate_dim(&self) -> usize {
-        self.state_dim() + self.features.primitive_dim() + 1 + 2 * usize::from(self.features.memory)
+        self.state_dim()
+            + self.features.primitive_dim()
+            + 1
+            + 2 * usize::from(self.features.memory)
+            + usize::from(self.features.centre)
     }
 
     fn class_action(&self, s: &ClutterState, k: usize) -> Option<ClutterAction> {
@@ -348,6 +379,9 @@ impl LocalActionSpace<ClutterState> for ClutterActions {
                     let (again, back) = Self::after_push(pushed, a);
                     feats.push(f64::from(u8::from(again)));
                     feats.push(f64::from(u8::from(back)));
+                }
+                if self.features.centre {
+                    feats.push(centre_nearness(m, d.x, d.z, self.features.cell));
                 }
             }
         });

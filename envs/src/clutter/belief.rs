@@ -22,9 +22,17 @@
 //! precision reaches `confidence`), the set collapses to the grid pose
 //! nearest its estimate.
 //!
-//! Objects move when the robot acts, so the set is rebuilt from the current
-//! observation each step (`H_t = φ(Z_t, O)`, as in the paper), not filtered
-//! from the previous one.
+//! Objects move when the robot acts, so by default the set is rebuilt from
+//! the current observation each step (`H_t = φ(Z_t, O)`, as in the paper),
+//! not filtered from the previous one. With `memory` it is filtered: the
+//! target moves only where something moves it, so a hidden pose now must lie
+//! within `drift` of a pose hidden at the last step, or in a region the last
+//! action may have moved the target into ([`Disturbed`], from the robot's own
+//! plan: the object it acted on and, for a push, its path), `H_t = φ(Z_t, O)
+//! ∩ (D(H_{t-1}) ∪ R(a_t))`. A place seen empty stays ruled out after the
+//! object that hid it comes back over it. If nothing is left the memory was
+//! wrong (the physics moved the target further) and the step falls back to
+//! `φ(Z_t, O)` ([`ClutterHypotheses::forgot`]).
 
 use super::camera::{Camera, RgbdImage};
 use super::perception::Percept;
@@ -56,6 +64,10 @@ pub struct BeliefConfig {
     /// ...or this many scenes; and their seed.
     pub calibration_scenes: usize,
     pub calibration_seed: u64,
+    /// Filter the set over the episode (see the module docs); `false`: rebuild it from each observation alone.
+    pub memory: bool,
+    /// `memory`: how far the target may drift unseen in one step where no action acted, metres.
+    pub drift: f32,
 }
 
 impl Default for BeliefConfig {
@@ -68,6 +80,8 @@ impl Default for BeliefConfig {
             calibration_candidates: 250,
             calibration_scenes: 1500,
             calibration_seed: 11,
+            memory: false,
+            drift: 0.02,
         }
     }
 }
@@ -231,6 +245,33 @@ pub struct ClutterHypotheses {
     pub maps: PlaneMaps,
     /// The target was recognised (the set is its estimate).
     pub recognised: bool,
+    /// The poses consistent as unseen at the last observation (sorted).
+    hidden: Vec<u32>,
+    /// `memory`: per cell, whether the next observation may keep its hidden
+    /// poses ([`ClutterHypotheses::carry`]); `None`: no restriction.
+    carried: Option<Grid<bool>>,
+    /// The last observation left no hidden pose the memory allowed while
+    /// some were consistent, and fell back to the observation alone.
+    pub forgot: bool,
+}
+
+/// A region of the table plane an action may have moved the target into:
+/// the points within `r` of the segment from `a` to `b` (x, z), metres.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Disturbed {
+    pub a: (f32, f32),
+    pub b: (f32, f32),
+    pub r: f32,
+}
+
+impl Disturbed {
+    pub fn contains(&self, x: f32, z: f32) -> bool {
+        let (ux, uz) = (self.b.0 - self.a.0, self.b.1 - self.a.1);
+        let (px, pz) = (x - self.a.0, z - self.a.1);
+        let len2 = ux * ux + uz * uz;
+        let t = if len2 > 0.0 { ((px * ux + pz * uz) / len2).clamp(0.0, 1.0) } else { 0.0 };
+        (px - t * ux).hypot(pz - t * uz) <= self.r
+    }
 }
 
 /// One observation: the depth image and what perception made of it.
@@ -254,8 +295,64 @@ impl ClutterHypotheses {
             candidates: Vec::new(),
             maps: PlaneMaps { occupancy: Grid::filled(r, c, 0.0), height: Grid::filled(r, c, 0.0) },
             recognised: false,
+            hidden: Vec::new(),
+            carried: None,
+            forgot: false,
             grid,
         }
+    }
+
+    /// Forget the episode so far (a new scene): the next observation stands alone.
+    pub fn forget(&mut self) {
+        self.hidden.clear();
+        self.carried = None;
+        self.forgot = false;
+    }
+
+    /// Before the observation after an action, say where the action may
+    /// have moved the target (`disturbed`). With `memory` the next observation
+    /// keeps a hidden pose only if its cell is within `drift` of a cell
+    /// hidden now, or in one of `disturbed`. Nothing is restricted after a
+    /// step with no hidden pose or with the target recognised (the set was
+    /// the candidates' then, and a declaration may be wrong); without
+    /// `memory`, nothing ever is.
+    pub fn carry(&mut self, disturbed: &[Disturbed]) {
+        if !self.grid.cfg.memory || self.recognised || self.hidden.is_empty() {
+            self.carried = None;
+            return;
+        }
+        let g = &self.grid;
+        let (k, cols, rows, cell) = (g.cfg.yaw_bins, g.cols, g.rows, g.cfg.cell);
+        let reach = (g.cfg.drift / cell).floor() as isize;
+        let disc: Vec<(isize, isize)> = (-reach..=reach)
+            .flat_map(|dr| (-reach..=reach).map(move |dc| (dr, dc)))
+            .filter(|&(dr, dc)| ((dr * dr + dc * dc) as f32).sqrt() * cell <= g.cfg.drift + 1e-6)
+            .collect();
+        let mut keep = Grid::filled(rows, cols, false);
+        let mut last = usize::MAX;
+        for &id in &self.hidden {
+            let at = id as usize / k;
+            if at == last {
+                continue;
+            }
+            last = at;
+            let (r, c) = ((at / cols) as isize, (at % cols) as isize);
+            for &(dr, dc) in &disc {
+                let (rr, cc) = (r + dr, c + dc);
+                if rr >= 0 && cc >= 0 && (rr as usize) < rows && (cc as usize) < cols {
+                    keep.as_mut_slice()[rr as usize * cols + cc as usize] = true;
+                }
+            }
+        }
+        for r in 0..rows {
+            for c in 0..cols {
+                let (x, z) = ((c as f32 + 0.5) * cell, (r as f32 + 0.5) * cell);
+                if disturbed.iter().any(|d| d.contains(x, z)) {
+                    keep.as_mut_slice()[r * cols + c] = true;
+                }
+            }
+        }
+        self.carried = Some(keep);
     }
 
     pub fn alive(&self) -> &[u32] {
@@ -497,17 +594,28 @@ impl<'a> Observe<ClutterObservation<'a>> for ClutterHypotheses {
         let g = &g;
         self.maps = plane_maps(g, obs);
         self.recognised = false;
+        self.forgot = false;
+        let carried = self.carried.take();
         if let Some(d) = obs.declare.map(|t| &obs.percept.detections[t]) {
             if let Some(p) = g.snap(d.x, d.z, d.yaw) {
                 let id = g.id(p) as u32;
                 self.alive = vec![id];
                 self.candidates = vec![(id, 1.0)];
                 self.recognised = true;
+                self.hidden.clear();
                 self.rebuild_coverage(&[]);
                 return g.len() - 1;
             }
         }
-        let hidden: Vec<u32> = (0..g.len() as u32).filter(|&id| self.consistent(id as usize, obs)).collect();
+        let k = g.cfg.yaw_bins;
+        let allowed = |id: u32| carried.as_ref().is_none_or(|m| m.as_slice()[id as usize / k]);
+        let mut hidden: Vec<u32> =
+            (0..g.len() as u32).filter(|&id| allowed(id) && self.consistent(id as usize, obs)).collect();
+        if hidden.is_empty() && carried.is_some() {
+            hidden = (0..g.len() as u32).filter(|&id| self.consistent(id as usize, obs)).collect();
+            self.forgot = !hidden.is_empty();
+        }
+        self.hidden = hidden.clone();
         self.candidates = self.weigh(obs, !hidden.is_empty());
         let mut alive = hidden.clone();
         alive.extend(self.candidates.iter().map(|c| c.0));
@@ -587,5 +695,110 @@ mod tests {
         hs.observe(&obs(&seen, Some(1)));
         assert!(hs.recognised && hs.len() == 1);
         assert!((mass_at(&hs, 0.6, 0.3) - 1.0).abs() < 1e-9);
+    }
+
+    /// A capsule holds the points within its radius of its segment, and a
+    /// pick's (a point segment) a disc.
+    #[test]
+    fn a_disturbed_region_is_a_capsule() {
+        let push = Disturbed { a: (0.2, 0.3), b: (0.3, 0.3), r: 0.05 };
+        assert!(push.contains(0.25, 0.349) && push.contains(0.16, 0.3) && push.contains(0.34, 0.3));
+        assert!(!push.contains(0.25, 0.351) && !push.contains(0.14, 0.3) && !push.contains(0.36, 0.3));
+        assert!(!push.contains(0.34, 0.34), "past the end the region is round");
+        let pick = Disturbed { a: (0.2, 0.3), b: (0.2, 0.3), r: 0.05 };
+        assert!(pick.contains(0.23, 0.33) && !pick.contains(0.24, 0.34));
+    }
+
+    /// With `memory`, a place seen empty stays ruled out when it is hidden
+    /// again, but for `drift` around what was hidden and the disturbed
+    /// regions; a step whose memory leaves nothing falls back to the
+    /// observation alone (`forgot`); without memory each observation stands
+    /// alone.
+    #[test]
+    fn memory_keeps_what_was_seen_empty_ruled_out() {
+        let cfg = BeliefConfig { memory: true, ..BeliefConfig::default() };
+        let grid = PoseGrid::new(cfg, [0.8, 0.6], [0.08, 0.05, 0.02]).unwrap();
+        let camera = Camera::new(CameraConfig::default()).unwrap();
+        let (w, h) = (camera.cfg.width, camera.cfg.height);
+        let percept = Percept {
+            plane: [0.0; 3],
+            min_height: 0.012,
+            points: Vec::new(),
+            cluster_of: Vec::new(),
+            clusters: Vec::new(),
+            detections: Vec::new(),
+            target: None,
+            candidates: Vec::new(),
+        };
+        // Seen a metre past the table where the pixel's ray meets it at x < split, nothing elsewhere.
+        let image = |seen: &dyn Fn(f32) -> bool| {
+            let depth = (0..w * h)
+                .map(|i| {
+                    let r = camera.ray(i);
+                    let t = -camera.origin.y / r.y;
+                    if r.y < 0.0 && seen(camera.origin.x + t * r.x) {
+                        t + 1.0
+                    } else {
+                        f32::NAN
+                    }
+                })
+                .collect();
+            RgbdImage { width: w, height: h, depth, colour: vec![[0.0; 3]; w * h] }
+        };
+        let left_seen = image(&|x| x < 0.4);
+        let blank = image(&|_| false);
+        let obs = |image| ClutterObservation {
+            image,
+            camera: &camera,
+            percept: &percept,
+            declare: None,
+            candidates: Vec::new(),
+        };
+        let cols_alive = |hs: &ClutterHypotheses| {
+            let mut c: Vec<usize> = hs.alive().iter().map(|&id| hs.grid.pose(id as usize).col).collect();
+            c.dedup();
+            c.sort_unstable();
+            c.dedup();
+            c
+        };
+        let mut hs = ClutterHypotheses::new(grid.clone());
+        hs.observe(&obs(&left_seen));
+        let right = cols_alive(&hs);
+        // The poses whose box stays right of x = 0.4 (plus the conservative sampling's margin).
+        assert!(!right.is_empty() && right[0] >= 40 && right[0] <= 44, "{:?}", &right[..3]);
+        let stay = hs.len();
+        // Nothing moved the target: the left stays ruled out when nothing is seen, but for 2 cm.
+        hs.carry(&[]);
+        hs.observe(&obs(&blank));
+        let cols = cols_alive(&hs);
+        assert_eq!(cols[0], right[0] - 2, "drift: two 1 cm cells");
+        assert!(hs.len() > stay && !hs.forgot);
+        // A push on the left may have moved the target there: its capsule comes back.
+        hs.carry(&[Disturbed { a: (0.1, 0.3), b: (0.2, 0.3), r: 0.05 }]);
+        hs.observe(&obs(&blank));
+        let back: Vec<usize> = hs
+            .alive()
+            .iter()
+            .map(|&id| hs.grid.pose(id as usize))
+            .filter(|p| p.col < 30)
+            .map(|p| p.col)
+            .collect();
+        assert!(back.iter().all(|&c| (5..25).contains(&c)) && back.contains(&5) && back.contains(&24));
+        // Nothing left where the memory allows: the observation alone, and it says so.
+        let mut hs = ClutterHypotheses::new(grid.clone());
+        hs.observe(&obs(&left_seen));
+        hs.carry(&[]);
+        let right_seen = image(&|x| x >= 0.4);
+        hs.observe(&obs(&right_seen));
+        assert!(hs.forgot && !hs.is_empty());
+        assert!(cols_alive(&hs).iter().all(|&c| c < 40));
+        // Without memory every observation stands alone.
+        let mut plain = ClutterHypotheses::new(
+            PoseGrid::new(BeliefConfig::default(), [0.8, 0.6], [0.08, 0.05, 0.02]).unwrap(),
+        );
+        plain.observe(&obs(&left_seen));
+        plain.carry(&[]);
+        plain.observe(&obs(&blank));
+        assert_eq!(plain.len(), grid.len());
     }
 }

@@ -179,6 +179,9 @@ impl Calibration {
         c.success = super::env::Success::Declare;
         // What does not change the scenes or perception does not change the key.
         c.belief.confidence = 0.0;
+        // One observation per scene: the belief's memory never acts.
+        c.belief.memory = false;
+        c.belief.drift = 0.0;
         c.max_actions = 1;
         c.robot = Default::default();
         // ICP moves candidates' poses, never which clusters are candidates.

@@ -1,6 +1,8 @@
 //! The clutter search environment.
 
-use super::belief::{BeliefConfig, ClutterHypotheses, ClutterObservation, PlaneMaps, PoseGrid, TargetPose};
+use super::belief::{
+    BeliefConfig, ClutterHypotheses, ClutterObservation, Disturbed, PlaneMaps, PoseGrid, TargetPose,
+};
 use super::calibration::Calibration;
 use super::camera::{Camera, CameraConfig, Render};
 use super::grasp::{self, GraspPlan, GraspView};
@@ -15,6 +17,11 @@ use rand::rngs::StdRng;
 use rand::SeedableRng;
 use serde::{Deserialize, Serialize};
 use std::sync::Arc;
+
+/// The belief's `memory`: an action may move the target this much further
+/// than the acted-on object's path and the two objects' sizes, metres (a
+/// push's object meets others; the heap settles).
+pub const DISTURBED_MARGIN: f32 = 0.03;
 
 /// Everything about the clutter env (the `[clutter]` table of a config).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -191,6 +198,7 @@ impl ClutterConfig {
         check::count("clutter.belief.yaw_bins", b.yaw_bins, 1, 360)?;
         check::within("clutter.belief.visibility_margin", b.visibility_margin, 0.0, 1.0)?;
         check::within("clutter.belief.confidence", b.confidence, 0.0, 1.0)?;
+        check::within("clutter.belief.drift", b.drift, 0.0, 1.0).map_err(|e| format!("{e} (metres)"))?;
         check::count("clutter.belief.calibration_scenes", b.calibration_scenes, 0, 100_000)?;
         check::count("clutter.belief.calibration_candidates", b.calibration_candidates, 0, 100_000)?;
         let cells = |len: f32| (len / b.cell).round() as usize;
@@ -331,6 +339,8 @@ pub struct Clutter {
     retrievals: usize,
     retrievals_refused: usize,
     retrievals_empty: usize,
+    /// Steps whose belief memory ruled out every pose still hidden, and fell back (`belief.memory`).
+    forgot: usize,
     /// Pushes a retrieval made to singulate a target it had no grasp on.
     singulations: usize,
     /// The singulating push after the last action (or at the reset), if there was one.
@@ -427,6 +437,7 @@ impl Clutter {
             retrievals_empty: 0,
             singulations: 0,
             last_singulation: None,
+            forgot: 0,
         };
         env.try_reset(0)?;
         Ok(env)
@@ -498,6 +509,8 @@ impl Clutter {
             self.last_singulation = None;
             self.state.last = None;
             self.state.last_push = None;
+            self.forgot = 0;
+            self.state.hypotheses.forget();
             self.observe(snap, img);
             // Confident from the start (with `require_hidden`, wrongly): declared or retrieved.
             self.outcome = self.judge();
@@ -644,6 +657,7 @@ impl Clutter {
     fn act(&mut self, a: &ClutterAction) -> Executed {
         let d = &self.state.percept.detections[a.detection];
         let at = (d.x, d.z);
+        let disturbed = self.disturbed(a);
         let (snap, w, exec) = self.simulate(a);
         self.actions += 1;
         if let Some(g) = exec.grasp {
@@ -651,7 +665,9 @@ impl Clutter {
             self.grasps.1 += usize::from(g != robot::Grasp::Held);
         }
         let img = self.camera.render(&w, derive(self.episode_seed, "depth", self.actions as u64));
+        self.state.hypotheses.carry(&[disturbed]);
         self.observe(snap, img);
+        self.forgot += usize::from(self.state.hypotheses.forgot);
         self.state.last = Some(at);
         self.state.last_push = match a.primitive {
             Primitive::Push(k) => {
@@ -662,6 +678,24 @@ impl Clutter {
             Primitive::Pick => None,
         };
         exec
+    }
+
+    /// Where action `a` may move the target, from the robot's own plan
+    /// (the belief's `memory`): within [`DISTURBED_MARGIN`] plus the
+    /// target's and the object's half diagonals of the object's path — its
+    /// place for a pick, from there to `push_distance` on for a push (what a
+    /// push meets is pushed ahead of it).
+    pub fn disturbed(&self, a: &ClutterAction) -> Disturbed {
+        let d = &self.state.percept.detections[a.detection];
+        let size = self.grid.size;
+        let r = d.extent.0.hypot(d.extent.1) / 2.0 + size[0].hypot(size[1]) / 2.0 + DISTURBED_MARGIN;
+        let b = match a.primitive.direction() {
+            Some((dx, dz)) => {
+                (d.x + dx * self.cfg.robot.push_distance, d.z + dz * self.cfg.robot.push_distance)
+            }
+            None => (d.x, d.z),
+        };
+        Disturbed { a: (d.x, d.z), b, r }
     }
 
     /// The workspace (the table and the bin's walls).
@@ -877,6 +911,7 @@ impl Env for Clutter {
             ("retrievals-empty", self.retrievals_empty),
             ("singulations", self.singulations),
             ("off-table", self.truth.fallen.len()),
+            ("belief-forgot", self.forgot),
         ]
     }
 }

@@ -786,6 +786,7 @@ fn aligned_templates_put_what_is_ahead_of_a_push_in_one_place() {
             height: hot.clone(),
             edge: hot.clone(),
             graspable: Some(hot),
+            centroid: None,
         };
         let mut out = Vec::new();
         space.template_facing(&m, x, z, facing as u8, &mut out);
@@ -814,6 +815,7 @@ fn aligned_templates_put_what_is_ahead_of_a_push_in_one_place() {
         height: Grid::filled(rows, cols, 0.125),
         edge: Grid::filled(rows, cols, 1.0),
         graspable: None,
+        centroid: None,
     };
     let (mut a, mut b) = (Vec::new(), Vec::new());
     space.template(&m, x, z, &mut a);
@@ -877,6 +879,54 @@ fn memory_features_name_the_pushed_object_and_the_push_back() {
     let want = (from.x + dx * env.cfg.robot.push_distance, from.z + dz * env.cfg.robot.push_distance, k);
     env.step(push).unwrap();
     assert_eq!(env.state().last_push, Some(want));
+}
+
+/// `centre`: every candidate's last feature is its object's nearness to the
+/// centroid of the fine cells seen occupied, `1 / (1 + d / cell)`: with two
+/// occupied cells the centroid is their midpoint, an object there reads 1,
+/// and with none occupied every candidate reads 0. Off, the feature is not
+/// there.
+#[test]
+fn the_centre_feature_is_the_nearness_to_what_is_seen_occupied() {
+    use super::actions::{ClutterActions, ClutterFeatures};
+    use hypodagger::grid::Cell;
+    use hypodagger::{LocalActionSpace, Scope};
+    let mut env = Clutter::new(ClutterConfig::default()).unwrap();
+    env.reset(3);
+    let mut s = env.state().clone();
+    let on = ClutterActions::new(ClutterFeatures { centre: true, ..ClutterFeatures::default() });
+    let off = ClutterActions::new(ClutterFeatures { centre: false, ..ClutterFeatures::default() });
+    assert_eq!(on.candidate_dim(), off.candidate_dim() + 1);
+    let fine = s.hypotheses.grid.cfg.cell;
+    // Everything free but two cells, (row 10, col 20) and (row 30, col 40): centroid at their midpoint.
+    let occ = &mut s.hypotheses.maps.occupancy;
+    occ.as_mut_slice().iter_mut().for_each(|v| *v = 0.0);
+    occ[Cell::new(10, 20)] = 1.0;
+    occ[Cell::new(30, 40)] = 1.0;
+    let (cx, cz) = (30.5 * fine, 20.5 * fine);
+    let (mut acts, mut feats, mut plain) = (Vec::new(), Vec::new(), Vec::new());
+    on.candidates(&s, Scope::Global, &mut acts, &mut feats);
+    assert!(!acts.is_empty());
+    let mut acts_off = Vec::new();
+    off.candidates(&s, Scope::Global, &mut acts_off, &mut plain);
+    assert_eq!(acts, acts_off);
+    let (n, cell) = (on.candidate_dim(), on.features.cell);
+    for (i, a) in acts.iter().enumerate() {
+        let d = &s.percept.detections[a.detection];
+        let row = &feats[i * n..(i + 1) * n];
+        let want = 1.0 / (1.0 + f64::from((d.x - cx).hypot(d.z - cz)) / f64::from(cell));
+        assert!((row[n - 1] - want).abs() < 1e-5, "candidate {i}: {} against {want}", row[n - 1]);
+        assert_eq!(&row[..n - 1], &plain[i * (n - 1)..(i + 1) * (n - 1)], "the other features are unchanged");
+    }
+    // An object at the centroid reads 1.
+    s.percept.detections[acts[0].detection].x = cx;
+    s.percept.detections[acts[0].detection].z = cz;
+    on.candidates(&s, Scope::Global, &mut acts, &mut feats);
+    assert!((feats[n - 1] - 1.0).abs() < 1e-5, "{}", feats[n - 1]);
+    // Nothing seen occupied: 0.
+    s.hypotheses.maps.occupancy.as_mut_slice().iter_mut().for_each(|v| *v = 0.0);
+    on.candidates(&s, Scope::Global, &mut acts, &mut feats);
+    assert!(acts.iter().enumerate().all(|(i, _)| feats[i * n + n - 1] == 0.0));
 }
 
 /// Perception names only the clusters that could be the target (a target
