@@ -655,14 +655,11 @@ mod tests {
         let camera = Camera::new(CameraConfig::default()).unwrap();
         let (w, h) = (camera.cfg.width, camera.cfg.height);
         let percept = Percept {
-            plane: [0.0; 3],
             min_height: 0.012,
-            points: Vec::new(),
-            cluster_of: Vec::new(),
-            clusters: Vec::new(),
             detections: vec![detection(0.2, 0.3), detection(0.6, 0.3)],
             target: Some(1),
             candidates: vec![1, 0],
+            ..Percept::default()
         };
         let mass_at = |h: &ClutterHypotheses, x: f32, z: f32| {
             let p = h.grid.snap(x, z, 0.0).unwrap();
@@ -720,16 +717,7 @@ mod tests {
         let grid = PoseGrid::new(cfg, [0.8, 0.6], [0.08, 0.05, 0.02]).unwrap();
         let camera = Camera::new(CameraConfig::default()).unwrap();
         let (w, h) = (camera.cfg.width, camera.cfg.height);
-        let percept = Percept {
-            plane: [0.0; 3],
-            min_height: 0.012,
-            points: Vec::new(),
-            cluster_of: Vec::new(),
-            clusters: Vec::new(),
-            detections: Vec::new(),
-            target: None,
-            candidates: Vec::new(),
-        };
+        let percept = Percept { min_height: 0.012, ..Percept::default() };
         // Seen a metre past the table where the pixel's ray meets it at x < split, nothing elsewhere.
         let image = |seen: &dyn Fn(f32) -> bool| {
             let depth = (0..w * h)

@@ -211,8 +211,9 @@ impl Classify for ShapeMatch {
     }
 }
 
-/// What perception makes of one depth image.
-#[derive(Clone, Debug, PartialEq)]
+/// What perception makes of one depth image (`Default`: of an image that
+/// showed nothing).
+#[derive(Clone, Debug, Default, PartialEq)]
 pub struct Percept {
     /// The plane `y = a x + b z + c`.
     pub plane: [f32; 3],
