@@ -123,7 +123,8 @@ pub struct CoarseMaps {
     pub edge: Grid<f64>,
     /// 1 where a detection a pick is feasible on has its centre (`grasp_channel`).
     pub graspable: Option<Grid<f64>>,
-    /// The centroid (x, z) of the fine cells seen occupied, metres; `None` if none is.
+    /// The centroid (x, z) of the fine cells seen occupied, metres; `None`
+    /// if none is or without `centre` (the only feature that reads it).
     pub centroid: Option<(f64, f64)>,
 }
 
@@ -143,7 +144,6 @@ pub fn coarse_maps(s: &ClutterState, f: &ClutterFeatures) -> CoarseMaps {
     let mut hgt = Grid::filled(rows, cols, 0.0f64);
     let mass = s.hypotheses.mass();
     let PlaneMaps { occupancy, height } = &s.hypotheses.maps;
-    let (mut seen, mut sx, mut sz) = (0usize, 0.0f64, 0.0f64);
     for r in 0..g.rows {
         for c in 0..g.cols {
             let cc = Cell::new(r / k, c / k);
@@ -151,15 +151,9 @@ pub fn coarse_maps(s: &ClutterState, f: &ClutterFeatures) -> CoarseMaps {
             hyp[cc] += mass[fine];
             occ[cc] += occupancy[fine] / (k * k) as f64;
             hgt[cc] = hgt[cc].max(height[fine]);
-            if occupancy[fine] == 1.0 {
-                seen += 1;
-                sx += c as f64 + 0.5;
-                sz += r as f64 + 0.5;
-            }
         }
     }
-    let fine_cell = f64::from(g.cfg.cell);
-    let centroid = (seen > 0).then(|| (sx / seen as f64 * fine_cell, sz / seen as f64 * fine_cell));
+    let centroid = if f.centre { occupied_centroid(occupancy, f64::from(g.cfg.cell)) } else { None };
     let max = hyp.as_slice().iter().copied().fold(0.0, f64::max);
     let max = if max > 0.0 { max } else { 1.0 };
     hyp.as_mut_slice().iter_mut().for_each(|v| *v /= max);
@@ -187,6 +181,21 @@ pub fn coarse_maps(s: &ClutterState, f: &ClutterFeatures) -> CoarseMaps {
         m
     });
     CoarseMaps { hypotheses: hyp, idt, occupancy: occ, height: hgt, edge, graspable, centroid }
+}
+
+/// The centroid (x, z) of the cells of `occupancy` (side `cell`) seen occupied, metres; `None` if none is.
+fn occupied_centroid(occupancy: &Grid<f64>, cell: f64) -> Option<(f64, f64)> {
+    let (mut seen, mut sx, mut sz) = (0usize, 0.0f64, 0.0f64);
+    for r in 0..occupancy.rows() {
+        for c in 0..occupancy.cols() {
+            if occupancy[Cell::new(r, c)] == 1.0 {
+                seen += 1;
+                sx += c as f64 + 0.5;
+                sz += r as f64 + 0.5;
+            }
+        }
+    }
+    (seen > 0).then(|| (sx / seen as f64 * cell, sz / seen as f64 * cell))
 }
 
 /// `centre`: `1 / (1 + d / cell)` at distance d of (x, z) from the maps'

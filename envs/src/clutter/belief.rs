@@ -615,7 +615,10 @@ impl<'a> Observe<ClutterObservation<'a>> for ClutterHypotheses {
             hidden = (0..g.len() as u32).filter(|&id| self.consistent(id as usize, obs)).collect();
             self.forgot = !hidden.is_empty();
         }
-        self.hidden = hidden.clone();
+        // Only the memory reads the last step's hidden poses (`carry`).
+        if g.cfg.memory {
+            self.hidden.clone_from(&hidden);
+        }
         self.candidates = self.weigh(obs, !hidden.is_empty());
         let mut alive = hidden.clone();
         alive.extend(self.candidates.iter().map(|c| c.0));
