@@ -368,6 +368,15 @@ impl ClutterHypotheses {
 
     /// Whether pose `id` is consistent with the observation (ignoring recognition).
     pub fn consistent(&self, id: usize, obs: &ClutterObservation) -> bool {
+        self.consistent_in(id, obs, &mut (usize::MAX, None))
+    }
+
+    /// [`ClutterHypotheses::consistent`], with what the poses of one cell
+    /// share kept in `centre`: (the cell, whether its centre is seen past
+    /// at the box's height). Every yaw bin's samples begin with the centre
+    /// (the same point), so a pass over the poses in order tests it once a
+    /// cell; the answers are the same either way.
+    fn consistent_in(&self, id: usize, obs: &ClutterObservation, centre: &mut (usize, Option<bool>)) -> bool {
         let g = &self.grid;
         let p = g.pose(id);
         // Every grid centre is on the table; the box may overhang its edge, as a real one can.
@@ -391,20 +400,54 @@ impl ClutterHypotheses {
                 d.is_finite() && r.y < 0.0 && d > (q.y - obs.camera.origin.y) / r.y + g.cfg.visibility_margin
             })
         };
+        let cell = id / g.cfg.yaw_bins;
+        if centre.0 != cell {
+            *centre = (cell, None);
+        }
         let mut lift = 0.0f32;
         let mut top = f32::NAN;
         loop {
-            if !offs.iter().any(|&(dx, dz)| seen_past(V3::new(x + dx, h + lift, z + dz))) {
+            let seen = match offs.split_first() {
+                Some((&(dx, dz), rest)) if lift == 0.0 && dx == 0.0 && dz == 0.0 => {
+                    *centre.1.get_or_insert_with(|| seen_past(V3::new(x + dx, h, z + dz)))
+                        || rest.iter().any(|&(dx, dz)| seen_past(V3::new(x + dx, h, z + dz)))
+                }
+                _ => offs.iter().any(|&(dx, dz)| seen_past(V3::new(x + dx, h + lift, z + dz))),
+            };
+            if !seen {
                 return true;
             }
+            lift += ELEVATION_STEP;
             if top.is_nan() {
+                // Most poses seen past stand over the table: one sample that
+                // low settles the first comparison (the lowest is no higher).
+                if self.some_surface_below(x, z, offs, lift).is_some() {
+                    return false;
+                }
                 top = self.surface_under(x, z, offs);
             }
-            lift += ELEVATION_STEP;
             if lift > top + 1e-6 {
                 return false;
             }
         }
+    }
+
+    /// A surface under one of the sample points lower than `lift` (as
+    /// [`ClutterHypotheses::surface_under`] compares: `lift > h + 1e-6`), if any.
+    fn some_surface_below(&self, x: f32, z: f32, offs: &[(f32, f32)], lift: f32) -> Option<f32> {
+        let g = &self.grid;
+        let c = g.cfg.cell;
+        offs.iter()
+            .map(|&(dx, dz)| {
+                let (qx, qz) = (x + dx, z + dz);
+                let (col, row) = ((qx / c) as usize, (qz / c) as usize);
+                if qx < 0.0 || qz < 0.0 || col >= g.cols || row >= g.rows {
+                    0.0
+                } else {
+                    self.maps.height.as_slice()[row * g.cols + col] as f32
+                }
+            })
+            .find(|&h| lift > h.min(1.0) + 1e-6)
     }
 
     /// The lowest observed object height under the sample points (0 where
@@ -609,10 +652,14 @@ impl<'a> Observe<ClutterObservation<'a>> for ClutterHypotheses {
         }
         let k = g.cfg.yaw_bins;
         let allowed = |id: u32| carried.as_ref().is_none_or(|m| m.as_slice()[id as usize / k]);
-        let mut hidden: Vec<u32> =
-            (0..g.len() as u32).filter(|&id| allowed(id) && self.consistent(id as usize, obs)).collect();
+        let mut centre = (usize::MAX, None);
+        let mut hidden: Vec<u32> = (0..g.len() as u32)
+            .filter(|&id| allowed(id) && self.consistent_in(id as usize, obs, &mut centre))
+            .collect();
         if hidden.is_empty() && carried.is_some() {
-            hidden = (0..g.len() as u32).filter(|&id| self.consistent(id as usize, obs)).collect();
+            let mut centre = (usize::MAX, None);
+            hidden =
+                (0..g.len() as u32).filter(|&id| self.consistent_in(id as usize, obs, &mut centre)).collect();
             self.forgot = !hidden.is_empty();
         }
         // Only the memory reads the last step's hidden poses (`carry`).
@@ -791,5 +838,80 @@ mod tests {
         plain.carry(&[]);
         plain.observe(&obs(&blank));
         assert_eq!(plain.len(), grid.len());
+    }
+
+    /// The pass over every pose (a cell's centre tested once for all its
+    /// yaw bins, the first comparison settled by one low surface) answers
+    /// as the plain test does for each pose alone: no sample point seen
+    /// past at the box's height, or at one of the 2 cm steps up to the
+    /// lowest surface seen under its samples. On the env's own images of
+    /// settled heaps and after actions.
+    #[test]
+    fn the_pass_over_the_poses_answers_as_each_pose_alone() {
+        use crate::clutter::env::{Clutter, ClutterConfig};
+        use hypodagger::Env;
+        let plain = |hs: &ClutterHypotheses, id: usize, obs: &ClutterObservation| {
+            let g = &hs.grid;
+            let p = g.pose(id);
+            let (x, z, _) = g.centre(p);
+            let offs = &g.offsets[p.yaw_bin];
+            let seen_past = |q: V3| {
+                obs.camera.project(q).is_some_and(|(pix, _)| {
+                    let (d, r) = (obs.image.depth[pix], obs.camera.ray(pix));
+                    d.is_finite()
+                        && r.y < 0.0
+                        && d > (q.y - obs.camera.origin.y) / r.y + g.cfg.visibility_margin
+                })
+            };
+            let top = hs.surface_under(x, z, offs);
+            let mut lift = 0.0f32;
+            loop {
+                if !offs.iter().any(|&(dx, dz)| seen_past(V3::new(x + dx, g.size[2] + lift, z + dz))) {
+                    return true;
+                }
+                lift += ELEVATION_STEP;
+                if lift > top + 1e-6 {
+                    return false;
+                }
+            }
+        };
+        let mut env = Clutter::new(ClutterConfig::default()).unwrap();
+        let (mut lifted, mut poses) = (0, 0);
+        for seed in 0..3 {
+            env.reset(seed);
+            for step in 0..3 {
+                let s = env.state();
+                let n = s.depth.len();
+                let (width, height) = (env.camera.cfg.width, env.camera.cfg.height);
+                let image = RgbdImage { width, height, depth: s.depth.clone(), colour: vec![[0.0; 3]; n] };
+                let obs = ClutterObservation {
+                    image: &image,
+                    camera: &env.camera,
+                    percept: &s.percept,
+                    declare: None,
+                    candidates: Vec::new(),
+                };
+                let hs = &s.hypotheses;
+                let mut centre = (usize::MAX, None);
+                for id in 0..hs.grid.len() {
+                    let want = plain(hs, id, &obs);
+                    assert_eq!(
+                        hs.consistent_in(id, &obs, &mut centre),
+                        want,
+                        "seed {seed}, step {step}, pose {id}"
+                    );
+                    assert_eq!(hs.consistent(id, &obs), want);
+                    poses += usize::from(want);
+                    let p = hs.grid.pose(id);
+                    let (x, z, _) = hs.grid.centre(p);
+                    lifted += usize::from(want && hs.surface_under(x, z, &hs.grid.offsets[p.yaw_bin]) > 0.0);
+                }
+                let Some(&a) = env.state().feasible.first() else { break };
+                if env.step(a).unwrap().terminated {
+                    break;
+                }
+            }
+        }
+        assert!(poses > 1000 && lifted > 0, "{poses} poses consistent, {lifted} of them over a surface");
     }
 }

@@ -179,6 +179,29 @@ struct FixedHits {
     hits: Vec<Hit>,
 }
 
+/// Where a ray from `o` along `d` enters `aabb` (0 from inside), or
+/// infinity where it misses it: the slab test, for pruning only (callers
+/// loosen the box, so rounding cannot prune a ray that meets what it holds).
+fn entry(aabb: &Aabb, o: V3, d: V3) -> f32 {
+    let (mut lo, mut hi) = (0.0f32, f32::INFINITY);
+    for k in 0..3 {
+        let (min, max, o, d) = (aabb.mins[k], aabb.maxs[k], o[k], d[k]);
+        if d == 0.0 {
+            if o < min || o > max {
+                return f32::INFINITY;
+            }
+            continue;
+        }
+        let (t1, t2) = ((min - o) / d, (max - o) / d);
+        lo = lo.max(t1.min(t2));
+        hi = hi.min(t1.max(t2));
+        if lo > hi {
+            return f32::INFINITY;
+        }
+    }
+    lo
+}
+
 /// The camera: its pose and per-pixel ray directions.
 #[derive(Clone, Debug)]
 pub struct Camera {
@@ -227,6 +250,7 @@ impl Camera {
     }
 
     /// The ray direction of pixel index `i`.
+    #[inline]
     pub fn ray(&self, i: usize) -> V3 {
         self.rays[i]
     }
@@ -234,6 +258,7 @@ impl Camera {
     /// Where a world point falls on the image plane (u, v in pixels, not
     /// clamped to the image) and its depth along the axis; `None` unless the
     /// point is more than `near` in front of the camera.
+    #[inline]
     fn image_plane(&self, p: V3, near: f32) -> Option<(f32, f32, f32)> {
         let d = p - self.origin;
         let z = d.dot(self.axes[2]);
@@ -246,6 +271,7 @@ impl Camera {
     }
 
     /// The pixel a world point projects to, and its distance from the camera.
+    #[inline]
     pub fn project(&self, p: V3) -> Option<(usize, f32)> {
         let (u, v, _) = self.image_plane(p, 1e-4)?;
         if u < 0.0 || v < 0.0 || u >= self.cfg.width as f32 || v >= self.cfg.height as f32 {
@@ -254,17 +280,26 @@ impl Camera {
         Some((v as usize * self.cfg.width + u as usize, (p - self.origin).length()))
     }
 
-    /// What each pixel's ray meets first among the colliders sensors see:
-    /// exactly the query pipeline's answer ([`World::sensing`]), with most
-    /// rays spared the search. A pixel no moving collider can show (outside
-    /// the projection of every such collider's box in the pipeline's own
-    /// tree, loosened by a millimetre and a pixel) sees what it would see of
-    /// the fixed colliders alone, and those are traced once and kept while
-    /// they stay as they are (the same shapes, poses and data: a bin is
-    /// built the same for every action); the other pixels ask the pipeline.
-    /// On such a pixel the pipeline's search never reaches a moving
-    /// collider's leaf (the ray misses its box), so it makes the fixed-only
-    /// search's choices; a test holds the two to the same bits on many heaps.
+    /// What each pixel's ray meets first among the colliders sensors see
+    /// ([`World::sensing`]): the query pipeline's answer, without its search.
+    /// The fixed colliders (the table, the walls, the floor) are traced
+    /// once for every pixel and kept while they stay as they are (the same
+    /// shapes, poses and data: a bin is built the same for every action).
+    /// Then each moving collider is cast on the pixels its box in the
+    /// pipeline's tree can show (the box's projection, loosened by a
+    /// millimetre and a pixel), nearest box first, and only where its box
+    /// begins nearer than the pixel's nearest hit so far. Each cast is the
+    /// one the pipeline makes (the shape's, at the collider's pose), and a
+    /// hit counts only when nearer than the best so far, as in its search.
+    ///
+    /// One difference: the pipeline bounds each cast by the best hit of
+    /// *its* order of search, and a compound (the mug) cast with a looser
+    /// bound can report GJK's false hit on its cylinder, millimetres below
+    /// the cylinder's base, in front of the table. Bounded by the nearer
+    /// hit found first here, the compound's own tree skips that part. So
+    /// the images differ from the pipeline's on a few pixels in a million,
+    /// each one the pipeline's false hit (a test holds every other pixel to
+    /// the same bits on many heaps, and those to the truth).
     pub fn trace(&self, world: &World) -> Vec<Hit> {
         let (colliders, bodies) = (&world.physics.colliders, &world.physics.bodies);
         let fixed = |c: &rapier3d::geometry::Collider| c.parent().is_none_or(|b| bodies[b].is_fixed());
@@ -298,16 +333,43 @@ impl Camera {
                 f
             }
         };
-        let (w, n) = (self.cfg.width, self.rays.len());
-        let mut moving = vec![false; n];
-        for (h, _) in colliders.iter().filter(|&(h, c)| sensed(h, c) && !fixed(c)) {
+        // Every moving collider on the pixels its box covers, nearest box
+        // first: a pixel keeps the nearest hit so far (the fixed colliders'
+        // to begin with), and a collider whose box the ray enters no nearer
+        // than that is not cast (its shape lies in its box). The casts are
+        // the pipeline's own (`Shape::cast_ray_and_get_normal` at the
+        // collider's pose, bounded by the best so far, which bounds but does
+        // not change a hit), and a hit replaces the best only when nearer,
+        // as in the pipeline's search: the same minimum, without the tree.
+        let w = self.cfg.width;
+        let mut best = statics.hits.clone();
+        let mut movers = Vec::new();
+        for (h, c) in colliders.iter().filter(|&(h, c)| sensed(h, c) && !fixed(c)) {
             let Some(leaf) = q.bvh.leaf_node(h.into_raw_parts().0) else { continue };
-            let Some((u0, u1, v0, v1)) = self.covers(&leaf.aabb().loosened(1e-3)) else { continue };
+            let aabb = leaf.aabb().loosened(1e-3);
+            let Some(rect) = self.covers(&aabb) else { continue };
+            let near = aabb.mins.max(self.origin.min(aabb.maxs));
+            movers.push(((near - self.origin).length(), c, aabb, rect));
+        }
+        movers.sort_by(|a, b| a.0.total_cmp(&b.0));
+        for (_, c, aabb, (u0, u1, v0, v1)) in movers {
             for v in v0..=v1 {
-                moving[v * w + u0..=v * w + u1].iter_mut().for_each(|m| *m = true);
+                let row = v * w + u0..=v * w + u1;
+                for (hit, &dir) in best[row.clone()].iter_mut().zip(&self.rays[row]) {
+                    let bound = hit.map_or(self.cfg.max_range, |(_, x)| x.time_of_impact);
+                    if entry(&aabb, self.origin, dir) >= bound {
+                        continue;
+                    }
+                    let ray = Ray::new(self.origin, dir);
+                    if let Some(x) = c.shape().cast_ray_and_get_normal(c.position(), &ray, bound, true) {
+                        if x.time_of_impact < bound {
+                            *hit = Some((c.user_data, x));
+                        }
+                    }
+                }
             }
         }
-        (0..n).map(|i| if moving[i] { cast(&q, i) } else { statics.hits[i] }).collect()
+        best
     }
 
     /// The pixel rectangle (columns u0..=u1, rows v0..=v1) holding every

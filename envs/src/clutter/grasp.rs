@@ -125,19 +125,28 @@ impl<'a> GraspView<'a> {
         (c < cols && r < rows).then_some(r * cols + c)
     }
 
-    /// The cluster's own cells, sorted, which are no obstacle to its grasp
-    /// (every point of it lies, along the closing direction, between the
-    /// pads or beside them): those its points fall in; those whose centre
-    /// lies within the points' convex hull on the table plane (the maps fill
-    /// the surface between the image's sparser far rows, and a face seen
-    /// between samples is the cluster's); and those next to either that are
-    /// seen no higher than the cluster's top (its silhouette's scattered
-    /// points: every other object is taller than the target, which is what
-    /// is grasped here).
-    fn own_cells(&self) -> Vec<usize> {
-        let mut own: Vec<usize> = self.points.iter().filter_map(|q| self.cell_of(q.p.x, q.p.z)).collect();
+    /// The cluster's own cells (a mask over the maps' cells), which are no
+    /// obstacle to its grasp (every point of it lies, along the closing
+    /// direction, between the pads or beside them): those its points fall
+    /// in; those whose centre lies within the points' convex hull on the
+    /// table plane (the maps fill the surface between the image's sparser
+    /// far rows, and a face seen between samples is the cluster's); and
+    /// those next to either that are seen no higher than the cluster's top
+    /// (its silhouette's scattered points: every other object is taller
+    /// than the target, which is what is grasped here).
+    fn own_cells(&self) -> Vec<bool> {
+        let (rows, cols) = (self.maps.height.rows(), self.maps.height.cols());
+        let mut own = vec![false; rows * cols];
+        // The cells of the points and of the hull, each once.
+        let mut first = Vec::new();
+        let mut mark = |i: usize| {
+            if !own[i] {
+                own[i] = true;
+                first.push(i);
+            }
+        };
+        self.points.iter().filter_map(|q| self.cell_of(q.p.x, q.p.z)).for_each(&mut mark);
         let hull = convex_hull(self.points.iter().map(|q| (q.p.x, q.p.z)).collect());
-        let cols = self.maps.height.cols();
         let (lo, hi) = hull.iter().fold(((f32::MAX, f32::MAX), (f32::MIN, f32::MIN)), |(lo, hi), p| {
             ((lo.0.min(p.0), lo.1.min(p.1)), (hi.0.max(p.0), hi.1.max(p.1)))
         });
@@ -149,57 +158,110 @@ impl<'a> GraspView<'a> {
                 for c in c0..=c1 {
                     let centre = ((c as f32 + 0.5) * self.cell, (r as f32 + 0.5) * self.cell);
                     if inside_hull(&hull, centre) {
-                        own.extend(self.cell_of(centre.0, centre.1));
+                        self.cell_of(centre.0, centre.1).into_iter().for_each(&mut mark);
                     }
                 }
             }
         }
-        own.sort_unstable();
-        own.dedup();
         let top = self.points.iter().map(|q| q.height).fold(0.0, f32::max) + COLLISION_MARGIN;
-        let (rows, occ, height) =
-            (self.maps.height.rows(), self.maps.occupancy.as_slice(), self.maps.height.as_slice());
-        let mut near = Vec::new();
-        for &i in &own {
+        let (occ, height) = (self.maps.occupancy.as_slice(), self.maps.height.as_slice());
+        for &i in &first {
             let (r, c) = ((i / cols) as i64, (i % cols) as i64);
             for (dr, dc) in [(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)] {
                 let (r, c) = (r + dr, c + dc);
                 if r >= 0 && c >= 0 && (r as usize) < rows && (c as usize) < cols {
                     let j = r as usize * cols + c as usize;
                     if occ[j] == 1.0 && height[j] as f32 <= top {
-                        near.push(j);
+                        own[j] = true;
                     }
                 }
             }
         }
-        own.extend(near);
-        own.sort_unstable();
-        own.dedup();
         own
     }
 
     /// Highest surface seen over the rectangle centred at (x, z) with half
     /// sides `hu` along `u` and `hv` across it (0 where nothing is seen; the
-    /// walls' height past the table's edge),
-    /// leaving out the cells in `own` (sorted: those of the cluster being
-    /// grasped, which the pads stand clear of by less than a cell).
-    fn highest(&self, x: f32, z: f32, u: (f32, f32), hu: f32, hv: f32, own: &[usize]) -> f32 {
+    /// walls' height past the table's edge), leaving out the cells `own`
+    /// marks (those of the cluster being grasped, which the pads stand
+    /// clear of by less than a cell): the highest of its columns, samples
+    /// half a cell apart along `u` ([`GraspView::column`]).
+    fn highest(&self, x: f32, z: f32, u: (f32, f32), hu: f32, hv: f32, own: &[bool]) -> f32 {
         let step = self.cell / 2.0;
-        let (nu, nv) = ((hu / step).ceil() as i32, (hv / step).ceil() as i32);
+        let nu = (hu / step).ceil() as i32;
+        (-nu..=nu)
+            .map(|i| self.column(x, z, u, (i as f32 * step).clamp(-hu, hu), hv, own))
+            .fold(0.0, f32::max)
+    }
+
+    /// [`GraspView::highest`]'s column `a` along `u` from (x, z): the samples
+    /// half a cell apart across `u`, out to `hv` each side.
+    fn column(&self, x: f32, z: f32, u: (f32, f32), a: f32, hv: f32, own: &[bool]) -> f32 {
+        let step = self.cell / 2.0;
+        let nv = (hv / step).ceil() as i32;
+        let mut top = 0.0f32;
+        for j in -nv..=nv {
+            let b = (j as f32 * step).clamp(-hv, hv);
+            let (px, pz) = (x + a * u.0 - b * u.1, z + a * u.1 + b * u.0);
+            if !self.workspace.inside(px, pz, 0.0) {
+                top = top.max(self.workspace.walls);
+                continue;
+            }
+            let Some(i) = self.cell_of(px, pz) else { continue };
+            if self.maps.occupancy.as_slice()[i] == 1.0 && !own[i] {
+                top = top.max(self.maps.height.as_slice()[i] as f32);
+            }
+        }
+        top
+    }
+}
+
+/// [`GraspView::highest`] over the rectangles of one centre, axis and half
+/// width `hv` and any half length: the columns a whole number of samples
+/// from the centre are the same from one half length to the next, and each
+/// is read once (the highest is a maximum, so the order does not matter).
+struct Sweep<'a> {
+    view: &'a GraspView<'a>,
+    at: (f32, f32),
+    u: (f32, f32),
+    hv: f32,
+    own: &'a [bool],
+    /// Column i's highest, by i + `offset`; NaN until read.
+    columns: Vec<f32>,
+    offset: i32,
+}
+
+impl<'a> Sweep<'a> {
+    fn new(
+        view: &'a GraspView<'a>,
+        at: (f32, f32),
+        u: (f32, f32),
+        hv: f32,
+        own: &'a [bool],
+        hu: f32,
+    ) -> Self {
+        let offset = (hu / (view.cell / 2.0)).ceil() as i32 + 1;
+        Sweep { view, at, u, hv, own, columns: vec![f32::NAN; 2 * offset as usize + 1], offset }
+    }
+
+    /// [`GraspView::highest`] with half length `hu` (at most the `hu` it was made for).
+    fn highest(&mut self, hu: f32) -> f32 {
+        let step = self.view.cell / 2.0;
+        let nu = (hu / step).ceil() as i32;
         let mut top = 0.0f32;
         for i in -nu..=nu {
-            for j in -nv..=nv {
-                let (a, b) = ((i as f32 * step).clamp(-hu, hu), (j as f32 * step).clamp(-hv, hv));
-                let (px, pz) = (x + a * u.0 - b * u.1, z + a * u.1 + b * u.0);
-                if !self.workspace.inside(px, pz, 0.0) {
-                    top = top.max(self.workspace.walls);
-                    continue;
-                }
-                let Some(i) = self.cell_of(px, pz) else { continue };
-                if self.maps.occupancy.as_slice()[i] == 1.0 && own.binary_search(&i).is_err() {
-                    top = top.max(self.maps.height.as_slice()[i] as f32);
-                }
-            }
+            let a = (i as f32 * step).clamp(-hu, hu);
+            let k = (i + self.offset) as usize;
+            let v = if a != i as f32 * step {
+                self.view.column(self.at.0, self.at.1, self.u, a, self.hv, self.own)
+            } else if self.columns[k].is_nan() {
+                let v = self.view.column(self.at.0, self.at.1, self.u, a, self.hv, self.own);
+                self.columns[k] = v;
+                v
+            } else {
+                self.columns[k]
+            };
+            top = top.max(v);
         }
         top
     }
@@ -356,7 +418,8 @@ pub fn plan(view: &GraspView, robot: &RobotConfig) -> Result<GraspPlan, String> 
             // As wide open as the maps allow (what is not seen of the object may
             // stand out further than what is): the pads come down on either side,
             // as deep as the surfaces seen under them allow, the palm above them.
-            let tip_at = |opening: f32| -> Option<f32> {
+            let mut sweep = Sweep::new(view, (x, z), u, fw / 2.0, &own, robot.gripper_width / 2.0);
+            let mut tip_at = |opening: f32| -> Option<f32> {
                 let pad = opening / 2.0 + t / 2.0;
                 let pads = [-pad, pad]
                     .iter()
@@ -366,7 +429,7 @@ pub fn plan(view: &GraspView, robot: &RobotConfig) -> Result<GraspPlan, String> 
                 // Between the pads the fingers sweep in as they close (and the
                 // palm comes down above them): anything but the cluster seen
                 // higher than the tips there is closed on or stops them.
-                let sweep = view.highest(x, z, u, opening / 2.0, fw / 2.0, &own);
+                let sweep = sweep.highest(opening / 2.0);
                 (tip <= low_side - MIN_CONTACT && sweep <= tip + COLLISION_MARGIN).then_some(tip)
             };
             let steps = ((robot.gripper_width - least) / OPENING_STEP).floor() as usize;
@@ -422,7 +485,7 @@ pub fn singulation<T: Copy>(
 ) -> Option<T> {
     let own = view.own_cells();
     let occ = view.maps.occupancy.as_slice();
-    let other = |x: f32, z: f32| view.cell_of(x, z).filter(|i| own.binary_search(i).is_err());
+    let other = |x: f32, z: f32| view.cell_of(x, z).filter(|&i| !own[i]);
     let step = view.cell / 2.0;
     let mut best: Option<(f32, T)> = None;
     for &((dx, dz), what) in pushes {
@@ -683,5 +746,35 @@ mod tests {
         assert_eq!(singulation(&view, (0.4, 0.3), 0.03, push, &pushes), Some(3));
         assert_eq!(singulation(&view, (0.4, 0.3), 0.03, push, &pushes[..3]), Some(1));
         assert_eq!(singulation(&view, (0.4, 0.3), 0.03, push, &[pushes[0], pushes[2]]), None);
+    }
+
+    /// The sweep's kept columns give what `highest` reads afresh, to the
+    /// bit, for every half length from the widest it was made for down,
+    /// over a cluttered view (the walls, a neighbour, the cluster's own
+    /// cells left out) at many centres and closing directions.
+    #[test]
+    fn a_sweep_reads_what_highest_reads() {
+        let keys = top_face(0.1, 0.3, (0.06, 0.03), 0.02);
+        let mut all = keys.clone();
+        all.extend(top_face(0.12, 0.33, (0.08, 0.01), 0.03));
+        all.extend(top_face(0.05, 0.26, (0.02, 0.05), 0.07));
+        let m = maps(&all, 0.01);
+        let view = seen(&keys, &m, 0.06);
+        let own = view.own_cells();
+        let (widest, hv) = (0.06, 0.01);
+        let mut compared = 0;
+        for k in 0..12 {
+            let u = ((k as f32 * 0.27).cos(), (k as f32 * 0.27).sin());
+            for (x, z) in [(0.1, 0.3), (0.04, 0.31), (0.13, 0.28)] {
+                let mut sweep = Sweep::new(&view, (x, z), u, hv, &own, widest);
+                for o in 0..=40 {
+                    let hu = widest - o as f32 * 0.0013;
+                    let want = view.highest(x, z, u, hu, hv, &own);
+                    assert_eq!(sweep.highest(hu).to_bits(), want.to_bits(), "k {k} at ({x}, {z}), hu {hu}");
+                    compared += usize::from(want > 0.0);
+                }
+            }
+        }
+        assert!(compared > 100, "{compared} of the rectangles see something");
     }
 }

@@ -714,25 +714,50 @@ fn keys_in_the_open_are_planned_on_and_carried_out() {
 /// collider and the same intersection at every pixel, on settled heaps and
 /// on the worlds actions leave (the gripper in view, objects moving), with
 /// the fixed colliders' hits kept from world to world; and a world of
-/// other fixed colliders (a bare table after the bin) is traced anew.
+/// other fixed colliders (a bare table after the bin) is traced anew. The
+/// one exception (`Camera::trace`): a pixel where the pipeline's hit lies
+/// more than a millimetre off the shape it names, in front of ours, and
+/// ours on its shape; such pixels are rare (under one in 10 000: the
+/// renders would be another's otherwise).
 #[test]
 fn the_camera_traces_what_the_query_pipeline_casts() {
     let mut env = Clutter::new(ClutterConfig::default()).unwrap();
     let bits = |h: &super::camera::Hit| {
         h.map(|(ud, x)| (ud, x.time_of_impact.to_bits(), x.normal.to_array().map(f32::to_bits)))
     };
-    let same = |cam: &Camera, w: &World, what: &str| {
+    // How far a hit's point lies from the shape of the sensed collider it names (0 inside).
+    let off = |w: &World, ray: &parry3d::query::Ray, h: &super::camera::Hit| {
+        h.map_or(0.0, |(ud, x)| {
+            let at = ray.point_at(x.time_of_impact);
+            w.physics
+                .colliders
+                .iter()
+                .filter(|&(h, c)| super::scene::sensed(h, c) && c.user_data == ud)
+                .map(|(_, c)| c.shape().distance_to_point(c.position(), at, true))
+                .fold(f32::INFINITY, f32::min)
+        })
+    };
+    // Every pixel the pipeline's bits, except where the pipeline's hit lies
+    // off its shape (GJK's false hit, see `Camera::trace`) and ours on it.
+    let mut spared = 0;
+    let mut same = |cam: &Camera, w: &World, what: &str| {
         let q = w.sensing();
         for (i, got) in cam.trace(w).iter().enumerate() {
             let ray = parry3d::query::Ray::new(cam.origin, cam.ray(i));
             let want = q
                 .cast_ray_and_get_normal(&ray, cam.cfg.max_range, true)
                 .map(|(h, x)| (w.physics.colliders[h].user_data, x));
-            assert_eq!(bits(got), bits(&want), "{what}, pixel {i}");
+            if bits(got) != bits(&want) {
+                let (theirs, ours) = (off(w, &ray, &want), off(w, &ray, got));
+                assert!(theirs > 1e-3 && ours < 1e-4, "{what}, pixel {i}: {got:?} against {want:?}");
+                let nearer = want.zip(*got).is_some_and(|(a, b)| a.1.time_of_impact < b.1.time_of_impact);
+                assert!(nearer, "{what}, pixel {i}: the false hit lies in front of the true one");
+                spared += 1;
+            }
         }
     };
     let mut worlds = 0;
-    for seed in 0..4 {
+    for seed in 0..6 {
         env.reset(seed);
         let acts = env.state().feasible.clone();
         for a in acts.iter().step_by(acts.len().div_ceil(6).max(1)) {
@@ -745,6 +770,8 @@ fn the_camera_traces_what_the_query_pipeline_casts() {
     // No walls: the bin's kept hits would show walls that are not there.
     let (_, bare) = two_boxes();
     same(&env.camera, &bare, "the bare table");
+    let pixels = (worlds + 1) * env.camera.cfg.width * env.camera.cfg.height;
+    assert!(spared * 10_000 < pixels, "{spared} of {pixels} pixels differ");
     let cam = &env.camera;
     let above = |w: &World| {
         let hits = cam.trace(w);
