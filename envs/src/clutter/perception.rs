@@ -623,6 +623,52 @@ impl Perceiver<'_> {
     }
 }
 
+/// RANSAC on `cloud`: of `ransac_iterations` planes through three points
+/// drawn from `rng`, the near-horizontal one with most inliers among every
+/// 4th point (the first of equals), and that count. Samples come from
+/// points within `table_band` of the nominal table height (the robot knows
+/// roughly how high its table is), so the floor around the table is never
+/// mistaken for it. A plane's count is given up once even every point left
+/// could not make it more than the best so far's (only more would take its
+/// place): the same answer as counting every one.
+fn ransac(cloud: &[(V3, usize)], cfg: &PerceptionConfig, rng: &mut StdRng) -> Option<([f32; 3], usize)> {
+    let near: Vec<V3> = cloud.iter().map(|c| c.0).filter(|p| p.y.abs() < cfg.table_band).collect();
+    if near.len() < 3 {
+        return None;
+    }
+    // Every 4th point, coordinate by coordinate (the counts run over them many times).
+    let every4th: [Vec<f32>; 3] =
+        [0, 1, 2].map(|k| cloud.iter().step_by(4).map(|c| c.0.to_array()[k]).collect());
+    let n = every4th[0].len();
+    let mut best: Option<([f32; 3], usize)> = None;
+    for _ in 0..cfg.ransac_iterations {
+        let s: Vec<V3> = (0..3).map(|_| near[rng.random_range(0..near.len())]).collect();
+        let Some(pl) = fit_plane(&s) else { continue };
+        if pl[0].abs() > 0.2 || pl[1].abs() > 0.2 {
+            continue;
+        }
+        let (mut inliers, mut left) = (0, n);
+        for k in (0..n).step_by(1024) {
+            let end = (k + 1024).min(n);
+            let [xs, ys, zs] = every4th.each_ref().map(|v| &v[k..end]);
+            inliers += xs
+                .iter()
+                .zip(ys)
+                .zip(zs)
+                .map(|((&x, &y), &z)| usize::from(height(&pl, V3::new(x, y, z)).abs() < cfg.plane_threshold))
+                .sum::<usize>();
+            left -= end - k;
+            if best.is_some_and(|(_, most)| inliers + left <= most) {
+                break;
+            }
+        }
+        if best.is_none_or(|(_, most)| inliers > most) {
+            best = Some((pl, inliers));
+        }
+    }
+    best
+}
+
 /// Run perception on `img` seen by `p.camera` (seeded: RANSAC's samples).
 /// Points above the table plane and inside the workspace (further than
 /// `crop_margin` from its edge: the walls are not objects) are segmented;
@@ -640,27 +686,7 @@ pub fn perceive(img: &RgbdImage, p: &Perceiver, seed: u64) -> Percept {
         .filter(|&i| img.depth[i].is_finite())
         .map(|i| (cam.origin + cam.ray(i) * img.depth[i], i))
         .collect();
-    // RANSAC: the near-horizontal plane with most inliers, refit on them.
-    // Samples come from points within `table_band` of the nominal table
-    // height (the robot knows roughly how high its table is), so the floor
-    // around the table is never mistaken for it.
-    let near: Vec<V3> = cloud.iter().map(|c| c.0).filter(|p| p.y.abs() < cfg.table_band).collect();
-    let mut best: Option<([f32; 3], usize)> = None;
-    if near.len() >= 3 {
-        for _ in 0..cfg.ransac_iterations {
-            let s: Vec<V3> = (0..3).map(|_| near[rng.random_range(0..near.len())]).collect();
-            let Some(pl) = fit_plane(&s) else { continue };
-            if pl[0].abs() > 0.2 || pl[1].abs() > 0.2 {
-                continue;
-            }
-            // Inliers counted on every 4th point (the refit below uses all).
-            let inliers =
-                cloud.iter().step_by(4).filter(|(p, _)| height(&pl, *p).abs() < cfg.plane_threshold).count();
-            if best.is_none_or(|(_, n)| inliers > n) {
-                best = Some((pl, inliers));
-            }
-        }
-    }
+    let best = ransac(&cloud, cfg, &mut rng);
     // Local optimisation (Chum et al., LO-RANSAC): refit on the inliers and
     // take the inliers again, a few times, the last at half the threshold; a
     // sample of three close points fits the noise, and the refit corrects it.
@@ -840,5 +866,77 @@ mod tests {
                 assert!((got - want).abs() < 1e-4, "case {k}: {e:?} against {dims:?}");
             }
         }
+    }
+
+    /// RANSAC's early give-up picks the plane and count that counting every
+    /// sampled point for every plane picks, on the env's own images (heaps
+    /// in the bin, settled and after actions), with the same draws.
+    #[test]
+    fn ransac_gives_up_only_on_planes_that_could_not_win() {
+        use crate::clutter::env::{Clutter, ClutterConfig};
+        use hypodagger::Env;
+        let cfg = PerceptionConfig::default();
+        let plain = |cloud: &[(V3, usize)], rng: &mut StdRng| {
+            let near: Vec<V3> = cloud.iter().map(|c| c.0).filter(|p| p.y.abs() < cfg.table_band).collect();
+            let mut best: Option<([f32; 3], usize)> = None;
+            for _ in 0..cfg.ransac_iterations {
+                let s: Vec<V3> = (0..3).map(|_| near[rng.random_range(0..near.len())]).collect();
+                let Some(pl) = fit_plane(&s) else { continue };
+                if pl[0].abs() > 0.2 || pl[1].abs() > 0.2 {
+                    continue;
+                }
+                let inliers = cloud
+                    .iter()
+                    .step_by(4)
+                    .filter(|(p, _)| height(&pl, *p).abs() < cfg.plane_threshold)
+                    .count();
+                if best.is_none_or(|(_, n)| inliers > n) {
+                    best = Some((pl, inliers));
+                }
+            }
+            best
+        };
+        let bits = |b: Option<([f32; 3], usize)>| b.map(|(p, n)| (p.map(f32::to_bits), n));
+        // A noisy table alone, its noise the inlier threshold: close counts, many a later winner.
+        let mut noise = StdRng::seed_from_u64(9);
+        let table: Vec<(V3, usize)> = (0..20_000)
+            .map(|i| {
+                let (x, z) = (noise.random::<f32>() * 0.8, noise.random::<f32>() * 0.6);
+                (V3::new(x, (noise.random::<f32>() - 0.5) * 2.0 * cfg.plane_threshold, z), i)
+            })
+            .collect();
+        for draw in 0..32 {
+            let fast = ransac(&table, &cfg, &mut StdRng::seed_from_u64(draw));
+            assert_eq!(
+                bits(fast),
+                bits(plain(&table, &mut StdRng::seed_from_u64(draw))),
+                "table, draw {draw}"
+            );
+        }
+        let mut env = Clutter::new(ClutterConfig::default()).unwrap();
+        let mut images = 0;
+        for seed in 0..3 {
+            env.reset(seed);
+            for _ in 0..2 {
+                let cam = &env.camera;
+                let depth = &env.state().depth;
+                let cloud: Vec<(V3, usize)> = (0..depth.len())
+                    .filter(|&i| depth[i].is_finite())
+                    .map(|i| (cam.origin + cam.ray(i) * depth[i], i))
+                    .collect();
+                for draw in 0..4 {
+                    let fast = ransac(&cloud, &cfg, &mut StdRng::seed_from_u64(draw));
+                    let want = plain(&cloud, &mut StdRng::seed_from_u64(draw));
+                    assert!(want.is_some());
+                    assert_eq!(bits(fast), bits(want), "seed {seed}, draw {draw}");
+                }
+                images += 1;
+                let Some(&a) = env.state().feasible.first() else { break };
+                if env.step(a).unwrap().terminated {
+                    break;
+                }
+            }
+        }
+        assert!(images >= 4, "{images} images");
     }
 }
