@@ -338,9 +338,9 @@ impl Camera {
         // to begin with), and a collider whose box the ray enters no nearer
         // than that is not cast (its shape lies in its box). The casts are
         // the pipeline's own (`Shape::cast_ray_and_get_normal` at the
-        // collider's pose, bounded by the best so far, which bounds but does
-        // not change a hit), and a hit replaces the best only when nearer,
-        // as in the pipeline's search: the same minimum, without the tree.
+        // collider's pose, bounded by the best so far: on a plain shape the
+        // bound only cuts a hit off, on a compound see above), and a hit
+        // replaces the best only when nearer, as in the pipeline's search.
         let w = self.cfg.width;
         let mut best = statics.hits.clone();
         let mut movers = Vec::new();
