@@ -432,41 +432,32 @@ impl ClutterHypotheses {
         }
     }
 
+    /// The observed object height under each sample point (0 where the
+    /// table shows, and off the maps), capped at a metre.
+    fn heights_under<'s>(&'s self, x: f32, z: f32, offs: &'s [(f32, f32)]) -> impl Iterator<Item = f32> + 's {
+        let g = &self.grid;
+        let c = g.cfg.cell;
+        offs.iter().map(move |&(dx, dz)| {
+            let (qx, qz) = (x + dx, z + dz);
+            let (col, row) = ((qx / c) as usize, (qz / c) as usize);
+            if qx < 0.0 || qz < 0.0 || col >= g.cols || row >= g.rows {
+                0.0
+            } else {
+                (self.maps.height.as_slice()[row * g.cols + col] as f32).min(1.0)
+            }
+        })
+    }
+
     /// A surface under one of the sample points lower than `lift` (as
     /// [`ClutterHypotheses::surface_under`] compares: `lift > h + 1e-6`), if any.
     fn some_surface_below(&self, x: f32, z: f32, offs: &[(f32, f32)], lift: f32) -> Option<f32> {
-        let g = &self.grid;
-        let c = g.cfg.cell;
-        offs.iter()
-            .map(|&(dx, dz)| {
-                let (qx, qz) = (x + dx, z + dz);
-                let (col, row) = ((qx / c) as usize, (qz / c) as usize);
-                if qx < 0.0 || qz < 0.0 || col >= g.cols || row >= g.rows {
-                    0.0
-                } else {
-                    self.maps.height.as_slice()[row * g.cols + col] as f32
-                }
-            })
-            .find(|&h| lift > h.min(1.0) + 1e-6)
+        self.heights_under(x, z, offs).find(|&h| lift > h + 1e-6)
     }
 
     /// The lowest observed object height under the sample points (0 where
     /// the table shows): as high as the target could rest, metres.
     fn surface_under(&self, x: f32, z: f32, offs: &[(f32, f32)]) -> f32 {
-        let g = &self.grid;
-        let c = g.cfg.cell;
-        offs.iter()
-            .map(|&(dx, dz)| {
-                let (qx, qz) = (x + dx, z + dz);
-                let (col, row) = ((qx / c) as usize, (qz / c) as usize);
-                if qx < 0.0 || qz < 0.0 || col >= g.cols || row >= g.rows {
-                    0.0
-                } else {
-                    self.maps.height.as_slice()[row * g.cols + col] as f32
-                }
-            })
-            .fold(f32::MAX, f32::min)
-            .min(1.0)
+        self.heights_under(x, z, offs).fold(f32::MAX, f32::min).min(1.0)
     }
 
     /// Coverage from `alive`; the mass from `hidden` (the poses consistent

@@ -623,6 +623,13 @@ impl Perceiver<'_> {
     }
 }
 
+/// A plane through three points of `near` drawn from `rng`, if they span
+/// one within about 11 degrees of horizontal (slopes at most 0.2).
+fn draw_plane(near: &[V3], rng: &mut StdRng) -> Option<[f32; 3]> {
+    let s: Vec<V3> = (0..3).map(|_| near[rng.random_range(0..near.len())]).collect();
+    fit_plane(&s).filter(|pl| !(pl[0].abs() > 0.2 || pl[1].abs() > 0.2))
+}
+
 /// RANSAC on `cloud`: of `ransac_iterations` planes through three points
 /// drawn from `rng`, the near-horizontal one with most inliers among every
 /// 4th point (the first of equals), and that count. Samples come from
@@ -642,11 +649,7 @@ fn ransac(cloud: &[(V3, usize)], cfg: &PerceptionConfig, rng: &mut StdRng) -> Op
     let n = every4th[0].len();
     let mut best: Option<([f32; 3], usize)> = None;
     for _ in 0..cfg.ransac_iterations {
-        let s: Vec<V3> = (0..3).map(|_| near[rng.random_range(0..near.len())]).collect();
-        let Some(pl) = fit_plane(&s) else { continue };
-        if pl[0].abs() > 0.2 || pl[1].abs() > 0.2 {
-            continue;
-        }
+        let Some(pl) = draw_plane(&near, rng) else { continue };
         let (mut inliers, mut left) = (0, n);
         for k in (0..n).step_by(1024) {
             let end = (k + 1024).min(n);
@@ -880,11 +883,7 @@ mod tests {
             let near: Vec<V3> = cloud.iter().map(|c| c.0).filter(|p| p.y.abs() < cfg.table_band).collect();
             let mut best: Option<([f32; 3], usize)> = None;
             for _ in 0..cfg.ransac_iterations {
-                let s: Vec<V3> = (0..3).map(|_| near[rng.random_range(0..near.len())]).collect();
-                let Some(pl) = fit_plane(&s) else { continue };
-                if pl[0].abs() > 0.2 || pl[1].abs() > 0.2 {
-                    continue;
-                }
+                let Some(pl) = draw_plane(&near, rng) else { continue };
                 let inliers = cloud
                     .iter()
                     .step_by(4)
