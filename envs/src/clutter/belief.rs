@@ -421,7 +421,7 @@ impl ClutterHypotheses {
             if top.is_nan() {
                 // Most poses seen past stand over the table: one sample that
                 // low settles the first comparison (the lowest is no higher).
-                if self.some_surface_below(x, z, offs, lift).is_some() {
+                if self.some_surface_below(x, z, offs, lift) {
                     return false;
                 }
                 top = self.surface_under(x, z, offs);
@@ -448,10 +448,10 @@ impl ClutterHypotheses {
         })
     }
 
-    /// A surface under one of the sample points lower than `lift` (as
-    /// [`ClutterHypotheses::surface_under`] compares: `lift > h + 1e-6`), if any.
-    fn some_surface_below(&self, x: f32, z: f32, offs: &[(f32, f32)], lift: f32) -> Option<f32> {
-        self.heights_under(x, z, offs).find(|&h| lift > h + 1e-6)
+    /// Whether a surface under one of the sample points is lower than
+    /// `lift` (as [`ClutterHypotheses::surface_under`] compares: `lift > h + 1e-6`).
+    fn some_surface_below(&self, x: f32, z: f32, offs: &[(f32, f32)], lift: f32) -> bool {
+        self.heights_under(x, z, offs).any(|h| lift > h + 1e-6)
     }
 
     /// The lowest observed object height under the sample points (0 where

@@ -623,6 +623,14 @@ impl Perceiver<'_> {
     }
 }
 
+/// Every pixel of `depth` (seen by `cam`) that returned, as a world point and its pixel.
+fn cloud(depth: &[f32], cam: &Camera) -> Vec<(V3, usize)> {
+    (0..depth.len())
+        .filter(|&i| depth[i].is_finite())
+        .map(|i| (cam.origin + cam.ray(i) * depth[i], i))
+        .collect()
+}
+
 /// A plane through three points of `near` drawn from `rng`, if they span
 /// one within about 11 degrees of horizontal (slopes at most 0.2).
 fn draw_plane(near: &[V3], rng: &mut StdRng) -> Option<[f32; 3]> {
@@ -685,10 +693,7 @@ fn ransac(cloud: &[(V3, usize)], cfg: &PerceptionConfig, rng: &mut StdRng) -> Op
 pub fn perceive(img: &RgbdImage, p: &Perceiver, seed: u64) -> Percept {
     let Perceiver { camera: cam, db, classifier, target_model, cfg, workspace } = *p;
     let mut rng = StdRng::seed_from_u64(seed);
-    let cloud: Vec<(V3, usize)> = (0..img.depth.len())
-        .filter(|&i| img.depth[i].is_finite())
-        .map(|i| (cam.origin + cam.ray(i) * img.depth[i], i))
-        .collect();
+    let cloud = cloud(&img.depth, cam);
     let best = ransac(&cloud, cfg, &mut rng);
     // Local optimisation (Chum et al., LO-RANSAC): refit on the inliers and
     // take the inliers again, a few times, the last at half the threshold; a
@@ -917,12 +922,7 @@ mod tests {
         for seed in 0..3 {
             env.reset(seed);
             for _ in 0..2 {
-                let cam = &env.camera;
-                let depth = &env.state().depth;
-                let cloud: Vec<(V3, usize)> = (0..depth.len())
-                    .filter(|&i| depth[i].is_finite())
-                    .map(|i| (cam.origin + cam.ray(i) * depth[i], i))
-                    .collect();
+                let cloud = cloud(&env.state().depth, &env.camera);
                 for draw in 0..4 {
                     let fast = ransac(&cloud, &cfg, &mut StdRng::seed_from_u64(draw));
                     let want = plain(&cloud, &mut StdRng::seed_from_u64(draw));
