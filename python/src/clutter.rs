@@ -14,7 +14,7 @@
 //! simulator's truth.
 
 use crate::episode::Episode;
-use crate::value_error;
+use crate::{value_error, Owned};
 use hypodagger::policy::query;
 use hypodagger::seed::derive;
 use hypodagger::{Decision, Env, Expert, HypothesisSet, Outcome};
@@ -31,13 +31,13 @@ use pyo3::types::PyDict;
 
 const PRIMITIVES: usize = Primitive::ALL.len();
 
-#[pyclass(module = "hypodagger._hypodagger", unsendable)]
+#[pyclass(module = "hypodagger._hypodagger")]
 pub struct ClutterCore {
     cfg: ClutterRunConfig,
     env: Clutter,
     space: ClutterActions,
     trials: Vec<(u64, u64)>,
-    experts: Vec<(String, Box<dyn Expert<Clutter> + Send>)>,
+    experts: Vec<(String, Owned<dyn Expert<Clutter> + Send>)>,
     episode_seed: u64,
     /// Detection slots offered.
     objects: usize,
@@ -122,7 +122,7 @@ impl ClutterCore {
             ))
         })?;
         x.reset(self.episode_seed);
-        self.experts.push((name.to_string(), x));
+        self.experts.push((name.to_string(), Owned::new(x)));
         Ok(self.experts.len() - 1)
     }
 
@@ -234,7 +234,7 @@ impl ClutterCore {
         // A protocol trial's experts get the seed the table gives them.
         self.episode_seed = trial.map_or(seed, |i| derive(self.cfg.seed, "trial", i as u64));
         for (_, x) in &mut self.experts {
-            x.reset(self.episode_seed);
+            x.get().reset(self.episode_seed);
         }
         let info = self.info(py)?;
         if let Some(i) = trial {
@@ -289,14 +289,14 @@ impl ClutterCore {
     fn expert_action(&mut self, name: &str) -> PyResult<Option<usize>> {
         self.ep.check_running("expert_action", self.env.outcome())?;
         let i = self.expert(name)?;
-        let Decision::Act(x) = query(self.experts[i].1.as_mut(), &self.env) else { return Ok(None) };
+        let Decision::Act(x) = query(self.experts[i].1.get(), &self.env) else { return Ok(None) };
         let slot = self.slots().iter().position(|&d| d == x.detection);
         Ok(slot.map(|k| k * PRIMITIVES + x.primitive.index()))
     }
 
     fn reads_truth(&mut self, name: &str) -> PyResult<bool> {
         let i = self.expert(name)?;
-        Ok(self.experts[i].1.reads_truth())
+        Ok(self.experts[i].1.get().reads_truth())
     }
 
     /// The paper's Figure 3 as an RGB array: depth image, clusters and the

@@ -32,6 +32,22 @@ pub(crate) fn value_error(e: impl std::fmt::Display) -> PyErr {
     PyValueError::new_err(e.to_string())
 }
 
+/// An expert a core owns. pyo3 asks a class to be `Sync` (Python may drop
+/// or borrow it on any thread, one at a time: pyo3 checks), and an expert
+/// need only be `Send`, so it sits behind a lock that only `&mut self`
+/// reaches: never locked, never contended.
+pub(crate) struct Owned<T: ?Sized>(std::sync::Mutex<Box<T>>);
+
+impl<T: ?Sized> Owned<T> {
+    pub(crate) fn new(x: Box<T>) -> Self {
+        Owned(std::sync::Mutex::new(x))
+    }
+
+    pub(crate) fn get(&mut self) -> &mut T {
+        self.0.get_mut().unwrap_or_else(|p| p.into_inner()).as_mut()
+    }
+}
+
 /// Merge `over` into `base`, table by table (a value in `over` replaces).
 fn merge(base: &mut toml::Table, over: toml::Table) {
     for (k, v) in over {
@@ -227,12 +243,12 @@ fn run_command(py: Python<'_>, args: Vec<String>) -> PyResult<()> {
 /// The minesweeper of a config, as a Gymnasium env's core: observations are
 /// the 8 neighbours' local templates (the paper's agents read these:
 /// `[features]`), actions the 8 neighbours (N, NE, E, SE, S, SW, W, NW).
-#[pyclass(module = "hypodagger._hypodagger", unsendable)]
+#[pyclass(module = "hypodagger._hypodagger")]
 pub struct MinesweeperCore {
     cfg: RunConfig,
     env: Minesweeper,
     trials: Vec<TrialSpec>,
-    experts: Vec<(String, Box<dyn Expert<Minesweeper> + Send>)>,
+    experts: Vec<(String, Owned<dyn Expert<Minesweeper> + Send>)>,
     episode_seed: u64,
     /// The episode's idle actions and the reward's terms.
     ep: Episode,
@@ -336,7 +352,7 @@ impl MinesweeperCore {
                 .map_err(|e| value_error(format!("expert \"optimal\": {e}")))?;
         }
         x.reset(self.episode_seed);
-        self.experts.push((name.to_string(), x));
+        self.experts.push((name.to_string(), Owned::new(x)));
         Ok(self.experts.len() - 1)
     }
 }
@@ -466,7 +482,7 @@ impl MinesweeperCore {
         self.episode_seed = trial.map_or(seed, |i| derive(self.cfg.seed, "trial", i as u64));
         self.ep.start();
         for (_, x) in &mut self.experts {
-            x.reset(self.episode_seed);
+            x.get().reset(self.episode_seed);
         }
         let info = self.info(py)?;
         if let Some(t) = trial.map(|i| self.trials[i]) {
@@ -516,7 +532,7 @@ impl MinesweeperCore {
     fn expert_action(&mut self, name: &str) -> PyResult<Option<usize>> {
         self.ep.check_running("expert_action", self.env.outcome())?;
         let i = self.expert(name)?;
-        let Decision::Act(to) = query(self.experts[i].1.as_mut(), &self.env) else { return Ok(None) };
+        let Decision::Act(to) = query(self.experts[i].1.get(), &self.env) else { return Ok(None) };
         let s = self.env.state();
         let d = (to.row as isize - s.current().row as isize, to.col as isize - s.current().col as isize);
         Ok(DIRECTIONS.iter().position(|&x| x == d))
@@ -526,7 +542,7 @@ impl MinesweeperCore {
     /// the Rust `query` hands it over, nothing else can).
     fn reads_truth(&mut self, name: &str) -> PyResult<bool> {
         let i = self.expert(name)?;
-        Ok(self.experts[i].1.reads_truth())
+        Ok(self.experts[i].1.get().reads_truth())
     }
 
     /// The cost-to-go `Q(s, a)` expert `name` gives each of the 8 actions
@@ -535,7 +551,7 @@ impl MinesweeperCore {
     fn expert_q<'py>(&mut self, py: Python<'py>, name: &str) -> PyResult<Bound<'py, PyArray1<f64>>> {
         self.ep.check_running("expert_q", self.env.outcome())?;
         let i = self.expert(name)?;
-        let costs = hypodagger::policy::query_costs(self.experts[i].1.as_mut(), &self.env)
+        let costs = hypodagger::policy::query_costs(self.experts[i].1.get(), &self.env)
             .ok_or_else(|| value_error(format!("expert {name:?} gives no cost-to-go (optimal does)")))?;
         let mut q = vec![f64::NAN; 8];
         for (cell, v) in costs {

@@ -88,6 +88,38 @@ def test_the_protocol_trials_are_the_rust_tables(clutter_table):
     assert mine == rust
 
 
+def test_an_env_may_move_between_threads():
+    """An env made on one thread steps, asks its expert and is dropped on
+    another (an unsendable core panicked there, and leaked where dropped)."""
+    import gc
+    import sys
+    import threading
+
+    env = gym.make("hypodagger/Clutter-v0", objects=3).unwrapped
+    env.reset(seed=2)
+    errors, unraisable = [], []
+    hook, sys.unraisablehook = sys.unraisablehook, unraisable.append
+
+    def elsewhere(box):
+        try:
+            e = box.pop()
+            a = e.expert_action("info-gain")
+            e.step(a if a is not None else int(np.flatnonzero(e.action_masks())[0]))
+            del e
+            gc.collect()
+        except BaseException as x:  # a pyo3 panic is a BaseException
+            errors.append(repr(x))
+
+    try:
+        t = threading.Thread(target=elsewhere, args=([env],))
+        del env
+        t.start()
+        t.join()
+    finally:
+        sys.unraisablehook = hook
+    assert errors == [] and [u.exc_value for u in unraisable] == []
+
+
 def test_masks_slots_and_bad_input():
     env = gym.make("hypodagger/Clutter-v0", objects=3).unwrapped
     obs, info = env.reset(seed=2)
