@@ -88,36 +88,19 @@ def test_the_protocol_trials_are_the_rust_tables(clutter_table):
     assert mine == rust
 
 
-def test_an_env_may_move_between_threads():
-    """An env made on one thread steps, asks its expert and is dropped on
-    another (an unsendable core panicked there, and leaked where dropped)."""
-    import gc
-    import sys
-    import threading
-
+def test_an_env_may_move_between_threads(on_another_thread):
+    """An env made here steps, asks its expert and is dropped on another
+    thread (an unsendable core panicked there, and leaked where dropped)."""
     env = gym.make("hypodagger/Clutter-v0", objects=3).unwrapped
     env.reset(seed=2)
-    errors, unraisable = [], []
-    hook, sys.unraisablehook = sys.unraisablehook, unraisable.append
 
-    def elsewhere(box):
-        try:
-            e = box.pop()
-            a = e.expert_action("info-gain")
-            e.step(a if a is not None else int(np.flatnonzero(e.action_masks())[0]))
-            del e
-            gc.collect()
-        except BaseException as x:  # a pyo3 panic is a BaseException
-            errors.append(repr(x))
+    def act(e):
+        a = e.expert_action("info-gain")
+        e.step(a if a is not None else int(np.flatnonzero(e.action_masks())[0]))
 
-    try:
-        t = threading.Thread(target=elsewhere, args=([env],))
-        del env
-        t.start()
-        t.join()
-    finally:
-        sys.unraisablehook = hook
-    assert errors == [] and [u.exc_value for u in unraisable] == []
+    box = [env]
+    del env
+    assert on_another_thread(box, act) == []
 
 
 def test_masks_slots_and_bad_input():

@@ -114,36 +114,14 @@ def test_the_oracle_never_fails():
         assert info["outcome"] == "success" and r == 1.0
 
 
-def test_an_env_may_move_between_threads():
-    """An env made on one thread steps, asks its expert and is dropped on
-    another, as a threaded vector env or a GC on another thread does (an
-    unsendable core panicked there, and leaked where it was dropped)."""
-    import gc
-    import sys
-    import threading
-
+def test_an_env_may_move_between_threads(on_another_thread):
+    """An env made here steps, asks its expert and is dropped on another
+    thread (an unsendable core panicked there, and leaked where dropped)."""
     env = make().unwrapped
     env.reset(seed=1)
-    errors, unraisable = [], []
-    hook, sys.unraisablehook = sys.unraisablehook, unraisable.append
-
-    def elsewhere(box):
-        try:
-            e = box.pop()
-            e.step(e.expert_action("oracle"))
-            del e
-            gc.collect()
-        except BaseException as x:  # a pyo3 panic is a BaseException
-            errors.append(repr(x))
-
-    try:
-        t = threading.Thread(target=elsewhere, args=([env],))
-        del env
-        t.start()
-        t.join()
-    finally:
-        sys.unraisablehook = hook
-    assert errors == [] and [u.exc_value for u in unraisable] == []
+    box = [env]
+    del env
+    assert on_another_thread(box, lambda e: e.step(e.expert_action("oracle"))) == []
 
 
 def test_bad_input_is_an_exception_with_the_clis_message():
