@@ -108,6 +108,13 @@ pub trait Decode<S, A> {
         let _ = (s, costs, data);
         None
     }
+    /// Whether this decoder labels from the expert's prices of the actions
+    /// ([`Decode::add_cost_samples`]) even for a learner that fits classes
+    /// (BE and B8 graded: every action priced nearly as well as the best is
+    /// a positive); `false` (the default): from the expert's action.
+    fn grades(&self) -> bool {
+        false
+    }
     /// The action of `model` in `s`.
     fn decide(&self, model: &dyn Model, s: &S) -> Decision<A>;
     /// The action and how sure the model is of it: the gap between the
@@ -550,11 +557,11 @@ where
         rng: &mut StdRng,
     ) -> Result<(), DaggerError> {
         state.labels_total += 1;
-        if self.learner.wants_costs() {
+        if self.learner.wants_costs() || self.decode.grades() {
             // AggreVaTe: the same query, answered with the cost-to-go of every action.
             let costs = query_costs(self.expert, self.env).ok_or_else(|| {
                 DaggerError::Costs(format!(
-                    "learner {} is cost-sensitive, but expert {} gives no cost-to-go",
+                    "learner {} is cost-sensitive or its decoder grades, but expert {} prices no action",
                     self.learner.describe(),
                     self.expert.name()
                 ))

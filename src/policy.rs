@@ -38,6 +38,10 @@ pub trait Expert<E: Env> {
     /// The cost-to-go `Q(s, a)` of every action the expert can price in
     /// `state` (acting by it and following the expert afterwards), for
     /// AggreVaTe; `None` (the default) for an expert that prices nothing.
+    /// An expert that looks only one step ahead may give that step's price
+    /// instead and says so (clutter's oracle): graded decoders
+    /// ([`crate::dagger::Decode::grades`]) read either, and its env then
+    /// refuses cost-sensitive learners.
     fn cost_to_go(&mut self, state: &E::State, truth: Option<&E::Truth>) -> Option<Vec<(E::Action, f64)>> {
         let _ = (state, truth);
         None

@@ -93,6 +93,23 @@ impl Oracle {
     }
 
     pub fn choose(&self, s: &ClutterState, truth: &ClutterTruth) -> Option<ClutterAction> {
+        let mut best: Option<(usize, f32, ClutterAction)> = None;
+        for (a, px) in self.scores(s, truth) {
+            let cost = a.primitive.cost();
+            if best.is_none_or(|(bp, bc, _)| px > bp || (px == bp && cost < bc)) {
+                best = Some((px, cost, a));
+            }
+        }
+        best.map(|b| b.2).or_else(|| s.feasible.first().copied())
+    }
+
+    /// The actions the oracle tries, each with its score: the target's
+    /// pixels the camera sees after it, plus 1,000,000 when the target is then
+    /// declared as itself, 2,000,000 when (retrieving) a grasp on it is also
+    /// reachable, 3,000,000 when it is carried out. Actions that lose the
+    /// target are left out, and so is the other arm's twin of the best
+    /// action so far.
+    pub fn scores(&self, s: &ClutterState, truth: &ClutterTruth) -> Vec<(ClutterAction, usize)> {
         // The detections in front of the true target.
         let t = truth.snapshot.objects[truth.snapshot.target];
         let (x, z, yaw) = (t.translation[0], t.translation[2], t.yaw());
@@ -113,7 +130,9 @@ impl Oracle {
         let candidates: Vec<&ClutterAction> =
             s.feasible.iter().filter(|a| front.contains_key(&a.detection) || near(a.detection)).collect();
         let candidates = if candidates.is_empty() { s.feasible.iter().collect() } else { candidates };
-        // Score: recognised after the action first, then target pixels seen, then cost.
+        // Score: recognised after the action first, then target pixels seen.
+        let mut scored: Vec<(ClutterAction, usize)> = Vec::with_capacity(candidates.len());
+        // The best so far (score, cost): the other arm is not tried on it.
         let mut best: Option<(usize, f32, ClutterAction)> = None;
         for &a in candidates {
             if best.is_some_and(|b| b.2.detection == a.detection && b.2.primitive == a.primitive) {
@@ -188,15 +207,12 @@ impl Oracle {
                     0
                 };
             let cost = a.primitive.cost();
-            let better = match best {
-                None => true,
-                Some((bp, bc, _)) => px > bp || (px == bp && cost < bc),
-            };
-            if better {
+            if best.is_none_or(|(bp, bc, _)| px > bp || (px == bp && cost < bc)) {
                 best = Some((px, cost, a));
             }
+            scored.push((a, px));
         }
-        best.map(|b| b.2).or_else(|| s.feasible.first().copied())
+        scored
     }
 }
 
@@ -210,6 +226,20 @@ impl Expert<Clutter> for Oracle {
     fn label(&mut self, s: &ClutterState, truth: Option<&ClutterTruth>) -> Decision<ClutterAction> {
         let truth = truth.expect("the oracle declares reads_truth");
         self.choose(s, truth).map_or(Decision::NoAction, Decision::Act)
+    }
+    /// A one-step price, not a cost-to-go: each tried action's score
+    /// ([`Oracle::scores`]) less the target pixels seen now, negated (below
+    /// zero: the action uncovers more of the target), plus a millionth of the
+    /// primitive's cost, so that the cheapest is the oracle's own choice.
+    fn cost_to_go(
+        &mut self,
+        s: &ClutterState,
+        truth: Option<&ClutterTruth>,
+    ) -> Option<Vec<(ClutterAction, f64)>> {
+        let truth = truth?;
+        let now = truth.target_pixels as f64;
+        let priced = self.scores(s, truth).into_iter();
+        Some(priced.map(|(a, px)| (a, now - px as f64 + 1e-6 * f64::from(a.primitive.cost()))).collect())
     }
 }
 

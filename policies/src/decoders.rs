@@ -58,7 +58,7 @@ impl DecoderKind {
 }
 
 /// A decoder with its sampling settings.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Decoder {
     pub kind: DecoderKind,
     /// BE only: extra negatives per state, sampled from the global candidates
@@ -68,11 +68,14 @@ pub struct Decoder {
     /// scores above zero, as in the paper (`true`, the default); `false`
     /// takes the best-scoring local candidate anyway.
     pub declines: bool,
+    /// BE and B8: `Some(slack)` labels from the expert's prices of the
+    /// actions ([`Decoder::graded_samples`]) rather than from its one choice.
+    pub graded: Option<f64>,
 }
 
 impl Decoder {
     pub fn new(kind: DecoderKind) -> Self {
-        Decoder { kind, extra_negatives: 0, declines: true }
+        Decoder { kind, extra_negatives: 0, declines: true, graded: None }
     }
 
     /// Classes of the model this decoder reads.
@@ -138,6 +141,43 @@ impl Decoder {
             }
         }
         data.len() - before
+    }
+
+    /// BE and B8 with [`Decoder::graded`] = `Some(slack)`: the candidates
+    /// the decoder acts on (BE every candidate, B8 the local ones), each a
+    /// positive when the expert priced it within `slack` of its cheapest
+    /// action's gain and a negative otherwise. A gain is a negative cost
+    /// (`costs` are the expert's, lower is better; a cost below zero is
+    /// progress). So slack 0 keeps only the best, and slack 1 every action
+    /// that makes progress. Where no action makes progress, the cheapest
+    /// (the first of equals) is the one positive, as if the expert had
+    /// chosen it. `None` when the decoder does not grade.
+    pub fn graded_samples<S, Sp: LocalActionSpace<S>>(
+        &self,
+        space: &Sp,
+        s: &S,
+        costs: &[(Sp::Action, f64)],
+        data: &mut Dataset,
+    ) -> Option<usize> {
+        let slack = self.graded.filter(|_| self.kind != DecoderKind::Mc)?;
+        let best = costs.iter().map(|c| c.1).filter(|q| q.is_finite()).fold(f64::INFINITY, f64::min);
+        let positive = |a: Sp::Action| {
+            let q = costs.iter().find(|c| c.0 == a).map_or(f64::NAN, |c| c.1);
+            if best < 0.0 {
+                q < 0.0 && q <= best * (1.0 - slack)
+            } else {
+                costs.iter().find(|c| c.1 == best).is_some_and(|c| c.0 == a)
+            }
+        };
+        let d = space.candidate_dim();
+        let (mut acts, mut feats) = (Vec::new(), Vec::new());
+        // Each decoder labels the candidates it acts on.
+        let scope = if self.kind == DecoderKind::Be { Scope::Global } else { Scope::Local };
+        space.candidates(s, scope, &mut acts, &mut feats);
+        for (i, &a) in acts.iter().enumerate() {
+            data.push(&feats[i * d..(i + 1) * d], usize::from(positive(a)));
+        }
+        Some(acts.len())
     }
 
     /// MC only: the state's features with the cost of every class (the
@@ -258,7 +298,13 @@ impl<S, Sp: LocalActionSpace<S>> Decode<S, Sp::Action> for Decoding<Sp> {
         self.decoder.samples(&self.space, s, expert, rng, data)
     }
     fn add_cost_samples(&self, s: &S, costs: &[(Sp::Action, f64)], data: &mut Dataset) -> Option<usize> {
+        if self.decoder.graded.is_some() {
+            return self.decoder.graded_samples(&self.space, s, costs, data);
+        }
         self.decoder.cost_samples(&self.space, s, costs, data)
+    }
+    fn grades(&self) -> bool {
+        self.decoder.graded.is_some() && self.decoder.kind != DecoderKind::Mc
     }
     fn decide(&self, model: &dyn Model, s: &S) -> Decision<Sp::Action> {
         self.decoder.decide(&self.space, model, s)
@@ -322,6 +368,37 @@ mod tests {
         }
     }
 
+    /// A line whose local candidates are its first two.
+    struct Near(Line);
+    impl LocalActionSpace<()> for Near {
+        type Action = usize;
+        fn n_classes(&self) -> usize {
+            3
+        }
+        fn state_dim(&self) -> usize {
+            1
+        }
+        fn candidate_dim(&self) -> usize {
+            1
+        }
+        fn class_action(&self, _: &(), k: usize) -> Option<usize> {
+            Some(k)
+        }
+        fn action_class(&self, _: &(), a: usize) -> Option<usize> {
+            Some(a)
+        }
+        fn state_features(&self, _: &(), out: &mut Vec<f64>) {
+            out.push(0.0);
+        }
+        fn candidates(&self, s: &(), scope: Scope, actions: &mut Vec<usize>, feats: &mut Vec<f64>) {
+            self.0.candidates(s, scope, actions, feats);
+            if scope == Scope::Local {
+                actions.truncate(2);
+                feats.truncate(2);
+            }
+        }
+    }
+
     /// A binary model whose score is the feature itself.
     #[derive(Clone)]
     struct Identity;
@@ -364,5 +441,43 @@ mod tests {
         assert_eq!(paper.decide(&one_positive, &Identity, &()), Decision::Act(1));
         assert_eq!(always.decide(&one_positive, &Identity, &()), Decision::Act(1));
         assert_eq!(Decoder::new(DecoderKind::Be).decide(&none_positive, &Identity, &()), Decision::Act(1));
+    }
+
+    /// The labels graded samples give the three candidates under `costs`.
+    fn graded_labels(slack: f64, costs: &[(usize, f64)]) -> Vec<usize> {
+        let d = Decoder { graded: Some(slack), ..Decoder::new(DecoderKind::Be) };
+        let mut data = Dataset::new(1, 2);
+        assert_eq!(d.graded_samples(&Line([0.0, 1.0, 2.0]), &(), costs, &mut data), Some(3));
+        (0..data.len()).map(|i| data.label(i)).collect()
+    }
+
+    #[test]
+    fn graded_samples_call_positive_what_the_expert_prices_within_the_slack_of_its_best() {
+        // Gains 10, 6 and 0 (candidate 2 makes no progress).
+        let costs = [(0, -10.0), (1, -6.0), (2, 0.0)];
+        assert_eq!(graded_labels(0.0, &costs), [1, 0, 0], "slack 0: the best alone");
+        assert_eq!(graded_labels(0.5, &costs), [1, 1, 0], "6 is within half of 10");
+        assert_eq!(graded_labels(0.3, &costs), [1, 0, 0], "6 is not within 30% of 10");
+        assert_eq!(graded_labels(1.0, &costs), [1, 1, 0], "slack 1: any progress, never none");
+        // An unpriced candidate is a negative.
+        assert_eq!(graded_labels(1.0, &[(1, -3.0)]), [0, 1, 0]);
+        // No progress anywhere: the cheapest (first of equals) alone, as a choice would be.
+        assert_eq!(graded_labels(1.0, &[(0, 0.2), (1, 0.1), (2, 0.1)]), [0, 1, 0]);
+        // B8 labels only the local candidates (here the first two), BE all three.
+        let near = Near(Line([0.0, 1.0, 2.0]));
+        for (kind, n) in [(DecoderKind::Be, 3), (DecoderKind::B8, 2)] {
+            let d = Decoder { graded: Some(1.0), ..Decoder::new(kind) };
+            let mut data = Dataset::new(1, 2);
+            assert_eq!(d.graded_samples(&near, &(), &costs, &mut data), Some(n), "{kind:?}");
+        }
+        // MC and ungraded decoders do not grade.
+        let mut data = Dataset::new(1, 2);
+        assert_eq!(
+            Decoder::new(DecoderKind::Be).graded_samples(&Line([0.0; 3]), &(), &costs, &mut data),
+            None
+        );
+        let mc = Decoder { graded: Some(0.5), ..Decoder::new(DecoderKind::Mc) };
+        assert_eq!(mc.graded_samples(&Line([0.0; 3]), &(), &costs, &mut data), None);
+        assert_eq!(data.len(), 0);
     }
 }

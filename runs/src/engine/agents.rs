@@ -3,7 +3,7 @@
 //! fit the learned agents, build any agent by name and play it.
 
 use crate::UsageError;
-use hypodagger::policy::query;
+use hypodagger::policy::{query, query_costs};
 use hypodagger::rollout::{run_episode, EpisodeResult};
 use hypodagger::seed::derive;
 use hypodagger::task::{DynDecode, Player, TableTask};
@@ -119,8 +119,23 @@ pub fn demonstrations<K: TableTask + Sync>(
                     let d = query(expert.as_mut(), e);
                     if let Decision::Act(a) = d {
                         states += 1;
+                        // Graded decoders label from the expert's prices, asked
+                        // once (configs that grade are refused unless the
+                        // demonstrator prices actions).
+                        let costs = decs
+                            .iter()
+                            .any(|(_, dec)| dec.grades())
+                            .then(|| query_costs(expert.as_mut(), e))
+                            .flatten();
                         for ((_, dec), set) in decs.iter().zip(sets.iter_mut()) {
-                            dec.add_samples(e.state(), a, &mut rng, set);
+                            match &costs {
+                                Some(c) if dec.grades() => {
+                                    dec.add_cost_samples(e.state(), c, set);
+                                }
+                                _ => {
+                                    dec.add_samples(e.state(), a, &mut rng, set);
+                                }
+                            }
                         }
                     }
                     d

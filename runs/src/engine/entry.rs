@@ -39,7 +39,7 @@ pub fn paper_decoding<Sp>(
     b8_declines: bool,
 ) -> hypodagger_policies::Decoding<Sp> {
     let extra_negatives = if kind == hypodagger_policies::DecoderKind::Be { be_negatives } else { 0 };
-    let decoder = hypodagger_policies::Decoder { kind, extra_negatives, declines: b8_declines };
+    let decoder = hypodagger_policies::Decoder { kind, extra_negatives, declines: b8_declines, graded: None };
     hypodagger_policies::Decoding { space, decoder }
 }
 

@@ -200,3 +200,44 @@ fn a_target_in_plain_view_is_found_within_one_step() {
         );
     }
 }
+
+/// The oracle's prices (what graded BE and B8 samples read) say what its
+/// look-ahead saw: its own choice is the cheapest, and stepping the env with
+/// a priced action that does not reach the target's recognition shows the
+/// target's pixels the price promised (the env's physics is the oracle's).
+#[test]
+fn the_oracles_prices_are_its_choice_and_what_the_camera_then_sees() {
+    use hypodagger::policy::{query, query_costs};
+    use hypodagger::{Decision, Env};
+    use hypodagger_envs::clutter::{Clutter, ClutterConfig};
+    let mut env = Clutter::new(ClutterConfig::default()).unwrap();
+    let mut oracle = hypodagger_experts::clutter::by_name("oracle", &env).unwrap();
+    let (mut states, mut checked, mut revealing) = (0, 0, 0);
+    for seed in 0..6u64 {
+        env.reset(seed);
+        for _ in 0..3 {
+            if env.outcome().is_some() {
+                break;
+            }
+            let costs = query_costs(oracle.as_mut(), &env).expect("the oracle prices actions");
+            let Decision::Act(chosen) = query(oracle.as_mut(), &env) else { break };
+            states += 1;
+            let best = costs.iter().map(|c| c.1).fold(f64::INFINITY, f64::min);
+            let first = costs.iter().find(|c| c.1 == best).unwrap().0;
+            assert_eq!(first, chosen, "seed {seed}: the choice is the cheapest price");
+            let (a, q) = costs[(seed as usize) % costs.len()];
+            let now = env.truth().target_pixels as f64;
+            env.step(a).unwrap();
+            // Below a million pixels: the target is then not recognised, so
+            // nothing was retrieved, and the price is the pixels alone.
+            if q > -500_000.0 {
+                let seen = env.truth().target_pixels as f64;
+                assert!((now - seen - q).abs() < 1e-3, "seed {seed}: priced {q}, saw {seen} after {now}");
+                checked += 1;
+                revealing += usize::from(seen > now);
+            }
+        }
+    }
+    assert!(states >= 10 && checked >= 5, "{states} states, {checked} prices checked");
+    assert!(revealing >= 1, "no priced action revealed anything in {checked}");
+}

@@ -158,6 +158,13 @@ fn bad_clutter_input() {
         &[],
         "clutter.scene.table[1] = -0.6: must lie in",
     );
+    rejects("slack", "[demos]\ngraded = 2.0", &[], "demos.graded = 2");
+    rejects(
+        "unpriced",
+        "[demos]\nexpert = \"info-gain\"\ngraded = 0.5",
+        &[],
+        "demos.graded = 0.5: only the oracle prices actions",
+    );
 }
 
 #[test]
@@ -199,6 +206,33 @@ model = { type = "svm", gamma = 0.5, class_weight = "balanced" }
     for f in ["curve.json", "curve.svg", "curve.png", "timing.csv", "models/BE-SVM-seed1.json"] {
         assert!(d.join("run").join(f).is_file(), "{f}");
     }
+    // Graded labels: the same expert states in round 0 (the expert rolls in
+    // alone), each one label, but every candidate labelled from the oracle's
+    // prices instead of the local ones and a few sampled others.
+    std::fs::write(&c, cfg.replace("episodes_per_round = 3", "episodes_per_round = 3\ngraded = 1.0"))
+        .unwrap();
+    let o = bin()
+        .args(["dagger", "--quiet", "--config"])
+        .arg(&c)
+        .arg("--out")
+        .arg(d.join("graded"))
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
+    let round0 = |run: &str| {
+        let csv = std::fs::read_to_string(d.join(run).join("curve.csv")).unwrap();
+        let head: Vec<String> = csv.lines().next().unwrap().split(',').map(String::from).collect();
+        let col = |n: &str| head.iter().position(|h| h == n).unwrap();
+        let row: Vec<String> = csv.lines().nth(1).unwrap().split(',').map(String::from).collect();
+        assert_eq!(row[col("round")], "0");
+        (
+            row[col("labels_total")].parse::<usize>().unwrap(),
+            row[col("dataset_size")].parse::<usize>().unwrap(),
+        )
+    };
+    let ((l0, n0), (l1, n1)) = (round0("run"), round0("graded"));
+    assert_eq!(l0, l1, "one label a state either way");
+    assert!(n1 > n0, "graded BE labels every candidate: {n1} samples against {n0}");
     // A clutter config refuses minesweeper-only pieces.
     std::fs::write(
         &c,

@@ -49,6 +49,11 @@ pub struct LoopConfig {
     /// a learner's own `query` overrides it.
     #[serde(skip_serializing_if = "is_all")]
     pub query: Query,
+    /// BE and B8: label every candidate the expert prices within this slack
+    /// of its best as a positive (0: the best, 1: any progress), not only its
+    /// choice; unset (the default): its choice. Needs an expert that prices
+    /// actions (clutter's oracle).
+    pub graded: Option<f64>,
 }
 
 fn is_all(q: &Query) -> bool {
@@ -68,6 +73,7 @@ impl Default for LoopConfig {
             be_negatives: 8,
             b8_declines: true,
             query: Query::All,
+            graded: None,
         }
     }
 }
@@ -201,6 +207,9 @@ impl DaggerConfig {
         check::count("dagger.rounds", d.rounds, 1, limits::ROUNDS)?;
         check::count("dagger.episodes_per_round", d.episodes_per_round, 1, limits::EPISODES)?;
         check::count("dagger.be_negatives", d.be_negatives, 0, 10_000)?;
+        if let Some(g) = d.graded {
+            check::within("dagger.graded", g, 0.0, 1.0)?;
+        }
         d.schedule.validate().map_err(|e| format!("dagger.{e}"))?;
         d.query.validate().map_err(|e| format!("dagger.{e}"))?;
         for (i, l) in self.learners.iter().enumerate() {

@@ -133,6 +133,7 @@ fn run_job<K: Task>(
             kind,
             extra_negatives: if kind == DecoderKind::Be { cfg.dagger.be_negatives } else { 0 },
             declines: cfg.dagger.b8_declines,
+            graded: cfg.dagger.graded.filter(|_| kind != DecoderKind::Mc),
         },
     };
     let learner = entry.learner.as_ref();

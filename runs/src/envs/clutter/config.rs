@@ -17,11 +17,16 @@ pub struct DemosConfig {
     pub expert: String,
     pub episodes: usize,
     pub be_negatives: usize,
+    /// BE and B8: label every candidate they act on (BE all, B8 the local
+    /// ones) that the expert prices within this slack of its best (0: the
+    /// best, 1: any progress) a positive, rather than only its choice;
+    /// unset: its choice. Needs the oracle.
+    pub graded: Option<f64>,
 }
 
 impl Default for DemosConfig {
     fn default() -> Self {
-        DemosConfig { expert: "oracle".into(), episodes: 40, be_negatives: 0 }
+        DemosConfig { expert: "oracle".into(), episodes: 40, be_negatives: 0, graded: None }
     }
 }
 
@@ -131,6 +136,15 @@ impl ClutterRunConfig {
         self.svm.validate().map_err(|e| e.to_string())?;
         check::count("demos.episodes", self.demos.episodes, 1, limits::EPISODES)?;
         check::count("demos.be_negatives", self.demos.be_negatives, 0, 10_000)?;
+        if let Some(g) = self.demos.graded {
+            check::within("demos.graded", g, 0.0, 1.0)?;
+            if self.demos.expert != "oracle" {
+                return Err(format!(
+                    "demos.graded = {g}: only the oracle prices actions; demos.expert = {:?}",
+                    self.demos.expert
+                ));
+            }
+        }
         check::product(
             "protocol.placements x protocol.layouts",
             &[self.protocol.placements, self.protocol.layouts],

@@ -75,6 +75,14 @@ impl ClutterSection {
         if !cfg.protocol.boards.is_empty() {
             return Err("protocol.boards: env = \"clutter\" has no boards (minesweeper only)".into());
         }
+        if let Some(g) = cfg.dagger.graded {
+            if cfg.expert != "oracle" {
+                return Err(format!(
+                    "dagger.graded = {g}: only the oracle prices actions; expert = {:?}",
+                    cfg.expert
+                ));
+            }
+        }
         for (i, l) in cfg.learners.iter().enumerate() {
             let learner = l
                 .model
@@ -82,8 +90,8 @@ impl ClutterSection {
                 .map_err(|e| format!("learners[{i}].model: {e}"))?;
             if learner.wants_costs() {
                 return Err(format!(
-                    "learners[{i}] ({:?}): a cost-sensitive model needs an expert with a cost-to-go of every action (optimal on minesweeper); expert = {:?} on clutter gives none",
-                    l.name, cfg.expert
+                    "learners[{i}] ({:?}): a cost-sensitive model needs an expert with a cost-to-go of every action (optimal on minesweeper); on clutter the oracle's prices are one step ahead only (use dagger.graded with BE or B8)",
+                    l.name
                 ));
             }
         }
@@ -111,5 +119,12 @@ mod tests {
         assert!(e("[board]\nrows = 8").contains("[board] is set but env = \"clutter\""));
         assert!(e("[clutter.features]\nsize = 2").contains("clutter.features.size = 2"));
         assert!(e("[protocol]\nboards = [[20, 20]]\nbudget_per_cell = 1").contains("has no boards"));
+        let g =
+            parse_dagger("name = \"x\"\nenv = \"clutter\"\nexpert = \"oracle\"\n[dagger]\ngraded = 0.5", "t")
+                .unwrap();
+        assert_eq!(g.dagger.graded, Some(0.5));
+        assert_eq!(parse_dagger(&g.to_toml(), "again").unwrap(), g, "graded round-trips");
+        let info = "name = \"x\"\nenv = \"clutter\"\nexpert = \"info-gain\"\n[dagger]\ngraded = 1.0";
+        assert!(parse_dagger(info, "t").unwrap_err().0.contains("only the oracle prices actions"));
     }
 }

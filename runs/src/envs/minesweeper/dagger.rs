@@ -60,6 +60,11 @@ impl MineSection {
         }
         cfg.protocol.validate_boards(&self.board)?;
         self.optimal.validate()?;
+        if let Some(g) = cfg.dagger.graded {
+            return Err(format!(
+                "dagger.graded = {g}: graded labels read one-step prices (clutter's oracle); the optimal expert's cost-to-go is for AggreVaTe (a cost-sensitive MC)"
+            ));
+        }
         for (i, l) in cfg.learners.iter().enumerate() {
             let learner =
                 l.model.build(self.featurizer(l)).map_err(|e| format!("learners[{i}].model: {e}"))?;
@@ -134,5 +139,9 @@ mod tests {
         assert!(e("[clutter.env]\nmax_actions = 5").contains("[clutter] is set but env = \"minesweeper\""));
         assert!(e("[dagger]\nrounds = 2\n[elsewhere]\nx = 1").contains("unknown field `elsewhere`"));
         assert!(e("[board]\nrows = \"ten\"").contains("line"), "type errors keep their position");
+        assert!(
+            e("[dagger]\ngraded = 0.5").contains("dagger.graded = 0.5: graded labels read one-step prices")
+        );
+        assert!(e("[dagger]\ngraded = 1.5").contains("dagger.graded = 1.5"));
     }
 }
