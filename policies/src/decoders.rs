@@ -340,8 +340,9 @@ mod tests {
     use super::*;
     use hypodagger::learn::LearnError;
 
-    /// Three local candidates whose one feature is their score.
-    struct Line([f64; 3]);
+    /// Three candidates whose one feature is their score; the first
+    /// `.1` of them are local.
+    struct Line([f64; 3], usize);
     impl LocalActionSpace<()> for Line {
         type Action = usize;
         fn n_classes(&self) -> usize {
@@ -362,40 +363,10 @@ mod tests {
         fn state_features(&self, _: &(), out: &mut Vec<f64>) {
             out.push(0.0);
         }
-        fn candidates(&self, _: &(), _: Scope, actions: &mut Vec<usize>, feats: &mut Vec<f64>) {
-            actions.extend(0..3);
-            feats.extend(self.0);
-        }
-    }
-
-    /// A line whose local candidates are its first two.
-    struct Near(Line);
-    impl LocalActionSpace<()> for Near {
-        type Action = usize;
-        fn n_classes(&self) -> usize {
-            3
-        }
-        fn state_dim(&self) -> usize {
-            1
-        }
-        fn candidate_dim(&self) -> usize {
-            1
-        }
-        fn class_action(&self, _: &(), k: usize) -> Option<usize> {
-            Some(k)
-        }
-        fn action_class(&self, _: &(), a: usize) -> Option<usize> {
-            Some(a)
-        }
-        fn state_features(&self, _: &(), out: &mut Vec<f64>) {
-            out.push(0.0);
-        }
-        fn candidates(&self, s: &(), scope: Scope, actions: &mut Vec<usize>, feats: &mut Vec<f64>) {
-            self.0.candidates(s, scope, actions, feats);
-            if scope == Scope::Local {
-                actions.truncate(2);
-                feats.truncate(2);
-            }
+        fn candidates(&self, _: &(), scope: Scope, actions: &mut Vec<usize>, feats: &mut Vec<f64>) {
+            let n = if scope == Scope::Local { self.1 } else { 3 };
+            actions.extend(0..n);
+            feats.extend(&self.0[..n]);
         }
     }
 
@@ -431,13 +402,13 @@ mod tests {
 
     #[test]
     fn b8_declines_only_when_told_to_and_otherwise_takes_its_best_candidate() {
-        let none_positive = Line([-0.5, -0.2, -0.9]);
+        let none_positive = Line([-0.5, -0.2, -0.9], 3);
         let paper = Decoder::new(DecoderKind::B8);
         assert_eq!(paper.decide(&none_positive, &Identity, &()), Decision::NoAction);
         let always = Decoder { declines: false, ..paper };
         assert_eq!(always.decide(&none_positive, &Identity, &()), Decision::Act(1));
         // With a positive candidate both take the best one; BE never declines.
-        let one_positive = Line([-0.5, 0.3, 0.1]);
+        let one_positive = Line([-0.5, 0.3, 0.1], 3);
         assert_eq!(paper.decide(&one_positive, &Identity, &()), Decision::Act(1));
         assert_eq!(always.decide(&one_positive, &Identity, &()), Decision::Act(1));
         assert_eq!(Decoder::new(DecoderKind::Be).decide(&none_positive, &Identity, &()), Decision::Act(1));
@@ -447,7 +418,7 @@ mod tests {
     fn graded_labels(slack: f64, costs: &[(usize, f64)]) -> Vec<usize> {
         let d = Decoder { graded: Some(slack), ..Decoder::new(DecoderKind::Be) };
         let mut data = Dataset::new(1, 2);
-        assert_eq!(d.graded_samples(&Line([0.0, 1.0, 2.0]), &(), costs, &mut data), Some(3));
+        assert_eq!(d.graded_samples(&Line([0.0, 1.0, 2.0], 3), &(), costs, &mut data), Some(3));
         (0..data.len()).map(|i| data.label(i)).collect()
     }
 
@@ -464,7 +435,7 @@ mod tests {
         // No progress anywhere: the cheapest (first of equals) alone, as a choice would be.
         assert_eq!(graded_labels(1.0, &[(0, 0.2), (1, 0.1), (2, 0.1)]), [0, 1, 0]);
         // B8 labels only the local candidates (here the first two), BE all three.
-        let near = Near(Line([0.0, 1.0, 2.0]));
+        let near = Line([0.0, 1.0, 2.0], 2);
         for (kind, n) in [(DecoderKind::Be, 3), (DecoderKind::B8, 2)] {
             let d = Decoder { graded: Some(1.0), ..Decoder::new(kind) };
             let mut data = Dataset::new(1, 2);
@@ -473,11 +444,11 @@ mod tests {
         // MC and ungraded decoders do not grade.
         let mut data = Dataset::new(1, 2);
         assert_eq!(
-            Decoder::new(DecoderKind::Be).graded_samples(&Line([0.0; 3]), &(), &costs, &mut data),
+            Decoder::new(DecoderKind::Be).graded_samples(&Line([0.0; 3], 3), &(), &costs, &mut data),
             None
         );
         let mc = Decoder { graded: Some(0.5), ..Decoder::new(DecoderKind::Mc) };
-        assert_eq!(mc.graded_samples(&Line([0.0; 3]), &(), &costs, &mut data), None);
+        assert_eq!(mc.graded_samples(&Line([0.0; 3], 3), &(), &costs, &mut data), None);
         assert_eq!(data.len(), 0);
     }
 }

@@ -192,13 +192,7 @@ model = { type = "svm", gamma = 0.5, class_weight = "balanced" }
 "#;
     let c = d.join("cfg.toml");
     std::fs::write(&c, cfg).unwrap();
-    let o = bin()
-        .args(["dagger", "--quiet", "--config"])
-        .arg(&c)
-        .arg("--out")
-        .arg(d.join("run"))
-        .output()
-        .unwrap();
+    let o = util::dagger(&c, &d.join("run"));
     assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
     let csv = std::fs::read_to_string(d.join("run/curve.csv")).unwrap();
     assert_eq!(csv.lines().count(), 1 + 2 * 2, "1 learner x 1 seed x 2 methods x 2 rounds");
@@ -211,13 +205,7 @@ model = { type = "svm", gamma = 0.5, class_weight = "balanced" }
     // prices instead of the local ones and a few sampled others.
     std::fs::write(&c, cfg.replace("episodes_per_round = 3", "episodes_per_round = 3\ngraded = 1.0"))
         .unwrap();
-    let o = bin()
-        .args(["dagger", "--quiet", "--config"])
-        .arg(&c)
-        .arg("--out")
-        .arg(d.join("graded"))
-        .output()
-        .unwrap();
+    let o = util::dagger(&c, &d.join("graded"));
     assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
     let round0 = |run: &str| {
         let csv = std::fs::read_to_string(d.join(run).join("curve.csv")).unwrap();
@@ -239,13 +227,7 @@ model = { type = "svm", gamma = 0.5, class_weight = "balanced" }
         cfg.replace(r#"{ type = "svm", gamma = 0.5, class_weight = "balanced" }"#, r#"{ type = "cnn" }"#),
     )
     .unwrap();
-    let o = bin()
-        .args(["dagger", "--quiet", "--config"])
-        .arg(&c)
-        .arg("--out")
-        .arg(d.join("run2"))
-        .output()
-        .unwrap();
+    let o = util::dagger(&c, &d.join("run2"));
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("the cnn reads minesweeper windows"));
     std::fs::remove_dir_all(d).unwrap();

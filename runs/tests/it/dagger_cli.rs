@@ -324,13 +324,7 @@ fn an_expert_that_never_acts_is_bad_input() {
          [[learners]]\nname = \"BE-SVM\"\ndecoder = \"BE\"\nmodel = { type = \"svm\" }\n",
     )
     .unwrap();
-    let o = bin()
-        .args(["dagger", "--quiet", "--config"])
-        .arg(&cfg)
-        .arg("--out")
-        .arg(d.join("run"))
-        .output()
-        .unwrap();
+    let o = util::dagger(&cfg, &d.join("run"));
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "{err}");
     assert!(

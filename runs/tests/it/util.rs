@@ -10,6 +10,12 @@ pub fn bin() -> Command {
     Command::new(env!("CARGO_BIN_EXE_hypodagger"))
 }
 
+/// `dagger --quiet` on the config file `config` into `out`, through the
+/// binary; its output.
+pub fn dagger(config: &Path, out: &Path) -> std::process::Output {
+    bin().args(["dagger", "--quiet", "--config"]).arg(config).arg("--out").arg(out).output().unwrap()
+}
+
 /// An empty folder `name` of this test process (names are unique across
 /// the binary: each module prefixes its own).
 pub fn tmp(name: &str) -> PathBuf {
