@@ -10,13 +10,12 @@ use crate::UsageError;
 use std::path::Path;
 
 /// The paper's decoders (`kinds`, in the order datasets are labelled) over
-/// an env's action space, as [`paper_decoding`] makes each.
+/// an env's action space, BE with `be_negatives` extra negatives.
 pub fn paper_decoders<E, Sp>(
     kinds: [hypodagger_policies::DecoderKind; 3],
     space: impl Fn() -> Sp,
     be_negatives: usize,
     b8_declines: bool,
-    graded: Option<f64>,
 ) -> Vec<(String, hypodagger::task::DynDecode<E>)>
 where
     E: hypodagger::Env,
@@ -26,26 +25,21 @@ where
         .into_iter()
         .map(|k| {
             let d: hypodagger::task::DynDecode<E> =
-                Box::new(paper_decoding(space(), k, be_negatives, b8_declines, graded));
+                Box::new(paper_decoding(space(), k, be_negatives, b8_declines));
             (k.as_str().to_string(), d)
         })
         .collect()
 }
 
-/// One of the paper's decoders over `space`: BE with `be_negatives` extra
-/// negatives, B8 declining or not, BE and B8 `graded` from the expert's
-/// prices or (`None`) from its choice.
+/// One of the paper's decoders over `space`.
 pub fn paper_decoding<Sp>(
     space: Sp,
     kind: hypodagger_policies::DecoderKind,
     be_negatives: usize,
     b8_declines: bool,
-    graded: Option<f64>,
 ) -> hypodagger_policies::Decoding<Sp> {
-    use hypodagger_policies::DecoderKind::{Be, Mc};
-    let extra_negatives = if kind == Be { be_negatives } else { 0 };
-    let graded = graded.filter(|_| kind != Mc);
-    let decoder = hypodagger_policies::Decoder { kind, extra_negatives, declines: b8_declines, graded };
+    let extra_negatives = if kind == hypodagger_policies::DecoderKind::Be { be_negatives } else { 0 };
+    let decoder = hypodagger_policies::Decoder { kind, extra_negatives, declines: b8_declines, graded: None };
     hypodagger_policies::Decoding { space, decoder }
 }
 

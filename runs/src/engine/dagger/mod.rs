@@ -36,7 +36,7 @@ use hypodagger::seed::derive;
 use hypodagger::task::{Proto, Task};
 use hypodagger::Env;
 use hypodagger::{Learner, Model};
-use hypodagger_policies::DecoderKind;
+use hypodagger_policies::{Decoder, DecoderKind, Decoding};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -127,14 +127,15 @@ fn run_job<K: Task>(
     let cfg = ctx.cfg;
     let entry = &ctx.plugged[li];
     let kind = entry.decoder;
-    let d = &cfg.dagger;
-    let decoding = crate::engine::entry::paper_decoding(
-        entry.space.clone(),
-        kind,
-        d.be_negatives,
-        d.b8_declines,
-        d.graded,
-    );
+    let decoding = Decoding {
+        space: entry.space.clone(),
+        decoder: Decoder {
+            kind,
+            extra_negatives: if kind == DecoderKind::Be { cfg.dagger.be_negatives } else { 0 },
+            declines: cfg.dagger.b8_declines,
+            graded: cfg.dagger.graded.filter(|_| kind != DecoderKind::Mc),
+        },
+    };
     let learner = entry.learner.as_ref();
     let run_seed = derive(cfg.seed, "dagger-seed", seed);
     let mut env = ctx.task.make_env()?;

@@ -116,13 +116,13 @@ impl TableTask for ClutterTable<'_> {
         Ok(seed)
     }
     fn decoders(&self) -> Vec<(String, DynDecode<Clutter>)> {
-        crate::engine::entry::paper_decoders::<Clutter, _>(
-            [DecoderKind::Be, DecoderKind::B8, DecoderKind::Mc],
-            || ClutterActions::new(self.0.features.clone()),
-            self.0.demos.be_negatives,
-            true,
-            self.0.demos.graded,
-        )
+        [DecoderKind::Be, DecoderKind::B8, DecoderKind::Mc]
+            .into_iter()
+            .map(|k| {
+                let d: DynDecode<Clutter> = Box::new(self.decoding(k));
+                (k.as_str().to_string(), d)
+            })
+            .collect()
     }
     fn rows(&self) -> (Vec<String>, Vec<String>) {
         (self.0.table.agents.clone(), self.0.table.experts.clone())
@@ -175,13 +175,16 @@ impl TableTask for ClutterTable<'_> {
 impl ClutterTable<'_> {
     /// The decoding of a learned agent of kind `kind`.
     pub fn decoding(&self, kind: DecoderKind) -> Decoding<ClutterActions> {
-        crate::engine::entry::paper_decoding(
+        let mut d = crate::engine::entry::paper_decoding(
             ClutterActions::new(self.0.features.clone()),
             kind,
             self.0.demos.be_negatives,
             true,
-            self.0.demos.graded,
-        )
+        );
+        if kind != DecoderKind::Mc {
+            d.decoder.graded = self.0.demos.graded;
+        }
+        d
     }
 }
 

@@ -250,7 +250,6 @@ impl TableTask for MineTable<'_> {
             || MineActions::new(self.0.features.clone()),
             self.0.demos.be_negatives,
             self.0.table.b8_declines,
-            None,
         )
     }
     fn rows(&self) -> (Vec<String>, Vec<String>) {
@@ -350,7 +349,6 @@ impl MineTable<'_> {
             kind,
             self.0.demos.be_negatives,
             self.0.table.b8_declines,
-            None,
         )
     }
 }
