@@ -15,12 +15,13 @@ use std::collections::HashMap;
 use std::sync::Arc;
 
 /// The expert names a clutter config may use.
-pub const EXPERT_NAMES: [&str; 3] = ["oracle", "info-gain", "heuristic"];
+pub const EXPERT_NAMES: [&str; 4] = ["oracle", "info-gain", "heuristic", "target-blind"];
 
 /// Build a clutter expert by name for the env `cfg` describes.
 pub fn by_name(name: &str, env: &Clutter) -> Option<Box<dyn Expert<Clutter> + Send>> {
     match name {
         "oracle" => Some(Box::new(Oracle::new(env))),
+        "target-blind" => Some(Box::new(TargetBlind::new(env))),
         "info-gain" => Some(Box::new(InfoGain::new(env))),
         "heuristic" => Some(Box::new(Heuristic)),
         _ => None,
@@ -240,6 +241,83 @@ impl Expert<Clutter> for Oracle {
         let now = truth.target_pixels as f64;
         let priced = self.scores(s, truth).into_iter();
         Some(priced.map(|(a, px)| (a, now - px as f64 + 1e-6 * f64::from(a.primitive.cost()))).collect())
+    }
+}
+
+/// The target-blind reference: the oracle's look-ahead in the env's own
+/// physics, but with the target taken out of the world it simulates, so
+/// that it knows the clutter exactly and where the target is only as the
+/// agent does (the hypothesis set). It tries one arm's version of every
+/// reachable action, renders the camera's view after it, and takes the
+/// action after which the camera would see past the most poses the
+/// hypothesis set still holds: with every consistent pose equally likely,
+/// the action most likely to uncover the target. Ties go to cheaper
+/// primitives, then to the first. It reads the truth (the clutter's
+/// poses), so it is a reference row and an expert, not an agent: it
+/// measures what not knowing the target's pose costs an agent whose model
+/// of the heap were perfect.
+pub struct TargetBlind {
+    cfg: ClutterConfig,
+    db: ObjectDb,
+    camera: Camera,
+}
+
+impl TargetBlind {
+    pub fn new(env: &Clutter) -> Self {
+        TargetBlind { cfg: env.cfg.clone(), db: env.db.clone(), camera: env.camera.clone() }
+    }
+
+    /// Each action it tries with the hypotheses of `s` the camera would
+    /// see past after it.
+    pub fn scores(&self, s: &ClutterState, truth: &ClutterTruth) -> Vec<(ClutterAction, usize)> {
+        let mut without = truth.snapshot.clone();
+        without.objects[without.target].discarded = true;
+        let alive = s.hypotheses.alive();
+        let mut tried: Vec<(usize, Primitive)> = Vec::new();
+        let mut scored = Vec::new();
+        for a in &s.feasible {
+            if tried.contains(&(a.detection, a.primitive)) {
+                continue; // the other arm does the same
+            }
+            tried.push((a.detection, a.primitive));
+            let (_, w, _) = simulate(&self.cfg, &self.db, &without, s, a);
+            let r = self.camera.render(&w, 0);
+            let obs = ClutterObservation {
+                image: &r.image,
+                camera: &self.camera,
+                percept: &s.percept,
+                declare: None,
+                candidates: Vec::new(),
+            };
+            let seen = alive.iter().filter(|&&id| !s.hypotheses.consistent(id as usize, &obs)).count();
+            scored.push((*a, seen));
+        }
+        scored
+    }
+
+    pub fn choose(&self, s: &ClutterState, truth: &ClutterTruth) -> Option<ClutterAction> {
+        let mut best: Option<(usize, f32, ClutterAction)> = None;
+        for (a, n) in self.scores(s, truth) {
+            let cost = a.primitive.cost();
+            if best.is_none_or(|(bn, bc, _)| n > bn || (n == bn && cost < bc)) {
+                best = Some((n, cost, a));
+            }
+        }
+        best.map(|b| b.2).or_else(|| s.feasible.first().copied())
+    }
+}
+
+impl Expert<Clutter> for TargetBlind {
+    fn name(&self) -> String {
+        "target-blind".into()
+    }
+    /// It reads the clutter's true poses (never the target's).
+    fn reads_truth(&self) -> bool {
+        true
+    }
+    fn label(&mut self, s: &ClutterState, truth: Option<&ClutterTruth>) -> Decision<ClutterAction> {
+        let truth = truth.expect("the target-blind reference declares reads_truth");
+        self.choose(s, truth).map_or(Decision::NoAction, Decision::Act)
     }
 }
 

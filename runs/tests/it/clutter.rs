@@ -205,6 +205,37 @@ fn a_target_in_plain_view_is_found_within_one_step() {
 /// look-ahead saw: its own choice is the cheapest, and stepping the env with
 /// a priced action that does not reach the target's recognition shows the
 /// target's pixels the price promised (the env's physics is the oracle's).
+/// The target-blind reference reads the clutter's truth but not the
+/// target's: moving the target's true pose (to a far corner, off the heap)
+/// leaves every score it gives the same, where the oracle's change. Its
+/// choice is its best score, and some action uncovers poses.
+#[test]
+fn the_target_blind_reference_never_reads_where_the_target_is() {
+    use hypodagger::Env;
+    use hypodagger_envs::clutter::{Clutter, ClutterConfig};
+    use hypodagger_experts::clutter::{Oracle, TargetBlind};
+    let mut env = Clutter::new(ClutterConfig::default()).unwrap();
+    let (blind, oracle) = (TargetBlind::new(&env), Oracle::new(&env));
+    let (mut oracle_moved, mut uncovering) = (0, 0);
+    for seed in 0..3u64 {
+        env.reset(seed);
+        let (s, truth) = (env.state(), env.truth());
+        let mut elsewhere = truth.clone();
+        let t = elsewhere.snapshot.target;
+        elsewhere.snapshot.objects[t].translation = [0.05, 0.01, 0.55];
+        let scores = blind.scores(s, truth);
+        assert_eq!(scores, blind.scores(s, &elsewhere), "seed {seed}: the target's pose changed a score");
+        oracle_moved += usize::from(oracle.scores(s, truth) != oracle.scores(s, &elsewhere));
+        let best = scores.iter().map(|c| c.1).max().unwrap();
+        let chosen = blind.choose(s, truth).unwrap();
+        let of = |a| scores.iter().find(|c| c.0 == a).map(|c| c.1);
+        assert_eq!(of(chosen), Some(best), "seed {seed}: the choice is the best score");
+        uncovering += usize::from(best > 0);
+    }
+    assert!(oracle_moved >= 1, "the oracle never read the target's pose: the test moved nothing");
+    assert!(uncovering >= 1, "no action uncovered a pose in 3 scenes");
+}
+
 #[test]
 fn the_oracles_prices_are_its_choice_and_what_the_camera_then_sees() {
     use hypodagger::policy::{query, query_costs};
