@@ -3,7 +3,7 @@
 use hypodagger::{Decision, Expert, HypothesisSet};
 use hypodagger_envs::clutter::belief::{plane_maps, ClutterObservation};
 use hypodagger_envs::clutter::calibration::Calibration;
-use hypodagger_envs::clutter::camera::Camera;
+use hypodagger_envs::clutter::camera::{Camera, RgbdImage};
 use hypodagger_envs::clutter::env::{
     names_target, simulate, Clutter, ClutterAction, ClutterConfig, ClutterState, ClutterTruth, Success,
 };
@@ -15,13 +15,14 @@ use std::collections::HashMap;
 use std::sync::Arc;
 
 /// The expert names a clutter config may use.
-pub const EXPERT_NAMES: [&str; 4] = ["oracle", "info-gain", "heuristic", "target-blind"];
+pub const EXPERT_NAMES: [&str; 5] = ["oracle", "info-gain", "heuristic", "target-blind", "lookahead"];
 
 /// Build a clutter expert by name for the env `cfg` describes.
 pub fn by_name(name: &str, env: &Clutter) -> Option<Box<dyn Expert<Clutter> + Send>> {
     match name {
         "oracle" => Some(Box::new(Oracle::new(env))),
         "target-blind" => Some(Box::new(TargetBlind::new(env))),
+        "lookahead" => Some(Box::new(Lookahead::new(env))),
         "info-gain" => Some(Box::new(InfoGain::new(env))),
         "heuristic" => Some(Box::new(Heuristic)),
         _ => None,
@@ -318,6 +319,105 @@ impl Expert<Clutter> for TargetBlind {
     fn label(&mut self, s: &ClutterState, truth: Option<&ClutterTruth>) -> Decision<ClutterAction> {
         let truth = truth.expect("the target-blind reference declares reads_truth");
         self.choose(s, truth).map_or(Decision::NoAction, Decision::Act)
+    }
+}
+
+/// The belief-only look-ahead: [`TargetBlind`]'s rule on the agent's own
+/// model of the heap instead of the simulator. It predicts the depth image
+/// after each action from the image and the clusters it sees now: a pick
+/// takes the object's points away, a push carries them `push_distance` on
+/// (each point moved and drawn again, nearest wins), and where the object
+/// was the camera is taken to see the table (what lies beneath is unseen:
+/// the optimistic guess). A pick's count is weighted by
+/// [`PICK_HOLDS`], the share of grasps on clutter that hold. It takes the
+/// action after which the most poses of the hypothesis set would be seen
+/// past; ties go to cheaper primitives, then to the first. Nothing hidden
+/// is read.
+pub struct Lookahead {
+    camera: Camera,
+    push_distance: f32,
+}
+
+/// Share of grasps on clutter that hold, as the look-ahead counts a pick's
+/// poses: info-gain's grasps on the default config's development scenes
+/// (base seed 101, 100 scenes; its retrievals included) held 119 of 243.
+pub const PICK_HOLDS: f64 = 0.5;
+
+impl Lookahead {
+    pub fn new(env: &Clutter) -> Self {
+        Lookahead { camera: env.camera.clone(), push_distance: env.cfg.robot.push_distance }
+    }
+
+    /// The depth image predicted after `a` (see the type's docs).
+    pub fn predict(&self, s: &ClutterState, a: &ClutterAction) -> Vec<f32> {
+        let mut depth = s.depth.clone();
+        let o = self.camera.origin;
+        let points = &s.percept.clusters[a.detection];
+        for &i in points {
+            let pix = s.percept.points[i].pixel;
+            let r = self.camera.ray(pix);
+            depth[pix] = if r.y < 0.0 { -o.y / r.y } else { f32::INFINITY };
+        }
+        if let Some((dx, dz)) = a.primitive.direction() {
+            let shift = hypodagger_envs::clutter::scene::V3::new(dx, 0.0, dz) * self.push_distance;
+            for &i in points {
+                if let Some((pix, dist)) = self.camera.project(s.percept.points[i].p + shift) {
+                    depth[pix] = depth[pix].min(dist);
+                }
+            }
+        }
+        depth
+    }
+
+    /// Each action it tries (one arm's of each) with the hypotheses it
+    /// predicts the camera would then see past (a pick's weighted by
+    /// [`PICK_HOLDS`]).
+    pub fn scores(&self, s: &ClutterState) -> Vec<(ClutterAction, f64)> {
+        let alive = s.hypotheses.alive();
+        let mut tried: Vec<(usize, Primitive)> = Vec::new();
+        let mut scored = Vec::new();
+        for a in &s.feasible {
+            if tried.contains(&(a.detection, a.primitive)) {
+                continue; // the other arm does the same
+            }
+            tried.push((a.detection, a.primitive));
+            let image =
+                RgbdImage { width: s.width, height: s.height, depth: self.predict(s, a), colour: Vec::new() };
+            let obs = ClutterObservation {
+                image: &image,
+                camera: &self.camera,
+                percept: &s.percept,
+                declare: None,
+                candidates: Vec::new(),
+            };
+            let seen = alive.iter().filter(|&&id| !s.hypotheses.consistent(id as usize, &obs)).count();
+            let holds = if a.primitive == Primitive::Pick { PICK_HOLDS } else { 1.0 };
+            scored.push((*a, seen as f64 * holds));
+        }
+        scored
+    }
+
+    pub fn choose(&self, s: &ClutterState) -> Option<ClutterAction> {
+        let mut best: Option<(f64, f32, ClutterAction)> = None;
+        for (a, n) in self.scores(s) {
+            let cost = a.primitive.cost();
+            if best.is_none_or(|(bn, bc, _)| n > bn || (n == bn && cost < bc)) {
+                best = Some((n, cost, a));
+            }
+        }
+        best.map(|b| b.2).or_else(|| s.feasible.first().copied())
+    }
+}
+
+impl Expert<Clutter> for Lookahead {
+    fn name(&self) -> String {
+        "lookahead".into()
+    }
+    fn reads_truth(&self) -> bool {
+        false
+    }
+    fn label(&mut self, s: &ClutterState, _truth: Option<&ClutterTruth>) -> Decision<ClutterAction> {
+        self.choose(s).map_or(Decision::NoAction, Decision::Act)
     }
 }
 

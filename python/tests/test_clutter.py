@@ -71,7 +71,7 @@ def test_the_protocol_trials_are_the_rust_tables(clutter_table):
     rust = {(t["pose_index"], t["start_index"]): (t["success"], t["actions"]) for t in table["trials"]}
     env = gym.make("hypodagger/Clutter-v0", config=str(cfg), objects=64).unwrapped
     assert env.n_trials == len(rust) == 4
-    assert not env.reads_truth("info-gain")
+    assert not env.reads_truth("info-gain") and not env.reads_truth("lookahead")
     assert env.reads_truth("oracle") and env.reads_truth("target-blind")
     mine = {}
     for t in range(env.n_trials):

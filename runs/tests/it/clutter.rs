@@ -205,6 +205,61 @@ fn a_target_in_plain_view_is_found_within_one_step() {
 /// look-ahead saw: its own choice is the cheapest, and stepping the env with
 /// a priced action that does not reach the target's recognition shows the
 /// target's pixels the price promised (the env's physics is the oracle's).
+/// The belief-only look-ahead's model: a pick's predicted image differs
+/// from the image only on the picked cluster's pixels, none of them nearer;
+/// a push draws the object again, so its image is nowhere farther than the
+/// pick's, and it sees past no more poses than the pick does (unweighted).
+/// Its choice is its best score, and some action uncovers poses.
+#[test]
+fn the_lookahead_predicts_from_what_the_camera_sees() {
+    use hypodagger::Env;
+    use hypodagger_envs::clutter::robot::Primitive;
+    use hypodagger_envs::clutter::{Clutter, ClutterConfig};
+    use hypodagger_experts::clutter::{Lookahead, PICK_HOLDS};
+    let mut env = Clutter::new(ClutterConfig::default()).unwrap();
+    let look = Lookahead::new(&env);
+    let (mut pushes, mut uncovering) = (0, 0);
+    for seed in 0..3u64 {
+        env.reset(seed);
+        let s = env.state();
+        let scores = look.scores(s);
+        for &(a, n) in &scores {
+            let pick = hypodagger_envs::clutter::ClutterAction { primitive: Primitive::Pick, ..a };
+            let (after, removed) = (look.predict(s, &a), look.predict(s, &pick));
+            let own: std::collections::HashSet<usize> =
+                s.percept.clusters[a.detection].iter().map(|&i| s.percept.points[i].pixel).collect();
+            for (pix, (&now, &gone)) in s.depth.iter().zip(&removed).enumerate() {
+                if own.contains(&pix) {
+                    assert!(!(gone < now), "seed {seed}: a pick made pixel {pix} nearer ({now} -> {gone})");
+                } else {
+                    assert!(
+                        gone == now || (gone.is_nan() && now.is_nan()),
+                        "seed {seed}: pixel {pix} changed"
+                    );
+                }
+                assert!(!(after[pix] > gone), "seed {seed}: {a:?} left pixel {pix} farther than a pick");
+            }
+            if a.primitive != Primitive::Pick {
+                if let Some(&(_, p)) =
+                    scores.iter().find(|c| c.0.detection == a.detection && c.0.primitive == Primitive::Pick)
+                {
+                    assert!(
+                        n <= p / PICK_HOLDS + 1e-9,
+                        "seed {seed}: {a:?} sees past {n} poses, the pick {p}"
+                    );
+                    pushes += 1;
+                }
+            }
+        }
+        let best = scores.iter().map(|c| c.1).fold(f64::NEG_INFINITY, f64::max);
+        let chosen = look.choose(s).unwrap();
+        assert_eq!(scores.iter().find(|c| c.0 == chosen).map(|c| c.1), Some(best), "seed {seed}");
+        uncovering += usize::from(best > 0.0);
+    }
+    assert!(pushes >= 3, "only {pushes} pushes beside a pick");
+    assert!(uncovering >= 1, "no action uncovered a pose in 3 scenes");
+}
+
 /// The target-blind reference reads the clutter's truth but not the
 /// target's: moving the target's true pose (to a far corner, off the heap)
 /// leaves every score it gives the same, where the oracle's change. Its
