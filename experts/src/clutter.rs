@@ -11,6 +11,7 @@ use hypodagger_envs::clutter::grasp::{plan, GraspView};
 use hypodagger_envs::clutter::objects::ObjectDb;
 use hypodagger_envs::clutter::perception::{Classify, Perceiver};
 use hypodagger_envs::clutter::robot::Primitive;
+use hypodagger_envs::clutter::scene::V3;
 use std::collections::HashMap;
 use std::sync::Arc;
 
@@ -325,10 +326,12 @@ impl Expert<Clutter> for TargetBlind {
 /// The belief-only look-ahead: [`TargetBlind`]'s rule on the agent's own
 /// model of the heap instead of the simulator. It predicts the depth image
 /// after each action from the image and the clusters it sees now: a pick
-/// takes the object's points away, a push carries them `push_distance` on
-/// (each point moved and drawn again, nearest wins), and where the object
-/// was the camera is taken to see the table (what lies beneath is unseen:
-/// the optimistic guess). A pick's count is weighted by
+/// takes the object's points away; a push carries them `push_distance` on
+/// (each point moved and drawn again, nearest wins), and every cluster
+/// with points in the band its leading side sweeps is carried along the
+/// rest of the way, or off the table where that ends past its edge.
+/// Where a moved object was, the camera is taken to see the table (what
+/// lies beneath is unseen: the optimistic guess). A pick's count is weighted by
 /// [`PICK_HOLDS`], the share of grasps on clutter that hold. It takes the
 /// action after which the most poses of the hypothesis set would be seen
 /// past; ties go to cheaper primitives, then to the first. Nothing hidden
@@ -336,6 +339,7 @@ impl Expert<Clutter> for TargetBlind {
 pub struct Lookahead {
     camera: Camera,
     push_distance: f32,
+    workspace: hypodagger_envs::clutter::scene::Workspace,
 }
 
 /// Share of grasps on clutter that hold, as the look-ahead counts a pick's
@@ -345,23 +349,58 @@ pub const PICK_HOLDS: f64 = 0.5;
 
 impl Lookahead {
     pub fn new(env: &Clutter) -> Self {
-        Lookahead { camera: env.camera.clone(), push_distance: env.cfg.robot.push_distance }
+        Lookahead {
+            camera: env.camera.clone(),
+            push_distance: env.cfg.robot.push_distance,
+            workspace: env.workspace(),
+        }
     }
 
     /// The depth image predicted after `a` (see the type's docs).
     pub fn predict(&self, s: &ClutterState, a: &ClutterAction) -> Vec<f32> {
+        let p = &s.percept;
+        // Each cluster the action moves, and by how much (`None`: gone).
+        let mut moved: Vec<(usize, Option<(f32, f32)>)> = vec![(a.detection, None)];
+        if let Some((ux, uz)) = a.primitive.direction() {
+            let l = self.push_distance;
+            moved[0].1 = Some((ux * l, uz * l));
+            let along = |q: V3| q.x * ux + q.z * uz;
+            let across = |q: V3| q.z * ux - q.x * uz;
+            let own = &p.clusters[a.detection];
+            let lead = own.iter().map(|&i| along(p.points[i].p)).fold(f32::NEG_INFINITY, f32::max);
+            let (lo, hi) = own
+                .iter()
+                .map(|&i| across(p.points[i].p))
+                .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), t| (lo.min(t), hi.max(t)));
+            for (e, pts) in p.clusters.iter().enumerate().filter(|&(e, _)| e != a.detection) {
+                // The nearest of its points in the band the leading side sweeps.
+                let gap = pts
+                    .iter()
+                    .map(|&i| p.points[i].p)
+                    .filter(|&q| (lo..=hi).contains(&across(q)))
+                    .map(|q| along(q) - lead)
+                    .filter(|g| (0.0..l).contains(g))
+                    .fold(f32::INFINITY, f32::min);
+                if gap.is_finite() {
+                    let (k, d) = (l - gap, &p.detections[e]);
+                    let stays = self.workspace.inside(d.x + ux * k, d.z + uz * k, 0.0);
+                    moved.push((e, stays.then_some((ux * k, uz * k))));
+                }
+            }
+        }
         let mut depth = s.depth.clone();
         let o = self.camera.origin;
-        let points = &s.percept.clusters[a.detection];
-        for &i in points {
-            let pix = s.percept.points[i].pixel;
-            let r = self.camera.ray(pix);
-            depth[pix] = if r.y < 0.0 { -o.y / r.y } else { f32::INFINITY };
+        for &(e, _) in &moved {
+            for &i in &p.clusters[e] {
+                let pix = p.points[i].pixel;
+                let r = self.camera.ray(pix);
+                depth[pix] = if r.y < 0.0 { -o.y / r.y } else { f32::INFINITY };
+            }
         }
-        if let Some((dx, dz)) = a.primitive.direction() {
-            let shift = hypodagger_envs::clutter::scene::V3::new(dx, 0.0, dz) * self.push_distance;
-            for &i in points {
-                if let Some((pix, dist)) = self.camera.project(s.percept.points[i].p + shift) {
+        for &(e, shift) in &moved {
+            let Some((dx, dz)) = shift else { continue };
+            for &i in &p.clusters[e] {
+                if let Some((pix, dist)) = self.camera.project(p.points[i].p + V3::new(dx, 0.0, dz)) {
                     depth[pix] = depth[pix].min(dist);
                 }
             }

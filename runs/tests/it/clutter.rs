@@ -206,57 +206,66 @@ fn a_target_in_plain_view_is_found_within_one_step() {
 /// a priced action that does not reach the target's recognition shows the
 /// target's pixels the price promised (the env's physics is the oracle's).
 /// The belief-only look-ahead's model: a pick's predicted image differs
-/// from the image only on the picked cluster's pixels, none of them nearer;
-/// a push draws the object again, so its image is nowhere farther than the
-/// pick's, and it sees past no more poses than the pick does (unweighted).
-/// Its choice is its best score, and some action uncovers poses.
+/// from the image only on the picked cluster's pixels, none of them nearer.
+/// A push makes no pixel outside every cluster farther (it only draws
+/// objects there), and the only other clusters it clears lie ahead of the
+/// pushed one. Its choice is its best score, and some action uncovers poses.
 #[test]
 fn the_lookahead_predicts_from_what_the_camera_sees() {
     use hypodagger::Env;
-    use hypodagger_envs::clutter::robot::Primitive;
-    use hypodagger_envs::clutter::{Clutter, ClutterConfig};
-    use hypodagger_experts::clutter::{Lookahead, PICK_HOLDS};
+    use hypodagger_envs::clutter::{Clutter, ClutterAction, ClutterConfig};
+    use hypodagger_experts::clutter::Lookahead;
+    use std::cmp::Ordering::{Greater, Less};
     let mut env = Clutter::new(ClutterConfig::default()).unwrap();
     let look = Lookahead::new(&env);
-    let (mut pushes, mut uncovering) = (0, 0);
+    let (mut swept, mut uncovering) = (0, 0);
     for seed in 0..3u64 {
         env.reset(seed);
         let s = env.state();
-        let scores = look.scores(s);
-        for &(a, n) in &scores {
-            let pick = hypodagger_envs::clutter::ClutterAction { primitive: Primitive::Pick, ..a };
-            let (after, removed) = (look.predict(s, &a), look.predict(s, &pick));
-            let own: std::collections::HashSet<usize> =
-                s.percept.clusters[a.detection].iter().map(|&i| s.percept.points[i].pixel).collect();
-            for (pix, (&now, &gone)) in s.depth.iter().zip(&removed).enumerate() {
-                if own.contains(&pix) {
-                    assert!(!(gone < now), "seed {seed}: a pick made pixel {pix} nearer ({now} -> {gone})");
-                } else {
-                    assert!(
-                        gone == now || (gone.is_nan() && now.is_nan()),
-                        "seed {seed}: pixel {pix} changed"
-                    );
-                }
-                assert!(!(after[pix] > gone), "seed {seed}: {a:?} left pixel {pix} farther than a pick");
+        let p = &s.percept;
+        let mut cluster = vec![usize::MAX; s.depth.len()];
+        for (c, pts) in p.clusters.iter().enumerate() {
+            for &i in pts {
+                cluster[p.points[i].pixel] = c;
             }
-            if a.primitive != Primitive::Pick {
-                if let Some(&(_, p)) =
-                    scores.iter().find(|c| c.0.detection == a.detection && c.0.primitive == Primitive::Pick)
-                {
-                    assert!(
-                        n <= p / PICK_HOLDS + 1e-9,
-                        "seed {seed}: {a:?} sees past {n} poses, the pick {p}"
-                    );
-                    pushes += 1;
+        }
+        let scores = look.scores(s);
+        for &(a, _) in &scores {
+            let after = look.predict(s, &a);
+            for (pix, (&now, &then)) in s.depth.iter().zip(&after).enumerate() {
+                let c = cluster[pix];
+                match a.primitive.direction() {
+                    None if c == a.detection => {
+                        assert!(then.partial_cmp(&now) != Some(Less), "seed {seed}: a pick drew pixel {pix}")
+                    }
+                    None => {
+                        assert!(then.to_bits() == now.to_bits(), "seed {seed}: a pick changed pixel {pix}")
+                    }
+                    Some(_) if c == usize::MAX => {
+                        assert!(
+                            then.partial_cmp(&now) != Some(Greater),
+                            "seed {seed}: {a:?} cleared pixel {pix}"
+                        )
+                    }
+                    Some((ux, uz)) if c != a.detection && then.partial_cmp(&now) == Some(Greater) => {
+                        let front = |k: usize| {
+                            let along = |&i: &usize| p.points[i].p.x * ux + p.points[i].p.z * uz;
+                            p.clusters[k].iter().map(along).fold(f32::NEG_INFINITY, f32::max)
+                        };
+                        let (ahead, lead) = (front(c), front(a.detection));
+                        assert!(ahead >= lead, "seed {seed}: {a:?} cleared detection {c}, behind it");
+                        swept += 1;
+                    }
+                    Some(_) => {}
                 }
             }
         }
         let best = scores.iter().map(|c| c.1).fold(f64::NEG_INFINITY, f64::max);
-        let chosen = look.choose(s).unwrap();
+        let chosen: ClutterAction = look.choose(s).unwrap();
         assert_eq!(scores.iter().find(|c| c.0 == chosen).map(|c| c.1), Some(best), "seed {seed}");
         uncovering += usize::from(best > 0.0);
     }
-    assert!(pushes >= 3, "only {pushes} pushes beside a pick");
+    assert!(swept >= 1, "no push carried another object along in 3 scenes");
     assert!(uncovering >= 1, "no action uncovered a pose in 3 scenes");
 }
 
