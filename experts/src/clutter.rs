@@ -96,14 +96,7 @@ impl Oracle {
     }
 
     pub fn choose(&self, s: &ClutterState, truth: &ClutterTruth) -> Option<ClutterAction> {
-        let mut best: Option<(usize, f32, ClutterAction)> = None;
-        for (a, px) in self.scores(s, truth) {
-            let cost = a.primitive.cost();
-            if best.is_none_or(|(bp, bc, _)| px > bp || (px == bp && cost < bc)) {
-                best = Some((px, cost, a));
-            }
-        }
-        best.map(|b| b.2).or_else(|| s.feasible.first().copied())
+        best_of(self.scores(s, truth), s)
     }
 
     /// The actions the oracle tries, each with its score: the target's
@@ -246,6 +239,41 @@ impl Expert<Clutter> for Oracle {
     }
 }
 
+/// The feasible actions of `feasible`, one arm's of each: the other arm's
+/// twin does the same to the heap.
+fn one_arm(feasible: &[ClutterAction]) -> impl Iterator<Item = ClutterAction> + '_ {
+    let mut tried: Vec<(usize, Primitive)> = Vec::new();
+    feasible.iter().copied().filter(move |a| {
+        let new = !tried.contains(&(a.detection, a.primitive));
+        tried.push((a.detection, a.primitive));
+        new
+    })
+}
+
+/// How many poses the hypothesis set of `s` holds that `image` (a view
+/// predicted after an action) sees past.
+fn poses_seen_past(s: &ClutterState, camera: &Camera, image: &RgbdImage) -> usize {
+    let obs =
+        ClutterObservation { image, camera, percept: &s.percept, declare: None, candidates: Vec::new() };
+    s.hypotheses.alive().iter().filter(|&&id| !s.hypotheses.consistent(id as usize, &obs)).count()
+}
+
+/// The best-scored action, ties to cheaper primitives and then to the
+/// first; the first feasible one when none was scored.
+fn best_of<T: PartialOrd + Copy>(
+    scores: impl IntoIterator<Item = (ClutterAction, T)>,
+    s: &ClutterState,
+) -> Option<ClutterAction> {
+    let mut best: Option<(T, f32, ClutterAction)> = None;
+    for (a, n) in scores {
+        let cost = a.primitive.cost();
+        if best.is_none_or(|(bn, bc, _)| n > bn || (n == bn && cost < bc)) {
+            best = Some((n, cost, a));
+        }
+    }
+    best.map(|b| b.2).or_else(|| s.feasible.first().copied())
+}
+
 /// The target-blind reference: the oracle's look-ahead in the env's own
 /// physics, but with the target taken out of the world it simulates, so
 /// that it knows the clutter exactly and where the target is only as the
@@ -274,38 +302,16 @@ impl TargetBlind {
     pub fn scores(&self, s: &ClutterState, truth: &ClutterTruth) -> Vec<(ClutterAction, usize)> {
         let mut without = truth.snapshot.clone();
         without.objects[without.target].discarded = true;
-        let alive = s.hypotheses.alive();
-        let mut tried: Vec<(usize, Primitive)> = Vec::new();
-        let mut scored = Vec::new();
-        for a in &s.feasible {
-            if tried.contains(&(a.detection, a.primitive)) {
-                continue; // the other arm does the same
-            }
-            tried.push((a.detection, a.primitive));
-            let (_, w, _) = simulate(&self.cfg, &self.db, &without, s, a);
-            let r = self.camera.render(&w, 0);
-            let obs = ClutterObservation {
-                image: &r.image,
-                camera: &self.camera,
-                percept: &s.percept,
-                declare: None,
-                candidates: Vec::new(),
-            };
-            let seen = alive.iter().filter(|&&id| !s.hypotheses.consistent(id as usize, &obs)).count();
-            scored.push((*a, seen));
-        }
-        scored
+        one_arm(&s.feasible)
+            .map(|a| {
+                let (_, w, _) = simulate(&self.cfg, &self.db, &without, s, &a);
+                (a, poses_seen_past(s, &self.camera, &self.camera.render(&w, 0).image))
+            })
+            .collect()
     }
 
     pub fn choose(&self, s: &ClutterState, truth: &ClutterTruth) -> Option<ClutterAction> {
-        let mut best: Option<(usize, f32, ClutterAction)> = None;
-        for (a, n) in self.scores(s, truth) {
-            let cost = a.primitive.cost();
-            if best.is_none_or(|(bn, bc, _)| n > bn || (n == bn && cost < bc)) {
-                best = Some((n, cost, a));
-            }
-        }
-        best.map(|b| b.2).or_else(|| s.feasible.first().copied())
+        best_of(self.scores(s, truth), s)
     }
 }
 
@@ -412,39 +418,22 @@ impl Lookahead {
     /// predicts the camera would then see past (a pick's weighted by
     /// [`PICK_HOLDS`]).
     pub fn scores(&self, s: &ClutterState) -> Vec<(ClutterAction, f64)> {
-        let alive = s.hypotheses.alive();
-        let mut tried: Vec<(usize, Primitive)> = Vec::new();
-        let mut scored = Vec::new();
-        for a in &s.feasible {
-            if tried.contains(&(a.detection, a.primitive)) {
-                continue; // the other arm does the same
-            }
-            tried.push((a.detection, a.primitive));
-            let image =
-                RgbdImage { width: s.width, height: s.height, depth: self.predict(s, a), colour: Vec::new() };
-            let obs = ClutterObservation {
-                image: &image,
-                camera: &self.camera,
-                percept: &s.percept,
-                declare: None,
-                candidates: Vec::new(),
-            };
-            let seen = alive.iter().filter(|&&id| !s.hypotheses.consistent(id as usize, &obs)).count();
-            let holds = if a.primitive == Primitive::Pick { PICK_HOLDS } else { 1.0 };
-            scored.push((*a, seen as f64 * holds));
-        }
-        scored
+        one_arm(&s.feasible)
+            .map(|a| {
+                let image = RgbdImage {
+                    width: s.width,
+                    height: s.height,
+                    depth: self.predict(s, &a),
+                    colour: Vec::new(),
+                };
+                let holds = if a.primitive == Primitive::Pick { PICK_HOLDS } else { 1.0 };
+                (a, poses_seen_past(s, &self.camera, &image) as f64 * holds)
+            })
+            .collect()
     }
 
     pub fn choose(&self, s: &ClutterState) -> Option<ClutterAction> {
-        let mut best: Option<(f64, f32, ClutterAction)> = None;
-        for (a, n) in self.scores(s) {
-            let cost = a.primitive.cost();
-            if best.is_none_or(|(bn, bc, _)| n > bn || (n == bn && cost < bc)) {
-                best = Some((n, cost, a));
-            }
-        }
-        best.map(|b| b.2).or_else(|| s.feasible.first().copied())
+        best_of(self.scores(s), s)
     }
 }
 
