@@ -253,9 +253,13 @@ fn one_arm(feasible: &[ClutterAction]) -> impl Iterator<Item = ClutterAction> + 
 /// How many poses the hypothesis set of `s` holds that `image` (a view
 /// predicted after an action) sees past.
 fn poses_seen_past(s: &ClutterState, camera: &Camera, image: &RgbdImage) -> usize {
-    let obs =
-        ClutterObservation { image, camera, percept: &s.percept, declare: None, candidates: Vec::new() };
-    s.hypotheses.alive().iter().filter(|&&id| !s.hypotheses.consistent(id as usize, &obs)).count()
+    s.hypotheses.seen_past(&ClutterObservation {
+        image,
+        camera,
+        percept: &s.percept,
+        declare: None,
+        candidates: Vec::new(),
+    })
 }
 
 /// The best-scored action, ties to cheaper primitives and then to the
@@ -420,11 +424,13 @@ impl Lookahead {
     pub fn scores(&self, s: &ClutterState) -> Vec<(ClutterAction, f64)> {
         one_arm(&s.feasible)
             .map(|a| {
+                // Depth only: the poses' test reads no colour (grey stands in).
+                let n = s.depth.len();
                 let image = RgbdImage {
                     width: s.width,
                     height: s.height,
                     depth: self.predict(s, &a),
-                    colour: Vec::new(),
+                    colour: vec![[0.5; 3]; n],
                 };
                 let holds = if a.primitive == Primitive::Pick { PICK_HOLDS } else { 1.0 };
                 (a, poses_seen_past(s, &self.camera, &image) as f64 * holds)

@@ -371,6 +371,14 @@ impl ClutterHypotheses {
         self.consistent_in(id, obs, &mut (usize::MAX, None))
     }
 
+    /// How many poses of the set `obs` sees past (those no longer
+    /// consistent with it): one pass in order, sharing each cell's centre
+    /// as the update does. A look-ahead scores a predicted view with it.
+    pub fn seen_past(&self, obs: &ClutterObservation) -> usize {
+        let mut centre = (usize::MAX, None);
+        self.alive.iter().filter(|&&id| !self.consistent_in(id as usize, obs, &mut centre)).count()
+    }
+
     /// [`ClutterHypotheses::consistent`], with what the poses of one cell
     /// share kept in `centre`: (the cell, whether its centre is seen past
     /// at the box's height). Every yaw bin's samples begin with the centre
@@ -897,6 +905,8 @@ mod tests {
                     let (x, z, _) = hs.grid.centre(p);
                     lifted += usize::from(want && hs.surface_under(x, z, &hs.grid.offsets[p.yaw_bin]) > 0.0);
                 }
+                let refuted = hs.alive().iter().filter(|&&id| !plain(hs, id as usize, &obs)).count();
+                assert_eq!(hs.seen_past(&obs), refuted, "seed {seed}, step {step}: the set's pass");
                 let Some(&a) = env.state().feasible.first() else { break };
                 if env.step(a).unwrap().terminated {
                     break;
