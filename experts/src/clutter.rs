@@ -3,15 +3,16 @@
 use hypodagger::{Decision, Expert, HypothesisSet};
 use hypodagger_envs::clutter::belief::{plane_maps, ClutterObservation};
 use hypodagger_envs::clutter::calibration::Calibration;
-use hypodagger_envs::clutter::camera::{Camera, RgbdImage};
+use hypodagger_envs::clutter::camera::Camera;
 use hypodagger_envs::clutter::env::{
     names_target, simulate, Clutter, ClutterAction, ClutterConfig, ClutterState, ClutterTruth, Success,
 };
 use hypodagger_envs::clutter::grasp::{plan, GraspView};
+pub use hypodagger_envs::clutter::lookahead::PICK_HOLDS;
+use hypodagger_envs::clutter::lookahead::{poses_seen_past, HeapModel};
 use hypodagger_envs::clutter::objects::ObjectDb;
 use hypodagger_envs::clutter::perception::{Classify, Perceiver};
 use hypodagger_envs::clutter::robot::Primitive;
-use hypodagger_envs::clutter::scene::V3;
 use std::collections::HashMap;
 use std::sync::Arc;
 
@@ -250,18 +251,6 @@ fn one_arm(feasible: &[ClutterAction]) -> impl Iterator<Item = ClutterAction> + 
     })
 }
 
-/// How many poses the hypothesis set of `s` holds that `image` (a view
-/// predicted after an action) sees past.
-fn poses_seen_past(s: &ClutterState, camera: &Camera, image: &RgbdImage) -> usize {
-    s.hypotheses.seen_past(&ClutterObservation {
-        image,
-        camera,
-        percept: &s.percept,
-        declare: None,
-        candidates: Vec::new(),
-    })
-}
-
 /// The best-scored action, ties to cheaper primitives and then to the
 /// first; the first feasible one when none was scored.
 fn best_of<T: PartialOrd + Copy>(
@@ -334,108 +323,29 @@ impl Expert<Clutter> for TargetBlind {
 }
 
 /// The belief-only look-ahead: [`TargetBlind`]'s rule on the agent's own
-/// model of the heap instead of the simulator. It predicts the depth image
-/// after each action from the image and the clusters it sees now: a pick
-/// takes the object's points away; a push carries them `push_distance` on
-/// (each point moved and drawn again, nearest wins), and every cluster
-/// with points in the band its leading side sweeps is carried along the
-/// rest of the way, or off the table where that ends past its edge.
-/// Where a moved object was, the camera is taken to see the table (what
-/// lies beneath is unseen: the optimistic guess). A pick's count is weighted by
-/// [`PICK_HOLDS`], the share of grasps on clutter that hold. It takes the
-/// action after which the most poses of the hypothesis set would be seen
-/// past; ties go to cheaper primitives, then to the first. Nothing hidden
-/// is read.
+/// model of the heap ([`HeapModel`]) instead of the simulator. It predicts
+/// the depth image after each action from the image and the clusters it
+/// sees now, and takes the action after which the most poses of the
+/// hypothesis set would be seen past, a pick's count weighted by
+/// [`PICK_HOLDS`] (the share of grasps on clutter that hold); ties go to
+/// cheaper primitives, then to the first. Nothing hidden is read.
 pub struct Lookahead {
-    camera: Camera,
-    push_distance: f32,
-    workspace: hypodagger_envs::clutter::scene::Workspace,
+    model: HeapModel,
 }
-
-/// Share of grasps on clutter that hold, as the look-ahead counts a pick's
-/// poses: info-gain's grasps on the default config's development scenes
-/// (base seed 101, 100 scenes; its retrievals included) held 119 of 243.
-pub const PICK_HOLDS: f64 = 0.5;
 
 impl Lookahead {
     pub fn new(env: &Clutter) -> Self {
-        Lookahead {
-            camera: env.camera.clone(),
-            push_distance: env.cfg.robot.push_distance,
-            workspace: env.workspace(),
-        }
+        Lookahead { model: HeapModel::new(&env.cfg).expect("the env's camera was built from this config") }
     }
 
-    /// The depth image predicted after `a` (see the type's docs).
+    /// The depth image predicted after `a` ([`HeapModel::predict`]).
     pub fn predict(&self, s: &ClutterState, a: &ClutterAction) -> Vec<f32> {
-        let p = &s.percept;
-        // Each cluster the action moves, and by how much (`None`: gone).
-        let mut moved: Vec<(usize, Option<(f32, f32)>)> = vec![(a.detection, None)];
-        if let Some((ux, uz)) = a.primitive.direction() {
-            let l = self.push_distance;
-            moved[0].1 = Some((ux * l, uz * l));
-            let along = |q: V3| q.x * ux + q.z * uz;
-            let across = |q: V3| q.z * ux - q.x * uz;
-            let own = &p.clusters[a.detection];
-            let lead = own.iter().map(|&i| along(p.points[i].p)).fold(f32::NEG_INFINITY, f32::max);
-            let (lo, hi) = own
-                .iter()
-                .map(|&i| across(p.points[i].p))
-                .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), t| (lo.min(t), hi.max(t)));
-            for (e, pts) in p.clusters.iter().enumerate().filter(|&(e, _)| e != a.detection) {
-                // The nearest of its points in the band the leading side sweeps.
-                let gap = pts
-                    .iter()
-                    .map(|&i| p.points[i].p)
-                    .filter(|&q| (lo..=hi).contains(&across(q)))
-                    .map(|q| along(q) - lead)
-                    .filter(|g| (0.0..l).contains(g))
-                    .fold(f32::INFINITY, f32::min);
-                if gap.is_finite() {
-                    let (k, d) = (l - gap, &p.detections[e]);
-                    let stays = self.workspace.inside(d.x + ux * k, d.z + uz * k, 0.0);
-                    moved.push((e, stays.then_some((ux * k, uz * k))));
-                }
-            }
-        }
-        let mut depth = s.depth.clone();
-        let o = self.camera.origin;
-        for &(e, _) in &moved {
-            for &i in &p.clusters[e] {
-                let pix = p.points[i].pixel;
-                let r = self.camera.ray(pix);
-                depth[pix] = if r.y < 0.0 { -o.y / r.y } else { f32::INFINITY };
-            }
-        }
-        for &(e, shift) in &moved {
-            let Some((dx, dz)) = shift else { continue };
-            for &i in &p.clusters[e] {
-                if let Some((pix, dist)) = self.camera.project(p.points[i].p + V3::new(dx, 0.0, dz)) {
-                    depth[pix] = depth[pix].min(dist);
-                }
-            }
-        }
-        depth
+        self.model.predict(s, a)
     }
 
-    /// Each action it tries (one arm's of each) with the hypotheses it
-    /// predicts the camera would then see past (a pick's weighted by
-    /// [`PICK_HOLDS`]).
+    /// Each action it tries (one arm's of each) with its score ([`HeapModel::score`]).
     pub fn scores(&self, s: &ClutterState) -> Vec<(ClutterAction, f64)> {
-        one_arm(&s.feasible)
-            .map(|a| {
-                // Depth only: the poses' test reads no colour (grey stands in).
-                let n = s.depth.len();
-                let image = RgbdImage {
-                    width: s.width,
-                    height: s.height,
-                    depth: self.predict(s, &a),
-                    colour: vec![[0.5; 3]; n],
-                };
-                let holds = if a.primitive == Primitive::Pick { PICK_HOLDS } else { 1.0 };
-                (a, poses_seen_past(s, &self.camera, &image) as f64 * holds)
-            })
-            .collect()
+        one_arm(&s.feasible).map(|a| (a, self.model.score(s, &a))).collect()
     }
 
     pub fn choose(&self, s: &ClutterState) -> Option<ClutterAction> {

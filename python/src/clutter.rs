@@ -20,6 +20,7 @@ use hypodagger::seed::derive;
 use hypodagger::{Decision, Env, Expert, HypothesisSet, Outcome};
 use hypodagger_envs::clutter::actions::{coarse_maps, ClutterActions};
 use hypodagger_envs::clutter::env::{ClutterAction, ClutterState};
+use hypodagger_envs::clutter::lookahead::HeapModel;
 use hypodagger_envs::clutter::robot::Primitive;
 use hypodagger_envs::clutter::Clutter;
 use hypodagger_experts::clutter as experts;
@@ -155,7 +156,10 @@ impl ClutterCore {
         let p = &cfg.protocol;
         let trials = scenes(cfg.seed, "eval", p.placements, p.layouts);
         Ok(ClutterCore {
-            space: ClutterActions::new(cfg.features.clone()),
+            space: ClutterActions::new(
+                cfg.features.clone(),
+                HeapModel::new(&cfg.clutter).map_err(value_error)?,
+            ),
             cfg,
             env,
             trials,

@@ -517,6 +517,7 @@ pub fn clutter_bench(
     use hypodagger::{LocalActionSpace, Observe, Scope};
     use hypodagger_envs::clutter::actions::{ClutterActions, ClutterFeatures};
     use hypodagger_envs::clutter::belief::{ClutterHypotheses, ClutterObservation};
+    use hypodagger_envs::clutter::lookahead::HeapModel;
     use hypodagger_envs::clutter::perception::{Perceiver, ShapeMatch};
     use hypodagger_envs::clutter::{Clutter, ClutterConfig};
     let cfg: ClutterConfig = run.clutter.clone();
@@ -550,7 +551,8 @@ pub fn clutter_bench(
         median(reset_s.clone()) * 1e3
     );
     let shape = ShapeMatch(env.db.clone());
-    let space = ClutterActions::new(ClutterFeatures::default());
+    let space =
+        ClutterActions::new(ClutterFeatures::default(), HeapModel::new(&env.cfg).expect("the env's config"));
     let n = if quick { 20 } else { 120 };
     // Per stage, one time per action.
     let mut t: [Vec<f64>; 10] = Default::default();

@@ -19,10 +19,13 @@
 //! channel, 1 at the cells of detections a pick is feasible on; `centre`
 //! adds how near the candidate's object is to the centre of everything seen
 //! on the table (the heap's middle, where a heap's hidden target tends to
-//! lie: a context the 3 x 3 template cannot see).
+//! lie: a context the 3 x 3 template cannot see); `lookahead` (off) adds
+//! what the look-ahead's heap model ([`super::lookahead::HeapModel`])
+//! predicts the candidate would uncover.
 
 use super::belief::PlaneMaps;
 use super::env::{ClutterAction, ClutterState};
+use super::lookahead::HeapModel;
 use super::robot::Primitive;
 use hypodagger::edt::DistanceTransform;
 use hypodagger::features::read_patch;
@@ -58,6 +61,12 @@ pub struct ClutterFeatures {
     /// the table cells seen occupied, `1 / (1 + d / cell)` at distance d
     /// (0 when nothing is seen occupied).
     pub centre: bool,
+    /// Two features of the view the heap model
+    /// ([`super::lookahead::HeapModel`]) predicts after the candidate: the
+    /// look-ahead's score over the best score among the candidates (1 for
+    /// the `lookahead` expert's choice, 0 for all when none uncovers a
+    /// pose), and the share of the hypothesis set it would see past.
+    pub lookahead: bool,
 }
 
 impl Default for ClutterFeatures {
@@ -70,6 +79,7 @@ impl Default for ClutterFeatures {
             grasp_channel: false,
             memory: true,
             centre: false,
+            lookahead: false,
         }
     }
 }
@@ -208,14 +218,45 @@ pub fn centre_nearness(m: &CoarseMaps, x: f32, z: f32, cell: f32) -> f64 {
 }
 
 /// The clutter action space.
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug)]
 pub struct ClutterActions {
     pub features: ClutterFeatures,
+    /// What the `lookahead` features read.
+    model: HeapModel,
 }
 
 impl ClutterActions {
-    pub fn new(features: ClutterFeatures) -> Self {
-        ClutterActions { features }
+    /// The features `features` of the robot and camera `model` is of.
+    pub fn new(features: ClutterFeatures, model: HeapModel) -> Self {
+        ClutterActions { features, model }
+    }
+
+    /// The `lookahead` features of `actions` in `s`, two per action: the
+    /// heap model's score over the best among them, and the share of the
+    /// hypothesis set seen past. An action's twin by the other arm does the
+    /// same to the heap, so each (object, primitive) is predicted once.
+    pub fn lookahead(&self, s: &ClutterState, actions: &[ClutterAction]) -> Vec<[f64; 2]> {
+        use hypodagger::HypothesisSet;
+        let mut done: Vec<((usize, Primitive), (f64, usize))> = Vec::new();
+        let scored: Vec<(f64, usize)> = actions
+            .iter()
+            .map(|a| {
+                let key = (a.detection, a.primitive);
+                if let Some(&(_, v)) = done.iter().find(|(k, _)| *k == key) {
+                    return v;
+                }
+                let seen = self.model.seen_past(s, a);
+                let v = (super::lookahead::weighted(a, seen), seen);
+                done.push((key, v));
+                v
+            })
+            .collect();
+        let best = scored.iter().map(|v| v.0).fold(0.0, f64::max);
+        let poses = s.hypotheses.len().max(1) as f64;
+        scored
+            .into_iter()
+            .map(|(score, seen)| [if best > 0.0 { score / best } else { 0.0 }, seen as f64 / poses])
+            .collect()
     }
 
     /// The coarse maps are cheap (a few thousand cells), so they are
@@ -330,6 +371,7 @@ impl LocalActionSpace<ClutterState> for ClutterActions {
             + 1
             + 2 * usize::from(self.features.memory)
             + usize::from(self.features.centre)
+            + 2 * usize::from(self.features.lookahead)
     }
 
     fn class_action(&self, s: &ClutterState, k: usize) -> Option<ClutterAction> {
@@ -366,8 +408,9 @@ impl LocalActionSpace<ClutterState> for ClutterActions {
             Scope::Local => actions.extend(local),
         }
         let pushed = Self::pushed(s);
+        let ahead = if self.features.lookahead { self.lookahead(s, actions) } else { Vec::new() };
         self.with_maps(s, |m| {
-            for a in actions.iter() {
+            for (j, a) in actions.iter().enumerate() {
                 let d = &s.percept.detections[a.detection];
                 if self.features.aligned {
                     let facing = match a.primitive {
@@ -391,6 +434,9 @@ impl LocalActionSpace<ClutterState> for ClutterActions {
                 }
                 if self.features.centre {
                     feats.push(centre_nearness(m, d.x, d.z, self.features.cell));
+                }
+                if let Some(v) = ahead.get(j) {
+                    feats.extend_from_slice(v);
                 }
             }
         });

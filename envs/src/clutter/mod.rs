@@ -16,3 +16,4 @@ mod tests;
 pub mod vision;
 pub use env::{Clutter, ClutterAction, ClutterConfig, ClutterState, ClutterTruth};
 pub mod actions;
+pub mod lookahead;

@@ -797,7 +797,8 @@ fn aligned_templates_put_what_is_ahead_of_a_push_in_one_place() {
     use super::actions::{ClutterActions, ClutterFeatures, CoarseMaps};
     use hypodagger::grid::{Cell, Grid};
     let f = ClutterFeatures { aligned: true, grasp_channel: true, ..ClutterFeatures::default() };
-    let space = ClutterActions::new(f.clone());
+    let model = super::lookahead::HeapModel::new(&ClutterConfig::default()).unwrap();
+    let space = ClutterActions::new(f.clone(), model);
     let (k, rows, cols) = (f.size, 12, 16);
     let at = Cell::new(5, 7);
     let (x, z) = ((at.col as f32 + 0.5) * f.cell, (at.row as f32 + 0.5) * f.cell);
@@ -921,8 +922,10 @@ fn the_centre_feature_is_the_nearness_to_what_is_seen_occupied() {
     let mut env = Clutter::new(ClutterConfig::default()).unwrap();
     env.reset(3);
     let mut s = env.state().clone();
-    let on = ClutterActions::new(ClutterFeatures { centre: true, ..ClutterFeatures::default() });
-    let off = ClutterActions::new(ClutterFeatures { centre: false, ..ClutterFeatures::default() });
+    let model = super::lookahead::HeapModel::new(&env.cfg).unwrap();
+    let on =
+        ClutterActions::new(ClutterFeatures { centre: true, ..ClutterFeatures::default() }, model.clone());
+    let off = ClutterActions::new(ClutterFeatures { centre: false, ..ClutterFeatures::default() }, model);
     assert_eq!(on.candidate_dim(), off.candidate_dim() + 1);
     let fine = s.hypotheses.grid.cfg.cell;
     // Everything free but two cells, (row 10, col 20) and (row 30, col 40): centroid at their midpoint.

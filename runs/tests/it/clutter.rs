@@ -269,6 +269,56 @@ fn the_lookahead_predicts_from_what_the_camera_sees() {
     assert!(uncovering >= 1, "no action uncovered a pose in 3 scenes");
 }
 
+/// The `lookahead` features are the look-ahead expert's scores as a learner
+/// reads them: they only append to the other features (which stay the
+/// same); the first reads 1 on the expert's choice and its score over the
+/// best on every candidate, so at most 1; the second is a share of the
+/// hypothesis set, and an action and its other arm's twin read the same.
+#[test]
+fn the_lookahead_features_are_the_experts_scores() {
+    use hypodagger::{Env, HypothesisSet, LocalActionSpace, Scope};
+    use hypodagger_envs::clutter::actions::{ClutterActions, ClutterFeatures};
+    use hypodagger_envs::clutter::lookahead::HeapModel;
+    use hypodagger_envs::clutter::{Clutter, ClutterConfig};
+    use hypodagger_experts::clutter::Lookahead;
+    let mut env = Clutter::new(ClutterConfig::default()).unwrap();
+    let look = Lookahead::new(&env);
+    let model = HeapModel::new(&env.cfg).unwrap();
+    let off = ClutterActions::new(ClutterFeatures::default(), model.clone());
+    let on = ClutterActions::new(ClutterFeatures { lookahead: true, ..ClutterFeatures::default() }, model);
+    assert_eq!(on.candidate_dim(), off.candidate_dim() + 2);
+    let (d0, d1) = (off.candidate_dim(), on.candidate_dim());
+    let mut uncovering = 0;
+    for seed in 0..3u64 {
+        env.reset(seed);
+        let s = env.state();
+        let (mut a0, mut f0, mut a1, mut f1) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        off.candidates(s, Scope::Global, &mut a0, &mut f0);
+        on.candidates(s, Scope::Global, &mut a1, &mut f1);
+        assert_eq!(a0, a1, "seed {seed}");
+        let scores = look.scores(s);
+        let best = scores.iter().map(|c| c.1).fold(0.0, f64::max);
+        let chosen = look.choose(s).unwrap();
+        for (j, a) in a1.iter().enumerate() {
+            let (old, new) = (&f0[j * d0..(j + 1) * d0], &f1[j * d1..(j + 1) * d1]);
+            assert_eq!(old, &new[..d0], "seed {seed}: {a:?}'s other features changed");
+            let (rel, share) = (new[d0], new[d0 + 1]);
+            // The expert scores one arm's of each; its twin's is the same.
+            let score = scores.iter().find(|c| c.0.detection == a.detection && c.0.primitive == a.primitive);
+            let score = score.expect("the expert scores every object and primitive").1;
+            let want = if best > 0.0 { score / best } else { 0.0 };
+            assert!((rel - want).abs() < 1e-12, "seed {seed}: {a:?} reads {rel}, the expert {want}");
+            assert!((0.0..=1.0).contains(&rel) && (0.0..=1.0).contains(&share), "seed {seed}: {a:?}");
+            assert!(share * s.hypotheses.len() as f64 >= score - 1e-9, "seed {seed}: {a:?}'s share");
+            if *a == chosen && best > 0.0 {
+                assert_eq!(rel, 1.0, "seed {seed}: the expert's choice");
+            }
+        }
+        uncovering += usize::from(best > 0.0);
+    }
+    assert!(uncovering >= 1, "no action uncovered a pose in 3 scenes: the test compared zeros");
+}
+
 /// The target-blind reference reads the clutter's truth but not the
 /// target's: moving the target's true pose (to a far corner, off the heap)
 /// leaves every score it gives the same, where the oracle's change. Its

@@ -10,6 +10,7 @@ use hypodagger::task::{DynDecode, Player, TableLayout, TableProtocol, TableTask,
 use hypodagger::task::{Protocols, Task};
 use hypodagger::{EnvError, Expert};
 use hypodagger_envs::clutter::actions::ClutterActions;
+use hypodagger_envs::clutter::lookahead::HeapModel;
 use hypodagger_envs::clutter::Clutter;
 use hypodagger_experts::clutter as experts;
 use hypodagger_policies::{DecoderKind, Decoding};
@@ -176,7 +177,10 @@ impl ClutterTable<'_> {
     /// The decoding of a learned agent of kind `kind`.
     pub fn decoding(&self, kind: DecoderKind) -> Decoding<ClutterActions> {
         let mut d = crate::engine::entry::paper_decoding(
-            ClutterActions::new(self.0.features.clone()),
+            ClutterActions::new(
+                self.0.features.clone(),
+                HeapModel::new(&self.0.clutter).expect("the config was validated"),
+            ),
             kind,
             self.0.demos.be_negatives,
             true,
@@ -194,12 +198,14 @@ impl Plugged<ClutterActions> {
         cfg: &DaggerConfig,
         l: &LearnerEntry,
     ) -> anyhow::Result<Plugged<ClutterActions>> {
+        let section = ClutterSection::of(cfg);
+        let model = HeapModel::new(&section.env).map_err(|e| anyhow::anyhow!(e))?;
         Ok(Plugged {
             name: l.name.clone(),
             decoder: l.decoder_kind()?,
             model_type: l.model.type_name().into(),
             learner: l.model.build(&hypodagger::features::TemplateFeaturizer::default())?,
-            space: ClutterActions::new(ClutterSection::of(cfg).features),
+            space: ClutterActions::new(section.features, model),
             query: l.query.clone(),
         })
     }
