@@ -9,7 +9,7 @@ use hypodagger_envs::clutter::env::{
 };
 use hypodagger_envs::clutter::grasp::{plan, GraspView};
 pub use hypodagger_envs::clutter::lookahead::PICK_HOLDS;
-use hypodagger_envs::clutter::lookahead::{poses_seen_past, HeapModel};
+use hypodagger_envs::clutter::lookahead::{one_arm, poses_seen_past, weighted, HeapModel};
 use hypodagger_envs::clutter::objects::ObjectDb;
 use hypodagger_envs::clutter::perception::{Classify, Perceiver};
 use hypodagger_envs::clutter::robot::Primitive;
@@ -240,17 +240,6 @@ impl Expert<Clutter> for Oracle {
     }
 }
 
-/// The feasible actions of `feasible`, one arm's of each: the other arm's
-/// twin does the same to the heap.
-fn one_arm(feasible: &[ClutterAction]) -> impl Iterator<Item = ClutterAction> + '_ {
-    let mut tried: Vec<(usize, Primitive)> = Vec::new();
-    feasible.iter().copied().filter(move |a| {
-        let new = !tried.contains(&(a.detection, a.primitive));
-        tried.push((a.detection, a.primitive));
-        new
-    })
-}
-
 /// The best-scored action, ties to cheaper primitives and then to the
 /// first; the first feasible one when none was scored.
 fn best_of<T: PartialOrd + Copy>(
@@ -343,9 +332,11 @@ impl Lookahead {
         self.model.predict(s, a)
     }
 
-    /// Each action it tries (one arm's of each) with its score ([`HeapModel::score`]).
+    /// Each action it tries (one arm's of each) with its score: the poses
+    /// seen past after it ([`HeapModel::seen_past`]), a pick's weighted by
+    /// [`PICK_HOLDS`].
     pub fn scores(&self, s: &ClutterState) -> Vec<(ClutterAction, f64)> {
-        one_arm(&s.feasible).map(|a| (a, self.model.score(s, &a))).collect()
+        self.model.seen_past(s, &s.feasible).into_iter().map(|(a, n)| (a, weighted(&a, n))).collect()
     }
 
     pub fn choose(&self, s: &ClutterState) -> Option<ClutterAction> {

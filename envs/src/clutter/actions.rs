@@ -237,25 +237,19 @@ impl ClutterActions {
     /// same to the heap, so each (object, primitive) is predicted once.
     pub fn lookahead(&self, s: &ClutterState, actions: &[ClutterAction]) -> Vec<[f64; 2]> {
         use hypodagger::HypothesisSet;
-        let mut done: Vec<((usize, Primitive), (f64, usize))> = Vec::new();
-        let scored: Vec<(f64, usize)> = actions
+        let tried = self.model.seen_past(s, actions);
+        let best = tried.iter().map(|(a, n)| super::lookahead::weighted(a, *n)).fold(0.0, f64::max);
+        let poses = s.hypotheses.len().max(1) as f64;
+        actions
             .iter()
             .map(|a| {
-                let key = (a.detection, a.primitive);
-                if let Some(&(_, v)) = done.iter().find(|(k, _)| *k == key) {
-                    return v;
-                }
-                let seen = self.model.seen_past(s, a);
-                let v = (super::lookahead::weighted(a, seen), seen);
-                done.push((key, v));
-                v
+                let (t, seen) = tried
+                    .iter()
+                    .find(|(t, _)| t.detection == a.detection && t.primitive == a.primitive)
+                    .expect("one_arm keeps one of each object and primitive");
+                let score = super::lookahead::weighted(t, *seen);
+                [if best > 0.0 { score / best } else { 0.0 }, *seen as f64 / poses]
             })
-            .collect();
-        let best = scored.iter().map(|v| v.0).fold(0.0, f64::max);
-        let poses = s.hypotheses.len().max(1) as f64;
-        scored
-            .into_iter()
-            .map(|(score, seen)| [if best > 0.0 { score / best } else { 0.0 }, seen as f64 / poses])
             .collect()
     }
 

@@ -41,6 +41,13 @@ impl HeapModel {
 
     /// The depth image predicted after `a` (see the type's docs).
     pub fn predict(&self, s: &ClutterState, a: &ClutterAction) -> Vec<f32> {
+        let mut depth = Vec::new();
+        self.predict_into(s, a, &mut depth);
+        depth
+    }
+
+    /// [`HeapModel::predict`] into `depth` (its old contents dropped).
+    fn predict_into(&self, s: &ClutterState, a: &ClutterAction, depth: &mut Vec<f32>) {
         let p = &s.percept;
         // Each cluster the action moves, and by how much (`None`: gone).
         let mut moved: Vec<(usize, Option<(f32, f32)>)> = vec![(a.detection, None)];
@@ -71,7 +78,8 @@ impl HeapModel {
                 }
             }
         }
-        let mut depth = s.depth.clone();
+        depth.clear();
+        depth.extend_from_slice(&s.depth);
         let o = self.camera.origin;
         for &(e, _) in &moved {
             for &i in &p.clusters[e] {
@@ -88,27 +96,38 @@ impl HeapModel {
                 }
             }
         }
-        depth
     }
 
-    /// How many poses of the hypothesis set of `s` the view predicted after
-    /// `a` sees past (unweighted: a pick's as if it held).
-    pub fn seen_past(&self, s: &ClutterState, a: &ClutterAction) -> usize {
+    /// One arm's version of each of `actions` ([`one_arm`]), each with how
+    /// many poses of the hypothesis set of `s` the view predicted after it
+    /// sees past (unweighted: a pick's as if it held). One image is reused
+    /// for every prediction.
+    pub fn seen_past(&self, s: &ClutterState, actions: &[ClutterAction]) -> Vec<(ClutterAction, usize)> {
         // Depth only: the poses' test reads no colour (grey stands in).
-        let image = RgbdImage {
+        let mut image = RgbdImage {
             width: s.width,
             height: s.height,
-            depth: self.predict(s, a),
+            depth: Vec::new(),
             colour: vec![[0.5; 3]; s.depth.len()],
         };
-        poses_seen_past(s, &self.camera, &image)
+        one_arm(actions)
+            .map(|a| {
+                self.predict_into(s, &a, &mut image.depth);
+                (a, poses_seen_past(s, &self.camera, &image))
+            })
+            .collect()
     }
+}
 
-    /// The look-ahead's score of `a`: [`HeapModel::seen_past`], a pick's
-    /// weighted by [`PICK_HOLDS`].
-    pub fn score(&self, s: &ClutterState, a: &ClutterAction) -> f64 {
-        weighted(a, self.seen_past(s, a))
-    }
+/// The actions of `actions`, one arm's of each (the first of each object
+/// and primitive): the other arm's twin does the same to the heap.
+pub fn one_arm(actions: &[ClutterAction]) -> impl Iterator<Item = ClutterAction> + '_ {
+    let mut tried: Vec<(usize, Primitive)> = Vec::new();
+    actions.iter().copied().filter(move |a| {
+        let new = !tried.contains(&(a.detection, a.primitive));
+        tried.push((a.detection, a.primitive));
+        new
+    })
 }
 
 /// The look-ahead's score of `a` after which `seen` poses are seen past: a
