@@ -16,12 +16,18 @@ use super::scene::{Workspace, V3};
 /// (base seed 101, 100 scenes; its retrievals included) held 119 of 243.
 pub const PICK_HOLDS: f64 = 0.5;
 
+/// A push is taken to have been held back ([`HeapModel::held`]) when it
+/// moved its object less than this share of `push_distance`.
+pub const HELD: f32 = 0.25;
+
 /// The belief-only heap model: a pick takes the object's points away; a
 /// push carries them `push_distance` on (each point moved and drawn again,
 /// nearest wins), and every cluster with points in the band its leading
 /// side sweeps is carried along the rest of the way, or off the table where
 /// that ends past its edge. Where a moved object was, the camera is taken
 /// to see the table (what lies beneath is unseen: the optimistic guess).
+/// A push the last action made the same way on an object it left where it
+/// was is predicted to change nothing ([`HeapModel::held`]).
 #[derive(Clone, Debug)]
 pub struct HeapModel {
     camera: Camera,
@@ -46,9 +52,29 @@ impl HeapModel {
         depth
     }
 
+    /// Whether `a` repeats a push that did not move its object: the last
+    /// action pushed the same way, and `a`'s object lies within
+    /// [`HELD`] of `push_distance` of where that push acted (the robot's
+    /// own record, [`ClutterState::last`] and [`ClutterState::last_push`],
+    /// against what perception sees now). The heap held it back: a wall,
+    /// or what it rests on or against.
+    pub fn held(&self, s: &ClutterState, a: &ClutterAction) -> bool {
+        let (Primitive::Push(k), Some((x, z)), Some((_, _, last))) = (a.primitive, s.last, s.last_push)
+        else {
+            return false;
+        };
+        let d = &s.percept.detections[a.detection];
+        k == last && (d.x - x).hypot(d.z - z) <= HELD * self.push_distance
+    }
+
     /// [`HeapModel::predict`] into `depth` (its old contents dropped).
     fn predict_into(&self, s: &ClutterState, a: &ClutterAction, depth: &mut Vec<f32>) {
         let p = &s.percept;
+        if self.held(s, a) {
+            depth.clear();
+            depth.extend_from_slice(&s.depth);
+            return;
+        }
         // Each cluster the action moves, and by how much (`None`: gone).
         let mut moved: Vec<(usize, Option<(f32, f32)>)> = vec![(a.detection, None)];
         if let Some((ux, uz)) = a.primitive.direction() {

@@ -1184,3 +1184,46 @@ fn a_declared_target_with_no_grasp_is_pushed_instead_of_refused() {
     assert!(event(&pushing, "retrievals-refused") + event(&pushing, "retrievals") <= 1);
     assert_eq!(pushing.actions_taken(), 1 + event(&pushing, "retrievals"), "the push is an action");
 }
+
+/// A push the heap held back is predicted to change nothing: after a push
+/// that left its object within [`HELD`](super::lookahead::HELD) of
+/// `push_distance` of where it acted, the same push on that object predicts
+/// the image as it is, so it sees past no pose of the hypothesis set; a push
+/// the other way, a pick, or a last push that moved the object further is
+/// predicted as with no last push.
+#[test]
+fn a_push_the_heap_held_back_is_predicted_to_change_nothing() {
+    use super::env::{ClutterAction, ClutterState};
+    use super::lookahead::{HeapModel, HELD};
+    use super::robot::Primitive;
+    let mut env = Clutter::new(ClutterConfig::default()).unwrap();
+    env.reset(3);
+    let model = HeapModel::new(&env.cfg).unwrap();
+    let mut s = env.state().clone();
+    let a = *s.feasible.iter().find(|a| matches!(a.primitive, Primitive::Push(_))).unwrap();
+    let Primitive::Push(k) = a.primitive else { unreachable!("a push") };
+    let (ux, uz) = a.primitive.direction().unwrap();
+    let (x, z) = (s.percept.detections[a.detection].x, s.percept.detections[a.detection].z);
+    let l = env.cfg.robot.push_distance;
+    let bits = |v: &[f32]| v.iter().map(|f| f.to_bits()).collect::<Vec<_>>();
+    let other = ClutterAction { primitive: Primitive::Push((k + 2) % 4), ..a };
+    let pick = ClutterAction { primitive: Primitive::Pick, ..a };
+    let free: Vec<_> = [a, other, pick].iter().map(|b| bits(&model.predict(&s, b))).collect();
+    assert_ne!(free[0], bits(&s.depth), "a push moves what it pushes");
+    // The last push, the same way, acted `moved` behind where the object is now.
+    let pushed = |s: &mut ClutterState, moved: f32| {
+        let (ax, az) = (x - ux * moved, z - uz * moved);
+        s.last = Some((ax, az));
+        s.last_push = Some((ax + ux * l, az + uz * l, k));
+    };
+    pushed(&mut s, 0.9 * HELD * l);
+    assert!(model.held(&s, &a));
+    assert_eq!(bits(&model.predict(&s, &a)), bits(&s.depth), "held back: the image as it is");
+    assert_eq!(model.seen_past(&s, &[a])[0].1, 0, "the image as it is sees past no pose of the set");
+    assert!(!model.held(&s, &other) && !model.held(&s, &pick));
+    assert_eq!(bits(&model.predict(&s, &other)), free[1]);
+    assert_eq!(bits(&model.predict(&s, &pick)), free[2]);
+    pushed(&mut s, 1.1 * HELD * l);
+    assert!(!model.held(&s, &a));
+    assert_eq!(bits(&model.predict(&s, &a)), free[0], "moved further: predicted as before");
+}
