@@ -14,7 +14,8 @@
 //! scores at quantiles, so that each bin holds as many (at least 50 at the
 //! defaults).
 //!
-//! Measured once per config and cached beside the classifier
+//! Measured once per config and build of the env's code
+//! ([`super::vision::CODE`]) and cached beside the classifier
 //! ([`super::vision::cache_dir`], `calibration-KEY.json`, written
 //! atomically; an unreadable file is remeasured with a warning).
 //!
@@ -186,8 +187,9 @@ impl Calibration {
         c.robot = Default::default();
         // ICP moves candidates' poses, never which clusters are candidates.
         c.perception.icp = Default::default();
-        let key =
-            hypodagger::io::fnv1a(format!("calibration v2 {} {c:?}", super::objects::SHAPES).as_bytes());
+        let key = hypodagger::io::fnv1a(
+            format!("calibration v2 {} {} {c:?}", super::vision::CODE, super::objects::SHAPES).as_bytes(),
+        );
         let mut mem = MEMORY.lock().unwrap_or_else(|p| p.into_inner());
         if let Some((_, v)) = mem.iter().find(|(k, _)| *k == key) {
             return Ok((v.clone(), CacheEvent::Memory));

@@ -389,11 +389,17 @@ pub fn cache_dir() -> PathBuf {
         .unwrap_or_else(|| std::env::temp_dir().join("hypodagger-cache"))
 }
 
-/// The key of a classifier: a hash of the models, the camera's intrinsics
-/// and noise, the settings and the height threshold.
+/// The code the env's on-disk caches are computed by ([`cache_dir`]): a
+/// hash of this crate's and the core crate's sources, the object models and
+/// `Cargo.lock` (`envs/build.rs`). Every cache key names it, so a file that
+/// another build wrote is never read as this build's.
+pub const CODE: &str = env!("HYPODAGGER_ENV_SOURCES");
+
+/// The key of a classifier: a hash of the code ([`CODE`]), the models, the
+/// camera's intrinsics and noise, the settings and the height threshold.
 pub fn cache_key(db: &ObjectDb, camera: &CameraConfig, cfg: &VisionConfig, min_height: f32) -> u64 {
     let text = format!(
-        "{:?}|{}|{} {} {} {:?} {}|{:?}|{}",
+        "{CODE}|{:?}|{}|{} {} {} {:?} {}|{:?}|{}",
         db.models,
         super::objects::SHAPES,
         camera.fov_deg,
