@@ -32,7 +32,10 @@
 
 use crate::env::{Env, FailureReason, Outcome};
 use crate::learn::{Dataset, LearnError, Learner, Model};
-use crate::policy::{end_episode, query, query_costs, query_intervene, Decision, Expert, LoopPosition};
+use crate::policy::{
+    end_episode, query, query_costs, query_intervene, query_priced, Decision, Expert, LoopPosition, Priced,
+    Prices,
+};
 use crate::rollout::run_episode;
 use crate::seed::derive;
 use rand::rngs::StdRng;
@@ -412,10 +415,10 @@ where
                 let learner = state.model.as_deref();
                 let action = match (&s.query, learner) {
                     (Query::All, _) | (_, None) => {
-                        let Decision::Act(label) = self.ask(round)? else {
+                        let (Decision::Act(label), costs) = self.ask(round)? else {
                             break;
                         };
-                        self.record(state, label, &mut sample_rng)?;
+                        self.record(state, label, costs, &mut sample_rng)?;
                         labels += 1;
                         let expert_acts = mix.random::<f64>() < beta;
                         match (&state.model, expert_acts) {
@@ -436,7 +439,9 @@ where
                             (None, Decision::Act(a)) => a,
                             (None, Decision::NoAction) | (Some(Decision::NoAction), _) => break,
                             (Some(Decision::Act(a)), _) => {
-                                self.record(state, a, &mut sample_rng)?;
+                                let costs =
+                                    self.priced().then(|| query_costs(self.expert, self.env)).flatten();
+                                self.record(state, a, costs, &mut sample_rng)?;
                                 labels += 1;
                                 a
                             }
@@ -466,10 +471,10 @@ where
                             Decision::Act(a) if !unsure => a,
                             // Unsure (or no action of its own): the expert labels and acts.
                             _ => {
-                                let Decision::Act(label) = self.ask(round)? else {
+                                let (Decision::Act(label), costs) = self.ask(round)? else {
                                     break;
                                 };
-                                self.record(state, label, &mut sample_rng)?;
+                                self.record(state, label, costs, &mut sample_rng)?;
                                 labels += 1;
                                 label
                             }
@@ -539,9 +544,18 @@ where
         Ok(metrics)
     }
 
-    /// The expert's label in the env's current state (a person quitting ends the round).
-    fn ask(&mut self, round: usize) -> Result<Decision<E::Action>, DaggerError> {
-        let d = query(self.expert, self.env);
+    /// Whether labels are recorded with the expert's prices: a cost-sensitive
+    /// learner (AggreVaTe) or a decoder that grades.
+    fn priced(&self) -> bool {
+        self.learner.wants_costs() || self.decode.grades()
+    }
+
+    /// The expert's label in the env's current state, and its prices there
+    /// when labels are recorded with them ([`query_priced`]: one query); a
+    /// person quitting ends the round.
+    fn ask(&mut self, round: usize) -> Result<Priced<E::Action>, DaggerError> {
+        let priced = self.priced();
+        let d = query_priced(self.expert, self.env, priced);
         if self.expert.stopped() {
             return Err(DaggerError::Stopped { round });
         }
@@ -549,17 +563,18 @@ where
     }
 
     /// Add the current state's samples, labelled `label` (AggreVaTe: with
-    /// the expert's cost-to-go of every action), and count the label.
+    /// `costs`, the expert's cost-to-go of every action there, asked with
+    /// the label), and count the label.
     fn record(
         &mut self,
         state: &mut DaggerState,
         label: E::Action,
+        costs: Option<Prices<E::Action>>,
         rng: &mut StdRng,
     ) -> Result<(), DaggerError> {
         state.labels_total += 1;
-        if self.learner.wants_costs() || self.decode.grades() {
-            // AggreVaTe: the same query, answered with the cost-to-go of every action.
-            let costs = query_costs(self.expert, self.env).ok_or_else(|| {
+        if self.priced() {
+            let costs = costs.ok_or_else(|| {
                 DaggerError::Costs(format!(
                     "learner {} is cost-sensitive or its decoder grades, but expert {} prices no action",
                     self.learner.describe(),

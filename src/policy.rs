@@ -11,6 +11,12 @@ pub enum Decision<A> {
     NoAction,
 }
 
+/// An expert's prices of the actions it can price ([`Expert::cost_to_go`]).
+pub type Prices<A> = Vec<(A, f64)>;
+
+/// A label and, when asked for, the prices of the same state ([`Expert::label_priced`]).
+pub type Priced<A> = (Decision<A>, Option<Prices<A>>);
+
 /// Maps the agent-visible state to an action.
 pub trait Policy<E: Env> {
     fn name(&self) -> String;
@@ -45,6 +51,24 @@ pub trait Expert<E: Env> {
     fn cost_to_go(&mut self, state: &E::State, truth: Option<&E::Truth>) -> Option<Vec<(E::Action, f64)>> {
         let _ = (state, truth);
         None
+    }
+    /// The label and, when `priced` and the expert acts, its prices
+    /// ([`Expert::cost_to_go`]) of the same state, asked as one query. The
+    /// default asks [`Expert::label`], then [`Expert::cost_to_go`]; an
+    /// expert whose label is the best of its own prices (clutter's oracle)
+    /// overrides it to search the state once instead of twice.
+    fn label_priced(
+        &mut self,
+        state: &E::State,
+        truth: Option<&E::Truth>,
+        priced: bool,
+    ) -> Priced<E::Action> {
+        let d = self.label(state, truth);
+        let costs = match d {
+            Decision::Act(_) if priced => self.cost_to_go(state, truth),
+            _ => None,
+        };
+        (d, costs)
     }
     /// HG-DAgger (Kelly et al. 2019): the learner is about to play
     /// `proposed` in `state`. `None` lets it; `Some(decision)` takes over
@@ -123,6 +147,17 @@ pub fn query<E: Env, X: Expert<E> + ?Sized>(expert: &mut X, env: &E) -> Decision
     expert.label(env.state(), truth)
 }
 
+/// [`query`] and, when `priced` and the expert acts, [`query_costs`] of the
+/// same state, as one query ([`Expert::label_priced`]).
+pub fn query_priced<E: Env, X: Expert<E> + ?Sized>(
+    expert: &mut X,
+    env: &E,
+    priced: bool,
+) -> Priced<E::Action> {
+    let truth = expert.reads_truth().then(|| env.truth());
+    expert.label_priced(env.state(), truth, priced)
+}
+
 /// Let `expert` watch the learner's `proposed` decision in the env's current
 /// state ([`Expert::intervene`]), on the same terms as [`query`].
 pub fn query_intervene<E: Env, X: Expert<E> + ?Sized>(
@@ -139,4 +174,75 @@ pub fn query_intervene<E: Env, X: Expert<E> + ?Sized>(
 pub fn query_costs<E: Env, X: Expert<E> + ?Sized>(expert: &mut X, env: &E) -> Option<Vec<(E::Action, f64)>> {
     let truth = expert.reads_truth().then(|| env.truth());
     expert.cost_to_go(env.state(), truth)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::env::{EnvError, Outcome, Step};
+
+    /// A one-state env whose truth is the action to take (0: none).
+    struct Pick(u8);
+    impl Env for Pick {
+        type Action = u8;
+        type State = ();
+        type Truth = u8;
+        fn reset(&mut self, _: u64) {}
+        fn state(&self) -> &() {
+            &()
+        }
+        fn truth(&self) -> &u8 {
+            &self.0
+        }
+        fn legal_actions(&self, out: &mut Vec<u8>) {
+            out.clear();
+            out.push(self.0);
+        }
+        fn step(&mut self, _: u8) -> Result<Step, EnvError> {
+            Err(EnvError::EpisodeOver)
+        }
+        fn actions_taken(&self) -> usize {
+            0
+        }
+        fn outcome(&self) -> Option<Outcome> {
+            None
+        }
+    }
+
+    /// Reads the truth, and counts the searches it is asked for.
+    #[derive(Default)]
+    struct Counting {
+        labels: usize,
+        prices: usize,
+    }
+    impl Expert<Pick> for Counting {
+        fn name(&self) -> String {
+            "counting".into()
+        }
+        fn reads_truth(&self) -> bool {
+            true
+        }
+        fn label(&mut self, _: &(), truth: Option<&u8>) -> Decision<u8> {
+            self.labels += 1;
+            match truth.copied() {
+                Some(0) | None => Decision::NoAction,
+                Some(a) => Decision::Act(a),
+            }
+        }
+        fn cost_to_go(&mut self, _: &(), truth: Option<&u8>) -> Option<Vec<(u8, f64)>> {
+            self.prices += 1;
+            truth.map(|&a| vec![(a, 0.0)])
+        }
+    }
+
+    #[test]
+    fn a_priced_query_asks_the_prices_only_where_the_expert_acts() {
+        let mut x = Counting::default();
+        assert_eq!(query_priced(&mut x, &Pick(3), true), (Decision::Act(3), Some(vec![(3, 0.0)])));
+        assert_eq!((x.labels, x.prices), (1, 1));
+        assert_eq!(query_priced(&mut x, &Pick(3), false), (Decision::Act(3), None));
+        assert_eq!((x.labels, x.prices), (2, 1), "unpriced: no prices asked");
+        assert_eq!(query_priced(&mut x, &Pick(0), true), (Decision::NoAction, None));
+        assert_eq!((x.labels, x.prices), (3, 1), "no action: nothing to price");
+    }
 }

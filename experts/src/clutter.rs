@@ -1,5 +1,6 @@
 //! Experts for object search in clutter.
 
+use hypodagger::policy::Priced;
 use hypodagger::{Decision, Expert, HypothesisSet};
 use hypodagger_envs::clutter::belief::{plane_maps, ClutterObservation};
 use hypodagger_envs::clutter::calibration::Calibration;
@@ -234,10 +235,31 @@ impl Expert<Clutter> for Oracle {
         truth: Option<&ClutterTruth>,
     ) -> Option<Vec<(ClutterAction, f64)>> {
         let truth = truth?;
-        let now = truth.target_pixels as f64;
-        let priced = self.scores(s, truth).into_iter();
-        Some(priced.map(|(a, px)| (a, now - px as f64 + 1e-6 * f64::from(a.primitive.cost()))).collect())
+        Some(prices(truth, self.scores(s, truth)))
     }
+    /// The label and the prices from one search: the label is the best of
+    /// the scores the prices are made of ([`Oracle::choose`]), so the
+    /// answer is [`Expert::label`]'s and [`Expert::cost_to_go`]'s.
+    fn label_priced(
+        &mut self,
+        s: &ClutterState,
+        truth: Option<&ClutterTruth>,
+        priced: bool,
+    ) -> Priced<ClutterAction> {
+        let truth = truth.expect("the oracle declares reads_truth");
+        let scores = self.scores(s, truth);
+        match best_of(scores.iter().copied(), s) {
+            Some(a) => (Decision::Act(a), priced.then(|| prices(truth, scores))),
+            None => (Decision::NoAction, None),
+        }
+    }
+}
+
+/// The oracle's one-step prices from its scores ([`Oracle::scores`]): see
+/// its [`Expert::cost_to_go`].
+fn prices(truth: &ClutterTruth, scores: Vec<(ClutterAction, usize)>) -> Vec<(ClutterAction, f64)> {
+    let now = truth.target_pixels as f64;
+    scores.into_iter().map(|(a, px)| (a, now - px as f64 + 1e-6 * f64::from(a.primitive.cost()))).collect()
 }
 
 /// The best-scored action, ties to cheaper primitives and then to the

@@ -3,7 +3,7 @@
 //! fit the learned agents, build any agent by name and play it.
 
 use crate::UsageError;
-use hypodagger::policy::{query, query_costs};
+use hypodagger::policy::{query, query_priced};
 use hypodagger::rollout::{run_episode, EpisodeResult};
 use hypodagger::seed::derive;
 use hypodagger::task::{DynDecode, Player, TableTask};
@@ -116,17 +116,13 @@ pub fn demonstrations<K: TableTask + Sync>(
             let result = run_episode(
                 env,
                 |e| {
-                    let d = query(expert.as_mut(), e);
+                    // Graded decoders label from the expert's prices, asked
+                    // with the label (configs that grade are refused unless
+                    // the demonstrator prices actions).
+                    let priced = decs.iter().any(|(_, dec)| dec.grades());
+                    let (d, costs) = query_priced(expert.as_mut(), e, priced);
                     if let Decision::Act(a) = d {
                         states += 1;
-                        // Graded decoders label from the expert's prices, asked
-                        // once (configs that grade are refused unless the
-                        // demonstrator prices actions).
-                        let costs = decs
-                            .iter()
-                            .any(|(_, dec)| dec.grades())
-                            .then(|| query_costs(expert.as_mut(), e))
-                            .flatten();
                         for ((_, dec), set) in decs.iter().zip(sets.iter_mut()) {
                             match &costs {
                                 Some(c) if dec.grades() => {

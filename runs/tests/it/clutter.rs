@@ -352,7 +352,7 @@ fn the_target_blind_reference_never_reads_where_the_target_is() {
 
 #[test]
 fn the_oracles_prices_are_its_choice_and_what_the_camera_then_sees() {
-    use hypodagger::policy::{query, query_costs};
+    use hypodagger::policy::{query, query_costs, query_priced};
     use hypodagger::{Decision, Env};
     use hypodagger_envs::clutter::{Clutter, ClutterConfig};
     let mut env = Clutter::new(ClutterConfig::default()).unwrap();
@@ -367,6 +367,13 @@ fn the_oracles_prices_are_its_choice_and_what_the_camera_then_sees() {
             let costs = query_costs(oracle.as_mut(), &env).expect("the oracle prices actions");
             let Decision::Act(chosen) = query(oracle.as_mut(), &env) else { break };
             states += 1;
+            // Asked as one query (graded labels, AggreVaTe), the oracle
+            // searches once and answers what the two queries answer.
+            if states <= 2 {
+                let (d, priced) = query_priced(oracle.as_mut(), &env, true);
+                assert_eq!((d, priced.as_deref()), (Decision::Act(chosen), Some(&costs[..])), "seed {seed}");
+                assert_eq!(query_priced(oracle.as_mut(), &env, false), (Decision::Act(chosen), None));
+            }
             let best = costs.iter().map(|c| c.1).fold(f64::INFINITY, f64::min);
             let first = costs.iter().find(|c| c.1 == best).unwrap().0;
             assert_eq!(first, chosen, "seed {seed}: the choice is the cheapest price");
