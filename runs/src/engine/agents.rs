@@ -113,13 +113,13 @@ pub fn demonstrations<K: TableTask + Sync>(
             let mut rng = StdRng::seed_from_u64(derive(task.seed(), "be-negatives", i as u64));
             let mut sets: Vec<Dataset> = decs.iter().map(|(_, d)| d.empty_dataset()).collect();
             let mut states = 0;
+            // Graded decoders label from the expert's prices, asked with the
+            // label (configs that grade are refused unless the demonstrator
+            // prices actions).
+            let priced = decs.iter().any(|(_, dec)| dec.grades());
             let result = run_episode(
                 env,
                 |e| {
-                    // Graded decoders label from the expert's prices, asked
-                    // with the label (configs that grade are refused unless
-                    // the demonstrator prices actions).
-                    let priced = decs.iter().any(|(_, dec)| dec.grades());
                     let (d, costs) = query_priced(expert.as_mut(), e, priced);
                     if let Decision::Act(a) = d {
                         states += 1;
