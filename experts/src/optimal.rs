@@ -660,18 +660,18 @@ impl Optimal {
 
     /// The optimal action in `s`.
     pub fn choose(&mut self, s: &MineState) -> Cell {
-        let q = self.q_values(s);
-        let cols = s.cols();
-        let best = q
-            .iter()
-            .min_by(|a, b| {
-                a.1.cost
-                    .total_cmp(&b.1.cost)
-                    .then((a.0.row * cols + a.0.col).cmp(&(b.0.row * cols + b.0.col)))
-            })
-            .expect("every cell of a board of two or more cells has a neighbour");
-        best.0
+        best_of(&self.q_values(s), s.cols())
     }
+}
+
+/// The action of least `Q*` in `q` (the lowest cell index among equals).
+fn best_of(q: &[(Cell, Value)], cols: usize) -> Cell {
+    q.iter()
+        .min_by(|a, b| {
+            a.1.cost.total_cmp(&b.1.cost).then((a.0.row * cols + a.0.col).cmp(&(b.0.row * cols + b.0.col)))
+        })
+        .expect("every cell of a board of two or more cells has a neighbour")
+        .0
 }
 
 impl Expert<Minesweeper> for Optimal {
@@ -690,6 +690,17 @@ impl Expert<Minesweeper> for Optimal {
     /// E[actions] + F · P(mine), acting optimally afterwards).
     fn cost_to_go(&mut self, s: &MineState, _truth: Option<&MineTruth>) -> Option<Vec<(Cell, f64)>> {
         Some(self.q_values(s).into_iter().map(|(c, v)| (c, v.cost)).collect())
+    }
+    /// The label is the least of the prices: one look-up of `Q*` answers both.
+    fn label_priced(
+        &mut self,
+        s: &MineState,
+        _truth: Option<&MineTruth>,
+        priced: bool,
+    ) -> hypodagger::policy::Priced<Cell> {
+        let q = self.q_values(s);
+        let label = Decision::Act(best_of(&q, s.cols()));
+        (label, priced.then(|| q.into_iter().map(|(c, v)| (c, v.cost)).collect()))
     }
 }
 
@@ -883,6 +894,26 @@ mod tests {
                 let qa = q.iter().find(|(n, _)| *n == a).unwrap().1;
                 assert!((qa.cost - v.cost).abs() < 1e-9, "Q*(s, a) = {} but V(s) = {}", qa.cost, v.cost);
                 assert!(q.iter().all(|(_, w)| w.cost >= v.cost - 1e-9));
+                env.step(a).unwrap();
+            }
+        }
+    }
+
+    /// The priced query is the label and the prices asked apart, bit for
+    /// bit, in every state the expert visits; unpriced it carries no prices.
+    #[test]
+    fn the_priced_label_is_the_label_and_the_prices_asked_apart() {
+        let cfg = MinesweeperConfig { rows: 6, cols: 6, ..Default::default() };
+        let mut env = Minesweeper::new(cfg).unwrap();
+        let mut x = Optimal::new(OptimalConfig::default());
+        for seed in 0..10 {
+            env.reset(seed);
+            while env.outcome().is_none() {
+                let s = env.state();
+                let apart = (x.label(s, None), x.cost_to_go(s, None));
+                assert_eq!(x.label_priced(s, None, true), apart);
+                assert_eq!(x.label_priced(s, None, false), (apart.0, None));
+                let Decision::Act(a) = apart.0 else { unreachable!("the optimum always acts") };
                 env.step(a).unwrap();
             }
         }
