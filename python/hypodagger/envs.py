@@ -179,7 +179,17 @@ class ClutterEnv(_RustEnv):
     are seen). Action: ``Discrete(objects x 5)``, slot ``a // 5`` and
     primitive ``primitives[a % 5]`` (pick, four pushes), by the first arm
     that can; ``action_masks()`` names the feasible ones, an infeasible
-    action spends one of the budget. Reward, ``terminated`` /
+    action spends one of the budget.
+
+    ``obs="candidates"``: each action observed instead as the features the
+    Rust table's BE scores it by, ``(objects x 5, d)`` float32: row ``a``
+    is action ``a``'s template (turned to a push's own frame with
+    ``[features] aligned``) and its primitive, arm, memory, centre and
+    look-ahead features as the config turns them on, zeros where it is
+    infeasible; ``candidate_names`` names the ``d`` columns. A scorer over
+    these rows, trained on an expert's choices, is the paper's BE.
+
+    Reward, ``terminated`` /
     ``truncated`` and ``reset(options={"trial": i})`` (the test protocol's
     placement and layout) as in ``Minesweeper-v0``. ``render_mode=
     "rgb_array"``: the paper's Figure 3 (the simulator's scene from above
@@ -197,21 +207,28 @@ class ClutterEnv(_RustEnv):
         failure_penalty: float = 0.0,
         objects: int = 8,
         render_truth: bool = False,
+        obs: str = "templates",
         **overrides: Any,
     ):
         self._setup(render_mode, render_truth)
         if isinstance(objects, bool) or not isinstance(objects, (int, np.integer)):
             raise TypeError(f"objects: an integer, not {objects!r}")
+        if not isinstance(obs, str):
+            raise TypeError(f"obs: \"templates\" or \"candidates\", not {obs!r}")
         text, over, origin = _config(config, overrides, default_origin="the embedded clutter config")
         # Files a config names (objects_file) are relative to its folder.
         base = None
         if isinstance(config, (str, os.PathLike)):
             base = os.path.dirname(os.fspath(config)) or "."
         self._core = _hypodagger.ClutterCore(
-            text, over, float(action_cost), float(failure_penalty), origin, int(objects), base
+            text, over, float(action_cost), float(failure_penalty), origin, int(objects), base, obs
         )
         shape = tuple(self._core.obs_shape)
         self.observation_space = spaces.Box(low=0.0, high=1.0, shape=shape, dtype=np.float32)
         self.action_space = spaces.Discrete(self._core.n_actions)
         #: The primitives in an action's order within a slot.
         self.primitives = list(self._core.primitives)
+        #: The columns of ``obs="candidates"`` by name (template cells as
+        #: ``channel[row,col]``: offsets in z and x, or for an aligned push
+        #: to the side and ahead; then the primitive's, the arm's, ...).
+        self.candidate_names = list(self._core.candidate_names)

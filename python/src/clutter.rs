@@ -8,8 +8,12 @@
 //! with the paper's `size x size` templates of the table-plane maps
 //! (hypothesis mass, inverse distance, occupancy, height, edge: the clutter
 //! `[features]`), and an action is (one of those detections, a primitive:
-//! pick or one of four pushes), by the first arm that can. Absent slots are
-//! zeros; `action_masks()` names the feasible actions. Everything here is the
+//! pick or one of four pushes), by the first arm that can. With `obs =
+//! "candidates"` each slot action is observed instead as the features the
+//! table's BE scores it by (`ClutterActions::candidates`: the template, in
+//! the push's own frame where `aligned`, and the primitive, arm, memory,
+//! centre and look-ahead features the config turns on). Absent slots and
+//! infeasible actions are zeros; `action_masks()` names the feasible actions. Everything here is the
 //! robot's sensing and belief; only an expert that declares it reads the
 //! simulator's truth.
 
@@ -17,7 +21,7 @@ use crate::episode::Episode;
 use crate::{value_error, Owned};
 use hypodagger::policy::query;
 use hypodagger::seed::derive;
-use hypodagger::{Decision, Env, Expert, HypothesisSet, Outcome};
+use hypodagger::{Decision, Env, Expert, HypothesisSet, LocalActionSpace, Outcome, Scope};
 use hypodagger_envs::clutter::actions::{coarse_maps, ClutterActions};
 use hypodagger_envs::clutter::env::{ClutterAction, ClutterState};
 use hypodagger_envs::clutter::lookahead::HeapModel;
@@ -42,6 +46,8 @@ pub struct ClutterCore {
     episode_seed: u64,
     /// Detection slots offered.
     objects: usize,
+    /// `obs = "candidates"`: every slot action's candidate features, not the slots' templates.
+    candidates: bool,
     /// The episode's idle actions and the reward's terms.
     ep: Episode,
 }
@@ -75,6 +81,9 @@ impl ClutterCore {
     }
 
     fn observation(&self) -> Vec<f32> {
+        if self.candidates {
+            return self.candidate_observation();
+        }
         let s: &ClutterState = self.env.state();
         let maps = coarse_maps(s, &self.cfg.features);
         let mut out = Vec::with_capacity(self.objects * self.dim());
@@ -89,6 +98,27 @@ impl ClutterCore {
                     out.extend(buf.iter().map(|&v| v as f32));
                 }
                 None => out.extend(std::iter::repeat_n(0.0f32, self.dim())),
+            }
+        }
+        out
+    }
+
+    /// `obs = "candidates"`: row `slot x primitive` is the candidate
+    /// features of the feasible action that slot action takes (its arm's),
+    /// as the table's BE reads them over every feasible action (so the
+    /// look-ahead's scores are over the best of all); zeros where there is none.
+    fn candidate_observation(&self) -> Vec<f32> {
+        let s = self.env.state();
+        let dim = self.space.candidate_dim();
+        let (mut acts, mut feats) = (Vec::new(), Vec::new());
+        self.space.candidates(s, Scope::Global, &mut acts, &mut feats);
+        let slots = self.slots();
+        let mut out = vec![0.0f32; self.objects * PRIMITIVES * dim];
+        for a in 0..self.objects * PRIMITIVES {
+            let Some(x) = self.action(&slots, a) else { continue };
+            let j = acts.iter().position(|c| *c == x).expect("a feasible action is a global candidate");
+            for (o, &v) in out[a * dim..(a + 1) * dim].iter_mut().zip(&feats[j * dim..(j + 1) * dim]) {
+                *o = v as f32;
             }
         }
         out
@@ -135,7 +165,8 @@ impl ClutterCore {
 #[pymethods]
 impl ClutterCore {
     #[new]
-    #[pyo3(signature = (toml=None, overrides=None, action_cost=0.0, failure_penalty=0.0, origin="the config", objects=8, base=None))]
+    #[pyo3(signature = (toml=None, overrides=None, action_cost=0.0, failure_penalty=0.0, origin="the config", objects=8, base=None, obs="templates"))]
+    #[allow(clippy::too_many_arguments)]
     fn new(
         toml: Option<&str>,
         overrides: Option<&str>,
@@ -144,10 +175,16 @@ impl ClutterCore {
         origin: &str,
         objects: usize,
         base: Option<std::path::PathBuf>,
+        obs: &str,
     ) -> PyResult<Self> {
         let ep = Episode::new(action_cost, failure_penalty)?;
         if !(1..=64).contains(&objects) {
             return Err(value_error(format!("objects = {objects}: the detections offered, 1 to 64")));
+        }
+        if obs != "templates" && obs != "candidates" {
+            return Err(value_error(format!(
+                "obs = {obs:?}: \"templates\" (each slot's templates) or \"candidates\" (each slot action's candidate features, as the table's BE reads them)"
+            )));
         }
         let text = crate::merged(toml.unwrap_or(DEFAULT_TOML), overrides, origin)?;
         let base = base.unwrap_or_else(|| ".".into());
@@ -166,15 +203,28 @@ impl ClutterCore {
             experts: Vec::new(),
             episode_seed: 0,
             objects,
+            candidates: obs == "candidates",
             ep,
         })
     }
 
-    /// `(objects, channels, size, size)` (`features.channels()`; in the table's frame).
+    /// `(objects, channels, size, size)` (`features.channels()`; in the
+    /// table's frame), or with `obs = "candidates"` `(objects x primitives,
+    /// candidate features)`.
     #[getter]
     fn obs_shape(&self) -> Vec<usize> {
+        if self.candidates {
+            return vec![self.objects * PRIMITIVES, self.space.candidate_dim()];
+        }
         let k = self.cfg.features.size;
         vec![self.objects, self.cfg.features.channels(), k, k]
+    }
+
+    /// The name of each candidate feature (`obs = "candidates"`' columns;
+    /// `ClutterActions::candidate_names`), whichever `obs` this is.
+    #[getter]
+    fn candidate_names(&self) -> Vec<String> {
+        self.space.candidate_names()
     }
 
     #[getter]

@@ -155,3 +155,61 @@ def test_render_ansi_names_every_slot():
     for k, line in enumerate(slots):
         m = re.fullmatch(rf"slot {k}: (\S+) at x (-?\d+\.\d\d) z (-?\d+\.\d\d)", line)
         assert m and m.group(1) in models, line
+
+
+def _turned(patch, facing):
+    """A ``(k, k)`` table-frame template (rows z, columns x offsets) read
+    so that push direction ``facing`` (0 +x, 1 +z, 2 -x, 3 -z) is ahead:
+    cell (side s, ahead f) is the table's offset (x, z) = (f, s), (-s, f),
+    (-f, -s), (s, -f) by facing, written out here cell by cell."""
+    k = patch.shape[0]
+    h = k // 2
+    out = np.empty_like(patch)
+    for s in range(-h, h + 1):
+        for f in range(-h, h + 1):
+            dx, dz = [(f, s), (-s, f), (-f, -s), (s, -f)][facing]
+            out[s + h, f + h] = patch[dz + h, dx + h]
+    return out
+
+
+def test_candidate_features_are_each_actions_template_and_what_it_is():
+    """obs="candidates": on the same episode as the templates' env, every
+    feasible action's row is its slot's template (a push's turned to its own
+    direction, never mirrored), its primitive marked, an arm, and memory
+    flags; an infeasible action's row is zeros."""
+    plain = gym.make("hypodagger/Clutter-v0", objects=4).unwrapped
+    cand = gym.make("hypodagger/Clutter-v0", objects=4, obs="candidates").unwrapped
+    names = cand.candidate_names
+    assert names == plain.candidate_names and len(names) == len(set(names)) == 50
+    assert cand.observation_space.shape == (20, 50)
+    at = {n: i for i, n in enumerate(names)}
+    t, _ = plain.reset(seed=5)
+    c, _ = cand.reset(seed=5)
+    seen = set()
+    for _ in range(6):
+        m = cand.action_masks()
+        assert np.array_equal(m, plain.action_masks())
+        assert c.shape == (20, 50) and c.dtype == np.float32
+        for a in range(20):
+            row = c[a]
+            if not m[a]:
+                assert not row.any(), f"action {a} is infeasible: zeros"
+                continue
+            slot, p = divmod(a, 5)
+            want = t[slot] if p == 0 else np.stack([_turned(ch, p - 1) for ch in t[slot]])
+            assert np.array_equal(row[: want.size], want.reshape(-1)), f"action {a}'s template"
+            assert (row[at["pick"]], row[at["push"]]) == ((1.0, 0.0) if p == 0 else (0.0, 1.0))
+            assert row[at["arm"]] in (0.0, 1.0)
+            assert row[at["pushed-again"]] in (0.0, 1.0) and row[at["pushed-back"]] in (0.0, 1.0)
+            seen.add(p)
+        a = cand.expert_action("info-gain")
+        if a is None:
+            break
+        t, _, term, trunc, _ = plain.step(a)
+        c, _, term_c, trunc_c, _ = cand.step(a)
+        assert (term, trunc) == (term_c, trunc_c)
+        if term or trunc:
+            break
+    assert 0 in seen and seen & {1, 2, 3, 4}, "a pick and a push were checked"
+    with pytest.raises(ValueError, match='obs = "maps"'):
+        gym.make("hypodagger/Clutter-v0", obs="maps")

@@ -1,4 +1,4 @@
-"""What runs/tools/imitation_compare.py and maskable_ppo.py share: the
+"""What runs/tools/imitation_compare.py, maskable_ppo.py and clutter_be.py share: the
 one-line error and exit 2, writes via a temporary file and a rename, the
 DAgger config's env as `hypodagger/Minesweeper-v0`."""
 

@@ -306,6 +306,43 @@ impl ClutterActions {
         }
     }
 
+    /// The name of every candidate feature, in
+    /// [`LocalActionSpace::candidates`]' order ([`LocalActionSpace::candidate_dim`]
+    /// of them): each template cell as `channel[row,col]`, the offsets from
+    /// the object's cell (for a pick, and for every primitive unless
+    /// `aligned`, the table's z and x; for an aligned push, side and
+    /// ahead), then the primitive's, the arm's and the optional features.
+    pub fn candidate_names(&self) -> Vec<String> {
+        let f = &self.features;
+        let h = (f.size / 2) as isize;
+        let mut channels = vec!["hypotheses", "inverse-distance", "occupancy", "height", "edge"];
+        if f.grasp_channel {
+            channels.push("graspable");
+        }
+        let mut names = Vec::with_capacity(self.candidate_dim());
+        for c in channels {
+            for r in -h..=h {
+                names.extend((-h..=h).map(|k| format!("{c}[{r},{k}]")));
+            }
+        }
+        if f.aligned {
+            names.extend(["pick".to_string(), "push".to_string()]);
+        } else {
+            names.extend(Primitive::ALL.iter().map(|p| p.name()));
+        }
+        names.push("arm".into());
+        if f.memory {
+            names.extend(["pushed-again".to_string(), "pushed-back".to_string()]);
+        }
+        if f.centre {
+            names.push("centre".into());
+        }
+        if f.lookahead {
+            names.extend(["lookahead-score".to_string(), "lookahead-seen".to_string()]);
+        }
+        names
+    }
+
     /// The detection nearest the last manipulated location (the first if none).
     pub fn focus(&self, s: &ClutterState) -> Option<usize> {
         let ds = &s.percept.detections;

@@ -1227,3 +1227,54 @@ fn a_push_the_heap_held_back_is_predicted_to_change_nothing() {
     assert!(!model.held(&s, &a));
     assert_eq!(bits(&model.predict(&s, &a)), free[0], "moved further: predicted as before");
 }
+
+/// `candidate_names` names every candidate feature once, as many as
+/// `candidate_dim` under every combination of the optional features, and
+/// the names sit where the features are: "pick" and "arm" read what the
+/// candidate is, and a pick's template cells are the object's template in
+/// the table's frame, cell by cell.
+#[test]
+fn every_candidate_feature_has_one_name_where_it_sits() {
+    use super::actions::{ClutterActions, ClutterFeatures};
+    use super::robot::Primitive;
+    use hypodagger::{LocalActionSpace, Scope};
+    let mut env = Clutter::new(ClutterConfig::default()).unwrap();
+    env.reset(3);
+    let s = env.state().clone();
+    let model = super::lookahead::HeapModel::new(&env.cfg).unwrap();
+    for bits in 0..32u8 {
+        let on = |k: u8| bits & (1 << k) != 0;
+        let features = ClutterFeatures {
+            aligned: on(0),
+            grasp_channel: on(1),
+            memory: on(2),
+            centre: on(3),
+            lookahead: on(4),
+            ..ClutterFeatures::default()
+        };
+        let space = ClutterActions::new(features, model.clone());
+        let names = space.candidate_names();
+        assert_eq!(names.len(), space.candidate_dim(), "features {bits:05b}");
+        let unique: std::collections::HashSet<&String> = names.iter().collect();
+        assert_eq!(unique.len(), names.len(), "features {bits:05b}: a name twice");
+        let (mut acts, mut feats) = (Vec::new(), Vec::new());
+        space.candidates(&s, Scope::Global, &mut acts, &mut feats);
+        assert!(!acts.is_empty());
+        assert_eq!(feats.len(), acts.len() * names.len());
+        let at = |n: &str| names.iter().position(|x| x == n).unwrap_or_else(|| panic!("no feature {n}"));
+        let pick = if on(0) { at("pick") } else { at(&Primitive::Pick.name()) };
+        let maps = super::actions::coarse_maps(&s, &space.features);
+        for (i, a) in acts.iter().enumerate() {
+            let row = &feats[i * names.len()..(i + 1) * names.len()];
+            assert_eq!(row[pick], f64::from(u8::from(a.primitive == Primitive::Pick)));
+            assert_eq!(row[at("arm")], f64::from(a.arm));
+            if a.primitive == Primitive::Pick {
+                let d = &s.percept.detections[a.detection];
+                let mut t = Vec::new();
+                space.template(&maps, d.x, d.z, &mut t);
+                assert_eq!(&row[..t.len()], &t[..]);
+                assert!(names[t.len() - 1].starts_with(if on(1) { "graspable[" } else { "edge[" }));
+            }
+        }
+    }
+}
