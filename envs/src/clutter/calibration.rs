@@ -196,8 +196,12 @@ impl Calibration {
         }
         let path = dir.join(format!("calibration-{key:016x}.json"));
         let read = std::fs::read(&path);
-        let (calib, event) = match read.as_ref().map(|b| serde_json::from_slice::<Calibration>(b)) {
-            Ok(Ok(v)) if !v.bins.is_empty() && v.bins.len() <= BINS => (v, CacheEvent::Loaded(path)),
+        let stamped =
+            |b: &Vec<u8>| serde_json::from_slice::<Stamped>(b).ok().filter(|s| s.code == super::vision::CODE);
+        let (calib, event) = match read.as_ref().map(stamped) {
+            Ok(Some(Stamped { calibration: v, .. })) if !v.bins.is_empty() && v.bins.len() <= BINS => {
+                (v, CacheEvent::Loaded(path))
+            }
             other => {
                 let mut env =
                     Clutter::with_parts(c.clone(), classifier, Arc::new(Calibration::uninformed()))?;
@@ -209,7 +213,9 @@ impl Calibration {
                     b.calibration_seed,
                 )?;
                 let _ = std::fs::create_dir_all(dir);
-                let text = serde_json::to_vec_pretty(&v).expect("a calibration serialises");
+                let file = Stamped { code: super::vision::CODE.to_string(), calibration: v };
+                let text = serde_json::to_vec_pretty(&file).expect("a calibration serialises");
+                let v = file.calibration;
                 let event = match other {
                     Err(_) => CacheEvent::Built(path.clone()),
                     Ok(_) => CacheEvent::Rebuilt(path.clone(), "unreadable calibration".into()),
@@ -224,6 +230,14 @@ impl Calibration {
         mem.push((key, calib.clone()));
         Ok((calib, event))
     }
+}
+
+/// A calibration cache file: the code that wrote it ([`super::vision::CODE`];
+/// what `hypodagger vision --cache` reads) and the calibration.
+#[derive(Serialize, Deserialize)]
+pub struct Stamped {
+    pub code: String,
+    pub calibration: Calibration,
 }
 
 #[cfg(test)]

@@ -2,6 +2,7 @@
 //! hidden among objects on a table, simulated with rapier3d.
 
 pub mod belief;
+pub mod cache;
 pub mod calibration;
 pub mod camera;
 pub mod env;

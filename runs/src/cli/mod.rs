@@ -333,6 +333,17 @@ pub(crate) struct VisionArgs {
     /// Output folder of --confusion, replaced as a whole when it is done.
     #[arg(long, default_value = "runs/out/vision")]
     pub out: PathBuf,
+    /// Only list the cache folder: every classifier and calibration file,
+    /// its size and age, and whether this build wrote it (each build writes
+    /// its own, about 3 MB); builds nothing.
+    #[arg(long, conflicts_with = "confusion")]
+    pub cache: bool,
+    /// Only remove what this build cannot read from the cache folder: other
+    /// builds' files, older formats, writes left unfinished over an hour
+    /// ago. This build's files and anything else in the folder stay; a
+    /// process of another build rebuilds what it misses.
+    #[arg(long, conflicts_with_all = ["confusion", "cache"])]
+    pub prune_cache: bool,
 }
 
 /// The arguments of `hypodagger optimal`.
@@ -419,6 +430,7 @@ pub(crate) fn dispatch(cli: Cli) -> anyhow::Result<()> {
                 .ok_or_else(|| UsageError(format!("render --env {}: this env has no pictures", a.env)))?;
             render(a.config.as_deref(), a.agent.as_deref(), a.seed, &a.out, &progress)
         }
+        Some(Cmd::Vision(a)) if a.cache || a.prune_cache => clutter::vision::cache(a.prune_cache),
         Some(Cmd::Vision(a)) => {
             let cfg = clutter::load(a.config.as_deref())?;
             clutter::vision::run(&cfg, a.confusion, a.split, &a.out, &progress)

@@ -260,3 +260,41 @@ fn vision_measures_the_classifier_and_refuses_zero_scenes() {
     assert!(String::from_utf8_lossy(&o.stderr).contains("'0' for '--confusion"));
     assert!(!d.join("w").exists());
 }
+
+/// `vision --cache` lists the cache folder and builds nothing;
+/// `--prune-cache` removes what this build cannot read (another build's
+/// classifier, a calibration of an older format) and keeps this build's
+/// file and what is not a cache file; neither goes with `--confusion`.
+#[test]
+fn the_cache_folder_is_listed_and_pruned_to_this_builds_files() {
+    use hypodagger_envs::clutter::vision::{CODE, MAGIC};
+    let d = tmp("vision-cache");
+    let stamped = |code: &str| [&MAGIC[..], code.as_bytes(), &[9u8; 32][..]].concat();
+    std::fs::write(d.join("vpt-00000000000000aa.bin"), stamped(CODE)).unwrap();
+    std::fs::write(d.join("vpt-00000000000000bb.bin"), stamped("ffffffffffffffff")).unwrap();
+    std::fs::write(d.join("calibration-00000000000000cc.json"), br#"{"bins": []}"#).unwrap();
+    std::fs::write(d.join("notes.txt"), b"mine").unwrap();
+    let o = bin().args(["vision", "--cache"]).env("HYPODAGGER_CACHE", &d).output().unwrap();
+    assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
+    let said = String::from_utf8_lossy(&o.stdout);
+    assert!(said.contains("3 cache files") && said.contains(CODE), "{said}");
+    assert!(said.contains("| vpt-00000000000000aa.bin | classifier | 0.1 kB |"), "{said}");
+    assert!(
+        said.contains("another build (ffffffffffffffff)") && said.contains("would remove 2 of them"),
+        "{said}"
+    );
+    assert!(!said.contains("classifier: "), "nothing built: {said}");
+    let o = bin().args(["vision", "--prune-cache"]).env("HYPODAGGER_CACHE", &d).output().unwrap();
+    assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("removed 2 files"));
+    let mut left: Vec<String> = std::fs::read_dir(&d)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    left.sort();
+    assert_eq!(left, ["notes.txt", "vpt-00000000000000aa.bin"]);
+    let o =
+        bin().args(["vision", "--cache", "--confusion", "3"]).env("HYPODAGGER_CACHE", &d).output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    std::fs::remove_dir_all(d).unwrap();
+}

@@ -366,7 +366,8 @@ impl Classify for Vpt {
 
 // ---- the cache --------------------------------------------------------------
 
-const MAGIC: &[u8; 8] = b"HDVPT\x00\x00\x03";
+/// A classifier cache file's first bytes; [`CODE`] follows them.
+pub const MAGIC: &[u8; 8] = b"HDVPT\x00\x00\x04";
 
 /// What [`Vpt::cached`] did.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -454,11 +455,13 @@ impl Vpt {
         (vpt, event)
     }
 
-    /// The classifier as bytes: magic, key, the views and the tree, and an
-    /// FNV-1a checksum of all that.
+    /// The classifier as bytes: magic, the code that wrote it ([`CODE`]:
+    /// what `hypodagger vision --cache` reads), key, the views and the
+    /// tree, and an FNV-1a checksum of all that.
     pub fn to_bytes(&self, key: u64) -> Vec<u8> {
         let mut b = Vec::new();
         b.extend_from_slice(MAGIC);
+        b.extend_from_slice(CODE.as_bytes());
         b.extend_from_slice(&key.to_le_bytes());
         let u = |b: &mut Vec<u8>, x: u32| b.extend_from_slice(&x.to_le_bytes());
         let f = |b: &mut Vec<u8>, x: f32| b.extend_from_slice(&x.to_le_bytes());
@@ -494,14 +497,17 @@ impl Vpt {
     /// Read [`Vpt::to_bytes`]'s output; any mismatch (magic, key, checksum,
     /// length, an index out of range) is an error saying what.
     pub fn from_bytes(bytes: &[u8], key: u64, cfg: &VisionConfig) -> Result<Vpt, String> {
-        if bytes.len() < MAGIC.len() + 16 || &bytes[..MAGIC.len()] != MAGIC {
+        if bytes.len() < MAGIC.len() + CODE.len() + 16 || &bytes[..MAGIC.len()] != MAGIC {
             return Err("not a classifier cache file".into());
         }
         let (body, sum) = bytes.split_at(bytes.len() - 8);
         if hypodagger::io::fnv1a(body) != u64::from_le_bytes(sum.try_into().expect("8 bytes")) {
             return Err("checksum mismatch (a damaged file)".into());
         }
-        let mut r = Reader { b: body, at: MAGIC.len() };
+        if &body[MAGIC.len()..MAGIC.len() + CODE.len()] != CODE.as_bytes() {
+            return Err("written by another build's code".into());
+        }
+        let mut r = Reader { b: body, at: MAGIC.len() + CODE.len() };
         if r.u64()? != key {
             return Err("made for other settings".into());
         }
@@ -692,6 +698,12 @@ mod tests {
         let mut bad = bytes.clone();
         bad[100] ^= 0xff;
         assert!(Vpt::from_bytes(&bad, key, &cfg).unwrap_err().contains("checksum"));
+        // Stamped by another build's code (its checksum made right): refused.
+        let mut other = bytes[..bytes.len() - 8].to_vec();
+        other[MAGIC.len()] ^= 1;
+        let sum = hypodagger::io::fnv1a(&other);
+        other.extend_from_slice(&sum.to_le_bytes());
+        assert!(Vpt::from_bytes(&other, key, &cfg).unwrap_err().contains("another build"));
         assert!(Vpt::from_bytes(&bytes[..50], key, &cfg).is_err());
         // On disk: a damaged file is rebuilt, then read back.
         let path = dir.join(format!("vpt-{key:016x}.bin"));

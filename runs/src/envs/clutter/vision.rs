@@ -487,6 +487,77 @@ pub fn summary(measured: &[(&str, &Confusion)], target: usize) -> String {
     s
 }
 
+/// `hypodagger vision --cache` (list the cache folder) or `--prune-cache`
+/// (remove what this build cannot read; `hypodagger_envs::clutter::cache`).
+pub fn cache(prune: bool) -> anyhow::Result<()> {
+    use hypodagger_envs::clutter::cache::{self, Writer};
+    let dir = cache_dir();
+    let fail = |e: std::io::Error| anyhow::anyhow!("the cache folder {}: {e}", dir.display());
+    let mb = |b: u64| b as f64 / 1e6;
+    if prune {
+        let removed = cache::prune(&dir).map_err(fail)?;
+        for f in &removed {
+            println!("removed {} ({}, {:.1} MB)", f.path.display(), f.kind, mb(f.bytes));
+        }
+        let kept = cache::list(&dir).map_err(fail)?;
+        println!(
+            "{}: removed {} files, {:.1} MB; {} files, {:.1} MB, kept",
+            dir.display(),
+            removed.len(),
+            mb(removed.iter().map(|f| f.bytes).sum()),
+            kept.len(),
+            mb(kept.iter().map(|f| f.bytes).sum())
+        );
+        return Ok(());
+    }
+    let files = cache::list(&dir).map_err(fail)?;
+    let total: u64 = files.iter().map(|f| f.bytes).sum();
+    println!(
+        "{} ($HYPODAGGER_CACHE, else the system's temporary folder): {} cache files, {:.1} MB; this build's code is {}",
+        dir.display(),
+        files.len(),
+        mb(total),
+        hypodagger_envs::clutter::vision::CODE
+    );
+    if files.is_empty() {
+        return Ok(());
+    }
+    println!("\n| file | kind | size | age | written by |\n|---|---|---|---|---|");
+    for f in &files {
+        let by = match &f.writer {
+            Writer::ThisBuild => "this build".to_string(),
+            Writer::Another(code) => format!("another build ({code})"),
+            Writer::Unknown => "unknown (an older format, damaged, or unfinished)".to_string(),
+        };
+        let name = f.path.file_name().map_or_else(String::new, |n| n.to_string_lossy().into_owned());
+        println!("| {name} | {} | {} | {} | {by} |", f.kind, size(f.bytes), age(f.age));
+    }
+    let (gone, n): (u64, usize) =
+        files.iter().filter(|f| f.prunable()).fold((0, 0), |(b, n), f| (b + f.bytes, n + 1));
+    println!("\n`hypodagger vision --prune-cache` would remove {n} of them, {:.1} MB.", mb(gone));
+    Ok(())
+}
+
+/// A file's size for people: kB under a megabyte, else MB.
+fn size(b: u64) -> String {
+    if b < 1_000_000 {
+        format!("{:.1} kB", b as f64 / 1e3)
+    } else {
+        format!("{:.1} MB", b as f64 / 1e6)
+    }
+}
+
+/// A file's age for people: seconds, minutes, hours or days.
+fn age(d: std::time::Duration) -> String {
+    let s = d.as_secs();
+    match s {
+        0..=119 => format!("{s} s"),
+        120..=7199 => format!("{} min", s / 60),
+        7200..=172_799 => format!("{} h", s / 3600),
+        _ => format!("{} d", s / 86_400),
+    }
+}
+
 /// `hypodagger vision [--confusion]`.
 pub fn run(
     cfg: &ClutterRunConfig,
