@@ -232,3 +232,15 @@ class ClutterEnv(_RustEnv):
         #: ``channel[row,col]``: offsets in z and x, or for an aligned push
         #: to the side and ahead; then the primitive's, the arm's, ...).
         self.candidate_names = list(self._core.candidate_names)
+
+    def expert_q(self, name: str = "oracle") -> np.ndarray:
+        """Expert ``name``'s price of each action, lower is better (its
+        ``cost_to_go``: that of the action, else of its other arm's twin),
+        NaN where it prices none; an expert that prices nothing is a
+        ``ValueError``. Only the oracle prices, and it reads the truth
+        (``reads_truth``): one step ahead, the target pixels seen now less
+        its score of the action (the pixels it would then see, and a bonus
+        where the target would then be named, graspable or carried out), for
+        the actions it tries (on what stands in front of or next to the
+        target, and that do not lose it). Its own action is the cheapest."""
+        return self._core.expert_q(name)

@@ -348,6 +348,31 @@ impl ClutterCore {
         Ok(slot.map(|k| k * PRIMITIVES + x.primitive.index()))
     }
 
+    /// Expert `name`'s price of each slot action ([`Expert::cost_to_go`]:
+    /// lower is better): that of the action the slot action takes, else of
+    /// its other arm's twin (the same push or pick); NaN where it prices
+    /// neither. The oracle prices only what it tries (actions on what stands
+    /// in front of or next to the target, that do not lose it), one step
+    /// ahead: the target pixels seen now less its score of the action.
+    fn expert_q<'py>(&mut self, py: Python<'py>, name: &str) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        self.ep.check_running("expert_q", self.env.outcome())?;
+        let i = self.expert(name)?;
+        let costs = hypodagger::policy::query_costs(self.experts[i].1.get(), &self.env)
+            .ok_or_else(|| value_error(format!("expert {name:?} prices no action (the oracle does)")))?;
+        let slots = self.slots();
+        let q: Vec<f64> = (0..self.objects * PRIMITIVES)
+            .map(|a| {
+                let x = self.action(&slots, a)?;
+                let own = costs.iter().find(|c| c.0 == x);
+                let twin =
+                    || costs.iter().find(|c| c.0.detection == x.detection && c.0.primitive == x.primitive);
+                own.or_else(twin).map(|c| c.1)
+            })
+            .map(|v| v.unwrap_or(f64::NAN))
+            .collect();
+        Ok(q.into_pyarray(py))
+    }
+
     fn reads_truth(&mut self, name: &str) -> PyResult<bool> {
         let i = self.expert(name)?;
         Ok(self.experts[i].1.get().reads_truth())

@@ -213,3 +213,27 @@ def test_candidate_features_are_each_actions_template_and_what_it_is():
     assert 0 in seen and seen & {1, 2, 3, 4}, "a pick and a push were checked"
     with pytest.raises(ValueError, match='obs = "maps"'):
         gym.make("hypodagger/Clutter-v0", obs="maps")
+
+
+def test_the_oracles_prices_are_least_at_its_own_action():
+    """expert_q("oracle"): prices only feasible actions, and its own action
+    is priced and the cheapest, in every state of an episode it plays; an
+    expert that prices nothing is a ValueError."""
+    env = gym.make("hypodagger/Clutter-v0", objects=64).unwrapped
+    env.reset(seed=7)
+    priced = 0
+    for _ in range(8):
+        q = env.expert_q("oracle")
+        m = env.action_masks()
+        assert q.shape == m.shape and q.dtype == np.float64
+        assert not np.isfinite(q[~m]).any(), "an infeasible action is priced"
+        a = env.expert_action("oracle")
+        assert a is not None and np.isfinite(q[a]) and q[a] == np.nanmin(q)
+        priced += int(np.isfinite(q).sum())
+        _, _, term, trunc, _ = env.step(a)
+        if term or trunc:
+            break
+    assert priced >= 2
+    env.reset(seed=7)
+    with pytest.raises(ValueError, match="prices no action"):
+        env.expert_q("info-gain")
