@@ -187,7 +187,8 @@ class ClutterEnv(_RustEnv):
     ``[features] aligned``) and its primitive, arm, memory, centre and
     look-ahead features as the config turns them on, zeros where it is
     infeasible; ``candidate_names`` names the ``d`` columns. A scorer over
-    these rows, trained on an expert's choices, is the paper's BE.
+    these rows, trained on an expert's choices, is BE's recipe
+    (``runs/tools/clutter_be.py``).
 
     Reward, ``terminated`` /
     ``truncated`` and ``reset(options={"trial": i})`` (the test protocol's
