@@ -874,49 +874,48 @@ mod tests {
         check_against_brute(table(2, 7, &["#"], &[0]), 20.0, 20);
     }
 
+    /// Play the optimal expert on a 6 x 6 board with the paper's H from
+    /// each of `seeds`, calling `at` in every state it visits before it acts.
+    fn each_visited_state(seeds: u64, mut at: impl FnMut(&mut Optimal, &MineState)) {
+        let cfg = MinesweeperConfig { rows: 6, cols: 6, ..Default::default() };
+        let mut env = Minesweeper::new(cfg).unwrap();
+        let mut x = Optimal::new(OptimalConfig::default());
+        for seed in 0..seeds {
+            env.reset(seed);
+            while env.outcome().is_none() {
+                at(&mut x, env.state());
+                let a = x.choose(env.state());
+                env.step(a).unwrap();
+            }
+        }
+    }
+
     /// `Q*` of the best local action is the state's value, in every state the
     /// expert visits on a 6 x 6 board with the paper's H.
     #[test]
     fn q_of_the_chosen_action_is_the_value() {
-        let cfg = MinesweeperConfig { rows: 6, cols: 6, ..Default::default() };
-        let mut env = Minesweeper::new(cfg).unwrap();
-        let mut x = Optimal::new(OptimalConfig::default());
-        for seed in 0..20 {
-            env.reset(seed);
-            while env.outcome().is_none() {
-                let s = env.state();
-                let q = x.q_values(s);
-                let a = x.choose(s);
-                let c = s.current().row * s.cols() + s.current().col;
-                let solver = x.solver(s);
-                let set = solver.set_of(s.hypotheses().alive().iter().copied());
-                let v = solver.value(c, &set);
-                let qa = q.iter().find(|(n, _)| *n == a).unwrap().1;
-                assert!((qa.cost - v.cost).abs() < 1e-9, "Q*(s, a) = {} but V(s) = {}", qa.cost, v.cost);
-                assert!(q.iter().all(|(_, w)| w.cost >= v.cost - 1e-9));
-                env.step(a).unwrap();
-            }
-        }
+        each_visited_state(20, |x, s| {
+            let q = x.q_values(s);
+            let a = x.choose(s);
+            let c = s.current().row * s.cols() + s.current().col;
+            let solver = x.solver(s);
+            let set = solver.set_of(s.hypotheses().alive().iter().copied());
+            let v = solver.value(c, &set);
+            let qa = q.iter().find(|(n, _)| *n == a).unwrap().1;
+            assert!((qa.cost - v.cost).abs() < 1e-9, "Q*(s, a) = {} but V(s) = {}", qa.cost, v.cost);
+            assert!(q.iter().all(|(_, w)| w.cost >= v.cost - 1e-9));
+        });
     }
 
     /// The priced query is the label and the prices asked apart, bit for
     /// bit, in every state the expert visits; unpriced it carries no prices.
     #[test]
     fn the_priced_label_is_the_label_and_the_prices_asked_apart() {
-        let cfg = MinesweeperConfig { rows: 6, cols: 6, ..Default::default() };
-        let mut env = Minesweeper::new(cfg).unwrap();
-        let mut x = Optimal::new(OptimalConfig::default());
-        for seed in 0..10 {
-            env.reset(seed);
-            while env.outcome().is_none() {
-                let s = env.state();
-                let apart = (x.label(s, None), x.cost_to_go(s, None));
-                assert_eq!(x.label_priced(s, None, true), apart);
-                assert_eq!(x.label_priced(s, None, false), (apart.0, None));
-                let Decision::Act(a) = apart.0 else { unreachable!("the optimum always acts") };
-                env.step(a).unwrap();
-            }
-        }
+        each_visited_state(10, |x, s| {
+            let apart = (x.label(s, None), x.cost_to_go(s, None));
+            assert_eq!(x.label_priced(s, None, true), apart);
+            assert_eq!(x.label_priced(s, None, false), (apart.0, None));
+        });
     }
 
     /// Played out in the env over every pair, the optimal expert's mean cost
