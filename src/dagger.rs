@@ -33,8 +33,7 @@
 use crate::env::{Env, FailureReason, Outcome};
 use crate::learn::{Dataset, LearnError, Learner, Model};
 use crate::policy::{
-    end_episode, query, query_costs, query_intervene, query_priced, Decision, Expert, LoopPosition, Priced,
-    Prices,
+    end_episode, query, query_intervene_priced, query_priced, Decision, Expert, LoopPosition, Priced, Prices,
 };
 use crate::rollout::run_episode;
 use crate::seed::derive;
@@ -431,16 +430,15 @@ where
                     }
                     (Query::Takeover, Some(m)) => {
                         let proposed = self.decode.decide(m, self.env.state());
-                        let taken = query_intervene(self.expert, self.env, &proposed);
+                        let priced = self.priced();
+                        let taken = query_intervene_priced(self.expert, self.env, &proposed, priced);
                         if self.expert.stopped() {
                             return Err(DaggerError::Stopped { round });
                         }
                         match (taken, proposed) {
                             (None, Decision::Act(a)) => a,
-                            (None, Decision::NoAction) | (Some(Decision::NoAction), _) => break,
-                            (Some(Decision::Act(a)), _) => {
-                                let costs =
-                                    self.priced().then(|| query_costs(self.expert, self.env)).flatten();
+                            (None, Decision::NoAction) | (Some((Decision::NoAction, _)), _) => break,
+                            (Some((Decision::Act(a), costs)), _) => {
                                 self.record(state, a, costs, &mut sample_rng)?;
                                 labels += 1;
                                 a

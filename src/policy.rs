@@ -84,6 +84,26 @@ pub trait Expert<E: Env> {
         let own = self.label(state, truth);
         (own != *proposed).then_some(own)
     }
+    /// [`Expert::intervene`] and, where it takes over with an action and
+    /// `priced`, its prices of the state ([`Expert::cost_to_go`]), asked as
+    /// one query (HG-DAgger with graded labels or a cost-sensitive
+    /// learner). The default asks the two in turn; clutter's oracle, whose
+    /// takeover is its label and whose label is the best of its prices,
+    /// answers both from one search.
+    fn intervene_priced(
+        &mut self,
+        state: &E::State,
+        truth: Option<&E::Truth>,
+        proposed: &Decision<E::Action>,
+        priced: bool,
+    ) -> Option<Priced<E::Action>> {
+        let d = self.intervene(state, truth, proposed)?;
+        let costs = match d {
+            Decision::Act(_) if priced => self.cost_to_go(state, truth),
+            _ => None,
+        };
+        Some((d, costs))
+    }
     /// Where the DAgger loop is, told before every roll-in episode (a
     /// person's screen shows it); programs ignore it.
     fn position(&mut self, at: &LoopPosition) {
@@ -169,6 +189,19 @@ pub fn query_intervene<E: Env, X: Expert<E> + ?Sized>(
     expert.intervene(env.state(), truth, proposed)
 }
 
+/// [`query_intervene`] and, where the expert takes over with an action and
+/// `priced`, its prices of the same state, as one query
+/// ([`Expert::intervene_priced`]).
+pub fn query_intervene_priced<E: Env, X: Expert<E> + ?Sized>(
+    expert: &mut X,
+    env: &E,
+    proposed: &Decision<E::Action>,
+    priced: bool,
+) -> Option<Priced<E::Action>> {
+    let truth = expert.reads_truth().then(|| env.truth());
+    expert.intervene_priced(env.state(), truth, proposed, priced)
+}
+
 /// Ask `expert` for the cost-to-go of every action in the env's current
 /// state ([`Expert::cost_to_go`]), on the same terms as [`query`].
 pub fn query_costs<E: Env, X: Expert<E> + ?Sized>(expert: &mut X, env: &E) -> Option<Vec<(E::Action, f64)>> {
@@ -244,5 +277,21 @@ mod tests {
         assert_eq!((x.labels, x.prices), (2, 1), "unpriced: no prices asked");
         assert_eq!(query_priced(&mut x, &Pick(0), true), (Decision::NoAction, None));
         assert_eq!((x.labels, x.prices), (3, 1), "no action: nothing to price");
+    }
+
+    #[test]
+    fn a_priced_takeover_asks_the_prices_only_where_the_expert_takes_over_with_an_action() {
+        let mut x = Counting::default();
+        let took = query_intervene_priced(&mut x, &Pick(3), &Decision::Act(1), true);
+        assert_eq!(took, Some((Decision::Act(3), Some(vec![(3, 0.0)]))));
+        assert_eq!((x.labels, x.prices), (1, 1));
+        assert_eq!(query_intervene_priced(&mut x, &Pick(3), &Decision::Act(3), true), None);
+        assert_eq!((x.labels, x.prices), (2, 1), "let through: nothing to price");
+        let unpriced = query_intervene_priced(&mut x, &Pick(3), &Decision::Act(1), false);
+        assert_eq!(unpriced, Some((Decision::Act(3), None)));
+        assert_eq!((x.labels, x.prices), (3, 1), "unpriced: no prices asked");
+        let declined = query_intervene_priced(&mut x, &Pick(0), &Decision::Act(1), true);
+        assert_eq!(declined, Some((Decision::NoAction, None)));
+        assert_eq!((x.labels, x.prices), (4, 1), "taken over to no action: nothing to price");
     }
 }

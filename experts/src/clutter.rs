@@ -253,6 +253,18 @@ impl Expert<Clutter> for Oracle {
             None => (Decision::NoAction, None),
         }
     }
+    /// The takeover (the default's: its label where it differs from the
+    /// learner's) and the prices from the same one search.
+    fn intervene_priced(
+        &mut self,
+        s: &ClutterState,
+        truth: Option<&ClutterTruth>,
+        proposed: &Decision<ClutterAction>,
+        priced: bool,
+    ) -> Option<Priced<ClutterAction>> {
+        let (own, costs) = self.label_priced(s, truth, priced);
+        (own != *proposed).then_some((own, costs))
+    }
 }
 
 /// The oracle's one-step prices from its scores ([`Oracle::scores`]): see

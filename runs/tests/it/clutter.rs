@@ -352,8 +352,9 @@ fn the_target_blind_reference_never_reads_where_the_target_is() {
 
 #[test]
 fn the_oracles_prices_are_its_choice_and_what_the_camera_then_sees() {
-    use hypodagger::policy::{query, query_costs, query_priced};
+    use hypodagger::policy::{query, query_costs, query_intervene_priced, query_priced};
     use hypodagger::{Decision, Env};
+    use hypodagger_envs::clutter::ClutterAction;
     use hypodagger_envs::clutter::{Clutter, ClutterConfig};
     let mut env = Clutter::new(ClutterConfig::default()).unwrap();
     let mut oracle = hypodagger_experts::clutter::by_name("oracle", &env).unwrap();
@@ -373,6 +374,13 @@ fn the_oracles_prices_are_its_choice_and_what_the_camera_then_sees() {
                 let (d, priced) = query_priced(oracle.as_mut(), &env, true);
                 assert_eq!((d, priced.as_deref()), (Decision::Act(chosen), Some(&costs[..])), "seed {seed}");
                 assert_eq!(query_priced(oracle.as_mut(), &env, false), (Decision::Act(chosen), None));
+                // So does a takeover (HG-DAgger): let through where the learner
+                // proposes the oracle's own action, else its action and prices.
+                let other = env.state().feasible.iter().copied().find(|&a| a != chosen);
+                let with = |p: Option<ClutterAction>| p.map_or(Decision::NoAction, Decision::Act);
+                assert_eq!(query_intervene_priced(oracle.as_mut(), &env, &Decision::Act(chosen), true), None);
+                let taken = query_intervene_priced(oracle.as_mut(), &env, &with(other), true);
+                assert_eq!(taken, Some((Decision::Act(chosen), Some(costs.clone()))), "seed {seed}");
             }
             let best = costs.iter().map(|c| c.1).fold(f64::INFINITY, f64::min);
             let first = costs.iter().find(|c| c.1 == best).unwrap().0;
