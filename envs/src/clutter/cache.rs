@@ -27,12 +27,33 @@ pub enum Writer {
     Unknown,
 }
 
+/// What a cache file holds.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Kind {
+    /// `vpt-KEY.bin`.
+    Classifier,
+    /// `calibration-KEY.json`.
+    Calibration,
+    /// `.NAME.tmpPID`: the temporary file of a write of either
+    /// (`hypodagger::io::write_atomic`).
+    Unfinished,
+}
+
+impl Kind {
+    pub fn name(self) -> &'static str {
+        match self {
+            Kind::Classifier => "classifier",
+            Kind::Calibration => "calibration",
+            Kind::Unfinished => "unfinished write",
+        }
+    }
+}
+
 /// One cache file.
 #[derive(Clone, Debug)]
 pub struct CacheFile {
     pub path: PathBuf,
-    /// `classifier`, `calibration` or `unfinished write`.
-    pub kind: &'static str,
+    pub kind: Kind,
     pub bytes: u64,
     /// Since it was last written (zero if the clock says the future).
     pub age: Duration,
@@ -44,7 +65,7 @@ impl CacheFile {
     /// write that may still be going on (unfinished for under an hour).
     pub fn prunable(&self) -> bool {
         match self.kind {
-            "unfinished write" => self.age >= UNFINISHED,
+            Kind::Unfinished => self.age >= UNFINISHED,
             _ => self.writer != Writer::ThisBuild,
         }
     }
@@ -53,15 +74,13 @@ impl CacheFile {
 /// A temporary file this old is no write still going on.
 pub const UNFINISHED: Duration = Duration::from_secs(3600);
 
-/// The kind of cache file `name` is, if it is one: `vpt-*.bin`,
-/// `calibration-*.json`, or the temporary file of a write of either
-/// (`.NAME.tmpPID`, `hypodagger::io::write_atomic`).
-fn kind_of(name: &str) -> Option<&'static str> {
+/// The kind of cache file `name` is, if it is one.
+fn kind_of(name: &str) -> Option<Kind> {
     let ours = |n: &str| {
         if n.starts_with("vpt-") && n.ends_with(".bin") {
-            Some("classifier")
+            Some(Kind::Classifier)
         } else if n.starts_with("calibration-") && n.ends_with(".json") {
-            Some("calibration")
+            Some(Kind::Calibration)
         } else {
             None
         }
@@ -69,15 +88,15 @@ fn kind_of(name: &str) -> Option<&'static str> {
     if let Some(rest) = name.strip_prefix('.') {
         let (n, pid) = rest.rsplit_once(".tmp")?;
         return (ours(n).is_some() && !pid.is_empty() && pid.bytes().all(|b| b.is_ascii_digit()))
-            .then_some("unfinished write");
+            .then_some(Kind::Unfinished);
     }
     ours(name)
 }
 
 /// The stamp of a classifier file's first bytes, or of a calibration file.
-fn writer_of(path: &Path, kind: &str) -> Writer {
+fn writer_of(path: &Path, kind: Kind) -> Writer {
     let stamp = match kind {
-        "classifier" => {
+        Kind::Classifier => {
             let mut head = vec![0u8; MAGIC.len() + CODE.len()];
             std::fs::File::open(path)
                 .and_then(|mut f| f.read_exact(&mut head))
@@ -85,11 +104,11 @@ fn writer_of(path: &Path, kind: &str) -> Writer {
                 .filter(|_| &head[..MAGIC.len()] == MAGIC)
                 .and_then(|_| String::from_utf8(head[MAGIC.len()..].to_vec()).ok())
         }
-        "calibration" => std::fs::read(path)
+        Kind::Calibration => std::fs::read(path)
             .ok()
             .and_then(|b| serde_json::from_slice::<super::calibration::Stamped>(&b).ok())
             .map(|s| s.code),
-        _ => None,
+        Kind::Unfinished => None,
     };
     match stamp {
         Some(c) if c == CODE => Writer::ThisBuild,

@@ -490,33 +490,32 @@ pub fn summary(measured: &[(&str, &Confusion)], target: usize) -> String {
 /// `hypodagger vision --cache` (list the cache folder) or `--prune-cache`
 /// (remove what this build cannot read; `hypodagger_envs::clutter::cache`).
 pub fn cache(prune: bool) -> anyhow::Result<()> {
-    use hypodagger_envs::clutter::cache::{self, Writer};
+    use hypodagger_envs::clutter::cache::{self, CacheFile, Writer};
     let dir = cache_dir();
     let fail = |e: std::io::Error| anyhow::anyhow!("the cache folder {}: {e}", dir.display());
-    let mb = |b: u64| b as f64 / 1e6;
+    let total = |v: &[CacheFile]| size(v.iter().map(|f| f.bytes).sum());
     if prune {
         let removed = cache::prune(&dir).map_err(fail)?;
         for f in &removed {
-            println!("removed {} ({}, {:.1} MB)", f.path.display(), f.kind, mb(f.bytes));
+            println!("removed {} ({}, {})", f.path.display(), f.kind.name(), size(f.bytes));
         }
         let kept = cache::list(&dir).map_err(fail)?;
         println!(
-            "{}: removed {} files, {:.1} MB; {} files, {:.1} MB, kept",
+            "{}: removed {} files, {}; {} files, {}, kept",
             dir.display(),
             removed.len(),
-            mb(removed.iter().map(|f| f.bytes).sum()),
+            total(&removed),
             kept.len(),
-            mb(kept.iter().map(|f| f.bytes).sum())
+            total(&kept)
         );
         return Ok(());
     }
     let files = cache::list(&dir).map_err(fail)?;
-    let total: u64 = files.iter().map(|f| f.bytes).sum();
     println!(
-        "{} ($HYPODAGGER_CACHE, else the system's temporary folder): {} cache files, {:.1} MB; this build's code is {}",
+        "{} ($HYPODAGGER_CACHE, else the system's temporary folder): {} cache files, {}; this build's code is {}",
         dir.display(),
         files.len(),
-        mb(total),
+        total(&files),
         hypodagger_envs::clutter::vision::CODE
     );
     if files.is_empty() {
@@ -530,11 +529,10 @@ pub fn cache(prune: bool) -> anyhow::Result<()> {
             Writer::Unknown => "unknown (an older format, damaged, or unfinished)".to_string(),
         };
         let name = f.path.file_name().map_or_else(String::new, |n| n.to_string_lossy().into_owned());
-        println!("| {name} | {} | {} | {} | {by} |", f.kind, size(f.bytes), age(f.age));
+        println!("| {name} | {} | {} | {} | {by} |", f.kind.name(), size(f.bytes), age(f.age));
     }
-    let (gone, n): (u64, usize) =
-        files.iter().filter(|f| f.prunable()).fold((0, 0), |(b, n), f| (b + f.bytes, n + 1));
-    println!("\n`hypodagger vision --prune-cache` would remove {n} of them, {:.1} MB.", mb(gone));
+    let gone: Vec<CacheFile> = files.into_iter().filter(CacheFile::prunable).collect();
+    println!("\n`hypodagger vision --prune-cache` would remove {} of them, {}.", gone.len(), total(&gone));
     Ok(())
 }
 
